@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypenslocation="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>coop_stewart_control</name>
+  <version>0.1.0</version>
+  <description>Controllers of the cooperative Stewart platform system: adaptive object-level position control, internal-force control, coordinator (numeric core in core/, ROS wiring in nodes/).</description>
+  <maintainer email="maintainers@coop-stewart.org">coop_stewart maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>coop_stewart_msgs</exec_depend>
+  <exec_depend>coop_stewart_sim</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,22 @@
+"""ament_python build of coop_stewart_control (numeric core in core/, ROS nodes in nodes/)."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "coop_stewart_control"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="coop_stewart maintainers",
+    maintainer_email="maintainers@coop-stewart.org",
+    description="Adaptive position, internal-force control and coordinator of the cooperative Stewart platform system.",
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
+)
