@@ -25,6 +25,7 @@ from pathlib import Path
 
 __all__ = [
     "DISCOVERY_RANGE_DEFAULT",
+    "DOMAIN_ID_MAX",
     "ROOT",
     "SetupError",
     "coop_environment",

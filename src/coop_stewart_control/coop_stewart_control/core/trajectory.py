@@ -1,0 +1,230 @@
+"""Desired object paths: position plus Z-Y-X Euler angles, with exact first two derivatives.
+
+A path is sampled into a :class:`PathSample` in world coordinates (p, v, a of the object CoM;
+R body-to-world, w and w_dot world angular velocity and acceleration). Euler angles are used only
+to describe the desired path (PHYSICS.md section 4): ``R = Rz(alpha) Ry(beta) Rx(gamma)``,
+``w = T(alpha, beta) [gamma_dot, beta_dot, alpha_dot]`` and
+``w_dot = T [gamma_ddot, beta_ddot, alpha_ddot] + T_dot [gamma_dot, beta_dot, alpha_dot]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coop_stewart_sim.model.so3 import (
+    euler_rate_matrix_zyx,
+    euler_rate_matrix_zyx_dot,
+    rot_zyx,
+)
+
+from .errors import ConfigError, as_finite_array
+
+__all__ = ["AXIS_NAMES", "MultisineAxis", "MultisinePath", "PathSample"]
+
+#: Axis names of a multisine path, in order: position [m] then Z-Y-X Euler angles [rad].
+AXIS_NAMES: tuple[str, ...] = ("x", "y", "z", "alpha", "beta", "gamma")
+
+_AXIS_KEYS = ("offset", "amplitude", "omega", "phase")
+
+
+def _frozen(name: str, value: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.float64]:
+    arr = as_finite_array(name, value, shape).copy()
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True)
+class PathSample:
+    """Desired object state at one instant, world frame, SI units.
+
+    Attributes: ``p`` CoM position [m] (3,), ``v`` velocity [m/s] (3,), ``a`` acceleration
+    [m/s^2] (3,), ``R`` rotation body->world (3, 3), ``w`` angular velocity [rad/s] (3,),
+    ``w_dot`` angular acceleration [rad/s^2] (3,). Arrays are copied and made read-only.
+    """
+
+    p: NDArray[np.float64]
+    v: NDArray[np.float64]
+    a: NDArray[np.float64]
+    R: NDArray[np.float64]
+    w: NDArray[np.float64]
+    w_dot: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        for name in ("p", "v", "a", "w", "w_dot"):
+            object.__setattr__(self, name, _frozen(name, getattr(self, name), (3,)))
+        object.__setattr__(self, "R", _frozen("R", self.R, (3, 3)))
+
+    @property
+    def twist(self) -> NDArray[np.float64]:
+        """``xd_d = [v; w]`` (6,)."""
+        return np.concatenate([self.v, self.w])
+
+    @property
+    def acceleration(self) -> NDArray[np.float64]:
+        """``xdd_d = [a; w_dot]`` (6,)."""
+        return np.concatenate([self.a, self.w_dot])
+
+
+def _as_float_tuple(key: str, value: Any) -> tuple[float, ...]:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = (value,)
+    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ConfigError(f"{key}: {value!r} given, expected a number or a list of numbers")
+    arr = as_finite_array(key, value, (None,), error=ConfigError)
+    return tuple(float(x) for x in arr)
+
+
+@dataclass(frozen=True)
+class MultisineAxis:
+    """One axis: ``q(t) = offset + sum_j amplitude_j sin(omega_j t + phase_j)``.
+
+    Units are those of the axis (m for x, y, z; rad for alpha, beta, gamma); ``omega`` in rad/s
+    (each >= 0), ``phase`` in rad. ``phase`` may be left empty, meaning all zeros.
+    """
+
+    offset: float = 0.0
+    amplitude: tuple[float, ...] = ()
+    omega: tuple[float, ...] = ()
+    phase: tuple[float, ...] = ()
+
+    def validate(self, key: str = "axis") -> None:
+        """Raise ConfigError naming ``key`` if the axis is not a valid multisine."""
+        if not isinstance(self.offset, (int, float)) or not math.isfinite(self.offset):
+            raise ConfigError(f"{key}.offset: {self.offset!r} must be a finite number")
+        for name in ("amplitude", "omega", "phase"):
+            for j, x in enumerate(getattr(self, name)):
+                if not isinstance(x, (int, float)) or not math.isfinite(x):
+                    raise ConfigError(f"{key}.{name}[{j}]: {x!r} must be a finite number")
+        n = len(self.amplitude)
+        if len(self.omega) != n:
+            raise ConfigError(
+                f"{key}.omega: {len(self.omega)} entries given, expected {n} (one per amplitude)"
+            )
+        if self.phase and len(self.phase) != n:
+            raise ConfigError(
+                f"{key}.phase: {len(self.phase)} entries given, expected {n} (one per amplitude)"
+                " or none"
+            )
+        for j, om in enumerate(self.omega):
+            if om < 0.0:
+                raise ConfigError(f"{key}.omega[{j}]: {om} rad/s must be >= 0")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, key: str = "axis") -> MultisineAxis:
+        """Build from ``{offset, amplitude, omega, phase}``; unknown keys are a ConfigError."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{key}: {data!r} given, expected a mapping with keys {_AXIS_KEYS}")
+        for k in data:
+            if k not in _AXIS_KEYS:
+                raise ConfigError(f"{key}.{k}: unknown key (allowed: {', '.join(_AXIS_KEYS)})")
+        offset = data.get("offset", 0.0)
+        if isinstance(offset, bool) or not isinstance(offset, (int, float)):
+            raise ConfigError(f"{key}.offset: {offset!r} must be a finite number")
+        axis = cls(
+            offset=float(offset),
+            amplitude=_as_float_tuple(f"{key}.amplitude", data.get("amplitude", ())),
+            omega=_as_float_tuple(f"{key}.omega", data.get("omega", ())),
+            phase=_as_float_tuple(f"{key}.phase", data.get("phase", ())),
+        )
+        axis.validate(key)
+        return axis
+
+
+@dataclass(frozen=True)
+class _AxisArrays:
+    offset: NDArray[np.float64]  # (6,)
+    amplitude: NDArray[np.float64]  # (6, K), zero-padded
+    omega: NDArray[np.float64]  # (6, K)
+    phase: NDArray[np.float64]  # (6, K)
+
+
+@dataclass(frozen=True)
+class MultisinePath:
+    """Position and Z-Y-X Euler angles, each a multisine :class:`MultisineAxis`.
+
+    ``x, y, z`` give the CoM position in the world [m]; ``alpha`` (yaw about z), ``beta`` (pitch
+    about y), ``gamma`` (roll about x) give ``R = Rz(alpha) Ry(beta) Rx(gamma)`` [rad].
+    Derivatives are exact (analytic). Invalid axes raise ConfigError naming the axis key.
+    """
+
+    x: MultisineAxis = field(default_factory=MultisineAxis)
+    y: MultisineAxis = field(default_factory=MultisineAxis)
+    z: MultisineAxis = field(default_factory=MultisineAxis)
+    alpha: MultisineAxis = field(default_factory=MultisineAxis)
+    beta: MultisineAxis = field(default_factory=MultisineAxis)
+    gamma: MultisineAxis = field(default_factory=MultisineAxis)
+    _arrays: _AxisArrays = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        axes = [getattr(self, name) for name in AXIS_NAMES]
+        for name, axis in zip(AXIS_NAMES, axes, strict=True):
+            if not isinstance(axis, MultisineAxis):
+                raise ConfigError(f"{name}: {axis!r} given, expected a MultisineAxis")
+            axis.validate(name)
+        k = max([1, *(len(a.amplitude) for a in axes)])
+        amp = np.zeros((6, k))
+        om = np.zeros((6, k))
+        ph = np.zeros((6, k))
+        for i, axis in enumerate(axes):
+            n = len(axis.amplitude)
+            amp[i, :n] = axis.amplitude
+            om[i, :n] = axis.omega
+            if axis.phase:
+                ph[i, :n] = axis.phase
+        offset = np.array([a.offset for a in axes], dtype=np.float64)
+        object.__setattr__(self, "_arrays", _AxisArrays(offset, amp, om, ph))
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, key: str = "trajectory") -> MultisinePath:
+        """Build from ``{x: {...}, ..., gamma: {...}}`` (missing axes are constant zero).
+
+        Unknown keys and invalid values raise ConfigError naming ``key.axis.entry``.
+        """
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{key}: {data!r} given, expected a mapping with keys {AXIS_NAMES}")
+        for k in data:
+            if k not in AXIS_NAMES:
+                raise ConfigError(f"{key}.{k}: unknown key (allowed: {', '.join(AXIS_NAMES)})")
+        axes = {
+            name: MultisineAxis.from_mapping(data[name], key=f"{key}.{name}")
+            for name in AXIS_NAMES
+            if name in data
+        }
+        return cls(**axes)
+
+    def coordinates(
+        self, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Return ``(q, q_dot, q_ddot)`` (6,) each, in the order of :data:`AXIS_NAMES`."""
+        arr = self._arrays
+        arg = arr.omega * float(t) + arr.phase
+        s = np.sin(arg)
+        c = np.cos(arg)
+        q = arr.offset + np.sum(arr.amplitude * s, axis=1)
+        qd = np.sum(arr.amplitude * arr.omega * c, axis=1)
+        qdd = -np.sum(arr.amplitude * arr.omega**2 * s, axis=1)
+        return q, qd, qdd
+
+    def sample(self, t: float) -> PathSample:
+        """Desired object state at time ``t`` [s]."""
+        q, qd, qdd = self.coordinates(t)
+        alpha, beta, gamma = q[3], q[4], q[5]
+        # Euler rates in the order T expects: [gamma_dot, beta_dot, alpha_dot].
+        rate = qd[[5, 4, 3]]
+        rate_dot = qdd[[5, 4, 3]]
+        T = euler_rate_matrix_zyx(alpha, beta)
+        T_dot = euler_rate_matrix_zyx_dot(alpha, beta, qd[3], qd[4])
+        return PathSample(
+            p=q[:3],
+            v=qd[:3],
+            a=qdd[:3],
+            R=rot_zyx(alpha, beta, gamma),
+            w=T @ rate,
+            w_dot=T @ rate_dot + T_dot @ rate,
+        )

@@ -1,0 +1,29 @@
+"""Suite-wide fixtures: every test run has its own ROS_DOMAIN_ID and stays on loopback."""
+
+from __future__ import annotations
+
+import os
+import random
+
+import pytest
+
+DOMAIN_ID_MAX = 101
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # Decide the domain before any test (or subprocess it starts) reads the environment.
+    if not os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if not os.environ.get("COOP_TEST_DOMAIN_FIXED"):
+        os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, DOMAIN_ID_MAX))
+        os.environ["COOP_TEST_DOMAIN_FIXED"] = "1"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def ros_isolation() -> str:
+    """Assert the loopback-only rule and return this run's ROS_DOMAIN_ID."""
+    rng = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    assert rng == "LOCALHOST", f"tests must run with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, not {rng!r}"
+    domain = os.environ["ROS_DOMAIN_ID"]
+    assert 0 <= int(domain) <= DOMAIN_ID_MAX
+    return domain
