@@ -7,6 +7,7 @@ uint64 step
 geometry_msgs/Pose pose
 # Twist of the object in world coordinates: linear = CoM velocity p_dot (m/s), angular = omega (rad/s).
 geometry_msgs/Twist twist
-# Acceleration of the object computed in the step that ended at this state (step k-1 -> k), world
-# coordinates: linear = p_ddot (m/s^2), angular = omega_dot (rad/s^2). Zero at step 0.
+# Acceleration of the object at state k-1 (the one that led to this state; it is known only once
+# step k-1 was solved), world coordinates: linear = p_ddot (m/s^2), angular = omega_dot (rad/s^2).
+# Zero at step 0.
 geometry_msgs/Accel accel

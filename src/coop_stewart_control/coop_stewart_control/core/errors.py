@@ -47,7 +47,9 @@ def as_finite_array(
         raise error(f"{name}: shape {arr.shape} given, expected {shown}")
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
-        raise error(f"{name}: entry {tuple(int(i) for i in bad)} is {arr[tuple(bad)]}, must be finite")
+        raise error(
+            f"{name}: entry {tuple(int(i) for i in bad)} is {arr[tuple(bad)]}, must be finite"
+        )
     return arr
 
 

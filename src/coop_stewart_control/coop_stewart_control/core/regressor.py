@@ -12,9 +12,8 @@ and in momentum form ``F_o = d/dt(Y1 theta) + Yg theta`` with ``Y1 theta = [m p_
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
 from coop_stewart_sim.model.so3 import hat
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import as_finite_array
 

@@ -15,13 +15,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
-
 from coop_stewart_sim.model.so3 import (
     euler_rate_matrix_zyx,
     euler_rate_matrix_zyx_dot,
     rot_zyx,
 )
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import ConfigError, as_finite_array
 
@@ -39,7 +38,7 @@ def _frozen(name: str, value: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.f
     return arr
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PathSample:
     """Desired object state at one instant, world frame, SI units.
 

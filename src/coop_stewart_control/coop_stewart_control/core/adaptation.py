@@ -1,0 +1,466 @@
+"""Online estimation of the object's inertial parameters (PHYSICS.md section 3).
+
+The estimate ``theta_hat = [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]`` is updated from the prediction
+error ``E = Y theta_hat - F*`` where ``F*`` is the measured object wrench (``G F_e`` from the
+grasp sensors) and ``Y`` the regressor at the measured acceleration ("ideal" mode) or a
+filtered pair ``(Y_f, F_f)`` that needs no acceleration ("filtered" mode, see
+:class:`FilteredRegressor`).
+
+Laws (``Gamma = diag(gains)``):
+
+- ``"gradient"``: the paper's (22), ``theta_dot = -Gamma Y^T E``, explicit Euler over ``dt``.
+- ``"rls"``: recursive least squares with a per-update forgetting factor ``lambda``:
+  ``K = P Y^T (lambda I + Y P Y^T)^-1``, ``theta <- theta - K E``, ``P <- (P - K Y P) / lambda``.
+- ``"none"``: the estimate is frozen (E is still reported).
+
+Every update is followed by :func:`project_theta` (mass within bounds, inertia physically
+consistent) and skipped while ``|E| <= dead_zone``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ConfigError, ControlError, as_finite_array, as_finite_scalar
+from .regressor import N_PARAMS, inertia_from_theta
+
+__all__ = [
+    "AdaptationConfig",
+    "AdaptationState",
+    "FilteredRegressor",
+    "adaptation_step",
+    "adaptation_step_filtered",
+    "is_physically_consistent",
+    "project_inertia",
+    "project_theta",
+]
+
+AdaptationLaw = Literal["gradient", "rls", "none"]
+RegressorMode = Literal["ideal", "filtered"]
+_LAWS: tuple[str, ...] = ("gradient", "rls", "none")
+_MODES: tuple[str, ...] = ("ideal", "filtered")
+
+#: Relative tolerance (times the inertia scale) of the consistency checks.
+CONSISTENCY_RTOL = 1e-10
+
+
+def _per_param(key: str, value: float | Sequence[float] | NDArray[np.float64]) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes, Mapping)):
+        raise ConfigError(f"{key}: {value!r} given, expected a number or {N_PARAMS} numbers")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{key}: {value!r} given, expected {N_PARAMS} numbers") from exc
+    if arr.ndim == 0:
+        arr = np.full(N_PARAMS, float(arr))
+    arr = as_finite_array(key, arr, (N_PARAMS,), error=ConfigError)
+    for j, x in enumerate(arr):
+        if x < 0.0:
+            raise ConfigError(f"{key}[{j}]: {x} must be >= 0")
+    return tuple(float(x) for x in arr)
+
+
+@dataclass(frozen=True)
+class AdaptationConfig:
+    """Adaptation settings, validated on construction (ConfigError names the key).
+
+    Attributes:
+        law: ``"gradient"`` (default), ``"rls"`` or ``"none"``.
+        gains: ``Gamma`` diagonal (7,) for the gradient law (a scalar is broadcast), each >= 0.
+            Units ``[theta_j] / (s N^2)``; with explicit Euler keep ``dt gain |Y|^2 < 2``.
+        mass_min, mass_max: bounds on the mass estimate [kg], ``0 < mass_min <= mass_max``.
+        eps: floor of the inertia eigenvalues [kg m^2], >= 0.
+        dead_zone: no update while ``|E| <= dead_zone`` [N, mixed with N m], >= 0.
+        rls_forgetting: forgetting factor per update, in ``(0, 1]`` (1 = no forgetting).
+        rls_initial_cov: initial covariance diagonal (7,) (a scalar is broadcast), each > 0.
+        rls_cov_max_trace: if ``trace(P)`` exceeds it, P is scaled down to it (anti wind-up
+            under forgetting without excitation); ``inf`` disables the cap.
+        regressor: ``"ideal"`` (regressor at the measured acceleration) or ``"filtered"``.
+        filter_bandwidth: ``a`` of the ``a/(s + a)`` regressor filter [rad/s], > 0.
+    """
+
+    law: AdaptationLaw = "gradient"
+    gains: tuple[float, ...] = (1.0,) * N_PARAMS
+    mass_min: float = 1e-3
+    mass_max: float = math.inf
+    eps: float = 1e-6
+    dead_zone: float = 0.0
+    rls_forgetting: float = 1.0
+    rls_initial_cov: tuple[float, ...] = (1.0,) * N_PARAMS
+    rls_cov_max_trace: float = math.inf
+    regressor: RegressorMode = "ideal"
+    filter_bandwidth: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.law not in _LAWS:
+            raise ConfigError(f"law: {self.law!r} given, expected one of {_LAWS}")
+        if self.regressor not in _MODES:
+            raise ConfigError(f"regressor: {self.regressor!r} given, expected one of {_MODES}")
+        object.__setattr__(self, "gains", _per_param("gains", self.gains))
+        cov = _per_param("rls_initial_cov", self.rls_initial_cov)
+        for j, x in enumerate(cov):
+            if x <= 0.0:
+                raise ConfigError(f"rls_initial_cov[{j}]: {x} must be > 0")
+        object.__setattr__(self, "rls_initial_cov", cov)
+        mass_min = as_finite_scalar(
+            "mass_min", self.mass_min, minimum=0.0, strict_minimum=True, error=ConfigError
+        )
+        try:
+            mass_max = float(self.mass_max)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"mass_max: {self.mass_max!r} is not a number") from exc
+        if math.isnan(mass_max) or mass_max < mass_min:
+            raise ConfigError(f"mass_max: {mass_max} must be >= mass_min = {mass_min}")
+        object.__setattr__(self, "mass_min", mass_min)
+        object.__setattr__(self, "mass_max", mass_max)
+        for key in ("eps", "dead_zone"):
+            x = as_finite_scalar(key, getattr(self, key), minimum=0.0, error=ConfigError)
+            object.__setattr__(self, key, x)
+        lam = as_finite_scalar(
+            "rls_forgetting",
+            self.rls_forgetting,
+            minimum=0.0,
+            strict_minimum=True,
+            maximum=1.0,
+            error=ConfigError,
+        )
+        object.__setattr__(self, "rls_forgetting", lam)
+        try:
+            cap = float(self.rls_cov_max_trace)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(
+                f"rls_cov_max_trace: {self.rls_cov_max_trace!r} is not a number"
+            ) from exc
+        if math.isnan(cap) or cap <= 0.0:
+            raise ConfigError(f"rls_cov_max_trace: {cap} must be > 0 (inf disables the cap)")
+        object.__setattr__(self, "rls_cov_max_trace", cap)
+        bw = as_finite_scalar(
+            "filter_bandwidth",
+            self.filter_bandwidth,
+            minimum=0.0,
+            strict_minimum=True,
+            error=ConfigError,
+        )
+        object.__setattr__(self, "filter_bandwidth", bw)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], *, key: str = "adaptation") -> AdaptationConfig:
+        """Build from a mapping of the attribute names; unknown keys raise ConfigError."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{key}: {data!r} given, expected a mapping")
+        names = [f.name for f in fields(cls)]
+        for k in data:
+            if k not in names:
+                raise ConfigError(f"{key}.{k}: unknown key (allowed: {', '.join(names)})")
+        try:
+            return cls(**dict(data))
+        except ConfigError as exc:
+            raise ConfigError(f"{key}.{exc}") from exc
+
+
+# --------------------------------------------------------------------------------------------
+# Physical consistency and projection
+# --------------------------------------------------------------------------------------------
+
+
+def _tolerance(moments: NDArray[np.float64], eps: float) -> float:
+    scale = max(float(np.max(np.abs(moments))), eps, np.finfo(np.float64).tiny)
+    return CONSISTENCY_RTOL * scale
+
+
+def _moments_consistent(moments: NDArray[np.float64], eps: float) -> bool:
+    tol = _tolerance(moments, eps)
+    total = float(np.sum(moments))
+    return bool(np.all(moments >= eps - tol) and np.all(2.0 * moments <= total + tol))
+
+
+def is_physically_consistent(
+    theta: ArrayLike,
+    *,
+    eps: float = 0.0,
+    mass_min: float = 0.0,
+    mass_max: float = math.inf,
+) -> bool:
+    """True if ``theta`` describes a realizable rigid body.
+
+    Mass ``> 0`` and within ``[mass_min, mass_max]``; inertia eigenvalues ``>= eps`` and principal
+    moments obeying the triangle inequality (each <= sum of the other two), both to a relative
+    tolerance :data:`CONSISTENCY_RTOL`.
+    """
+    th = as_finite_array("theta", theta, (N_PARAMS,))
+    m = float(th[0])
+    if not (m > 0.0 and mass_min <= m <= mass_max):
+        return False
+    moments = np.asarray(np.linalg.eigvalsh(inertia_from_theta(th)), dtype=np.float64)
+    return _moments_consistent(moments, eps)
+
+
+def _project_moments(moments: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
+    """Euclidean projection of principal moments onto ``{l_i >= eps, l_i <= l_j + l_k}``.
+
+    The feasible set is a polyhedron in R^3 with six half-spaces ``A l >= b``; the projection
+    is the closest of the projections onto the faces (active sets of up to three constraints)
+    that are feasible. Exhaustive and exact; 42 tiny solves.
+    """
+    A = np.array(
+        [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [-1.0, 1.0, 1.0],
+            [1.0, -1.0, 1.0],
+            [1.0, 1.0, -1.0],
+        ]
+    )
+    b = np.array([eps, eps, eps, 0.0, 0.0, 0.0])
+    if _moments_consistent(moments, eps):
+        return moments.copy()
+    tol = _tolerance(moments, eps)
+    best: NDArray[np.float64] | None = None
+    best_dist = math.inf
+    for size in (1, 2, 3):
+        for active in itertools.combinations(range(6), size):
+            A_s = A[list(active)]
+            gram = A_s @ A_s.T
+            if np.linalg.matrix_rank(gram) < size:
+                continue
+            x = moments + A_s.T @ np.linalg.solve(gram, b[list(active)] - A_s @ moments)
+            if np.all(A @ x >= b - tol):
+                dist = float(np.linalg.norm(x - moments))
+                if dist < best_dist:
+                    best, best_dist = x, dist
+    if best is None:  # pragma: no cover - the set is non-empty for every eps >= 0
+        raise ControlError(f"inertia projection found no feasible point for moments {moments}")
+    return best
+
+
+def project_inertia(inertia_b: ArrayLike, eps: float = 0.0) -> NDArray[np.float64]:
+    """Closest (Frobenius) physically consistent inertia matrix to ``inertia_b`` (3, 3).
+
+    The matrix is symmetrised, diagonalised ``I = V diag(l) V^T``, its principal moments ``l``
+    are moved minimally onto ``{l_i >= eps, l_i <= l_j + l_k}`` and it is rebuilt with the same
+    principal axes (for a spectral convex set this is the Frobenius projection). A consistent
+    input is returned unchanged.
+    """
+    i_b = as_finite_array("inertia_b", inertia_b, (3, 3))
+    eps = as_finite_scalar("eps", eps, minimum=0.0)
+    sym = 0.5 * (i_b + i_b.T)
+    moments, axes = np.linalg.eigh(sym)
+    if _moments_consistent(moments, eps):
+        return sym
+    fixed = _project_moments(moments, eps)
+    out: NDArray[np.float64] = (axes * fixed) @ axes.T
+    return 0.5 * (out + out.T)
+
+
+def project_theta(theta: ArrayLike, cfg: AdaptationConfig) -> NDArray[np.float64]:
+    """Project ``theta`` onto physically consistent parameters under ``cfg``.
+
+    Mass clipped to ``[cfg.mass_min, cfg.mass_max]``; inertia by :func:`project_inertia` with
+    floor ``cfg.eps``. Parameters that are already consistent are returned unchanged (a copy).
+    """
+    th = as_finite_array("theta", theta, (N_PARAMS,)).copy()
+    th[0] = min(max(th[0], cfg.mass_min), cfg.mass_max)
+    inertia = inertia_from_theta(th)
+    moments = np.asarray(np.linalg.eigvalsh(inertia), dtype=np.float64)
+    if not _moments_consistent(moments, cfg.eps):
+        p = project_inertia(inertia, cfg.eps)
+        th[1:] = [p[0, 0], p[0, 1], p[0, 2], p[1, 1], p[1, 2], p[2, 2]]
+    return th
+
+
+# --------------------------------------------------------------------------------------------
+# Filtered regressor
+# --------------------------------------------------------------------------------------------
+
+
+def _readonly(arr: NDArray[np.float64]) -> NDArray[np.float64]:
+    out = np.array(arr, dtype=np.float64, copy=True)
+    out.flags.writeable = False
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class FilteredRegressor:
+    """``a/(s + a)``-filtered momentum-form regressor; no acceleration needed.
+
+    From ``F_o = d/dt(Y1 theta) + Yg theta`` every signal is passed through ``a/(s + a)``:
+    ``Y_f = a/(s+a)[d/dt Y1] + a/(s+a)[Yg]``, ``F_f = a/(s+a)[F*]``, so ``Y_f theta = F_f``.
+
+    Discretisation (exact, zero-order hold): over a step ``[t_k, t_k + dt]`` the inputs are held
+    at ``F*_k``, ``Yg_k`` and the mean derivative ``(Y1_{k+1} - Y1_k)/dt``, and each state moves
+    as ``x <- phi x + (1 - phi) u`` with ``phi = exp(-a dt)``. For a plant whose object wrench
+    is held over the step, momentum balance ``Y1_{k+1} theta - Y1_k theta = dt (F*_k - Yg_k
+    theta)`` then gives ``Y_f theta - F_f = phi (previous mismatch) = 0`` exactly. The filter
+    starts with zero states (the filter is switched on at the first sample), which satisfies
+    the identity from the start: no hold-off time is needed.
+
+    Instances are immutable; :meth:`step` returns the next one.
+    """
+
+    bandwidth: float
+    dY1_f: NDArray[np.float64] = field(repr=False)
+    Yg_f: NDArray[np.float64] = field(repr=False)
+    F_f: NDArray[np.float64] = field(repr=False)
+    Y1_held: NDArray[np.float64] = field(repr=False)
+    Yg_held: NDArray[np.float64] = field(repr=False)
+    F_held: NDArray[np.float64] = field(repr=False)
+    elapsed: float = 0.0
+
+    @classmethod
+    def start(
+        cls, bandwidth: float, Y1: ArrayLike, Yg: ArrayLike, F_star: ArrayLike
+    ) -> FilteredRegressor:
+        """Switch the filter on at the first sample ``(Y1, Yg, F*)`` (all filter states zero)."""
+        a = as_finite_scalar("bandwidth", bandwidth, minimum=0.0, strict_minimum=True)
+        zeros_y = np.zeros((6, N_PARAMS))
+        return cls(
+            bandwidth=a,
+            dY1_f=_readonly(zeros_y),
+            Yg_f=_readonly(zeros_y),
+            F_f=_readonly(np.zeros(6)),
+            Y1_held=_readonly(as_finite_array("Y1", Y1, (6, N_PARAMS))),
+            Yg_held=_readonly(as_finite_array("Yg", Yg, (6, N_PARAMS))),
+            F_held=_readonly(as_finite_array("F_star", F_star, (6,))),
+        )
+
+    def step(self, Y1: ArrayLike, Yg: ArrayLike, F_star: ArrayLike, dt: float) -> FilteredRegressor:
+        """Advance by ``dt`` [s] to the new sample ``(Y1, Yg, F*)`` taken at the step's end.
+
+        ``F*`` and ``Yg`` of the new sample are held over the NEXT step (they enter the filter
+        output one call later), ``Y1`` enters now through the mean derivative.
+        """
+        dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
+        Y1_new = as_finite_array("Y1", Y1, (6, N_PARAMS))
+        Yg_new = as_finite_array("Yg", Yg, (6, N_PARAMS))
+        F_new = as_finite_array("F_star", F_star, (6,))
+        phi = math.exp(-self.bandwidth * dt)
+        gain = -math.expm1(-self.bandwidth * dt)  # 1 - phi, accurate for small a dt
+        return FilteredRegressor(
+            bandwidth=self.bandwidth,
+            dY1_f=_readonly(phi * self.dY1_f + gain * (Y1_new - self.Y1_held) / dt),
+            Yg_f=_readonly(phi * self.Yg_f + gain * self.Yg_held),
+            F_f=_readonly(phi * self.F_f + gain * self.F_held),
+            Y1_held=_readonly(Y1_new),
+            Yg_held=_readonly(Yg_new),
+            F_held=_readonly(F_new),
+            elapsed=self.elapsed + dt,
+        )
+
+    @property
+    def Y_f(self) -> NDArray[np.float64]:
+        """Filtered regressor (6, 7)."""
+        return np.asarray(self.dY1_f + self.Yg_f, dtype=np.float64)
+
+    def pair(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(Y_f (6, 7), F_f (6,))`` with ``Y_f theta = F_f`` for the true theta."""
+        return self.Y_f, np.array(self.F_f, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------------
+# State and update
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class AdaptationState:
+    """Mutable-by-replacement state of the estimator.
+
+    ``theta_hat`` (7,); ``cov`` RLS covariance (7, 7) (kept for every law so a law switch is
+    possible); ``filter`` the :class:`FilteredRegressor` in filtered mode (None until the first
+    sample); ``updates`` number of updates applied (dead-zone and "none" steps not counted).
+    """
+
+    theta_hat: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    filter: FilteredRegressor | None = None
+    updates: int = 0
+
+    @classmethod
+    def initial(
+        cls, theta0: ArrayLike, cfg: AdaptationConfig, *, project: bool = True
+    ) -> AdaptationState:
+        """Start from ``theta0`` (projected onto consistent parameters unless ``project=False``)."""
+        th = as_finite_array("theta0", theta0, (N_PARAMS,))
+        if project:
+            th = project_theta(th, cfg)
+        return cls(
+            theta_hat=_readonly(th),
+            cov=_readonly(np.diag(np.asarray(cfg.rls_initial_cov, dtype=np.float64))),
+        )
+
+
+def adaptation_step(
+    state: AdaptationState,
+    cfg: AdaptationConfig,
+    Y: ArrayLike,
+    F_star: ArrayLike,
+    dt: float,
+) -> tuple[AdaptationState, NDArray[np.float64]]:
+    """One update from the pair ``(Y (6, 7), F* (6,))``; returns ``(new_state, E)``.
+
+    ``E = Y theta_hat - F*`` (6,) is evaluated with the estimate before the update. In ideal
+    mode ``Y`` is the regressor at the measured acceleration and ``F*`` the measured object
+    wrench; in filtered mode pass :meth:`FilteredRegressor.pair` (or use
+    :func:`adaptation_step_filtered`). ``dt`` [s] > 0 scales the gradient law; RLS uses a
+    per-update forgetting factor and ignores ``dt``.
+    """
+    Y_arr = as_finite_array("Y", Y, (6, N_PARAMS))
+    F_arr = as_finite_array("F_star", F_star, (6,))
+    dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
+    theta = np.asarray(state.theta_hat, dtype=np.float64)
+    E = Y_arr @ theta - F_arr
+    if cfg.law == "none" or float(np.linalg.norm(E)) <= cfg.dead_zone:
+        return state, E
+    cov = np.asarray(state.cov, dtype=np.float64)
+    if cfg.law == "gradient":
+        theta_new = theta - dt * np.asarray(cfg.gains) * (Y_arr.T @ E)
+    else:  # rls
+        lam = cfg.rls_forgetting
+        S = lam * np.eye(6) + Y_arr @ cov @ Y_arr.T
+        K = np.linalg.solve(S, Y_arr @ cov).T  # P Y^T S^-1 (S and P symmetric)
+        theta_new = theta - K @ E
+        cov = (cov - K @ Y_arr @ cov) / lam
+        cov = 0.5 * (cov + cov.T)
+        trace = float(np.trace(cov))
+        if trace > cfg.rls_cov_max_trace:
+            cov = cov * (cfg.rls_cov_max_trace / trace)
+    theta_new = project_theta(theta_new, cfg)
+    new_state = replace(
+        state, theta_hat=_readonly(theta_new), cov=_readonly(cov), updates=state.updates + 1
+    )
+    return new_state, E
+
+
+def adaptation_step_filtered(
+    state: AdaptationState,
+    cfg: AdaptationConfig,
+    Y1: ArrayLike,
+    Yg: ArrayLike,
+    F_star: ArrayLike,
+    dt: float,
+) -> tuple[AdaptationState, NDArray[np.float64]]:
+    """Filtered-mode update from the momentum regressor ``Y1``, ``Yg`` and ``F*`` of this sample.
+
+    The first call switches the filter on and applies no update (E = 0); later calls advance the
+    filter by ``dt`` and apply :func:`adaptation_step` to its pair. Raises ConfigError unless
+    ``cfg.regressor == "filtered"``.
+    """
+    if cfg.regressor != "filtered":
+        raise ConfigError(
+            f"regressor: {cfg.regressor!r}, adaptation_step_filtered needs 'filtered'"
+        )
+    if state.filter is None:
+        flt = FilteredRegressor.start(cfg.filter_bandwidth, Y1, Yg, F_star)
+        return replace(state, filter=flt), np.zeros(6)
+    flt = state.filter.step(Y1, Yg, F_star, dt)
+    Y_f, F_f = flt.pair()
+    new_state, E = adaptation_step(replace(state, filter=flt), cfg, Y_f, F_f, dt)
+    return new_state, E

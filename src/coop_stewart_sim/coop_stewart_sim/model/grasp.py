@@ -1,0 +1,136 @@
+"""Grasp map of N >= 2 rigid grasps, its weighted inverse and the internal-wrench subspace.
+
+Conventions (PHYSICS.md sections 1-2): ``r_W[i]`` is the vector from the object CoM to grasp i in
+world coordinates (``r_i = R r_i_b``). ``F_e = [f_1; tau_1; ...; f_N; tau_N]`` stacks the wrenches
+applied BY the platforms ON the object, each about its grasp point, world axes.
+``G = [[I3, 0, I3, 0, ...], [[r_1]x, I3, [r_2]x, I3, ...]]`` maps them to the total wrench about
+the CoM, and ``G^T xd`` stacks the grasp twists ``t_i = [p_dot + w x r_i; w]``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ModelError
+
+__all__ = [
+    "InternalWrenchComponents",
+    "grasp_map",
+    "grasp_velocity_bias",
+    "internal_projector",
+    "internal_wrench_components",
+    "weighted_pinv",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def _grasp_points(r_W: ArrayLike) -> FloatArray:
+    r = np.asarray(r_W, dtype=np.float64)
+    if r.ndim != 2 or r.shape[1] != 3 or r.shape[0] < 2:
+        raise ModelError(f"r_W: shape {r.shape} does not match required shape (N >= 2, 3)")
+    return r
+
+
+def grasp_map(r_W: ArrayLike) -> FloatArray:
+    """Grasp map ``G`` (6 x 6N) for grasp offsets ``r_W`` (N, 3) [m], world coordinates.
+
+    Raises:
+        ModelError: if ``r_W`` is not of shape (N, 3) with N >= 2.
+    """
+    r = _grasp_points(r_W)
+    n = r.shape[0]
+    G = np.zeros((6, 6 * n))
+    for i in range(n):
+        x, y, z = r[i].tolist()
+        c = 6 * i
+        G[0, c] = G[1, c + 1] = G[2, c + 2] = 1.0
+        G[3, c + 3] = G[4, c + 4] = G[5, c + 5] = 1.0
+        G[3:, c : c + 3] = ((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
+    return G
+
+
+def grasp_velocity_bias(r_W: ArrayLike, w_W: ArrayLike) -> FloatArray:
+    """``d/dt(G^T) xd`` (6N,): stacked ``[w x (w x r_i); 0]``, so ``t_dot = G^T xdd + this``."""
+    r = _grasp_points(r_W)
+    w = np.asarray(w_W, dtype=np.float64).reshape(3)
+    cen = w * (r @ w)[:, None] - float(w @ w) * r  # w x (w x r) = w (w.r) - |w|^2 r
+    out = np.zeros((r.shape[0], 6))
+    out[:, :3] = cen
+    result: FloatArray = out.reshape(-1)
+    return result
+
+
+def weighted_pinv(G: ArrayLike, length_scale_m: float = 1.0) -> FloatArray:
+    """Weighted right inverse ``G_W^+ = W^-1 G^T (G W^-1 G^T)^-1`` (6N x 6).
+
+    ``W = blkdiag(I3, I3 / l^2, I3, I3 / l^2, ...)`` with ``l = length_scale_m``, which makes the
+    motion/internal split independent of the length unit (PHYSICS.md finding F). ``l = 1 m``
+    gives the Moore-Penrose inverse in SI units (the paper's choice). ``G G_W^+ = I6``.
+
+    Raises:
+        ModelError: on a wrong shape of ``G`` or a non-positive length scale.
+    """
+    g = np.asarray(G, dtype=np.float64)
+    if g.ndim != 2 or g.shape[0] != 6 or g.shape[1] % 6 or g.shape[1] < 12:
+        raise ModelError(f"G: shape {g.shape} does not match required shape (6, 6N), N >= 2")
+    if not length_scale_m > 0.0:
+        raise ModelError(f"length_scale_m: value {length_scale_m} violates limit > 0")
+    n = g.shape[1] // 6
+    w_inv = np.tile(np.repeat([1.0, length_scale_m**2], 3), n)  # diagonal of W^-1
+    gw = g * w_inv  # G W^-1
+    result: FloatArray = np.linalg.solve(gw @ g.T, gw).T
+    return result
+
+
+def internal_projector(G: ArrayLike, G_pinv: ArrayLike) -> FloatArray:
+    """Projector ``P = I - G_pinv G`` (6N x 6N) onto the internal wrenches (``G P = 0``)."""
+    g = np.asarray(G, dtype=np.float64)
+    gp = np.asarray(G_pinv, dtype=np.float64)
+    result: FloatArray = np.eye(g.shape[1]) - gp @ g
+    return result
+
+
+class InternalWrenchComponents(NamedTuple):
+    """Physical components of an internal wrench at grasp 1 along the grasp line.
+
+    Attributes:
+        squeeze: ``e . f_1`` [N]; for an internal wrench, positive = compression (platform 1
+            pushes the object towards grasp 2), negative = tension.
+        shear: ``(I - e e^T) f_1`` (3,) [N].
+        torsion: ``e . tau_1`` [N m].
+        bending: ``(I - e e^T) tau_1`` (3,) [N m].
+    """
+
+    squeeze: float
+    shear: FloatArray
+    torsion: float
+    bending: FloatArray
+
+
+def internal_wrench_components(
+    f_1: ArrayLike, tau_1: ArrayLike, r_1: ArrayLike, r_2: ArrayLike
+) -> InternalWrenchComponents:
+    """Squeeze, shear, torsion and bending of ``(f_1, tau_1)`` w.r.t. ``e = (r_2 - r_1)/|.|``.
+
+    ``f_1, tau_1`` are the internal force and moment applied on the object at grasp 1 and
+    ``r_1, r_2`` the two grasp points, all in one frame (world or object).
+
+    Raises:
+        ModelError: if the two grasp points coincide.
+    """
+    f = np.asarray(f_1, dtype=np.float64).reshape(3)
+    tau = np.asarray(tau_1, dtype=np.float64).reshape(3)
+    d = np.asarray(r_2, dtype=np.float64).reshape(3) - np.asarray(r_1, dtype=np.float64).reshape(3)
+    dist = float(np.linalg.norm(d))
+    if not dist > 0.0:
+        raise ModelError(f"grasp distance |r_2 - r_1| = {dist} violates limit > 0")
+    e = d / dist
+    squeeze = float(e @ f)
+    torsion = float(e @ tau)
+    return InternalWrenchComponents(
+        squeeze=squeeze, shear=f - squeeze * e, torsion=torsion, bending=tau - torsion * e
+    )

@@ -1,0 +1,629 @@
+"""Six-DOF Stewart platform (6-UPS): geometry, IK, FK, force map H, workspace, dynamics with legs.
+
+Frames and names (PHYSICS.md sections 1 and 5):
+
+* ``W`` world (z up). Base joints ``b_k`` are given in world coordinates (``base_joints_W``).
+* ``P`` the moving platform frame. Its origin ``o`` is the platform reference point, which is
+  the grasp point; platform joints ``p_k`` are given in ``P`` (``platform_joints_P``).
+* ``rho_k = R_WP p_k``, ``a_k = o + rho_k``, ``L_k = a_k - b_k``, ``l_k = |L_k|``,
+  ``s_k = L_k / l_k``; ``H = [s_1 .. s_6; rho_1 x s_1 .. rho_6 x s_6]`` (6x6, one column per leg).
+* Twist ``t = [v_o; w]``: velocity of the reference point and angular velocity, both world.
+  ``l_dot = H^T t``; leg forces ``F`` (positive = push/extension) give the wrench ``H F`` on the
+  platform at ``o``.
+* Dynamics: ``J t_dot + eta = H F - F_e`` where ``F_e`` is the wrench the platform applies ON the
+  object at the grasp (PHYSICS.md finding A). ``J`` and ``eta`` include the platform body and all
+  six legs (cylinder mass ``m1`` at ``e1`` from the base U joint, rod mass ``m2`` at ``e2`` from
+  the platform S joint, transverse inertias ``It1``, ``It2`` about each part's CoM, zero axial
+  inertia).
+
+All quantities are SI (m, rad, kg, N, s). The hot-path functions (:func:`inverse_kinematics`,
+:func:`platform_dynamics`, :func:`leg_velocities`) trust their inputs (validated once in the
+frozen models and at process boundaries) and are vectorised over the six legs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ForwardKinematicsError, InfeasiblePoseError, ModelError
+from .so3 import exp_so3, hat
+
+__all__ = [
+    "GRAVITY_W",
+    "PlatformKinematics",
+    "PlatformModel",
+    "WorkspaceReport",
+    "check_workspace",
+    "forward_kinematics",
+    "hexapod",
+    "inverse_kinematics",
+    "leg_velocities",
+    "massless_legs",
+    "platform_dynamics",
+    "reference_hexapod",
+    "workspace_report",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Standard gravity acceleration in the world frame [m/s^2] (PHYSICS.md section 1).
+GRAVITY_W: FloatArray = np.array([0.0, 0.0, -9.81])
+GRAVITY_W.setflags(write=False)
+
+_N_LEGS = 6
+#: Relative tolerance of the symmetry check of inertia matrices.
+_SYMMETRY_RTOL = 1e-9
+#: Column permutations for the row-wise cross product of (n, 3) arrays.
+_I1 = np.array([1, 2, 0])
+_I2 = np.array([2, 0, 1])
+
+
+def _cross_rows(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise cross product of two (n, 3) arrays (faster than ``np.cross`` for small n)."""
+    result: FloatArray = a.take(_I1, axis=1) * b.take(_I2, axis=1) - a.take(
+        _I2, axis=1
+    ) * b.take(_I1, axis=1)
+    return result
+
+
+# --------------------------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------------------------
+def _frozen_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> FloatArray:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name}: not convertible to a float array ({exc})") from exc
+    if arr.shape != shape:
+        raise ModelError(f"{name}: shape {arr.shape} does not match required shape {shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"{name}: value {arr.tolist()} is not finite (limit: all entries finite)")
+    arr.setflags(write=False)
+    return arr
+
+
+def _scalar(name: str, value: float, *, lower: float, strict: bool, upper: float = math.inf) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name}: value {value!r} is not a number") from exc
+    if not math.isfinite(x):
+        raise ModelError(f"{name}: value {x} is not finite (limit: finite)")
+    if (strict and x <= lower) or (not strict and x < lower):
+        op = ">" if strict else ">="
+        raise ModelError(f"{name}: value {x:.6g} violates limit {op} {lower:.6g}")
+    if x > upper:
+        raise ModelError(f"{name}: value {x:.6g} violates limit <= {upper:.6g}")
+    return x
+
+
+def _check_inertia(name: str, inertia: FloatArray, *, allow_zero: bool) -> None:
+    scale = max(float(np.max(np.abs(inertia))), 1.0)
+    asym = float(np.max(np.abs(inertia - inertia.T)))
+    if asym > _SYMMETRY_RTOL * scale:
+        raise ModelError(f"{name}: asymmetry {asym:.3e} violates limit {_SYMMETRY_RTOL * scale:.3e}")
+    eig = np.linalg.eigvalsh(inertia)
+    lowest = float(eig[0])
+    if (allow_zero and lowest < -_SYMMETRY_RTOL * scale) or (not allow_zero and lowest <= 0.0):
+        raise ModelError(f"{name}: smallest eigenvalue {lowest:.6g} violates limit > 0")
+
+
+# --------------------------------------------------------------------------------------------
+# models
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class PlatformModel:
+    """Immutable model of one 6-UPS Stewart platform with its legs.
+
+    Attributes:
+        name: platform name (used in messages).
+        base_joints_W: (6, 3) base U-joint centres ``b_k`` in world [m].
+        platform_joints_P: (6, 3) platform S-joint centres ``p_k`` in the platform frame [m]; the
+            platform frame origin is the platform reference point = the grasp point.
+        leg_length_min: pin-to-pin length, fully retracted [m].
+        leg_length_max: pin-to-pin length, fully extended [m].
+        base_cone_max_rad: max angle between a leg and ``base_normal_W`` (U joint) [rad].
+        top_cone_max_rad: max angle between a leg and the platform normal ``R_WP z`` (S joint).
+        force_continuous_N: continuous actuator rating, push and pull [N].
+        force_peak_N: peak actuator rating [N].
+        radius_m: length that scales the moment rows of H for cond(H) [m].
+        cond_max: max admissible cond(H) (moment rows divided by ``radius_m``).
+        mass: platform body mass [kg].
+        com_P: (3,) platform body CoM in the platform frame [m].
+        inertia_com_P: (3, 3) platform body inertia about its CoM, platform axes [kg m^2].
+        cylinder_mass: ``m1``, mass of each leg's cylinder [kg] (0 for massless legs).
+        cylinder_com_offset: ``e1``, distance of the cylinder CoM from the base U joint [m].
+        cylinder_inertia: ``It1``, cylinder transverse inertia about its CoM [kg m^2].
+        rod_mass: ``m2``, mass of each leg's rod [kg].
+        rod_com_offset: ``e2``, distance of the rod CoM from the platform S joint [m].
+        rod_inertia: ``It2``, rod transverse inertia about its CoM [kg m^2].
+        gravity_W: (3,) gravity acceleration in world [m/s^2].
+        base_normal_W: (3,) unit axis of the base U-joint cones (base z axis) in world.
+
+    Raises:
+        ModelError: on a wrong shape, a non-finite entry or a value out of its range; the
+            message names the field, the value and the limit.
+    """
+
+    name: str
+    base_joints_W: FloatArray
+    platform_joints_P: FloatArray
+    leg_length_min: float
+    leg_length_max: float
+    base_cone_max_rad: float
+    top_cone_max_rad: float
+    force_continuous_N: float
+    force_peak_N: float
+    radius_m: float
+    cond_max: float
+    mass: float
+    com_P: FloatArray
+    inertia_com_P: FloatArray
+    cylinder_mass: float
+    cylinder_com_offset: float
+    cylinder_inertia: float
+    rod_mass: float
+    rod_com_offset: float
+    rod_inertia: float
+    gravity_W: FloatArray = field(default_factory=lambda: GRAVITY_W.copy())
+    base_normal_W: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+
+    def __post_init__(self) -> None:
+        def put(attr: str, value: object) -> None:
+            object.__setattr__(self, attr, value)
+
+        if not isinstance(self.name, str):
+            raise ModelError(f"name: value {self.name!r} is not a str")
+        put("base_joints_W", _frozen_array("base_joints_W", self.base_joints_W, (_N_LEGS, 3)))
+        put(
+            "platform_joints_P",
+            _frozen_array("platform_joints_P", self.platform_joints_P, (_N_LEGS, 3)),
+        )
+        lmin = _scalar("leg_length_min", self.leg_length_min, lower=0.0, strict=True)
+        put("leg_length_min", lmin)
+        put("leg_length_max", _scalar("leg_length_max", self.leg_length_max, lower=lmin, strict=True))
+        half_pi = 0.5 * math.pi
+        for attr in ("base_cone_max_rad", "top_cone_max_rad"):
+            put(attr, _scalar(attr, getattr(self, attr), lower=0.0, strict=True, upper=half_pi))
+        cont = _scalar("force_continuous_N", self.force_continuous_N, lower=0.0, strict=True)
+        put("force_continuous_N", cont)
+        put("force_peak_N", _scalar("force_peak_N", self.force_peak_N, lower=cont, strict=False))
+        put("radius_m", _scalar("radius_m", self.radius_m, lower=0.0, strict=True))
+        put("cond_max", _scalar("cond_max", self.cond_max, lower=1.0, strict=False))
+        put("mass", _scalar("mass", self.mass, lower=0.0, strict=True))
+        put("com_P", _frozen_array("com_P", self.com_P, (3,)))
+        inertia = _frozen_array("inertia_com_P", self.inertia_com_P, (3, 3))
+        _check_inertia("inertia_com_P", inertia, allow_zero=False)
+        put("inertia_com_P", inertia)
+        for attr in (
+            "cylinder_mass",
+            "cylinder_com_offset",
+            "cylinder_inertia",
+            "rod_mass",
+            "rod_com_offset",
+            "rod_inertia",
+        ):
+            put(attr, _scalar(attr, getattr(self, attr), lower=0.0, strict=False))
+        put("gravity_W", _frozen_array("gravity_W", self.gravity_W, (3,)))
+        normal = _frozen_array("base_normal_W", self.base_normal_W, (3,))
+        norm = float(np.linalg.norm(normal))
+        if abs(norm - 1.0) > 1e-9:
+            raise ModelError(f"base_normal_W: norm {norm:.12g} violates limit 1 +/- 1e-9")
+        put("base_normal_W", normal)
+
+    @property
+    def leg_mass(self) -> float:
+        """Mass of one leg, cylinder plus rod [kg]."""
+        return self.cylinder_mass + self.rod_mass
+
+
+@dataclass(frozen=True, eq=False)
+class PlatformKinematics:
+    """Inverse-kinematics result at one pose (all world coordinates).
+
+    Attributes:
+        lengths: (6,) pin-to-pin leg lengths ``l_k`` [m].
+        unit_W: (6, 3) leg unit vectors ``s_k`` (base to platform).
+        rho_W: (6, 3) ``rho_k = R_WP p_k``, reference point to platform joint k [m].
+        H: (6, 6) force map, column k = ``[s_k; rho_k x s_k]``; ``l_dot = H^T t``.
+    """
+
+    lengths: FloatArray
+    unit_W: FloatArray
+    rho_W: FloatArray
+    H: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class WorkspaceReport:
+    """Distances of one pose to the workspace limits.
+
+    Attributes:
+        stroke_margin_min_m: min over legs of ``min(l - l_min, l_max - l)`` [m] (< 0: outside).
+        base_cone_max_rad: largest leg angle to the base normal [rad].
+        top_cone_max_rad: largest leg angle to the platform normal ``R_WP z`` [rad].
+        cond_H: 2-norm condition number of H with moment rows divided by ``radius_m``.
+        stroke_margin_m: (6,) per-leg stroke margin [m].
+        base_cone_rad: (6,) per-leg angle at the base U joint [rad].
+        top_cone_rad: (6,) per-leg angle at the platform S joint [rad].
+    """
+
+    stroke_margin_min_m: float
+    base_cone_max_rad: float
+    top_cone_max_rad: float
+    cond_H: float
+    stroke_margin_m: FloatArray
+    base_cone_rad: FloatArray
+    top_cone_rad: FloatArray
+
+
+# --------------------------------------------------------------------------------------------
+# construction
+# --------------------------------------------------------------------------------------------
+def hexapod(
+    name: str,
+    base_center_W: ArrayLike,
+    base_radius: float,
+    base_angles_deg: Sequence[float],
+    platform_radius: float,
+    platform_angles_deg: Sequence[float],
+    leg_pairs: Sequence[tuple[int, int]],
+    *,
+    leg_length_min: float,
+    leg_length_max: float,
+    base_cone_max_rad: float,
+    top_cone_max_rad: float,
+    force_continuous_N: float,
+    force_peak_N: float,
+    mass: float,
+    com_P: ArrayLike,
+    inertia_com_P: ArrayLike,
+    cylinder_mass: float,
+    cylinder_com_offset: float,
+    cylinder_inertia: float,
+    rod_mass: float,
+    rod_com_offset: float,
+    rod_inertia: float,
+    cond_max: float,
+    radius_m: float | None = None,
+    gravity_W: ArrayLike = GRAVITY_W,
+) -> PlatformModel:
+    """Build a hexapod from joint circles (base axes = world axes, platform plane z = 0).
+
+    Base joint j sits at ``base_center_W + base_radius (cos a_j, sin a_j, 0)``, platform joint j
+    at ``platform_radius (cos c_j, sin c_j, 0)`` in the platform frame. Leg k connects base joint
+    ``leg_pairs[k][0]`` to platform joint ``leg_pairs[k][1]``. ``radius_m`` defaults to
+    ``platform_radius``. Other keywords are the :class:`PlatformModel` fields.
+
+    Raises:
+        ModelError: on wrong counts or indices, and from :class:`PlatformModel` validation.
+    """
+    if len(base_angles_deg) != _N_LEGS or len(platform_angles_deg) != _N_LEGS:
+        raise ModelError(
+            f"hexapod: got {len(base_angles_deg)} base and {len(platform_angles_deg)} platform "
+            f"angles, required {_N_LEGS} each"
+        )
+    if len(leg_pairs) != _N_LEGS:
+        raise ModelError(f"leg_pairs: {len(leg_pairs)} pairs, required {_N_LEGS}")
+    center = _frozen_array("base_center_W", base_center_W, (3,))
+    base_ang = np.radians(np.asarray(base_angles_deg, dtype=np.float64))
+    plat_ang = np.radians(np.asarray(platform_angles_deg, dtype=np.float64))
+    base_circle = np.stack(
+        (base_radius * np.cos(base_ang), base_radius * np.sin(base_ang), np.zeros(_N_LEGS)), axis=1
+    )
+    plat_circle = np.stack(
+        (platform_radius * np.cos(plat_ang), platform_radius * np.sin(plat_ang), np.zeros(_N_LEGS)),
+        axis=1,
+    )
+    base_idx: list[int] = []
+    plat_idx: list[int] = []
+    for k, (bi, pj) in enumerate(leg_pairs):
+        if not (0 <= bi < _N_LEGS and 0 <= pj < _N_LEGS):
+            raise ModelError(f"leg_pairs[{k}]: indices ({bi}, {pj}) outside limit [0, {_N_LEGS})")
+        base_idx.append(int(bi))
+        plat_idx.append(int(pj))
+    return PlatformModel(
+        name=name,
+        base_joints_W=center + base_circle[base_idx],
+        platform_joints_P=plat_circle[plat_idx],
+        leg_length_min=leg_length_min,
+        leg_length_max=leg_length_max,
+        base_cone_max_rad=base_cone_max_rad,
+        top_cone_max_rad=top_cone_max_rad,
+        force_continuous_N=force_continuous_N,
+        force_peak_N=force_peak_N,
+        radius_m=platform_radius if radius_m is None else radius_m,
+        cond_max=cond_max,
+        mass=mass,
+        com_P=np.asarray(com_P, dtype=np.float64),
+        inertia_com_P=np.asarray(inertia_com_P, dtype=np.float64),
+        cylinder_mass=cylinder_mass,
+        cylinder_com_offset=cylinder_com_offset,
+        cylinder_inertia=cylinder_inertia,
+        rod_mass=rod_mass,
+        rod_com_offset=rod_com_offset,
+        rod_inertia=rod_inertia,
+        gravity_W=np.asarray(gravity_W, dtype=np.float64),
+    )
+
+
+#: Reference geometry of PHYSICS.md section 5 (both hexapods identical).
+REFERENCE_BASE_RADIUS_M = 0.90
+REFERENCE_BASE_ANGLES_DEG = (12.0, 108.0, 132.0, 228.0, 252.0, 348.0)
+REFERENCE_PLATFORM_RADIUS_M = 0.50
+REFERENCE_PLATFORM_ANGLES_DEG = (48.0, 72.0, 168.0, 192.0, 288.0, 312.0)
+#: leg 2k: base(120k+12) -> platform(120k+48); leg 2k+1: base(120k+108) -> platform(120k+72).
+REFERENCE_LEG_PAIRS = ((0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5))
+#: Admissible cond(H) (moment rows / platform radius); about 2.5x the value at mid-stroke.
+REFERENCE_COND_MAX = 10.0
+
+
+def reference_hexapod(
+    name: str,
+    base_center_W: ArrayLike,
+    *,
+    leg_mass: bool = True,
+    gravity_W: ArrayLike = GRAVITY_W,
+) -> PlatformModel:
+    """The reference hexapod of PHYSICS.md section 5 with its base centred at ``base_center_W``.
+
+    Base radius 0.90 m at 12, 108, 132, 228, 252, 348 deg; platform radius 0.50 m at 48, 72,
+    168, 192, 288, 312 deg; stroke 1.74-3.04 m; 2 kN continuous, 3 kN peak; cones 32/36 deg;
+    platform 80 kg, CoM 0.05 m below the platform frame, I_c = diag(7, 7, 12) kg m^2; cylinder
+    30 kg, e1 0.60 m, It1 7.2 kg m^2; rod 10 kg, e2 0.75 m, It2 2.1 kg m^2. With
+    ``leg_mass=False`` the leg masses and inertias are zero. The paper's two platforms use
+    base centres (0, -1.10, -1.39) and (0, +1.10, -1.39) m.
+    """
+    return hexapod(
+        name,
+        base_center_W,
+        REFERENCE_BASE_RADIUS_M,
+        REFERENCE_BASE_ANGLES_DEG,
+        REFERENCE_PLATFORM_RADIUS_M,
+        REFERENCE_PLATFORM_ANGLES_DEG,
+        REFERENCE_LEG_PAIRS,
+        leg_length_min=1.74,
+        leg_length_max=3.04,
+        base_cone_max_rad=math.radians(32.0),
+        top_cone_max_rad=math.radians(36.0),
+        force_continuous_N=2000.0,
+        force_peak_N=3000.0,
+        mass=80.0,
+        com_P=(0.0, 0.0, -0.05),
+        inertia_com_P=np.diag([7.0, 7.0, 12.0]),
+        cylinder_mass=30.0 if leg_mass else 0.0,
+        cylinder_com_offset=0.60,
+        cylinder_inertia=7.2 if leg_mass else 0.0,
+        rod_mass=10.0 if leg_mass else 0.0,
+        rod_com_offset=0.75,
+        rod_inertia=2.1 if leg_mass else 0.0,
+        cond_max=REFERENCE_COND_MAX,
+        gravity_W=gravity_W,
+    )
+
+
+def massless_legs(model: PlatformModel) -> PlatformModel:
+    """Copy of ``model`` with zero leg masses and inertias (geometry and body unchanged)."""
+    return replace(model, cylinder_mass=0.0, cylinder_inertia=0.0, rod_mass=0.0, rod_inertia=0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# kinematics
+# --------------------------------------------------------------------------------------------
+def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) -> PlatformKinematics:
+    """Leg lengths, directions and force map at platform pose ``(p_W, R_WP)``.
+
+    ``p_W`` is the platform reference point (grasp point) in world [m], ``R_WP`` the platform
+    rotation (platform to world). Inputs are not validated (hot path).
+    """
+    R = np.asarray(R_WP, dtype=np.float64)
+    rho = model.platform_joints_P @ R.T
+    legs = rho + (np.asarray(p_W, dtype=np.float64) - model.base_joints_W)
+    lengths = np.sqrt(np.einsum("ij,ij->i", legs, legs))
+    unit = legs / lengths[:, None]
+    H = np.vstack((unit.T, _cross_rows(rho, unit).T))
+    return PlatformKinematics(lengths=lengths, unit_W=unit, rho_W=rho, H=H)
+
+
+def leg_velocities(kin: PlatformKinematics, twist: ArrayLike) -> FloatArray:
+    """Leg rates ``l_dot = H^T t`` [m/s] for the platform twist ``t = [v_o; w]`` (world)."""
+    result: FloatArray = kin.H.T @ np.asarray(twist, dtype=np.float64)
+    return result
+
+
+def forward_kinematics(
+    model: PlatformModel,
+    lengths: ArrayLike,
+    p_guess: ArrayLike,
+    R_guess: ArrayLike,
+    *,
+    tol: float = 1e-12,
+    max_iter: int = 50,
+) -> tuple[FloatArray, FloatArray]:
+    """Platform pose ``(p_W, R_WP)`` whose leg lengths equal ``lengths`` [m].
+
+    Newton iteration on the IK residual with the update ``p += dp``, ``R = exp(dphi) R``, where
+    ``H^T [dp; dphi] = -(l(p, R) - lengths)``. Converges to the assembly mode nearest the guess.
+
+    Raises:
+        ModelError: if ``lengths`` is not a finite (6,) array.
+        ForwardKinematicsError: if ``max|l - lengths| > tol`` after ``max_iter`` iterations or
+            if H is singular on the way.
+    """
+    target = _frozen_array("lengths", lengths, (_N_LEGS,))
+    p = np.array(p_guess, dtype=np.float64).reshape(3)
+    R = np.array(R_guess, dtype=np.float64).reshape(3, 3)
+    residual = math.inf
+    for iteration in range(max_iter + 1):
+        kin = inverse_kinematics(model, p, R)
+        err = kin.lengths - target
+        residual = float(np.max(np.abs(err)))
+        if residual <= tol:
+            return p, R
+        if iteration == max_iter or not math.isfinite(residual):
+            break
+        try:
+            delta = np.linalg.solve(kin.H.T, -err)
+        except np.linalg.LinAlgError as exc:
+            raise ForwardKinematicsError(iteration, residual, tol, "singular H") from exc
+        p = p + delta[:3]
+        R = exp_so3(delta[3:]) @ R
+    raise ForwardKinematicsError(max_iter, residual, tol)
+
+
+def workspace_report(
+    model: PlatformModel, kin: PlatformKinematics, R_WP: ArrayLike
+) -> WorkspaceReport:
+    """Stroke margins, joint cone angles and scaled cond(H) of one pose (no exception)."""
+    R = np.asarray(R_WP, dtype=np.float64)
+    lengths = kin.lengths
+    margin = np.minimum(lengths - model.leg_length_min, model.leg_length_max - lengths)
+    base_cone = np.arccos(np.clip(kin.unit_W @ model.base_normal_W, -1.0, 1.0))
+    top_cone = np.arccos(np.clip(kin.unit_W @ R[:, 2], -1.0, 1.0))
+    scaled = kin.H.copy()
+    scaled[3:] /= model.radius_m
+    return WorkspaceReport(
+        stroke_margin_min_m=float(np.min(margin)),
+        base_cone_max_rad=float(np.max(base_cone)),
+        top_cone_max_rad=float(np.max(top_cone)),
+        cond_H=float(np.linalg.cond(scaled)),
+        stroke_margin_m=margin,
+        base_cone_rad=base_cone,
+        top_cone_rad=top_cone,
+    )
+
+
+def check_workspace(
+    model: PlatformModel, kin: PlatformKinematics, R_WP: ArrayLike
+) -> WorkspaceReport:
+    """:func:`workspace_report`, raising if any limit is violated.
+
+    Raises:
+        InfeasiblePoseError: for the first violated limit, in the order leg stroke (leg by leg),
+            base cone, top cone, cond(H); the message names the limit, value and limit value.
+    """
+    rep = workspace_report(model, kin, R_WP)
+    for k in range(_N_LEGS):
+        length = float(kin.lengths[k])
+        if length < model.leg_length_min:
+            raise InfeasiblePoseError(
+                f"leg {k} stroke (length, retracted)", length, model.leg_length_min,
+                platform=model.name,
+            )
+        if length > model.leg_length_max:
+            raise InfeasiblePoseError(
+                f"leg {k} stroke (length, extended)", length, model.leg_length_max,
+                platform=model.name,
+            )
+    for k in range(_N_LEGS):
+        if rep.base_cone_rad[k] > model.base_cone_max_rad:
+            raise InfeasiblePoseError(
+                f"leg {k} base cone [rad]", float(rep.base_cone_rad[k]), model.base_cone_max_rad,
+                platform=model.name,
+            )
+    for k in range(_N_LEGS):
+        if rep.top_cone_rad[k] > model.top_cone_max_rad:
+            raise InfeasiblePoseError(
+                f"leg {k} top cone [rad]", float(rep.top_cone_rad[k]), model.top_cone_max_rad,
+                platform=model.name,
+            )
+    if not rep.cond_H <= model.cond_max:
+        raise InfeasiblePoseError("cond(H)", rep.cond_H, model.cond_max, platform=model.name)
+    return rep
+
+
+# --------------------------------------------------------------------------------------------
+# dynamics
+# --------------------------------------------------------------------------------------------
+def platform_dynamics(
+    model: PlatformModel, kin: PlatformKinematics, R_WP: ArrayLike, twist: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """Task-space inertia ``J`` (6x6, SPD) and bias ``eta`` (6,) of platform body plus legs.
+
+    ``J t_dot + eta = H F - F_e`` at the reference point, world coordinates, with ``F_e`` the
+    wrench applied ON the object at the grasp. ``eta`` holds Coriolis, centrifugal and gravity
+    terms. Leg model (PHYSICS.md section 5): ``Q_k = M_ak a_a + q_k`` with
+    ``M_ak = m2 s s^T + mu_k (I - s s^T)``, ``mu_k = (m1 e1^2 + m2 (l - e2)^2 + It1 + It2)/l^2``,
+    and ``J = J_p + sum J_ak^T M_ak J_ak``, ``eta = eta_p + sum J_ak^T (M_ak (w x (w x rho_k)) +
+    q_k)`` with ``J_ak = [I3, -[rho_k]x]``.
+
+    ``kin`` must be :func:`inverse_kinematics` at the same pose. Inputs are not validated.
+    """
+    R = np.asarray(R_WP, dtype=np.float64)
+    tw = np.asarray(twist, dtype=np.float64)
+    w = tw[3:]
+    W = hat(w)
+    W2 = W @ W  # symmetric: W2 x = w x (w x x)
+    rho = kin.rho_W
+    s = kin.unit_W
+    H = kin.H
+    g = model.gravity_W
+
+    # ---- legs (vectorised over k) ----
+    m1 = model.cylinder_mass
+    e1 = model.cylinder_com_offset
+    m2 = model.rod_mass
+    e2 = model.rod_com_offset
+    it = model.cylinder_inertia + model.rod_inertia
+    inv_l = 1.0 / kin.lengths
+    inv_l2 = inv_l * inv_l
+    v_a = tw[:3] + rho @ W.T  # velocity of the platform joints
+    l_dot = np.einsum("ij,ij->i", s, v_a)
+    s_dot = (v_a - l_dot[:, None] * s) * inv_l[:, None]  # = w_L x s
+    s_dot2 = np.einsum("ij,ij->i", s_dot, s_dot)  # = |w_L|^2
+    le2 = kin.lengths - e2
+    m1e1 = m1 * e1
+    m1e1e1_it = m1e1 * e1 + it
+    mu = (m1e1e1_it + m2 * le2 * le2) * inv_l2
+    nu = m2 - mu
+    kappa = (m1e1 + m2 * le2) * inv_l
+    gam = 2.0 * l_dot * inv_l2 * (m2 * le2 * e2 - m1e1e1_it)
+    sg = s @ g
+    cen = rho @ W2  # w x (w x rho_k)
+    s_coef = nu * np.einsum("ij,ij->i", s, cen) + m2 * e2 * s_dot2 + (kappa - m2) * sg
+    z = (
+        mu[:, None] * cen
+        + s_coef[:, None] * s
+        + gam[:, None] * s_dot
+        - kappa[:, None] * g  # M_ak (w x (w x rho_k)) + q_k
+    )
+    zm = rho.T @ z  # sum_k rho_k z_k^T
+    mu_sum = float(np.sum(mu))
+    mu_rho = mu @ rho
+    mu_rr = rho.T @ (mu[:, None] * rho)
+
+    # ---- platform body ----
+    m = model.mass
+    c = R @ model.com_P
+    ic = R @ model.inertia_com_P @ R.T
+    f_body = m * (W2 @ c - g)
+    cx, cy, cz = c.tolist()
+    fx, fy, fz = f_body.tolist()
+    icw = ic @ w
+    wx, wy, wz = w.tolist()
+
+    # ---- assemble ----
+    eta = np.empty(6)
+    eta[:3] = z.sum(axis=0) + f_body
+    eta[3] = zm[1, 2] - zm[2, 1] + wy * icw[2] - wz * icw[1] + cy * fz - cz * fy
+    eta[4] = zm[2, 0] - zm[0, 2] + wz * icw[0] - wx * icw[2] + cz * fx - cx * fz
+    eta[5] = zm[0, 1] - zm[1, 0] + wx * icw[1] - wy * icw[0] + cx * fy - cy * fx
+
+    J: FloatArray = (H * nu) @ H.T
+    m_tot = m + mu_sum
+    hx, hy, hz = (m * c + mu_rho).tolist()
+    h_hat = np.array([[0.0, -hz, hy], [hz, 0.0, -hx], [-hy, hx, 0.0]])
+    rot = ic + (m * (cx * cx + cy * cy + cz * cz) + float(mu_rr.trace())) * np.eye(3)
+    rot -= m * np.outer(c, c) + mu_rr
+    J[0, 0] += m_tot
+    J[1, 1] += m_tot
+    J[2, 2] += m_tot
+    J[:3, 3:] -= h_hat
+    J[3:, :3] += h_hat
+    J[3:, 3:] += rot
+    return J, eta

@@ -1,0 +1,131 @@
+"""The grasped rigid object: mass properties, parameter vector and Newton-Euler terms.
+
+Object state: CoM position ``p`` and rotation ``R`` (body to world), ``xd = [p_dot; w]``,
+``xdd = [p_ddot; w_dot]``, world coordinates. Equations (PHYSICS.md section 1):
+``M xdd + n = G F_e`` with ``M = blkdiag(m I3, I_w)``, ``I_w = R I_b R^T`` and
+``n = N xd + G_l = [-m g; w x (I_w w)]``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ModelError
+
+__all__ = [
+    "ObjectModel",
+    "newton_euler_wrench",
+    "object_from_theta",
+    "object_terms",
+    "theta_from_object",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Relative tolerance (w.r.t. the largest inertia entry) of symmetry and triangle checks.
+_INERTIA_RTOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectModel:
+    """Immutable mass properties of the object.
+
+    Attributes:
+        mass: [kg], > 0.
+        inertia_B: (3, 3) inertia MATRIX about the CoM in body axes [kg m^2]: symmetric,
+            positive definite, principal moments obey the triangle inequality.
+
+    Raises:
+        ModelError: if any of the above fails (message names field, value and limit).
+    """
+
+    mass: float
+    inertia_B: FloatArray
+
+    def __post_init__(self) -> None:
+        try:
+            mass = float(self.mass)
+        except (TypeError, ValueError) as exc:
+            raise ModelError(f"mass: value {self.mass!r} is not a number") from exc
+        if not (math.isfinite(mass) and mass > 0.0):
+            raise ModelError(f"mass: value {mass} violates limit > 0 (finite)")
+        inertia = np.array(self.inertia_B, dtype=np.float64)
+        if inertia.shape != (3, 3):
+            raise ModelError(f"inertia_B: shape {inertia.shape} does not match required (3, 3)")
+        if not np.all(np.isfinite(inertia)):
+            raise ModelError(f"inertia_B: value {inertia.tolist()} is not finite")
+        scale = max(float(np.max(np.abs(inertia))), np.finfo(float).tiny)
+        asym = float(np.max(np.abs(inertia - inertia.T)))
+        if asym > _INERTIA_RTOL * scale:
+            raise ModelError(
+                f"inertia_B: asymmetry {asym:.3e} violates limit {_INERTIA_RTOL * scale:.3e}"
+            )
+        inertia = 0.5 * (inertia + inertia.T)
+        moments = np.linalg.eigvalsh(inertia)
+        if moments[0] <= 0.0:
+            raise ModelError(f"inertia_B: smallest principal moment {moments[0]:.6g} violates > 0")
+        slack = float(moments[0] + moments[1] - moments[2])
+        if slack < -_INERTIA_RTOL * scale:
+            raise ModelError(
+                f"inertia_B: principal moments {moments.tolist()} violate the triangle inequality "
+                f"({moments[0]:.6g} + {moments[1]:.6g} < {moments[2]:.6g})"
+            )
+        inertia.setflags(write=False)
+        object.__setattr__(self, "mass", mass)
+        object.__setattr__(self, "inertia_B", inertia)
+
+
+def theta_from_object(model: ObjectModel) -> FloatArray:
+    """Parameter vector ``[m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]`` (inertia MATRIX entries)."""
+    i = model.inertia_B
+    return np.array([model.mass, i[0, 0], i[0, 1], i[0, 2], i[1, 1], i[1, 2], i[2, 2]])
+
+
+def object_from_theta(theta: ArrayLike) -> ObjectModel:
+    """Inverse of :func:`theta_from_object`.
+
+    Raises:
+        ModelError: if ``theta`` is not (7,) or is not physically consistent.
+    """
+    th = np.asarray(theta, dtype=np.float64)
+    if th.shape != (7,):
+        raise ModelError(f"theta: shape {th.shape} does not match required shape (7,)")
+    m, ixx, ixy, ixz, iyy, iyz, izz = th.tolist()
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return ObjectModel(mass=m, inertia_B=inertia)
+
+
+def object_terms(
+    model: ObjectModel, R_WO: ArrayLike, w_W: ArrayLike, gravity_W: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    """Object inertia ``M`` (6x6) and bias ``n = [-m g; w x (I_w w)]`` (6,), world, about the CoM.
+
+    ``M xdd + n = G F_e``.
+    """
+    R = np.asarray(R_WO, dtype=np.float64)
+    w = np.asarray(w_W, dtype=np.float64)
+    i_w = R @ model.inertia_B @ R.T
+    M = np.zeros((6, 6))
+    M[0, 0] = M[1, 1] = M[2, 2] = model.mass
+    M[3:, 3:] = i_w
+    iw = i_w @ w
+    wx, wy, wz = w.tolist()
+    n = np.empty(6)
+    n[:3] = -model.mass * np.asarray(gravity_W, dtype=np.float64)
+    n[3] = wy * iw[2] - wz * iw[1]
+    n[4] = wz * iw[0] - wx * iw[2]
+    n[5] = wx * iw[1] - wy * iw[0]
+    return M, n
+
+
+def newton_euler_wrench(
+    model: ObjectModel, R_WO: ArrayLike, w_W: ArrayLike, xdd: ArrayLike, gravity_W: ArrayLike
+) -> FloatArray:
+    """Total wrench ``[f; tau about the CoM]`` (world) that the grasps must apply: ``M xdd + n``."""
+    M, n = object_terms(model, R_WO, w_W, gravity_W)
+    result: FloatArray = M @ np.asarray(xdd, dtype=np.float64) + n
+    return result

@@ -1,0 +1,295 @@
+"""Scenario files: one strict YAML description of a run, loaded into typed, frozen objects.
+
+Unknown keys, wrong types, NaN/inf and out-of-range values are errors that name the key, the value
+and the limit (:class:`ScenarioError`). Built-in scenarios live in ``scenarios/`` at the project
+root and are selected by name (``paper``) or by path.
+
+Units are SI, angles in radians unless the key says ``_deg``. Frames: ``_W`` world, ``_O`` object
+(CoM frame), ``_P`` platform (origin at the grasp point).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+__all__ = [
+    "SCENARIO_DIR",
+    "Scenario",
+    "ScenarioError",
+    "builtin_scenarios",
+    "load_scenario",
+    "resolve_scenario_path",
+]
+
+SCENARIO_DIR = Path(__file__).resolve().parents[3] / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed or describes a run that cannot work; says key, value, limit."""
+
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec3 = tuple[Finite, Finite, Finite]
+Vec6 = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
+Mat3 = tuple[Vec3, Vec3, Vec3]
+Angles6 = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
+
+
+class SineTerm(_Strict):
+    amplitude: Finite = Field(description="amplitude (m or rad)")
+    omega_rad_s: Annotated[float, Field(ge=0.0, le=1000.0)] = Field(description="rad/s")
+    phase_rad: Finite = 0.0
+
+
+class AxisPath(_Strict):
+    """offset + sum_j amplitude_j sin(omega_j t + phase_j)."""
+
+    offset: Finite = 0.0
+    terms: tuple[SineTerm, ...] = ()
+
+
+class PathConfig(_Strict):
+    """Desired object CoM position (world, m) and Z-Y-X Euler angles (rad) as multisines."""
+
+    x: AxisPath = AxisPath()
+    y: AxisPath = AxisPath()
+    z: AxisPath = AxisPath()
+    yaw: AxisPath = AxisPath()
+    pitch: AxisPath = AxisPath()
+    roll: AxisPath = AxisPath()
+
+
+class LegConfig(_Strict):
+    cylinder_mass_kg: Annotated[float, Field(ge=0.0, le=1e4)]
+    cylinder_com_from_base_m: Annotated[float, Field(ge=0.0, le=100.0)]
+    cylinder_inertia_kg_m2: Annotated[float, Field(ge=0.0, le=1e5)]
+    rod_mass_kg: Annotated[float, Field(ge=0.0, le=1e4)]
+    rod_com_from_top_m: Annotated[float, Field(ge=0.0, le=100.0)]
+    rod_inertia_kg_m2: Annotated[float, Field(ge=0.0, le=1e5)]
+
+
+class HexapodConfig(_Strict):
+    """Geometry, limits and masses of one 6-UPS platform (PHYSICS.md section 5)."""
+
+    base_radius_m: Annotated[float, Field(gt=0.0, le=100.0)]
+    base_angles_deg: Angles6
+    platform_radius_m: Annotated[float, Field(gt=0.0, le=100.0)]
+    platform_angles_deg: Angles6
+    leg_min_m: Annotated[float, Field(gt=0.0, le=100.0)]
+    leg_max_m: Annotated[float, Field(gt=0.0, le=100.0)]
+    base_cone_max_deg: Annotated[float, Field(gt=0.0, lt=90.0)]
+    top_cone_max_deg: Annotated[float, Field(gt=0.0, lt=90.0)]
+    force_continuous_N: Annotated[float, Field(gt=0.0, le=1e7)]
+    force_peak_N: Annotated[float, Field(gt=0.0, le=1e7)]
+    cond_max: Annotated[float, Field(gt=1.0, le=1e12)] = 1e3
+    body_mass_kg: Annotated[float, Field(gt=0.0, le=1e5)]
+    body_com_P_m: Vec3
+    body_inertia_com_kg_m2: Mat3
+    legs: LegConfig
+
+    @model_validator(mode="after")
+    def _check(self) -> HexapodConfig:
+        if self.leg_min_m >= self.leg_max_m:
+            raise ValueError(f"leg_min_m={self.leg_min_m} must be < leg_max_m={self.leg_max_m}")
+        if self.force_continuous_N > self.force_peak_N:
+            raise ValueError(
+                f"force_continuous_N={self.force_continuous_N} must be <= "
+                f"force_peak_N={self.force_peak_N}"
+            )
+        return self
+
+
+class PlatformConfig(_Strict):
+    name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,30}$")]
+    base_center_W_m: Vec3
+    grasp_O_m: Vec3 = Field(description="grasp point in the object frame r_i_b (m)")
+    grasp_euler_zyx_rad: Vec3 = (0.0, 0.0, 0.0)
+    hexapod: HexapodConfig | None = Field(default=None, description="overrides the shared one")
+
+
+class ObjectConfig(_Strict):
+    mass_kg: Annotated[float, Field(gt=0.0, le=1e5)]
+    inertia_O_kg_m2: Mat3 = Field(description="body-frame inertia matrix about the CoM")
+
+
+class InitialConfig(_Strict):
+    """Initial object state; offsets from the desired path at t = 0, object at rest."""
+
+    position_offset_W_m: Vec3 = (0.0, 0.0, 0.0)
+    rotation_offset_W_rad: Vec3 = (0.0, 0.0, 0.0)
+
+
+class AdaptationConfig(_Strict):
+    law: Literal["gradient", "rls", "none"] = "gradient"
+    regressor: Literal["ideal", "filtered"] = "ideal"
+    gains: tuple[Annotated[float, Field(ge=0.0, le=1e6)], ...] = Field(
+        description="per-parameter gradient gains for [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]"
+    )
+    theta_initial: tuple[Finite, Finite, Finite, Finite, Finite, Finite, Finite]
+    mass_min_kg: Annotated[float, Field(gt=0.0)] = 1.0
+    mass_max_kg: Annotated[float, Field(gt=0.0)] = 1e4
+    inertia_eps_kg_m2: Annotated[float, Field(gt=0.0)] = 1e-3
+    dead_zone_N: Annotated[float, Field(ge=0.0)] = 0.0
+    rls_forgetting: Annotated[float, Field(gt=0.0, le=1.0)] = 0.999
+    rls_initial_cov: Annotated[float, Field(gt=0.0)] = 1.0
+    filter_rad_s: Annotated[float, Field(gt=0.0, le=1e4)] = 20.0
+
+    @model_validator(mode="after")
+    def _check(self) -> AdaptationConfig:
+        if len(self.gains) != 7:
+            raise ValueError(f"gains needs 7 entries [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz], got {len(self.gains)}")
+        if self.mass_min_kg >= self.mass_max_kg:
+            raise ValueError(f"mass_min_kg={self.mass_min_kg} must be < mass_max_kg={self.mass_max_kg}")
+        return self
+
+
+class ControlConfig(_Strict):
+    law: Literal["paper", "distributed"] = "paper"
+    rate_hz: Annotated[float, Field(gt=0.0, le=1e5)] = 1000.0
+    lambda_rad_s: Annotated[float, Field(gt=0.0, le=1e4)]
+    internal_gain_K_f: Annotated[float, Field(ge=0.0, le=1e5)]
+    internal_setpoint_O: tuple[Vec6, ...] = Field(
+        default=(), description="set-point of the internal wrench at each grasp, object frame "
+        "[f (N); tau about the grasp (N m)]; empty = zero"
+    )
+    weighted_pinv_length_m: Annotated[float, Field(gt=0.0, le=1e3)] = 1.0
+    force_limit: Literal["peak", "continuous", "none"] = "peak"
+    adaptation: AdaptationConfig
+
+
+class Scenario(_Strict):
+    """A whole run. See ``scenarios/paper.yaml`` for the reference values with comments."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")]
+    description: str = ""
+    duration_s: Annotated[float, Field(gt=0.0, le=3600.0)]
+    gravity_W_m_s2: Vec3 = (0.0, 0.0, -9.81)
+    object: ObjectConfig
+    hexapod: HexapodConfig
+    platforms: tuple[PlatformConfig, ...]
+    path: PathConfig
+    initial: InitialConfig = InitialConfig()
+    control: ControlConfig
+
+    @model_validator(mode="after")
+    def _check(self) -> Scenario:
+        n = len(self.platforms)
+        if n < 2:
+            raise ValueError(f"platforms needs at least 2 entries, got {n}")
+        names = [p.name for p in self.platforms]
+        if len(set(names)) != n:
+            raise ValueError(f"platforms: names must be unique, got {names}")
+        if self.control.internal_setpoint_O and len(self.control.internal_setpoint_O) != n:
+            raise ValueError(
+                f"control.internal_setpoint_O needs one 6-vector per platform ({n}), "
+                f"got {len(self.control.internal_setpoint_O)}"
+            )
+        steps = self.duration_s * self.control.rate_hz
+        if steps > 1e7:
+            raise ValueError(f"duration_s * control.rate_hz = {steps:.0f} steps exceeds 1e7")
+        return self
+
+    @property
+    def dt_s(self) -> float:
+        return 1.0 / self.control.rate_hz
+
+    @property
+    def steps(self) -> int:
+        return int(math.floor(self.duration_s * self.control.rate_hz + 1e-9))
+
+    def hexapod_of(self, i: int) -> HexapodConfig:
+        return self.platforms[i].hexapod or self.hexapod
+
+    def with_overrides(self, **changes: Any) -> Scenario:
+        """Copy with top-level or dotted changes (``{"control.law": "distributed"}``), re-validated."""
+        data = self.model_dump(mode="python")
+        for key, value in changes.items():
+            node = data
+            parts = key.split(".")
+            for part in parts[:-1]:
+                if part not in node:
+                    raise ScenarioError(f"override {key!r}: no key {part!r}")
+                node = node[part]
+            if parts[-1] not in node:
+                raise ScenarioError(f"override {key!r}: no key {parts[-1]!r}")
+            node[parts[-1]] = value
+        return _validate(_tuples_to_lists(data), source=f"{self.name} (with overrides)")
+
+
+def _tuples_to_lists(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _tuples_to_lists(v) for k, v in x.items()}
+    if isinstance(x, tuple | list):
+        return [_tuples_to_lists(v) for v in x]
+    return x
+
+
+def _format_errors(err: ValidationError, source: str) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        value = e.get("input")
+        shown = repr(value)
+        if len(shown) > 80:
+            shown = shown[:77] + "..."
+        lines.append(f"{loc}: {e['msg']} (got {shown})")
+    return f"scenario {source}: " + "; ".join(lines)
+
+
+def _validate(data: Any, *, source: str) -> Scenario:
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario {source}: top level must be a mapping, got {type(data).__name__}")
+    # YAML lists arrive as lists; the schema wants tuples in strict mode.
+    try:
+        return Scenario.model_validate(_lists_to_tuples(data))
+    except ValidationError as exc:
+        raise ScenarioError(_format_errors(exc, source)) from None
+
+
+def _lists_to_tuples(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _lists_to_tuples(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return tuple(_lists_to_tuples(v) for v in x)
+    return x
+
+
+def builtin_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    """A built-in scenario name (``paper``) or a path to a YAML file."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if not p.is_file():
+            raise ScenarioError(f"scenario file {p} does not exist")
+        return p
+    cand = SCENARIO_DIR / f"{name_or_path}.yaml"
+    if not cand.is_file():
+        raise ScenarioError(
+            f"unknown scenario {str(name_or_path)!r}: built-in ones are {builtin_scenarios()}, "
+            "or give a path to a .yaml file"
+        )
+    return cand
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario; raises :class:`ScenarioError` naming key, value and limit."""
+    path = resolve_scenario_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"scenario {path}: malformed YAML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario {path}: cannot read: {exc}") from None
+    return _validate(data, source=str(path))
