@@ -84,6 +84,10 @@ class HexapodConfig(_Strict):
     base_angles_deg: Angles6
     platform_radius_m: Annotated[float, Field(gt=0.0, le=100.0)]
     platform_angles_deg: Angles6
+    leg_pairs: tuple[tuple[int, int], ...] = Field(
+        default=((0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5)),
+        description="leg k joins base joint leg_pairs[k][0] to platform joint leg_pairs[k][1]",
+    )
     leg_min_m: Annotated[float, Field(gt=0.0, le=100.0)]
     leg_max_m: Annotated[float, Field(gt=0.0, le=100.0)]
     base_cone_max_deg: Annotated[float, Field(gt=0.0, lt=90.0)]
@@ -98,6 +102,8 @@ class HexapodConfig(_Strict):
 
     @model_validator(mode="after")
     def _check(self) -> HexapodConfig:
+        if len(self.leg_pairs) != 6 or any(not (0 <= b < 6 and 0 <= q < 6) for b, q in self.leg_pairs):
+            raise ValueError(f"leg_pairs needs 6 pairs of joint indices 0..5, got {self.leg_pairs}")
         if self.leg_min_m >= self.leg_max_m:
             raise ValueError(f"leg_min_m={self.leg_min_m} must be < leg_max_m={self.leg_max_m}")
         if self.force_continuous_N > self.force_peak_N:

@@ -49,6 +49,8 @@ _MODES: tuple[str, ...] = ("ideal", "filtered")
 
 #: Relative tolerance (times the inertia scale) of the consistency checks.
 CONSISTENCY_RTOL = 1e-10
+#: A projected inertia lands this far (relative to the input's scale) inside the consistent set.
+_PROJECTION_MARGIN = 1e-12
 
 
 def _per_param(key: str, value: float | Sequence[float] | NDArray[np.float64]) -> tuple[float, ...]:
@@ -219,10 +221,13 @@ def _project_moments(moments: NDArray[np.float64], eps: float) -> NDArray[np.flo
             [1.0, 1.0, -1.0],
         ]
     )
-    b = np.array([eps, eps, eps, 0.0, 0.0, 0.0])
     if _moments_consistent(moments, eps):
         return moments.copy()
-    tol = _tolerance(moments, eps)
+    # Aim a hair inside the set so that round-off of the rebuild (relative to the INPUT's
+    # scale, which may be far larger than the result's) cannot push the result outside.
+    margin = _PROJECTION_MARGIN * max(float(np.max(np.abs(moments))), eps)
+    b = np.array([eps, eps, eps, 0.0, 0.0, 0.0]) + margin
+    tol = _tolerance(moments, eps) * 1e-3
     best: NDArray[np.float64] | None = None
     best_dist = math.inf
     for size in (1, 2, 3):
@@ -371,14 +376,21 @@ class FilteredRegressor:
 
 @dataclass(frozen=True, eq=False)
 class AdaptationState:
-    """Mutable-by-replacement state of the estimator.
+    """State of the estimator (immutable; every step returns a new one).
 
-    ``theta_hat`` (7,); ``cov`` RLS covariance (7, 7) (kept for every law so a law switch is
-    possible); ``filter`` the :class:`FilteredRegressor` in filtered mode (None until the first
-    sample); ``updates`` number of updates applied (dead-zone and "none" steps not counted).
+    Attributes:
+        theta_hat: the estimate used by the controller (7,), always physically consistent.
+        theta_raw: the law's own recursion variable (7,). For the gradient law it equals
+            ``theta_hat`` (projection in place). For RLS it is the unconstrained least-squares
+            estimate and ``theta_hat = project_theta(theta_raw)``: a Euclidean projection
+            inside the RLS recursion breaks its ``P^-1``-metric contraction and can diverge.
+        cov: RLS covariance (7, 7) (kept for every law).
+        filter: the :class:`FilteredRegressor` in filtered mode (None until the first sample).
+        updates: number of updates applied (dead-zone and "none" steps not counted).
     """
 
     theta_hat: NDArray[np.float64]
+    theta_raw: NDArray[np.float64]
     cov: NDArray[np.float64]
     filter: FilteredRegressor | None = None
     updates: int = 0
@@ -393,6 +405,7 @@ class AdaptationState:
             th = project_theta(th, cfg)
         return cls(
             theta_hat=_readonly(th),
+            theta_raw=_readonly(th),
             cov=_readonly(np.diag(np.asarray(cfg.rls_initial_cov, dtype=np.float64))),
         )
 
@@ -410,31 +423,38 @@ def adaptation_step(
     mode ``Y`` is the regressor at the measured acceleration and ``F*`` the measured object
     wrench; in filtered mode pass :meth:`FilteredRegressor.pair` (or use
     :func:`adaptation_step_filtered`). ``dt`` [s] > 0 scales the gradient law; RLS uses a
-    per-update forgetting factor and ignores ``dt``.
+    per-update forgetting factor and ignores ``dt``. No update while the law's own prediction
+    error ``|Y theta_raw - F*|`` is within ``cfg.dead_zone``.
     """
     Y_arr = as_finite_array("Y", Y, (6, N_PARAMS))
     F_arr = as_finite_array("F_star", F_star, (6,))
     dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
-    theta = np.asarray(state.theta_hat, dtype=np.float64)
-    E = Y_arr @ theta - F_arr
-    if cfg.law == "none" or float(np.linalg.norm(E)) <= cfg.dead_zone:
+    E = Y_arr @ np.asarray(state.theta_hat, dtype=np.float64) - F_arr
+    theta = np.asarray(state.theta_raw, dtype=np.float64)
+    E_raw = Y_arr @ theta - F_arr
+    if cfg.law == "none" or float(np.linalg.norm(E_raw)) <= cfg.dead_zone:
         return state, E
     cov = np.asarray(state.cov, dtype=np.float64)
     if cfg.law == "gradient":
-        theta_new = theta - dt * np.asarray(cfg.gains) * (Y_arr.T @ E)
+        theta_raw = project_theta(theta - dt * np.asarray(cfg.gains) * (Y_arr.T @ E_raw), cfg)
+        theta_hat = theta_raw
     else:  # rls
         lam = cfg.rls_forgetting
         S = lam * np.eye(6) + Y_arr @ cov @ Y_arr.T
         K = np.linalg.solve(S, Y_arr @ cov).T  # P Y^T S^-1 (S and P symmetric)
-        theta_new = theta - K @ E
+        theta_raw = theta - K @ E_raw
         cov = (cov - K @ Y_arr @ cov) / lam
         cov = 0.5 * (cov + cov.T)
         trace = float(np.trace(cov))
         if trace > cfg.rls_cov_max_trace:
             cov = cov * (cfg.rls_cov_max_trace / trace)
-    theta_new = project_theta(theta_new, cfg)
+        theta_hat = project_theta(theta_raw, cfg)
     new_state = replace(
-        state, theta_hat=_readonly(theta_new), cov=_readonly(cov), updates=state.updates + 1
+        state,
+        theta_hat=_readonly(theta_hat),
+        theta_raw=_readonly(theta_raw),
+        cov=_readonly(cov),
+        updates=state.updates + 1,
     )
     return new_state, E
 

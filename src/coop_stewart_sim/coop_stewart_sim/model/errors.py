@@ -45,7 +45,9 @@ class ForwardKinematicsError(ModelError):
         tolerance: requested tolerance [m].
     """
 
-    def __init__(self, iterations: int, residual: float, tolerance: float, reason: str = "") -> None:
+    def __init__(
+        self, iterations: int, residual: float, tolerance: float, reason: str = ""
+    ) -> None:
         self.iterations = int(iterations)
         self.residual = float(residual)
         self.tolerance = float(tolerance)

@@ -65,9 +65,9 @@ _I2 = np.array([2, 0, 1])
 
 def _cross_rows(a: FloatArray, b: FloatArray) -> FloatArray:
     """Row-wise cross product of two (n, 3) arrays (faster than ``np.cross`` for small n)."""
-    result: FloatArray = a.take(_I1, axis=1) * b.take(_I2, axis=1) - a.take(
-        _I2, axis=1
-    ) * b.take(_I1, axis=1)
+    result: FloatArray = a.take(_I1, axis=1) * b.take(_I2, axis=1) - a.take(_I2, axis=1) * b.take(
+        _I1, axis=1
+    )
     return result
 
 
@@ -87,7 +87,9 @@ def _frozen_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> FloatA
     return arr
 
 
-def _scalar(name: str, value: float, *, lower: float, strict: bool, upper: float = math.inf) -> float:
+def _scalar(
+    name: str, value: float, *, lower: float, strict: bool, upper: float = math.inf
+) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError) as exc:
@@ -106,7 +108,9 @@ def _check_inertia(name: str, inertia: FloatArray, *, allow_zero: bool) -> None:
     scale = max(float(np.max(np.abs(inertia))), 1.0)
     asym = float(np.max(np.abs(inertia - inertia.T)))
     if asym > _SYMMETRY_RTOL * scale:
-        raise ModelError(f"{name}: asymmetry {asym:.3e} violates limit {_SYMMETRY_RTOL * scale:.3e}")
+        raise ModelError(
+            f"{name}: asymmetry {asym:.3e} violates limit {_SYMMETRY_RTOL * scale:.3e}"
+        )
     eig = np.linalg.eigvalsh(inertia)
     lowest = float(eig[0])
     if (allow_zero and lowest < -_SYMMETRY_RTOL * scale) or (not allow_zero and lowest <= 0.0):
@@ -186,7 +190,10 @@ class PlatformModel:
         )
         lmin = _scalar("leg_length_min", self.leg_length_min, lower=0.0, strict=True)
         put("leg_length_min", lmin)
-        put("leg_length_max", _scalar("leg_length_max", self.leg_length_max, lower=lmin, strict=True))
+        put(
+            "leg_length_max",
+            _scalar("leg_length_max", self.leg_length_max, lower=lmin, strict=True),
+        )
         half_pi = 0.5 * math.pi
         for attr in ("base_cone_max_rad", "top_cone_max_rad"):
             put(attr, _scalar(attr, getattr(self, attr), lower=0.0, strict=True, upper=half_pi))
@@ -512,24 +519,32 @@ def check_workspace(
         length = float(kin.lengths[k])
         if length < model.leg_length_min:
             raise InfeasiblePoseError(
-                f"leg {k} stroke (length, retracted)", length, model.leg_length_min,
+                f"leg {k} stroke (length, retracted)",
+                length,
+                model.leg_length_min,
                 platform=model.name,
             )
         if length > model.leg_length_max:
             raise InfeasiblePoseError(
-                f"leg {k} stroke (length, extended)", length, model.leg_length_max,
+                f"leg {k} stroke (length, extended)",
+                length,
+                model.leg_length_max,
                 platform=model.name,
             )
     for k in range(_N_LEGS):
         if rep.base_cone_rad[k] > model.base_cone_max_rad:
             raise InfeasiblePoseError(
-                f"leg {k} base cone [rad]", float(rep.base_cone_rad[k]), model.base_cone_max_rad,
+                f"leg {k} base cone [rad]",
+                float(rep.base_cone_rad[k]),
+                model.base_cone_max_rad,
                 platform=model.name,
             )
     for k in range(_N_LEGS):
         if rep.top_cone_rad[k] > model.top_cone_max_rad:
             raise InfeasiblePoseError(
-                f"leg {k} top cone [rad]", float(rep.top_cone_rad[k]), model.top_cone_max_rad,
+                f"leg {k} top cone [rad]",
+                float(rep.top_cone_rad[k]),
+                model.top_cone_max_rad,
                 platform=model.name,
             )
     if not rep.cond_H <= model.cond_max:
