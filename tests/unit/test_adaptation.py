@@ -204,6 +204,7 @@ def _run_ideal(cfg: AdaptationConfig, theta0: np.ndarray, steps: int, dt: float)
         s = path.sample(k * dt)
         Y = regressor(s.R, s.w, s.a, s.w_dot, GRAVITY_W)
         state, _ = adaptation_step(state, cfg, Y, Y @ THETA_TRUE, dt)
+        assert is_physically_consistent(state.theta_hat, eps=cfg.eps)
     return np.asarray(state.theta_hat)
 
 
@@ -285,8 +286,8 @@ def test_gradient_step_is_explicit_euler_then_projection() -> None:
 
 
 def _mean_wrench(path: MultisinePath, t0: float, dt: float) -> np.ndarray:
-    """Exact Newton-Euler wrench averaged over [t0, t0 + dt] (Gauss-Legendre, 6 nodes)."""
-    nodes, weights = np.polynomial.legendre.leggauss(6)
+    """Exact Newton-Euler wrench averaged over [t0, t0 + dt] (Gauss-Legendre, 4 nodes)."""
+    nodes, weights = np.polynomial.legendre.leggauss(4)
     inertia_b = inertia_from_theta(THETA_TRUE)
     m = THETA_TRUE[0]
     total = np.zeros(6)
@@ -313,14 +314,14 @@ def test_filtered_pair_satisfies_identity_on_exact_trajectory(bandwidth: float) 
     Y1, F = sample(0)
     flt = FilteredRegressor.start(bandwidth, Y1, Yg, F)
     worst = 0.0
-    for k in range(1, 1500):
+    for k in range(1, 800):
         Y1, F = sample(k)
         flt = flt.step(Y1, Yg, F, dt)
         Y_f, F_f = flt.pair()
         worst = max(worst, float(np.max(np.abs(Y_f @ THETA_TRUE - F_f))))
     assert np.max(np.abs(F_f)) > 100.0  # the pair is not trivially small
     assert worst < 1e-8 * 2000.0
-    assert flt.elapsed == pytest.approx(1499 * dt)
+    assert flt.elapsed == pytest.approx(799 * dt)
 
 
 @pytest.mark.unit

@@ -23,6 +23,7 @@ __all__ = [
     "ScenarioError",
     "builtin_scenarios",
     "load_scenario",
+    "load_scenario_data",
     "resolve_scenario_path",
 ]
 
@@ -289,13 +290,73 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     return cand
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load and validate a scenario; raises :class:`ScenarioError` naming key, value and limit."""
-    path = resolve_scenario_path(name_or_path)
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """SafeLoader that rejects a mapping with the same key twice (YAML would keep the last)."""
+
+
+def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
+    seen: set[Any] = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)  # type: ignore[no-untyped-call]
+        if key in seen:
+            raise ScenarioError(f"duplicate key {key!r} (line {key_node.start_mark.line + 1})")
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+    _construct_mapping,  # type: ignore[arg-type]
+)
+
+
+def _read_yaml(path: Path) -> Any:
     try:
-        data = yaml.safe_load(path.read_text())
+        return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 (safe loader)
+    except ScenarioError as exc:
+        raise ScenarioError(f"scenario {path}: {exc}") from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f"scenario {path}: malformed YAML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"scenario {path}: cannot read: {exc}") from None
-    return _validate(data, source=str(path))
+
+
+def _merge(base: Any, over: Any) -> Any:
+    """Deep merge: mappings merge key by key, anything else (lists too) is replaced."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = dict(base)
+        for k, v in over.items():
+            out[k] = _merge(base[k], v) if k in base else v
+        return out
+    return over
+
+
+def load_scenario_data(name_or_path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The scenario's mapping with ``extends: <name or path>`` resolved (deep merge)."""
+    path = resolve_scenario_path(name_or_path).resolve()
+    if path in _chain:
+        raise ScenarioError(f"scenario {path}: 'extends' cycle: {[str(p) for p in _chain]}")
+    data = _read_yaml(path)
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario {path}: top level must be a mapping, got {type(data).__name__}")
+    base_ref = data.pop("extends", None)
+    if base_ref is None:
+        return data
+    if not isinstance(base_ref, str):
+        raise ScenarioError(f"scenario {path}: extends: must be a scenario name or path, got {base_ref!r}")
+    ref = Path(base_ref)
+    if not ref.is_absolute() and (path.parent / ref).suffix in (".yaml", ".yml"):
+        ref = path.parent / ref
+    base = load_scenario_data(ref if ref.suffix else base_ref, (*_chain, path))
+    merged: dict[str, Any] = _merge(base, data)
+    return merged
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario; raises :class:`ScenarioError` naming key, value and limit.
+
+    A scenario may start from another with ``extends: paper`` (a name or a path relative to the
+    file) and give only what differs; mappings merge key by key, lists are replaced whole.
+    """
+    path = resolve_scenario_path(name_or_path)
+    return _validate(load_scenario_data(path), source=str(path))

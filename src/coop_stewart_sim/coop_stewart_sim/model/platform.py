@@ -176,6 +176,9 @@ class PlatformModel:
     rod_inertia: float
     gravity_W: FloatArray = field(default_factory=lambda: GRAVITY_W.copy())
     base_normal_W: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    # derived constants of the hot path, computed in __post_init__
+    _inertia_ref_P: FloatArray = field(init=False, repr=False)
+    _joint_radius_sq: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         def put(attr: str, value: object) -> None:
@@ -222,6 +225,14 @@ class PlatformModel:
         if abs(norm - 1.0) > 1e-9:
             raise ModelError(f"base_normal_W: norm {norm:.12g} violates limit 1 +/- 1e-9")
         put("base_normal_W", normal)
+        c = self.com_P
+        # body inertia about the reference point o, platform axes (parallel-axis theorem)
+        ref = inertia + self.mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        ref.setflags(write=False)
+        put("_inertia_ref_P", ref)
+        radius_sq = np.einsum("ij,ij->i", self.platform_joints_P, self.platform_joints_P)
+        radius_sq.setflags(write=False)
+        put("_joint_radius_sq", radius_sq)  # |rho_k|^2 = |p_k|^2 at any pose
 
     @property
     def leg_mass(self) -> float:
@@ -433,8 +444,10 @@ def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) ->
     legs = rho + (np.asarray(p_W, dtype=np.float64) - model.base_joints_W)
     lengths = np.sqrt(np.einsum("ij,ij->i", legs, legs))
     unit = legs / lengths[:, None]
-    H = np.vstack((unit.T, _cross_rows(rho, unit).T))
-    return PlatformKinematics(lengths=lengths, unit_W=unit, rho_W=rho, H=H)
+    h_t = np.empty((_N_LEGS, 6))  # H^T, one row per leg
+    h_t[:, :3] = unit
+    h_t[:, 3:] = _cross_rows(rho, unit)
+    return PlatformKinematics(lengths=lengths, unit_W=unit, rho_W=rho, H=h_t.T)
 
 
 def leg_velocities(kin: PlatformKinematics, twist: ArrayLike) -> FloatArray:
@@ -571,74 +584,118 @@ def platform_dynamics(
     """
     R = np.asarray(R_WP, dtype=np.float64)
     tw = np.asarray(twist, dtype=np.float64)
+    vx, vy, vz, wx, wy, wz = tw.tolist()
+    ww = wx * wx + wy * wy + wz * wz
     w = tw[3:]
-    W = hat(w)
-    W2 = W @ W  # symmetric: W2 x = w x (w x x)
+    w_hat = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+    # w x (w x x) = W2 x, W2 = w w^T - |w|^2 I (symmetric)
+    W2 = np.array(
+        [
+            [wx * wx - ww, wx * wy, wx * wz],
+            [wx * wy, wy * wy - ww, wy * wz],
+            [wx * wz, wy * wz, wz * wz - ww],
+        ]
+    )
     rho = kin.rho_W
     s = kin.unit_W
     H = kin.H
     g = model.gravity_W
+    gx, gy, gz = g.tolist()
+    rho_sq = model._joint_radius_sq
 
-    # ---- legs (vectorised over k) ----
+    # ---- per-leg scalars (vectorised over k) ----
     m1 = model.cylinder_mass
     e1 = model.cylinder_com_offset
     m2 = model.rod_mass
     e2 = model.rod_com_offset
-    it = model.cylinder_inertia + model.rod_inertia
+    m1e1 = m1 * e1
+    m1e1e1_it = m1e1 * e1 + model.cylinder_inertia + model.rod_inertia
     inv_l = 1.0 / kin.lengths
     inv_l2 = inv_l * inv_l
-    v_a = tw[:3] + rho @ W.T  # velocity of the platform joints
-    l_dot = np.einsum("ij,ij->i", s, v_a)
-    s_dot = (v_a - l_dot[:, None] * s) * inv_l[:, None]  # = w_L x s
-    s_dot2 = np.einsum("ij,ij->i", s_dot, s_dot)  # = |w_L|^2
+    l_dot = H.T @ tw
+    # rho.w and rho.(v x w)
+    rw, rvw = (
+        rho @ np.array([[wx, vy * wz - vz * wy], [wy, vz * wx - vx * wz], [wz, vx * wy - vy * wx]])
+    ).T
+    sw, sg = (s @ np.array([[wx, gx], [wy, gy], [wz, gz]])).T
+    s_rho = np.einsum("ij,ij->i", s, rho)
+    # |v_a|^2 with v_a = v + w x rho; |s_dot|^2 = |w_L|^2 = (|v_a|^2 - l_dot^2) / l^2
+    va_sq = (vx * vx + vy * vy + vz * vz) + 2.0 * rvw + ww * rho_sq - rw * rw
+    s_dot2 = (va_sq - l_dot * l_dot) * inv_l2
     le2 = kin.lengths - e2
-    m1e1 = m1 * e1
-    m1e1e1_it = m1e1 * e1 + it
     mu = (m1e1e1_it + m2 * le2 * le2) * inv_l2
     nu = m2 - mu
     kappa = (m1e1 + m2 * le2) * inv_l
-    gam = 2.0 * l_dot * inv_l2 * (m2 * le2 * e2 - m1e1e1_it)
-    sg = s @ g
-    cen = rho @ W2  # w x (w x rho_k)
-    s_coef = nu * np.einsum("ij,ij->i", s, cen) + m2 * e2 * s_dot2 + (kappa - m2) * sg
-    z = (
-        mu[:, None] * cen
-        + s_coef[:, None] * s
-        + gam[:, None] * s_dot
-        - kappa[:, None] * g  # M_ak (w x (w x rho_k)) + q_k
-    )
-    zm = rho.T @ z  # sum_k rho_k z_k^T
-    mu_sum = float(np.sum(mu))
-    mu_rho = mu @ rho
-    mu_rr = rho.T @ (mu[:, None] * rho)
+    gam = (2.0 * (m2 * e2) * le2 - 2.0 * m1e1e1_it) * l_dot * inv_l2
+    s_cen = sw * rw - ww * s_rho  # s . (w x (w x rho))
+    c_va = gam * inv_l
+    # z_k = M_ak (w x (w x rho_k)) + q_k = mu cen_k + a_k s_k + c_k v_a,k - kappa_k g
+    a_s = nu * s_cen + (m2 * e2) * s_dot2 + (kappa - m2) * sg - c_va * l_dot
+    weights = np.array([mu, c_va, kappa, mu * rw, c_va * rw])
+    mom = weights @ rho  # rows: sum mu rho, sum c rho, sum kappa rho, S_mu w, S_c w
+    mu_sum = float(mu.sum())
+    c_sum = float(c_va.sum())
+    kappa_sum = float(kappa.sum())
+    mu_rsq = float(mu @ rho_sq)
+    c_rsq = float(c_va @ rho_sq)
+    h_mu, h_c, h_k, smu_w, sc_w = mom
 
-    # ---- platform body ----
+    # ---- platform body (first moment m c, inertia about o) ----
     m = model.mass
     c = R @ model.com_P
-    ic = R @ model.inertia_com_P @ R.T
-    f_body = m * (W2 @ c - g)
+    first = m * c + h_mu  # first moment of body + leg point masses about o
+    ic_w = R @ (model.inertia_com_P @ (R.T @ w))  # I_c(world) w
+
+    # ---- eta = H a + sum of moment terms + platform body ----
+    # force: W2 (m c + sum mu rho) + w x sum c rho + (sum c) v - (m + sum kappa) g
+    # torque: w x (I_c w - S_mu w) + (sum c |rho|^2) w - S_c w + h_c x v - h_k x g
+    #         + m c x (w x (w x c) - g), with c x (w x (w x c)) = (w.c) (c x w)
     cx, cy, cz = c.tolist()
-    fx, fy, fz = f_body.tolist()
-    icw = ic @ w
-    wx, wy, wz = w.tolist()
+    hcx, hcy, hcz = h_c.tolist()
+    hkx, hky, hkz = h_k.tolist()
+    wc = wx * cx + wy * cy + wz * cz
+    t_pts = np.array(
+        [
+            hcy * vz
+            - hcz * vy
+            - (hky * gz - hkz * gy)
+            + m * (wc * (cy * wz - cz * wy) - (cy * gz - cz * gy)),
+            hcz * vx
+            - hcx * vz
+            - (hkz * gx - hkx * gz)
+            + m * (wc * (cz * wx - cx * wz) - (cz * gx - cx * gz)),
+            hcx * vy
+            - hcy * vx
+            - (hkx * gy - hky * gx)
+            + m * (wc * (cx * wy - cy * wx) - (cx * gy - cy * gx)),
+        ]
+    )
+    eta = H @ a_s
+    eta[:3] += W2 @ first + w_hat @ h_c + c_sum * tw[:3] - (m + kappa_sum) * g
+    eta[3:] += w_hat @ (ic_w - smu_w) + c_rsq * w - sc_w + t_pts
 
-    # ---- assemble ----
-    eta = np.empty(6)
-    eta[:3] = z.sum(axis=0) + f_body
-    eta[3] = zm[1, 2] - zm[2, 1] + wy * icw[2] - wz * icw[1] + cy * fz - cz * fy
-    eta[4] = zm[2, 0] - zm[0, 2] + wz * icw[0] - wx * icw[2] + cz * fx - cx * fz
-    eta[5] = zm[0, 1] - zm[1, 0] + wx * icw[1] - wy * icw[0] + cx * fy - cy * fx
-
+    # ---- J ----
     J: FloatArray = (H * nu) @ H.T
     m_tot = m + mu_sum
-    hx, hy, hz = (m * c + mu_rho).tolist()
-    h_hat = np.array([[0.0, -hz, hy], [hz, 0.0, -hx], [-hy, hx, 0.0]])
-    rot = ic + (m * (cx * cx + cy * cy + cz * cz) + float(mu_rr.trace())) * np.eye(3)
-    rot -= m * np.outer(c, c) + mu_rr
+    hx, hy, hz = first.tolist()
+    rot = R @ model._inertia_ref_P @ R.T - rho.T @ (mu[:, None] * rho)
     J[0, 0] += m_tot
     J[1, 1] += m_tot
     J[2, 2] += m_tot
-    J[:3, 3:] -= h_hat
-    J[3:, :3] += h_hat
+    J[0, 4] += hz
+    J[0, 5] -= hy
+    J[1, 3] -= hz
+    J[1, 5] += hx
+    J[2, 3] += hy
+    J[2, 4] -= hx
+    J[4, 0] += hz
+    J[5, 0] -= hy
+    J[3, 1] -= hz
+    J[5, 1] += hx
+    J[3, 2] += hy
+    J[4, 2] -= hx
+    rot[0, 0] += mu_rsq
+    rot[1, 1] += mu_rsq
+    rot[2, 2] += mu_rsq
     J[3:, 3:] += rot
     return J, eta
