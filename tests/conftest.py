@@ -23,7 +23,9 @@ def pytest_configure(config: pytest.Config) -> None:
 def ros_isolation() -> str:
     """Assert the loopback-only rule and return this run's ROS_DOMAIN_ID."""
     rng = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    assert rng == "LOCALHOST", f"tests must run with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, not {rng!r}"
+    assert rng == "LOCALHOST", (
+        f"tests must run with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, not {rng!r}"
+    )
     domain = os.environ["ROS_DOMAIN_ID"]
     assert 0 <= int(domain) <= DOMAIN_ID_MAX
     return domain

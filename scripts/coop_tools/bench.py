@@ -97,8 +97,10 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     e = result["embedded"]
     for n, r in e["by_platforms"].items():
-        print(f"embedded, {n} platforms ({r['scenario']}): {r['steps_per_s_median']:.0f} steps/s "
-              f"({r['us_per_step']:.0f} us/step)")
+        print(
+            f"embedded, {n} platforms ({r['scenario']}): {r['steps_per_s_median']:.0f} steps/s "
+            f"({r['us_per_step']:.0f} us/step)"
+        )
     print(f"written: {args.out}")
     return 0
 

@@ -15,13 +15,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from coop_stewart_control import build
+from coop_stewart_control.core.controllers import (
+    CoordinatorOutput,
+    InternalOutput,
+    PositionOutput,
+)
 from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.integrator import ObjectState
+from coop_stewart_sim.model.plant import ObjectStepResult, PlantOutput
 from coop_stewart_sim.model.rigid_object import theta_from_object
 from coop_stewart_sim.scenario import Scenario, ScenarioError, load_scenario
 from scipy.spatial.transform import Rotation
 
+from coop_stewart_control import build
 from coop_tools.series import RunInfo, RunSeries
 
 __all__ = ["SimOutcome", "main", "run_info", "simulate"]
@@ -44,7 +50,7 @@ def run_info(scn: Scenario, law: str, mode: str, steps: int, scenario_yaml: str 
         duration_s=steps * scn.dt_s,
         steps=steps,
         platforms=tuple(p.name for p in scn.platforms),
-        grasp_O_m=tuple(tuple(float(x) for x in p.grasp_O_m) for p in scn.platforms),  # type: ignore[misc]
+        grasp_O_m=tuple(p.grasp_O_m for p in scn.platforms),
         leg_min_m=tuple(gp.model.leg_length_min for gp in gps),
         leg_max_m=tuple(gp.model.leg_length_max for gp in gps),
         force_continuous_N=tuple(gp.model.force_continuous_N for gp in gps),
@@ -78,7 +84,9 @@ def simulate(
     pos = build.position_controller(scn, law)
     ifc = build.internal_force_controller(scn)
     coord = build.coordinator(scn)
-    series = RunSeries.allocate(run_info(scn, law, "embedded", K, scenario_yaml), K if record else 1)
+    series = RunSeries.allocate(
+        run_info(scn, law, "embedded", K, scenario_yaml), K if record else 1
+    )
     R_hist = np.zeros((K if record else 1, 3, 3))
     Rd_hist = np.zeros_like(R_hist)
     previous: tuple[ObjectState, np.ndarray, np.ndarray] | None = None
@@ -114,7 +122,20 @@ def simulate(
     return series, SimOutcome(state=state_msg, message=message, steps_done=done, wall_s=wall)
 
 
-def _record(s: RunSeries, k: int, t: float, state: ObjectState, po, io, co, outs, res, R_hist, Rd_hist, n: int) -> None:  # type: ignore[no-untyped-def]
+def _record(
+    s: RunSeries,
+    k: int,
+    t: float,
+    state: ObjectState,
+    po: PositionOutput,
+    io: InternalOutput,
+    co: CoordinatorOutput,
+    outs: list[PlantOutput],
+    res: ObjectStepResult,
+    R_hist: np.ndarray,
+    Rd_hist: np.ndarray,
+    n: int,
+) -> None:
     s.t[k] = t
     s.p_W[k] = state.p_W
     s.v_W[k] = state.v_W
@@ -148,12 +169,16 @@ def _record(s: RunSeries, k: int, t: float, state: ObjectState, po, io, co, outs
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="scripts/coop sim",
-        description="Run the whole closed loop in one process; write a bag, metrics.json and a report.",
+        description="Whole closed loop in one process; writes a bag, metrics.json, a report.",
     )
     ap.add_argument("--scenario", default="paper", help="built-in name or path to a YAML file")
-    ap.add_argument("--out", type=Path, default=None, help="output folder (default: runs/sim-<scenario>-<law>)")
+    ap.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: runs/sim-<scenario>-<law>)"
+    )
     ap.add_argument("--law", choices=["paper", "distributed"], default=None)
-    ap.add_argument("--duration", type=float, default=None, help="simulated seconds (default: scenario)")
+    ap.add_argument(
+        "--duration", type=float, default=None, help="simulated seconds (default: scenario)"
+    )
     ap.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report")
     args = ap.parse_args(argv)
@@ -181,7 +206,13 @@ def main(argv: list[str] | None = None) -> int:
     yaml_text = resolve_scenario_path(args.scenario).read_text()
     with progress_bar(scn.steps, "simulating") as tick:
         series, outcome = simulate(scn, law=law, progress=tick, scenario_yaml=yaml_text)
-    bag.write_bag(series, bag_path, storage=args.storage, final_state=outcome.state, final_message=outcome.message)
+    bag.write_bag(
+        series,
+        bag_path,
+        storage=args.storage,
+        final_state=outcome.state,
+        final_message=outcome.message,
+    )
     m = metrics.compute_metrics(series, wall_s=outcome.wall_s)
     metrics.write_metrics(m, out / "metrics.json")
     if not args.no_report and series.n_steps > 1:
@@ -195,20 +226,31 @@ def main(argv: list[str] | None = None) -> int:
 
 def _print_summary(m: dict, outcome: SimOutcome, out: Path) -> None:  # type: ignore[type-arg]
     tr, iw, est, legs = m["tracking"], m["internal_wrench"], m["estimate"], m["legs"]
-    print(f"coop sim: {m['scenario']} / {m['law']}: {outcome.state} after {outcome.steps_done} steps "
-          f"({m['duration_s']:.2f} s simulated in {outcome.wall_s:.2f} s)")
+    print(
+        f"coop sim: {m['scenario']} / {m['law']}: {outcome.state} after {outcome.steps_done} steps "
+        f"({m['duration_s']:.2f} s simulated in {outcome.wall_s:.2f} s)"
+    )
     if outcome.message:
         print(f"  fault: {outcome.message}")
-    print(f"  tracking: position error final {tr['pos_err_final_m'] * 1e3:.4f} mm, "
-          f"rms last 5 s {tr['pos_err_rms_last5s_m'] * 1e3:.4f} mm; "
-          f"orientation final {tr['ori_err_final_rad']:.2e} rad")
+    print(
+        f"  tracking: position error final {tr['pos_err_final_m'] * 1e3:.4f} mm, "
+        f"rms last 5 s {tr['pos_err_rms_last5s_m'] * 1e3:.4f} mm; "
+        f"orientation final {tr['ori_err_final_rad']:.2e} rad"
+    )
     print(f"  estimate: mass {est['theta_final'][0]:.3f} kg (true {est['theta_true'][0]:.3f} kg)")
-    print(f"  internal wrench last 5 s: max |f| {iw['force_max_last5s_N']:.2f} N, "
-          f"max |tau| {iw['moment_max_last5s_Nm']:.2f} N m")
-    print(f"  legs: force {legs['force_min_N']:.0f} .. {legs['force_max_N']:.0f} N, length "
-          f"{legs['length_min_m']:.3f} .. {legs['length_max_m']:.3f} m, stroke margin "
-          f"{legs['stroke_margin_min_m'] * 1e3:.1f} mm; cond(H) max {m['cond_H_max']:.2f}")
-    print(f"  files: {out / 'bag'}, {out / 'metrics.json'}" + (f", {out / 'report.html'}" if (out / 'report.html').exists() else ""))
+    print(
+        f"  internal wrench last 5 s: max |f| {iw['force_max_last5s_N']:.2f} N, "
+        f"max |tau| {iw['moment_max_last5s_Nm']:.2f} N m"
+    )
+    print(
+        f"  legs: force {legs['force_min_N']:.0f} .. {legs['force_max_N']:.0f} N, length "
+        f"{legs['length_min_m']:.3f} .. {legs['length_max_m']:.3f} m, stroke margin "
+        f"{legs['stroke_margin_min_m'] * 1e3:.1f} mm; cond(H) max {m['cond_H_max']:.2f}"
+    )
+    print(
+        f"  files: {out / 'bag'}, {out / 'metrics.json'}"
+        + (f", {out / 'report.html'}" if (out / "report.html").exists() else "")
+    )
 
 
 if __name__ == "__main__":

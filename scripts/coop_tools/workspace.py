@@ -6,7 +6,7 @@ The set-up is idempotent. Each stage records a fingerprint of its inputs and is 
 fingerprint is unchanged:
 
 1. ``.venv``: a virtual environment of the running CPython 3.11.
-2. ``requirements.txt``: exact pins of every package (ROS 2 Jazzy wheels, build tooling, numpy, ...).
+2. ``requirements.txt``: exact pins of every package (ROS 2 Jazzy wheels, build tools, numpy...).
 3. The CMake export fix: the ROS wheels' exported CMake files name the include folders of the
    machine that built them; they are rewritten to this interpreter's (in ``.venv`` only).
 4. ``colcon build`` of ``src/`` into ``install/`` (merged, symlinked Python sources).
@@ -75,24 +75,46 @@ def _check_tools() -> None:
     if sys.version_info[:2] != PY_VERSION:
         raise SetupError(
             f"coop needs CPython {PY_VERSION[0]}.{PY_VERSION[1]} (the ROS 2 Jazzy wheels are built "
-            f"for it), this is {sys.version.split()[0]}: install python3.11 and run scripts/coop with it"
+            f"for it), this is {sys.version.split()[0]}: install python3.11 and run scripts/coop "
+            "with it"
         )
-    for tool, hint in (("cmake", "cmake (>= 3.16)"), ("c++", "a C++ compiler (g++)"),
-                       ("cc", "a C compiler (gcc)"), ("make", "make")):
+    for tool, hint in (
+        ("cmake", "cmake (>= 3.16)"),
+        ("c++", "a C++ compiler (g++)"),
+        ("cc", "a C compiler (gcc)"),
+        ("make", "make"),
+    ):
         if shutil.which(tool) is None:
-            raise SetupError(f"'{tool}' not found: install {hint} (Debian: apt-get install "
-                             f"{'build-essential' if tool != 'cmake' else 'cmake'})")
+            raise SetupError(
+                f"'{tool}' not found: install {hint} (Debian: apt-get install "
+                f"{'build-essential' if tool != 'cmake' else 'cmake'})"
+            )
 
 
-def _run(cmd: Sequence[str], *, env: Mapping[str, str] | None = None, log: Path, what: str,
-         timeout_s: float) -> None:
+def _run(
+    cmd: Sequence[str],
+    *,
+    env: Mapping[str, str] | None = None,
+    log: Path,
+    what: str,
+    timeout_s: float,
+) -> None:
     log.parent.mkdir(parents=True, exist_ok=True)
     with log.open("w") as fh:
         try:
-            proc = subprocess.run(list(cmd), stdout=fh, stderr=subprocess.STDOUT, env=env,
-                                  cwd=ROOT, timeout=timeout_s, check=False)
+            proc = subprocess.run(
+                list(cmd),
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                env=env,
+                cwd=ROOT,
+                timeout=timeout_s,
+                check=False,
+            )
         except subprocess.TimeoutExpired as exc:
-            raise SetupError(f"{what} did not finish within {timeout_s:.0f} s (log: {log})") from exc
+            raise SetupError(
+                f"{what} did not finish within {timeout_s:.0f} s (log: {log})"
+            ) from exc
     if proc.returncode != 0:
         tail = "\n".join(log.read_text(errors="replace").splitlines()[-25:])
         raise SetupError(f"{what} failed with exit code {proc.returncode} (log: {log}):\n{tail}")
@@ -101,8 +123,12 @@ def _run(cmd: Sequence[str], *, env: Mapping[str, str] | None = None, log: Path,
 def _ensure_venv() -> None:
     if not venv_python().exists():
         _log(f"creating {VENV.relative_to(ROOT)} with {sys.executable}")
-        _run([sys.executable, "-m", "venv", str(VENV)], log=ROOT / "log" / "venv.log",
-             what="creating the virtual environment", timeout_s=300)
+        _run(
+            [sys.executable, "-m", "venv", str(VENV)],
+            log=ROOT / "log" / "venv.log",
+            what="creating the virtual environment",
+            timeout_s=300,
+        )
     stamp = VENV / ".coop-requirements.sha256"
     fp = _fingerprint([REQUIREMENTS])
     if _stamp_ok(stamp, fp):
@@ -110,18 +136,30 @@ def _ensure_venv() -> None:
     _log("installing pinned requirements (a few minutes on a new machine)")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
-    _run([str(venv_python()), "-m", "pip", "install", "--no-input", "-r", str(REQUIREMENTS)],
-         env=env, log=ROOT / "log" / "pip.log", what="pip install -r requirements.txt",
-         timeout_s=1800)
+    _run(
+        [str(venv_python()), "-m", "pip", "install", "--no-input", "-r", str(REQUIREMENTS)],
+        env=env,
+        log=ROOT / "log" / "pip.log",
+        what="pip install -r requirements.txt",
+        timeout_s=1800,
+    )
     stamp.write_text(fp + "\n")
     (VENV / ".coop-cmake-fix").unlink(missing_ok=True)
 
 
 def _venv_include_paths() -> tuple[str, str]:
-    code = ("import sysconfig, numpy; print(sysconfig.get_paths()['include']); "
-            "print(numpy.get_include())")
-    out = subprocess.run([str(venv_python()), "-c", code], capture_output=True, text=True,
-                         timeout=120, check=True, env={**os.environ, "PYTHONPATH": ""})
+    code = (
+        "import sysconfig, numpy; print(sysconfig.get_paths()['include']); "
+        "print(numpy.get_include())"
+    )
+    out = subprocess.run(
+        [str(venv_python()), "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+        env={**os.environ, "PYTHONPATH": ""},
+    )
     py_inc, np_inc = out.stdout.strip().splitlines()[-2:]
     return py_inc, np_inc
 
@@ -168,18 +206,44 @@ def _ensure_build() -> None:
         return
     _log("colcon build of src/ into install/")
     prefix = str(VENV)
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH",
-                                                            "CMAKE_PREFIX_PATH", "COLCON_PREFIX_PATH")}
-    env.update(AMENT_PREFIX_PATH=prefix, CMAKE_PREFIX_PATH=prefix,
-               PATH=f"{VENV / 'bin'}{os.pathsep}{env.get('PATH', '')}",
-               ROS_AUTOMATIC_DISCOVERY_RANGE=env.get("ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                                     DISCOVERY_RANGE_DEFAULT))
-    _run([str(VENV / "bin" / "colcon"), "--log-base", str(ROOT / "log" / "colcon"), "build",
-          "--merge-install", "--symlink-install", "--base-paths", str(ROOT / "src"),
-          "--build-base", str(BUILD), "--install-base", str(INSTALL),
-          "--event-handlers", "console_direct-",
-          "--cmake-args", f"-DPython3_EXECUTABLE={venv_python()}", "-DBUILD_TESTING=OFF"],
-         env=env, log=ROOT / "log" / "colcon-build.log", what="colcon build", timeout_s=1200)
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH", "COLCON_PREFIX_PATH")
+    }
+    env.update(
+        AMENT_PREFIX_PATH=prefix,
+        CMAKE_PREFIX_PATH=prefix,
+        PATH=f"{VENV / 'bin'}{os.pathsep}{env.get('PATH', '')}",
+        ROS_AUTOMATIC_DISCOVERY_RANGE=env.get(
+            "ROS_AUTOMATIC_DISCOVERY_RANGE", DISCOVERY_RANGE_DEFAULT
+        ),
+    )
+    _run(
+        [
+            str(VENV / "bin" / "colcon"),
+            "--log-base",
+            str(ROOT / "log" / "colcon"),
+            "build",
+            "--merge-install",
+            "--symlink-install",
+            "--base-paths",
+            str(ROOT / "src"),
+            "--build-base",
+            str(BUILD),
+            "--install-base",
+            str(INSTALL),
+            "--event-handlers",
+            "console_direct-",
+            "--cmake-args",
+            f"-DPython3_EXECUTABLE={venv_python()}",
+            "-DBUILD_TESTING=OFF",
+        ],
+        env=env,
+        log=ROOT / "log" / "colcon-build.log",
+        what="colcon build",
+        timeout_s=1200,
+    )
     stamp.write_text(fp + "\n")
 
 
@@ -197,8 +261,9 @@ def _prepend(env: dict[str, str], key: str, *parts: Path | str) -> None:
     env[key] = os.pathsep.join(new + [p for p in old if p not in new])
 
 
-def coop_environment(base: Mapping[str, str] | None = None, *,
-                     domain_id: int | None = None) -> dict[str, str]:
+def coop_environment(
+    base: Mapping[str, str] | None = None, *, domain_id: int | None = None
+) -> dict[str, str]:
     """The environment every process of the project runs in.
 
     venv + workspace overlay (``install/``) + ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless

@@ -16,7 +16,7 @@ setup(
     zip_safe=True,
     maintainer="coop_stewart maintainers",
     maintainer_email="maintainers@coop-stewart.org",
-    description="Adaptive position, internal-force control and coordinator of the cooperative Stewart platform system.",
+    description="Adaptive position control, internal-force control and coordinator.",
     license="Apache-2.0",
     entry_points={"console_scripts": []},
 )

@@ -14,7 +14,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from msg_samples import samples  # noqa: E402
+from msg_samples import samples
 
 
 def main() -> int:

@@ -6,8 +6,9 @@ from typing import Any
 
 
 def samples() -> dict[str, Any]:
-    from coop_stewart_msgs import msg as m
     from geometry_msgs.msg import Wrench
+
+    from coop_stewart_msgs import msg as m
 
     obj = m.ObjectState(step=17)
     obj.header.frame_id = "world"

@@ -99,9 +99,9 @@ def test_config_from_mapping() -> None:
     cfg = AdaptationConfig.from_mapping({"law": "rls", "gains": 0.5, "mass_max": 500.0})
     assert cfg.law == "rls"
     assert cfg.gains == (0.5,) * 7
-    with pytest.raises(ConfigError, match="adaptation.gain"):
+    with pytest.raises(ConfigError, match=r"adaptation\.gain"):
         AdaptationConfig.from_mapping({"gain": 1.0})
-    with pytest.raises(ConfigError, match="adaptation.mass_min"):
+    with pytest.raises(ConfigError, match=r"adaptation\.mass_min"):
         AdaptationConfig.from_mapping({"mass_min": -1.0})
 
 
@@ -320,7 +320,7 @@ def test_filtered_pair_satisfies_identity_on_exact_trajectory(bandwidth: float) 
         Y_f, F_f = flt.pair()
         worst = max(worst, float(np.max(np.abs(Y_f @ THETA_TRUE - F_f))))
     assert np.max(np.abs(F_f)) > 100.0  # the pair is not trivially small
-    assert worst < 1e-8 * 2000.0
+    assert worst < 1e-9  # round-off on wrenches of ~2e3 N
     assert flt.elapsed == pytest.approx(799 * dt)
 
 

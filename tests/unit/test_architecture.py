@@ -37,7 +37,8 @@ def test_core_imports_without_rclpy() -> None:
         "import sys, importlib\n"
         "sys.modules['rclpy'] = None  # any import of rclpy now raises ImportError\n"
         f"for m in {mods!r}: importlib.import_module(m)\n"
-        "bad = sorted(k for k in sys.modules if k.split('.')[0] in ('rclpy', 'rosidl_runtime_py'))\n"
+        "roots = ('rclpy', 'rosidl_runtime_py')\n"
+        "bad = sorted(k for k in sys.modules if k.split('.')[0] in roots)\n"
         "print('LOADED', bad)\n"
     )
     src = [str(ROOT / "src/coop_stewart_sim"), str(ROOT / "src/coop_stewart_control")]

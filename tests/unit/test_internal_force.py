@@ -60,7 +60,9 @@ def test_output_stays_in_null_of_G_while_rotating(n: int, length: float) -> None
         state, out = internal_force_step(state, cfg, F_meas, R, P, dt)
         scale = max(1.0, float(np.max(np.abs(out))))
         np.testing.assert_allclose(G @ out, 0.0, atol=1e-9 * scale)
-        np.testing.assert_allclose(G @ state.y_W(R), 0.0, atol=1e-9 * max(1.0, np.abs(state.y_O).max()))
+        np.testing.assert_allclose(
+            G @ state.y_W(R), 0.0, atol=1e-9 * max(1.0, np.abs(state.y_O).max())
+        )
         np.testing.assert_allclose(G @ state.e_f_W, 0.0, atol=1e-9 * 1e3)
     assert np.linalg.norm(state.y_O) > 1.0  # it did integrate something
 
@@ -100,9 +102,7 @@ def test_zero_gain_returns_the_setpoint_rotated_with_the_object() -> None:
     cfg = InternalForceConfig(n_grasps=n, F_int_d_O=squeeze_O)
     R = Rotation.random(random_state=rng).as_matrix()
     P = rot6(R, n) @ P_b @ rot6(R, n).T
-    _, out = internal_force_step(
-        InternalForceState.zeros(n), cfg, rng.normal(size=12), R, P, 1e-3
-    )
+    _, out = internal_force_step(InternalForceState.zeros(n), cfg, rng.normal(size=12), R, P, 1e-3)
     np.testing.assert_allclose(out, rot6(R, n) @ squeeze_O, atol=1e-12)
 
 
@@ -112,7 +112,9 @@ def test_rotate_grasp_wrenches_is_blockwise() -> None:
     R = Rotation.random(random_state=rng).as_matrix()
     X = rng.normal(size=18)
     np.testing.assert_allclose(rotate_grasp_wrenches(R, X), rot6(R, 3) @ X, atol=1e-14)
-    np.testing.assert_allclose(rotate_grasp_wrenches(R.T, rotate_grasp_wrenches(R, X)), X, atol=1e-14)
+    np.testing.assert_allclose(
+        rotate_grasp_wrenches(R.T, rotate_grasp_wrenches(R, X)), X, atol=1e-14
+    )
 
 
 @pytest.mark.unit

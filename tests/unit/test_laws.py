@@ -305,7 +305,9 @@ def _hover(law: object, seconds: float = 1.0) -> float:
     for _ in range(int(seconds / dt)):
         r_W = [R @ r for r in r_b]
         G = grasp_map(r_W)
-        gdot = np.concatenate([np.concatenate([np.cross(w, np.cross(w, r)), np.zeros(3)]) for r in r_W])
+        gdot = np.concatenate(
+            [np.concatenate([np.cross(w, np.cross(w, r)), np.zeros(3)]) for r in r_W]
+        )
         v_cmd = tracking_acceleration(target, p, R, v, w, 5.0)
         F = law(theta, R, w, v_cmd, GRAVITY_W, G=G, H=H, J=J, eta=eta, gdot=gdot)  # type: ignore[operator]
         I_w = R @ I_b @ R.T

@@ -107,8 +107,10 @@ def test_momentum_form_equals_time_derivative_of_momentum() -> None:
         for t in rng.uniform(0.0, 10.0, 5):
             sm, s0, sp = path.sample(t - h), path.sample(t), path.sample(t + h)
             d_momentum = (
-                regressor_momentum(sp.R, sp.w, sp.v) - regressor_momentum(sm.R, sm.w, sm.v)
-            ) @ theta / (2 * h)
+                (regressor_momentum(sp.R, sp.w, sp.v) - regressor_momentum(sm.R, sm.w, sm.v))
+                @ theta
+                / (2 * h)
+            )
             lhs = d_momentum + regressor_gravity(GRAVITY_W) @ theta
             rhs = regressor(s0.R, s0.w, s0.a, s0.w_dot, GRAVITY_W) @ theta
             np.testing.assert_allclose(lhs, rhs, rtol=0.0, atol=1e-6 * np.max(np.abs(rhs)))

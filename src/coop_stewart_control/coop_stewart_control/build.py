@@ -35,8 +35,8 @@ __all__ = [
     "object_model",
     "object_world",
     "path",
-    "platform_model",
     "plants",
+    "platform_model",
     "position_controller",
 ]
 
@@ -138,7 +138,11 @@ def check_path_feasible(scn: Scenario, *, samples_per_s: float = 50.0) -> None:
         d = pth.sample(float(t))
         states.append(ObjectState(p_W=d.p, R_WO=d.R, v_W=d.v, w_W=d.w))
     for k, st in enumerate(states):
-        when = "initial pose" if k == 0 else f"desired path at t = {(k - 1) * scn.duration_s / (n - 1):.2f} s"
+        when = (
+            "initial pose"
+            if k == 0
+            else f"desired path at t = {(k - 1) * scn.duration_s / (n - 1):.2f} s"
+        )
         for gp in gps:
             R_WP = st.R_WO @ gp.R_OG
             p_i = st.p_W + st.R_WO @ gp.grasp_O

@@ -103,7 +103,9 @@ class HexapodConfig(_Strict):
 
     @model_validator(mode="after")
     def _check(self) -> HexapodConfig:
-        if len(self.leg_pairs) != 6 or any(not (0 <= b < 6 and 0 <= q < 6) for b, q in self.leg_pairs):
+        if len(self.leg_pairs) != 6 or any(
+            not (0 <= b < 6 and 0 <= q < 6) for b, q in self.leg_pairs
+        ):
             raise ValueError(f"leg_pairs needs 6 pairs of joint indices 0..5, got {self.leg_pairs}")
         if self.leg_min_m >= self.leg_max_m:
             raise ValueError(f"leg_min_m={self.leg_min_m} must be < leg_max_m={self.leg_max_m}")
@@ -153,9 +155,13 @@ class AdaptationConfig(_Strict):
     @model_validator(mode="after")
     def _check(self) -> AdaptationConfig:
         if len(self.gains) != 7:
-            raise ValueError(f"gains needs 7 entries [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz], got {len(self.gains)}")
+            raise ValueError(
+                f"gains needs 7 entries [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz], got {len(self.gains)}"
+            )
         if self.mass_min_kg >= self.mass_max_kg:
-            raise ValueError(f"mass_min_kg={self.mass_min_kg} must be < mass_max_kg={self.mass_max_kg}")
+            raise ValueError(
+                f"mass_min_kg={self.mass_min_kg} must be < mass_max_kg={self.mass_max_kg}"
+            )
         return self
 
 
@@ -165,8 +171,9 @@ class ControlConfig(_Strict):
     lambda_rad_s: Annotated[float, Field(gt=0.0, le=1e4)]
     internal_gain_K_f: Annotated[float, Field(ge=0.0, le=1e5)]
     internal_setpoint_O: tuple[Vec6, ...] = Field(
-        default=(), description="set-point of the internal wrench at each grasp, object frame "
-        "[f (N); tau about the grasp (N m)]; empty = zero"
+        default=(),
+        description="set-point of the internal wrench at each grasp, object frame "
+        "[f (N); tau about the grasp (N m)]; empty = zero",
     )
     weighted_pinv_length_m: Annotated[float, Field(gt=0.0, le=1e3)] = 1.0
     force_limit: Literal["peak", "continuous", "none"] = "peak"
@@ -211,13 +218,13 @@ class Scenario(_Strict):
 
     @property
     def steps(self) -> int:
-        return int(math.floor(self.duration_s * self.control.rate_hz + 1e-9))
+        return math.floor(self.duration_s * self.control.rate_hz + 1e-9)
 
     def hexapod_of(self, i: int) -> HexapodConfig:
         return self.platforms[i].hexapod or self.hexapod
 
     def with_overrides(self, **changes: Any) -> Scenario:
-        """Copy with top-level or dotted changes (``{"control.law": "distributed"}``), re-validated."""
+        """Copy with top-level or dotted changes (``{"control.law": "paper"}``), re-validated."""
         data = self.model_dump(mode="python")
         for key, value in changes.items():
             node = data
@@ -254,7 +261,9 @@ def _format_errors(err: ValidationError, source: str) -> str:
 
 def _validate(data: Any, *, source: str) -> Scenario:
     if not isinstance(data, dict):
-        raise ScenarioError(f"scenario {source}: top level must be a mapping, got {type(data).__name__}")
+        raise ScenarioError(
+            f"scenario {source}: top level must be a mapping, got {type(data).__name__}"
+        )
     # YAML lists arrive as lists; the schema wants tuples in strict mode.
     try:
         return Scenario.model_validate(_lists_to_tuples(data))
@@ -290,14 +299,14 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
     return cand
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
+class _UniqueKeyLoader(yaml.SafeLoader):  # type: ignore[misc]
     """SafeLoader that rejects a mapping with the same key twice (YAML would keep the last)."""
 
 
 def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
     seen: set[Any] = set()
     for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)  # type: ignore[no-untyped-call]
+        key = loader.construct_object(key_node, deep=deep)
         if key in seen:
             raise ScenarioError(f"duplicate key {key!r} (line {key_node.start_mark.line + 1})")
         seen.add(key)
@@ -306,13 +315,13 @@ def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: b
 
 _UniqueKeyLoader.add_constructor(
     yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-    _construct_mapping,  # type: ignore[arg-type]
+    _construct_mapping,
 )
 
 
 def _read_yaml(path: Path) -> Any:
     try:
-        return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 (safe loader)
+        return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)
     except ScenarioError as exc:
         raise ScenarioError(f"scenario {path}: {exc}") from None
     except yaml.YAMLError as exc:
@@ -338,12 +347,16 @@ def load_scenario_data(name_or_path: str | Path, _chain: tuple[Path, ...] = ()) 
         raise ScenarioError(f"scenario {path}: 'extends' cycle: {[str(p) for p in _chain]}")
     data = _read_yaml(path)
     if not isinstance(data, dict):
-        raise ScenarioError(f"scenario {path}: top level must be a mapping, got {type(data).__name__}")
+        raise ScenarioError(
+            f"scenario {path}: top level must be a mapping, got {type(data).__name__}"
+        )
     base_ref = data.pop("extends", None)
     if base_ref is None:
         return data
     if not isinstance(base_ref, str):
-        raise ScenarioError(f"scenario {path}: extends: must be a scenario name or path, got {base_ref!r}")
+        raise ScenarioError(
+            f"scenario {path}: extends: must be a scenario name or path, got {base_ref!r}"
+        )
     ref = Path(base_ref)
     if not ref.is_absolute() and (path.parent / ref).suffix in (".yaml", ".yml"):
         ref = path.parent / ref

@@ -14,7 +14,9 @@ Laws (``Gamma = diag(gains)``):
 - ``"none"``: the estimate is frozen (E is still reported).
 
 Every update is followed by :func:`project_theta` (mass within bounds, inertia physically
-consistent) and skipped while ``|E| <= dead_zone``.
+consistent) and skipped while ``|E| <= dead_zone``. The gradient law projects its own estimate;
+RLS keeps its unconstrained least-squares estimate (``theta_raw``) and reports the projection
+of it, because a Euclidean projection inside the RLS recursion can make it diverge.
 """
 
 from __future__ import annotations
@@ -204,46 +206,67 @@ def is_physically_consistent(
     return _moments_consistent(moments, eps)
 
 
+#: Half-spaces ``A l >= b`` of consistent principal moments: three floors ``l_i >= eps`` and
+#: three triangle inequalities ``l_j + l_k - l_i >= 0``.
+_MOMENT_A = np.array(
+    [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [-1.0, 1.0, 1.0],
+        [1.0, -1.0, 1.0],
+        [1.0, 1.0, -1.0],
+    ]
+)
+
+
+def _face_operators() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """For every linearly independent active set S of 1-3 constraints: ``Q_S`` (3, 6) with
+    ``x = l + Q_S (b - A l)`` the projection of ``l`` onto ``{A_S x = b_S}`` (zero columns off
+    S), stacked as (n_sets, 3, 6), and the masks (n_sets, 6)."""
+    ops: list[NDArray[np.float64]] = []
+    masks: list[NDArray[np.float64]] = []
+    for size in (1, 2, 3):
+        for active in itertools.combinations(range(6), size):
+            idx = list(active)
+            A_s = _MOMENT_A[idx]
+            gram = A_s @ A_s.T
+            if abs(float(np.linalg.det(gram))) < 1e-9:
+                continue
+            Q = np.zeros((3, 6))
+            Q[:, idx] = A_s.T @ np.linalg.inv(gram)
+            mask = np.zeros(6)
+            mask[idx] = 1.0
+            ops.append(Q)
+            masks.append(mask)
+    return np.array(ops), np.array(masks)
+
+
+_FACE_Q, _FACE_MASK = _face_operators()
+
+
 def _project_moments(moments: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
     """Euclidean projection of principal moments onto ``{l_i >= eps, l_i <= l_j + l_k}``.
 
-    The feasible set is a polyhedron in R^3 with six half-spaces ``A l >= b``; the projection
-    is the closest of the projections onto the faces (active sets of up to three constraints)
-    that are feasible. Exhaustive and exact; 42 tiny solves.
+    The feasible set is a polyhedron in R^3 with six half-spaces; its projection is the closest
+    feasible one among the projections onto its faces (active sets of up to three independent
+    constraints). Exhaustive, exact and vectorised over the 38 faces.
     """
-    A = np.array(
-        [
-            [1.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0],
-            [0.0, 0.0, 1.0],
-            [-1.0, 1.0, 1.0],
-            [1.0, -1.0, 1.0],
-            [1.0, 1.0, -1.0],
-        ]
-    )
     if _moments_consistent(moments, eps):
         return moments.copy()
     # Aim a hair inside the set so that round-off of the rebuild (relative to the INPUT's
     # scale, which may be far larger than the result's) cannot push the result outside.
     margin = _PROJECTION_MARGIN * max(float(np.max(np.abs(moments))), eps)
     b = np.array([eps, eps, eps, 0.0, 0.0, 0.0]) + margin
-    tol = _tolerance(moments, eps) * 1e-3
-    best: NDArray[np.float64] | None = None
-    best_dist = math.inf
-    for size in (1, 2, 3):
-        for active in itertools.combinations(range(6), size):
-            A_s = A[list(active)]
-            gram = A_s @ A_s.T
-            if np.linalg.matrix_rank(gram) < size:
-                continue
-            x = moments + A_s.T @ np.linalg.solve(gram, b[list(active)] - A_s @ moments)
-            if np.all(A @ x >= b - tol):
-                dist = float(np.linalg.norm(x - moments))
-                if dist < best_dist:
-                    best, best_dist = x, dist
-    if best is None:  # pragma: no cover - the set is non-empty for every eps >= 0
+    residual = b - _MOMENT_A @ moments  # (6,)
+    candidates = moments + np.einsum("sij,sj->si", _FACE_Q, _FACE_MASK * residual)  # (S, 3)
+    tol = 1e-3 * _tolerance(moments, eps)
+    feasible = np.all(candidates @ _MOMENT_A.T >= b - tol, axis=1)
+    if not np.any(feasible):  # pragma: no cover - the set is non-empty for every eps >= 0
         raise ControlError(f"inertia projection found no feasible point for moments {moments}")
-    return best
+    dist = np.where(feasible, np.linalg.norm(candidates - moments, axis=1), np.inf)
+    out: NDArray[np.float64] = candidates[int(np.argmin(dist))]
+    return out
 
 
 def project_inertia(inertia_b: ArrayLike, eps: float = 0.0) -> NDArray[np.float64]:

@@ -138,7 +138,9 @@ class PositionController:
         self.length_scale_m = float(length_scale_m)
         self.adapt = AdaptationState.initial(theta_initial, adaptation)
 
-    def adapt_from(self, prev: ObjectState, xdd_prev: ArrayLike, F_e_prev: ArrayLike, dt: float) -> FloatArray:
+    def adapt_from(
+        self, prev: ObjectState, xdd_prev: ArrayLike, F_e_prev: ArrayLike, dt: float
+    ) -> FloatArray:
         """Update ``theta_hat`` from step k-1's regressor and measured object wrench; returns E."""
         geo = grasp_geometry(self.platforms, prev.R_WO, self.length_scale_m)
         F_star = geo.G @ np.asarray(F_e_prev, dtype=np.float64)
@@ -178,14 +180,18 @@ class PositionController:
             eta_list.append(eta)
         eta = np.concatenate(eta_list)
         gdot = grasp_velocity_bias(geo.r_W, state.w_W)
-        common = dict(G=geo.G, H=H_list, J=J_list, eta=eta, gdot=gdot)
-        args = (theta, state.R_WO, state.w_W, v_cmd, self.gravity_W)
+        th, R, w, g = theta, state.R_WO, state.w_W, self.gravity_W
         if self.law == "paper":
-            F = paper_law(*args, **common)
+            F = paper_law(th, R, w, v_cmd, g, G=geo.G, H=H_list, J=J_list, eta=eta, gdot=gdot)
         elif self.law == "distributed":
-            F = distributed_law(*args, G_W_pinv=geo.G_pinv, P=geo.P, **common)
+            F = distributed_law(
+                th, R, w, v_cmd, g,
+                G=geo.G, G_W_pinv=geo.G_pinv, P=geo.P, H=H_list, J=J_list, eta=eta, gdot=gdot,
+            )  # fmt: skip
         else:
-            F = paper_law_literal_uncorrected(*args, **common)
+            F = paper_law_literal_uncorrected(
+                th, R, w, v_cmd, g, G=geo.G, H=H_list, J=J_list, eta=eta, gdot=gdot
+            )
         wrench = object_wrench_demand(theta, state.R_WO, state.w_W, v_cmd, self.gravity_W)
         return PositionOutput(
             F_motion=F, theta_hat=theta.copy(), v_cmd=v_cmd, wrench_cmd=wrench, desired=des, E=E
@@ -233,9 +239,7 @@ class InternalForceController:
         F = np.concatenate(
             [np.linalg.solve(H, out[6 * i : 6 * i + 6]) for i, H in enumerate(H_list)]
         )
-        return InternalOutput(
-            F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=geo.P
-        )
+        return InternalOutput(F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=geo.P)
 
 
 @dataclass(frozen=True, eq=False)

@@ -179,6 +179,7 @@ class PlatformModel:
     # derived constants of the hot path, computed in __post_init__
     _inertia_ref_P: FloatArray = field(init=False, repr=False)
     _joint_radius_sq: FloatArray = field(init=False, repr=False)
+    _ones_rsq: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         def put(attr: str, value: object) -> None:
@@ -233,6 +234,9 @@ class PlatformModel:
         radius_sq = np.einsum("ij,ij->i", self.platform_joints_P, self.platform_joints_P)
         radius_sq.setflags(write=False)
         put("_joint_radius_sq", radius_sq)  # |rho_k|^2 = |p_k|^2 at any pose
+        ones_rsq = np.stack((np.ones(_N_LEGS), radius_sq), axis=1)
+        ones_rsq.setflags(write=False)
+        put("_ones_rsq", ones_rsq)
 
     @property
     def leg_mass(self) -> float:
@@ -442,7 +446,7 @@ def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) ->
     R = np.asarray(R_WP, dtype=np.float64)
     rho = model.platform_joints_P @ R.T
     legs = rho + (np.asarray(p_W, dtype=np.float64) - model.base_joints_W)
-    lengths = np.sqrt(np.einsum("ij,ij->i", legs, legs))
+    lengths = np.sqrt((legs * legs).sum(axis=1))
     unit = legs / lengths[:, None]
     h_t = np.empty((_N_LEGS, 6))  # H^T, one row per leg
     h_t[:, :3] = unit
@@ -586,116 +590,110 @@ def platform_dynamics(
     tw = np.asarray(twist, dtype=np.float64)
     vx, vy, vz, wx, wy, wz = tw.tolist()
     ww = wx * wx + wy * wy + wz * wz
-    w = tw[3:]
-    w_hat = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
-    # w x (w x x) = W2 x, W2 = w w^T - |w|^2 I (symmetric)
-    W2 = np.array(
-        [
-            [wx * wx - ww, wx * wy, wx * wz],
-            [wx * wy, wy * wy - ww, wy * wz],
-            [wx * wz, wy * wz, wz * wz - ww],
-        ]
-    )
+    gx, gy, gz = model.gravity_W.tolist()
     rho = kin.rho_W
     s = kin.unit_W
     H = kin.H
-    g = model.gravity_W
-    gx, gy, gz = g.tolist()
-    rho_sq = model._joint_radius_sq
 
-    # ---- per-leg scalars (vectorised over k) ----
-    m1 = model.cylinder_mass
-    e1 = model.cylinder_com_offset
+    # ---- leg constants: mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l, gam = -(b1 + 2 b2/l) l_dot/l
     m2 = model.rod_mass
-    e2 = model.rod_com_offset
-    m1e1 = m1 * e1
-    m1e1e1_it = m1e1 * e1 + model.cylinder_inertia + model.rod_inertia
+    m1e1 = model.cylinder_mass * model.cylinder_com_offset
+    m2e2 = m2 * model.rod_com_offset
+    b1 = -2.0 * m2e2
+    b2 = m1e1 * model.cylinder_com_offset + model.cylinder_inertia + model.rod_inertia
+    b2 += m2e2 * model.rod_com_offset
+    b3 = m1e1 - m2e2
+
+    # ---- per-leg scalars, vectorised over the legs k ----
     inv_l = 1.0 / kin.lengths
     inv_l2 = inv_l * inv_l
     l_dot = H.T @ tw
-    # rho.w and rho.(v x w)
-    rw, rvw = (
-        rho @ np.array([[wx, vy * wz - vz * wy], [wy, vz * wx - vx * wz], [wz, vx * wy - vy * wx]])
-    ).T
+    v_a = rho @ np.array([[0.0, wz, -wy], [-wz, 0.0, wx], [wy, -wx, 0.0]]) + tw[:3]  # v + w x rho
+    perp_sq = (v_a * v_a).sum(axis=1) - l_dot * l_dot  # l^2 |w_L|^2
     sw, sg = (s @ np.array([[wx, gx], [wy, gy], [wz, gz]])).T
-    s_rho = np.einsum("ij,ij->i", s, rho)
-    # |v_a|^2 with v_a = v + w x rho; |s_dot|^2 = |w_L|^2 = (|v_a|^2 - l_dot^2) / l^2
-    va_sq = (vx * vx + vy * vy + vz * vz) + 2.0 * rvw + ww * rho_sq - rw * rw
-    s_dot2 = (va_sq - l_dot * l_dot) * inv_l2
-    le2 = kin.lengths - e2
-    mu = (m1e1e1_it + m2 * le2 * le2) * inv_l2
-    nu = m2 - mu
-    kappa = (m1e1 + m2 * le2) * inv_l
-    gam = (2.0 * (m2 * e2) * le2 - 2.0 * m1e1e1_it) * l_dot * inv_l2
-    s_cen = sw * rw - ww * s_rho  # s . (w x (w x rho))
-    c_va = gam * inv_l
+    rw = rho @ tw[3:]
+    s_cen = sw * rw - ww * (s * rho).sum(axis=1)  # s . (w x (w x rho))
+    mu_m2 = (b1 + b2 * inv_l) * inv_l
+    mu = mu_m2 + m2
+    kappa_m2 = b3 * inv_l
+    c_va = -(b1 + 2.0 * b2 * inv_l) * l_dot * inv_l2  # gam / l
     # z_k = M_ak (w x (w x rho_k)) + q_k = mu cen_k + a_k s_k + c_k v_a,k - kappa_k g
-    a_s = nu * s_cen + (m2 * e2) * s_dot2 + (kappa - m2) * sg - c_va * l_dot
-    weights = np.array([mu, c_va, kappa, mu * rw, c_va * rw])
-    mom = weights @ rho  # rows: sum mu rho, sum c rho, sum kappa rho, S_mu w, S_c w
-    mu_sum = float(mu.sum())
-    c_sum = float(c_va.sum())
-    kappa_sum = float(kappa.sum())
-    mu_rsq = float(mu @ rho_sq)
-    c_rsq = float(c_va @ rho_sq)
-    h_mu, h_c, h_k, smu_w, sc_w = mom
+    a_s = m2e2 * perp_sq * inv_l2 + kappa_m2 * sg - mu_m2 * s_cen - c_va * l_dot
+    weights = np.array([mu, c_va, kappa_m2 + m2, mu * rw, c_va * rw])
+    (hmx, hmy, hmz), (hcx, hcy, hcz), (hkx, hky, hkz), (smx, smy, smz), (scx, scy, scz) = (
+        weights @ rho
+    ).tolist()  # sum mu rho, sum c rho, sum kappa rho, S_mu w, S_c w  (S = sum rho rho^T)
+    (mu_sum, mu_rsq), (c_sum, c_rsq), (kappa_sum, _) = (weights[:3] @ model._ones_rsq).tolist()
 
-    # ---- platform body (first moment m c, inertia about o) ----
+    # ---- platform body: CoM offset c, inertia about o ----
     m = model.mass
-    c = R @ model.com_P
-    first = m * c + h_mu  # first moment of body + leg point masses about o
-    ic_w = R @ (model.inertia_com_P @ (R.T @ w))  # I_c(world) w
-
-    # ---- eta = H a + sum of moment terms + platform body ----
-    # force: W2 (m c + sum mu rho) + w x sum c rho + (sum c) v - (m + sum kappa) g
-    # torque: w x (I_c w - S_mu w) + (sum c |rho|^2) w - S_c w + h_c x v - h_k x g
-    #         + m c x (w x (w x c) - g), with c x (w x (w x c)) = (w.c) (c x w)
-    cx, cy, cz = c.tolist()
-    hcx, hcy, hcz = h_c.tolist()
-    hkx, hky, hkz = h_k.tolist()
+    cx, cy, cz = (R @ model.com_P).tolist()
+    i_ref = R @ model._inertia_ref_P @ R.T
+    ix, iy, iz = (i_ref @ tw[3:]).tolist()
     wc = wx * cx + wy * cy + wz * cz
-    t_pts = np.array(
+    cc = cx * cx + cy * cy + cz * cz
+    # I_c w = I_ref w - m (|c|^2 w - c (c.w)), minus S_mu w
+    ix -= m * (cc * wx - cx * wc) + smx
+    iy -= m * (cc * wy - cy * wc) + smy
+    iz -= m * (cc * wz - cz * wc) + smz
+
+    # ---- eta = H a + moment terms + platform body ----
+    # force : w x (w x (m c + h_mu)) + w x h_c + (sum c) v - (m + sum kappa) g
+    # torque: w x (I_c w - S_mu w) + (sum c |rho|^2) w - S_c w + h_c x v - h_k x g
+    #         + m c x (w x (w x c) - g),  c x (w x (w x c)) = (w.c) c x w
+    fx, fy, fz = m * cx + hmx, m * cy + hmy, m * cz + hmz
+    wf = wx * fx + wy * fy + wz * fz
+    mg = m + kappa_sum
+    rest = np.array(
         [
-            hcy * vz
+            wx * wf - ww * fx + wy * hcz - wz * hcy + c_sum * vx - mg * gx,
+            wy * wf - ww * fy + wz * hcx - wx * hcz + c_sum * vy - mg * gy,
+            wz * wf - ww * fz + wx * hcy - wy * hcx + c_sum * vz - mg * gz,
+            wy * iz
+            - wz * iy
+            + c_rsq * wx
+            - scx
+            + hcy * vz
             - hcz * vy
-            - (hky * gz - hkz * gy)
-            + m * (wc * (cy * wz - cz * wy) - (cy * gz - cz * gy)),
-            hcz * vx
+            - hky * gz
+            + hkz * gy
+            + m * (wc * (cy * wz - cz * wy) - cy * gz + cz * gy),
+            wz * ix
+            - wx * iz
+            + c_rsq * wy
+            - scy
+            + hcz * vx
             - hcx * vz
-            - (hkz * gx - hkx * gz)
-            + m * (wc * (cz * wx - cx * wz) - (cz * gx - cx * gz)),
-            hcx * vy
+            - hkz * gx
+            + hkx * gz
+            + m * (wc * (cz * wx - cx * wz) - cz * gx + cx * gz),
+            wx * iy
+            - wy * ix
+            + c_rsq * wz
+            - scz
+            + hcx * vy
             - hcy * vx
-            - (hkx * gy - hky * gx)
-            + m * (wc * (cx * wy - cy * wx) - (cx * gy - cy * gx)),
+            - hkx * gy
+            + hky * gx
+            + m * (wc * (cx * wy - cy * wx) - cx * gy + cy * gx),
         ]
     )
-    eta = H @ a_s
-    eta[:3] += W2 @ first + w_hat @ h_c + c_sum * tw[:3] - (m + kappa_sum) * g
-    eta[3:] += w_hat @ (ic_w - smu_w) + c_rsq * w - sc_w + t_pts
+    eta: FloatArray = H @ a_s + rest
 
-    # ---- J ----
-    J: FloatArray = (H * nu) @ H.T
-    m_tot = m + mu_sum
-    hx, hy, hz = first.tolist()
-    rot = R @ model._inertia_ref_P @ R.T - rho.T @ (mu[:, None] * rho)
-    J[0, 0] += m_tot
-    J[1, 1] += m_tot
-    J[2, 2] += m_tot
-    J[0, 4] += hz
-    J[0, 5] -= hy
-    J[1, 3] -= hz
-    J[1, 5] += hx
-    J[2, 3] += hy
-    J[2, 4] -= hx
-    J[4, 0] += hz
-    J[5, 0] -= hy
-    J[3, 1] -= hz
-    J[5, 1] += hx
-    J[3, 2] += hy
-    J[4, 2] -= hx
-    rot[0, 0] += mu_rsq
-    rot[1, 1] += mu_rsq
-    rot[2, 2] += mu_rsq
-    J[3:, 3:] += rot
-    return J, eta
+    # ---- J = H diag(nu) H^T + point masses mu_k at rho_k + platform body ----
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (
+        i_ref - rho.T @ (mu[:, None] * rho)
+    ).tolist()
+    mt = m + mu_sum
+    block = np.array(
+        [
+            [mt, 0.0, 0.0, 0.0, fz, -fy],
+            [0.0, mt, 0.0, -fz, 0.0, fx],
+            [0.0, 0.0, mt, fy, -fx, 0.0],
+            [0.0, -fz, fy, r00 + mu_rsq, r01, r02],
+            [fz, 0.0, -fx, r10, r11 + mu_rsq, r12],
+            [-fy, fx, 0.0, r20, r21, r22 + mu_rsq],
+        ]
+    )
+    J: FloatArray = (H * mu_m2) @ H.T
+    return block - J, eta

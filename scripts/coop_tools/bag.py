@@ -1,0 +1,1000 @@
+"""Bags of a run: write a :class:`RunSeries` as a rosbag2 bag, read any run bag back.
+
+:func:`write_bag` writes every topic of ``run_topics(platforms)`` (DESIGN.md "Topics") plus
+``/run_info``, step by step, with the message definitions and reliable QoS profiles embedded, so
+that ``ros2 bag play`` on a full ROS install (with ``coop_stewart_msgs`` built) replays it.
+:func:`read_bag` reads a bag of either storage plugin, written by :func:`write_bag` or recorded
+from the multi-process system, back into a :class:`RunSeries`. Messages are matched by their
+step index (the ``step`` field, or the header stamp divided by ``dt``), never by the bag's record
+timestamps, which a ROS recorder sets to receive times.
+
+What the bag carries and :func:`read_bag` reconstructs, per step k (``t_k = k dt``):
+
+- ``/object/state`` (ObjectState, step k): ``p_W``, ``q_WO``, ``v_W``, ``w_W``; its ``accel`` is
+  the acceleration of step k-1, so ``acc_W[k]`` comes from the state of step k+1. The last step's
+  acceleration is in no topic and reads back as NaN unless the bag holds state k+1.
+- ``/object/pose_desired`` (PoseStamped): ``p_d_W``, ``q_d_WO``.
+- ``/object/contact_wrenches`` (ContactWrenches, world): ``F_e``.
+- ``/<p>/internal_wrench`` (WrenchStamped, grasp frame): ``F_int`` (rotated back to world).
+- ``/object/wrench_command`` (WrenchStamped, object frame, about the CoM): ``wrench_cmd``.
+- ``/position_controller/estimate`` (InertiaStamped): ``theta_hat``.
+- ``/<p>/contribution`` (PlatformContribution): ``leg_length``, ``leg_velocity``, ``leg_force``,
+  ``cond_H``, ``contrib_inertia``, ``contrib_bias``.
+- ``/position_controller/leg_forces``, ``/internal_force_controller/leg_forces``
+  (LegForces): ``leg_motion``, ``leg_internal``; ``/coordinator/leg_forces``: ``saturated``.
+- ``/position_controller/state`` (ControllerState): ``v_cmd`` (output).
+- ``/internal_force_controller/state`` (ControllerState): ``int_ref``, ``int_meas``, ``int_out``.
+
+The other topics (``/clock``, ``/object/pose``, ``/<p>/grasp_wrench``, ``/<p>/legs``,
+``/<p>/command``, ``/object/inertia_true``, ``/diagnostics``, ``/run_status``) repeat the same
+data for people and tools that echo or plot them; :func:`read_bag` does not need them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from coop_stewart_sim import topics as tp
+from numpy.typing import NDArray
+from rosbags.interfaces import (
+    Connection,
+    MessageDefinitionFormat,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
+from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+from scipy.spatial.transform import Rotation
+from tqdm import tqdm
+
+from coop_tools.metrics import theta_true_series
+from coop_tools.series import RunInfo, RunSeries
+from coop_tools.workspace import ROOT
+
+__all__ = [
+    "COND_H_WARN",
+    "DIAGNOSTICS_PERIOD_STEPS",
+    "MSG_DIR",
+    "RUN_INFO",
+    "STROKE_MARGIN_WARN_M",
+    "BagError",
+    "grasp_rotations",
+    "iter_topic",
+    "make_typestore",
+    "message_counts",
+    "read_bag",
+    "write_bag",
+]
+
+#: The custom messages' sources; their types are named ``coop_stewart_msgs/msg/<Stem>``.
+MSG_DIR = ROOT / "src" / "coop_stewart_msgs" / "msg"
+MSG_PACKAGE = "coop_stewart_msgs"
+#: Topic of the run description (std_msgs/String holding the JSON of RunInfo), once at step 0.
+RUN_INFO = "/run_info"
+RUN_INFO_TYPE = "std_msgs/msg/String"
+#: /diagnostics is published every this many steps and at the last step.
+DIAGNOSTICS_PERIOD_STEPS = 100
+#: A platform is WARN when a leg is closer than this to a stroke end (m) ...
+STROKE_MARGIN_WARN_M = 0.05
+#: ... or when cond(H) (moment rows scaled by the platform radius) exceeds this (-).
+COND_H_WARN = 100.0
+#: Node name in /run_status of a bag written by :func:`write_bag`.
+STATUS_NODE = "embedded"
+FINAL_STATES = ("FINISHED", "STOPPED", "FAULT")
+STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+ROSBAG2_VERSION: Literal[9] = 9
+#: Depth of the offered KEEP_LAST QoS of the per-step topics.
+QOS_DEPTH = 10
+#: Tolerance, as a fraction of dt, on a header stamp being a whole number of steps.
+STAMP_TOLERANCE_STEPS = 1e-3
+#: rmw's "infinite" duration as rosbag2 (Jazzy) writes it into offered_qos_profiles.
+_QOS_INFINITE = QosTime(sec=9223372036, nsec=854775807)
+_NS_PER_S = 1_000_000_000
+_ORTHONORMAL_TOL = 1e-6
+_PROGRESS_CHUNK = 1000
+_SATURATED = "#saturated"  # key of the saturation flags of /coordinator/leg_forces
+
+F64 = NDArray[np.float64]
+
+
+class BagError(ValueError):
+    """A bag cannot be read as a run: missing path or topic, wrong type, inconsistent steps.
+
+    The message names the path or the topic (and the step) that is wrong.
+    """
+
+
+def _qos(durability: QosDurability, depth: int) -> Qos:
+    return Qos(
+        history=QosHistory.KEEP_LAST,
+        depth=depth,
+        reliability=QosReliability.RELIABLE,
+        durability=durability,
+        deadline=_QOS_INFINITE,
+        lifespan=_QOS_INFINITE,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=_QOS_INFINITE,
+        avoid_ros_namespace_conventions=False,
+    )
+
+
+#: Per-step topics: reliable, volatile. Run description and status: reliable, latched.
+QOS_STREAM = _qos(QosDurability.VOLATILE, QOS_DEPTH)
+QOS_LATCHED = _qos(QosDurability.TRANSIENT_LOCAL, 1)
+_LATCHED_TOPICS = {RUN_INFO, tp.RUN_STATUS}
+
+
+@functools.cache
+def make_typestore() -> Typestore:
+    """ROS 2 Jazzy types plus ``coop_stewart_msgs`` parsed from :data:`MSG_DIR` (cached).
+
+    Raises:
+        BagError: :data:`MSG_DIR` holds no ``.msg`` file or one does not parse.
+    """
+    store = get_typestore(Stores.ROS2_JAZZY)
+    files = sorted(MSG_DIR.glob("*.msg"))
+    if not files:
+        raise BagError(f"no .msg file in {MSG_DIR}")
+    types: dict[str, Any] = {}
+    for path in files:
+        try:
+            types.update(get_types_from_msg(path.read_text(), f"{MSG_PACKAGE}/msg/{path.stem}"))
+        except TypesysError as exc:
+            raise BagError(f"{path}: {exc}") from exc
+    store.register(types)
+    return store
+
+
+def grasp_rotations(info: RunInfo) -> F64:
+    """``R_OG`` of every grasp, (N,3,3): ``info.extra["R_OG"]`` ((3,3) or (N,3,3)) or identity.
+
+    Raises:
+        ValueError: ``R_OG`` has another shape or is not a rotation.
+    """
+    n = len(info.platforms)
+    raw = info.extra.get("R_OG")
+    if raw is None:
+        return np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    R = np.asarray(raw, dtype=np.float64)
+    if R.shape == (3, 3):
+        R = np.broadcast_to(R, (n, 3, 3)).copy()
+    if R.shape != (n, 3, 3):
+        raise ValueError(f"RunInfo.extra['R_OG'] has shape {R.shape}, expected (3, 3) or ({n}, 3, 3)")
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max()
+    if err > _ORTHONORMAL_TOL or np.any(np.linalg.det(R) < 0.0):
+        raise ValueError(f"RunInfo.extra['R_OG'] is not a rotation (|R^T R - I| = {err:.3g})")
+    return R
+
+
+def _rotate(R: F64, wrench: F64, *, transpose: bool) -> F64:
+    """Rotate force and moment of ``wrench`` (...,6) by ``R`` (...,3,3) or by ``R^T``."""
+    sub = "...ji,...j->...i" if transpose else "...ij,...j->...i"
+    out = np.empty_like(wrench)
+    out[..., :3] = np.einsum(sub, R, wrench[..., :3])
+    out[..., 3:] = np.einsum(sub, R, wrench[..., 3:])
+    return out
+
+
+def _rotations(q: F64, name: str) -> Rotation:
+    norms = np.linalg.norm(q, axis=-1)
+    if q.shape[0] and not np.all(norms > 0.0):
+        k = int(np.argmin(norms > 0.0))
+        raise ValueError(f"RunSeries.{name}[{k}] is not a quaternion: {q[k].tolist()}")
+    return Rotation.from_quat(q)
+
+
+def _check_shapes(series: RunSeries) -> None:
+    k, n = series.n_steps, series.n_platforms
+    if k == 0:
+        raise ValueError("RunSeries has no step")
+    expected = {
+        "t": (k,),
+        "p_W": (k, 3),
+        "q_WO": (k, 4),
+        "v_W": (k, 3),
+        "w_W": (k, 3),
+        "acc_W": (k, 6),
+        "p_d_W": (k, 3),
+        "q_d_WO": (k, 4),
+        "F_e": (k, n, 6),
+        "F_int": (k, n, 6),
+        "wrench_cmd": (k, 6),
+        "theta_hat": (k, 7),
+        "leg_length": (k, n, 6),
+        "leg_velocity": (k, n, 6),
+        "leg_force": (k, n, 6),
+        "leg_motion": (k, n, 6),
+        "leg_internal": (k, n, 6),
+        "saturated": (k, n, 6),
+        "cond_H": (k, n),
+        "contrib_inertia": (k, n, 6, 6),
+        "contrib_bias": (k, n, 6),
+        "v_cmd": (k, 6),
+        "int_ref": (k, n, 6),
+        "int_meas": (k, n, 6),
+        "int_out": (k, n, 6),
+    }
+    for name, shape in expected.items():
+        got = np.shape(getattr(series, name))
+        if got != shape:
+            raise ValueError(f"RunSeries.{name} has shape {got}, expected {shape}")
+
+
+def _info_json(info: RunInfo) -> str:
+    def default(value: object) -> object:
+        if isinstance(value, np.ndarray):
+            return value.tolist()
+        if isinstance(value, np.generic):
+            return value.item()
+        raise TypeError(f"RunInfo field of type {type(value).__name__} is not JSON serialisable")
+
+    return json.dumps(dataclasses.asdict(info), default=default)
+
+
+def _info_from_json(text: str) -> RunInfo:
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise BagError(f"{RUN_INFO}: not JSON: {exc}") from exc
+    if not isinstance(raw, dict):
+        raise BagError(f"{RUN_INFO}: expected a JSON object, got {type(raw).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(RunInfo)}
+    required = [n for n, f in fields.items() if f.default is dataclasses.MISSING]
+    required = [n for n in required if fields[n].default_factory is dataclasses.MISSING]
+    if missing := [n for n in required if n not in raw]:
+        raise BagError(f"{RUN_INFO}: missing keys {missing}")
+    extra = dict(raw.get("extra") or {})
+    extra.update({k: v for k, v in raw.items() if k not in fields})  # newer writers' keys
+    try:
+        return RunInfo(
+            scenario=str(raw["scenario"]),
+            law=str(raw["law"]),
+            dt_s=float(raw["dt_s"]),
+            duration_s=float(raw["duration_s"]),
+            steps=int(raw["steps"]),
+            platforms=tuple(str(p) for p in raw["platforms"]),
+            grasp_O_m=tuple(
+                (float(r[0]), float(r[1]), float(r[2])) for r in raw["grasp_O_m"]
+            ),
+            leg_min_m=tuple(float(x) for x in raw["leg_min_m"]),
+            leg_max_m=tuple(float(x) for x in raw["leg_max_m"]),
+            force_continuous_N=tuple(float(x) for x in raw["force_continuous_N"]),
+            force_peak_N=tuple(float(x) for x in raw["force_peak_N"]),
+            theta_true=tuple(float(x) for x in raw["theta_true"]),
+            mode=str(raw["mode"]),
+            scenario_yaml=str(raw.get("scenario_yaml", "")),
+            extra=extra,
+        )
+    except (TypeError, ValueError, IndexError) as exc:
+        raise BagError(f"{RUN_INFO}: malformed RunInfo: {exc}") from exc
+
+
+# --------------------------------------------------------------------------------------------
+# writing
+
+
+def _workspace_status(
+    series: RunSeries, k_from: int, k_to: int
+) -> list[tuple[int, str, dict[str, str]]]:
+    """(level, message, values) per platform over the steps ``k_from..k_to`` (inclusive)."""
+    info = series.info
+    sl = slice(k_from, k_to + 1)
+    out = []
+    for i in range(series.n_platforms):
+        lengths = series.leg_length[sl, i]
+        margin = float(
+            np.min(np.minimum(lengths - info.leg_min_m[i], info.leg_max_m[i] - lengths))
+        )
+        cond = float(np.max(series.cond_H[sl, i]))
+        force = float(np.max(np.abs(series.leg_force[sl, i])))
+        n_sat = int(np.count_nonzero(np.any(series.saturated[sl, i], axis=0)))
+        problems = []
+        if margin < 0.0:
+            problems.append(f"leg outside stroke by {-margin:.4f} m")
+        elif margin < STROKE_MARGIN_WARN_M:
+            problems.append(f"stroke margin {margin:.4f} m < {STROKE_MARGIN_WARN_M} m")
+        if cond > COND_H_WARN:
+            problems.append(f"cond(H) {cond:.1f} > {COND_H_WARN:g}")
+        if n_sat:
+            problems.append(f"{n_sat} leg(s) saturated")
+        level = 2 if margin < 0.0 else (1 if problems else 0)
+        values = {
+            "stroke_margin_min_m": f"{margin:.9g}",
+            "cond_H": f"{cond:.9g}",
+            "force_abs_max_N": f"{force:.9g}",
+            "saturated_legs": str(n_sat),
+        }
+        out.append((level, "; ".join(problems) or "ok", values))
+    return out
+
+
+def write_bag(
+    series: RunSeries,
+    path: Path | str,
+    *,
+    storage: Literal["mcap", "sqlite3"] = "mcap",
+    final_state: Literal["FINISHED", "STOPPED", "FAULT"] = "FINISHED",
+    final_message: str = "",
+) -> Path:
+    """Write ``series`` as a rosbag2 (version 9) bag at the new directory ``path``.
+
+    Every topic of ``run_topics(series.info.platforms)`` gets one message per step (``/diagnostics``
+    every :data:`DIAGNOSTICS_PERIOD_STEPS` steps and at the last one, ``/run_status`` RUNNING at
+    step 0 and ``final_state`` at the last step), plus ``/run_info`` at step 0. Record
+    timestamps are the sim time of the step (ns). Returns ``path``.
+
+    Raises:
+        FileExistsError: ``path`` exists.
+        ValueError: unknown ``storage`` or ``final_state``; an array of ``series`` has the
+            wrong shape, a quaternion is zero, ``RunInfo.extra['R_OG']`` is not a rotation.
+    """
+    path = Path(path)
+    if storage not in STORAGE_PLUGINS:
+        raise ValueError(f"storage {storage!r} is not one of {sorted(STORAGE_PLUGINS)}")
+    if final_state not in FINAL_STATES:
+        raise ValueError(f"final_state {final_state!r} is not one of {FINAL_STATES}")
+    if path.exists():
+        raise FileExistsError(f"{path} exists already; a bag is written to a new directory")
+    _check_shapes(series)
+    store = make_typestore()
+    info = series.info
+    plan = _message_plan(series, store, final_state, final_message)
+    writer = Writer(path, version=ROSBAG2_VERSION, storage_plugin=STORAGE_PLUGINS[storage])
+    writer.open()
+    try:
+        conns: dict[str, Connection] = {}
+        all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
+        for topic, msgtype in all_topics.items():
+            qos = QOS_LATCHED if topic in _LATCHED_TOPICS else QOS_STREAM
+            conns[topic] = writer.add_connection(
+                topic, msgtype, typestore=store, offered_qos_profiles=[qos]
+            )
+        t_ns = np.rint(np.asarray(series.t, dtype=np.float64) * _NS_PER_S).astype(np.int64)
+        serialize = store.serialize_cdr
+        write = writer.write
+        every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
+        for k, stamp_ns in enumerate(t_ns.tolist()):
+            for topic, msgtype, build in plan.before(k):
+                write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+            for conn, msgtype, build in every:
+                write(conn, stamp_ns, serialize(build(k), msgtype))
+            for topic, msgtype, build in plan.after(k):
+                write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+    except BaseException:
+        writer.abort()
+        raise
+    writer.close()
+    return path
+
+
+Builder = Callable[[int], object]
+
+
+@dataclasses.dataclass
+class _Plan:
+    """Message builders: ``every`` step, and the occasional ones before/after them at step k."""
+
+    every: list[tuple[str, str, Builder]]
+    first: dict[int, list[tuple[str, str, Builder]]]
+    last: dict[int, list[tuple[str, str, Builder]]]
+
+    def before(self, k: int) -> list[tuple[str, str, Builder]]:
+        return self.first.get(k, [])
+
+    def after(self, k: int) -> list[tuple[str, str, Builder]]:
+        return self.last.get(k, [])
+
+
+def _message_plan(
+    series: RunSeries, store: Typestore, final_state: str, final_message: str
+) -> _Plan:
+    """Precompute every derived array once; return per-topic builders of step-k messages."""
+    T = store.types
+    Time = T["builtin_interfaces/msg/Time"]
+    Header = T["std_msgs/msg/Header"]
+    V3 = T["geometry_msgs/msg/Vector3"]
+    Point = T["geometry_msgs/msg/Point"]
+    Quat = T["geometry_msgs/msg/Quaternion"]
+    Pose = T["geometry_msgs/msg/Pose"]
+    Wrench = T["geometry_msgs/msg/Wrench"]
+    Clock = T["rosgraph_msgs/msg/Clock"]
+    PoseStamped = T["geometry_msgs/msg/PoseStamped"]
+    WrenchStamped = T["geometry_msgs/msg/WrenchStamped"]
+    Inertia = T["geometry_msgs/msg/Inertia"]
+    InertiaStamped = T["geometry_msgs/msg/InertiaStamped"]
+    JointState = T["sensor_msgs/msg/JointState"]
+    Twist = T["geometry_msgs/msg/Twist"]
+    Accel = T["geometry_msgs/msg/Accel"]
+    KeyValue = T["diagnostic_msgs/msg/KeyValue"]
+    DiagStatus = T["diagnostic_msgs/msg/DiagnosticStatus"]
+    DiagArray = T["diagnostic_msgs/msg/DiagnosticArray"]
+    String = T["std_msgs/msg/String"]
+    ObjectState = T[f"{MSG_PACKAGE}/msg/ObjectState"]
+    ContactWrenches = T[f"{MSG_PACKAGE}/msg/ContactWrenches"]
+    LegForces = T[f"{MSG_PACKAGE}/msg/LegForces"]
+    Contribution = T[f"{MSG_PACKAGE}/msg/PlatformContribution"]
+    ControllerState = T[f"{MSG_PACKAGE}/msg/ControllerState"]
+    RunStatus = T[f"{MSG_PACKAGE}/msg/RunStatus"]
+
+    info = series.info
+    K, N = series.n_steps, series.n_platforms
+    platforms = info.platforms
+    f64 = functools.partial(np.ascontiguousarray, dtype=np.float64)
+
+    t_ns = np.rint(f64(series.t) * _NS_PER_S).astype(np.int64)
+    stamps = [Time(int(s // _NS_PER_S), int(s % _NS_PER_S)) for s in t_ns.tolist()]
+    W, O = tp.FRAME_WORLD, tp.FRAME_OBJECT
+
+    rot = _rotations(f64(series.q_WO), "q_WO")
+    rot_d = _rotations(f64(series.q_d_WO), "q_d_WO")
+    R_WO = rot.as_matrix().reshape(K, 3, 3)
+    R_WG = np.einsum("kab,nbc->knac", R_WO, grasp_rotations(info))
+    F_e_G = _rotate(R_WG, f64(series.F_e), transpose=True).tolist()
+    F_int_G = _rotate(R_WG, f64(series.F_int), transpose=True).tolist()
+    F_e_W = f64(series.F_e).tolist()
+    cmd_O = _rotate(R_WO, f64(series.wrench_cmd), transpose=True).tolist()
+    rv = rot.as_rotvec().reshape(K, 3)
+    rv_d = rot_d.as_rotvec().reshape(K, 3)
+    rv_err = (rot * rot_d.inv()).as_rotvec().reshape(K, 3)
+    p = f64(series.p_W)
+    p_d = f64(series.p_d_W)
+    pos_ref = np.hstack([p_d, rv_d])
+    pos_fb = np.hstack([p, rv])
+    pos_err = np.hstack([p - p_d, rv_err])
+    v_cmd = f64(series.v_cmd)
+    acc_prev = np.vstack([np.zeros((1, 6)), f64(series.acc_W)[:-1]]).tolist()
+    p_l, q_l = p.tolist(), f64(series.q_WO).tolist()
+    pd_l, qd_l = p_d.tolist(), f64(series.q_d_WO).tolist()
+    v_l, w_l = f64(series.v_W).tolist(), f64(series.w_W).tolist()
+    theta_hat = f64(series.theta_hat).tolist()
+    theta_true = theta_true_series(info, K).tolist()
+    motion = f64(series.leg_motion).reshape(K, 6 * N)
+    internal = f64(series.leg_internal).reshape(K, 6 * N)
+    command = f64(series.leg_force).reshape(K, 6 * N)
+    saturated = np.ascontiguousarray(series.saturated, dtype=np.bool_).reshape(K, 6 * N)
+    leg_len, leg_vel = f64(series.leg_length), f64(series.leg_velocity)
+    leg_force = f64(series.leg_force)
+    inertia = f64(series.contrib_inertia).reshape(K, N, 36)
+    bias = f64(series.contrib_bias)
+    cond = f64(series.cond_H).tolist()
+    int_ref = f64(series.int_ref).reshape(K, 6 * N)
+    int_meas = f64(series.int_meas).reshape(K, 6 * N)
+    int_out = f64(series.int_out).reshape(K, 6 * N)
+    int_err = int_meas - int_ref
+    no_bools = np.zeros(0, dtype=np.bool_)
+    grasp_frames = [tp.grasp_frame(pn) for pn in platforms]
+    base_frames = [tp.base_frame(pn) for pn in platforms]
+    legs = tp.leg_names()
+    pos_names = ["x[m]", "y[m]", "z[m]", "rx[rad]", "ry[rad]", "rz[rad]"]
+    wrench_units = ["fx[N]", "fy[N]", "fz[N]", "tx[N m]", "ty[N m]", "tz[N m]"]
+    int_names = [f"{pn}.{u}" for pn in platforms for u in wrench_units]
+
+    def wrench(w: list[float]) -> object:
+        return Wrench(V3(w[0], w[1], w[2]), V3(w[3], w[4], w[5]))
+
+    def pose(pos: list[float], q: list[float]) -> object:
+        return Pose(Point(pos[0], pos[1], pos[2]), Quat(q[0], q[1], q[2], q[3]))
+
+    def inertia_msg(k: int, frame: str, th: list[float]) -> object:
+        com = V3(0.0, 0.0, 0.0)
+        return InertiaStamped(
+            Header(stamps[k], frame), Inertia(th[0], com, th[1], th[2], th[3], th[4], th[5], th[6])
+        )
+
+    every: list[tuple[str, str, Builder]] = []
+    topics = tp.run_topics(platforms)
+
+    def add(topic: str, build: Builder) -> None:
+        every.append((topic, topics[topic], build))
+
+    add(tp.CLOCK, lambda k: Clock(stamps[k]))
+    add(
+        tp.OBJECT_STATE,
+        lambda k: ObjectState(
+            Header(stamps[k], W),
+            k,
+            pose(p_l[k], q_l[k]),
+            Twist(V3(*v_l[k]), V3(*w_l[k])),
+            Accel(V3(*acc_prev[k][:3]), V3(*acc_prev[k][3:])),
+        ),
+    )
+    add(tp.OBJECT_POSE, lambda k: PoseStamped(Header(stamps[k], W), pose(p_l[k], q_l[k])))
+    add(
+        tp.OBJECT_POSE_DESIRED,
+        lambda k: PoseStamped(Header(stamps[k], W), pose(pd_l[k], qd_l[k])),
+    )
+    add(
+        tp.OBJECT_CONTACT_WRENCHES,
+        lambda k: ContactWrenches(
+            Header(stamps[k], W), k, [wrench(w) for w in F_e_W[k]], grasp_frames
+        ),
+    )
+    for i, pn in enumerate(platforms):
+        gf, bf = grasp_frames[i], base_frames[i]
+        add(
+            tp.platform_topic(pn, "grasp_wrench"),
+            lambda k, i=i, gf=gf: WrenchStamped(Header(stamps[k], gf), wrench(F_e_G[k][i])),
+        )
+        add(
+            tp.platform_topic(pn, "internal_wrench"),
+            lambda k, i=i, gf=gf: WrenchStamped(Header(stamps[k], gf), wrench(F_int_G[k][i])),
+        )
+        add(
+            tp.platform_topic(pn, "command"),
+            lambda k, i=i, bf=bf: LegForces(
+                Header(stamps[k], bf),
+                k,
+                "command",
+                command[k, 6 * i : 6 * i + 6],
+                saturated[k, 6 * i : 6 * i + 6],
+            ),
+        )
+        add(
+            tp.platform_topic(pn, "legs"),
+            lambda k, i=i, bf=bf: JointState(
+                Header(stamps[k], bf), legs, leg_len[k, i], leg_vel[k, i], leg_force[k, i]
+            ),
+        )
+        add(
+            tp.platform_topic(pn, "contribution"),
+            lambda k, i=i, gf=gf: Contribution(
+                Header(stamps[k], gf),
+                k,
+                i + 1,
+                inertia[k, i],
+                bias[k, i],
+                leg_len[k, i],
+                leg_vel[k, i],
+                leg_force[k, i],
+                cond[k][i],
+            ),
+        )
+    add(
+        tp.OBJECT_WRENCH_COMMAND,
+        lambda k: WrenchStamped(Header(stamps[k], O), wrench(cmd_O[k])),
+    )
+    add(tp.OBJECT_INERTIA_TRUE, lambda k: inertia_msg(k, O, theta_true[k]))
+    add(tp.ESTIMATE, lambda k: inertia_msg(k, O, theta_hat[k]))
+    add(
+        tp.POSITION_STATE,
+        lambda k: ControllerState(
+            Header(stamps[k], W), k, pos_names, pos_ref[k], pos_fb[k], pos_err[k], v_cmd[k]
+        ),
+    )
+    add(
+        tp.MOTION_FORCES,
+        lambda k: LegForces(Header(stamps[k], W), k, "motion", motion[k], no_bools),
+    )
+    add(
+        tp.INTERNAL_STATE,
+        lambda k: ControllerState(
+            Header(stamps[k], W), k, int_names, int_ref[k], int_meas[k], int_err[k], int_out[k]
+        ),
+    )
+    add(
+        tp.INTERNAL_FORCES,
+        lambda k: LegForces(Header(stamps[k], W), k, "internal", internal[k], no_bools),
+    )
+    add(
+        tp.COMMAND_FORCES,
+        lambda k: LegForces(Header(stamps[k], W), k, "command", command[k], saturated[k]),
+    )
+
+    first: dict[int, list[tuple[str, str, Builder]]] = {}
+    last: dict[int, list[tuple[str, str, Builder]]] = {}
+    info_text = _info_json(info)
+    first[0] = [(RUN_INFO, RUN_INFO_TYPE, lambda k: String(info_text))]
+
+    def status(state: int, message: str) -> Builder:
+        return lambda k: RunStatus(Header(stamps[k], W), k, state, STATUS_NODE, message)
+
+    def diagnostics(k_from: int) -> Builder:
+        def build(k: int) -> object:
+            statuses = [
+                DiagStatus(
+                    level,
+                    f"{pn}/workspace",
+                    message,
+                    pn,
+                    [KeyValue(key, value) for key, value in values.items()],
+                )
+                for pn, (level, message, values) in zip(
+                    platforms, _workspace_status(series, k_from, k), strict=True
+                )
+            ]
+            return DiagArray(Header(stamps[k], W), statuses)
+
+        return build
+
+    diag_steps = sorted({*range(0, K, DIAGNOSTICS_PERIOD_STEPS), K - 1})
+    for k_prev, k in zip([-1, *diag_steps[:-1]], diag_steps, strict=True):
+        last.setdefault(k, []).append(
+            (tp.DIAGNOSTICS, topics[tp.DIAGNOSTICS], diagnostics(k_prev + 1))
+        )
+    last.setdefault(0, []).append(
+        (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
+    )
+    last.setdefault(K - 1, []).append(
+        (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(getattr(RunStatus, final_state), final_message))
+    )
+    return _Plan(every=every, first=first, last=last)
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+
+
+def _open_reader(path: Path) -> Reader:
+    if not path.exists():
+        raise BagError(f"bag not found: {path}")
+    try:
+        reader = Reader(path)
+        reader.open()
+    except (ReaderError, FileNotFoundError, OSError, KeyError, TypeError, ValueError) as exc:
+        raise BagError(f"not a readable rosbag2 bag: {path} ({exc})") from exc
+    return reader
+
+
+def message_counts(path: Path | str) -> dict[str, int]:
+    """Number of messages per topic of the bag at ``path`` (directory, ``.mcap`` or ``.db3``).
+
+    Raises:
+        BagError: ``path`` does not exist or is not a bag.
+    """
+    reader = _open_reader(Path(path))
+    try:
+        return {topic: info.msgcount for topic, info in reader.topics.items()}
+    finally:
+        reader.close()
+
+
+class _Deserializers:
+    """Deserialise each connection with the bag's own definition, else with make_typestore()."""
+
+    def __init__(self, connections: Sequence[Connection]) -> None:
+        types: dict[str, Any] = {}
+        for conn in connections:
+            if conn.msgdef.format != MessageDefinitionFormat.MSG or not conn.msgdef.data:
+                continue
+            try:
+                types.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+            except TypesysError:
+                continue  # fall back to make_typestore() for this type
+        self.bag_store = get_typestore(Stores.EMPTY)
+        if types:
+            try:
+                self.bag_store.register(types)
+            except TypesysError:
+                self.bag_store = get_typestore(Stores.EMPTY)
+
+    def __call__(self, msgtype: str) -> Callable[[bytes], Any]:
+        store = self.bag_store if msgtype in self.bag_store.fielddefs else make_typestore()
+        if msgtype not in store.fielddefs:
+            raise BagError(f"message type {msgtype} is unknown (no definition in the bag)")
+        return functools.partial(_deserialize, store, msgtype)
+
+
+def _deserialize(store: Typestore, msgtype: str, raw: bytes) -> Any:
+    return store.deserialize_cdr(raw, msgtype)
+
+
+class _Column:
+    """Rows of one topic keyed by step; :meth:`assemble` orders and checks them."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self.steps: list[int] = []
+        self.rows: list[Any] = []
+
+    def add(self, step: int, row: Any) -> None:
+        self.steps.append(step)
+        self.rows.append(row)
+
+    def contiguous(self) -> int:
+        """Number of steps 0..n-1 present; BagError on a duplicate or a gap before the last."""
+        if not self.steps:
+            return 0
+        steps = np.asarray(self.steps, dtype=np.int64)
+        uniq, counts = np.unique(steps, return_counts=True)
+        if np.any(counts > 1):
+            raise BagError(f"{self.topic}: step {int(uniq[np.argmax(counts > 1)])} appears twice")
+        if uniq[0] != 0:
+            raise BagError(f"{self.topic}: first step is {int(uniq[0])}, not 0")
+        if uniq[-1] + 1 != uniq.size:
+            gap = int(np.argmax(uniq != np.arange(uniq.size)))
+            raise BagError(
+                f"{self.topic}: step {gap} is missing but later steps (up to {int(uniq[-1])}) "
+                "are present (message loss)"
+            )
+        return int(uniq.size)
+
+    def array(self, n: int) -> F64:
+        """Rows of steps 0..n-1 as one float array (n, ...)."""
+        order = np.argsort(np.asarray(self.steps, dtype=np.int64), kind="stable")[:n]
+        return np.asarray([self.rows[j] for j in order.tolist()], dtype=np.float64)
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    return (v.x, v.y, v.z)
+
+
+def _wrench_row(w: Any) -> tuple[float, ...]:
+    f, t = w.force, w.torque
+    return (f.x, f.y, f.z, t.x, t.y, t.z)
+
+
+def _sized(topic: str, values: Any, size: int, what: str) -> Any:
+    if len(values) != size:
+        raise BagError(f"{topic}: {what} has {len(values)} entries, expected {size}")
+    return values
+
+
+def read_bag(path: Path | str, *, progress: bool = False) -> RunSeries:
+    """Read the run bag at ``path`` (directory, ``.mcap`` or ``.db3``) into a :class:`RunSeries`.
+
+    Steps are matched by step index; a run that stopped early (some per-step topics shorter than
+    others) is truncated to the last step that every per-step topic holds. Wrenches recorded in
+    grasp or object frames are rotated back to world. ``progress`` shows a tqdm bar.
+
+    Raises:
+        BagError: ``path`` is missing or not a bag; ``/run_info`` or a per-step topic listed in
+            the module docstring is missing or has another type; a topic skips or repeats a
+            step; a message has the wrong number of entries.
+    """
+    path = Path(path)
+    reader = _open_reader(path)
+    try:
+        return _read(reader, path, progress)
+    finally:
+        reader.close()
+
+
+def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
+    by_topic: dict[str, Connection] = {}
+    for conn in reader.connections:
+        by_topic.setdefault(conn.topic, conn)
+    deserializers = _Deserializers(reader.connections)
+
+    def connection(topic: str, msgtype: str) -> Connection:
+        conn = by_topic.get(topic)
+        if conn is None:
+            raise BagError(f"{path}: required topic {topic} is missing")
+        if conn.msgtype != msgtype:
+            raise BagError(f"{path}: topic {topic} has type {conn.msgtype}, expected {msgtype}")
+        return conn
+
+    info_conn = connection(RUN_INFO, RUN_INFO_TYPE)
+    decode_info = deserializers(RUN_INFO_TYPE)
+    text = None
+    for _, _, raw in reader.messages(connections=[info_conn]):
+        text = decode_info(raw).data
+        break
+    if text is None:
+        raise BagError(f"{path}: topic {RUN_INFO} has no message")
+    info = _info_from_json(text)
+    if not (math.isfinite(info.dt_s) and info.dt_s > 0.0):
+        raise BagError(f"{RUN_INFO}: dt_s = {info.dt_s} is not a positive number")
+    N = len(info.platforms)
+    dt_ns = info.dt_s * _NS_PER_S
+    topics = tp.run_topics(info.platforms)
+
+    def stamp_step(topic: str, header: Any) -> int:
+        stamp_ns = header.stamp.sec * _NS_PER_S + header.stamp.nanosec
+        x = stamp_ns / dt_ns
+        k = round(x)
+        if abs(x - k) > STAMP_TOLERANCE_STEPS:
+            raise BagError(f"{topic}: stamp {stamp_ns} ns is not a whole step of {dt_ns:g} ns")
+        return k
+
+    handlers: dict[str, Callable[[Any], None]] = {}
+    columns: dict[str, _Column] = {}
+
+    def column(topic: str, key: str = "") -> _Column:
+        columns[key or topic] = _Column(topic)
+        return columns[key or topic]
+
+    state = column(tp.OBJECT_STATE)
+
+    def on_state(m: Any) -> None:
+        po, tw, ac = m.pose, m.twist, m.accel
+        o = po.orientation
+        row = (
+            *_xyz(po.position), o.x, o.y, o.z, o.w,
+            *_xyz(tw.linear), *_xyz(tw.angular), *_xyz(ac.linear), *_xyz(ac.angular),
+        )  # fmt: skip
+        state.add(m.step, row)
+
+    handlers[tp.OBJECT_STATE] = on_state
+    desired = column(tp.OBJECT_POSE_DESIRED)
+
+    def on_desired(m: Any) -> None:
+        po = m.pose
+        o = po.orientation
+        desired.add(
+            stamp_step(tp.OBJECT_POSE_DESIRED, m.header), (*_xyz(po.position), o.x, o.y, o.z, o.w)
+        )
+
+    handlers[tp.OBJECT_POSE_DESIRED] = on_desired
+    contact = column(tp.OBJECT_CONTACT_WRENCHES)
+    grasp_frames = [tp.grasp_frame(p) for p in info.platforms]
+
+    def on_contact(m: Any) -> None:
+        wrenches = _sized(tp.OBJECT_CONTACT_WRENCHES, m.wrench, N, "wrench")
+        frames = list(m.frame_id)
+        if frames and sorted(frames) == sorted(grasp_frames) and frames != grasp_frames:
+            wrenches = [wrenches[frames.index(f)] for f in grasp_frames]
+        contact.add(m.step, [_wrench_row(w) for w in wrenches])
+
+    handlers[tp.OBJECT_CONTACT_WRENCHES] = on_contact
+    command_obj = column(tp.OBJECT_WRENCH_COMMAND)
+    handlers[tp.OBJECT_WRENCH_COMMAND] = lambda m: command_obj.add(
+        stamp_step(tp.OBJECT_WRENCH_COMMAND, m.header), _wrench_row(m.wrench)
+    )
+    estimate = column(tp.ESTIMATE)
+
+    def on_estimate(m: Any) -> None:
+        i = m.inertia
+        row = (i.m, i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz)
+        estimate.add(stamp_step(tp.ESTIMATE, m.header), row)
+
+    handlers[tp.ESTIMATE] = on_estimate
+
+    def leg_forces(topic: str, with_saturation: bool) -> None:
+        col = column(topic)
+        sat = column(topic, topic + _SATURATED) if with_saturation else None
+
+        def on_legs(m: Any) -> None:
+            col.add(m.step, _sized(topic, m.force, 6 * N, "force"))
+            if sat is not None:
+                flags = m.saturated if len(m.saturated) else np.zeros(6 * N, dtype=np.bool_)
+                sat.add(m.step, _sized(topic, flags, 6 * N, "saturated"))
+
+        handlers[topic] = on_legs
+
+    leg_forces(tp.MOTION_FORCES, False)
+    leg_forces(tp.INTERNAL_FORCES, False)
+    leg_forces(tp.COMMAND_FORCES, True)
+    pos_state = column(tp.POSITION_STATE)
+    handlers[tp.POSITION_STATE] = lambda m: pos_state.add(
+        m.step, _sized(tp.POSITION_STATE, m.output, 6, "output")
+    )
+    int_state = column(tp.INTERNAL_STATE)
+
+    def on_int_state(m: Any) -> None:
+        parts = [
+            _sized(tp.INTERNAL_STATE, v, 6 * N, name)
+            for name, v in (("reference", m.reference), ("feedback", m.feedback))
+        ]
+        out = _sized(tp.INTERNAL_STATE, m.output, 6 * N, "output")
+        int_state.add(m.step, np.concatenate([*parts, out]))
+
+    handlers[tp.INTERNAL_STATE] = on_int_state
+    internal_w: list[_Column] = []
+    contrib: list[_Column] = []
+    for p in info.platforms:
+        t_int = tp.platform_topic(p, "internal_wrench")
+        col_int = column(t_int)
+        internal_w.append(col_int)
+        handlers[t_int] = lambda m, c=col_int, t=t_int: c.add(
+            stamp_step(t, m.header), _wrench_row(m.wrench)
+        )
+        t_con = tp.platform_topic(p, "contribution")
+        col_con = column(t_con)
+        contrib.append(col_con)
+
+        def on_contrib(m: Any, c: _Column = col_con) -> None:
+            row = np.concatenate(
+                [
+                    m.apparent_inertia,
+                    m.bias_wrench,
+                    m.leg_length,
+                    m.leg_velocity,
+                    m.leg_force,
+                    [m.cond_h],
+                ]
+            )
+            c.add(m.step, _sized(c.topic, row, 36 + 4 * 6 + 1, "fields"))
+
+        handlers[t_con] = on_contrib
+
+    conns = [connection(topic, topics[topic]) for topic in handlers]
+    decoders = {conn.id: (deserializers(conn.msgtype), handlers[conn.topic]) for conn in conns}
+    total = sum(conn.msgcount for conn in conns)
+    with tqdm(
+        total=total, desc=f"reading {path.name}", unit="msg", disable=not progress, leave=False
+    ) as bar:
+        n_read = 0
+        for conn, _, raw in reader.messages(connections=conns):
+            decode, handle = decoders[conn.id]
+            handle(decode(raw))
+            n_read += 1
+            if n_read % _PROGRESS_CHUNK == 0:
+                bar.update(_PROGRESS_CHUNK)
+        bar.update(n_read - bar.n)
+
+    n_state = state.contiguous()
+    K = min(col.contiguous() for col in columns.values())
+    if K == 0:
+        empty = next(c.topic for c in columns.values() if not c.steps)
+        raise BagError(f"{path}: topic {empty} has no message, the bag holds no complete step")
+    return _assemble(info, K, n_state, columns, internal_w, contrib)
+
+
+def _assemble(
+    info: RunInfo,
+    K: int,
+    n_state: int,
+    columns: dict[str, _Column],
+    internal_w: list[_Column],
+    contrib: list[_Column],
+) -> RunSeries:
+    N = len(info.platforms)
+    series = RunSeries.allocate(info, K)
+    series.t[:] = np.arange(K, dtype=np.float64) * info.dt_s
+    st = columns[tp.OBJECT_STATE].array(min(n_state, K + 1))
+    series.p_W[:] = st[:K, 0:3]
+    series.q_WO[:] = st[:K, 3:7]
+    series.v_W[:] = st[:K, 7:10]
+    series.w_W[:] = st[:K, 10:13]
+    series.acc_W[:] = np.nan
+    series.acc_W[: st.shape[0] - 1] = st[1:, 13:19]
+    des = columns[tp.OBJECT_POSE_DESIRED].array(K)
+    series.p_d_W[:] = des[:, 0:3]
+    series.q_d_WO[:] = des[:, 3:7]
+    series.F_e[:] = columns[tp.OBJECT_CONTACT_WRENCHES].array(K)
+    R_WO = Rotation.from_quat(series.q_WO).as_matrix().reshape(K, 3, 3)
+    R_WG = np.einsum("kab,nbc->knac", R_WO, grasp_rotations(info))
+    F_int_G = np.stack([c.array(K) for c in internal_w], axis=1)
+    series.F_int[:] = _rotate(R_WG, F_int_G, transpose=False)
+    series.wrench_cmd[:] = _rotate(
+        R_WO, columns[tp.OBJECT_WRENCH_COMMAND].array(K), transpose=False
+    )
+    series.theta_hat[:] = columns[tp.ESTIMATE].array(K)
+    series.leg_motion[:] = columns[tp.MOTION_FORCES].array(K).reshape(K, N, 6)
+    series.leg_internal[:] = columns[tp.INTERNAL_FORCES].array(K).reshape(K, N, 6)
+    sat = columns[tp.COMMAND_FORCES + _SATURATED].array(K)
+    series.saturated[:] = sat.reshape(K, N, 6) != 0.0
+    series.v_cmd[:] = columns[tp.POSITION_STATE].array(K)
+    ints = columns[tp.INTERNAL_STATE].array(K).reshape(K, 3, N, 6)
+    series.int_ref[:] = ints[:, 0]
+    series.int_meas[:] = ints[:, 1]
+    series.int_out[:] = ints[:, 2]
+    con = np.stack([c.array(K) for c in contrib], axis=1)  # (K, N, 61)
+    series.contrib_inertia[:] = con[:, :, 0:36].reshape(K, N, 6, 6)
+    series.contrib_bias[:] = con[:, :, 36:42]
+    series.leg_length[:] = con[:, :, 42:48]
+    series.leg_velocity[:] = con[:, :, 48:54]
+    series.leg_force[:] = con[:, :, 54:60]
+    series.cond_H[:] = con[:, :, 60]
+    return series
+
+
+def iter_topic(path: Path | str, topic: str) -> Iterator[tuple[int, Any]]:
+    """(record timestamp ns, decoded message) of one topic, for tools and tests.
+
+    Raises:
+        BagError: ``path`` is not a bag or has no ``topic``.
+    """
+    reader = _open_reader(Path(path))
+    try:
+        conns = [c for c in reader.connections if c.topic == topic]
+        if not conns:
+            raise BagError(f"{path}: topic {topic} is missing")
+        deserializers = _Deserializers(reader.connections)
+        decode = deserializers(conns[0].msgtype)
+        for _, timestamp, raw in reader.messages(connections=conns):
+            yield timestamp, decode(raw)
+    finally:
+        reader.close()
