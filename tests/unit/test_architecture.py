@@ -38,7 +38,8 @@ def test_core_imports_without_rclpy() -> None:
         "sys.modules['rclpy'] = None  # any import of rclpy now raises ImportError\n"
         f"for m in {mods!r}: importlib.import_module(m)\n"
         "roots = ('rclpy', 'rosidl_runtime_py')\n"
-        "bad = sorted(k for k in sys.modules if k.split('.')[0] in roots)\n"
+        "loaded = [k for k, v in sys.modules.items() if v is not None]\n"
+        "bad = sorted(k for k in loaded if k.split('.')[0] in roots)\n"
         "print('LOADED', bad)\n"
     )
     src = [str(ROOT / "src/coop_stewart_sim"), str(ROOT / "src/coop_stewart_control")]
