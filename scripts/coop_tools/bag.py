@@ -41,7 +41,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from coop_stewart_sim import topics as tp
 from numpy.typing import NDArray
 from rosbags.interfaces import (
     Connection,
@@ -59,6 +58,7 @@ from rosbags.typesys.store import Typestore
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
+from coop_stewart_sim import topics as tp
 from coop_tools.metrics import theta_true_series
 from coop_tools.series import RunInfo, RunSeries
 from coop_tools.workspace import ROOT
@@ -66,6 +66,7 @@ from coop_tools.workspace import ROOT
 __all__ = [
     "COND_H_WARN",
     "DIAGNOSTICS_PERIOD_STEPS",
+    "FINAL_STATES",
     "MSG_DIR",
     "RUN_INFO",
     "STROKE_MARGIN_WARN_M",
@@ -171,7 +172,9 @@ def grasp_rotations(info: RunInfo) -> F64:
     if R.shape == (3, 3):
         R = np.broadcast_to(R, (n, 3, 3)).copy()
     if R.shape != (n, 3, 3):
-        raise ValueError(f"RunInfo.extra['R_OG'] has shape {R.shape}, expected (3, 3) or ({n}, 3, 3)")
+        raise ValueError(
+            f"RunInfo.extra['R_OG'] has shape {R.shape}, expected (3, 3) or ({n}, 3, 3)"
+        )
     err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max()
     if err > _ORTHONORMAL_TOL or np.any(np.linalg.det(R) < 0.0):
         raise ValueError(f"RunInfo.extra['R_OG'] is not a rotation (|R^T R - I| = {err:.3g})")
@@ -265,9 +268,7 @@ def _info_from_json(text: str) -> RunInfo:
             duration_s=float(raw["duration_s"]),
             steps=int(raw["steps"]),
             platforms=tuple(str(p) for p in raw["platforms"]),
-            grasp_O_m=tuple(
-                (float(r[0]), float(r[1]), float(r[2])) for r in raw["grasp_O_m"]
-            ),
+            grasp_O_m=tuple((float(r[0]), float(r[1]), float(r[2])) for r in raw["grasp_O_m"]),
             leg_min_m=tuple(float(x) for x in raw["leg_min_m"]),
             leg_max_m=tuple(float(x) for x in raw["leg_max_m"]),
             force_continuous_N=tuple(float(x) for x in raw["force_continuous_N"]),
@@ -294,9 +295,7 @@ def _workspace_status(
     out = []
     for i in range(series.n_platforms):
         lengths = series.leg_length[sl, i]
-        margin = float(
-            np.min(np.minimum(lengths - info.leg_min_m[i], info.leg_max_m[i] - lengths))
-        )
+        margin = float(np.min(np.minimum(lengths - info.leg_min_m[i], info.leg_max_m[i] - lengths)))
         cond = float(np.max(series.cond_H[sl, i]))
         force = float(np.max(np.abs(series.leg_force[sl, i])))
         n_sat = int(np.count_nonzero(np.any(series.saturated[sl, i], axis=0)))
@@ -324,11 +323,13 @@ def write_bag(
     series: RunSeries,
     path: Path | str,
     *,
-    storage: Literal["mcap", "sqlite3"] = "mcap",
-    final_state: Literal["FINISHED", "STOPPED", "FAULT"] = "FINISHED",
+    storage: str = "mcap",
+    final_state: str = "FINISHED",
     final_message: str = "",
 ) -> Path:
     """Write ``series`` as a rosbag2 (version 9) bag at the new directory ``path``.
+
+    ``storage`` is ``"mcap"`` or ``"sqlite3"``; ``final_state`` one of :data:`FINAL_STATES`.
 
     Every topic of ``run_topics(series.info.platforms)`` gets one message per step (``/diagnostics``
     every :data:`DIAGNOSTICS_PERIOD_STEPS` steps and at the last one, ``/run_status`` RUNNING at
@@ -401,7 +402,7 @@ def _message_plan(
     series: RunSeries, store: Typestore, final_state: str, final_message: str
 ) -> _Plan:
     """Precompute every derived array once; return per-topic builders of step-k messages."""
-    T = store.types
+    T: dict[str, Any] = dict(store.types)  # message classes
     Time = T["builtin_interfaces/msg/Time"]
     Header = T["std_msgs/msg/Header"]
     V3 = T["geometry_msgs/msg/Vector3"]
@@ -521,35 +522,29 @@ def _message_plan(
             Header(stamps[k], W), k, [wrench(w) for w in F_e_W[k]], grasp_frames
         ),
     )
-    for i, pn in enumerate(platforms):
-        gf, bf = grasp_frames[i], base_frames[i]
-        add(
-            tp.platform_topic(pn, "grasp_wrench"),
-            lambda k, i=i, gf=gf: WrenchStamped(Header(stamps[k], gf), wrench(F_e_G[k][i])),
-        )
-        add(
-            tp.platform_topic(pn, "internal_wrench"),
-            lambda k, i=i, gf=gf: WrenchStamped(Header(stamps[k], gf), wrench(F_int_G[k][i])),
-        )
-        add(
-            tp.platform_topic(pn, "command"),
-            lambda k, i=i, bf=bf: LegForces(
-                Header(stamps[k], bf),
-                k,
-                "command",
-                command[k, 6 * i : 6 * i + 6],
-                saturated[k, 6 * i : 6 * i + 6],
-            ),
-        )
-        add(
-            tp.platform_topic(pn, "legs"),
-            lambda k, i=i, bf=bf: JointState(
+
+    def add_platform(i: int) -> None:
+        pn, gf, bf = platforms[i], grasp_frames[i], base_frames[i]
+        legs_i = slice(6 * i, 6 * i + 6)
+
+        def grasp_wrench(k: int) -> object:
+            return WrenchStamped(Header(stamps[k], gf), wrench(F_e_G[k][i]))
+
+        def internal_wrench(k: int) -> object:
+            return WrenchStamped(Header(stamps[k], gf), wrench(F_int_G[k][i]))
+
+        def platform_command(k: int) -> object:
+            return LegForces(
+                Header(stamps[k], bf), k, "command", command[k, legs_i], saturated[k, legs_i]
+            )
+
+        def joint_state(k: int) -> object:
+            return JointState(
                 Header(stamps[k], bf), legs, leg_len[k, i], leg_vel[k, i], leg_force[k, i]
-            ),
-        )
-        add(
-            tp.platform_topic(pn, "contribution"),
-            lambda k, i=i, gf=gf: Contribution(
+            )
+
+        def contribution(k: int) -> object:
+            return Contribution(
                 Header(stamps[k], gf),
                 k,
                 i + 1,
@@ -559,8 +554,16 @@ def _message_plan(
                 leg_vel[k, i],
                 leg_force[k, i],
                 cond[k][i],
-            ),
-        )
+            )
+
+        add(tp.platform_topic(pn, "grasp_wrench"), grasp_wrench)
+        add(tp.platform_topic(pn, "internal_wrench"), internal_wrench)
+        add(tp.platform_topic(pn, "command"), platform_command)
+        add(tp.platform_topic(pn, "legs"), joint_state)
+        add(tp.platform_topic(pn, "contribution"), contribution)
+
+    for i in range(N):
+        add_platform(i)
     add(
         tp.OBJECT_WRENCH_COMMAND,
         lambda k: WrenchStamped(Header(stamps[k], O), wrench(cmd_O[k])),
@@ -627,7 +630,11 @@ def _message_plan(
         (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
     )
     last.setdefault(K - 1, []).append(
-        (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(getattr(RunStatus, final_state), final_message))
+        (
+            tp.RUN_STATUS,
+            topics[tp.RUN_STATUS],
+            status(getattr(RunStatus, final_state), final_message),
+        )
     )
     return _Plan(every=every, first=first, last=last)
 
@@ -735,6 +742,15 @@ def _wrench_row(w: Any) -> tuple[float, ...]:
     return (f.x, f.y, f.z, t.x, t.y, t.z)
 
 
+def _stamped_wrench_handler(
+    col: _Column, stamp_step: Callable[[str, Any], int]
+) -> Callable[[Any], None]:
+    def handle(m: Any) -> None:
+        col.add(stamp_step(col.topic, m.header), _wrench_row(m.wrench))
+
+    return handle
+
+
 def _sized(topic: str, values: Any, size: int, what: str) -> Any:
     if len(values) != size:
         raise BagError(f"{topic}: {what} has {len(values)} entries, expected {size}")
@@ -791,7 +807,7 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
     topics = tp.run_topics(info.platforms)
 
     def stamp_step(topic: str, header: Any) -> int:
-        stamp_ns = header.stamp.sec * _NS_PER_S + header.stamp.nanosec
+        stamp_ns = int(header.stamp.sec) * _NS_PER_S + int(header.stamp.nanosec)
         x = stamp_ns / dt_ns
         k = round(x)
         if abs(x - k) > STAMP_TOLERANCE_STEPS:
@@ -887,9 +903,7 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
         t_int = tp.platform_topic(p, "internal_wrench")
         col_int = column(t_int)
         internal_w.append(col_int)
-        handlers[t_int] = lambda m, c=col_int, t=t_int: c.add(
-            stamp_step(t, m.header), _wrench_row(m.wrench)
-        )
+        handlers[t_int] = _stamped_wrench_handler(col_int, stamp_step)
         t_con = tp.platform_topic(p, "contribution")
         col_con = column(t_con)
         contrib.append(col_con)

@@ -381,7 +381,8 @@ REFERENCE_PLATFORM_RADIUS_M = 0.50
 REFERENCE_PLATFORM_ANGLES_DEG = (48.0, 72.0, 168.0, 192.0, 288.0, 312.0)
 #: leg 2k: base(120k+12) -> platform(120k+48); leg 2k+1: base(120k+108) -> platform(120k+72).
 REFERENCE_LEG_PAIRS = ((0, 0), (1, 1), (2, 2), (3, 3), (4, 4), (5, 5))
-#: Admissible cond(H) (moment rows / platform radius); about 2.5x the value at mid-stroke.
+#: Admissible cond(H) (moment rows / platform radius). It is 6.15 at mid-stroke (object CoM at
+#: z = 1.0 m) and stays below 8.0 wherever stroke and cones are satisfied near the reference.
 REFERENCE_COND_MAX = 10.0
 
 

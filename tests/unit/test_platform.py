@@ -1,0 +1,281 @@
+"""Stewart platform model: reference geometry, IK/FK, H, workspace, dynamics (checks 2, 6)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from coop_stewart_sim.model.errors import ForwardKinematicsError, InfeasiblePoseError, ModelError
+from coop_stewart_sim.model.platform import (
+    PlatformModel,
+    check_workspace,
+    forward_kinematics,
+    hexapod,
+    inverse_kinematics,
+    leg_velocities,
+    massless_legs,
+    platform_dynamics,
+    reference_hexapod,
+    workspace_report,
+)
+from coop_stewart_sim.model.so3 import exp_so3, log_so3
+
+pytestmark = pytest.mark.unit
+
+SEED = 4242
+BASE_1 = np.array([0.0, -1.10, -1.39])
+GRASP_1_B = np.array([0.0, -1.10, -0.10])
+OBJECT_Z_REF = 1.0
+
+
+def _ref() -> PlatformModel:
+    return reference_hexapod("platform1", BASE_1)
+
+
+def _pose_near_reference(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    R = exp_so3(rng.uniform(-0.15, 0.15, 3))
+    p_obj = np.array([0.0, 0.0, OBJECT_Z_REF]) + rng.uniform(-0.1, 0.1, 3)
+    return p_obj + R @ GRASP_1_B, R
+
+
+def _perturbed(p: np.ndarray, R: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return p + delta[:3], exp_so3(delta[3:]) @ R
+
+
+# ------------------------------------------------------------------------------ geometry
+def test_reference_geometry_by_hand() -> None:
+    model = _ref()
+    angles_b = np.radians([12, 108, 132, 228, 252, 348])
+    angles_p = np.radians([48, 72, 168, 192, 288, 312])
+    for k in range(6):
+        np.testing.assert_allclose(
+            model.base_joints_W[k],
+            BASE_1 + 0.9 * np.array([math.cos(angles_b[k]), math.sin(angles_b[k]), 0.0]),
+            atol=1e-15,
+        )
+        np.testing.assert_allclose(
+            model.platform_joints_P[k],
+            0.5 * np.array([math.cos(angles_p[k]), math.sin(angles_p[k]), 0.0]),
+            atol=1e-15,
+        )
+    # every leg spans 36 deg between the circles: horizontal distance^2 = .81 + .25 - .9 cos 36
+    horizontal_sq = 0.81 + 0.25 - 0.9 * math.cos(math.radians(36.0))
+    vertical = OBJECT_Z_REF + GRASP_1_B[2] - BASE_1[2]
+    kin = inverse_kinematics(model, np.array([0.0, -1.10, 0.90]), np.eye(3))
+    np.testing.assert_allclose(kin.lengths, math.sqrt(vertical**2 + horizontal_sq), rtol=1e-14)
+    assert 2.3 < kin.lengths[0] < 2.4  # mid-stroke is 2.39 m
+    rep = check_workspace(model, kin, np.eye(3))
+    assert rep.stroke_margin_min_m == pytest.approx(kin.lengths[0] - 1.74, rel=1e-12)
+    cone = math.atan2(math.sqrt(horizontal_sq), vertical)
+    assert rep.base_cone_max_rad == pytest.approx(cone, rel=1e-12)
+    assert rep.top_cone_max_rad == pytest.approx(cone, rel=1e-12)
+    assert 6.0 < rep.cond_H < 6.3
+
+
+def test_reference_vertical_range_matches_stroke() -> None:
+    """Object CoM height range with level object: limited by the stroke, not cones or cond."""
+    model = _ref()
+    horizontal_sq = 0.81 + 0.25 - 0.9 * math.cos(math.radians(36.0))
+    offset = GRASP_1_B[2] - BASE_1[2]
+    z_low = math.sqrt(1.74**2 - horizontal_sq) - offset
+    z_high = math.sqrt(3.04**2 - horizontal_sq) - offset
+    assert 0.35 < z_low < 0.36 and 1.69 < z_high < 1.70
+    for z in np.linspace(z_low + 1e-6, z_high - 1e-6, 30):
+        kin = inverse_kinematics(model, np.array([0.0, -1.10, z - 0.10]), np.eye(3))
+        check_workspace(model, kin, np.eye(3))
+    for z, word in ((z_low - 1e-4, "retracted"), (z_high + 1e-4, "extended")):
+        kin = inverse_kinematics(model, np.array([0.0, -1.10, z - 0.10]), np.eye(3))
+        with pytest.raises(InfeasiblePoseError, match=f"stroke \\(length, {word}\\)") as info:
+            check_workspace(model, kin, np.eye(3))
+        assert info.value.limit in (1.74, 3.04)
+
+
+def test_poses_near_reference_are_feasible() -> None:
+    model = _ref()
+    rng = np.random.default_rng(SEED)
+    for _ in range(200):
+        p, R = _pose_near_reference(rng)
+        rep = check_workspace(model, inverse_kinematics(model, p, R), R)
+        assert rep.stroke_margin_min_m > 0.2
+        assert rep.cond_H < 8.0
+
+
+def test_workspace_errors_name_the_limit() -> None:
+    model = _ref()
+    p0 = np.array([0.0, -1.10, 0.90])
+    kin = inverse_kinematics(model, p0 + np.array([0.0, 0.9, 0.0]), np.eye(3))
+    with pytest.raises(InfeasiblePoseError, match="base cone") as info:
+        check_workspace(model, kin, np.eye(3))
+    assert info.value.value > info.value.limit == pytest.approx(math.radians(32))
+    assert "0.558505" in str(info.value) and "platform1" in str(info.value)
+    R = exp_so3([0.45, 0.0, 0.0])
+    with pytest.raises(InfeasiblePoseError, match="top cone"):
+        check_workspace(model, inverse_kinematics(model, p0, R), R)
+    tight = replace(model, cond_max=5.0)
+    with pytest.raises(InfeasiblePoseError, match=r"cond\(H\)"):
+        check_workspace(tight, inverse_kinematics(tight, p0, np.eye(3)), np.eye(3))
+    rep = workspace_report(model, kin, np.eye(3))  # the report never raises
+    assert rep.base_cone_max_rad > model.base_cone_max_rad
+
+
+def test_model_validation_names_field_value_and_limit() -> None:
+    model = _ref()
+    with pytest.raises(ModelError, match=r"leg_length_max: value 1.5 violates limit > 1.74"):
+        replace(model, leg_length_max=1.5)
+    with pytest.raises(ModelError, match="mass: value -1 violates limit > 0"):
+        replace(model, mass=-1.0)
+    with pytest.raises(ModelError, match="base_joints_W: shape"):
+        replace(model, base_joints_W=np.zeros((5, 3)))
+    with pytest.raises(ModelError, match="not finite"):
+        replace(model, com_P=np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ModelError, match="inertia_com_P: smallest eigenvalue"):
+        replace(model, inertia_com_P=np.diag([1.0, 1.0, -1.0]))
+    with pytest.raises(ModelError, match="force_peak_N"):
+        replace(model, force_peak_N=1000.0)
+    with pytest.raises(ModelError, match="leg_pairs"):
+        hexapod(
+            "x", BASE_1, 0.9, [0] * 6, 0.5, [0] * 6, [(0, 0)] * 5 + [(6, 0)],
+            leg_length_min=1, leg_length_max=2, base_cone_max_rad=0.5, top_cone_max_rad=0.5,
+            force_continuous_N=1, force_peak_N=1, mass=1, com_P=np.zeros(3),
+            inertia_com_P=np.eye(3), cylinder_mass=0, cylinder_com_offset=0,
+            cylinder_inertia=0, rod_mass=0, rod_com_offset=0, rod_inertia=0, cond_max=10,
+        )  # fmt: skip
+    arr = model.base_joints_W
+    with pytest.raises(ValueError, match="read-only"):
+        arr[0, 0] = 1.0
+
+
+# ------------------------------------------------------------------------------ kinematics
+def test_leg_rates_equal_finite_differences() -> None:
+    """Check 2: l_dot = H^T t with t = [v_o; w], R_dot = [w]x R."""
+    model = _ref()
+    rng = np.random.default_rng(SEED + 1)
+    h = 1e-6
+    for _ in range(20):
+        p, R = _pose_near_reference(rng)
+        twist = rng.normal(size=6)
+        l_plus = inverse_kinematics(model, *_perturbed(p, R, h * twist)).lengths
+        l_minus = inverse_kinematics(model, *_perturbed(p, R, -h * twist)).lengths
+        rates = leg_velocities(inverse_kinematics(model, p, R), twist)
+        np.testing.assert_allclose(rates, (l_plus - l_minus) / (2 * h), atol=1e-8)
+
+
+def test_forward_kinematics_inverts_inverse_kinematics() -> None:
+    """Check 2: FK(IK(pose)) = pose, from the reference pose as initial guess."""
+    model = _ref()
+    rng = np.random.default_rng(SEED + 2)
+    p_guess = np.array([0.0, -1.10, 0.90])
+    for _ in range(30):
+        p, R = _pose_near_reference(rng)
+        lengths = inverse_kinematics(model, p, R).lengths
+        p_fk, R_fk = forward_kinematics(model, lengths, p_guess, np.eye(3))
+        np.testing.assert_allclose(p_fk, p, atol=1e-10)
+        assert np.linalg.norm(log_so3(R_fk @ R.T)) < 1e-10
+        np.testing.assert_allclose(inverse_kinematics(model, p_fk, R_fk).lengths, lengths, atol=1e-12)
+
+
+def test_forward_kinematics_failure_reports_iterations_and_residual() -> None:
+    model = _ref()
+    lengths = inverse_kinematics(model, np.array([0.05, -1.0, 1.0]), exp_so3([0.1, 0, 0])).lengths
+    with pytest.raises(ForwardKinematicsError, match="after 1 iterations") as info:
+        forward_kinematics(model, lengths, np.array([0.0, -1.10, 0.90]), np.eye(3), max_iter=1)
+    assert info.value.iterations == 1 and info.value.residual > info.value.tolerance
+    with pytest.raises(ModelError, match="lengths: shape"):
+        forward_kinematics(model, lengths[:5], np.zeros(3), np.eye(3))
+
+
+# ------------------------------------------------------------------------------ dynamics
+def _leg_energy(model: PlatformModel, p: np.ndarray, R: np.ndarray, twist: np.ndarray) -> tuple[float, float]:
+    """Kinetic and potential energy of the six legs from each part's own motion.
+
+    Part positions: cylinder CoM b + e1 s, rod CoM a - e2 s. Velocities from the time
+    derivative of s = (a - b)/|a - b| with a_dot = v + w x rho (no use of J or H).
+    """
+    kinetic = potential = 0.0
+    g = model.gravity_W
+    v, w = twist[:3], twist[3:]
+    for k in range(6):
+        b = model.base_joints_W[k]
+        rho = R @ model.platform_joints_P[k]
+        a = p + rho
+        a_dot = v + np.cross(w, rho)
+        length = np.linalg.norm(a - b)
+        s = (a - b) / length
+        s_dot = (a_dot - s * (s @ a_dot)) / length
+        l_dot = s @ a_dot
+        v1 = model.cylinder_com_offset * s_dot
+        v2 = a_dot - model.rod_com_offset * s_dot
+        assert np.allclose(v2, l_dot * s + (length - model.rod_com_offset) * s_dot)
+        kinetic += 0.5 * model.cylinder_mass * v1 @ v1 + 0.5 * model.rod_mass * v2 @ v2
+        # leg angular velocity perpendicular to s has magnitude |s_dot| (axial inertia is zero)
+        kinetic += 0.5 * (model.cylinder_inertia + model.rod_inertia) * s_dot @ s_dot
+        potential -= model.cylinder_mass * g @ (b + model.cylinder_com_offset * s)
+        potential -= model.rod_mass * g @ (a - model.rod_com_offset * s)
+    return kinetic, potential
+
+
+def _body_energy(model: PlatformModel, p: np.ndarray, R: np.ndarray, twist: np.ndarray) -> tuple[float, float]:
+    v, w = twist[:3], twist[3:]
+    c = R @ model.com_P
+    v_c = v + np.cross(w, c)
+    inertia_W = R @ model.inertia_com_P @ R.T
+    kinetic = 0.5 * model.mass * v_c @ v_c + 0.5 * w @ inertia_W @ w
+    return kinetic, -model.mass * model.gravity_W @ (p + c)
+
+
+def test_task_inertia_equals_kinetic_energy_of_all_parts() -> None:
+    model = _ref()
+    rng = np.random.default_rng(SEED + 3)
+    for _ in range(20):
+        p, R = _pose_near_reference(rng)
+        twist = rng.normal(size=6)
+        J, _ = platform_dynamics(model, inverse_kinematics(model, p, R), R, np.zeros(6))
+        np.testing.assert_allclose(J, J.T, atol=1e-12)
+        assert np.linalg.eigvalsh(J)[0] > 0.0
+        expected = _leg_energy(model, p, R, twist)[0] + _body_energy(model, p, R, twist)[0]
+        assert 0.5 * twist @ J @ twist == pytest.approx(expected, rel=1e-12)
+
+
+def test_gravity_bias_is_gradient_of_potential_energy() -> None:
+    """eta at rest = dV/d(pose) along [dp; dphi] (virtual work), by central differences."""
+    model = _ref()
+    rng = np.random.default_rng(SEED + 4)
+    h = 1e-6
+
+    def potential(p: np.ndarray, R: np.ndarray) -> float:
+        zero = np.zeros(6)
+        return _leg_energy(model, p, R, zero)[1] + _body_energy(model, p, R, zero)[1]
+
+    for _ in range(10):
+        p, R = _pose_near_reference(rng)
+        _, eta = platform_dynamics(model, inverse_kinematics(model, p, R), R, np.zeros(6))
+        grad = np.empty(6)
+        for j in range(6):
+            e = np.zeros(6)
+            e[j] = h
+            grad[j] = (potential(*_perturbed(p, R, e)) - potential(*_perturbed(p, R, -e))) / (2 * h)
+        np.testing.assert_allclose(eta, grad, rtol=0, atol=1e-6)
+
+
+def test_massless_legs_reduce_to_the_platform_body() -> None:
+    model = massless_legs(_ref())
+    rng = np.random.default_rng(SEED + 5)
+    p, R = _pose_near_reference(rng)
+    w = rng.normal(size=3)
+    twist = np.concatenate((rng.normal(size=3), w))
+    J, eta = platform_dynamics(model, inverse_kinematics(model, p, R), R, twist)
+    c = R @ model.com_P
+    m = model.mass
+    I_c = R @ model.inertia_com_P @ R.T
+    g = model.gravity_W
+    # spatial inertia about o, and Newton-Euler about o for v_o_dot = w_dot = 0
+    c_x = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+    J_ref = np.block([[m * np.eye(3), -m * c_x], [m * c_x, I_c - m * c_x @ c_x]])
+    a_c = np.cross(w, np.cross(w, c))  # CoM acceleration
+    f = m * (a_c - g)
+    tau = np.cross(w, I_c @ w) + np.cross(c, f)
+    np.testing.assert_allclose(J, J_ref, atol=1e-12)
+    np.testing.assert_allclose(eta, np.concatenate((f, tau)), atol=1e-11)
