@@ -68,6 +68,8 @@ FIG_SIZE_IN = (8.0, 4.5)
 FIG_SIZE_TALL_IN = (8.0, 8.0)
 DPI = 110
 RUN_STYLES: tuple[LineStyleType, ...] = ("-", "--")
+RUN_COLORS = ("tab:blue", "tab:orange")  # for plots of one quantity per run
+DESIRED_STYLES: tuple[LineStyleType, ...] = (":", "-.")
 DESIRED_STYLE = {"color": "black", "linestyle": ":", "linewidth": 1.2}
 COMPONENT_COLORS = ("tab:red", "tab:green", "tab:blue")
 LEG_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -129,20 +131,26 @@ class _Runs:
         self.compare = compare is not None
         self.desired = [series] if compare is None or _same_desired(series, compare) else self.runs
 
-    def items(self) -> list[tuple[RunSeries, str, LineStyleType]]:
-        return list(zip(self.runs, self.labels, RUN_STYLES, strict=False))
+    def items(self) -> list[tuple[RunSeries, str, LineStyleType, str]]:
+        """(series, label, line style, colour) per run."""
+        return list(zip(self.runs, self.labels, RUN_STYLES, RUN_COLORS, strict=False))
 
     def desired_items(self) -> list[tuple[RunSeries, str, LineStyleType]]:
+        """(series, label, line style) of each distinct desired path (black)."""
         if len(self.desired) == 1:
-            return [(self.desired[0], "desired", ":")]
-        return [(s, f"desired ({lab})", st) for s, lab, st in self.items()]
+            return [(self.desired[0], "desired", DESIRED_STYLES[0])]
+        return [
+            (s, f"desired ({lab})", st)
+            for s, lab, st in zip(self.runs, self.labels, DESIRED_STYLES, strict=False)
+        ]
 
     def style_legend(self, ax: Axes, extra: Sequence[Line2D] = ()) -> None:
         """Legend of line styles = runs (when comparing) plus ``extra`` handles."""
         handles = list(extra)
         if self.compare:
             handles += [
-                Line2D([], [], color="0.3", linestyle=st, label=lab) for _, lab, st in self.items()
+                Line2D([], [], color="0.3", linestyle=st, label=lab)
+                for _, lab, st, _ in self.items()
             ]
         if handles:
             ax.legend(handles=handles, fontsize="small")
@@ -152,8 +160,8 @@ def _position(runs: _Runs, axis: int, fig_no: int, out: Path) -> Path:
     name = "xyz"[axis]
     fig, axes = _new(f"Fig. {fig_no}: object position {name} vs desired")
     ax = axes[0, 0]
-    for s, lab, st in runs.items():
-        ax.plot(s.t, s.p_W[:, axis], linestyle=st, color="tab:blue", label=f"{name} ({lab})")
+    for s, lab, st, col in runs.items():
+        ax.plot(s.t, s.p_W[:, axis], linestyle=st, color=col, label=f"{name} ({lab})")
     for s, lab, st in runs.desired_items():
         ax.plot(s.t, s.p_d_W[:, axis], **{**DESIRED_STYLE, "linestyle": st}, label=lab)
     ax.set_ylabel(f"{name} [m]")
@@ -164,10 +172,10 @@ def _position(runs: _Runs, axis: int, fig_no: int, out: Path) -> Path:
 def _euler(runs: _Runs, out: Path) -> Path:
     fig, axes = _new("Fig. 5: object Z-Y-X Euler angles vs desired", 3, 1, tall=True)
     names = ("yaw alpha", "pitch beta", "roll gamma")
-    for s, lab, st in runs.items():
+    for s, lab, st, col in runs.items():
         ang = euler_zyx_rad(s.q_WO)
         for j in range(3):
-            axes[j, 0].plot(s.t, ang[:, j], linestyle=st, color="tab:blue", label=lab)
+            axes[j, 0].plot(s.t, ang[:, j], linestyle=st, color=col, label=lab)
     for s, lab, st in runs.desired_items():
         ang_d = euler_zyx_rad(s.q_d_WO)
         for j in range(3):
@@ -182,7 +190,7 @@ def _internal_grasp1(runs: _Runs, out: Path) -> Path:
     fig, axes = _new(
         "Fig. 6: internal force and moment, object - manipulator 1 (world)", 2, 1, tall=True
     )
-    for s, _, st in runs.items():
+    for s, _, st, _ in runs.items():
         for j in range(3):
             c = COMPONENT_COLORS[j]
             axes[0, 0].plot(s.t, s.F_int[:, 0, j], linestyle=st, color=c)
@@ -203,7 +211,7 @@ def _legs_platform2(runs: _Runs, out: Path) -> Path | None:
         return None
     name = base.info.platforms[1]
     fig, axes = _new(f"Fig. 7: leg forces of manipulator 2 ({name})", 3, 2, tall=True)
-    for s, lab, st in runs.items():
+    for s, lab, st, _ in runs.items():
         for j in range(6):
             ax = axes[j // 2, j % 2]
             ax.plot(s.t, s.leg_force[:, 1, j], linestyle=st, color=LEG_COLORS[j], label=lab)
@@ -224,11 +232,9 @@ def _semilogy(ax: Axes, t: F64, y: F64, **kwargs: object) -> None:
 
 def _tracking_error(runs: _Runs, out: Path) -> Path:
     fig, axes = _new("Tracking error (log scale)", 2, 1, tall=True)
-    for s, lab, st in runs.items():
-        _semilogy(axes[0, 0], s.t, position_error_m(s), linestyle=st, color="tab:blue", label=lab)
-        _semilogy(
-            axes[1, 0], s.t, orientation_error_rad(s), linestyle=st, color="tab:red", label=lab
-        )
+    for s, lab, st, col in runs.items():
+        _semilogy(axes[0, 0], s.t, position_error_m(s), linestyle=st, color=col, label=lab)
+        _semilogy(axes[1, 0], s.t, orientation_error_rad(s), linestyle=st, color=col, label=lab)
     axes[0, 0].set_ylabel("|p - p_d| [m]")
     axes[1, 0].set_ylabel("|log(R R_d^T)| [rad]")
     for ax in axes[:, 0]:
@@ -238,19 +244,16 @@ def _tracking_error(runs: _Runs, out: Path) -> Path:
 
 def _estimates(runs: _Runs, out: Path) -> Path:
     fig, axes = _new("Estimated object parameters vs true values", 4, 2, tall=True)
-    for s, lab, st in runs.items():
-        true = theta_true_series(s.info, s.n_steps)
+    trues = [theta_true_series(s.info, s.n_steps) for s in runs.runs]
+    same_true = len(trues) == 1 or np.array_equal(trues[0], trues[1])
+    for r, (s, lab, st, col) in enumerate(runs.items()):
         for j in range(7):
             ax = axes[j // 2, j % 2]
-            ax.plot(
-                s.t, s.theta_hat[:, j], linestyle=st, color="tab:blue", label=f"estimate ({lab})"
-            )
-            if s is runs.runs[0] or not np.array_equal(
-                true, theta_true_series(runs.runs[0].info, s.n_steps)
-            ):
-                ax.plot(
-                    s.t, true[:, j], **{**DESIRED_STYLE, "linestyle": st}, label=f"true ({lab})"
-                )
+            ax.plot(s.t, s.theta_hat[:, j], linestyle=st, color=col, label=f"estimate ({lab})")
+            if r == 0 or not same_true:
+                label = "true" if same_true else f"true ({lab})"
+                style = {**DESIRED_STYLE, "linestyle": DESIRED_STYLES[r]}
+                ax.plot(s.t, trues[r][:, j], **style, label=label)
     for j in range(7):
         axes[j // 2, j % 2].set_ylabel(f"{THETA_NAMES[j]} [{THETA_UNITS[j]}]")
     axes[0, 0].legend(fontsize="small")
@@ -271,10 +274,10 @@ def _internal_physical(runs: _Runs, out: Path) -> Path | None:
         ("torsion", "torsion e.tau_1 [N m]"),
         ("bending", "|bending| [N m]"),
     )
-    for s, lab, st in runs.items():
+    for s, lab, st, col in runs.items():
         phys = internal_physical(s, 0, 1)
         for j, (key, _) in enumerate(rows):
-            axes[j, 0].plot(s.t, phys[key], linestyle=st, color="tab:purple", label=lab)
+            axes[j, 0].plot(s.t, phys[key], linestyle=st, color=col, label=lab)
     for j, (_, ylabel) in enumerate(rows):
         axes[j, 0].set_ylabel(ylabel)
     axes[0, 0].legend(fontsize="small")
@@ -285,7 +288,7 @@ def _leg_lengths(runs: _Runs, out: Path) -> Path:
     base = runs.runs[0]
     n = base.n_platforms
     fig, axes = _new("Leg lengths vs stroke limits", n, 1, tall=n > 1)
-    for s, _, st in runs.items():
+    for s, _, st, _ in runs.items():
         for i in range(min(n, s.n_platforms)):
             for j in range(6):
                 axes[i, 0].plot(s.t, s.leg_length[:, i, j], linestyle=st, color=LEG_COLORS[j])
@@ -304,7 +307,7 @@ def _cond(runs: _Runs, out: Path) -> Path:
     fig, axes = _new("cond(H) of each platform")
     ax = axes[0, 0]
     colors = LEG_COLORS
-    for s, _, st in runs.items():
+    for s, _, st, _ in runs.items():
         for i in range(s.n_platforms):
             _semilogy(ax, s.t, s.cond_H[:, i], linestyle=st, color=colors[i % len(colors)])
     ax.axhline(COND_H_WARN, color="black", linestyle=":", linewidth=1.0)

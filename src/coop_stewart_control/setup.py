@@ -18,5 +18,12 @@ setup(
     maintainer_email="maintainers@coop-stewart.org",
     description="Adaptive position control, internal-force control and coordinator.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "position_controller = coop_stewart_control.nodes.position_controller_node:main",
+            "internal_force_controller = "
+            "coop_stewart_control.nodes.internal_force_controller_node:main",
+            "coordinator = coop_stewart_control.nodes.coordinator_node:main",
+        ]
+    },
 )

@@ -18,5 +18,10 @@ setup(
     maintainer_email="maintainers@coop-stewart.org",
     description="Platform, object and grasp physics of the cooperative Stewart platform system.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "platform = coop_stewart_sim.nodes.platform_node:main",
+            "object_world = coop_stewart_sim.nodes.object_world_node:main",
+        ]
+    },
 )

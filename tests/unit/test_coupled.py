@@ -6,8 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from coop_stewart_sim.model.coupled import (
     CooperativeSystem,
     contact_wrenches,
@@ -40,6 +38,7 @@ from coop_stewart_sim.model.rigid_object import (
     theta_from_object,
 )
 from coop_stewart_sim.model.so3 import exp_so3, hat, log_so3
+from scipy.integrate import solve_ivp
 
 pytestmark = pytest.mark.unit
 
@@ -93,7 +92,9 @@ def test_split_equals_reduced_model_and_object_newton_euler() -> None:
         B = object_force_map(r_W, [t[0].H for t in terms])
         np.testing.assert_allclose(M_c @ xdd + h_c, B @ u, rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(
-            grasp_map(r_W) @ F_e, newton_euler_wrench(OBJECT, R, w, xdd, system.gravity_W), atol=1e-9
+            grasp_map(r_W) @ F_e,
+            newton_euler_wrench(OBJECT, R, w, xdd, system.gravity_W),
+            atol=1e-9,
         )
         # each platform obeys J t_dot + eta = H F - F_e with t_dot = G^T xdd + Gdot^T xd
         t_dot = grasp_map(r_W).T @ xdd + grasp_velocity_bias(r_W, w)
@@ -115,7 +116,9 @@ def test_internal_leg_forces_change_only_the_internal_wrench(length: float) -> N
         P = internal_projector(G, weighted_pinv(G, length))
         xi = rng.normal(size=12) * np.tile([300.0] * 3 + [100.0] * 3, 2)
         P_xi = P @ xi
-        du = np.concatenate([np.linalg.solve(t[0].H, P_xi[6 * i : 6 * i + 6]) for i, t in enumerate(terms)])
+        du = np.concatenate(
+            [np.linalg.solve(t[0].H, P_xi[6 * i : 6 * i + 6]) for i, t in enumerate(terms)]
+        )
         xdd_0, F_0 = cooperative_accelerations(x, u, system)
         xdd_1, F_1 = cooperative_accelerations(x, u + du, system)
         np.testing.assert_allclose(xdd_1, xdd_0, rtol=0, atol=1e-10)
@@ -133,7 +136,7 @@ def test_static_equilibrium_with_massless_legs() -> None:
         x = _random_state(rng, at_rest=True)
         R = x[3:12].reshape(3, 3)
         r_W, terms = _platform_terms(system, x)
-        M_c, h_c = reduced_dynamics(
+        _, h_c = reduced_dynamics(
             OBJECT, R, np.zeros(3), r_W, [t[1] for t in terms], [t[2] for t in terms],
             system.gravity_W,
         )  # fmt: skip
@@ -141,7 +144,9 @@ def test_static_equilibrium_with_massless_legs() -> None:
         u = np.linalg.pinv(B) @ h_c  # any solution of B u = h_c holds the system at rest
         xdd, _ = cooperative_accelerations(x, u, system)
         np.testing.assert_allclose(xdd, 0.0, atol=1e-11)
-        forces = np.concatenate([u[6 * i : 6 * i + 6, None] * t[0].unit_W for i, t in enumerate(terms)])
+        forces = np.concatenate(
+            [u[6 * i : 6 * i + 6, None] * t[0].unit_W for i, t in enumerate(terms)]
+        )
         np.testing.assert_allclose(forces.sum(axis=0), [0.0, 0.0, total_weight], rtol=0, atol=1e-8)
         # the moment of all leg forces about the world origin balances that of the weights
         points = np.concatenate(
@@ -150,7 +155,9 @@ def test_static_equilibrium_with_massless_legs() -> None:
         moment = np.cross(points, forces).sum(axis=0)
         coms = [x[:3]] + [x[:3] + r_W[i] + R @ p.com_P for i, p in enumerate(system.platforms)]
         masses = [OBJECT.mass] + [p.mass for p in system.platforms]
-        weight_moment = sum(np.cross(c, [0.0, 0.0, -m * g]) for c, m in zip(coms, masses, strict=True))
+        weight_moment = sum(
+            np.cross(c, [0.0, 0.0, -m * g]) for c, m in zip(coms, masses, strict=True)
+        )
         np.testing.assert_allclose(moment + weight_moment, 0.0, atol=1e-8)
 
 
@@ -211,9 +218,12 @@ def test_object_terms_equal_rate_of_momentum() -> None:
         dmom = (momentum(h) - momentum(-h)) / (2 * h)
         xdd = np.concatenate((a0, alpha0))
         wrench = newton_euler_wrench(obj, R0, w0, xdd, g)
-        np.testing.assert_allclose(wrench, dmom - np.concatenate((obj.mass * g, np.zeros(3))), atol=1e-7)
+        np.testing.assert_allclose(
+            wrench, dmom - np.concatenate((obj.mass * g, np.zeros(3))), atol=1e-7
+        )
         M, n = object_terms(obj, R0, w0, g)
         np.testing.assert_allclose(M, M.T, atol=1e-13)
+        np.testing.assert_allclose(M @ xdd + n, wrench, rtol=1e-15, atol=1e-12)
 
 
 def test_object_model_rejects_unphysical_inertia() -> None:
@@ -253,7 +263,9 @@ def test_integrator_keeps_rotation_and_converges_first_order() -> None:
 def test_integrator_stays_on_so3_and_tracks_solve_ivp() -> None:
     """Many steps with a varying w_dot: R stays orthonormal, result close to an accurate ODE."""
     w_dot = np.array([0.4, -0.7, 0.2])
-    state = ObjectState(p_W=np.zeros(3), R_WO=np.eye(3), v_W=np.zeros(3), w_W=np.array([1.0, 2.0, 0.5]))
+    state = ObjectState(
+        p_W=np.zeros(3), R_WO=np.eye(3), v_W=np.zeros(3), w_W=np.array([1.0, 2.0, 0.5])
+    )
     dt, steps = 1e-3, 5000
     for _ in range(steps):
         state = integrate_step(state, np.concatenate((np.zeros(3), w_dot)), dt)
@@ -274,7 +286,9 @@ def test_object_state_validation_and_vector_roundtrip() -> None:
     with pytest.raises(ModelError, match="p_W: shape"):
         ObjectState(p_W=np.zeros(2), R_WO=np.eye(3), v_W=np.zeros(3), w_W=np.zeros(3))
     with pytest.raises(ModelError, match="dt: value"):
-        integrate_step(ObjectState(np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3)), np.zeros(6), 0.0)
+        integrate_step(
+            ObjectState(np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3)), np.zeros(6), 0.0
+        )
     rng = np.random.default_rng(SEED + 7)
     x = _random_state(rng)
     state = ObjectState.from_vector(x)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.grasp import (
     grasp_map,
@@ -79,7 +78,9 @@ def test_grasp_map_kinematics_and_power_duality(n: int) -> None:
         F_e = rng.normal(size=6 * n) * 100.0
         # total wrench about the CoM, by definition
         f_tot = sum(F_e[6 * i : 6 * i + 3] for i in range(n))
-        t_tot = sum(F_e[6 * i + 3 : 6 * i + 6] + np.cross(r_W[i], F_e[6 * i : 6 * i + 3]) for i in range(n))
+        t_tot = sum(
+            F_e[6 * i + 3 : 6 * i + 6] + np.cross(r_W[i], F_e[6 * i : 6 * i + 3]) for i in range(n)
+        )
         np.testing.assert_allclose(G @ F_e, np.concatenate((f_tot, t_tot)), atol=1e-11)
         assert xd @ (G @ F_e) == pytest.approx((G.T @ xd) @ F_e, rel=1e-13, abs=1e-10)
 

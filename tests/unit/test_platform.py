@@ -7,7 +7,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from coop_stewart_sim.model.errors import ForwardKinematicsError, InfeasiblePoseError, ModelError
 from coop_stewart_sim.model.platform import (
     PlatformModel,
@@ -174,7 +173,9 @@ def test_forward_kinematics_inverts_inverse_kinematics() -> None:
         p_fk, R_fk = forward_kinematics(model, lengths, p_guess, np.eye(3))
         np.testing.assert_allclose(p_fk, p, atol=1e-10)
         assert np.linalg.norm(log_so3(R_fk @ R.T)) < 1e-10
-        np.testing.assert_allclose(inverse_kinematics(model, p_fk, R_fk).lengths, lengths, atol=1e-12)
+        np.testing.assert_allclose(
+            inverse_kinematics(model, p_fk, R_fk).lengths, lengths, atol=1e-12
+        )
 
 
 def test_forward_kinematics_failure_reports_iterations_and_residual() -> None:
@@ -188,7 +189,9 @@ def test_forward_kinematics_failure_reports_iterations_and_residual() -> None:
 
 
 # ------------------------------------------------------------------------------ dynamics
-def _leg_energy(model: PlatformModel, p: np.ndarray, R: np.ndarray, twist: np.ndarray) -> tuple[float, float]:
+def _leg_energy(
+    model: PlatformModel, p: np.ndarray, R: np.ndarray, twist: np.ndarray
+) -> tuple[float, float]:
     """Kinetic and potential energy of the six legs from each part's own motion.
 
     Part positions: cylinder CoM b + e1 s, rod CoM a - e2 s. Velocities from the time
@@ -217,7 +220,9 @@ def _leg_energy(model: PlatformModel, p: np.ndarray, R: np.ndarray, twist: np.nd
     return kinetic, potential
 
 
-def _body_energy(model: PlatformModel, p: np.ndarray, R: np.ndarray, twist: np.ndarray) -> tuple[float, float]:
+def _body_energy(
+    model: PlatformModel, p: np.ndarray, R: np.ndarray, twist: np.ndarray
+) -> tuple[float, float]:
     v, w = twist[:3], twist[3:]
     c = R @ model.com_P
     v_c = v + np.cross(w, c)

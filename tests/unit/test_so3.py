@@ -6,8 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
 from coop_stewart_sim.model.so3 import (
     euler_rate_matrix_zyx,
     euler_rate_matrix_zyx_dot,
@@ -18,6 +16,7 @@ from coop_stewart_sim.model.so3 import (
     vee,
     zyx_from_rot,
 )
+from scipy.spatial.transform import Rotation
 
 pytestmark = pytest.mark.unit
 

@@ -108,6 +108,7 @@ __all__ = [
     "solve_object_acceleration",
     "theta_from_object",
     "vee",
+    "weighted_pinv",
     "workspace_report",
     "zyx_from_rot",
 ]

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import ModelError
 from .grasp import grasp_map, grasp_velocity_bias
-from .platform import PlatformModel, inverse_kinematics, platform_dynamics
+from .platform import GRAVITY_W, PlatformModel, inverse_kinematics, platform_dynamics
 from .rigid_object import ObjectModel, object_terms
 from .so3 import hat
 
@@ -128,8 +128,7 @@ def solve_object_acceleration(
         g_i = _grasp_block(r_i)
         A = A + g_i @ contrib.inertia @ g_i.T
         rhs = rhs + g_i @ contrib.bias
-    result: FloatArray = np.linalg.solve(A, rhs)
-    return result
+    return np.asarray(np.linalg.solve(A, rhs), dtype=np.float64)
 
 
 def contact_wrenches(
@@ -216,7 +215,7 @@ class CooperativeSystem:
     platforms: tuple[PlatformModel, ...]
     grasp_offsets_B: FloatArray
     grasp_rotations: FloatArray = field(default_factory=lambda: np.zeros((0, 3, 3)))
-    gravity_W: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+    gravity_W: FloatArray = field(default_factory=lambda: GRAVITY_W.copy())
 
     def __post_init__(self) -> None:
         n = len(self.platforms)

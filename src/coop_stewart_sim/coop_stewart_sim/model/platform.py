@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ForwardKinematicsError, InfeasiblePoseError, ModelError
-from .so3 import exp_so3, hat
+from .so3 import exp_so3
 
 __all__ = [
     "GRAVITY_W",
@@ -580,12 +580,22 @@ def platform_dynamics(
 
     ``J t_dot + eta = H F - F_e`` at the reference point, world coordinates, with ``F_e`` the
     wrench applied ON the object at the grasp. ``eta`` holds Coriolis, centrifugal and gravity
-    terms. Leg model (PHYSICS.md section 5): ``Q_k = M_ak a_a + q_k`` with
-    ``M_ak = m2 s s^T + mu_k (I - s s^T)``, ``mu_k = (m1 e1^2 + m2 (l - e2)^2 + It1 + It2)/l^2``,
-    and ``J = J_p + sum J_ak^T M_ak J_ak``, ``eta = eta_p + sum J_ak^T (M_ak (w x (w x rho_k)) +
-    q_k)`` with ``J_ak = [I3, -[rho_k]x]``.
+    terms. This is exactly PHYSICS.md section 5: ``Q_k = M_ak a_a + q_k``,
+    ``J = J_p + sum J_ak^T M_ak J_ak``, ``eta = eta_p + sum J_ak^T (M_ak (w x (w x rho_k)) + q_k)``
+    with ``J_ak = [I3, -[rho_k]x]``, evaluated without a loop over the legs:
+
+    * ``M_ak = m2 s s^T + mu_k (I - s s^T) = mu_k I + nu_k s s^T`` with
+      ``mu_k = (m1 e1^2 + m2 (l - e2)^2 + It1 + It2) / l^2`` and ``nu_k = m2 - mu_k``, so
+      ``sum J_ak^T M_ak J_ak = H diag(nu) H^T`` plus the spatial inertia of point masses
+      ``mu_k`` at ``rho_k``;
+    * ``z_k = M_ak (w x (w x rho_k)) + q_k = mu_k (w x (w x rho_k)) + a_k s_k + c_k v_a,k -
+      kappa_k g`` with ``kappa_k = (m1 e1 + m2 (l - e2)) / l`` and scalars ``a_k``, ``c_k``
+      that depend on ``l_dot_k`` and ``|w_L,k|``, so
+      ``sum J_ak^T z_k = H a`` plus weighted moments ``sum (mu, c, kappa)_k rho_k`` and
+      ``sum (mu, c)_k rho_k rho_k^T w``.
 
     ``kin`` must be :func:`inverse_kinematics` at the same pose. Inputs are not validated.
+    The closed-chain test holds this to a Pinocchio multibody model of platform and legs.
     """
     R = np.asarray(R_WP, dtype=np.float64)
     tw = np.asarray(twist, dtype=np.float64)
@@ -645,38 +655,26 @@ def platform_dynamics(
     fx, fy, fz = m * cx + hmx, m * cy + hmy, m * cz + hmz
     wf = wx * fx + wy * fy + wz * fz
     mg = m + kappa_sum
+    # w x (I_c w - S_mu w) + (sum c |rho|^2) w - S_c w
+    tx = wy * iz - wz * iy + c_rsq * wx - scx
+    ty = wz * ix - wx * iz + c_rsq * wy - scy
+    tz = wx * iy - wy * ix + c_rsq * wz - scz
+    # + h_c x v - h_k x g
+    tx += hcy * vz - hcz * vy - (hky * gz - hkz * gy)
+    ty += hcz * vx - hcx * vz - (hkz * gx - hkx * gz)
+    tz += hcx * vy - hcy * vx - (hkx * gy - hky * gx)
+    # + m ((w.c) c x w - c x g)
+    tx += m * (wc * (cy * wz - cz * wy) - (cy * gz - cz * gy))
+    ty += m * (wc * (cz * wx - cx * wz) - (cz * gx - cx * gz))
+    tz += m * (wc * (cx * wy - cy * wx) - (cx * gy - cy * gx))
     rest = np.array(
         [
             wx * wf - ww * fx + wy * hcz - wz * hcy + c_sum * vx - mg * gx,
             wy * wf - ww * fy + wz * hcx - wx * hcz + c_sum * vy - mg * gy,
             wz * wf - ww * fz + wx * hcy - wy * hcx + c_sum * vz - mg * gz,
-            wy * iz
-            - wz * iy
-            + c_rsq * wx
-            - scx
-            + hcy * vz
-            - hcz * vy
-            - hky * gz
-            + hkz * gy
-            + m * (wc * (cy * wz - cz * wy) - cy * gz + cz * gy),
-            wz * ix
-            - wx * iz
-            + c_rsq * wy
-            - scy
-            + hcz * vx
-            - hcx * vz
-            - hkz * gx
-            + hkx * gz
-            + m * (wc * (cz * wx - cx * wz) - cz * gx + cx * gz),
-            wx * iy
-            - wy * ix
-            + c_rsq * wz
-            - scz
-            + hcx * vy
-            - hcy * vx
-            - hkx * gy
-            + hky * gx
-            + m * (wc * (cx * wy - cy * wx) - cx * gy + cy * gx),
+            tx,
+            ty,
+            tz,
         ]
     )
     eta: FloatArray = H @ a_s + rest

@@ -1,0 +1,373 @@
+"""Messages <-> numpy: the only module that knows the layouts of the run's messages.
+
+Builders take arrays in SI units (world frame unless a frame is named) and the lockstep step k;
+stamps are the sim time ``t_k = k dt`` in whole nanoseconds, exactly as the embedded simulation's
+bag writer computes them. Readers validate what arrives (``frame_id``, sizes, finiteness) and
+raise :class:`ConversionError` naming the topic, the field and the value. The contents match
+``coop_tools.bag.write_bag`` topic for topic, so that one analysis reads both kinds of bag.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from coop_stewart_msgs.msg import (
+    ContactWrenches,
+    ControllerState,
+    LegForces,
+    ObjectState,
+    PlatformContribution,
+    RunStatus,
+)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import (
+    Accel,
+    Inertia,
+    InertiaStamped,
+    Point,
+    Pose,
+    PoseStamped,
+    Quaternion,
+    Twist,
+    Vector3,
+    Wrench,
+    WrenchStamped,
+)
+from numpy.typing import ArrayLike, NDArray
+from rosgraph_msgs.msg import Clock
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+
+from coop_stewart_sim import topics as tp
+from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
+from coop_stewart_sim.model.integrator import ObjectState as State
+
+__all__ = [
+    "ConversionError",
+    "clock",
+    "contact_wrenches",
+    "contact_wrenches_from_msg",
+    "contribution",
+    "contribution_from_msg",
+    "inertia",
+    "internal_state",
+    "joint_state",
+    "leg_forces",
+    "leg_forces_from_msg",
+    "object_state",
+    "object_state_from_msg",
+    "position_state",
+    "pose",
+    "run_status",
+    "stamp_ns",
+    "workspace_diagnostics",
+    "wrench_in_frame",
+]
+
+F64 = NDArray[np.float64]
+NS_PER_S = 1_000_000_000
+#: Max deviation of a received orientation quaternion from unit norm (-).
+QUATERNION_NORM_TOL = 1e-6
+POSITION_NAMES = ["x[m]", "y[m]", "z[m]", "rx[rad]", "ry[rad]", "rz[rad]"]
+WRENCH_NAMES = ["fx[N]", "fy[N]", "fz[N]", "tx[N m]", "ty[N m]", "tz[N m]"]
+#: /diagnostics: published every this many steps and at the last step (as the embedded bag).
+DIAGNOSTICS_PERIOD_STEPS = 100
+#: WARN below this stroke margin (m) or above this cond(H) (-); the same as coop_tools.bag's.
+STROKE_MARGIN_WARN_M = 0.05
+COND_H_WARN = 100.0
+
+
+class ConversionError(ValueError):
+    """A received message is malformed: wrong frame, size, step or a non-finite value."""
+
+
+# ------------------------------------------------------------------------------------ helpers
+
+
+def stamp_ns(k: int, dt: float) -> int:
+    """Sim time of step k in whole ns (``rint(k dt 1e9)``, as the embedded bag writer)."""
+    return int(np.rint(k * dt * NS_PER_S))
+
+
+def _header(k: int, dt: float, frame: str) -> Header:
+    ns = stamp_ns(k, dt)
+    return Header(stamp=Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S), frame_id=frame)
+
+
+def _vec(v: Sequence[float]) -> Vector3:
+    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _wrench(w: Sequence[float]) -> Wrench:
+    return Wrench(force=_vec(w[0:3]), torque=_vec(w[3:6]))
+
+
+def _pose(p: ArrayLike, R: ArrayLike) -> Pose:
+    q = Rotation.from_matrix(np.asarray(R)).as_quat()
+    pv = np.asarray(p, dtype=np.float64)
+    return Pose(
+        position=Point(x=float(pv[0]), y=float(pv[1]), z=float(pv[2])),
+        orientation=Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+    )
+
+
+def _finite(topic: str, field: str, values: ArrayLike, size: int | None = None) -> F64:
+    arr = np.asarray(values, dtype=np.float64)
+    if size is not None and arr.size != size:
+        raise ConversionError(f"{topic}: {field} has {arr.size} entries, expected {size}")
+    if not np.all(np.isfinite(arr)):
+        raise ConversionError(f"{topic}: {field} is not finite: {arr.tolist()}")
+    return arr
+
+
+def _frame(topic: str, header: Header, expected: str) -> None:
+    if header.frame_id != expected:
+        raise ConversionError(f"{topic}: frame_id {header.frame_id!r}, expected {expected!r}")
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    return (v.x, v.y, v.z)
+
+
+def _wrench_row(w: Wrench) -> tuple[float, ...]:
+    return (*_xyz(w.force), *_xyz(w.torque))
+
+
+# ------------------------------------------------------------------------------ object world
+
+
+def clock(k: int, dt: float) -> Clock:
+    return Clock(clock=_header(k, dt, "").stamp)
+
+
+def object_state(k: int, dt: float, state: State, accel_prev: ArrayLike) -> ObjectState:
+    """``/object/state`` of step k; ``accel_prev`` = ``[p_ddot; w_dot]`` of step k-1 (world)."""
+    a = np.asarray(accel_prev, dtype=np.float64)
+    return ObjectState(
+        header=_header(k, dt, tp.FRAME_WORLD),
+        step=k,
+        pose=_pose(state.p_W, state.R_WO),
+        twist=Twist(linear=_vec(state.v_W), angular=_vec(state.w_W)),
+        accel=Accel(linear=_vec(a[:3]), angular=_vec(a[3:])),
+    )
+
+
+def object_state_from_msg(msg: ObjectState) -> tuple[int, State, F64]:
+    """(k, state k, acceleration of step k-1) from ``/object/state``."""
+    topic = tp.OBJECT_STATE
+    _frame(topic, msg.header, tp.FRAME_WORLD)
+    o = msg.pose.orientation
+    q = _finite(topic, "pose.orientation", (o.x, o.y, o.z, o.w))
+    if abs(float(np.linalg.norm(q)) - 1.0) > QUATERNION_NORM_TOL:
+        raise ConversionError(f"{topic}: orientation {q.tolist()} is not a unit quaternion")
+    p = _finite(topic, "pose.position", _xyz(msg.pose.position))
+    v = _finite(topic, "twist.linear", _xyz(msg.twist.linear))
+    w = _finite(topic, "twist.angular", _xyz(msg.twist.angular))
+    a = _finite(topic, "accel", (*_xyz(msg.accel.linear), *_xyz(msg.accel.angular)))
+    R = Rotation.from_quat(q).as_matrix()
+    return int(msg.step), State(p_W=p, R_WO=R, v_W=v, w_W=w), a
+
+
+def pose(k: int, dt: float, frame: str, p: ArrayLike, R: ArrayLike) -> PoseStamped:
+    """PoseStamped of position ``p`` (m) and orientation ``R`` (body to ``frame``)."""
+    return PoseStamped(header=_header(k, dt, frame), pose=_pose(p, R))
+
+
+def contact_wrenches(k: int, dt: float, F_e: ArrayLike, frames: Sequence[str]) -> ContactWrenches:
+    """``/object/contact_wrenches``: (6N,) wrenches by the platforms on the object, world."""
+    rows = np.asarray(F_e, dtype=np.float64).reshape(-1, 6).tolist()
+    return ContactWrenches(
+        header=_header(k, dt, tp.FRAME_WORLD),
+        step=k,
+        wrench=[_wrench(r) for r in rows],
+        frame_id=list(frames),
+    )
+
+
+def contact_wrenches_from_msg(msg: ContactWrenches, frames: Sequence[str]) -> tuple[int, F64]:
+    """(k, (6N,) contact wrenches in world, platform order)."""
+    topic = tp.OBJECT_CONTACT_WRENCHES
+    _frame(topic, msg.header, tp.FRAME_WORLD)
+    if list(msg.frame_id) != list(frames):
+        raise ConversionError(f"{topic}: grasp frames {list(msg.frame_id)}, expected {list(frames)}")
+    rows = [_wrench_row(w) for w in msg.wrench]
+    return int(msg.step), _finite(topic, "wrench", rows, 6 * len(frames)).reshape(-1)
+
+
+def wrench_in_frame(k: int, dt: float, frame: str, F_W: ArrayLike, R_WF: ArrayLike) -> WrenchStamped:
+    """WrenchStamped of the world wrench ``F_W`` (6,) expressed in the axes of frame F.
+
+    The moment stays about the same point; only the coordinates change (``R_WF^T``).
+    """
+    F = np.asarray(F_W, dtype=np.float64)
+    RT = np.asarray(R_WF, dtype=np.float64).T
+    return WrenchStamped(
+        header=_header(k, dt, frame), wrench=_wrench(np.concatenate([RT @ F[:3], RT @ F[3:]]))
+    )
+
+
+def inertia(k: int, dt: float, frame: str, theta: ArrayLike) -> InertiaStamped:
+    """InertiaStamped of ``theta = [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]`` about the CoM (kg, kg m^2)."""
+    th = [float(x) for x in np.asarray(theta, dtype=np.float64)]
+    return InertiaStamped(
+        header=_header(k, dt, frame),
+        inertia=Inertia(m=th[0], com=Vector3(), ixx=th[1], ixy=th[2], ixz=th[3], iyy=th[4],
+                        iyz=th[5], izz=th[6]),
+    )
+
+
+# ------------------------------------------------------------------------------- leg forces
+
+
+def leg_forces(
+    k: int, dt: float, frame: str, part: str, F: ArrayLike, saturated: ArrayLike | None = None
+) -> LegForces:
+    msg = LegForces(header=_header(k, dt, frame), step=k, part=part)
+    msg.force = np.asarray(F, dtype=np.float64).tolist()
+    if saturated is not None:
+        msg.saturated = [bool(s) for s in np.asarray(saturated).tolist()]
+    return msg
+
+
+def leg_forces_from_msg(
+    msg: LegForces, topic: str, *, part: str, frame: str, size: int
+) -> tuple[int, F64, NDArray[np.bool_]]:
+    """(k, forces (size,), saturation flags (size,), all False if the message has none)."""
+    _frame(topic, msg.header, frame)
+    if msg.part != part:
+        raise ConversionError(f"{topic}: part {msg.part!r}, expected {part!r}")
+    F = _finite(topic, "force", np.frombuffer(msg.force, dtype=np.float64), size)
+    sat = np.asarray(msg.saturated, dtype=np.bool_) if len(msg.saturated) else np.zeros(size, bool)
+    if sat.size != size:
+        raise ConversionError(f"{topic}: saturated has {sat.size} entries, expected {size}")
+    return int(msg.step), F, sat
+
+
+# --------------------------------------------------------------------------------- platforms
+
+
+def contribution(
+    k: int, dt: float, frame: str, index: int, c: Contribution,
+    lengths: ArrayLike, velocities: ArrayLike, forces: ArrayLike, cond_H: float,
+) -> PlatformContribution:
+    """``/<p>/contribution`` of platform ``index`` (1-based) at step k (world, grasp point)."""
+    return PlatformContribution(
+        header=_header(k, dt, frame),
+        step=k,
+        platform=index,
+        apparent_inertia=np.ascontiguousarray(c.inertia, dtype=np.float64).reshape(36),
+        bias_wrench=np.asarray(c.bias, dtype=np.float64),
+        leg_length=np.asarray(lengths, dtype=np.float64),
+        leg_velocity=np.asarray(velocities, dtype=np.float64),
+        leg_force=np.asarray(forces, dtype=np.float64),
+        cond_h=float(cond_H),
+    )
+
+
+def contribution_from_msg(
+    msg: PlatformContribution, topic: str, *, frame: str, index: int
+) -> tuple[int, Contribution]:
+    _frame(topic, msg.header, frame)
+    if msg.platform != index:
+        raise ConversionError(f"{topic}: platform {msg.platform}, expected {index}")
+    J = _finite(topic, "apparent_inertia", msg.apparent_inertia, 36).reshape(6, 6)
+    b = _finite(topic, "bias_wrench", msg.bias_wrench, 6)
+    return int(msg.step), Contribution(inertia=J, bias=b)
+
+
+def joint_state(
+    k: int, dt: float, frame: str, lengths: ArrayLike, velocities: ArrayLike, forces: ArrayLike
+) -> JointState:
+    """``/<p>/legs``: position = length (m), velocity (m/s), effort = applied force (N)."""
+    return JointState(
+        header=_header(k, dt, frame),
+        name=tp.leg_names(),
+        position=np.asarray(lengths, dtype=np.float64).tolist(),
+        velocity=np.asarray(velocities, dtype=np.float64).tolist(),
+        effort=np.asarray(forces, dtype=np.float64).tolist(),
+    )
+
+
+def workspace_diagnostics(
+    k: int, dt: float, platform: str, margin_m: float, cond_H: float, force_abs_max_N: float,
+    saturated_legs: int,
+) -> DiagnosticArray:
+    """``/diagnostics`` with one ``<platform>/workspace`` status over a window of steps.
+
+    Levels and wording as the embedded bag's (``coop_tools.bag``): ERROR when a leg left its
+    stroke, WARN near a stroke end, at a large cond(H) or when a leg saturated, else OK.
+    """
+    problems = []
+    if margin_m < 0.0:
+        problems.append(f"leg outside stroke by {-margin_m:.4f} m")
+    elif margin_m < STROKE_MARGIN_WARN_M:
+        problems.append(f"stroke margin {margin_m:.4f} m < {STROKE_MARGIN_WARN_M} m")
+    if cond_H > COND_H_WARN:
+        problems.append(f"cond(H) {cond_H:.1f} > {COND_H_WARN:g}")
+    if saturated_legs:
+        problems.append(f"{saturated_legs} leg(s) saturated")
+    level = 2 if margin_m < 0.0 else (1 if problems else 0)
+    values = {
+        "stroke_margin_min_m": f"{margin_m:.9g}",
+        "cond_H": f"{cond_H:.9g}",
+        "force_abs_max_N": f"{force_abs_max_N:.9g}",
+        "saturated_legs": str(saturated_legs),
+    }
+    status = DiagnosticStatus(
+        level=bytes([level]), name=f"{platform}/workspace", message="; ".join(problems) or "ok",
+        hardware_id=platform, values=[KeyValue(key=a, value=b) for a, b in values.items()],
+    )
+    return DiagnosticArray(header=_header(k, dt, tp.FRAME_WORLD), status=[status])
+
+
+# ------------------------------------------------------------------------------- controllers
+
+
+def _rotvec(R: ArrayLike) -> F64:
+    out: F64 = Rotation.from_matrix(np.asarray(R)).as_rotvec()
+    return out
+
+
+def position_state(
+    k: int, dt: float, state: State, p_d: ArrayLike, R_d: ArrayLike, v_cmd: ArrayLike
+) -> ControllerState:
+    """``/position_controller/state``: reference / feedback / error as [p (m); rotvec (rad)]."""
+    p, pd = state.p_W, np.asarray(p_d, dtype=np.float64)
+    Rd = np.asarray(R_d, dtype=np.float64)
+    msg = ControllerState(header=_header(k, dt, tp.FRAME_WORLD), step=k, names=POSITION_NAMES)
+    msg.reference = np.concatenate([pd, _rotvec(Rd)]).tolist()
+    msg.feedback = np.concatenate([p, _rotvec(state.R_WO)]).tolist()
+    msg.error = np.concatenate([p - pd, _rotvec(state.R_WO @ Rd.T)]).tolist()
+    msg.output = np.asarray(v_cmd, dtype=np.float64).tolist()
+    return msg
+
+
+def internal_state(
+    k: int, dt: float, platforms: Sequence[str], reference: ArrayLike, measured: ArrayLike,
+    output: ArrayLike,
+) -> ControllerState:
+    """``/internal_force_controller/state``: P F_int_d, P F_e (one step old), P (F_d - K_f y)."""
+    ref = np.asarray(reference, dtype=np.float64)
+    meas = np.asarray(measured, dtype=np.float64)
+    msg = ControllerState(
+        header=_header(k, dt, tp.FRAME_WORLD), step=k,
+        names=[f"{p}.{u}" for p in platforms for u in WRENCH_NAMES],
+    )
+    msg.reference = ref.tolist()
+    msg.feedback = meas.tolist()
+    msg.error = (meas - ref).tolist()
+    msg.output = np.asarray(output, dtype=np.float64).tolist()
+    return msg
+
+
+# ---------------------------------------------------------------------------------- status
+
+
+def run_status(k: int, dt: float, state: int, node: str, message: str = "") -> RunStatus:
+    return RunStatus(
+        header=_header(k, dt, tp.FRAME_WORLD), step=k, state=state, node=node, message=message
+    )

@@ -1,0 +1,197 @@
+"""The process graph of a run as data: node names, parameter schemas, who publishes what.
+
+Pure Python (no rclpy): the launcher builds and checks command lines from it before any process
+starts, the nodes declare their parameters from it, and every node (and the recorder) derives
+from :func:`wiring` how many peers it must have matched before it announces itself ready.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+from coop_stewart_sim import topics as tp
+
+__all__ = [
+    "CONTROL_NODES",
+    "COORDINATOR",
+    "INTERNAL_FORCE_CONTROLLER",
+    "OBJECT_WORLD",
+    "PARAMETERS",
+    "PLATFORM_ROLE",
+    "POSITION_CONTROLLER",
+    "RECORDER",
+    "ParamSpec",
+    "Wiring",
+    "expected_publishers",
+    "expected_subscribers",
+    "lockstep_nodes",
+    "role_of",
+    "wiring",
+]
+
+OBJECT_WORLD = "object_world"
+POSITION_CONTROLLER = "position_controller"
+INTERNAL_FORCE_CONTROLLER = "internal_force_controller"
+COORDINATOR = "coordinator"
+RECORDER = "recorder"
+PLATFORM_ROLE = "platform"
+CONTROL_NODES = (POSITION_CONTROLLER, INTERNAL_FORCE_CONTROLLER, COORDINATOR)
+
+ParamKind = Literal["string", "double", "integer", "bool"]
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One ROS parameter: declared once, with type, unit (in the description) and bounds."""
+
+    name: str
+    kind: ParamKind
+    default: str | float | int | bool
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = True
+
+    def check(self, value: object, where: str) -> None:
+        """Raise ValueError naming ``where``, the key, the value and the limit."""
+        ok = {
+            "string": isinstance(value, str),
+            "double": isinstance(value, int | float) and not isinstance(value, bool),
+            "integer": isinstance(value, int) and not isinstance(value, bool),
+            "bool": isinstance(value, bool),
+        }[self.kind]
+        if not ok:
+            raise ValueError(f"{where}: parameter {self.name}: {value!r} is not a {self.kind}")
+        if self.choices and value not in self.choices:
+            raise ValueError(f"{where}: parameter {self.name}: {value!r} is not one of {self.choices}")
+        if self.kind in ("double", "integer"):
+            x = float(value)  # type: ignore[arg-type]
+            if x != x or (self.minimum is not None and x < self.minimum):
+                raise ValueError(f"{where}: parameter {self.name}: {value!r} < minimum {self.minimum}")
+            if self.maximum is not None and x > self.maximum:
+                raise ValueError(f"{where}: parameter {self.name}: {value!r} > maximum {self.maximum}")
+
+
+_COMMON = (
+    ParamSpec("scenario_file", "string", "paper", "scenario: built-in name or path of a YAML file"),
+    ParamSpec("duration_s", "double", 0.0, "simulated duration (s); 0 = the scenario's duration_s",
+              0.0, 3600.0),
+    ParamSpec("step_timeout_s", "double", 5.0,
+              "wall-clock deadline (s) on each wait for a step's inputs", 0.01, 3600.0),
+    ParamSpec("discovery_timeout_s", "double", 30.0,
+              "wall-clock deadline (s) for discovery: peers matched and announced ready",
+              0.1, 3600.0),
+    ParamSpec("record", "bool", True,
+              "a recorder subscribes to every topic: publishers wait until it is matched"),
+    ParamSpec("timing_log", "string", "",
+              "if set: CSV file of per-step monotonic wall-clock times (ns), for benchmarks"),
+)
+_LAW = ParamSpec("law", "string", "", "control law; empty = the scenario's control.law",
+                 choices=("", "paper", "distributed"))
+
+PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
+    OBJECT_WORLD: (
+        *_COMMON,
+        ParamSpec("real_time_factor", "double", 0.0,
+                  "pace the loop to this multiple of real time (-); 0 = as fast as possible",
+                  0.0, 1000.0),
+        ParamSpec("wait_for", "string", "",
+                  "comma-separated extra node names (observers) whose RunStatus RUNNING the "
+                  "first step waits for"),
+    ),
+    POSITION_CONTROLLER: (*_COMMON, _LAW),
+    INTERNAL_FORCE_CONTROLLER: _COMMON,
+    COORDINATOR: _COMMON,
+    PLATFORM_ROLE: (
+        *_COMMON,
+        ParamSpec("platform_index", "integer", 1,
+                  "1-based index of this platform in the scenario's platforms list (-)", 1, 64),
+    ),
+    RECORDER: (
+        *(p for p in _COMMON if p.name not in ("record", "timing_log")),
+        _LAW,
+        ParamSpec("bag_path", "string", "bag", "directory of the new bag (must not exist)"),
+        ParamSpec("storage", "string", "mcap", "rosbag2 storage plugin",
+                  choices=("mcap", "sqlite3")),
+        ParamSpec("flush_period_s", "double", 0.5,
+                  "wall-clock period (s) of closing a chunk / committing to disk", 0.01, 60.0),
+        ParamSpec("quiet_s", "double", 0.5,
+                  "after the end of the run, close once no message came for this long (s)",
+                  0.01, 60.0),
+    ),
+}
+
+
+def lockstep_nodes(platforms: Sequence[str]) -> list[str]:
+    """Names of the lockstep nodes of a run with these platforms (recorder excluded)."""
+    return [OBJECT_WORLD, *CONTROL_NODES, *platforms]
+
+
+def role_of(name: str, platforms: Sequence[str]) -> str:
+    """Role (key of :data:`PARAMETERS`) of node ``name``; ValueError for an unknown name."""
+    if name in platforms:
+        return PLATFORM_ROLE
+    if name in (OBJECT_WORLD, *CONTROL_NODES, RECORDER):
+        return name
+    known = [*lockstep_nodes(platforms), RECORDER]
+    raise ValueError(f"unknown node {name!r}: the nodes of this scenario are {known}")
+
+
+@dataclass(frozen=True)
+class Wiring:
+    """Per-step topics a node publishes and the per-step inputs it subscribes to."""
+
+    publishes: tuple[str, ...]
+    subscribes: tuple[str, ...]
+
+
+def wiring(platforms: Sequence[str]) -> dict[str, Wiring]:
+    """Node name -> :class:`Wiring` (``/run_status`` and ``/clock`` subscriptions excluded)."""
+    pt = tp.platform_topic
+    out = {
+        OBJECT_WORLD: Wiring(
+            (tp.CLOCK, tp.OBJECT_STATE, tp.OBJECT_POSE, tp.OBJECT_INERTIA_TRUE,
+             tp.OBJECT_CONTACT_WRENCHES,
+             *(pt(p, w) for p in platforms for w in ("grasp_wrench", "internal_wrench"))),
+            tuple(pt(p, "contribution") for p in platforms),
+        ),
+        POSITION_CONTROLLER: Wiring(
+            (tp.MOTION_FORCES, tp.ESTIMATE, tp.POSITION_STATE, tp.OBJECT_POSE_DESIRED,
+             tp.OBJECT_WRENCH_COMMAND),
+            (tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES),
+        ),
+        INTERNAL_FORCE_CONTROLLER: Wiring(
+            (tp.INTERNAL_FORCES, tp.INTERNAL_STATE),
+            (tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES),
+        ),
+        COORDINATOR: Wiring(
+            (*(pt(p, "command") for p in platforms), tp.COMMAND_FORCES),
+            (tp.MOTION_FORCES, tp.INTERNAL_FORCES),
+        ),
+    }
+    for p in platforms:
+        out[p] = Wiring(
+            (pt(p, "contribution"), pt(p, "legs"), tp.DIAGNOSTICS),
+            (tp.OBJECT_STATE, pt(p, "command")),
+        )
+    return out
+
+
+def expected_subscribers(graph: Mapping[str, Wiring], topic: str, *, record: bool) -> int:
+    """Subscriptions a publisher of ``topic`` must have matched before the first step.
+
+    Every lockstep node runs with ``use_sim_time`` and so subscribes to ``/clock``; the
+    recorder, when there is one, subscribes to every topic.
+    """
+    n = sum(topic in w.subscribes for w in graph.values())
+    if topic == tp.CLOCK:
+        n += len(graph)
+    return n + (1 if record else 0)
+
+
+def expected_publishers(graph: Mapping[str, Wiring], topic: str) -> int:
+    """Publishers a subscription to ``topic`` must have matched before the first step."""
+    return sum(topic in w.publishes for w in graph.values())

@@ -1,0 +1,397 @@
+"""What every lockstep node shares: parameters, QoS, the step gate, readiness, deadlines, status.
+
+A node declares its parameters from :data:`~coop_stewart_sim.nodes.graph.PARAMETERS`, loads the
+scenario, creates its publishers and its step inputs, and implements :meth:`LockstepNode.on_step`.
+The base class then
+
+* announces ``RunStatus RUNNING`` on ``/run_status`` once every publisher and every input has
+  matched the peers :func:`~coop_stewart_sim.nodes.graph.wiring` says it has (discovery);
+* collects the inputs of step k in a :class:`StepGate` (each topic must deliver steps 0, 1, 2, ...
+  in order) and calls ``on_step(k, inputs)`` once all of them are in;
+* turns a wait that passes its wall-clock deadline into a FAULT that names the node, the topic and
+  the step, reported on ``/run_status`` and stderr, and a non-zero exit code;
+* stops when a peer reports FAULT and finishes when ``object_world`` reports FINISHED.
+
+Nothing here is driven by a timer: :func:`main_of` spins the executor one event at a time and
+checks the deadlines in between.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from coop_stewart_msgs.msg import RunStatus
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from coop_stewart_sim import topics as tp
+from coop_stewart_sim.nodes import convert as cv
+from coop_stewart_sim.nodes.graph import (
+    OBJECT_WORLD,
+    PARAMETERS,
+    ParamSpec,
+    expected_publishers,
+    expected_subscribers,
+    wiring,
+)
+from coop_stewart_sim.scenario import Scenario, load_scenario
+
+__all__ = [
+    "EXIT_CONFIG",
+    "EXIT_FAULT",
+    "EXIT_FINISHED",
+    "EXIT_INTERRUPTED",
+    "EXIT_STOPPED",
+    "LockstepError",
+    "LockstepNode",
+    "StepGate",
+    "declare_parameters",
+    "main_of",
+    "make_executor",
+    "status_qos",
+    "step_qos",
+]
+
+EXIT_FINISHED = 0
+EXIT_FAULT = 1
+EXIT_CONFIG = 2
+EXIT_STOPPED = 3  # a peer reported FAULT
+EXIT_INTERRUPTED = 130
+#: Longest the executor waits for an event before the deadlines are checked again (s).
+POLL_S = 0.05
+#: Deadline for the peers to acknowledge everything published, before a node exits (s).
+FLUSH_TIMEOUT_S = 5.0
+#: History of the per-step topics: in lockstep a writer is at most a step or two ahead of the
+#: loop's readers; the depth leaves a slow recorder or observer about a second of slack.
+STEP_QOS_DEPTH = 1000
+STATUS_QOS_DEPTH = 100
+#: Exceptions of the core and of the conversions that turn a step into a FAULT.
+STEP_ERRORS: tuple[type[BaseException], ...] = (ValueError, np.linalg.LinAlgError)
+
+
+class LockstepError(RuntimeError):
+    """The lockstep protocol was broken: a step out of order, or an input past its deadline."""
+
+
+def step_qos() -> QoSProfile:
+    """Per-step topics: reliable, volatile, a history that loses nothing in lockstep."""
+    return QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=STEP_QOS_DEPTH,
+    )
+
+
+def status_qos() -> QoSProfile:
+    """``/run_status`` and ``/run_info``: reliable and latched (late joiners get the last ones)."""
+    return QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=STATUS_QOS_DEPTH,
+    )
+
+
+def make_executor() -> Any:
+    """The EventsExecutor (2.6x the steps/s of SingleThreadedExecutor here), else the latter."""
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    except ImportError:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor()
+
+
+_KINDS = {
+    "string": ParameterType.PARAMETER_STRING,
+    "double": ParameterType.PARAMETER_DOUBLE,
+    "integer": ParameterType.PARAMETER_INTEGER,
+    "bool": ParameterType.PARAMETER_BOOL,
+}
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    d = ParameterDescriptor(
+        name=spec.name, type=_KINDS[spec.kind], description=spec.description,
+        read_only=spec.read_only,
+    )
+    if spec.choices:
+        d.additional_constraints = f"one of {list(spec.choices)}"
+    lo = -sys.float_info.max if spec.minimum is None else spec.minimum
+    hi = sys.float_info.max if spec.maximum is None else spec.maximum
+    if spec.kind == "double" and (spec.minimum is not None or spec.maximum is not None):
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    if spec.kind == "integer" and (spec.minimum is not None or spec.maximum is not None):
+        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    return d
+
+
+def declare_parameters(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, Any]:
+    """Declare every parameter once with its descriptor; return name -> value.
+
+    Raises:
+        ValueError: a value is outside its choices (ranges and types are enforced by rclpy,
+            which raises ``ParameterException``).
+    """
+    values = {}
+    for spec in specs:
+        p = node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+        spec.check(p.value, node.get_name())
+        values[spec.name] = p.value
+    return values
+
+
+def load_run_scenario(scenario_file: str, duration_s: float) -> Scenario:
+    """The scenario, with ``duration_s`` overriding its duration when > 0."""
+    scn = load_scenario(scenario_file)
+    return scn.with_overrides(duration_s=duration_s) if duration_s > 0.0 else scn
+
+
+class StepGate:
+    """The inputs of one node, collected per step.
+
+    ``lags[topic] = 0`` means step k needs that topic's message of step k, ``1`` its message of
+    step k-1 (none at step 0). Every topic must deliver steps 0, 1, 2, ... in order.
+    """
+
+    def __init__(self, owner: str, lags: Mapping[str, int]) -> None:
+        self.owner = owner
+        self.lags = dict(lags)
+        self.k = 0  # next step to complete
+        self._buffers: dict[str, dict[int, Any]] = {t: {} for t in self.lags}
+        self._next: dict[str, int] = dict.fromkeys(self.lags, 0)
+
+    def put(self, topic: str, step: int, value: Any) -> None:
+        expected = self._next[topic]
+        if step != expected:
+            raise LockstepError(
+                f"{topic} delivered step {step}, expected step {expected} (lost or out of order)"
+            )
+        self._buffers[topic][step] = value
+        self._next[topic] = expected + 1
+
+    def pop(self) -> dict[str, Any] | None:
+        """The inputs of step :attr:`k` if all are in (then :attr:`k` advances), else None."""
+        need = {t: self.k - lag for t, lag in self.lags.items() if self.k - lag >= 0}
+        if any(s not in self._buffers[t] for t, s in need.items()):
+            return None
+        self.k += 1
+        return {t: self._buffers[t].pop(s) for t, s in need.items()}
+
+    def missing(self) -> list[str]:
+        return [
+            f"{t} step {self.k - lag}"
+            for t, lag in self.lags.items()
+            if self.k - lag >= 0 and (self.k - lag) not in self._buffers[t]
+        ]
+
+
+class LockstepNode(Node):
+    """Base of the lockstep nodes; subclasses create publishers and inputs, implement on_step."""
+
+    def __init__(self, role: str, default_name: str) -> None:
+        super().__init__(
+            default_name,
+            parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, True)],
+        )
+        self.p = declare_parameters(self, PARAMETERS[role])
+        self.scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
+        self.dt = self.scn.dt_s
+        self.steps = self.scn.steps
+        self.platforms = [pc.name for pc in self.scn.platforms]
+        self.label = default_name  # name in RunStatus and messages (the platform's name)
+        self.graph = wiring(self.platforms)
+        self.record = bool(self.p["record"])
+        self.outcome: str | None = None
+        self.exit_code = EXIT_FINISHED
+        self.ready = False
+        self.started = False
+        self.peers_ready: set[str] = set()
+        self.gate: StepGate | None = None
+        self._pubs: dict[str, Publisher] = {}
+        self._inputs: dict[str, Any] = {}
+        self._t_start = time.monotonic()
+        self._waiting_since = self._t_start
+        self._t_in = 0
+        self._timing: list[tuple[int, int, int]] | None = [] if self.p["timing_log"] else None
+        self._status_pub = self.create_publisher(RunStatus, tp.RUN_STATUS, status_qos())
+        self.create_subscription(RunStatus, tp.RUN_STATUS, self._on_status, status_qos())
+
+    # ------------------------------------------------------------------------- wiring
+    def publisher(self, msg_type: Any, topic: str) -> Publisher:
+        pub = self.create_publisher(msg_type, topic, step_qos())
+        self._pubs[topic] = pub
+        return pub
+
+    def inputs(self, spec: Mapping[str, tuple[Any, int, Callable[[Any], tuple[int, Any]]]]) -> None:
+        """Subscribe the step inputs: topic -> (message type, lag, msg -> (step, value))."""
+        self.gate = StepGate(self.label, {t: lag for t, (_, lag, _) in spec.items()})
+        for topic, (msg_type, _, convert) in spec.items():
+            self._inputs[topic] = self.create_subscription(
+                msg_type, topic, lambda m, t=topic, c=convert: self._on_input(t, c, m), step_qos()
+            )
+
+    def on_step(self, k: int, inputs: dict[str, Any]) -> None:
+        raise NotImplementedError
+
+    def on_start(self) -> None:
+        """Called once discovery is complete (object_world publishes step 0 here)."""
+
+    def peers_missing(self) -> list[str]:
+        """Peers whose readiness the start waits for (only object_world waits for any)."""
+        return []
+
+    def sent(self) -> None:
+        """Mark the critical output of the current step as published (timing log)."""
+        if self._timing is not None and self.gate is not None:
+            self._timing.append((self.gate.k - 1, self._t_in, time.monotonic_ns()))
+
+    # ------------------------------------------------------------------------- loop
+    def _on_input(self, topic: str, convert: Callable[[Any], tuple[int, Any]], msg: Any) -> None:
+        if self.outcome is not None or self.gate is None:
+            return
+        try:
+            step, value = convert(msg)
+            self.gate.put(topic, step, value)
+            while self.outcome is None and (values := self.gate.pop()) is not None:
+                self._t_in = time.monotonic_ns()
+                self.on_step(self.gate.k - 1, values)
+                self._waiting_since = time.monotonic()
+        except (*STEP_ERRORS, LockstepError) as exc:
+            k = self.gate.k
+            self.fault(f"step {k} (t = {k * self.dt:.3f} s): {exc}")
+
+    def unmatched(self) -> list[str]:
+        """Per-step publishers and inputs that have not yet matched all their peers."""
+        out = []
+        for topic, pub in self._pubs.items():
+            n, need = pub.get_subscription_count(), expected_subscribers(
+                self.graph, topic, record=self.record
+            )
+            if n < need:
+                out.append(f"{topic} has {n} of {need} subscribers")
+        for topic, sub in self._inputs.items():
+            n, need = sub.get_publisher_count(), expected_publishers(self.graph, topic)
+            if n < need:
+                out.append(f"{topic} has {n} of {need} publishers")
+        return out
+
+    def poll(self) -> None:
+        """Discovery and deadlines, checked between executor events (wall clock)."""
+        if self.outcome is not None:
+            return
+        now = time.monotonic()
+        if not self.started:
+            missing = self.unmatched() if not self.ready else []
+            if not self.ready and not missing:
+                self.ready = True
+                self.status(RunStatus.RUNNING, "ready")
+            if self.ready:
+                missing = self.peers_missing()
+                if not missing:
+                    self.started = True
+                    self._waiting_since = now
+                    self.on_start()
+                    return
+            limit = self.p["discovery_timeout_s"]
+            if now - self._t_start > limit:
+                self.fault(f"discovery not complete within {limit:g} s: {'; '.join(missing)}")
+            return
+        if self.gate is None:
+            return
+        limit = self.p["step_timeout_s"] + (self.p["discovery_timeout_s"] if self.gate.k == 0 else 0.0)
+        if now - self._waiting_since > limit:
+            self.fault(
+                f"no {', '.join(self.gate.missing())} within {limit:g} s "
+                f"(last completed step: {self.gate.k - 1})"
+            )
+
+    # ------------------------------------------------------------------------- status
+    def last_step(self) -> int:
+        return max(0, (self.gate.k - 1) if self.gate is not None else 0)
+
+    def status(self, state: int, message: str = "") -> None:
+        k = self.last_step()
+        self._status_pub.publish(cv.run_status(k, self.dt, state, self.label, message))
+
+    def _on_status(self, msg: RunStatus) -> None:
+        if msg.node == self.label or self.outcome is not None:
+            return
+        if msg.state == RunStatus.RUNNING:
+            self.peers_ready.add(msg.node)
+        elif msg.state == RunStatus.FAULT:
+            self.stop(f"stopped: {msg.node} reported FAULT: {msg.message}")
+        elif msg.node == OBJECT_WORLD and msg.state in (RunStatus.FINISHED, RunStatus.STOPPED):
+            self.finish()
+
+    def fault(self, message: str) -> None:
+        if self.outcome is not None:
+            return
+        print(f"coop {self.label}: FAULT: {message}", file=sys.stderr, flush=True)
+        self.outcome, self.exit_code = "FAULT", EXIT_FAULT
+        self.status(RunStatus.FAULT, f"{self.label}: {message}")
+
+    def stop(self, message: str) -> None:
+        if self.outcome is not None:
+            return
+        print(f"coop {self.label}: {message}", file=sys.stderr, flush=True)
+        self.outcome, self.exit_code = "STOPPED", EXIT_STOPPED
+        self.status(RunStatus.STOPPED, message)
+
+    def finish(self) -> None:
+        if self.outcome is not None:
+            return
+        self.outcome, self.exit_code = "FINISHED", EXIT_FINISHED
+        self.status(RunStatus.FINISHED, "")
+
+    def flush(self) -> None:
+        """Wait (bounded) until the peers acknowledged everything; write the timing log."""
+        deadline = time.monotonic() + FLUSH_TIMEOUT_S
+        for pub in [*self._pubs.values(), self._status_pub]:
+            left = max(0.0, deadline - time.monotonic())
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        if self._timing is not None:
+            path = Path(self.p["timing_log"])
+            path.parent.mkdir(parents=True, exist_ok=True)
+            rows = "\n".join(f"{k},{a},{b}" for k, a, b in self._timing)
+            path.write_text("step,t_in_ns,t_out_ns\n" + rows + "\n")
+
+
+def main_of(factory: Callable[[], LockstepNode], name: str, args: list[str] | None = None) -> int:
+    """The Jazzy main() idiom around one lockstep node; returns the process exit code."""
+    rclpy.init(args=args)
+    node: LockstepNode | None = None
+    try:
+        try:
+            node = factory()
+        except (ValueError, ParameterException) as exc:
+            print(f"coop {name}: error: {exc}", file=sys.stderr, flush=True)
+            return EXIT_CONFIG
+        executor = make_executor()
+        executor.add_node(node)
+        while node.outcome is None:
+            executor.spin_once(timeout_sec=POLL_S)
+            node.poll()
+        node.flush()
+        return node.exit_code
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return EXIT_INTERRUPTED
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

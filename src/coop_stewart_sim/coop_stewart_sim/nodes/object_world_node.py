@@ -1,0 +1,139 @@
+"""``object_world``: the rigid object, the grasp constraints and the clock of the lockstep loop.
+
+Once every node of the run (and the recorder, and any ``wait_for`` observer) announced itself
+ready, it publishes ``/clock`` and ``/object/state`` of step 0. Step k is complete when the
+contributions of all N platforms for step k are in: :meth:`ObjectWorld.step` solves the object
+acceleration and the contact wrenches at state k and integrates to state k+1. It then publishes
+``/object/contact_wrenches`` (step k), ``/clock`` and ``/object/state`` of step k+1 (what the
+loop waits for), then, for people and tools, ``/<p>/grasp_wrench`` and ``/<p>/internal_wrench``
+(stamp t_k, grasp frame) and ``/object/pose``, ``/object/inertia_true`` of step k+1. After the
+last step it reports FINISHED on ``/run_status``.
+
+Parameters (besides the common ones): ``real_time_factor`` (0 = as fast as possible),
+``wait_for`` (observers to wait for before step 0).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from coop_stewart_control import build
+from coop_stewart_control.core.controllers import grasp_geometry
+from coop_stewart_msgs.msg import ContactWrenches, ObjectState, PlatformContribution
+from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
+from rosgraph_msgs.msg import Clock
+
+from coop_stewart_sim import topics as tp
+from coop_stewart_sim.model.errors import ModelError
+from coop_stewart_sim.model.integrator import ObjectState as State
+from coop_stewart_sim.model.rigid_object import theta_from_object
+from coop_stewart_sim.nodes import convert as cv
+from coop_stewart_sim.nodes.graph import OBJECT_WORLD, RECORDER, lockstep_nodes
+from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+
+__all__ = ["ObjectWorldNode", "main"]
+
+
+class ObjectWorldNode(LockstepNode):
+    def __init__(self) -> None:
+        super().__init__(OBJECT_WORLD, OBJECT_WORLD)
+        scn = self.scn
+        self.world = build.object_world(scn)
+        self.grasped = build.grasped_platforms(scn)
+        self.length_scale_m = scn.control.weighted_pinv_length_m
+        self.theta_true = theta_from_object(build.object_model(scn))
+        self.grasp_frames = [tp.grasp_frame(p) for p in self.platforms]
+        extra = [n.strip() for n in str(self.p["wait_for"]).split(",") if n.strip()]
+        self.expected_peers = {
+            *(n for n in lockstep_nodes(self.platforms) if n != OBJECT_WORLD),
+            *([RECORDER] if self.record else []),
+            *extra,
+        }
+        self.pub_clock = self.publisher(Clock, tp.CLOCK)
+        self.pub_state = self.publisher(ObjectState, tp.OBJECT_STATE)
+        self.pub_contact = self.publisher(ContactWrenches, tp.OBJECT_CONTACT_WRENCHES)
+        self.pub_pose = self.publisher(PoseStamped, tp.OBJECT_POSE)
+        self.pub_inertia = self.publisher(InertiaStamped, tp.OBJECT_INERTIA_TRUE)
+        self.pub_grasp = [
+            self.publisher(WrenchStamped, tp.platform_topic(p, "grasp_wrench"))
+            for p in self.platforms
+        ]
+        self.pub_internal = [
+            self.publisher(WrenchStamped, tp.platform_topic(p, "internal_wrench"))
+            for p in self.platforms
+        ]
+        self.inputs(
+            {
+                tp.platform_topic(p, "contribution"): (
+                    PlatformContribution, 0,
+                    lambda m, t=tp.platform_topic(p, "contribution"), f=gf, i=i + 1: (
+                        cv.contribution_from_msg(m, t, frame=f, index=i)
+                    ),
+                )
+                for i, (p, gf) in enumerate(zip(self.platforms, self.grasp_frames, strict=True))
+            }
+        )
+        self.pace = float(self.p["real_time_factor"])
+        self._wall_start = 0.0
+
+    def peers_missing(self) -> list[str]:
+        missing = sorted(self.expected_peers - self.peers_ready)
+        return [f"no RunStatus RUNNING from {', '.join(missing)}"] if missing else []
+
+    def on_start(self) -> None:
+        started = time.monotonic()
+        print(
+            f"coop {self.label}: {len(self.expected_peers)} peers ready after "
+            f"{started - self._t_start:.2f} s; running {self.steps} steps",
+            file=sys.stderr, flush=True,
+        )
+        self._wall_start = started
+        self._publish_state(0, self.world.state, np.zeros(6))
+        self._publish_pose(0, self.world.state)
+
+    def _publish_state(self, k: int, state: State, accel_prev: np.ndarray) -> None:
+        if self.pace > 0.0:
+            delay = self._wall_start + k * self.dt / self.pace - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)
+        self.pub_clock.publish(cv.clock(k, self.dt))
+        self.pub_state.publish(cv.object_state(k, self.dt, state, accel_prev))
+
+    def on_step(self, k: int, inputs: dict[str, Any]) -> None:
+        state = self.world.state
+        contributions = [inputs[tp.platform_topic(p, "contribution")] for p in self.platforms]
+        res = self.world.step(contributions)
+        if not (np.all(np.isfinite(res.xdd)) and np.all(np.isfinite(res.F_e))):
+            raise ModelError(f"non-finite acceleration or contact wrench at step {k}")
+        self.pub_contact.publish(cv.contact_wrenches(k, self.dt, res.F_e, self.grasp_frames))
+        last = k == self.steps - 1
+        if not last:
+            self._publish_state(k + 1, res.next_state, res.xdd)
+        self.sent()
+        # For people and tools: the measured and internal wrenches at state k, grasp frames.
+        geo = grasp_geometry(self.grasped, state.R_WO, self.length_scale_m)
+        F_int = geo.P @ res.F_e
+        for i, gp in enumerate(self.grasped):
+            R_WG = state.R_WO @ gp.R_OG
+            gf, sl = self.grasp_frames[i], slice(6 * i, 6 * i + 6)
+            self.pub_grasp[i].publish(cv.wrench_in_frame(k, self.dt, gf, res.F_e[sl], R_WG))
+            self.pub_internal[i].publish(cv.wrench_in_frame(k, self.dt, gf, F_int[sl], R_WG))
+        if last:
+            self.finish()
+        else:
+            self._publish_pose(k + 1, res.next_state)
+
+    def _publish_pose(self, k: int, state: State) -> None:
+        self.pub_pose.publish(cv.pose(k, self.dt, tp.FRAME_WORLD, state.p_W, state.R_WO))
+        self.pub_inertia.publish(cv.inertia(k, self.dt, tp.FRAME_OBJECT, self.theta_true))
+
+
+def main(args: list[str] | None = None) -> int:
+    return main_of(ObjectWorldNode, OBJECT_WORLD, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,388 @@
+"""Bag I/O: write_bag -> read_bag round trips, and the bag as independent readers see it.
+
+The oracles are readers that share no code with coop_tools.bag: the ``mcap`` package with its
+``mcap_ros2`` decoder for mcap bags, plain ``sqlite3`` (plus the same decoder on the embedded
+definition) for sqlite3 bags.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from coop_tools.bag import (
+    DIAGNOSTICS_PERIOD_STEPS,
+    RUN_INFO,
+    BagError,
+    make_typestore,
+    message_counts,
+    read_bag,
+    write_bag,
+)
+from coop_tools.series import RunSeries
+from mcap.reader import make_reader
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from scipy.spatial.transform import Rotation
+
+from coop_stewart_sim import topics as tp
+
+from .synthetic_series import make_series
+
+pytestmark = pytest.mark.unit
+
+STORAGES = ("mcap", "sqlite3")
+K_STEPS = 300
+NS = 1_000_000_000
+FIELDS = [name for name in vars(make_series(2)) if name != "info"]
+
+
+def _R_OG_three() -> np.ndarray:
+    return Rotation.from_euler(
+        "ZYX", [[0.0, 0.0, 0.0], [0.5, -0.2, 0.1], [-1.0, 0.3, 0.0]]
+    ).as_matrix()
+
+
+@pytest.fixture(scope="module")
+def series2() -> RunSeries:
+    return make_series(K_STEPS, 2)
+
+
+@pytest.fixture(scope="module")
+def series3() -> RunSeries:
+    return make_series(K_STEPS, 3, seed=7, R_OG=_R_OG_three())
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory: pytest.TempPathFactory, series2: RunSeries) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("bags")
+    return {
+        s: write_bag(series2, root / s, storage=s, final_state="FAULT", final_message="leg 3 stuck")
+        for s in STORAGES
+    }
+
+
+def assert_series_equal(got: RunSeries, want: RunSeries, *, last_acc_known: bool = False) -> None:
+    assert got.info == want.info
+    assert got.n_steps == want.n_steps
+    for name in FIELDS:
+        a, b = getattr(got, name), getattr(want, name)
+        assert a.shape == b.shape, name
+        assert a.dtype == b.dtype, name
+        if name == "acc_W" and not last_acc_known:
+            assert np.all(np.isnan(a[-1])), "the last step's acceleration is in no topic"
+            a, b = a[:-1], b[:-1]
+        scale = max(1.0, float(np.max(np.abs(b.astype(np.float64)))))
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-12 * scale, err_msg=name)
+
+
+def _expected_counts(series: RunSeries) -> dict[str, int]:
+    K = series.n_steps
+    counts = dict.fromkeys(tp.run_topics(series.info.platforms), K)
+    counts[tp.DIAGNOSTICS] = len({*range(0, K, DIAGNOSTICS_PERIOD_STEPS), K - 1})
+    counts[tp.RUN_STATUS] = 2
+    counts[RUN_INFO] = 1
+    return counts
+
+
+# ------------------------------------------------------------------------------ typestore
+def test_typestore_is_cached_and_has_the_custom_messages() -> None:
+    store = make_typestore()
+    assert make_typestore() is store
+    msg_dir = Path(__file__).resolve().parents[2] / "src/coop_stewart_msgs/msg"
+    stems = sorted(p.stem for p in msg_dir.glob("*.msg"))
+    assert len(stems) >= 6
+    for stem in stems:
+        assert f"coop_stewart_msgs/msg/{stem}" in store.fielddefs
+    assert "geometry_msgs/msg/InertiaStamped" in store.fielddefs
+
+
+# ------------------------------------------------------------------------------ round trips
+@pytest.mark.parametrize("storage", STORAGES)
+def test_round_trip_two_platforms(bags: dict[str, Path], series2: RunSeries, storage: str) -> None:
+    assert_series_equal(read_bag(bags[storage]), series2)
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_round_trip_three_platforms_rotated_grasps(
+    tmp_path: Path, series3: RunSeries, storage: str
+) -> None:
+    bag = write_bag(series3, tmp_path / "bag", storage=storage)
+    assert_series_equal(read_bag(bag), series3)
+
+
+def test_round_trip_reads_the_storage_file_itself(
+    bags: dict[str, Path], series2: RunSeries
+) -> None:
+    files = {"mcap": "*.mcap", "sqlite3": "*.db3"}
+    for storage, pattern in files.items():
+        (db,) = bags[storage].glob(pattern)
+        assert_series_equal(read_bag(db), series2)
+
+
+def test_truncated_series_reads_back_truncated(tmp_path: Path, series2: RunSeries) -> None:
+    short = series2.truncated(123)
+    got = read_bag(write_bag(short, tmp_path / "bag"))
+    assert got.n_steps == 123
+    assert got.info.steps == K_STEPS  # the run was asked for more
+    assert_series_equal(got, short)
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_message_counts(bags: dict[str, Path], series2: RunSeries, storage: str) -> None:
+    counts = message_counts(bags[storage])
+    assert counts == _expected_counts(series2)
+    assert all(
+        counts[t] == K_STEPS
+        for t in tp.run_topics(series2.info.platforms)
+        if t not in (tp.DIAGNOSTICS, tp.RUN_STATUS)
+    )
+
+
+# --------------------------------------------------------------------------- mcap, independently
+def _mcap_file(bag: Path) -> Path:
+    (path,) = bag.glob("*.mcap")
+    return path
+
+
+def test_mcap_bag_with_the_independent_reader(bags: dict[str, Path], series2: RunSeries) -> None:
+    counts: Counter[str] = Counter()
+    decoded: dict[str, list[tuple[int, object]]] = {}
+    schemas: dict[str, str] = {}
+    qos: dict[str, bytes] = {}
+    with _mcap_file(bags["mcap"]).open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, msg in reader.iter_decoded_messages():
+            counts[channel.topic] += 1
+            decoded.setdefault(channel.topic, []).append((message.log_time, msg))
+            assert schema is not None and schema.encoding == "ros2msg"
+            schemas[schema.name] = schema.data.decode()
+            qos[channel.topic] = b"".join(
+                channel.metadata.get(k, "").encode() for k in channel.metadata
+            )
+    assert dict(counts) == _expected_counts(series2)
+    assert "geometry_msgs/Accel accel" in schemas["coop_stewart_msgs/msg/ObjectState"]
+    assert "uint8 FAULT=3" in schemas["coop_stewart_msgs/msg/RunStatus"]
+    assert b"reliable" in qos[tp.OBJECT_STATE]
+    assert b"transient_local" in qos[RUN_INFO]
+
+    s = series2
+    R_WO = Rotation.from_quat(s.q_WO).as_matrix()
+    for k, (log_time, m) in enumerate(decoded[tp.OBJECT_STATE]):
+        assert m.step == k
+        assert log_time == round(k * s.info.dt_s * NS)
+        assert m.header.stamp.sec * NS + m.header.stamp.nanosec == log_time
+        assert m.header.frame_id == "world"
+        p, q = m.pose.position, m.pose.orientation
+        assert [p.x, p.y, p.z] == s.p_W[k].tolist()
+        assert [q.x, q.y, q.z, q.w] == s.q_WO[k].tolist()
+        a = m.accel.linear
+        assert [a.x, a.y, a.z] == (s.acc_W[k - 1, :3].tolist() if k else [0.0, 0.0, 0.0])
+    for k, (_, m) in enumerate(decoded["/platform2/grasp_wrench"]):
+        assert m.header.frame_id == "platform2_grasp"
+        f = np.array([m.wrench.force.x, m.wrench.force.y, m.wrench.force.z])
+        np.testing.assert_allclose(f, R_WO[k].T @ s.F_e[k, 1, :3], rtol=1e-13, atol=1e-10)
+    for k, (_, m) in enumerate(decoded[tp.OBJECT_CONTACT_WRENCHES]):
+        assert list(m.frame_id) == ["platform1_grasp", "platform2_grasp"]
+        assert m.wrench[1].torque.z == s.F_e[k, 1, 5]
+    for k, (_, m) in enumerate(decoded["/platform1/legs"]):
+        assert list(m.name) == [f"leg{j}" for j in range(1, 7)]
+        assert m.header.frame_id == "platform1_base"
+        assert list(m.effort) == s.leg_force[k, 0].tolist()
+    cmd = decoded[tp.COMMAND_FORCES]
+    assert [list(m.saturated) for _, m in cmd] == s.saturated.reshape(K_STEPS, 12).tolist()
+    assert all(m.part == "motion" and len(m.saturated) == 0 for _, m in decoded[tp.MOTION_FORCES])
+    est = decoded[tp.ESTIMATE][-1][1]
+    assert est.header.frame_id == "object"
+    assert [est.inertia.m, est.inertia.iyy] == [s.theta_hat[-1, 0], s.theta_hat[-1, 4]]
+    states = decoded[tp.POSITION_STATE]
+    assert list(states[0][1].names)[:3] == ["x[m]", "y[m]", "z[m]"]
+    rv_err = (Rotation.from_quat(s.q_WO[-1]) * Rotation.from_quat(s.q_d_WO[-1]).inv()).as_rotvec()
+    np.testing.assert_allclose(states[-1][1].error[3:], rv_err, atol=1e-15)
+    status = [m for _, m in decoded[tp.RUN_STATUS]]
+    assert [(m.step, m.state, m.node, m.message) for m in status] == [
+        (0, 0, "embedded", ""),
+        (K_STEPS - 1, 3, "embedded", "leg 3 stuck"),
+    ]
+    diag = [m for _, m in decoded[tp.DIAGNOSTICS]]
+    assert [d.header.stamp.sec * NS + d.header.stamp.nanosec for d in diag] == [
+        round(k * s.info.dt_s * NS) for k in (0, 100, 200, 299)
+    ]
+    for d in diag:
+        assert [st.name for st in d.status] == ["platform1/workspace", "platform2/workspace"]
+        assert [st.hardware_id for st in d.status] == ["platform1", "platform2"]
+        keys = {kv.key for kv in d.status[0].values}
+        assert keys == {"stroke_margin_min_m", "cond_H", "force_abs_max_N", "saturated_legs"}
+    # step 150 puts a platform2 leg 1 cm beyond its stroke: ERROR in the window (100, 200]
+    assert diag[2].status[1].level == 2
+    margin = {kv.key: kv.value for kv in diag[2].status[1].values}["stroke_margin_min_m"]
+    assert float(margin) == pytest.approx(-0.01, abs=1e-9)
+    # step 100 has cond(H) 150 on platform1: at least WARN in the window (0, 100]
+    assert diag[1].status[0].level >= 1
+
+
+def test_run_info_is_json_of_the_run(bags: dict[str, Path], series2: RunSeries) -> None:
+    import json
+
+    with _mcap_file(bags["mcap"]).open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        (item,) = list(reader.iter_decoded_messages(topics=[RUN_INFO]))
+    raw = json.loads(item.decoded_message.data)
+    assert raw["platforms"] == ["platform1", "platform2"]
+    assert raw["dt_s"] == series2.info.dt_s
+    assert raw["theta_true"] == list(series2.info.theta_true)
+    assert item.message.log_time == 0
+
+
+# ------------------------------------------------------------------------ sqlite3, independently
+def test_sqlite3_bag_with_plain_sqlite(bags: dict[str, Path], series2: RunSeries) -> None:
+    (db,) = bags["sqlite3"].glob("*.db3")
+    con = sqlite3.connect(db)
+    try:
+        rows = con.execute(
+            "SELECT topics.name, COUNT(messages.id) FROM topics "
+            "LEFT JOIN messages ON messages.topic_id = topics.id GROUP BY topics.name"
+        ).fetchall()
+        assert dict(rows) == _expected_counts(series2)
+        qos = dict(con.execute("SELECT name, offered_qos_profiles FROM topics").fetchall())
+        assert "reliable" in qos[tp.OBJECT_STATE]
+        defs = dict(
+            con.execute(
+                "SELECT topic_type, encoded_message_definition FROM message_definitions "
+                "WHERE encoding = 'ros2msg'"
+            ).fetchall()
+        )
+        name = "coop_stewart_msgs/msg/ContactWrenches"
+        assert "geometry_msgs/Wrench[] wrench" in defs[name]
+        assert "string[] frame_id" in defs[name]
+        data = con.execute(
+            "SELECT messages.data FROM messages JOIN topics ON messages.topic_id = topics.id "
+            "WHERE topics.name = ? ORDER BY messages.timestamp",
+            (tp.OBJECT_CONTACT_WRENCHES,),
+        ).fetchall()
+    finally:
+        con.close()
+    decode = DecoderFactory().decoder_for(
+        "cdr", Schema(id=1, name=name, encoding="ros2msg", data=defs[name].encode())
+    )
+    assert decode is not None
+    k = 217
+    msg = decode(data[k][0])
+    assert msg.step == k
+    got = [
+        [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z] for w in msg.wrench
+    ]
+    assert got == series2.F_e[k].tolist()
+
+
+# ------------------------------------------------------------------------------ ROS-recorded bags
+def _rewrite(
+    src: Path,
+    dst: Path,
+    keep: Callable[[str, int], bool] = lambda topic, step: True,
+    timestamp: Callable[[int], int] = lambda ts: ts,
+    dt_s: float = 0.02,
+) -> Path:
+    """Copy a bag message by message (definitions and QoS kept), dropping or re-timing some."""
+    with Reader(src) as reader, Writer(dst, version=9, storage_plugin=_plugin(src)) as writer:
+        conns = {}
+        for c in reader.connections:
+            conns[c.id] = writer.add_connection(
+                c.topic,
+                c.msgtype,
+                msgdef=c.msgdef.data,
+                rihs01=c.digest,
+                offered_qos_profiles=c.ext.offered_qos_profiles,
+            )
+        for c, ts, raw in reader.messages():
+            if keep(c.topic, round(ts / (dt_s * NS))):
+                writer.write(conns[c.id], timestamp(ts), raw)
+    return dst
+
+
+def _plugin(bag: Path) -> StoragePlugin:
+    return StoragePlugin.MCAP if list(bag.glob("*.mcap")) else StoragePlugin.SQLITE3
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_topics_of_different_length_truncate_to_the_common_steps(
+    tmp_path: Path, bags: dict[str, Path], series2: RunSeries, storage: str
+) -> None:
+    def keep(topic: str, step: int) -> bool:
+        if topic == "/platform2/contribution":
+            return step <= 200
+        if topic == tp.OBJECT_POSE_DESIRED:
+            return step <= 250
+        return True
+
+    got = read_bag(_rewrite(bags[storage], tmp_path / "short", keep))
+    assert got.n_steps == 201
+    # state 201 is in the bag, so the acceleration of step 200 is known
+    assert_series_equal(got, series2.truncated(201), last_acc_known=True)
+
+
+def test_receive_timestamps_do_not_matter(
+    tmp_path: Path, bags: dict[str, Path], series2: RunSeries
+) -> None:
+    rng = np.random.default_rng(3)
+    jitter = {}
+
+    def receive_time(ts: int) -> int:  # a recorder's clock: offset, jitter, even reordering
+        jitter.setdefault(ts, int(rng.integers(0, 50_000_000)))
+        return 1_700_000_000 * NS + ts + jitter[ts]
+
+    got = read_bag(_rewrite(bags["mcap"], tmp_path / "recv", timestamp=receive_time))
+    assert_series_equal(got, series2)
+
+
+@pytest.mark.parametrize(
+    "topic", [tp.ESTIMATE, "/platform2/internal_wrench", tp.INTERNAL_STATE, RUN_INFO]
+)
+def test_missing_topic_is_named(tmp_path: Path, bags: dict[str, Path], topic: str) -> None:
+    bag = _rewrite(bags["mcap"], tmp_path / "missing", lambda t, step: t != topic)
+    with pytest.raises(BagError, match=topic):
+        read_bag(bag)
+
+
+def test_lost_message_is_named(tmp_path: Path, bags: dict[str, Path]) -> None:
+    def keep(topic: str, step: int) -> bool:
+        return not (topic == tp.OBJECT_CONTACT_WRENCHES and step == 50)
+
+    bag = _rewrite(bags["sqlite3"], tmp_path / "lost", keep)
+    with pytest.raises(BagError, match=rf"{tp.OBJECT_CONTACT_WRENCHES}: step 50 is missing"):
+        read_bag(bag)
+
+
+def test_not_a_bag(tmp_path: Path) -> None:
+    with pytest.raises(BagError, match="bag not found"):
+        read_bag(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(BagError, match=str(tmp_path / "empty")):
+        read_bag(tmp_path / "empty")
+    (tmp_path / "file.txt").write_text("hello")
+    with pytest.raises(BagError, match=r"file\.txt"):
+        message_counts(tmp_path / "file.txt")
+
+
+# ------------------------------------------------------------------------------ writer errors
+def test_write_bag_rejects_bad_arguments(tmp_path: Path, series2: RunSeries) -> None:
+    with pytest.raises(FileExistsError):
+        write_bag(series2, tmp_path)
+    with pytest.raises(ValueError, match="storage"):
+        write_bag(series2, tmp_path / "a", storage="rosbag1")
+    with pytest.raises(ValueError, match="final_state"):
+        write_bag(series2, tmp_path / "b", final_state="DONE")
+    bad = series2.truncated(10)
+    bad.q_WO = np.zeros((10, 4))
+    with pytest.raises(ValueError, match=r"q_WO\[0\]"):
+        write_bag(bad, tmp_path / "c")
+    wrong = series2.truncated(10)
+    wrong.cond_H = np.zeros((10, 3))
+    with pytest.raises(ValueError, match="cond_H has shape"):
+        write_bag(wrong, tmp_path / "d")
+    assert not any((tmp_path / n).exists() for n in "abd")
