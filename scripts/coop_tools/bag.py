@@ -36,6 +36,7 @@ import dataclasses
 import functools
 import json
 import math
+import shutil
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -53,6 +54,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
+from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 from scipy.spatial.transform import Rotation
@@ -200,8 +202,6 @@ def _rotations(q: F64, name: str) -> Rotation:
 
 def _check_shapes(series: RunSeries) -> None:
     k, n = series.n_steps, series.n_platforms
-    if k == 0:
-        raise ValueError("RunSeries has no step")
     expected = {
         "t": (k,),
         "p_W": (k, 3),
@@ -334,7 +334,8 @@ def write_bag(
     Every topic of ``run_topics(series.info.platforms)`` gets one message per step (``/diagnostics``
     every :data:`DIAGNOSTICS_PERIOD_STEPS` steps and at the last one, ``/run_status`` RUNNING at
     step 0 and ``final_state`` at the last step), plus ``/run_info`` at step 0. Record
-    timestamps are the sim time of the step (ns). Returns ``path``.
+    timestamps are the sim time of the step (ns). A series without any step (a fault before the
+    first one) gives a bag with ``/run_info`` and the final ``/run_status`` only. Returns ``path``.
 
     Raises:
         FileExistsError: ``path`` exists.
@@ -351,7 +352,10 @@ def write_bag(
     _check_shapes(series)
     store = make_typestore()
     info = series.info
-    plan = _message_plan(series, store, final_state, final_message)
+    if series.n_steps:
+        plan = _message_plan(series, store, final_state, final_message)
+    else:
+        plan = _empty_run_plan(series, store, final_state, final_message)
     writer = Writer(path, version=ROSBAG2_VERSION, storage_plugin=STORAGE_PLUGINS[storage])
     writer.open()
     try:
@@ -363,6 +367,8 @@ def write_bag(
                 topic, msgtype, typestore=store, offered_qos_profiles=[qos]
             )
         t_ns = np.rint(np.asarray(series.t, dtype=np.float64) * _NS_PER_S).astype(np.int64)
+        if not series.n_steps:
+            t_ns = np.zeros(1, dtype=np.int64)  # step 0 of the run that never completed it
         serialize = store.serialize_cdr
         write = writer.write
         every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
@@ -375,6 +381,7 @@ def write_bag(
                 write(conns[topic], stamp_ns, serialize(build(k), msgtype))
     except BaseException:
         writer.abort()
+        shutil.rmtree(path, ignore_errors=True)  # a bag without metadata is no bag
         raise
     writer.close()
     return path
@@ -396,6 +403,31 @@ class _Plan:
 
     def after(self, k: int) -> list[tuple[str, str, Builder]]:
         return self.last.get(k, [])
+
+
+def _empty_run_plan(
+    series: RunSeries, store: Typestore, final_state: str, final_message: str
+) -> _Plan:
+    """/run_info and the final /run_status of a run that completed no step (at t = 0)."""
+    T: dict[str, Any] = dict(store.types)
+    RunStatus = T[f"{MSG_PACKAGE}/msg/RunStatus"]
+    header = T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](0, 0), tp.FRAME_WORLD)
+    info_text = _info_json(series.info)
+    state = getattr(RunStatus, final_state)
+    status_type = tp.run_topics(series.info.platforms)[tp.RUN_STATUS]
+    return _Plan(
+        every=[],
+        first={0: [(RUN_INFO, RUN_INFO_TYPE, lambda k: T["std_msgs/msg/String"](info_text))]},
+        last={
+            0: [
+                (
+                    tp.RUN_STATUS,
+                    status_type,
+                    lambda k: RunStatus(header, 0, state, STATUS_NODE, final_message),
+                )
+            ]
+        },
+    )
 
 
 def _message_plan(
@@ -698,7 +730,7 @@ def _deserialize(store: Typestore, msgtype: str, raw: bytes) -> Any:
 
 
 class _Column:
-    """Rows of one topic keyed by step; :meth:`assemble` orders and checks them."""
+    """Rows of one topic keyed by step; :meth:`contiguous` checks them, :meth:`array` orders."""
 
     def __init__(self, topic: str) -> None:
         self.topic = topic
@@ -930,12 +962,18 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
         total=total, desc=f"reading {path.name}", unit="msg", disable=not progress, leave=False
     ) as bar:
         n_read = 0
-        for conn, _, raw in reader.messages(connections=conns):
-            decode, handle = decoders[conn.id]
-            handle(decode(raw))
-            n_read += 1
-            if n_read % _PROGRESS_CHUNK == 0:
-                bar.update(_PROGRESS_CHUNK)
+        topic = ""
+        try:
+            for conn, _, raw in reader.messages(connections=conns):
+                topic = conn.topic
+                decode, handle = decoders[conn.id]
+                handle(decode(raw))
+                n_read += 1
+                if n_read % _PROGRESS_CHUNK == 0:
+                    bar.update(_PROGRESS_CHUNK)
+        except (ReaderError, SerdeError, AttributeError, TypeError, IndexError) as exc:
+            # a corrupt file, or a definition in the bag that lacks a field this reader needs
+            raise BagError(f"{path}: topic {topic}: cannot decode message {n_read}: {exc}") from exc
         bar.update(n_read - bar.n)
 
     n_state = state.contiguous()

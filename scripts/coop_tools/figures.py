@@ -50,7 +50,7 @@ CAPTIONS: dict[str, str] = {
     "fig6_internal_wrench_grasp1": "Fig. 6: internal force and moment between the object and "
     "manipulator 1 (F_int = P F_e at grasp 1, world axes, moment about the grasp point).",
     "fig7_leg_forces_platform2": "Fig. 7: applied leg forces of manipulator 2, with the "
-    "continuous (dashed) and peak (dotted) actuator ratings.",
+    "continuous (dashed) and peak (dotted) actuator ratings where the forces come near them.",
     "tracking_error": "Tracking error on a log scale: position |p - p_d| and orientation "
     "|log(R R_d^T)| (not in the paper).",
     "estimates": "Estimated object parameters theta_hat (mass and inertia-matrix entries, body "
@@ -219,9 +219,11 @@ def _legs_platform2(runs: _Runs, out: Path) -> Path | None:
     for j in range(6):
         ax = axes[j // 2, j % 2]
         ax.set_ylabel(f"F leg{j + 1} [N]")
+        y_lim = ax.get_ylim()  # the ratings show only where the forces come near them
         for sign in (-1.0, 1.0):
             ax.axhline(sign * f_cont, color="0.5", linestyle="--", linewidth=0.8)
             ax.axhline(sign * f_peak, color="0.5", linestyle=":", linewidth=0.8)
+        ax.set_ylim(y_lim)
     runs.style_legend(axes[0, 0])
     return _save(fig, out, "fig7_leg_forces_platform2")
 

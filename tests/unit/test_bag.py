@@ -7,10 +7,12 @@ definition) for sqlite3 bags.
 
 from __future__ import annotations
 
+import dataclasses
 import sqlite3
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,6 +20,7 @@ from coop_tools.bag import (
     DIAGNOSTICS_PERIOD_STEPS,
     RUN_INFO,
     BagError,
+    iter_topic,
     make_typestore,
     message_counts,
     read_bag,
@@ -287,15 +290,16 @@ def _rewrite(
     keep: Callable[[str, int], bool] = lambda topic, step: True,
     timestamp: Callable[[int], int] = lambda ts: ts,
     dt_s: float = 0.02,
+    definitions: bool = True,
 ) -> Path:
-    """Copy a bag message by message (definitions and QoS kept), dropping or re-timing some."""
+    """Copy a bag message by message (QoS and definitions kept), dropping or re-timing some."""
     with Reader(src) as reader, Writer(dst, version=9, storage_plugin=_plugin(src)) as writer:
         conns = {}
         for c in reader.connections:
             conns[c.id] = writer.add_connection(
                 c.topic,
                 c.msgtype,
-                msgdef=c.msgdef.data,
+                msgdef=c.msgdef.data if definitions else "",
                 rihs01=c.digest,
                 offered_qos_profiles=c.ext.offered_qos_profiles,
             )
@@ -338,6 +342,23 @@ def test_receive_timestamps_do_not_matter(
 
     got = read_bag(_rewrite(bags["mcap"], tmp_path / "recv", timestamp=receive_time))
     assert_series_equal(got, series2)
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_bag_without_embedded_definitions_reads_with_the_project_types(
+    tmp_path: Path, bags: dict[str, Path], series2: RunSeries, storage: str
+) -> None:
+    bag = _rewrite(bags[storage], tmp_path / "nodefs", definitions=False)
+    with Reader(bag) as reader:
+        assert all(not c.msgdef.data for c in reader.connections)
+    assert_series_equal(read_bag(bag), series2)
+
+
+def test_iter_topic(bags: dict[str, Path]) -> None:
+    got = [(ts, m.state, m.message) for ts, m in iter_topic(bags["sqlite3"], tp.RUN_STATUS)]
+    assert got == [(0, 0, ""), (round(299 * 0.02 * NS), 3, "leg 3 stuck")]
+    with pytest.raises(BagError, match="/nope"):
+        list(iter_topic(bags["sqlite3"], "/nope"))
 
 
 @pytest.mark.parametrize(
@@ -386,3 +407,41 @@ def test_write_bag_rejects_bad_arguments(tmp_path: Path, series2: RunSeries) -> 
     with pytest.raises(ValueError, match="cond_H has shape"):
         write_bag(wrong, tmp_path / "d")
     assert not any((tmp_path / n).exists() for n in "abd")
+
+
+def test_run_without_a_step_keeps_its_status(tmp_path: Path, series2: RunSeries) -> None:
+    bag = write_bag(
+        series2.truncated(0), tmp_path / "bag", final_state="FAULT", final_message="at step 0"
+    )
+    counts = message_counts(bag)
+    assert {t: n for t, n in counts.items() if n} == {RUN_INFO: 1, tp.RUN_STATUS: 1}
+    with pytest.raises(BagError, match="no complete step"):
+        read_bag(bag)
+
+
+def test_failed_write_leaves_no_partial_bag(
+    tmp_path: Path, series2: RunSeries, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls = 0
+    original = Writer.write
+
+    def failing_write(self: Writer, *args: Any) -> None:
+        nonlocal calls
+        calls += 1
+        if calls == 500:
+            raise OSError("disk full")
+        original(self, *args)
+
+    monkeypatch.setattr(Writer, "write", failing_write)
+    with pytest.raises(OSError, match="disk full"):
+        write_bag(series2, tmp_path / "bag")
+    assert calls == 500
+    assert not (tmp_path / "bag").exists()
+
+
+def test_bad_grasp_rotation_is_rejected_before_writing(tmp_path: Path, series2: RunSeries) -> None:
+    bad = series2.truncated(20)
+    bad.info = dataclasses.replace(bad.info, extra={"R_OG": [[1.0, 0.0, 0.0]]})
+    with pytest.raises(ValueError, match="R_OG"):
+        write_bag(bad, tmp_path / "bag")
+    assert not (tmp_path / "bag").exists()

@@ -304,6 +304,75 @@ def project_theta(theta: ArrayLike, cfg: AdaptationConfig) -> NDArray[np.float64
     return th
 
 
+#: Safety margin of :func:`_surely_consistent`, relative to the Frobenius norm of the inertia.
+#: It covers the round-off of ``eigvalsh`` (a few ulps of the norm) with a wide margin.
+_FAST_TEST_MARGIN = 1e-13
+
+
+def _positive_definite_3(
+    m00: float, m01: float, m02: float, m11: float, m12: float, m22: float
+) -> bool:
+    """True if the symmetric 3x3 matrix is positive definite by an ``LDL^T`` without pivoting.
+
+    Backward stable: success means ``M + dM`` is positive definite for a ``dM`` of a few ulps of
+    ``|M|``, so ``lambda_min(M) > -(a few ulps)``. NaN entries give False.
+    """
+    d0 = m00
+    if not d0 > 0.0:
+        return False
+    l10 = m01 / d0
+    l20 = m02 / d0
+    d1 = m11 - l10 * m01
+    if not d1 > 0.0:
+        return False
+    t = m12 - l20 * m01
+    d2 = m22 - l20 * m02 - (t / d1) * t
+    return d2 > 0.0
+
+
+def _surely_consistent(
+    ixx: float, ixy: float, ixz: float, iyy: float, iyz: float, izz: float, eps: float
+) -> bool:
+    """Cheap SUFFICIENT test that :func:`_moments_consistent` holds for these inertia entries.
+
+    No eigenvalues: with the tolerance ``tol_lo <= tol`` (from the largest column norm, a lower
+    bound of the spectral radius) and a margin ``delta`` well above the round-off of
+    ``eigvalsh``, it checks ``I - (eps - tol_lo + delta) 1`` (floor) and ``(tr/2 + tol_lo/2 -
+    delta) 1 - I`` (triangle inequality ``2 l_max <= sum l + tol``) for positive definiteness.
+    True implies that the exact test on ``eigvalsh`` moments is True; False means "run it".
+    Entries must be finite.
+    """
+    c0 = ixx * ixx + ixy * ixy + ixz * ixz
+    c1 = ixy * ixy + iyy * iyy + iyz * iyz
+    c2 = ixz * ixz + iyz * iyz + izz * izz
+    rho_lo = math.sqrt(max(c0, c1, c2))  # max column norm <= spectral radius
+    tol_lo = CONSISTENCY_RTOL * max(rho_lo, eps, _TINY)
+    delta = _FAST_TEST_MARGIN * max(math.sqrt(c0 + c1 + c2), eps)  # Frobenius >= radius
+    lo = eps - tol_lo + delta
+    if not _positive_definite_3(ixx - lo, ixy, ixz, iyy - lo, iyz, izz - lo):
+        return False
+    hi = 0.5 * (ixx + iyy + izz) + 0.5 * tol_lo - delta
+    return _positive_definite_3(hi - ixx, -ixy, -ixz, hi - iyy, -iyz, hi - izz)
+
+
+_TINY = float(np.finfo(np.float64).tiny)
+
+
+def _project_theta_unchecked(th: NDArray[np.float64], cfg: AdaptationConfig) -> NDArray[np.float64]:
+    """:func:`project_theta` of a fresh float64 (7,) array, modified in place if possible.
+
+    Consistent inertia (the usual case) is recognised by :func:`_surely_consistent` without an
+    eigen-decomposition; anything else (including non-finite entries, which then raise) goes
+    through :func:`project_theta` itself, so the result is the same in every case.
+    """
+    m, ixx, ixy, ixz, iyy, iyz, izz = th.tolist()
+    finite = math.isfinite(m + ixx + ixy + ixz + iyy + iyz + izz)
+    if finite and _surely_consistent(ixx, ixy, ixz, iyy, iyz, izz, cfg.eps):
+        th[0] = min(max(th[0], cfg.mass_min), cfg.mass_max)
+        return th
+    return project_theta(th, cfg)
+
+
 # --------------------------------------------------------------------------------------------
 # Filtered regressor
 # --------------------------------------------------------------------------------------------
@@ -369,16 +438,34 @@ class FilteredRegressor:
         Y1_new = as_finite_array("Y1", Y1, (6, N_PARAMS))
         Yg_new = as_finite_array("Yg", Yg, (6, N_PARAMS))
         F_new = as_finite_array("F_star", F_star, (6,))
+        return self._step_unchecked(
+            _readonly(Y1_new), _readonly(Yg_new), _readonly(F_new), dt
+        )
+
+    def _step_unchecked(
+        self,
+        Y1: NDArray[np.float64],
+        Yg: NDArray[np.float64],
+        F_star: NDArray[np.float64],
+        dt: float,
+    ) -> FilteredRegressor:
+        """:meth:`step` on checked inputs; the new sample's arrays are kept (made read-only),
+        so the caller must not hold writable references to them."""
         phi = math.exp(-self.bandwidth * dt)
         gain = -math.expm1(-self.bandwidth * dt)  # 1 - phi, accurate for small a dt
+        dY1_f = phi * self.dY1_f + gain * (Y1 - self.Y1_held) / dt
+        Yg_f = phi * self.Yg_f + gain * self.Yg_held
+        F_f = phi * self.F_f + gain * self.F_held
+        for arr in (dY1_f, Yg_f, F_f, Y1, Yg, F_star):
+            arr.flags.writeable = False
         return FilteredRegressor(
             bandwidth=self.bandwidth,
-            dY1_f=_readonly(phi * self.dY1_f + gain * (Y1_new - self.Y1_held) / dt),
-            Yg_f=_readonly(phi * self.Yg_f + gain * self.Yg_held),
-            F_f=_readonly(phi * self.F_f + gain * self.F_held),
-            Y1_held=_readonly(Y1_new),
-            Yg_held=_readonly(Yg_new),
-            F_held=_readonly(F_new),
+            dY1_f=dY1_f,
+            Yg_f=Yg_f,
+            F_f=F_f,
+            Y1_held=Y1,
+            Yg_held=Yg,
+            F_held=F_star,
             elapsed=self.elapsed + dt,
         )
 
@@ -452,15 +539,35 @@ def adaptation_step(
     Y_arr = as_finite_array("Y", Y, (6, N_PARAMS))
     F_arr = as_finite_array("F_star", F_star, (6,))
     dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
-    E = Y_arr @ np.asarray(state.theta_hat, dtype=np.float64) - F_arr
+    return _adaptation_step_unchecked(state, cfg, Y_arr, F_arr, dt, np.asarray(cfg.gains))
+
+
+def _adaptation_step_unchecked(
+    state: AdaptationState,
+    cfg: AdaptationConfig,
+    Y_arr: NDArray[np.float64],
+    F_arr: NDArray[np.float64],
+    dt: float,
+    gains: NDArray[np.float64],
+) -> tuple[AdaptationState, NDArray[np.float64]]:
+    """:func:`adaptation_step` on checked inputs; ``gains`` = ``np.asarray(cfg.gains)``.
+
+    The gradient law keeps ``theta_hat`` and ``theta_raw`` as one (read-only) array, so the
+    second prediction error is not recomputed while they are the same object.
+    """
+    theta_hat = np.asarray(state.theta_hat, dtype=np.float64)
     theta = np.asarray(state.theta_raw, dtype=np.float64)
-    E_raw = Y_arr @ theta - F_arr
-    if cfg.law == "none" or float(np.linalg.norm(E_raw)) <= cfg.dead_zone:
+    E = Y_arr @ theta_hat - F_arr
+    E_raw = E if theta is theta_hat else Y_arr @ theta - F_arr
+    if cfg.law == "none" or math.sqrt(float(E_raw.dot(E_raw))) <= cfg.dead_zone:
         return state, E
     cov = np.asarray(state.cov, dtype=np.float64)
     if cfg.law == "gradient":
-        theta_raw = project_theta(theta - dt * np.asarray(cfg.gains) * (Y_arr.T @ E_raw), cfg)
+        theta_raw = _project_theta_unchecked(theta - dt * gains * (Y_arr.T @ E_raw), cfg)
+        theta_raw.flags.writeable = False
         theta_hat = theta_raw
+        if cov.flags.writeable or cov is not state.cov:
+            cov = _readonly(cov)
     else:  # rls
         lam = cfg.rls_forgetting
         S = lam * np.eye(6) + Y_arr @ cov @ Y_arr.T
@@ -471,12 +578,15 @@ def adaptation_step(
         trace = float(np.trace(cov))
         if trace > cfg.rls_cov_max_trace:
             cov = cov * (cfg.rls_cov_max_trace / trace)
-        theta_hat = project_theta(theta_raw, cfg)
-    new_state = replace(
-        state,
-        theta_hat=_readonly(theta_hat),
-        theta_raw=_readonly(theta_raw),
-        cov=_readonly(cov),
+        theta_hat = _project_theta_unchecked(theta_raw.copy(), cfg)
+        theta_hat.flags.writeable = False
+        theta_raw.flags.writeable = False
+        cov.flags.writeable = False
+    new_state = AdaptationState(
+        theta_hat=theta_hat,
+        theta_raw=theta_raw,
+        cov=cov,
+        filter=state.filter,
         updates=state.updates + 1,
     )
     return new_state, E
@@ -507,3 +617,33 @@ def adaptation_step_filtered(
     Y_f, F_f = flt.pair()
     new_state, E = adaptation_step(replace(state, filter=flt), cfg, Y_f, F_f, dt)
     return new_state, E
+
+
+def _adaptation_step_filtered_unchecked(
+    state: AdaptationState,
+    cfg: AdaptationConfig,
+    Y1: NDArray[np.float64],
+    Yg: NDArray[np.float64],
+    F_star: NDArray[np.float64],
+    dt: float,
+    gains: NDArray[np.float64],
+) -> tuple[AdaptationState, NDArray[np.float64]]:
+    """:func:`adaptation_step_filtered` on checked inputs (``cfg.regressor == "filtered"``).
+
+    ``dt`` is checked here (as by the public path) only once the filter is running.
+    """
+    if state.filter is None:
+        flt = FilteredRegressor.start(cfg.filter_bandwidth, Y1, Yg, F_star)
+        return replace(state, filter=flt), np.zeros(6)
+    dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
+    flt = state.filter._step_unchecked(Y1, Yg, F_star, dt)
+    with_filter = AdaptationState(
+        theta_hat=state.theta_hat,
+        theta_raw=state.theta_raw,
+        cov=state.cov,
+        filter=flt,
+        updates=state.updates,
+    )
+    Y_f = flt.dY1_f + flt.Yg_f
+    F_f = np.array(flt.F_f, dtype=np.float64)
+    return _adaptation_step_unchecked(with_filter, cfg, Y_f, F_f, dt, gains)

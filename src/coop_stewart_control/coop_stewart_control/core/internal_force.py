@@ -14,7 +14,7 @@ round-off) whatever the measurement.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,7 +46,12 @@ def rotate_grasp_wrenches(R: ArrayLike, X: ArrayLike) -> NDArray[np.float64]:
     if x.ndim != 1 or x.shape[0] % 6 != 0:
         raise ControlError(f"X: shape {x.shape} given, expected (6N,)")
     x = as_finite_array("X", x, (x.shape[0],))
-    out: NDArray[np.float64] = (x.reshape(-1, 3) @ R_arr.T).reshape(-1)
+    return _rotate_unchecked(R_arr, x)
+
+
+def _rotate_unchecked(R: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`rotate_grasp_wrenches` on a float64 (3, 3) and a float64 (6N,) (hot path)."""
+    out: NDArray[np.float64] = (x.reshape(-1, 3) @ R.T).reshape(-1)
     return out
 
 
@@ -137,8 +142,25 @@ def internal_force_step(
     dt = as_finite_scalar("dt", dt, minimum=0.0)
     y_O = as_finite_array("state.y_O", state.y_O, (n6,))
     Fd_W = rotate_grasp_wrenches(R_arr, cfg.setpoint_O)
-    e_W = P_arr @ (F_meas - Fd_W)
-    y_O = y_O + dt * rotate_grasp_wrenches(R_arr.T, e_W)
-    out_W = P_arr @ rotate_grasp_wrenches(R_arr, cfg.setpoint_O - cfg.gains * y_O)
-    new_state = replace(state, y_O=_readonly(y_O), e_f_W=_readonly(e_W))
-    return new_state, out_W
+    return _internal_force_step_unchecked(y_O, cfg, F_meas, R_arr, P_arr, Fd_W, dt)
+
+
+def _internal_force_step_unchecked(
+    y_O: NDArray[np.float64],
+    cfg: InternalForceConfig,
+    F_meas: NDArray[np.float64],
+    R: NDArray[np.float64],
+    P: NDArray[np.float64],
+    Fd_W: NDArray[np.float64],
+    dt: float,
+) -> tuple[InternalForceState, NDArray[np.float64]]:
+    """:func:`internal_force_step` from the state's ``y_O`` and checked inputs (hot path).
+
+    ``Fd_W`` is ``Rot(R) F_int_d_O`` (the caller usually has it already).
+    """
+    e_W = P @ (F_meas - Fd_W)
+    y_O = y_O + dt * _rotate_unchecked(R.T, e_W)
+    out_W = P @ _rotate_unchecked(R, cfg.setpoint_O - cfg.gains * y_O)
+    y_O.flags.writeable = False
+    e_W.flags.writeable = False
+    return InternalForceState(y_O=y_O, e_f_W=e_W), out_W

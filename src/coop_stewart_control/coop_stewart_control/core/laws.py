@@ -23,9 +23,10 @@ from collections.abc import Sequence
 import numpy as np
 from coop_stewart_sim.model.so3 import log_so3
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import ControlError, as_finite_array, as_finite_scalar
-from .regressor import N_PARAMS, regressor
+from .regressor import N_PARAMS, _regressor_unchecked, regressor
 from .trajectory import PathSample
 
 __all__ = [
@@ -100,10 +101,42 @@ def tracking_acceleration(
     v_W = as_finite_array("v", v, (3,))
     w_W = as_finite_array("w", w, (3,))
     lam = as_finite_scalar("lam", lam, minimum=0.0)
-    e_o = np.asarray(log_so3(R_WB @ sample.R.T), dtype=np.float64).reshape(3)
-    lin = sample.a - 2.0 * lam * (v_W - sample.v) - lam**2 * (p_W - sample.p)
-    ang = sample.w_dot - 2.0 * lam * (w_W - sample.w) - lam**2 * e_o
-    return np.concatenate([lin, ang])
+    return _tracking_acceleration_unchecked(sample, p_W, R_WB, v_W, w_W, lam)
+
+
+def _tracking_acceleration_unchecked(
+    sample: PathSample,
+    p_W: NDArray[np.float64],
+    R_WB: NDArray[np.float64],
+    v_W: NDArray[np.float64],
+    w_W: NDArray[np.float64],
+    lam: float,
+) -> NDArray[np.float64]:
+    """:func:`tracking_acceleration` on checked inputs (float64, right shapes, finite).
+
+    Scalar arithmetic in the same order as the vectorised formula, so the result is identical.
+    """
+    ex, ey, ez = np.asarray(log_so3(R_WB @ sample.R.T), dtype=np.float64).reshape(3).tolist()
+    k1 = 2.0 * lam
+    k2 = lam**2
+    px, py, pz = p_W.tolist()
+    vx, vy, vz = v_W.tolist()
+    wx, wy, wz = w_W.tolist()
+    pdx, pdy, pdz = sample.p.tolist()
+    vdx, vdy, vdz = sample.v.tolist()
+    adx, ady, adz = sample.a.tolist()
+    wdx, wdy, wdz = sample.w.tolist()
+    bx, by, bz = sample.w_dot.tolist()
+    return np.array(
+        [
+            adx - k1 * (vx - vdx) - k2 * (px - pdx),
+            ady - k1 * (vy - vdy) - k2 * (py - pdy),
+            adz - k1 * (vz - vdz) - k2 * (pz - pdz),
+            bx - k1 * (wx - wdx) - k2 * ex,
+            by - k1 * (wy - wdy) - k2 * ey,
+            bz - k1 * (wz - wdz) - k2 * ez,
+        ]
+    )
 
 
 def object_wrench_demand(
@@ -120,6 +153,18 @@ def object_wrench_demand(
     th = as_finite_array("theta_hat", theta_hat, (N_PARAMS,))
     vc = as_finite_array("v_cmd", v_cmd, (6,))
     return regressor(R, w, vc[:3], vc[3:], gravity_W) @ th
+
+
+def _object_wrench_unchecked(
+    th: NDArray[np.float64],
+    R: NDArray[np.float64],
+    w: NDArray[np.float64],
+    vc: NDArray[np.float64],
+    g: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """:func:`object_wrench_demand` on checked float64 inputs (hot path)."""
+    out: NDArray[np.float64] = _regressor_unchecked(R, w, vc[:3], vc[3:], g) @ th
+    return out
 
 
 def _platform_terms(
@@ -146,10 +191,21 @@ def _platform_terms(
 def _min_norm_leg_forces(
     G: NDArray[np.float64], H_b: NDArray[np.float64], rhs: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Minimum-norm ``F`` with ``G H F = rhs`` (``pinv(G H) rhs``)."""
-    B = G @ block_diag_6(H_b)
-    sol, *_ = np.linalg.lstsq(B, rhs, rcond=None)
-    return np.asarray(sol, dtype=np.float64)
+    """Minimum-norm ``F`` with ``G H F = rhs`` (``pinv(G H) rhs``).
+
+    ``B = G blkdiag(H)`` (6, 6N) is built block by block (``B_i = G_i H_i``). It has full row
+    rank whenever one ``H_i`` is regular (every ``G_i`` is), and then ``pinv(B) = B^T (B
+    B^T)^-1`` with ``B B^T`` (6, 6) SPD: one Cholesky solve. A rank-deficient ``B`` (Cholesky
+    fails) falls back to the least-squares solution.
+    """
+    n = H_b.shape[0]
+    B = np.matmul(G.reshape(6, n, 6).transpose(1, 0, 2), H_b).transpose(1, 0, 2).reshape(6, 6 * n)
+    _, y, info = _dposv(B @ B.T, rhs)
+    if info != 0:
+        sol, *_ = np.linalg.lstsq(B, rhs, rcond=None)
+        return np.asarray(sol, dtype=np.float64)
+    out: NDArray[np.float64] = B.T @ y
+    return out
 
 
 def paper_law(
@@ -173,8 +229,23 @@ def paper_law(
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
     G_arr, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    rhs = F_o_d + G_arr @ (_apply_blocks(J_b, t_dot_d) + eta_arr)
-    return _min_norm_leg_forces(G_arr, H_b, rhs)
+    return _paper_law_unchecked(F_o_d, G_arr, H_b, J_b, eta_arr, t_dot_d)
+
+
+def _paper_law_unchecked(
+    F_o_d: NDArray[np.float64],
+    G: NDArray[np.float64],
+    H_b: NDArray[np.float64],
+    J_b: NDArray[np.float64],
+    eta: NDArray[np.float64],
+    t_dot_d: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """:func:`paper_law` from the object wrench demand and checked platform terms.
+
+    Pass ``-F_o_d`` for :func:`paper_law_literal_uncorrected`.
+    """
+    rhs = F_o_d + G @ (_apply_blocks(J_b, t_dot_d) + eta)
+    return _min_norm_leg_forces(G, H_b, rhs)
 
 
 def paper_law_literal_uncorrected(
@@ -200,8 +271,7 @@ def paper_law_literal_uncorrected(
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
     G_arr, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    rhs = -F_o_d + G_arr @ (_apply_blocks(J_b, t_dot_d) + eta_arr)
-    return _min_norm_leg_forces(G_arr, H_b, rhs)
+    return _paper_law_unchecked(-F_o_d, G_arr, H_b, J_b, eta_arr, t_dot_d)
 
 
 def grasp_wrench_demand(
@@ -266,7 +336,18 @@ def distributed_law(
     F_e_d = grasp_wrench_demand(F_o_d, G_W_pinv, P, internal_W)
     if F_e_d.shape != eta_arr.shape:
         raise ControlError(f"G_W_pinv: {F_e_d.shape[0]} rows given, expected {eta_arr.shape[0]}")
-    return _solve_blocks(H_b, _apply_blocks(J_b, t_dot_d) + eta_arr + F_e_d)
+    return _distributed_law_unchecked(F_e_d, H_b, J_b, eta_arr, t_dot_d)
+
+
+def _distributed_law_unchecked(
+    F_e_d: NDArray[np.float64],
+    H_b: NDArray[np.float64],
+    J_b: NDArray[np.float64],
+    eta: NDArray[np.float64],
+    t_dot_d: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """:func:`distributed_law` from the desired grasp wrenches and checked platform terms."""
+    return _solve_blocks(H_b, _apply_blocks(J_b, t_dot_d) + eta + F_e_d)
 
 
 def internal_force_command(

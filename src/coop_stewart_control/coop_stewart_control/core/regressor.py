@@ -12,7 +12,6 @@ and in momentum form ``F_o = d/dt(Y1 theta) + Yg theta`` with ``Y1 theta = [m p_
 from __future__ import annotations
 
 import numpy as np
-from coop_stewart_sim.model.so3 import hat
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import as_finite_array
@@ -76,11 +75,36 @@ def regressor(
     a_W = as_finite_array("p_ddot", p_ddot, (3,))
     wd_W = as_finite_array("w_dot", w_dot, (3,))
     g_W = as_finite_array("gravity_W", gravity_W, (3,))
-    w_B = R_WB.T @ w_W
-    wd_B = R_WB.T @ wd_W
+    return _regressor_unchecked(R_WB, w_W, a_W, wd_W, g_W)
+
+
+def _inertia_L_unchecked(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a1, a2, a3 = a.tolist()
+    return np.array(
+        [
+            [a1, a2, a3, 0.0, 0.0, 0.0],
+            [0.0, a1, 0.0, a2, a3, 0.0],
+            [0.0, 0.0, a1, 0.0, a2, a3],
+        ]
+    )
+
+
+def _regressor_unchecked(
+    R_WB: NDArray[np.float64],
+    w_W: NDArray[np.float64],
+    a_W: NDArray[np.float64],
+    wd_W: NDArray[np.float64],
+    g_W: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """:func:`regressor` on float64 arrays of the right shapes (not checked: hot path)."""
+    R_T = R_WB.T
+    w_B = R_T @ w_W
+    wd_B = R_T @ wd_W
+    x, y, z = w_B.tolist()
+    hat_w = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     Y = np.zeros((6, N_PARAMS))
     Y[:3, 0] = a_W - g_W
-    Y[3:, 1:] = R_WB @ (inertia_L(wd_B) + hat(w_B) @ inertia_L(w_B))
+    Y[3:, 1:] = R_WB @ (_inertia_L_unchecked(wd_B) + hat_w @ _inertia_L_unchecked(w_B))
     return Y
 
 
@@ -93,15 +117,26 @@ def regressor_momentum(R: ArrayLike, w: ArrayLike, p_dot: ArrayLike) -> NDArray[
     R_WB = as_finite_array("R", R, (3, 3))
     w_W = as_finite_array("w", w, (3,))
     v_W = as_finite_array("p_dot", p_dot, (3,))
+    return _regressor_momentum_unchecked(R_WB, w_W, v_W)
+
+
+def _regressor_momentum_unchecked(
+    R_WB: NDArray[np.float64], w_W: NDArray[np.float64], v_W: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """:func:`regressor_momentum` on float64 arrays of the right shapes (not checked)."""
     Y1 = np.zeros((6, N_PARAMS))
     Y1[:3, 0] = v_W
-    Y1[3:, 1:] = R_WB @ inertia_L(R_WB.T @ w_W)
+    Y1[3:, 1:] = R_WB @ _inertia_L_unchecked(R_WB.T @ w_W)
     return Y1
 
 
 def regressor_gravity(gravity_W: ArrayLike) -> NDArray[np.float64]:
     """Gravity regressor ``Yg`` (6, 7): ``Yg theta = [-m g; 0]``."""
     g_W = as_finite_array("gravity_W", gravity_W, (3,))
+    return _regressor_gravity_unchecked(g_W)
+
+
+def _regressor_gravity_unchecked(g_W: NDArray[np.float64]) -> NDArray[np.float64]:
     Yg = np.zeros((6, N_PARAMS))
     Yg[:3, 0] = -g_W
     return Yg

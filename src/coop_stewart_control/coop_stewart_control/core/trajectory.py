@@ -10,7 +10,7 @@ to describe the desired path (PHYSICS.md section 4): ``R = Rz(alpha) Ry(beta) Rx
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -58,6 +58,26 @@ class PathSample:
         for name in ("p", "v", "a", "w", "w_dot"):
             object.__setattr__(self, name, _frozen(name, getattr(self, name), (3,)))
         object.__setattr__(self, "R", _frozen("R", self.R, (3, 3)))
+
+    @classmethod
+    def _trusted(
+        cls,
+        p: NDArray[np.float64],
+        v: NDArray[np.float64],
+        a: NDArray[np.float64],
+        R: NDArray[np.float64],
+        w: NDArray[np.float64],
+        w_dot: NDArray[np.float64],
+    ) -> PathSample:
+        """Wrap fresh, finite float64 arrays of the right shapes without copying (hot path).
+
+        The arrays become read-only; the caller must not keep writable references to them.
+        """
+        out = object.__new__(cls)
+        for name, arr in (("p", p), ("v", v), ("a", a), ("R", R), ("w", w), ("w_dot", w_dot)):
+            arr.flags.writeable = False
+            object.__setattr__(out, name, arr)
+        return out
 
     @property
     def twist(self) -> NDArray[np.float64]:
@@ -141,6 +161,8 @@ class _AxisArrays:
     amplitude: NDArray[np.float64]  # (6, K), zero-padded
     omega: NDArray[np.float64]  # (6, K)
     phase: NDArray[np.float64]  # (6, K)
+    amp_omega: NDArray[np.float64]  # (6, K) amplitude * omega
+    amp_omega2: NDArray[np.float64]  # (6, K) amplitude * omega**2
 
 
 @dataclass(frozen=True)
@@ -177,7 +199,8 @@ class MultisinePath:
             if axis.phase:
                 ph[i, :n] = axis.phase
         offset = np.array([a.offset for a in axes], dtype=np.float64)
-        object.__setattr__(self, "_arrays", _AxisArrays(offset, amp, om, ph))
+        arrays = _AxisArrays(offset, amp, om, ph, amp * om, amp * om**2)
+        object.__setattr__(self, "_arrays", arrays)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, key: str = "trajectory") -> MultisinePath:
@@ -205,25 +228,42 @@ class MultisinePath:
         arg = arr.omega * float(t) + arr.phase
         s = np.sin(arg)
         c = np.cos(arg)
-        q = arr.offset + np.sum(arr.amplitude * s, axis=1)
-        qd = np.sum(arr.amplitude * arr.omega * c, axis=1)
-        qdd = -np.sum(arr.amplitude * arr.omega**2 * s, axis=1)
+        q = arr.offset + _row_sum(arr.amplitude * s)
+        qd = _row_sum(arr.amp_omega * c)
+        qdd = -_row_sum(arr.amp_omega2 * s)
         return q, qd, qdd
 
     def sample(self, t: float) -> PathSample:
         """Desired object state at time ``t`` [s]."""
         q, qd, qdd = self.coordinates(t)
-        alpha, beta, gamma = q[3], q[4], q[5]
-        # Euler rates in the order T expects: [gamma_dot, beta_dot, alpha_dot].
-        rate = qd[[5, 4, 3]]
-        rate_dot = qdd[[5, 4, 3]]
-        T = euler_rate_matrix_zyx(alpha, beta)
-        T_dot = euler_rate_matrix_zyx_dot(alpha, beta, qd[3], qd[4])
-        return PathSample(
-            p=q[:3],
-            v=qd[:3],
-            a=qdd[:3],
-            R=rot_zyx(alpha, beta, gamma),
-            w=T @ rate,
-            w_dot=T @ rate_dot + T_dot @ rate,
-        )
+        # A non-finite t (or an overflow) is reported by PathSample's own checks.
+        if not math.isfinite(float(q.sum() + qd.sum() + qdd.sum())):
+            return _sample_from(q, qd, qdd, PathSample)
+        return _sample_from(q, qd, qdd, PathSample._trusted)
+
+
+def _row_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    out: NDArray[np.float64] = np.add.reduce(x, axis=1)
+    return out
+
+
+def _sample_from(
+    q: NDArray[np.float64],
+    qd: NDArray[np.float64],
+    qdd: NDArray[np.float64],
+    make: Callable[..., PathSample],
+) -> PathSample:
+    alpha, beta, gamma = q[3], q[4], q[5]
+    # Euler rates in the order T expects: [gamma_dot, beta_dot, alpha_dot].
+    rate = qd[[5, 4, 3]]
+    rate_dot = qdd[[5, 4, 3]]
+    T = euler_rate_matrix_zyx(alpha, beta)
+    T_dot = euler_rate_matrix_zyx_dot(alpha, beta, qd[3], qd[4])
+    return make(
+        p=q[:3].copy(),
+        v=qd[:3].copy(),
+        a=qdd[:3].copy(),
+        R=rot_zyx(alpha, beta, gamma),
+        w=T @ rate,
+        w_dot=T @ rate_dot + T_dot @ rate,
+    )

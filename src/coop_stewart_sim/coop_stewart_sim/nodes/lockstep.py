@@ -18,6 +18,7 @@ checks the deadlines in between.
 
 from __future__ import annotations
 
+import resource
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -388,6 +389,9 @@ def main_of(factory: Callable[[], LockstepNode], name: str, args: list[str] | No
             executor.spin_once(timeout_sec=POLL_S)
             node.poll()
         node.flush()
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        print(f"coop {node.label}: {node.outcome}; cpu {ru.ru_utime + ru.ru_stime:.2f} s",
+              file=sys.stderr, flush=True)
         return node.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         return EXIT_INTERRUPTED

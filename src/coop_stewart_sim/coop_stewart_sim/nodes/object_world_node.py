@@ -122,6 +122,11 @@ class ObjectWorldNode(LockstepNode):
             self.pub_grasp[i].publish(cv.wrench_in_frame(k, self.dt, gf, res.F_e[sl], R_WG))
             self.pub_internal[i].publish(cv.wrench_in_frame(k, self.dt, gf, F_int[sl], R_WG))
         if last:
+            wall = time.monotonic() - self._wall_start
+            print(
+                f"coop {self.label}: FINISHED {self.steps} steps in {wall:.3f} s "
+                f"({self.steps / wall:.0f} steps/s)", file=sys.stderr, flush=True,
+            )
             self.finish()
         else:
             self._publish_pose(k + 1, res.next_state)

@@ -1,0 +1,470 @@
+"""``scripts/coop run``: the multi-process system of one scenario, recorded into a bag.
+
+Validates the scenario before any process starts, then starts the recorder and one process per
+node (``object_world``, ``position_controller``, ``internal_force_controller``, ``coordinator``,
+one ``platform`` per platform), each in its own process group with the project's environment
+(loopback-only discovery, the run's ``ROS_DOMAIN_ID``) and its output captured to
+``DIR/logs/<node>.log``. Discovery and every step have deadlines inside the nodes; the launcher
+watches the processes: when one dies it says which and why (exit code or signal, the last lines
+of its log), stops the others (SIGINT, then SIGTERM, then SIGKILL, each with a timeout, whole
+process groups) and still closes a readable bag. At the end it reads the bag back, writes
+``DIR/metrics.json`` (the embedded run's keys), the report when the analysis modules are there,
+and prints a summary. ``--only`` starts a subset; the other nodes then run elsewhere (same
+``ROS_DOMAIN_ID``, a discovery range that reaches them).
+
+:func:`build_commands` (pure) builds every command line and is what the unit tests check;
+:func:`run` is the library entry point; :func:`main` the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import FrameType
+from typing import IO, Any
+
+from coop_stewart_sim.nodes.graph import (
+    OBJECT_WORLD,
+    PARAMETERS,
+    RECORDER,
+    lockstep_nodes,
+    role_of,
+)
+from coop_stewart_sim.scenario import ScenarioError, load_scenario, resolve_scenario_path
+
+from coop_tools.workspace import ROOT, coop_environment, venv_python
+
+__all__ = [
+    "LaunchError",
+    "NodeCommand",
+    "RunOptions",
+    "RunResult",
+    "build_commands",
+    "main",
+    "parse_only",
+    "run",
+    "stop_processes",
+]
+
+#: Module run (``python -m``) for each role; the console entry points run the same ``main``.
+ROLE_MODULES = {
+    OBJECT_WORLD: "coop_stewart_sim.nodes.object_world_node",
+    "platform": "coop_stewart_sim.nodes.platform_node",
+    "position_controller": "coop_stewart_control.nodes.position_controller_node",
+    "internal_force_controller": "coop_stewart_control.nodes.internal_force_controller_node",
+    "coordinator": "coop_stewart_control.nodes.coordinator_node",
+    RECORDER: "coop_tools.recorder",
+}
+#: Exit codes of the nodes (coop_stewart_sim.nodes.lockstep) and what they mean.
+EXIT_MEANING = {0: "finished", 1: "FAULT", 2: "configuration error", 3: "stopped by a peer's FAULT",
+                130: "interrupted"}
+#: SIGINT, SIGTERM, SIGKILL: how long each may take before the next is sent (s).
+STOP_TIMEOUTS_S = (5.0, 3.0, 2.0)
+POLL_S = 0.1
+#: After the first process failed: how long the others may take to exit by themselves (s).
+SETTLE_S = 1.0
+#: After the nodes finished: how long the recorder may take to close the bag by itself (s).
+RECORDER_CLOSE_S = 15.0
+#: Launcher's own deadline: discovery + step deadlines + this much wall time per step (s).
+WALL_PER_STEP_S = 0.05
+LOG_TAIL_LINES = 12
+_FINISHED_LINE = re.compile(r"FINISHED (\d+) steps in ([0-9.]+) s")
+
+
+class LaunchError(ValueError):
+    """The run cannot start: an unknown node name or parameter, a value out of its range."""
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    scenario: str = "paper"
+    out: Path | None = None
+    duration_s: float | None = None
+    law: str | None = None
+    storage: str = "mcap"
+    only: tuple[str, ...] | None = None
+    real_time: float = 0.0
+    step_timeout_s: float = 5.0
+    discovery_timeout_s: float = 30.0
+    record: bool = True
+    wait_for: tuple[str, ...] = ()
+    timing_dir: Path | None = None
+    report: bool = True
+
+
+@dataclass(frozen=True)
+class NodeCommand:
+    name: str
+    role: str
+    argv: tuple[str, ...]
+
+
+@dataclass
+class RunResult:
+    exit_code: int
+    out: Path
+    bag: Path | None
+    failure: str = ""
+    exit_codes: dict[str, int] = field(default_factory=dict)
+    loop_wall_s: float | None = None
+    series: Any = None
+    metrics: dict[str, Any] | None = None
+
+
+# ----------------------------------------------------------------------------- pure part
+
+
+def parse_only(text: str, platforms: Sequence[str]) -> tuple[str, ...]:
+    """``"object_world,platform1"`` -> names in start order; LaunchError for unknown ones."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise LaunchError("--only: no node name given")
+    known = [RECORDER, *lockstep_nodes(platforms)]
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise LaunchError(f"--only: unknown node(s) {unknown}; the nodes of this run are {known}")
+    return tuple(n for n in known if n in names)
+
+
+def _ros_value(value: object) -> str:
+    """A parameter value as rcl's ``-p name:=value`` parses it back to the same type."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else str(value)
+    return "'" + str(value).replace("'", "''") + "'"
+
+
+def node_command(name: str, role: str, params: Mapping[str, object], python: str) -> NodeCommand:
+    """Command line of one node; every parameter is checked against the role's schema.
+
+    Raises:
+        LaunchError: an undeclared parameter, a wrong type or a value out of range.
+    """
+    specs = {s.name: s for s in PARAMETERS[role]}
+    args = ["--ros-args", "-r", f"__node:={name}"]
+    for key, value in params.items():
+        if key not in specs:
+            raise LaunchError(
+                f"node {name}: undeclared parameter {key!r}; {role} declares {sorted(specs)}"
+            )
+        try:
+            specs[key].check(value, f"node {name}")
+        except ValueError as exc:
+            raise LaunchError(str(exc)) from None
+        args += ["-p", f"{key}:={_ros_value(value)}"]
+    return NodeCommand(name, role, (python, "-m", ROLE_MODULES[role], *args))
+
+
+def build_commands(
+    opts: RunOptions, scenario_file: Path, platforms: Sequence[str], bag_path: Path, python: str
+) -> list[NodeCommand]:
+    """Every process of the run (recorder first, object_world last), filtered by ``--only``."""
+    names = [RECORDER] if opts.record else []
+    names += [*platforms, "position_controller", "internal_force_controller", "coordinator",
+              OBJECT_WORLD]
+    if opts.only is not None:
+        names = [n for n in names if n in opts.only]
+    out = []
+    for name in names:
+        role = role_of(name, platforms)
+        params: dict[str, object] = {
+            "scenario_file": str(scenario_file),
+            "duration_s": float(opts.duration_s or 0.0),
+            "step_timeout_s": float(opts.step_timeout_s),
+            "discovery_timeout_s": float(opts.discovery_timeout_s),
+        }
+        if role == RECORDER:
+            params.update(bag_path=str(bag_path), storage=opts.storage, law=opts.law or "")
+        else:
+            params["record"] = opts.record
+            if opts.timing_dir is not None:
+                params["timing_log"] = str(opts.timing_dir / f"{name}.csv")
+        if role == "platform":
+            params["platform_index"] = list(platforms).index(name) + 1
+        if role == "position_controller":
+            params["law"] = opts.law or ""
+        if role == OBJECT_WORLD:
+            params["real_time_factor"] = float(opts.real_time)
+            if opts.wait_for:
+                params["wait_for"] = ",".join(opts.wait_for)
+        out.append(node_command(name, role, params, python))
+    return out
+
+
+def describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code} ({EXIT_MEANING.get(code, 'error')})"
+
+
+# ------------------------------------------------------------------------------ processes
+
+
+@dataclass
+class _Child:
+    cmd: NodeCommand
+    proc: subprocess.Popen[bytes]
+    log: Path
+    log_file: IO[bytes]
+
+
+def _log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
+    try:
+        text = path.read_text(errors="replace").rstrip().splitlines()
+    except OSError:
+        return "(no log)"
+    return "\n".join("    " + line for line in text[-lines:]) or "    (empty log)"
+
+
+def stop_processes(
+    procs: Sequence[subprocess.Popen[bytes]], timeouts_s: Sequence[float] = STOP_TIMEOUTS_S
+) -> None:
+    """SIGINT, then SIGTERM, then SIGKILL to each process group, each with a timeout."""
+    for sig, timeout in zip((signal.SIGINT, signal.SIGTERM, signal.SIGKILL), timeouts_s,
+                            strict=True):
+        alive = [p for p in procs if p.poll() is None]
+        if not alive:
+            return
+        for p in alive:
+            try:
+                os.killpg(p.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+            time.sleep(0.02)
+    for p in procs:  # reap; after SIGKILL of the group this returns at once
+        try:
+            p.wait(timeout=timeouts_s[-1])
+        except subprocess.TimeoutExpired:
+            pass
+
+
+class _Terminated(Exception):
+    """The launcher got SIGTERM: stop the run as after Ctrl-C."""
+
+
+def _raise_terminated(_signum: int, _frame: FrameType | None) -> None:
+    raise _Terminated
+
+
+def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
+    """Run the system; returns its outcome (never leaves a child process behind).
+
+    Raises:
+        ScenarioError: the scenario does not load or its path is infeasible (nothing started).
+        LaunchError: an unknown node or parameter (nothing started).
+    """
+    from coop_stewart_control import build
+
+    scenario_file = resolve_scenario_path(opts.scenario).resolve()
+    scn = load_scenario(scenario_file)
+    if opts.duration_s is not None:
+        scn = scn.with_overrides(duration_s=opts.duration_s)
+    law = opts.law or scn.control.law
+    build.check_path_feasible(scn)
+    platforms = [p.name for p in scn.platforms]
+    out = opts.out or Path("runs") / f"run-{scn.name}-{law}"
+    bag_path = out / "bag"
+    commands = build_commands(opts, scenario_file, platforms, bag_path, str(venv_python()))
+    if not commands:
+        raise LaunchError("--only: nothing to start")
+    out.mkdir(parents=True, exist_ok=True)
+    logs = out / "logs"
+    logs.mkdir(exist_ok=True)
+    started_recorder = any(c.role == RECORDER for c in commands)
+    if started_recorder and bag_path.exists():
+        shutil.rmtree(bag_path)
+    env = coop_environment()
+    env["ROS_LOG_DIR"] = str(logs / "ros")
+    echo(f"coop run: {scn.name} / {law}: {scn.steps} steps of {scn.dt_s * 1e3:g} ms, "
+         f"{len(platforms)} platforms; ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+         f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    if opts.only is not None:
+        others = [n for n in [RECORDER, *lockstep_nodes(platforms)] if n not in opts.only]
+        echo(f"coop run: starting only {', '.join(c.name for c in commands)}; "
+             f"{', '.join(others) or 'nothing'} must run elsewhere")
+    children: list[_Child] = []
+    result = RunResult(exit_code=0, out=out, bag=bag_path if started_recorder else None)
+    old_term = signal.signal(signal.SIGTERM, _raise_terminated)
+    t0 = time.monotonic()
+    try:
+        for cmd in commands:
+            log = logs / f"{cmd.name}.log"
+            fh = log.open("wb")
+            proc = subprocess.Popen(list(cmd.argv), stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                    cwd=ROOT, start_new_session=True)
+            children.append(_Child(cmd, proc, log, fh))
+        limit = (opts.discovery_timeout_s + 3 * opts.step_timeout_s + 30.0
+                 + scn.steps * max(WALL_PER_STEP_S, scn.dt_s / max(opts.real_time, 1e-9)
+                                   if opts.real_time > 0 else WALL_PER_STEP_S))
+        result.failure = _watch(children, t0 + limit)
+    except (KeyboardInterrupt, _Terminated):
+        result.failure = "interrupted (SIGINT/SIGTERM to the launcher)"
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        _shutdown(children, nodes_done=not result.failure)
+        for ch in children:
+            ch.log_file.close()
+            result.exit_codes[ch.cmd.name] = ch.proc.returncode
+    wall = time.monotonic() - t0
+    result.loop_wall_s = _loop_wall(logs / f"{OBJECT_WORLD}.log")
+    if result.failure:
+        echo(f"coop run: FAILED: {result.failure}")
+        result.exit_code = 1
+    _finish(result, opts, scn.name, law, wall, echo)
+    return result
+
+
+def _watch(children: Sequence[_Child], deadline: float) -> str:
+    """Wait until every node finished (''), one failed, or the deadline; returns the failure."""
+    nodes = [c for c in children if c.cmd.role != RECORDER]
+    while True:
+        failed = [c for c in children if c.proc.poll() not in (None, 0)]
+        if failed:
+            time.sleep(SETTLE_S)  # let the collateral exits (peer FAULT, deadlines) arrive
+            return _root_cause(children)
+        if nodes and all(c.proc.poll() == 0 for c in nodes):
+            return ""
+        if not nodes and all(c.proc.poll() is not None for c in children):
+            return ""
+        if time.monotonic() > deadline:
+            running = [c.cmd.name for c in children if c.proc.poll() is None]
+            return f"the run did not finish before the launcher's deadline; still running: {running}"
+        time.sleep(POLL_S)
+
+
+def _root_cause(children: Sequence[_Child]) -> str:
+    """The process that failed first in spirit: killed or FAULT before 'stopped by a peer'."""
+    done = [(c, c.proc.returncode) for c in children if c.proc.returncode not in (None, 0)]
+    primary = [x for x in done if x[1] not in (3, 130)] or done
+    lines = []
+    for ch, code in primary:
+        lines.append(f"{ch.cmd.name} died: {describe_exit(code)}; last lines of {ch.log}:\n"
+                     f"{_log_tail(ch.log)}")
+    return "\n".join(lines)
+
+
+def _shutdown(children: Sequence[_Child], *, nodes_done: bool) -> None:
+    """Stop the nodes, then let the recorder close the bag (signal it if it does not)."""
+    nodes = [c.proc for c in children if c.cmd.role != RECORDER]
+    recorder = [c.proc for c in children if c.cmd.role == RECORDER]
+    stop_processes(nodes)
+    if recorder and nodes_done:
+        deadline = time.monotonic() + RECORDER_CLOSE_S
+        while time.monotonic() < deadline and recorder[0].poll() is None:
+            time.sleep(0.05)
+    stop_processes(recorder)
+
+
+def _loop_wall(log: Path) -> float | None:
+    try:
+        m = _FINISHED_LINE.search(log.read_text(errors="replace"))
+    except OSError:
+        return None
+    return float(m.group(2)) if m else None
+
+
+def _finish(
+    result: RunResult, opts: RunOptions, scenario: str, law: str, wall: float,
+    echo: Callable[[str], None],
+) -> None:
+    """Read the bag back, write metrics.json and the report, print the summary."""
+    from coop_tools import bag, metrics
+
+    echo(f"coop run: processes: " + ", ".join(
+        f"{n} {describe_exit(c)}" for n, c in result.exit_codes.items()))
+    if result.bag is None:
+        echo(f"coop run: no recorder here; logs in {result.out / 'logs'}")
+        return
+    try:
+        series = bag.read_bag(result.bag)
+    except bag.BagError as exc:
+        echo(f"coop run: the bag cannot be read: {exc}")
+        result.exit_code = 1
+        return
+    result.series = series
+    m = metrics.compute_metrics(series, wall_s=result.loop_wall_s or wall)
+    metrics.write_metrics(m, result.out / "metrics.json")
+    result.metrics = m
+    report = ""
+    have_report = all(importlib.util.find_spec(f"coop_tools.{x}") for x in ("figures", "report"))
+    if opts.report and have_report and series.n_steps > 1:
+        from coop_tools import figures
+        from coop_tools import report as report_mod
+
+        figs = figures.make_figures(series, result.out / "figures")
+        report_mod.write_report([series], [m], figs, result.out)
+        report = f", {result.out / 'report.html'}"
+    loop = result.loop_wall_s
+    rate = f"{series.n_steps / loop:.0f} steps/s, real-time factor " \
+           f"{series.n_steps * series.info.dt_s / loop:.2f}" if loop else "loop time unknown"
+    echo(f"coop run: {scenario} / {law}: {series.n_steps} of {series.info.steps} steps in the bag "
+         f"({series.n_steps * series.info.dt_s:.3f} s simulated; {rate}; {wall:.1f} s in all)")
+    tr, est = m["tracking"], m["estimate"]
+    echo(f"  tracking: position error final {tr['pos_err_final_m'] * 1e3:.4f} mm; "
+         f"estimate: mass {est['theta_final'][0]:.3f} kg (true {est['theta_true'][0]:.3f} kg)")
+    echo(f"  files: {result.bag}, {result.out / 'metrics.json'}{report}, logs in "
+         f"{result.out / 'logs'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="scripts/coop run",
+        description="Run the multi-process ROS 2 system; record a bag, write metrics and a report.",
+    )
+    ap.add_argument("--scenario", default="paper", help="built-in name or path to a YAML file")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output folder (default: runs/run-<scenario>-<law>)")
+    ap.add_argument("--duration", type=float, default=None, help="simulated s (default: scenario)")
+    ap.add_argument("--law", choices=["paper", "distributed"], default=None)
+    ap.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
+    ap.add_argument("--only", default=None,
+                    help="comma-separated nodes to start here (the rest run elsewhere)")
+    ap.add_argument("--real-time", type=float, default=0.0, metavar="X",
+                    help="pace the loop to X times real time (0: as fast as possible)")
+    ap.add_argument("--step-timeout", type=float, default=5.0, metavar="S",
+                    help="deadline (wall s) on each step's inputs")
+    ap.add_argument("--discovery-timeout", type=float, default=30.0, metavar="S",
+                    help="deadline (wall s) for all nodes to discover each other")
+    ap.add_argument("--wait-for", default="", metavar="NODE,...",
+                    help="observers whose RunStatus RUNNING the first step waits for")
+    ap.add_argument("--no-record", action="store_true", help="run without the recorder")
+    ap.add_argument("--no-report", action="store_true", help="skip figures and report")
+    args = ap.parse_args(argv)
+    try:
+        scn = load_scenario(args.scenario)
+        only = None if args.only is None else parse_only(args.only, [p.name for p in scn.platforms])
+        opts = RunOptions(
+            scenario=args.scenario, out=args.out, duration_s=args.duration, law=args.law,
+            storage=args.storage, only=only, real_time=args.real_time,
+            step_timeout_s=args.step_timeout, discovery_timeout_s=args.discovery_timeout,
+            record=not args.no_record, report=not args.no_report,
+            wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
+        )
+        result = run(opts)
+    except (ScenarioError, LaunchError) as exc:
+        print(f"coop run: error: {exc}", file=sys.stderr)
+        return 2
+    return result.exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

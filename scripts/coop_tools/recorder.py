@@ -1,0 +1,254 @@
+"""``recorder``: every topic of a run, written as serialized bytes into a rosbag2 bag.
+
+One rclpy node subscribes to every topic of ``run_topics(platforms)`` in serialized form
+(``raw=True``) and hands the CDR bytes to a rosbags :class:`~rosbags.rosbag2.Writer` without
+deserializing them. The bag's connections carry the message definitions of
+:func:`coop_tools.bag.make_typestore` (so ``ros2 bag play`` replays it once coop_stewart_msgs is
+built) and ``/run_info`` (the run's :class:`~coop_tools.series.RunInfo`, mode ``ros``) is
+written at t = 0. Record timestamps are sim time: the last ``/clock`` the recorder has seen
+(its stamp is read from the CDR bytes; no other message is parsed but ``/run_status``).
+
+The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
+sqlite3: the transaction is committed), so a SIGKILL loses at most the last period. The bag is
+closed on SIGINT/SIGTERM (after draining what already arrived), once the run ended (FINISHED or
+FAULT on ``/run_status``) and every per-step topic is complete or nothing came for ``quiet_s``,
+and when the run stalls past its deadlines.
+"""
+
+from __future__ import annotations
+
+import importlib
+import resource
+import signal
+import struct
+import sys
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import rclpy
+from coop_stewart_msgs.msg import RunStatus
+from coop_stewart_sim import topics as tp
+from coop_stewart_sim.nodes import convert as cv
+from coop_stewart_sim.nodes.graph import (
+    OBJECT_WORLD,
+    PARAMETERS,
+    RECORDER,
+    expected_publishers,
+    wiring,
+)
+from coop_stewart_sim.nodes.lockstep import (
+    EXIT_CONFIG,
+    EXIT_FAULT,
+    EXIT_FINISHED,
+    declare_parameters,
+    load_run_scenario,
+    make_executor,
+    status_qos,
+    step_qos,
+)
+from coop_stewart_sim.scenario import resolve_scenario_path
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
+from rosbags.interfaces import Connection
+from rosbags.rosbag2 import Writer
+from std_msgs.msg import String
+
+from coop_tools import bag
+from coop_tools.sim import run_info
+
+__all__ = ["Recorder", "main"]
+
+#: Longest wait for an event before the flush period and deadlines are checked (s).
+POLL_S = 0.05
+#: After a stop signal: drain until nothing came for this long (s), at most DRAIN_MAX_S.
+DRAIN_QUIET_S = 0.2
+DRAIN_MAX_S = 3.0
+_NS_PER_S = 1_000_000_000
+#: Topics that do not carry one message per step.
+NOT_PER_STEP = (tp.DIAGNOSTICS, tp.RUN_STATUS)
+
+
+def _message_class(msgtype: str) -> Any:
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def _clock_ns(data: bytes) -> int:
+    """Stamp (ns) of a serialized rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec."""
+    little = data[1] & 1
+    sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
+    return int(sec) * _NS_PER_S + int(nsec)
+
+
+def flush_storage(writer: Writer) -> None:
+    """Put everything written so far on disk (rosbags has no public flush)."""
+    storage: Any = writer.storage
+    if storage is None:
+        return
+    if hasattr(storage, "close_chunk"):  # mcap: write the pending chunk and its index
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        storage.bio.flush()
+    elif hasattr(storage, "conn"):  # sqlite3: commit the open transaction
+        storage.conn.commit()
+
+
+class Recorder(Node):
+    def __init__(self) -> None:
+        super().__init__(RECORDER)
+        self.p = declare_parameters(self, PARAMETERS[RECORDER])
+        scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
+        law = self.p["law"] or scn.control.law
+        yaml_text = resolve_scenario_path(self.p["scenario_file"]).read_text()
+        info = run_info(scn, law, "ros", scn.steps, scenario_yaml=yaml_text)
+        self.dt, self.steps = scn.dt_s, scn.steps
+        platforms = [pc.name for pc in scn.platforms]
+        graph = wiring(platforms)
+        self.path = Path(self.p["bag_path"])
+        store = bag.make_typestore()
+        self.writer = Writer(self.path, version=bag.ROSBAG2_VERSION,
+                             storage_plugin=bag.STORAGE_PLUGINS[self.p["storage"]])
+        self.writer.open()
+        self.now_ns = 0
+        self.counts: dict[str, int] = {}
+        self.ended = False
+        self.stop_signal = False
+        self.outcome = ""
+        self._t_start = self._last_msg = self._last_flush = time.monotonic()
+        self._first_clock = False
+        latched = (bag.RUN_INFO, tp.RUN_STATUS)
+        conns: dict[str, Connection] = {}
+        for topic, msgtype in {bag.RUN_INFO: bag.RUN_INFO_TYPE, **tp.run_topics(platforms)}.items():
+            qos = bag.QOS_LATCHED if topic in latched else bag.QOS_STREAM
+            conns[topic] = self.writer.add_connection(topic, msgtype, typestore=store,
+                                                      offered_qos_profiles=[qos])
+        text = bag._info_json(info)
+        String_ = store.types[bag.RUN_INFO_TYPE]
+        self.writer.write(conns[bag.RUN_INFO], 0, store.serialize_cdr(String_(data=text),
+                                                                       bag.RUN_INFO_TYPE))
+        self.create_publisher(String, bag.RUN_INFO, status_qos()).publish(String(data=text))
+        self._status_pub = self.create_publisher(RunStatus, tp.RUN_STATUS, status_qos())
+        self._subs: dict[str, tuple[Any, int]] = {}
+        for topic, msgtype in tp.run_topics(platforms).items():
+            handler = {tp.CLOCK: self._on_clock, tp.RUN_STATUS: self._on_status}.get(
+                topic, self._on_message
+            )
+            qos = status_qos() if topic == tp.RUN_STATUS else step_qos()
+            sub = self.create_subscription(
+                _message_class(msgtype), topic,
+                lambda data, c=conns[topic], h=handler: h(c, data), qos, raw=True,
+            )
+            self._subs[topic] = (sub, expected_publishers(graph, topic))
+            self.counts[topic] = 0
+        self.ready = False
+
+    # ---------------------------------------------------------------------- callbacks
+    def _write(self, conn: Connection, data: bytes) -> None:
+        self.writer.write(conn, self.now_ns, data)
+        self.counts[conn.topic] += 1
+        self._last_msg = time.monotonic()
+
+    def _on_message(self, conn: Connection, data: bytes) -> None:
+        self._write(conn, data)
+
+    def _on_clock(self, conn: Connection, data: bytes) -> None:
+        self.now_ns = _clock_ns(data)
+        self._first_clock = True
+        self._write(conn, data)
+
+    def _on_status(self, conn: Connection, data: bytes) -> None:
+        self._write(conn, data)
+        msg = deserialize_message(data, RunStatus)
+        if msg.node == RECORDER:
+            return
+        if msg.state == RunStatus.FAULT or (
+            msg.node == OBJECT_WORLD and msg.state in (RunStatus.FINISHED, RunStatus.STOPPED)
+        ):
+            self.ended = True
+            self.outcome = self.outcome or f"{msg.node}: {msg.message or 'FINISHED'}"
+
+    # ---------------------------------------------------------------------- loop
+    def complete(self) -> bool:
+        return all(n >= self.steps for t, n in self.counts.items() if t not in NOT_PER_STEP)
+
+    def poll(self) -> str | None:
+        """Flush, readiness and the reasons to close; returns the reason or None."""
+        now = time.monotonic()
+        if now - self._last_flush > self.p["flush_period_s"]:
+            flush_storage(self.writer)
+            self._last_flush = now
+        if not self.ready:
+            if all(sub.get_publisher_count() >= need for sub, need in self._subs.values()):
+                self.ready = True
+                self._status(RunStatus.RUNNING, "ready")
+        if self.stop_signal:
+            return "stop signal"
+        if self.ended and (self.complete() or now - self._last_msg > self.p["quiet_s"]):
+            return f"run ended ({self.outcome})"
+        if not self._first_clock:
+            limit = self.p["discovery_timeout_s"] + self.p["step_timeout_s"]
+            if now - self._t_start > limit:
+                return f"FAULT: the run did not start within {limit:g} s"
+        elif now - self._last_msg > self.p["step_timeout_s"]:
+            return f"FAULT: no message for {self.p['step_timeout_s']:g} s"
+        return None
+
+    def _status(self, state: int, message: str) -> None:
+        k = max(0, round(self.now_ns / (self.dt * _NS_PER_S)))
+        self._status_pub.publish(cv.run_status(k, self.dt, state, RECORDER, message))
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    rec: Recorder | None = None
+
+    def on_signal(signum: int, _frame: FrameType | None) -> None:
+        if rec is not None:
+            rec.stop_signal = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        try:
+            rec = Recorder()
+        except (ValueError, OSError, rclpy.exceptions.ParameterException) as exc:
+            print(f"coop recorder: error: {exc}", file=sys.stderr, flush=True)
+            return EXIT_CONFIG
+        executor = make_executor()
+        executor.add_node(rec)
+        reason = None
+        while reason is None:
+            executor.spin_once(timeout_sec=POLL_S)
+            reason = rec.poll()
+        if reason == "stop signal":  # take what already arrived, then close
+            t_end = time.monotonic() + DRAIN_MAX_S
+            quiet_since = time.monotonic()
+            while time.monotonic() < t_end and time.monotonic() - quiet_since < DRAIN_QUIET_S:
+                before = rec._last_msg
+                executor.spin_once(timeout_sec=DRAIN_QUIET_S / 4)
+                if rec._last_msg != before:
+                    quiet_since = time.monotonic()
+        rec._status(RunStatus.FINISHED, f"bag closed: {reason}")
+        rec.close()
+        total = sum(rec.counts.values())
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        print(f"coop recorder: {reason}; bag closed: {rec.path} ({total} messages); "
+              f"cpu {ru.ru_utime + ru.ru_stime:.2f} s",
+              file=sys.stderr, flush=True)
+        return EXIT_FAULT if reason.startswith("FAULT") else EXIT_FINISHED
+    finally:
+        if rec is not None:
+            if rec.writer.storage is not None:
+                rec.close()
+            rec.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
