@@ -30,7 +30,7 @@ hexapod: &hexapod
   top_cone_max_deg: 36.0   # S joint
   force_continuous_N: 2000.0
   force_peak_N: 3000.0
-  cond_max: 1000.0         # cond(H) with moment rows divided by the platform radius
+  cond_max: 10.0           # cond(H), moment rows divided by the platform radius (6.2 at mid-stroke)
   body_mass_kg: 80.0
   body_com_P_m: [0.0, 0.0, -0.05]
   body_inertia_com_kg_m2: [[7.0, 0.0, 0.0], [0.0, 7.0, 0.0], [0.0, 0.0, 12.0]]
