@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import subprocess
 import sys
@@ -76,6 +77,6 @@ def test_replay_reaches_a_subscriber(tmp_path: Path, ros_isolation: str) -> None
     assert proc.returncode == 0, err[-2000:]
     assert "published" in out
     assert len(clocks) == STEPS and len(poses) == STEPS
-    assert all(b > a for a, b in zip(clocks, clocks[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(clocks))
     # The poses are the bag's: compare with the simulated heights.
     assert [z for _, z in poses] == pytest.approx(series.p_W[:, 2].tolist(), abs=1e-12)
