@@ -19,7 +19,7 @@ __all__ = ["main"]
 
 PYTEST_NO_TESTS = 5
 STEP_TIMEOUT_S = 900.0
-LINT_PATHS = ["src", "scripts", "tests"]
+LINT_PATHS = ["src", "scripts", "scripts/coop", "tests"]
 MYPY_PATHS = [
     "src/coop_stewart_sim/coop_stewart_sim",
     "src/coop_stewart_control/coop_stewart_control",

@@ -63,18 +63,10 @@ def test_figures_three_platforms_and_comparison(tmp_path: Path) -> None:
         assert CAPTIONS[stem].startswith(f"Fig. {n}:")
 
 
-def test_report_is_self_contained(tmp_path: Path, bags: dict[str, Path]) -> None:
-    a, b = read_bag(bags["mcap"]), read_bag(bags["sqlite3"])
-    figs = make_figures(a, tmp_path / "figures", compare=b)
-    md, html = write_report([a, b], [compute_metrics(a), compute_metrics(b)], figs, tmp_path)
-    md_text, html_text = md.read_text(), html.read_text()
-    assert "synthetic / paper" in md_text and "synthetic / distributed" in md_text
-    assert "| tracking.pos_err_final_m |" in md_text
-    assert "(figures/fig2_object_x.png)" in md_text
-    assert html_text.count('src="data:image/png;base64,') == len(figs)
-    assert 'src="figures/' not in html_text and ".png" not in html_text  # nothing links out
+def test_report_needs_one_metrics_dict_per_run(tmp_path: Path) -> None:
+    a = make_series(10, 2)
     with pytest.raises(ValueError, match="1 or 2 runs"):
-        write_report([a, b], [compute_metrics(a)], figs, tmp_path)
+        write_report([a, a], [compute_metrics(a)], [], tmp_path)
 
 
 def test_analyze_one_bag_default_out_dir(
@@ -98,8 +90,15 @@ def test_analyze_two_bags(tmp_path: Path, bags: dict[str, Path]) -> None:
     a = json.loads((tmp_path / "metrics.json").read_text())
     b = json.loads((tmp_path / "metrics_b.json").read_text())
     assert (a["law"], b["law"]) == ("paper", "distributed")
+    md = (tmp_path / "report.md").read_text()
     html = (tmp_path / "report.html").read_text()
-    assert "synthetic / paper" in html and "synthetic / distributed" in html
+    for text in (md, html):
+        assert "synthetic / paper" in text and "synthetic / distributed" in text
+    assert "| tracking.pos_err_final_m |" in md
+    assert "(fig2_object_x.png)" in md
+    # self-contained: every figure embedded, nothing linked
+    assert html.count('src="data:image/png;base64,') == len(CAPTIONS)
+    assert ".png" not in html
 
 
 def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:

@@ -438,9 +438,7 @@ class FilteredRegressor:
         Y1_new = as_finite_array("Y1", Y1, (6, N_PARAMS))
         Yg_new = as_finite_array("Yg", Yg, (6, N_PARAMS))
         F_new = as_finite_array("F_star", F_star, (6,))
-        return self._step_unchecked(
-            _readonly(Y1_new), _readonly(Yg_new), _readonly(F_new), dt
-        )
+        return self._step_unchecked(_readonly(Y1_new), _readonly(Yg_new), _readonly(F_new), dt)
 
     def _step_unchecked(
         self,

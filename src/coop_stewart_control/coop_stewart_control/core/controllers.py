@@ -17,6 +17,7 @@ inertial parameters are what the position controller estimates.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -24,37 +25,39 @@ from typing import Literal
 import numpy as np
 from coop_stewart_sim.model.grasp import (
     grasp_map,
-    grasp_velocity_bias,
     internal_projector,
     weighted_pinv,
 )
 from coop_stewart_sim.model.integrator import ObjectState
-from coop_stewart_sim.model.plant import GraspedPlatform, platform_state_at_grasp
+from coop_stewart_sim.model.plant import GraspedPlatform
 from coop_stewart_sim.model.platform import inverse_kinematics, platform_dynamics
 from numpy.typing import ArrayLike, NDArray
 
 from .adaptation import (
     AdaptationConfig,
     AdaptationState,
-    adaptation_step,
-    adaptation_step_filtered,
+    _adaptation_step_filtered_unchecked,
+    _adaptation_step_unchecked,
 )
-from .errors import ConfigError
+from .errors import ConfigError, ControlError, as_finite_array, as_finite_scalar
 from .internal_force import (
     InternalForceConfig,
     InternalForceState,
-    internal_force_step,
-    rotate_grasp_wrenches,
+    _internal_force_step_unchecked,
+    _rotate_unchecked,
 )
 from .laws import (
-    distributed_law,
-    object_wrench_demand,
-    paper_law,
-    paper_law_literal_uncorrected,
-    tracking_acceleration,
+    _distributed_law_unchecked,
+    _object_wrench_unchecked,
+    _paper_law_unchecked,
+    _tracking_acceleration_unchecked,
 )
 from .limits import saturate_leg_forces
-from .regressor import regressor, regressor_gravity, regressor_momentum
+from .regressor import (
+    _regressor_gravity_unchecked,
+    _regressor_momentum_unchecked,
+    _regressor_unchecked,
+)
 from .trajectory import MultisinePath, PathSample
 
 __all__ = [
@@ -92,12 +95,107 @@ def grasp_geometry(
     return GraspGeometry(r_W=r_W, G=G, G_pinv=Gp, P=internal_projector(G, Gp))
 
 
-def _force_maps(platforms: Sequence[GraspedPlatform], state: ObjectState) -> list[FloatArray]:
-    out = []
-    for gp in platforms:
-        p_i, R_WP, _, _ = platform_state_at_grasp(gp, state)
-        out.append(inverse_kinematics(gp.model, p_i, R_WP).H)
-    return out
+# --------------------------------------------------------------------------------------------
+# Per-step kernels (trusted inputs: the controllers check what enters from outside once)
+# --------------------------------------------------------------------------------------------
+
+#: Row-major positions, inside one grasp's (6, 6) block of G, of the skew entries of [r]x
+#: (rows 3..5, columns 0..2), the component of r each takes and its sign.
+_SKEW_POS = np.array([3 * 0 + 1, 3 * 0 + 2, 3 * 1 + 0, 3 * 1 + 2, 3 * 2 + 0, 3 * 2 + 1])
+_SKEW_COMPONENT = np.array([2, 1, 2, 0, 1, 0])
+_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
+class _Grasps:
+    """Constant data of one controller's grasps and the per-step grasp geometry.
+
+    Every kernel performs the same floating-point operations as the public functions of the
+    model (:func:`grasp_map`, :func:`weighted_pinv`, :func:`internal_projector`,
+    :func:`grasp_velocity_bias`, ``platform_state_at_grasp``), so the results are identical;
+    only the validation and the rebuilding of constant arrays are left out.
+    """
+
+    def __init__(self, platforms: list[GraspedPlatform], length_scale_m: float) -> None:
+        n = len(platforms)
+        self.source = platforms
+        self.n = n
+        self.grasp_O = [gp.grasp_O for gp in platforms]
+        self.R_OG = [gp.R_OG for gp in platforms]
+        self.models = [gp.model for gp in platforms]
+        G0 = np.zeros((6, 6 * n))
+        for i in range(n):
+            G0[:, 6 * i : 6 * i + 6] = np.eye(6)
+        self.G0 = G0
+        rows = 3 + _SKEW_POS // 3
+        cols = _SKEW_POS % 3
+        offsets = 6 * np.arange(n)
+        self.skew_flat = (rows[None, :] * (6 * n) + cols[None, :] + offsets[:, None]).reshape(-1)
+        self.w_inv = np.tile(np.repeat([1.0, length_scale_m**2], 3), n)  # diagonal of W^-1
+        self.eye = np.eye(6 * n)
+
+    def points(self, R: FloatArray) -> tuple[list[FloatArray], FloatArray]:
+        """``r_i = R r_i_b`` as a list and stacked (N, 3)."""
+        r_list = [R @ g for g in self.grasp_O]
+        return r_list, np.array(r_list)
+
+    def grasp_map(self, r_W: FloatArray) -> FloatArray:
+        G = self.G0.copy()
+        G.reshape(-1)[self.skew_flat] = (r_W[:, _SKEW_COMPONENT] * _SKEW_SIGN).reshape(-1)
+        return G
+
+    def weighted_pinv(self, G: FloatArray) -> FloatArray:
+        gw = G * self.w_inv  # G W^-1
+        out: FloatArray = np.linalg.solve(gw @ G.T, gw).T
+        return out
+
+    def projector(self, G: FloatArray, G_pinv: FloatArray) -> FloatArray:
+        out: FloatArray = self.eye - G_pinv @ G
+        return out
+
+    @staticmethod
+    def velocity_bias(r_W: FloatArray, w: FloatArray) -> FloatArray:
+        cen = w * (r_W @ w)[:, None] - float(w @ w) * r_W  # w x (w x r)
+        out = np.zeros((r_W.shape[0], 6))
+        out[:, :3] = cen
+        result: FloatArray = out.reshape(-1)
+        return result
+
+    def platform_pose(
+        self, i: int, state: ObjectState, r_i: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(p_i, R_WP)`` of platform i at the grasp (``r_i`` = ``R r_i_b``)."""
+        return state.p_W + r_i, state.R_WO @ self.R_OG[i]
+
+    @staticmethod
+    def grasp_twist(state: ObjectState, r_i: FloatArray) -> FloatArray:
+        """``t_i = [v + w x r_i; w]`` (same arithmetic as ``np.cross``)."""
+        ax, ay, az = state.w_W.tolist()
+        bx, by, bz = r_i.tolist()
+        vx, vy, vz = state.v_W.tolist()
+        return np.array(
+            [
+                vx + (ay * bz - az * by),
+                vy + (az * bx - ax * bz),
+                vz + (ax * by - ay * bx),
+                ax,
+                ay,
+                az,
+            ]
+        )
+
+
+def _finite_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
+    """``value`` as a float64 (n,) array; ControlError naming ``name`` unless finite, (n,)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (n,):
+        raise ControlError(f"{name}: shape {arr.shape} given, expected ({n},)")
+    if not math.isfinite(float(arr.sum())):
+        arr = as_finite_array(name, arr, (n,))  # raises naming the entry (or passes on overflow)
+    return arr
+
+
+def _positive_dt(dt: float) -> float:
+    return as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,29 +227,62 @@ class PositionController:
             raise ConfigError(f"law: {law!r} must be 'paper' or 'distributed'")
         if not (np.isfinite(lam) and lam > 0):
             raise ConfigError(f"lambda: {lam} must be a finite value > 0")
+        if len(platforms) < 2:
+            raise ConfigError(f"platforms: {len(platforms)} given, at least 2 required")
+        if not (np.isfinite(length_scale_m) and length_scale_m > 0):
+            raise ConfigError(f"length_scale_m: {length_scale_m} must be a finite value > 0")
         self.platforms = list(platforms)
         self.path = path
         self.law: Law = law
         self.lam = float(lam)
-        self.gravity_W = np.asarray(gravity_W, dtype=np.float64)
+        self.gravity_W = as_finite_array("gravity_W", gravity_W, (3,), error=ConfigError)
         self.cfg = adaptation
         self.length_scale_m = float(length_scale_m)
         self.adapt = AdaptationState.initial(theta_initial, adaptation)
+        self._grasps = _Grasps(self.platforms, self.length_scale_m)
+        self._gains_cfg: AdaptationConfig | None = None
+        self._gains = np.zeros(0)
+        # grasp map of the last state seen by step(): adapt_from at the next step reuses it
+        self._last_state: ObjectState | None = None
+        self._last_G = np.zeros((6, 0))
+
+    def _kernels(self) -> _Grasps:
+        g = self._grasps
+        if g.source is not self.platforms or g.w_inv[3] != self.length_scale_m**2:
+            g = self._grasps = _Grasps(self.platforms, self.length_scale_m)
+        return g
+
+    def _gains_of(self, cfg: AdaptationConfig) -> FloatArray:
+        if cfg is not self._gains_cfg:
+            self._gains = np.asarray(cfg.gains)
+            self._gains_cfg = cfg
+        return self._gains
+
+    def _grasp_map_at(self, state: ObjectState) -> FloatArray:
+        if state is self._last_state:
+            return self._last_G
+        k = self._kernels()
+        return k.grasp_map(k.points(state.R_WO)[1])
 
     def adapt_from(
         self, prev: ObjectState, xdd_prev: ArrayLike, F_e_prev: ArrayLike, dt: float
     ) -> FloatArray:
         """Update ``theta_hat`` from step k-1's regressor and measured object wrench; returns E."""
-        geo = grasp_geometry(self.platforms, prev.R_WO, self.length_scale_m)
-        F_star = geo.G @ np.asarray(F_e_prev, dtype=np.float64)
-        if self.cfg.regressor == "filtered":
-            Y1 = regressor_momentum(prev.R_WO, prev.w_W, prev.v_W)
-            Yg = regressor_gravity(self.gravity_W)
-            self.adapt, E = adaptation_step_filtered(self.adapt, self.cfg, Y1, Yg, F_star, dt)
+        G = self._grasp_map_at(prev)
+        F_star = G @ _finite_vector("F_e_prev", F_e_prev, G.shape[1])
+        cfg = self.cfg
+        gains = self._gains_of(cfg)
+        if cfg.regressor == "filtered":
+            Y1 = _regressor_momentum_unchecked(prev.R_WO, prev.w_W, prev.v_W)
+            Yg = _regressor_gravity_unchecked(self.gravity_W)
+            self.adapt, E = _adaptation_step_filtered_unchecked(
+                self.adapt, cfg, Y1, Yg, F_star, dt, gains
+            )
             return E
-        a = np.asarray(xdd_prev, dtype=np.float64)
-        Y = regressor(prev.R_WO, prev.w_W, a[:3], a[3:], self.gravity_W)
-        self.adapt, E = adaptation_step(self.adapt, self.cfg, Y, F_star, dt)
+        a = _finite_vector("xdd_prev", xdd_prev, 6)
+        dt = _positive_dt(dt)
+        Y = _regressor_unchecked(prev.R_WO, prev.w_W, a[:3], a[3:], self.gravity_W)
+        self.adapt, E = _adaptation_step_unchecked(self.adapt, cfg, Y, F_star, dt, gains)
         return E
 
     def step(
@@ -163,36 +294,39 @@ class PositionController:
         dt: float,
     ) -> PositionOutput:
         """Motion leg forces for state k; ``previous`` = (state k-1, xdd k-1, F_e k-1) or None."""
+        if not math.isfinite(t):
+            raise ControlError(f"t: {t} must be finite")
         E = np.zeros(6)
         if previous is not None:
             E = self.adapt_from(previous[0], previous[1], previous[2], dt)
         theta = np.asarray(self.adapt.theta_hat, dtype=np.float64)
         des = self.path.sample(t)
-        v_cmd = tracking_acceleration(des, state.p_W, state.R_WO, state.v_W, state.w_W, self.lam)
-        geo = grasp_geometry(self.platforms, state.R_WO, self.length_scale_m)
+        R, w, g = state.R_WO, state.w_W, self.gravity_W
+        v_cmd = _tracking_acceleration_unchecked(des, state.p_W, R, state.v_W, w, self.lam)
+        k = self._kernels()
+        r_list, r_W = k.points(R)
+        G = k.grasp_map(r_W)
         H_list, J_list, eta_list = [], [], []
-        for gp in self.platforms:
-            p_i, R_WP, _, t_i = platform_state_at_grasp(gp, state)
-            kin = inverse_kinematics(gp.model, p_i, R_WP)
-            J, eta = platform_dynamics(gp.model, kin, R_WP, t_i)
+        for i, model in enumerate(k.models):
+            r_i = r_list[i]
+            p_i, R_WP = k.platform_pose(i, state, r_i)
+            kin = inverse_kinematics(model, p_i, R_WP)
+            J, eta_i = platform_dynamics(model, kin, R_WP, k.grasp_twist(state, r_i))
             H_list.append(kin.H)
             J_list.append(J)
-            eta_list.append(eta)
+            eta_list.append(eta_i)
+        H_b = np.array(H_list)
+        J_b = np.array(J_list)
         eta = np.concatenate(eta_list)
-        gdot = grasp_velocity_bias(geo.r_W, state.w_W)
-        th, R, w, g = theta, state.R_WO, state.w_W, self.gravity_W
+        t_dot_d = G.T @ v_cmd + k.velocity_bias(r_W, w)
+        wrench = _object_wrench_unchecked(theta, R, w, v_cmd, g)
         if self.law == "paper":
-            F = paper_law(th, R, w, v_cmd, g, G=geo.G, H=H_list, J=J_list, eta=eta, gdot=gdot)
+            F = _paper_law_unchecked(wrench, G, H_b, J_b, eta, t_dot_d)
         elif self.law == "distributed":
-            F = distributed_law(
-                th, R, w, v_cmd, g,
-                G=geo.G, G_W_pinv=geo.G_pinv, P=geo.P, H=H_list, J=J_list, eta=eta, gdot=gdot,
-            )  # fmt: skip
+            F = _distributed_law_unchecked(k.weighted_pinv(G) @ wrench, H_b, J_b, eta, t_dot_d)
         else:
-            F = paper_law_literal_uncorrected(
-                th, R, w, v_cmd, g, G=geo.G, H=H_list, J=J_list, eta=eta, gdot=gdot
-            )
-        wrench = object_wrench_demand(theta, state.R_WO, state.w_W, v_cmd, self.gravity_W)
+            F = _paper_law_unchecked(-wrench, G, H_b, J_b, eta, t_dot_d)
+        self._last_state, self._last_G = state, G
         return PositionOutput(
             F_motion=F, theta_hat=theta.copy(), v_cmd=v_cmd, wrench_cmd=wrench, desired=des, E=E
         )
@@ -219,27 +353,43 @@ class InternalForceController:
     ) -> None:
         if cfg.n_grasps != len(platforms):
             raise ConfigError(f"n_grasps: {cfg.n_grasps} != number of platforms {len(platforms)}")
+        if not (np.isfinite(length_scale_m) and length_scale_m > 0):
+            raise ConfigError(f"length_scale_m: {length_scale_m} must be a finite value > 0")
         self.platforms = list(platforms)
         self.cfg = cfg
         self.length_scale_m = float(length_scale_m)
         self.state = InternalForceState.zeros(cfg.n_grasps)
+        self._grasps = _Grasps(self.platforms, self.length_scale_m)
+
+    def _kernels(self) -> _Grasps:
+        g = self._grasps
+        if g.source is not self.platforms or g.w_inv[3] != self.length_scale_m**2:
+            g = self._grasps = _Grasps(self.platforms, self.length_scale_m)
+        return g
 
     def step(self, state: ObjectState, F_e_prev: ArrayLike | None, dt: float) -> InternalOutput:
-        geo = grasp_geometry(self.platforms, state.R_WO, self.length_scale_m)
-        ref = geo.P @ rotate_grasp_wrenches(state.R_WO, self.cfg.setpoint_O)
+        k = self._kernels()
+        cfg = self.cfg
+        R = state.R_WO
+        r_list, r_W = k.points(R)
+        G = k.grasp_map(r_W)
+        P = k.projector(G, k.weighted_pinv(G))
+        Fd_W = _rotate_unchecked(R, cfg.setpoint_O)
+        ref = P @ Fd_W
         if F_e_prev is None:
             meas = np.zeros_like(ref)
-            out = geo.P @ rotate_grasp_wrenches(
-                state.R_WO, self.cfg.setpoint_O - self.cfg.gains * self.state.y_O
-            )
+            out = P @ _rotate_unchecked(R, cfg.setpoint_O - cfg.gains * self.state.y_O)
         else:
-            meas = geo.P @ np.asarray(F_e_prev, dtype=np.float64)
-            self.state, out = internal_force_step(self.state, self.cfg, meas, state.R_WO, geo.P, dt)
-        H_list = _force_maps(self.platforms, state)
-        F = np.concatenate(
-            [np.linalg.solve(H, out[6 * i : 6 * i + 6]) for i, H in enumerate(H_list)]
-        )
-        return InternalOutput(F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=geo.P)
+            meas = P @ _finite_vector("F_e_prev", F_e_prev, 6 * k.n)
+            dt = as_finite_scalar("dt", dt, minimum=0.0)
+            y_O = np.asarray(self.state.y_O, dtype=np.float64)
+            self.state, out = _internal_force_step_unchecked(y_O, cfg, meas, R, P, Fd_W, dt)
+        H_list = []
+        for i, model in enumerate(k.models):
+            p_i, R_WP = k.platform_pose(i, state, r_list[i])
+            H_list.append(inverse_kinematics(model, p_i, R_WP).H)
+        F = np.linalg.solve(np.array(H_list), out.reshape(-1, 6, 1)).reshape(-1)
+        return InternalOutput(F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=P)
 
 
 @dataclass(frozen=True, eq=False)
@@ -257,15 +407,30 @@ class Coordinator:
         self.limits = None if limits_N is None else np.repeat(np.asarray(limits_N, float), 6)
         if self.limits is not None and self.limits.shape != (6 * self.n,):
             raise ConfigError(f"limits_N: {len(limits_N or [])} values for {self.n} platforms")
+        self._checked_limits: FloatArray | None = None
+        self._neg_limits = np.zeros(0)
+
+    def _valid_limits(self, lim: FloatArray) -> bool:
+        """True if ``lim`` (the current ``self.limits``) is finite and > 0 (cached)."""
+        if lim is self._checked_limits:
+            return True
+        if lim.shape == (6 * self.n,) and bool(np.all(np.isfinite(lim)) and np.all(lim > 0.0)):
+            self._checked_limits, self._neg_limits = lim, -lim
+            return True
+        return False
 
     def step(self, F_motion: ArrayLike, F_internal: ArrayLike) -> CoordinatorOutput:
         F = np.asarray(F_motion, dtype=np.float64) + np.asarray(F_internal, dtype=np.float64)
         if F.shape != (6 * self.n,):
             raise ConfigError(f"leg forces: shape {F.shape}, required ({6 * self.n},)")
-        if self.limits is None:
+        lim = self.limits
+        if lim is None:
             sat = np.zeros(F.shape, dtype=np.bool_)
-        else:
-            F, sat = saturate_leg_forces(F, self.limits)
+        elif self._valid_limits(lim) and math.isfinite(float(F.sum())):
+            sat = np.abs(F) > lim
+            F = np.minimum(np.maximum(F, self._neg_limits), lim)
+        else:  # invalid limits or non-finite forces: the checked path raises (or clips)
+            F, sat = saturate_leg_forces(F, lim)
         return CoordinatorOutput(
             F_command=F, saturated=sat, per_platform=[F[6 * i : 6 * i + 6] for i in range(self.n)]
         )

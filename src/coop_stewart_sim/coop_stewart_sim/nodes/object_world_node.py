@@ -108,10 +108,10 @@ class ObjectWorldNode(LockstepNode):
         res = self.world.step(contributions)
         if not (np.all(np.isfinite(res.xdd)) and np.all(np.isfinite(res.F_e))):
             raise ModelError(f"non-finite acceleration or contact wrench at step {k}")
-        self.pub_contact.publish(cv.contact_wrenches(k, self.dt, res.F_e, self.grasp_frames))
         last = k == self.steps - 1
         if not last:
             self._publish_state(k + 1, res.next_state, res.xdd)
+        self.pub_contact.publish(cv.contact_wrenches(k, self.dt, res.F_e, self.grasp_frames))
         self.sent()
         # For people and tools: the measured and internal wrenches at state k, grasp frames.
         geo = grasp_geometry(self.grasped, state.R_WO, self.length_scale_m)
