@@ -72,8 +72,10 @@ __all__ = [
     "MSG_DIR",
     "QOS_LATCHED",
     "QOS_STREAM",
+    "ROSBAG2_VERSION",
     "RUN_INFO",
     "RUN_INFO_TYPE",
+    "STORAGE_PLUGINS",
     "STROKE_MARGIN_WARN_M",
     "BagError",
     "grasp_rotations",
@@ -81,6 +83,8 @@ __all__ = [
     "make_typestore",
     "message_counts",
     "read_bag",
+    "run_info_from_json",
+    "run_info_json",
     "write_bag",
 ]
 
@@ -238,7 +242,9 @@ def _check_shapes(series: RunSeries) -> None:
             raise ValueError(f"RunSeries.{name} has shape {got}, expected {shape}")
 
 
-def _info_json(info: RunInfo) -> str:
+def run_info_json(info: RunInfo) -> str:
+    """The ``/run_info`` text of a run: JSON of ``dataclasses.asdict(info)`` (arrays as lists)."""
+
     def default(value: object) -> object:
         if isinstance(value, np.ndarray):
             return value.tolist()
@@ -249,7 +255,15 @@ def _info_json(info: RunInfo) -> str:
     return json.dumps(dataclasses.asdict(info), default=default)
 
 
-def _info_from_json(text: str) -> RunInfo:
+_info_json = run_info_json  # the recorder's name for it; new code calls run_info_json
+
+
+def run_info_from_json(text: str) -> RunInfo:
+    """Inverse of :func:`run_info_json`; keys unknown to RunInfo go to ``extra``.
+
+    Raises:
+        BagError: not JSON, not an object, a required key is missing or has the wrong type.
+    """
     try:
         raw = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -415,7 +429,7 @@ def _empty_run_plan(
     T: dict[str, Any] = dict(store.types)
     RunStatus = T[f"{MSG_PACKAGE}/msg/RunStatus"]
     header = T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](0, 0), tp.FRAME_WORLD)
-    info_text = _info_json(series.info)
+    info_text = run_info_json(series.info)
     state = getattr(RunStatus, final_state)
     status_type = tp.run_topics(series.info.platforms)[tp.RUN_STATUS]
     return _Plan(
@@ -632,7 +646,7 @@ def _message_plan(
 
     first: dict[int, list[tuple[str, str, Builder]]] = {}
     last: dict[int, list[tuple[str, str, Builder]]] = {}
-    info_text = _info_json(info)
+    info_text = run_info_json(info)
     first[0] = [(RUN_INFO, RUN_INFO_TYPE, lambda k: String(info_text))]
 
     def status(state: int, message: str) -> Builder:
@@ -834,7 +848,7 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
         break
     if text is None:
         raise BagError(f"{path}: topic {RUN_INFO} has no message")
-    info = _info_from_json(text)
+    info = run_info_from_json(text)
     if not (math.isfinite(info.dt_s) and info.dt_s > 0.0):
         raise BagError(f"{RUN_INFO}: dt_s = {info.dt_s} is not a positive number")
     N = len(info.platforms)

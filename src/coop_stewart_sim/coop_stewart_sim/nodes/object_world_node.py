@@ -4,8 +4,9 @@ Once every node of the run (and the recorder, and any ``wait_for`` observer) ann
 ready, it publishes ``/clock`` and ``/object/state`` of step 0. Step k is complete when the
 contributions of all N platforms for step k are in: :meth:`ObjectWorld.step` solves the object
 acceleration and the contact wrenches at state k and integrates to state k+1. It then publishes
-``/object/contact_wrenches`` (step k), ``/clock`` and ``/object/state`` of step k+1 (what the
-loop waits for), then, for people and tools, ``/<p>/grasp_wrench`` and ``/<p>/internal_wrench``
+``/clock`` and ``/object/state`` of step k+1 and ``/object/contact_wrenches`` of step k (what the
+controllers wait for: the wrenches measured at step k are used at step k+1), then, for people
+and tools, ``/<p>/grasp_wrench`` and ``/<p>/internal_wrench``
 (stamp t_k, grasp frame) and ``/object/pose``, ``/object/inertia_true`` of step k+1. After the
 last step it reports FINISHED on ``/run_status``.
 
@@ -94,13 +95,23 @@ class ObjectWorldNode(LockstepNode):
         self._publish_state(0, self.world.state, np.zeros(6))
         self._publish_pose(0, self.world.state)
 
-    def _publish_state(self, k: int, state: State, accel_prev: np.ndarray) -> None:
+    def _publish_state(
+        self, k: int, state: State, accel_prev: np.ndarray, contact: ContactWrenches | None = None
+    ) -> None:
+        """/clock and /object/state of step k (and the contact wrenches of k-1) in one burst.
+
+        The controllers need both the state of k and the wrenches of k-1: sending them back to
+        back, built beforehand, wakes each subscriber once instead of twice.
+        """
+        clock, msg = cv.clock(k, self.dt), cv.object_state(k, self.dt, state, accel_prev)
         if self.pace > 0.0:
             delay = self._wall_start + k * self.dt / self.pace - time.monotonic()
             if delay > 0.0:
                 time.sleep(delay)
-        self.pub_clock.publish(cv.clock(k, self.dt))
-        self.pub_state.publish(cv.object_state(k, self.dt, state, accel_prev))
+        self.pub_clock.publish(clock)
+        self.pub_state.publish(msg)
+        if contact is not None:
+            self.pub_contact.publish(contact)
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         state = self.world.state
@@ -108,10 +119,12 @@ class ObjectWorldNode(LockstepNode):
         res = self.world.step(contributions)
         if not (np.all(np.isfinite(res.xdd)) and np.all(np.isfinite(res.F_e))):
             raise ModelError(f"non-finite acceleration or contact wrench at step {k}")
+        contact = cv.contact_wrenches(k, self.dt, res.F_e, self.grasp_frames)
         last = k == self.steps - 1
-        if not last:
-            self._publish_state(k + 1, res.next_state, res.xdd)
-        self.pub_contact.publish(cv.contact_wrenches(k, self.dt, res.F_e, self.grasp_frames))
+        if last:
+            self.pub_contact.publish(contact)
+        else:
+            self._publish_state(k + 1, res.next_state, res.xdd, contact)
         self.sent()
         # For people and tools: the measured and internal wrenches at state k, grasp frames.
         geo = grasp_geometry(self.grasped, state.R_WO, self.length_scale_m)
