@@ -37,6 +37,7 @@ def _pingpong(role: str, n: int) -> int:
     """One side of the round-trip measurement ('echo' answers, 'probe' measures)."""
     import rclpy
     from coop_stewart_sim.nodes.lockstep import make_executor, step_qos
+    from rclpy.utilities import try_shutdown
     from std_msgs.msg import UInt64
 
     rclpy.init()
@@ -79,19 +80,26 @@ def _pingpong(role: str, n: int) -> int:
             print(json.dumps(rtts))
         pub.wait_for_all_acked()
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        node.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()
     return 0 if state["done"] else 1
 
 
 def hop_rtt(env: dict[str, str], n: int = HOP_ROUND_TRIPS) -> dict[str, float]:
     """Median and p99 round trip (ms) of a UInt64 between two rclpy processes."""
     cmd = [sys.executable, "-m", "coop_tools.bench_ros", "--pingpong"]
-    echo = subprocess.Popen([*cmd, "echo", str(n)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
+    echo = subprocess.Popen(
+        [*cmd, "echo", str(n)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     try:
-        probe = subprocess.run([*cmd, "probe", str(n)], env=env, capture_output=True, text=True,
-                               timeout=HOP_DEADLINE_S + 10, check=False)
+        probe = subprocess.run(
+            [*cmd, "probe", str(n)],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=HOP_DEADLINE_S + 10,
+            check=False,
+        )
     finally:
         try:
             echo.wait(timeout=10)
@@ -101,8 +109,11 @@ def hop_rtt(env: dict[str, str], n: int = HOP_ROUND_TRIPS) -> dict[str, float]:
     if probe.returncode != 0:
         raise RuntimeError(f"hop benchmark failed: {probe.stderr[-2000:]}")
     rtt = np.asarray(json.loads(probe.stdout.strip().splitlines()[-1])[HOP_WARMUP:]) * 1e3
-    return {"median": float(np.median(rtt)), "p99": float(np.percentile(rtt, 99)),
-            "round_trips": int(rtt.size)}
+    return {
+        "median": float(np.median(rtt)),
+        "p99": float(np.percentile(rtt, 99)),
+        "round_trips": int(rtt.size),
+    }
 
 
 def _read_timing(path: Path) -> dict[int, tuple[int, int]]:
@@ -117,13 +128,24 @@ def latency_breakdown(timing_dir: Path, platforms: list[str]) -> dict[str, Any]:
     inputs of step k were in (``in``) and when its critical output was published (``out``).
     """
     t = {p.stem: _read_timing(p) for p in timing_dir.glob("*.csv")}
-    ow, pos, ifc, co = (t["object_world"], t["position_controller"],
-                        t["internal_force_controller"], t["coordinator"])
+    ow, pos, ifc, co = (
+        t["object_world"],
+        t["position_controller"],
+        t["internal_force_controller"],
+        t["coordinator"],
+    )
     plats = [t[p] for p in platforms]
-    legs: dict[str, list[float]] = {k: [] for k in (
-        "state_to_controllers_answered", "controllers_to_coordinator_out",
-        "coordinator_to_platforms_out", "platforms_to_object_in", "object_solve_and_publish",
-        "step_total")}
+    legs: dict[str, list[float]] = {
+        k: []
+        for k in (
+            "state_to_controllers_answered",
+            "controllers_to_coordinator_out",
+            "coordinator_to_platforms_out",
+            "platforms_to_object_in",
+            "object_solve_and_publish",
+            "step_total",
+        )
+    }
     compute: dict[str, list[float]] = {n: [] for n in t}
     steps = sorted(ow)[1:-1]
     for k in steps:
@@ -139,8 +161,11 @@ def latency_breakdown(timing_dir: Path, platforms: list[str]) -> dict[str, Any]:
     for name, rows in t.items():
         compute[name] = [rows[k][1] - rows[k][0] for k in steps if k in rows]
     med = {k: statistics.median(v) / 1e6 for k, v in legs.items() if v}
-    return {"median_ms": med, "node_compute_median_ms": {
-        k: statistics.median(v) / 1e6 for k, v in compute.items() if v}, "steps": len(steps)}
+    return {
+        "median_ms": med,
+        "node_compute_median_ms": {k: statistics.median(v) / 1e6 for k, v in compute.items() if v},
+        "steps": len(steps),
+    }
 
 
 def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
@@ -156,8 +181,13 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
     hop = hop_rtt(env)
     with tempfile.TemporaryDirectory(prefix="coop-bench-ros-") as tmp:
         out = Path(tmp)
-        opts = launcher.RunOptions(scenario="paper", duration_s=duration_s, out=out / "run",
-                                   timing_dir=out / "timing", report=False)
+        opts = launcher.RunOptions(
+            scenario="paper",
+            duration_s=duration_s,
+            out=out / "run",
+            timing_dir=out / "timing",
+            report=False,
+        )
         res = launcher.run(opts, echo=lambda s: print(s, file=sys.stderr))
         if res.exit_code != 0 or res.loop_wall_s is None:
             raise RuntimeError(f"ROS benchmark run failed: {res.failure}")

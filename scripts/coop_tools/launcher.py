@@ -67,13 +67,20 @@ ROLE_MODULES = {
     RECORDER: "coop_tools.recorder",
 }
 #: Exit codes of the nodes (coop_stewart_sim.nodes.lockstep) and what they mean.
-EXIT_MEANING = {0: "finished", 1: "FAULT", 2: "configuration error", 3: "stopped by a peer's FAULT",
-                130: "interrupted"}
+EXIT_MEANING = {
+    0: "finished",
+    1: "FAULT or error",
+    2: "configuration error",
+    3: "stopped by a peer's FAULT",
+    130: "interrupted",
+}
 #: SIGINT, SIGTERM, SIGKILL: how long each may take before the next is sent (s).
 STOP_TIMEOUTS_S = (5.0, 3.0, 2.0)
 POLL_S = 0.1
 #: After the first process failed: how long the others may take to exit by themselves (s).
-SETTLE_S = 1.0
+SETTLE_S = 0.5
+#: ... and how long the cause may take to exit when only peers it stopped have exited yet (s).
+CAUSE_WAIT_S = 8.0
 #: After the nodes finished: how long the recorder may take to close the bag by itself (s).
 RECORDER_CLOSE_S = 15.0
 #: Launcher's own deadline: discovery + step deadlines + this much wall time per step (s).
@@ -174,8 +181,13 @@ def build_commands(
 ) -> list[NodeCommand]:
     """Every process of the run (recorder first, object_world last), filtered by ``--only``."""
     names = [RECORDER] if opts.record else []
-    names += [*platforms, "position_controller", "internal_force_controller", "coordinator",
-              OBJECT_WORLD]
+    names += [
+        *platforms,
+        "position_controller",
+        "internal_force_controller",
+        "coordinator",
+        OBJECT_WORLD,
+    ]
     if opts.only is not None:
         names = [n for n in names if n in opts.only]
     out = []
@@ -237,8 +249,9 @@ def stop_processes(
     procs: Sequence[subprocess.Popen[bytes]], timeouts_s: Sequence[float] = STOP_TIMEOUTS_S
 ) -> None:
     """SIGINT, then SIGTERM, then SIGKILL to each process group, each with a timeout."""
-    for sig, timeout in zip((signal.SIGINT, signal.SIGTERM, signal.SIGKILL), timeouts_s,
-                            strict=True):
+    for sig, timeout in zip(
+        (signal.SIGINT, signal.SIGTERM, signal.SIGKILL), timeouts_s, strict=True
+    ):
         alive = [p for p in procs if p.poll() is None]
         if not alive:
             return
@@ -281,6 +294,8 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     law = opts.law or scn.control.law
     build.check_path_feasible(scn)
     platforms = [p.name for p in scn.platforms]
+    if opts.only is not None:
+        parse_only(",".join(opts.only), platforms)
     out = opts.out or Path("runs") / f"run-{scn.name}-{law}"
     bag_path = out / "bag"
     commands = build_commands(opts, scenario_file, platforms, bag_path, str(venv_python()))
@@ -294,13 +309,17 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
         shutil.rmtree(bag_path)
     env = coop_environment()
     env["ROS_LOG_DIR"] = str(logs / "ros")
-    echo(f"coop run: {scn.name} / {law}: {scn.steps} steps of {scn.dt_s * 1e3:g} ms, "
-         f"{len(platforms)} platforms; ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
-         f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    echo(
+        f"coop run: {scn.name} / {law}: {scn.steps} steps of {scn.dt_s * 1e3:g} ms, "
+        f"{len(platforms)} platforms; ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
+        f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+    )
     if opts.only is not None:
         others = [n for n in [RECORDER, *lockstep_nodes(platforms)] if n not in opts.only]
-        echo(f"coop run: starting only {', '.join(c.name for c in commands)}; "
-             f"{', '.join(others) or 'nothing'} must run elsewhere")
+        echo(
+            f"coop run: starting only {', '.join(c.name for c in commands)}; "
+            f"{', '.join(others) or 'nothing'} must run elsewhere"
+        )
     children: list[_Child] = []
     result = RunResult(exit_code=0, out=out, bag=bag_path if started_recorder else None)
     old_term = signal.signal(signal.SIGTERM, _raise_terminated)
@@ -309,12 +328,25 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
         for cmd in commands:
             log = logs / f"{cmd.name}.log"
             fh = log.open("wb")
-            proc = subprocess.Popen(list(cmd.argv), stdout=fh, stderr=subprocess.STDOUT, env=env,
-                                    cwd=ROOT, start_new_session=True)
+            proc = subprocess.Popen(
+                list(cmd.argv),
+                stdout=fh,
+                stderr=subprocess.STDOUT,
+                env=env,
+                cwd=ROOT,
+                start_new_session=True,
+            )
             children.append(_Child(cmd, proc, log, fh))
-        limit = (opts.discovery_timeout_s + 3 * opts.step_timeout_s + 30.0
-                 + scn.steps * max(WALL_PER_STEP_S, scn.dt_s / max(opts.real_time, 1e-9)
-                                   if opts.real_time > 0 else WALL_PER_STEP_S))
+        limit = (
+            opts.discovery_timeout_s
+            + 3 * opts.step_timeout_s
+            + 30.0
+            + scn.steps
+            * max(
+                WALL_PER_STEP_S,
+                scn.dt_s / max(opts.real_time, 1e-9) if opts.real_time > 0 else WALL_PER_STEP_S,
+            )
+        )
         result.failure = _watch(children, t0 + limit)
     except (KeyboardInterrupt, _Terminated):
         result.failure = "interrupted (SIGINT/SIGTERM to the launcher)"
@@ -339,7 +371,12 @@ def _watch(children: Sequence[_Child], deadline: float) -> str:
     while True:
         failed = [c for c in children if c.proc.poll() not in (None, 0)]
         if failed:
-            time.sleep(SETTLE_S)  # let the collateral exits (peer FAULT, deadlines) arrive
+            # A node stopped by a peer's FAULT (exit 3) exits first when the faulty one is still
+            # flushing: wait for the cause to exit too (nodes exit by themselves after a FAULT).
+            settle = time.monotonic() + (SETTLE_S if _primary(children) else CAUSE_WAIT_S)
+            while time.monotonic() < settle and not _primary(children):
+                time.sleep(POLL_S)
+            time.sleep(SETTLE_S)
             return _root_cause(children)
         if nodes and all(c.proc.poll() == 0 for c in nodes):
             return ""
@@ -347,8 +384,15 @@ def _watch(children: Sequence[_Child], deadline: float) -> str:
             return ""
         if time.monotonic() > deadline:
             running = [c.cmd.name for c in children if c.proc.poll() is None]
-            return f"the run did not finish before the launcher's deadline; still running: {running}"
+            return (
+                f"the run did not finish before the launcher's deadline; still running: {running}"
+            )
         time.sleep(POLL_S)
+
+
+def _primary(children: Sequence[_Child]) -> list[_Child]:
+    """Processes that failed by themselves (not stopped by a peer's FAULT, not interrupted)."""
+    return [c for c in children if c.proc.poll() not in (None, 0, 3, 130)]
 
 
 def _root_cause(children: Sequence[_Child]) -> str:
@@ -357,8 +401,10 @@ def _root_cause(children: Sequence[_Child]) -> str:
     primary = [x for x in done if x[1] not in (3, 130)] or done
     lines = []
     for ch, code in primary:
-        lines.append(f"{ch.cmd.name} died: {describe_exit(code)}; last lines of {ch.log}:\n"
-                     f"{_log_tail(ch.log)}")
+        lines.append(
+            f"{ch.cmd.name} died: {describe_exit(code)}; last lines of {ch.log}:\n"
+            f"{_log_tail(ch.log)}"
+        )
     return "\n".join(lines)
 
 
@@ -383,14 +429,20 @@ def _loop_wall(log: Path) -> float | None:
 
 
 def _finish(
-    result: RunResult, opts: RunOptions, scenario: str, law: str, wall: float,
+    result: RunResult,
+    opts: RunOptions,
+    scenario: str,
+    law: str,
+    wall: float,
     echo: Callable[[str], None],
 ) -> None:
     """Read the bag back, write metrics.json and the report, print the summary."""
     from coop_tools import bag, metrics
 
-    echo(f"coop run: processes: " + ", ".join(
-        f"{n} {describe_exit(c)}" for n, c in result.exit_codes.items()))
+    echo(
+        "coop run: processes: "
+        + ", ".join(f"{n} {describe_exit(c)}" for n, c in result.exit_codes.items())
+    )
     if result.bag is None:
         echo(f"coop run: no recorder here; logs in {result.out / 'logs'}")
         return
@@ -414,15 +466,25 @@ def _finish(
         report_mod.write_report([series], [m], figs, result.out)
         report = f", {result.out / 'report.html'}"
     loop = result.loop_wall_s
-    rate = f"{series.n_steps / loop:.0f} steps/s, real-time factor " \
-           f"{series.n_steps * series.info.dt_s / loop:.2f}" if loop else "loop time unknown"
-    echo(f"coop run: {scenario} / {law}: {series.n_steps} of {series.info.steps} steps in the bag "
-         f"({series.n_steps * series.info.dt_s:.3f} s simulated; {rate}; {wall:.1f} s in all)")
+    rate = (
+        f"{series.n_steps / loop:.0f} steps/s, real-time factor "
+        f"{series.n_steps * series.info.dt_s / loop:.2f}"
+        if loop
+        else "loop time unknown"
+    )
+    echo(
+        f"coop run: {scenario} / {law}: {series.n_steps} of {series.info.steps} steps in the bag "
+        f"({series.n_steps * series.info.dt_s:.3f} s simulated; {rate}; {wall:.1f} s in all)"
+    )
     tr, est = m["tracking"], m["estimate"]
-    echo(f"  tracking: position error final {tr['pos_err_final_m'] * 1e3:.4f} mm; "
-         f"estimate: mass {est['theta_final'][0]:.3f} kg (true {est['theta_true'][0]:.3f} kg)")
-    echo(f"  files: {result.bag}, {result.out / 'metrics.json'}{report}, logs in "
-         f"{result.out / 'logs'}")
+    echo(
+        f"  tracking: position error final {tr['pos_err_final_m'] * 1e3:.4f} mm; "
+        f"estimate: mass {est['theta_final'][0]:.3f} kg (true {est['theta_true'][0]:.3f} kg)"
+    )
+    echo(
+        f"  files: {result.bag}, {result.out / 'metrics.json'}{report}, logs in "
+        f"{result.out / 'logs'}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -431,21 +493,42 @@ def main(argv: list[str] | None = None) -> int:
         description="Run the multi-process ROS 2 system; record a bag, write metrics and a report.",
     )
     ap.add_argument("--scenario", default="paper", help="built-in name or path to a YAML file")
-    ap.add_argument("--out", type=Path, default=None,
-                    help="output folder (default: runs/run-<scenario>-<law>)")
+    ap.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: runs/run-<scenario>-<law>)"
+    )
     ap.add_argument("--duration", type=float, default=None, help="simulated s (default: scenario)")
     ap.add_argument("--law", choices=["paper", "distributed"], default=None)
     ap.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
-    ap.add_argument("--only", default=None,
-                    help="comma-separated nodes to start here (the rest run elsewhere)")
-    ap.add_argument("--real-time", type=float, default=0.0, metavar="X",
-                    help="pace the loop to X times real time (0: as fast as possible)")
-    ap.add_argument("--step-timeout", type=float, default=5.0, metavar="S",
-                    help="deadline (wall s) on each step's inputs")
-    ap.add_argument("--discovery-timeout", type=float, default=30.0, metavar="S",
-                    help="deadline (wall s) for all nodes to discover each other")
-    ap.add_argument("--wait-for", default="", metavar="NODE,...",
-                    help="observers whose RunStatus RUNNING the first step waits for")
+    ap.add_argument(
+        "--only", default=None, help="comma-separated nodes to start here (the rest run elsewhere)"
+    )
+    ap.add_argument(
+        "--real-time",
+        type=float,
+        default=0.0,
+        metavar="X",
+        help="pace the loop to X times real time (0: as fast as possible)",
+    )
+    ap.add_argument(
+        "--step-timeout",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="deadline (wall s) on each step's inputs",
+    )
+    ap.add_argument(
+        "--discovery-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="deadline (wall s) for all nodes to discover each other",
+    )
+    ap.add_argument(
+        "--wait-for",
+        default="",
+        metavar="NODE,...",
+        help="observers whose RunStatus RUNNING the first step waits for",
+    )
     ap.add_argument("--no-record", action="store_true", help="run without the recorder")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report")
     args = ap.parse_args(argv)
@@ -453,10 +536,17 @@ def main(argv: list[str] | None = None) -> int:
         scn = load_scenario(args.scenario)
         only = None if args.only is None else parse_only(args.only, [p.name for p in scn.platforms])
         opts = RunOptions(
-            scenario=args.scenario, out=args.out, duration_s=args.duration, law=args.law,
-            storage=args.storage, only=only, real_time=args.real_time,
-            step_timeout_s=args.step_timeout, discovery_timeout_s=args.discovery_timeout,
-            record=not args.no_record, report=not args.no_report,
+            scenario=args.scenario,
+            out=args.out,
+            duration_s=args.duration,
+            law=args.law,
+            storage=args.storage,
+            only=only,
+            real_time=args.real_time,
+            step_timeout_s=args.step_timeout,
+            discovery_timeout_s=args.discovery_timeout,
+            record=not args.no_record,
+            report=not args.no_report,
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
         )
         result = run(opts)

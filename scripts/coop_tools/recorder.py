@@ -17,6 +17,7 @@ and when the run stalls past its deadlines.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import resource
 import signal
@@ -28,8 +29,6 @@ from types import FrameType
 from typing import Any
 
 import rclpy
-from coop_stewart_msgs.msg import RunStatus
-from coop_stewart_sim import topics as tp
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import (
     OBJECT_WORLD,
@@ -52,10 +51,13 @@ from coop_stewart_sim.scenario import resolve_scenario_path
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import try_shutdown
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Writer
 from std_msgs.msg import String
 
+from coop_stewart_msgs.msg import RunStatus
+from coop_stewart_sim import topics as tp
 from coop_tools import bag
 from coop_tools.sim import run_info
 
@@ -109,8 +111,11 @@ class Recorder(Node):
         graph = wiring(platforms)
         self.path = Path(self.p["bag_path"])
         store = bag.make_typestore()
-        self.writer = Writer(self.path, version=bag.ROSBAG2_VERSION,
-                             storage_plugin=bag.STORAGE_PLUGINS[self.p["storage"]])
+        self.writer = Writer(
+            self.path,
+            version=bag.ROSBAG2_VERSION,
+            storage_plugin=bag.STORAGE_PLUGINS[self.p["storage"]],
+        )
         self.writer.open()
         self.now_ns = 0
         self.counts: dict[str, int] = {}
@@ -122,13 +127,15 @@ class Recorder(Node):
         latched = (bag.RUN_INFO, tp.RUN_STATUS)
         conns: dict[str, Connection] = {}
         for topic, msgtype in {bag.RUN_INFO: bag.RUN_INFO_TYPE, **tp.run_topics(platforms)}.items():
-            qos = bag.QOS_LATCHED if topic in latched else bag.QOS_STREAM
-            conns[topic] = self.writer.add_connection(topic, msgtype, typestore=store,
-                                                      offered_qos_profiles=[qos])
+            offered = bag.QOS_LATCHED if topic in latched else bag.QOS_STREAM
+            conns[topic] = self.writer.add_connection(
+                topic, msgtype, typestore=store, offered_qos_profiles=[offered]
+            )
         text = bag._info_json(info)
         String_ = store.types[bag.RUN_INFO_TYPE]
-        self.writer.write(conns[bag.RUN_INFO], 0, store.serialize_cdr(String_(data=text),
-                                                                       bag.RUN_INFO_TYPE))
+        self.writer.write(
+            conns[bag.RUN_INFO], 0, store.serialize_cdr(String_(data=text), bag.RUN_INFO_TYPE)
+        )
         self.create_publisher(String, bag.RUN_INFO, status_qos()).publish(String(data=text))
         self._status_pub = self.create_publisher(RunStatus, tp.RUN_STATUS, status_qos())
         self._subs: dict[str, tuple[Any, int]] = {}
@@ -138,8 +145,11 @@ class Recorder(Node):
             )
             qos = status_qos() if topic == tp.RUN_STATUS else step_qos()
             sub = self.create_subscription(
-                _message_class(msgtype), topic,
-                lambda data, c=conns[topic], h=handler: h(c, data), qos, raw=True,
+                _message_class(msgtype),
+                topic,
+                functools.partial(handler, conns[topic]),
+                qos,
+                raw=True,
             )
             self._subs[topic] = (sub, expected_publishers(graph, topic))
             self.counts[topic] = 0
@@ -238,16 +248,19 @@ def main(args: list[str] | None = None) -> int:
         rec.close()
         total = sum(rec.counts.values())
         ru = resource.getrusage(resource.RUSAGE_SELF)
-        print(f"coop recorder: {reason}; bag closed: {rec.path} ({total} messages); "
-              f"cpu {ru.ru_utime + ru.ru_stime:.2f} s",
-              file=sys.stderr, flush=True)
+        print(
+            f"coop recorder: {reason}; bag closed: {rec.path} ({total} messages); "
+            f"cpu {ru.ru_utime + ru.ru_stime:.2f} s",
+            file=sys.stderr,
+            flush=True,
+        )
         return EXIT_FAULT if reason.startswith("FAULT") else EXIT_FINISHED
     finally:
         if rec is not None:
             if rec.writer.storage is not None:
                 rec.close()
-            rec.destroy_node()
-        rclpy.try_shutdown()
+            rec.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()
 
 
 if __name__ == "__main__":

@@ -3,26 +3,56 @@
 ``simulate(scenario)`` calls the numeric core exactly as the ROS system does (DESIGN.md
 "Lockstep on sim time") and returns the run as a :class:`~coop_tools.series.RunSeries`;
 ``main()`` (``scripts/coop sim``) adds the bag, ``metrics.json``, the report and a summary.
+
+Step k, with the scenario's faults and monitors (``coop_stewart_sim.model.faults`` /
+``.monitors``):
+
+1. faults whose time has come are applied: a payload change to the true object, a grasp offset
+   error to the controllers' grasp model, a stuck or weakened leg to its platform's actuators;
+2. the controllers receive the contact wrenches measured at an earlier step through a
+   :class:`~coop_stewart_sim.model.faults.WrenchChannel` (F/T noise and bias are added when they
+   are measured; a dropped or delayed message leaves the controllers with the last one received,
+   which they reuse: the embedded stand-in for a missing DDS sample);
+3. position controller, internal-force controller, coordinator, platforms, as before;
+4. the monitors check step k (state k, the wrenches the controllers hold, the leg force demand,
+   command and applied force, the tracking error). An ERROR with reaction ``stop`` ends the run
+   BEFORE step k's command is applied (the embedded form of "hold the last safe command"):
+   outcome ``STOPPED`` (``FAULT`` for a non-finite value), and the message names the monitor,
+   the value and the limit. A ``flag`` is recorded and the run goes on;
+5. the object world solves and integrates step k.
+
+The series holds every completed step; monitor level transitions and the applied faults are in
+:class:`SimOutcome` and in ``series.info.extra`` (``monitor_events``, ``monitor_summary``,
+``faults_applied``; ``theta_true_series`` when the payload changes).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from coop_stewart_control.core.controllers import (
     CoordinatorOutput,
+    InternalForceController,
     InternalOutput,
+    PositionController,
     PositionOutput,
 )
-from coop_stewart_sim.model.errors import ModelError
+from coop_stewart_sim.model import faults as fl
+from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.model.integrator import ObjectState
-from coop_stewart_sim.model.plant import ObjectStepResult, PlantOutput
+from coop_stewart_sim.model.plant import (
+    ObjectStepResult,
+    ObjectWorld,
+    PlantOutput,
+    PlatformPlant,
+)
 from coop_stewart_sim.model.rigid_object import theta_from_object
 from coop_stewart_sim.scenario import Scenario, ScenarioError, load_scenario
 from scipy.spatial.transform import Rotation
@@ -30,15 +60,40 @@ from scipy.spatial.transform import Rotation
 from coop_stewart_control import build
 from coop_tools.series import RunInfo, RunSeries
 
-__all__ = ["SimOutcome", "main", "run_info", "simulate"]
+__all__ = ["AppliedFault", "SimOutcome", "main", "run_info", "simulate"]
+
+#: Outcome states (the bag's RunStatus states without RUNNING).
+OUTCOME_STATES = ("FINISHED", "STOPPED", "FAULT")
+
+
+@dataclass(frozen=True)
+class AppliedFault:
+    """A fault that took effect: at step ``step`` (time ``t`` s), what it was."""
+
+    step: int
+    t: float
+    kind: str
+    description: str
+
+    def as_dict(self) -> dict[str, object]:
+        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True)
 class SimOutcome:
-    state: str  # "FINISHED" | "FAULT"
+    state: str  # "FINISHED" | "STOPPED" (a monitor asked for a stop) | "FAULT"
     message: str
     steps_done: int
     wall_s: float
+    #: the monitor event that stopped the run, if one did
+    stopped_by: mon.MonitorEvent | None = None
+    #: level transitions of every (monitor, platform) over the run
+    events: tuple[mon.RecordedEvent, ...] = ()
+    faults: tuple[AppliedFault, ...] = ()
+    #: per (monitor, platform) that left OK: worst event and steps at WARN / ERROR
+    monitor_summary: tuple[dict[str, object], ...] = field(default=())
+    #: contact-wrench messages the channel dropped
+    messages_dropped: int = 0
 
 
 def run_info(scn: Scenario, law: str, mode: str, steps: int, scenario_yaml: str = "") -> RunInfo:
@@ -61,6 +116,17 @@ def run_info(scn: Scenario, law: str, mode: str, steps: int, scenario_yaml: str 
     )
 
 
+def reject_node_kills(scn: Scenario) -> None:
+    """The embedded simulation has no processes: a ``kill`` fault is a ScenarioError."""
+    for j, entry in enumerate(scn.faults):
+        if entry.kill is not None:
+            raise ScenarioError(
+                f"scenario {scn.name}: faults.{j}.kill: node kill (node "
+                f"{entry.kill.node!r} at {entry.kill.at_s:g} s) needs the multi-process run "
+                "(scripts/coop run); the embedded simulation has no processes to kill"
+            )
+
+
 def simulate(
     scn: Scenario,
     *,
@@ -72,44 +138,87 @@ def simulate(
 ) -> tuple[RunSeries, SimOutcome]:
     """Run the closed loop for ``steps`` steps (default: the scenario's duration).
 
-    Never raises for a fault inside the loop (non-finite value, infeasible pose): the run stops,
-    the outcome says why, and the series holds every completed step.
+    Never raises for a fault inside the loop (non-finite value, infeasible pose, a monitor's
+    stop): the run ends, the outcome says why, and the series holds every completed step.
+
+    Raises:
+        ScenarioError: before anything runs, if the scenario asks for a node kill (that needs
+            the multi-process run) or has a fault the core rejects.
     """
+    reject_node_kills(scn)
     law = law or scn.control.law
     K = scn.steps if steps is None else int(steps)
     dt = scn.dt_s
     n = len(scn.platforms)
+    names = [p.name for p in scn.platforms]
+    schedule = fl.FaultSchedule(build.faults(scn), dt)
+    monitor_cfg = build.monitor_config(scn)
     world = build.object_world(scn)
     plants = build.plants(scn)
     pos = build.position_controller(scn, law)
     ifc = build.internal_force_controller(scn)
     coord = build.coordinator(scn)
+    R_OG = [gp.R_OG for gp in build.grasped_platforms(scn)]
+    channel = fl.WrenchChannel(schedule.drops, schedule.delays, dt=dt)
+    sensors = schedule.sensors
+    log = mon.EventLog()
+    applied: list[AppliedFault] = []
     series = RunSeries.allocate(
         run_info(scn, law, "embedded", K, scenario_yaml), K if record else 1
     )
     R_hist = np.zeros((K if record else 1, 3, 3))
     Rd_hist = np.zeros_like(R_hist)
-    previous: tuple[ObjectState, np.ndarray, np.ndarray] | None = None
+    payload_changes = any(isinstance(f, fl.PayloadChange) for f in schedule.faults)
+    theta_true = np.tile(theta_from_object(world.obj), (K if record and payload_changes else 0, 1))
+    prev_state: ObjectState | None = None
+    prev_xdd = np.zeros(6)
     state_msg, message = "FINISHED", ""
+    stopped_by: mon.MonitorEvent | None = None
     done = 0
     t0 = time.perf_counter()
     for k in range(K):
         state = world.state
         t = k * dt
         try:
+            for f in schedule.starting(k):
+                applied.append(_apply_fault(f, k, t, scn, world, plants, pos, ifc))
+            delivery = channel.receive(k) if k > 0 else fl.Delivery(None, -1, False)
+            F_recv = delivery.wrenches
+            previous = None
+            if prev_state is not None and F_recv is not None:
+                previous = (prev_state, prev_xdd, F_recv)
             po = pos.step(t, state, previous=previous, dt=dt)
-            io = ifc.step(state, None if previous is None else previous[2], dt)
+            io = ifc.step(state, F_recv, dt)
             co = coord.step(po.F_motion, io.F_internal)
             outs = [pl.step(state, co.per_platform[i]) for i, pl in enumerate(plants)]
+            report = _monitor_step(monitor_cfg, plants, names, state, po, io, co, outs, F_recv)
+            log.update(k, t, report)
+            stop = report.stop
+            if stop is not None:
+                stopped_by = stop
+                state_msg = "FAULT" if stop.monitor == "non_finite" else "STOPPED"
+                message = (
+                    f"step {k} (t = {t:.3f} s): monitor {stop.monitor}: {stop.message} "
+                    f"(reaction stop)"
+                )
+                break
             res = world.step([o.contribution for o in outs])
-            if not (np.all(np.isfinite(res.xdd)) and np.all(np.isfinite(res.F_e))):
-                raise ModelError(f"non-finite acceleration or contact wrench at step {k}")
+            finite = mon.check_finite({"object.xdd": res.xdd, "object.F_e": res.F_e})
+            if finite.level is not mon.Level.OK:
+                log.update(k, t, mon.MonitorReport((finite,)))
+                stopped_by, state_msg = finite, "FAULT"
+                message = f"step {k} (t = {t:.3f} s): monitor non_finite: {finite.message}"
+                break
         except (ValueError, np.linalg.LinAlgError) as exc:
             state_msg, message = "FAULT", f"step {k} (t = {t:.3f} s): {exc}"
             break
         if record:
             _record(series, k, t, state, po, io, co, outs, res, R_hist, Rd_hist, n)
-        previous = (state, res.xdd, res.F_e)
+            if payload_changes:
+                theta_true[k] = theta_from_object(world.obj)
+        R_WG = [state.R_WO @ R for R in R_OG]
+        channel.send(k, fl.measure_wrenches(res.F_e, R_WG, sensors, k, dt))
+        prev_state, prev_xdd = state, res.xdd
         done = k + 1
         if progress is not None:
             progress(k)
@@ -119,7 +228,106 @@ def simulate(
         if done:
             series.q_WO[:] = Rotation.from_matrix(R_hist[:done]).as_quat()
             series.q_d_WO[:] = Rotation.from_matrix(Rd_hist[:done]).as_quat()
-    return series, SimOutcome(state=state_msg, message=message, steps_done=done, wall_s=wall)
+    outcome = SimOutcome(
+        state=state_msg,
+        message=message,
+        steps_done=done,
+        wall_s=wall,
+        stopped_by=stopped_by,
+        events=tuple(log.records),
+        faults=tuple(applied),
+        monitor_summary=tuple(log.summary()),
+        messages_dropped=channel.dropped,
+    )
+    extra = dict(series.info.extra)
+    extra["monitor_events"] = [r.as_dict() for r in log.records]
+    extra["monitor_summary"] = list(outcome.monitor_summary)
+    extra["faults_applied"] = [a.as_dict() for a in applied]
+    if record and payload_changes:
+        extra["theta_true_series"] = theta_true[:done].tolist()
+    series.info = dataclasses.replace(series.info, extra=extra)
+    return series, outcome
+
+
+def _apply_fault(
+    f: fl.Fault,
+    k: int,
+    t: float,
+    scn: Scenario,
+    world: ObjectWorld,
+    plants: list[PlatformPlant],
+    pos: PositionController,
+    ifc: InternalForceController,
+) -> AppliedFault:
+    """Make fault ``f`` take effect at step k (time-windowed faults act through the channel and
+    the sensor model; they are only logged here)."""
+    if isinstance(f, fl.PayloadChange):
+        world.set_object(f.new_object(world.obj))
+        kind = "payload"
+    elif isinstance(f, fl.GraspOffsetError):
+        # A new list object: the controllers rebuild their grasp kernels when it changes.
+        pos.platforms = build.controller_grasped_platforms(scn, t)
+        ifc.platforms = build.controller_grasped_platforms(scn, t)
+        kind = "grasp_offset"
+    elif isinstance(f, fl.ActuatorFault):
+        plants[f.platform_index].set_actuator_fault(f)
+        kind = "actuator"
+    elif isinstance(f, fl.SensorFault):
+        kind = "ft_sensor"
+    elif isinstance(f, fl.MessageDrop):
+        kind = "drop"
+    elif isinstance(f, fl.MessageDelay):
+        kind = "delay"
+    else:
+        kind = "kill"
+    return AppliedFault(step=k, t=t, kind=kind, description=f.describe())
+
+
+def _monitor_step(
+    cfg: mon.MonitorConfig,
+    plants: list[PlatformPlant],
+    names: list[str],
+    state: ObjectState,
+    po: PositionOutput,
+    io: InternalOutput,
+    co: CoordinatorOutput,
+    outs: list[PlantOutput],
+    F_recv: np.ndarray | None,
+) -> mon.MonitorReport:
+    """Every monitor on step k, with the signals the nodes would have."""
+    demand = po.F_motion + io.F_internal
+    sigs = []
+    for i, (pl, o) in enumerate(zip(plants, outs, strict=True)):
+        sl = slice(6 * i, 6 * i + 6)
+        sigs.append(
+            mon.PlatformSignals(
+                name=names[i],
+                model=pl.gp.model,
+                workspace=o.workspace,
+                demand_N=demand[sl],
+                command_N=o.leg_force_command,
+                applied_N=o.leg_force,
+            )
+        )
+    finite = {
+        "object.state.p": state.p_W,
+        "object.state.R": state.R_WO,
+        "object.state.v": state.v_W,
+        "object.state.w": state.w_W,
+        "position_controller.theta_hat": po.theta_hat,
+        "position_controller.F_motion": po.F_motion,
+        "internal_force_controller.F_internal": io.F_internal,
+    }
+    if F_recv is not None:
+        finite["contact_wrenches.received"] = F_recv
+    return mon.evaluate(
+        cfg,
+        platforms=sigs,
+        internal_W=None if F_recv is None else io.measured_W,
+        internal_reference_W=None if F_recv is None else io.reference_W,
+        tracking=(state.p_W, state.R_WO, po.desired.p, po.desired.R),
+        finite=finite,
+    )
 
 
 def _record(
@@ -187,7 +395,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.duration is not None:
             scn = scn.with_overrides(duration_s=args.duration)
         law = args.law or scn.control.law
-        build.check_path_feasible(scn)
+        build.check_scenario(scn)
+        reject_node_kills(scn)
     except ScenarioError as exc:
         print(f"coop sim: error: {exc}", file=sys.stderr)
         return 2
@@ -213,6 +422,12 @@ def main(argv: list[str] | None = None) -> int:
         final_state=outcome.state,
         final_message=outcome.message,
     )
+    if series.n_steps == 0:  # stopped before the first step completed: nothing to measure
+        print(
+            f"coop sim: {scn.name} / {law}: {outcome.state} after 0 steps\n"
+            f"  {outcome.state.lower()}: {outcome.message}\n  files: {bag_path}"
+        )
+        return 1
     m = metrics.compute_metrics(series, wall_s=outcome.wall_s)
     metrics.write_metrics(m, out / "metrics.json")
     if not args.no_report and series.n_steps > 1:
@@ -231,7 +446,14 @@ def _print_summary(m: dict, outcome: SimOutcome, out: Path) -> None:  # type: ig
         f"({m['duration_s']:.2f} s simulated in {outcome.wall_s:.2f} s)"
     )
     if outcome.message:
-        print(f"  fault: {outcome.message}")
+        print(f"  {outcome.state.lower()}: {outcome.message}")
+    for f in outcome.faults:
+        print(f"  fault injected at step {f.step} (t = {f.t:.3f} s): {f.description}")
+    for ev in outcome.monitor_summary:
+        print(
+            f"  monitor {ev['monitor']} {ev['level']} at t = {float(ev['t']):.3f} s: "  # type: ignore[arg-type]
+            f"{ev['message']} ({ev['steps_warn']} steps WARN, {ev['steps_error']} steps ERROR)"
+        )
     print(
         f"  tracking: position error final {tr['pos_err_final_m'] * 1e3:.4f} mm, "
         f"rms last 5 s {tr['pos_err_rms_last5s_m'] * 1e3:.4f} mm; "

@@ -1,21 +1,31 @@
 """Scenario -> numeric-core objects: models, plants and controllers, the same for every process.
 
 The embedded simulation and each ROS node build what they need from the scenario through these
-functions, so that all of them hold identical models.
+functions, so that all of them hold identical models. The plant side (:func:`plants`,
+:func:`object_world`, :func:`grasped_platforms`) always holds the TRUE grasps and object; the
+controllers (:func:`position_controller`, :func:`internal_force_controller`) hold
+:func:`controller_grasped_platforms`, which differ from the true grasps by any ``grasp_offset``
+fault. :func:`check_scenario` is what must pass before a run starts.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
+from coop_stewart_sim.model import faults as fl
+from coop_stewart_sim.model import monitors as mon
+from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import GraspedPlatform, ObjectWorld, PlatformPlant
 from coop_stewart_sim.model.platform import (
+    PlatformKinematics,
     PlatformModel,
     check_workspace,
     hexapod,
     inverse_kinematics,
+    workspace_report,
 )
 from coop_stewart_sim.model.rigid_object import ObjectModel
 from coop_stewart_sim.model.so3 import exp_so3, rot_zyx
@@ -28,10 +38,14 @@ from .core.trajectory import MultisineAxis, MultisinePath
 
 __all__ = [
     "check_path_feasible",
+    "check_scenario",
+    "controller_grasped_platforms",
     "coordinator",
+    "faults",
     "grasped_platforms",
     "initial_state",
     "internal_force_controller",
+    "monitor_config",
     "object_model",
     "object_world",
     "path",
@@ -127,6 +141,10 @@ def initial_state(scn: Scenario) -> ObjectState:
 def check_path_feasible(scn: Scenario, *, samples_per_s: float = 50.0) -> None:
     """Every platform inside stroke, joint cones and cond(H) along the whole desired path.
 
+    Checked at the initial pose and at ``samples_per_s`` samples of the desired path, in the
+    order leg stroke (a zero-length or non-finite leg is a stroke violation: coincident joints),
+    cond(H) (singular geometry), joint cones.
+
     Raises:
         ScenarioError: naming the platform, the time, the limit and the value.
     """
@@ -143,14 +161,199 @@ def check_path_feasible(scn: Scenario, *, samples_per_s: float = 50.0) -> None:
             if k == 0
             else f"desired path at t = {(k - 1) * scn.duration_s / (n - 1):.2f} s"
         )
-        for gp in gps:
+        for i, gp in enumerate(gps):
             R_WP = st.R_WO @ gp.R_OG
             p_i = st.p_W + st.R_WO @ gp.grasp_O
-            kin = inverse_kinematics(gp.model, p_i, R_WP)
-            try:
-                check_workspace(gp.model, kin, R_WP)
-            except ValueError as exc:
-                raise ScenarioError(f"scenario {scn.name}: {when}: {exc}") from None
+            with np.errstate(all="ignore"):
+                kin = inverse_kinematics(gp.model, p_i, R_WP)
+            _check_pose(scn, i, gp.model, kin, R_WP, when)
+
+
+def _check_pose(
+    scn: Scenario,
+    i: int,
+    model: PlatformModel,
+    kin: PlatformKinematics,
+    R_WP: np.ndarray,
+    when: str,
+) -> None:
+    key = f"platforms.{i}.hexapod" if scn.platforms[i].hexapod is not None else "hexapod"
+    where = f"scenario {scn.name}: {when}: platform {model.name!r}"
+    lengths = kin.lengths
+    for j, length in enumerate(lengths.tolist()):
+        if not (math.isfinite(length) and model.leg_length_min <= length <= model.leg_length_max):
+            raise ScenarioError(
+                f"{where}: leg {j + 1} length {length:.6g} m outside the stroke "
+                f"[{key}.leg_min_m = {model.leg_length_min:g}, "
+                f"{key}.leg_max_m = {model.leg_length_max:g}] m"
+                + (" (a platform joint coincides with its base joint)" if length < 1e-9 else "")
+            )
+    rep = workspace_report(model, kin, R_WP)
+    if not rep.cond_H <= model.cond_max:
+        raise ScenarioError(
+            f"{where}: cond(H) = {rep.cond_H:.6g} violates limit {key}.cond_max = "
+            f"{model.cond_max:g} (singular geometry: check {key}.base_angles_deg, "
+            f"platform_angles_deg, leg_pairs and the radii)"
+        )
+    try:
+        check_workspace(model, kin, R_WP)
+    except ValueError as exc:
+        raise ScenarioError(f"scenario {scn.name}: {when}: {exc}") from None
+
+
+def check_scenario(scn: Scenario) -> None:
+    """Everything that must hold before a run starts; nothing is started.
+
+    Builds every model (platform geometry, inertias, object, controllers' configurations,
+    monitors, faults), then checks the initial pose and the desired path against stroke, cond(H)
+    and joint cones (:func:`check_path_feasible`).
+
+    Raises:
+        ScenarioError: naming the key, the value and the limit.
+    """
+    for i in range(len(scn.platforms)):
+        key = f"platforms.{i}.hexapod" if scn.platforms[i].hexapod is not None else "hexapod"
+        try:
+            platform_model(scn, i)
+        except ValueError as exc:
+            raise ScenarioError(f"scenario {scn.name}: {key}: {exc}") from None
+    for what, fn in (
+        ("object", object_model),
+        ("control.adaptation", adaptation_config),
+        ("path", path),
+        ("monitors", monitor_config),
+        ("faults", faults),
+    ):
+        try:
+            fn(scn)
+        except ScenarioError:
+            raise
+        except ValueError as exc:
+            raise ScenarioError(f"scenario {scn.name}: {what}: {exc}") from None
+    check_path_feasible(scn)
+
+
+def controller_grasped_platforms(scn: Scenario, t_s: float = 0.0) -> list[GraspedPlatform]:
+    """The controllers' model of the grasps at time ``t_s`` [s]: the true grasps of
+    :func:`grasped_platforms`, each moved by the ``grasp_offset`` faults with ``at_s <= t_s``."""
+    gps = grasped_platforms(scn)
+    for f in faults(scn):
+        if isinstance(f, fl.GraspOffsetError) and f.at_s <= t_s:
+            gp = gps[f.platform_index]
+            gps[f.platform_index] = dataclasses.replace(gp, grasp_O=gp.grasp_O + f.offset_O)
+    return gps
+
+
+def faults(scn: Scenario) -> list[fl.Fault]:
+    """The scenario's ``faults:`` as core objects, in file order (platform names -> indices).
+
+    Raises:
+        ScenarioError: a fault value the core rejects (e.g. an unphysical new inertia), naming
+            ``faults.<j>.<kind>`` and the value.
+    """
+    names = [p.name for p in scn.platforms]
+    out: list[fl.Fault] = []
+    for j, entry in enumerate(scn.faults):
+        kind, c = entry.kind, entry.spec
+        try:
+            out.append(_fault(kind, c, names))
+        except ModelError as exc:
+            raise ScenarioError(f"scenario {scn.name}: faults.{j}.{kind}: {exc}") from None
+    return out
+
+
+def _fault(kind: str, c: object, names: list[str]) -> fl.Fault:
+    from coop_stewart_sim import scenario as sc
+
+    if isinstance(c, sc.PayloadFaultConfig):
+        inertia = None if c.inertia_O_kg_m2 is None else np.asarray(c.inertia_O_kg_m2, np.float64)
+        return fl.PayloadChange(at_s=c.at_s, mass=c.mass_kg, inertia_B=inertia)
+    if isinstance(c, sc.GraspOffsetFaultConfig):
+        return fl.GraspOffsetError(
+            at_s=c.at_s,
+            platform_index=names.index(c.platform),
+            platform=c.platform,
+            offset_O=np.asarray(c.offset_O_m, np.float64),
+        )
+    if isinstance(c, sc.FTSensorFaultConfig):
+        return fl.SensorFault(
+            at_s=c.at_s,
+            until_s=math.inf if c.duration_s is None else c.at_s + c.duration_s,
+            noise_std=np.asarray(c.noise_std, np.float64),
+            bias=np.asarray(c.bias, np.float64),
+            seed=c.seed,
+            platform_index=None if c.platform is None else names.index(c.platform),
+            platform=c.platform or "",
+        )
+    if isinstance(c, sc.DropFaultConfig):
+        return fl.MessageDrop(at_s=c.at_s, steps=c.steps, topic=c.topic)
+    if isinstance(c, sc.DelayFaultConfig):
+        until = math.inf if c.duration_s is None else c.at_s + c.duration_s
+        return fl.MessageDelay(at_s=c.at_s, steps=c.steps, until_s=until, topic=c.topic)
+    if isinstance(c, sc.ActuatorFaultConfig):
+        return fl.ActuatorFault(
+            at_s=c.at_s,
+            platform_index=names.index(c.platform),
+            platform=c.platform,
+            leg=c.leg,
+            mode=c.mode,
+            factor=c.factor,
+        )
+    if isinstance(c, sc.KillFaultConfig):
+        return fl.NodeKill(at_s=c.at_s, node=c.node)
+    raise ModelError(f"unknown fault kind {kind!r}")
+
+
+def monitor_config(scn: Scenario) -> mon.MonitorConfig:
+    """The scenario's ``monitors:`` as the core's :class:`~coop_stewart_sim.model.monitors.
+    MonitorConfig` (the ERROR limits of stroke, cones, cond(H) and forces are the hexapods')."""
+    m = scn.monitors
+
+    def bound(c: object, name: str) -> mon.WrenchBound:
+        from coop_stewart_sim.scenario import WrenchBoundConfig
+
+        assert isinstance(c, WrenchBoundConfig)
+        return mon.WrenchBound(
+            enabled=c.enabled,
+            reaction=c.reaction,
+            force_max_N=c.force_max_N,
+            moment_max_Nm=c.moment_max_Nm,
+            warn_fraction=c.warn_fraction,
+            name=name,
+        )
+
+    return mon.MonitorConfig(
+        stroke=mon.StrokeMonitor(
+            enabled=m.stroke.enabled,
+            reaction=m.stroke.reaction,
+            warn_margin_m=m.stroke.warn_margin_m,
+        ),
+        joint_cones=mon.ConeMonitor(
+            enabled=m.joint_cones.enabled,
+            reaction=m.joint_cones.reaction,
+            warn_margin_rad=math.radians(m.joint_cones.warn_margin_deg),
+        ),
+        cond_H=mon.CondMonitor(
+            enabled=m.cond_H.enabled, reaction=m.cond_H.reaction, warn=m.cond_H.warn
+        ),
+        actuator_force=mon.ActuatorForceMonitor(
+            enabled=m.actuator_force.enabled, reaction=m.actuator_force.reaction
+        ),
+        actuator_tracking=mon.ActuatorTrackingMonitor(
+            enabled=m.actuator_tracking.enabled,
+            reaction=m.actuator_tracking.reaction,
+            tolerance_N=m.actuator_tracking.tolerance_N,
+        ),
+        internal_wrench=bound(m.internal_wrench, "internal_wrench"),
+        internal_error=bound(m.internal_error, "internal_error"),
+        tracking=mon.TrackingMonitor(
+            enabled=m.tracking.enabled,
+            reaction=m.tracking.reaction,
+            position_max_m=m.tracking.position_max_m,
+            orientation_max_rad=m.tracking.orientation_max_rad,
+            warn_fraction=m.tracking.warn_fraction,
+        ),
+    )
 
 
 def object_world(scn: Scenario) -> ObjectWorld:
@@ -185,7 +388,7 @@ def adaptation_config(scn: Scenario) -> AdaptationConfig:
 
 def position_controller(scn: Scenario, law: str | None = None) -> PositionController:
     return PositionController(
-        grasped_platforms(scn),
+        controller_grasped_platforms(scn, 0.0),
         path(scn),
         law=(law or scn.control.law),  # type: ignore[arg-type]
         lam=scn.control.lambda_rad_s,
@@ -202,7 +405,9 @@ def internal_force_controller(scn: Scenario) -> InternalForceController:
     F_d = np.concatenate([np.asarray(v, np.float64) for v in sp]) if sp else np.zeros(6 * n)
     cfg = InternalForceConfig(n_grasps=n, K_f=scn.control.internal_gain_K_f, F_int_d_O=F_d)
     return InternalForceController(
-        grasped_platforms(scn), cfg, length_scale_m=scn.control.weighted_pinv_length_m
+        controller_grasped_platforms(scn, 0.0),
+        cfg,
+        length_scale_m=scn.control.weighted_pinv_length_m,
     )
 
 

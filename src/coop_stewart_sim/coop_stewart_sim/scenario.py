@@ -18,7 +18,11 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 __all__ = [
+    "FAULT_KINDS",
+    "NODE_ROLES",
     "SCENARIO_DIR",
+    "FaultEntry",
+    "MonitorsConfig",
     "Scenario",
     "ScenarioError",
     "builtin_scenarios",
@@ -180,6 +184,201 @@ class ControlConfig(_Strict):
     adaptation: AdaptationConfig
 
 
+# --------------------------------------------------------------------------------------------
+# runtime monitors (coop_stewart_sim.model.monitors): thresholds and reactions
+# --------------------------------------------------------------------------------------------
+Reaction = Literal["flag", "stop"]
+Positive = Annotated[float, Field(gt=0.0, le=1e7)]
+Fraction = Annotated[float, Field(gt=0.0, le=1.0)]
+
+
+class StrokeMonitorConfig(_Strict):
+    enabled: bool = True
+    reaction: Reaction = "stop"
+    warn_margin_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.05
+
+
+class ConeMonitorConfig(_Strict):
+    """U (base) and S (top) joint cones; the limits are ``hexapod.*_cone_max_deg``."""
+
+    enabled: bool = True
+    reaction: Reaction = "stop"
+    warn_margin_deg: Annotated[float, Field(ge=0.0, lt=90.0)] = 2.0
+
+
+class CondMonitorConfig(_Strict):
+    """cond(H): ERROR above ``hexapod.cond_max``, WARN above ``warn``."""
+
+    enabled: bool = True
+    reaction: Reaction = "stop"
+    warn: Annotated[float, Field(ge=1.0, le=1e12)] = 100.0
+
+
+class ActuatorForceMonitorConfig(_Strict):
+    """WARN above ``force_continuous_N``, ERROR when a demand above ``force_peak_N`` is clipped."""
+
+    enabled: bool = True
+    reaction: Reaction = "flag"
+
+
+class ActuatorTrackingMonitorConfig(_Strict):
+    """ERROR when a leg's applied force differs from its command by more than the tolerance."""
+
+    enabled: bool = True
+    reaction: Reaction = "stop"
+    tolerance_N: Positive = 10.0
+
+
+class WrenchBoundConfig(_Strict):
+    """Bound on |f| and |tau| per grasp; WARN above ``warn_fraction`` of it."""
+
+    enabled: bool = True
+    reaction: Reaction = "flag"
+    force_max_N: Positive = 2000.0
+    moment_max_Nm: Positive = 1500.0
+    warn_fraction: Fraction = 0.5
+
+
+class TrackingMonitorConfig(_Strict):
+    enabled: bool = True
+    reaction: Reaction = "flag"
+    position_max_m: Annotated[float, Field(gt=0.0, le=100.0)] = 0.10
+    orientation_max_rad: Annotated[float, Field(gt=0.0, le=math.pi)] = 0.20
+    warn_fraction: Fraction = 0.5
+
+
+class NonFiniteMonitorConfig(_Strict):
+    """A NaN or inf anywhere always stops the run."""
+
+    reaction: Literal["stop"] = "stop"
+
+
+class MonitorsConfig(_Strict):
+    """Reaction of each runtime monitor to its ERROR level: ``flag`` (record, saturate, go on)
+    or ``stop`` (controlled stop: hold the last safe command, end the run, exit non-zero)."""
+
+    stroke: StrokeMonitorConfig = StrokeMonitorConfig()
+    joint_cones: ConeMonitorConfig = ConeMonitorConfig()
+    cond_H: CondMonitorConfig = CondMonitorConfig()
+    actuator_force: ActuatorForceMonitorConfig = ActuatorForceMonitorConfig()
+    actuator_tracking: ActuatorTrackingMonitorConfig = ActuatorTrackingMonitorConfig()
+    internal_wrench: WrenchBoundConfig = WrenchBoundConfig()
+    internal_error: WrenchBoundConfig = WrenchBoundConfig(force_max_N=1000.0, moment_max_Nm=1000.0)
+    tracking: TrackingMonitorConfig = TrackingMonitorConfig()
+    non_finite: NonFiniteMonitorConfig = NonFiniteMonitorConfig()
+
+
+# --------------------------------------------------------------------------------------------
+# fault injection (coop_stewart_sim.model.faults): one single-key mapping per fault
+# --------------------------------------------------------------------------------------------
+AtTime = Annotated[float, Field(ge=0.0, le=3600.0, description="s from the start of the run")]
+NonNeg = Annotated[float, Field(ge=0.0, le=1e7)]
+Vec6NonNeg = tuple[NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg]
+PlatformName = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,30}$")]
+#: Fixed node names of the multi-process run; platform nodes are named like their platform.
+NODE_ROLES = (
+    "object_world",
+    "position_controller",
+    "internal_force_controller",
+    "coordinator",
+    "recorder",
+)
+
+
+class PayloadFaultConfig(_Strict):
+    """The true object changes mass (and inertia, if given; else it keeps its inertia)."""
+
+    at_s: AtTime
+    mass_kg: Annotated[float, Field(gt=0.0, le=1e5)]
+    inertia_O_kg_m2: Mat3 | None = None
+
+
+class GraspOffsetFaultConfig(_Strict):
+    """The controllers' grasp point of ``platform`` is off by ``offset_O_m`` (object frame)."""
+
+    at_s: AtTime = 0.0
+    platform: PlatformName
+    offset_O_m: Vec3
+
+
+class FTSensorFaultConfig(_Strict):
+    """Noise (std) and bias on the measured contact wrenches the controllers receive, grasp
+    frame ``[fx, fy, fz (N), tx, ty, tz (N m)]``; ``platform`` omitted = every grasp."""
+
+    at_s: AtTime = 0.0
+    duration_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = None
+    platform: PlatformName | None = None
+    noise_std: Vec6NonNeg = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    bias: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+
+
+class DropFaultConfig(_Strict):
+    """``steps`` messages of ``topic`` lost from ``at_s`` on (the receivers reuse the last)."""
+
+    at_s: AtTime
+    steps: Annotated[int, Field(ge=1, le=10**6)] = 1
+    topic: Literal["contact_wrenches"] = "contact_wrenches"
+
+
+class DelayFaultConfig(_Strict):
+    """Messages of ``topic`` arrive ``steps`` steps late from ``at_s`` for ``duration_s``."""
+
+    at_s: AtTime
+    steps: Annotated[int, Field(ge=1, le=10**5)]
+    duration_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = None
+    topic: Literal["contact_wrenches"] = "contact_wrenches"
+
+
+class ActuatorFaultConfig(_Strict):
+    """Leg ``leg`` (1..6, as ``leg1..leg6`` on ``/<platform>/legs``) of ``platform`` is stuck
+    (its force frozen at the value it had) or weakened (force = ``factor`` x command)."""
+
+    at_s: AtTime
+    platform: PlatformName
+    leg: Annotated[int, Field(ge=1, le=6)]
+    mode: Literal["stuck", "weakened"]
+    factor: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+
+
+class KillFaultConfig(_Strict):
+    """The multi-process launcher kills ``node`` at ``at_s`` (the embedded run rejects it)."""
+
+    at_s: AtTime
+    node: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,40}$")]
+
+
+#: Keys of a fault entry; each entry of ``faults:`` has exactly one.
+FAULT_KINDS = ("payload", "grasp_offset", "ft_sensor", "drop", "delay", "actuator", "kill")
+
+
+class FaultEntry(_Strict):
+    """One fault: a mapping with exactly one of :data:`FAULT_KINDS` as its key."""
+
+    payload: PayloadFaultConfig | None = None
+    grasp_offset: GraspOffsetFaultConfig | None = None
+    ft_sensor: FTSensorFaultConfig | None = None
+    drop: DropFaultConfig | None = None
+    delay: DelayFaultConfig | None = None
+    actuator: ActuatorFaultConfig | None = None
+    kill: KillFaultConfig | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> FaultEntry:
+        given = [k for k in FAULT_KINDS if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"a fault needs exactly one of {list(FAULT_KINDS)}, got {given}")
+        return self
+
+    @property
+    def kind(self) -> str:
+        return next(k for k in FAULT_KINDS if getattr(self, k) is not None)
+
+    @property
+    def spec(self) -> Any:
+        return getattr(self, self.kind)
+
+
 class Scenario(_Strict):
     """A whole run. See ``scenarios/paper.yaml`` for the reference values with comments."""
 
@@ -193,6 +392,8 @@ class Scenario(_Strict):
     path: PathConfig
     initial: InitialConfig = InitialConfig()
     control: ControlConfig
+    monitors: MonitorsConfig = MonitorsConfig()
+    faults: tuple[FaultEntry, ...] = ()
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
@@ -210,6 +411,16 @@ class Scenario(_Strict):
         steps = self.duration_s * self.control.rate_hz
         if steps > 1e7:
             raise ValueError(f"duration_s * control.rate_hz = {steps:.0f} steps exceeds 1e7")
+        nodes = {*NODE_ROLES, *names}
+        for j, entry in enumerate(self.faults):
+            spec = entry.spec
+            where = f"faults.{j}.{entry.kind}"
+            platform = getattr(spec, "platform", None)
+            if platform is not None and platform not in names:
+                raise ValueError(f"{where}.platform: {platform!r} is not one of {names}")
+            node = getattr(spec, "node", None)
+            if node is not None and node not in nodes:
+                raise ValueError(f"{where}.node: {node!r} is not one of {sorted(nodes)}")
         return self
 
     @property
@@ -307,6 +518,12 @@ def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: b
     seen: set[Any] = set()
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:
+            raise ScenarioError(
+                f"key {key!r} (line {key_node.start_mark.line + 1}) is not a plain scalar"
+            ) from None
         if key in seen:
             raise ScenarioError(f"duplicate key {key!r} (line {key_node.start_mark.line + 1})")
         seen.add(key)

@@ -23,16 +23,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from coop_stewart_sim.model.grasp import (
-    grasp_map,
-    internal_projector,
-    weighted_pinv,
-)
+from coop_stewart_sim.model.grasp import grasp_map, internal_projector, weighted_pinv
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import GraspedPlatform
-from coop_stewart_sim.model.platform import inverse_kinematics, platform_dynamics
 from numpy.typing import ArrayLike, NDArray
 
+from ._platforms import PlatformBatch
 from .adaptation import (
     AdaptationConfig,
     AdaptationState,
@@ -47,9 +43,10 @@ from .internal_force import (
     _rotate_unchecked,
 )
 from .laws import (
-    _distributed_law_unchecked,
     _object_wrench_unchecked,
     _paper_law_unchecked,
+    _solve_blocks,
+    _solve_each,
     _tracking_acceleration_unchecked,
 )
 from .limits import saturate_leg_forces
@@ -96,92 +93,27 @@ def grasp_geometry(
 
 
 # --------------------------------------------------------------------------------------------
-# Per-step kernels (trusted inputs: the controllers check what enters from outside once)
+# Per-step path. What enters from outside (previous measurements, t, dt) is checked once at
+# the top of each step; the object state is an ObjectState (validated when it was built) and
+# the models were validated when the controllers were built. Below that, the kernels of the
+# core modules (``_..._unchecked``, ``PlatformBatch``) trust their inputs.
 # --------------------------------------------------------------------------------------------
 
-#: Row-major positions, inside one grasp's (6, 6) block of G, of the skew entries of [r]x
-#: (rows 3..5, columns 0..2), the component of r each takes and its sign.
-_SKEW_POS = np.array([3 * 0 + 1, 3 * 0 + 2, 3 * 1 + 0, 3 * 1 + 2, 3 * 2 + 0, 3 * 2 + 1])
-_SKEW_COMPONENT = np.array([2, 1, 2, 0, 1, 0])
-_SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
 
-
-class _Grasps:
-    """Constant data of one controller's grasps and the per-step grasp geometry.
-
-    Every kernel performs the same floating-point operations as the public functions of the
-    model (:func:`grasp_map`, :func:`weighted_pinv`, :func:`internal_projector`,
-    :func:`grasp_velocity_bias`, ``platform_state_at_grasp``), so the results are identical;
-    only the validation and the rebuilding of constant arrays are left out.
-    """
+class _Models:
+    """A controller's :class:`PlatformBatch`, rebuilt if ``platforms``/``length_scale_m`` are
+    reassigned on the controller."""
 
     def __init__(self, platforms: list[GraspedPlatform], length_scale_m: float) -> None:
-        n = len(platforms)
-        self.source = platforms
-        self.n = n
-        self.grasp_O = [gp.grasp_O for gp in platforms]
-        self.R_OG = [gp.R_OG for gp in platforms]
-        self.models = [gp.model for gp in platforms]
-        G0 = np.zeros((6, 6 * n))
-        for i in range(n):
-            G0[:, 6 * i : 6 * i + 6] = np.eye(6)
-        self.G0 = G0
-        rows = 3 + _SKEW_POS // 3
-        cols = _SKEW_POS % 3
-        offsets = 6 * np.arange(n)
-        self.skew_flat = (rows[None, :] * (6 * n) + cols[None, :] + offsets[:, None]).reshape(-1)
-        self.w_inv = np.tile(np.repeat([1.0, length_scale_m**2], 3), n)  # diagonal of W^-1
-        self.eye = np.eye(6 * n)
+        self.platforms = platforms
+        self.length_scale_m = length_scale_m
+        self.batch = PlatformBatch(platforms, length_scale_m)
 
-    def points(self, R: FloatArray) -> tuple[list[FloatArray], FloatArray]:
-        """``r_i = R r_i_b`` as a list and stacked (N, 3)."""
-        r_list = [R @ g for g in self.grasp_O]
-        return r_list, np.array(r_list)
-
-    def grasp_map(self, r_W: FloatArray) -> FloatArray:
-        G = self.G0.copy()
-        G.reshape(-1)[self.skew_flat] = (r_W[:, _SKEW_COMPONENT] * _SKEW_SIGN).reshape(-1)
-        return G
-
-    def weighted_pinv(self, G: FloatArray) -> FloatArray:
-        gw = G * self.w_inv  # G W^-1
-        out: FloatArray = np.linalg.solve(gw @ G.T, gw).T
-        return out
-
-    def projector(self, G: FloatArray, G_pinv: FloatArray) -> FloatArray:
-        out: FloatArray = self.eye - G_pinv @ G
-        return out
-
-    @staticmethod
-    def velocity_bias(r_W: FloatArray, w: FloatArray) -> FloatArray:
-        cen = w * (r_W @ w)[:, None] - float(w @ w) * r_W  # w x (w x r)
-        out = np.zeros((r_W.shape[0], 6))
-        out[:, :3] = cen
-        result: FloatArray = out.reshape(-1)
-        return result
-
-    def platform_pose(
-        self, i: int, state: ObjectState, r_i: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
-        """``(p_i, R_WP)`` of platform i at the grasp (``r_i`` = ``R r_i_b``)."""
-        return state.p_W + r_i, state.R_WO @ self.R_OG[i]
-
-    @staticmethod
-    def grasp_twist(state: ObjectState, r_i: FloatArray) -> FloatArray:
-        """``t_i = [v + w x r_i; w]`` (same arithmetic as ``np.cross``)."""
-        ax, ay, az = state.w_W.tolist()
-        bx, by, bz = r_i.tolist()
-        vx, vy, vz = state.v_W.tolist()
-        return np.array(
-            [
-                vx + (ay * bz - az * by),
-                vy + (az * bx - ax * bz),
-                vz + (ax * by - ay * bx),
-                ax,
-                ay,
-                az,
-            ]
-        )
+    def get(self, platforms: list[GraspedPlatform], length_scale_m: float) -> PlatformBatch:
+        if platforms is not self.platforms or length_scale_m != self.length_scale_m:
+            self.platforms, self.length_scale_m = platforms, length_scale_m
+            self.batch = PlatformBatch(platforms, length_scale_m)
+        return self.batch
 
 
 def _finite_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
@@ -194,8 +126,11 @@ def _finite_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
     return arr
 
 
-def _positive_dt(dt: float) -> float:
-    return as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
+def _check_construction(n_platforms: int, length_scale_m: float) -> None:
+    if n_platforms < 2:
+        raise ConfigError(f"platforms: {n_platforms} given, at least 2 required")
+    if not (np.isfinite(length_scale_m) and length_scale_m > 0):
+        raise ConfigError(f"length_scale_m: {length_scale_m} must be a finite value > 0")
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,10 +162,7 @@ class PositionController:
             raise ConfigError(f"law: {law!r} must be 'paper' or 'distributed'")
         if not (np.isfinite(lam) and lam > 0):
             raise ConfigError(f"lambda: {lam} must be a finite value > 0")
-        if len(platforms) < 2:
-            raise ConfigError(f"platforms: {len(platforms)} given, at least 2 required")
-        if not (np.isfinite(length_scale_m) and length_scale_m > 0):
-            raise ConfigError(f"length_scale_m: {length_scale_m} must be a finite value > 0")
+        _check_construction(len(platforms), length_scale_m)
         self.platforms = list(platforms)
         self.path = path
         self.law: Law = law
@@ -239,30 +171,25 @@ class PositionController:
         self.cfg = adaptation
         self.length_scale_m = float(length_scale_m)
         self.adapt = AdaptationState.initial(theta_initial, adaptation)
-        self._grasps = _Grasps(self.platforms, self.length_scale_m)
+        self._models = _Models(self.platforms, self.length_scale_m)
         self._gains_cfg: AdaptationConfig | None = None
         self._gains = np.zeros(0)
-        # grasp map of the last state seen by step(): adapt_from at the next step reuses it
+        # grasp map at the last state seen by step(): adapt_from at the next step reuses it
         self._last_state: ObjectState | None = None
+        self._last_batch: PlatformBatch | None = None
         self._last_G = np.zeros((6, 0))
-
-    def _kernels(self) -> _Grasps:
-        g = self._grasps
-        if g.source is not self.platforms or g.w_inv[3] != self.length_scale_m**2:
-            g = self._grasps = _Grasps(self.platforms, self.length_scale_m)
-        return g
 
     def _gains_of(self, cfg: AdaptationConfig) -> FloatArray:
         if cfg is not self._gains_cfg:
-            self._gains = np.asarray(cfg.gains)
+            self._gains = np.asarray(cfg.gains, dtype=np.float64)
             self._gains_cfg = cfg
         return self._gains
 
     def _grasp_map_at(self, state: ObjectState) -> FloatArray:
-        if state is self._last_state:
+        b = self._models.get(self.platforms, self.length_scale_m)
+        if state is self._last_state and b is self._last_batch:
             return self._last_G
-        k = self._kernels()
-        return k.grasp_map(k.points(state.R_WO)[1])
+        return b.grasp_map(b.grasp_points(state.R_WO))
 
     def adapt_from(
         self, prev: ObjectState, xdd_prev: ArrayLike, F_e_prev: ArrayLike, dt: float
@@ -280,7 +207,7 @@ class PositionController:
             )
             return E
         a = _finite_vector("xdd_prev", xdd_prev, 6)
-        dt = _positive_dt(dt)
+        dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
         Y = _regressor_unchecked(prev.R_WO, prev.w_W, a[:3], a[3:], self.gravity_W)
         self.adapt, E = _adaptation_step_unchecked(self.adapt, cfg, Y, F_star, dt, gains)
         return E
@@ -301,32 +228,23 @@ class PositionController:
             E = self.adapt_from(previous[0], previous[1], previous[2], dt)
         theta = np.asarray(self.adapt.theta_hat, dtype=np.float64)
         des = self.path.sample(t)
-        R, w, g = state.R_WO, state.w_W, self.gravity_W
+        R, w = state.R_WO, state.w_W
         v_cmd = _tracking_acceleration_unchecked(des, state.p_W, R, state.v_W, w, self.lam)
-        k = self._kernels()
-        r_list, r_W = k.points(R)
-        G = k.grasp_map(r_W)
-        H_list, J_list, eta_list = [], [], []
-        for i, model in enumerate(k.models):
-            r_i = r_list[i]
-            p_i, R_WP = k.platform_pose(i, state, r_i)
-            kin = inverse_kinematics(model, p_i, R_WP)
-            J, eta_i = platform_dynamics(model, kin, R_WP, k.grasp_twist(state, r_i))
-            H_list.append(kin.H)
-            J_list.append(J)
-            eta_list.append(eta_i)
-        H_b = np.array(H_list)
-        J_b = np.array(J_list)
-        eta = np.concatenate(eta_list)
-        t_dot_d = G.T @ v_cmd + k.velocity_bias(r_W, w)
-        wrench = _object_wrench_unchecked(theta, R, w, v_cmd, g)
+        b = self._models.get(self.platforms, self.length_scale_m)
+        r_W = b.grasp_points(R)
+        G = b.grasp_map(r_W)
+        kin = b.kinematics(state, r_W)
+        H_b = kin[4]
+        t_dot_d = b.grasp_accelerations(state, r_W, v_cmd)  # G^T v + Gdot^T xd, per grasp
+        platform_wrench = b.wrenches(state, r_W, kin, t_dot_d).reshape(-1)  # J t_dot_d + eta
+        wrench = _object_wrench_unchecked(theta, R, w, v_cmd, self.gravity_W)
         if self.law == "paper":
-            F = _paper_law_unchecked(wrench, G, H_b, J_b, eta, t_dot_d)
+            F = _paper_law_unchecked(wrench, G, H_b, platform_wrench)
         elif self.law == "distributed":
-            F = _distributed_law_unchecked(k.weighted_pinv(G) @ wrench, H_b, J_b, eta, t_dot_d)
+            F = _solve_blocks(H_b, platform_wrench + b.weighted_pinv(G) @ wrench)
         else:
-            F = _paper_law_unchecked(-wrench, G, H_b, J_b, eta, t_dot_d)
-        self._last_state, self._last_G = state, G
+            F = _paper_law_unchecked(-wrench, G, H_b, platform_wrench)
+        self._last_state, self._last_batch, self._last_G = state, b, G
         return PositionOutput(
             F_motion=F, theta_hat=theta.copy(), v_cmd=v_cmd, wrench_cmd=wrench, desired=des, E=E
         )
@@ -353,42 +271,31 @@ class InternalForceController:
     ) -> None:
         if cfg.n_grasps != len(platforms):
             raise ConfigError(f"n_grasps: {cfg.n_grasps} != number of platforms {len(platforms)}")
-        if not (np.isfinite(length_scale_m) and length_scale_m > 0):
-            raise ConfigError(f"length_scale_m: {length_scale_m} must be a finite value > 0")
+        _check_construction(len(platforms), length_scale_m)
         self.platforms = list(platforms)
         self.cfg = cfg
         self.length_scale_m = float(length_scale_m)
         self.state = InternalForceState.zeros(cfg.n_grasps)
-        self._grasps = _Grasps(self.platforms, self.length_scale_m)
-
-    def _kernels(self) -> _Grasps:
-        g = self._grasps
-        if g.source is not self.platforms or g.w_inv[3] != self.length_scale_m**2:
-            g = self._grasps = _Grasps(self.platforms, self.length_scale_m)
-        return g
+        self._models = _Models(self.platforms, self.length_scale_m)
 
     def step(self, state: ObjectState, F_e_prev: ArrayLike | None, dt: float) -> InternalOutput:
-        k = self._kernels()
+        b = self._models.get(self.platforms, self.length_scale_m)
         cfg = self.cfg
         R = state.R_WO
-        r_list, r_W = k.points(R)
-        G = k.grasp_map(r_W)
-        P = k.projector(G, k.weighted_pinv(G))
+        r_W = b.grasp_points(R)
+        G = b.grasp_map(r_W)
+        P = b.projector(G, b.weighted_pinv(G))
         Fd_W = _rotate_unchecked(R, cfg.setpoint_O)
         ref = P @ Fd_W
         if F_e_prev is None:
             meas = np.zeros_like(ref)
             out = P @ _rotate_unchecked(R, cfg.setpoint_O - cfg.gains * self.state.y_O)
         else:
-            meas = P @ _finite_vector("F_e_prev", F_e_prev, 6 * k.n)
+            meas = P @ _finite_vector("F_e_prev", F_e_prev, 6 * b.n)
             dt = as_finite_scalar("dt", dt, minimum=0.0)
             y_O = np.asarray(self.state.y_O, dtype=np.float64)
             self.state, out = _internal_force_step_unchecked(y_O, cfg, meas, R, P, Fd_W, dt)
-        H_list = []
-        for i, model in enumerate(k.models):
-            p_i, R_WP = k.platform_pose(i, state, r_list[i])
-            H_list.append(inverse_kinematics(model, p_i, R_WP).H)
-        F = np.linalg.solve(np.array(H_list), out.reshape(-1, 6, 1)).reshape(-1)
+        F = _solve_each(b.kinematics(state, r_W)[4], out)  # H_i^-1 out_i
         return InternalOutput(F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=P)
 
 
@@ -411,7 +318,7 @@ class Coordinator:
         self._neg_limits = np.zeros(0)
 
     def _valid_limits(self, lim: FloatArray) -> bool:
-        """True if ``lim`` (the current ``self.limits``) is finite and > 0 (cached)."""
+        """True if ``lim`` (the current ``self.limits``) is a finite (6N,) > 0 (cached)."""
         if lim is self._checked_limits:
             return True
         if lim.shape == (6 * self.n,) and bool(np.all(np.isfinite(lim)) and np.all(lim > 0.0)):
@@ -429,7 +336,7 @@ class Coordinator:
         elif self._valid_limits(lim) and math.isfinite(float(F.sum())):
             sat = np.abs(F) > lim
             F = np.minimum(np.maximum(F, self._neg_limits), lim)
-        else:  # invalid limits or non-finite forces: the checked path raises (or clips)
+        else:  # invalid limits or non-finite forces: the checked path raises
             F, sat = saturate_leg_forces(F, lim)
         return CoordinatorOutput(
             F_command=F, saturated=sat, per_platform=[F[6 * i : 6 * i + 6] for i in range(self.n)]

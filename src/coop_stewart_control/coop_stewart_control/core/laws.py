@@ -23,6 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 from coop_stewart_sim.model.so3 import log_so3
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import ControlError, as_finite_array, as_finite_scalar
@@ -73,12 +74,25 @@ def _apply_blocks(blocks: NDArray[np.float64], x: NDArray[np.float64]) -> NDArra
     return out
 
 
+def _solve_each(blocks: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``blkdiag(blocks)^-1 x`` for (N, 6, 6) blocks and x (6N,), one LU solve per block.
+
+    Raises ``np.linalg.LinAlgError`` (as ``np.linalg.solve``) if a block is singular.
+    """
+    xs = x.reshape(-1, 6)
+    out = np.empty(xs.shape)
+    for i in range(xs.shape[0]):
+        _, _, out[i], info = _dgesv(blocks[i], xs[i])
+        if info != 0:
+            raise np.linalg.LinAlgError("Singular matrix")
+    return out.reshape(-1)
+
+
 def _solve_blocks(blocks: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
     try:
-        out = np.linalg.solve(blocks, x.reshape(-1, 6, 1))
+        return _solve_each(blocks, x)
     except np.linalg.LinAlgError as exc:
         raise ControlError(f"H: a platform force map is singular ({exc})") from exc
-    return np.asarray(out, dtype=np.float64).reshape(-1)
 
 
 def tracking_acceleration(
@@ -229,23 +243,21 @@ def paper_law(
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
     G_arr, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    return _paper_law_unchecked(F_o_d, G_arr, H_b, J_b, eta_arr, t_dot_d)
+    return _paper_law_unchecked(F_o_d, G_arr, H_b, _apply_blocks(J_b, t_dot_d) + eta_arr)
 
 
 def _paper_law_unchecked(
     F_o_d: NDArray[np.float64],
     G: NDArray[np.float64],
     H_b: NDArray[np.float64],
-    J_b: NDArray[np.float64],
-    eta: NDArray[np.float64],
-    t_dot_d: NDArray[np.float64],
+    platform_wrench: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """:func:`paper_law` from the object wrench demand and checked platform terms.
+    """:func:`paper_law` from checked terms: the object wrench demand ``F_o_d`` (6,), ``G``,
+    the force maps (N, 6, 6) and the platform wrenches ``J t_dot_d + eta`` (6N,).
 
     Pass ``-F_o_d`` for :func:`paper_law_literal_uncorrected`.
     """
-    rhs = F_o_d + G @ (_apply_blocks(J_b, t_dot_d) + eta)
-    return _min_norm_leg_forces(G, H_b, rhs)
+    return _min_norm_leg_forces(G, H_b, F_o_d + G @ platform_wrench)
 
 
 def paper_law_literal_uncorrected(
@@ -271,7 +283,7 @@ def paper_law_literal_uncorrected(
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
     G_arr, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    return _paper_law_unchecked(-F_o_d, G_arr, H_b, J_b, eta_arr, t_dot_d)
+    return _paper_law_unchecked(-F_o_d, G_arr, H_b, _apply_blocks(J_b, t_dot_d) + eta_arr)
 
 
 def grasp_wrench_demand(
@@ -336,18 +348,7 @@ def distributed_law(
     F_e_d = grasp_wrench_demand(F_o_d, G_W_pinv, P, internal_W)
     if F_e_d.shape != eta_arr.shape:
         raise ControlError(f"G_W_pinv: {F_e_d.shape[0]} rows given, expected {eta_arr.shape[0]}")
-    return _distributed_law_unchecked(F_e_d, H_b, J_b, eta_arr, t_dot_d)
-
-
-def _distributed_law_unchecked(
-    F_e_d: NDArray[np.float64],
-    H_b: NDArray[np.float64],
-    J_b: NDArray[np.float64],
-    eta: NDArray[np.float64],
-    t_dot_d: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """:func:`distributed_law` from the desired grasp wrenches and checked platform terms."""
-    return _solve_blocks(H_b, _apply_blocks(J_b, t_dot_d) + eta + F_e_d)
+    return _solve_blocks(H_b, _apply_blocks(J_b, t_dot_d) + eta_arr + F_e_d)
 
 
 def internal_force_command(

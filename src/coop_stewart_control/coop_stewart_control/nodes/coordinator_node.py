@@ -12,13 +12,13 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from coop_stewart_msgs.msg import LegForces
-from coop_stewart_sim import topics as tp
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import COORDINATOR
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
 
 from coop_stewart_control import build
+from coop_stewart_msgs.msg import LegForces
+from coop_stewart_sim import topics as tp
 
 __all__ = ["CoordinatorNode", "main"]
 
@@ -35,8 +35,13 @@ class CoordinatorNode(LockstepNode):
         self.base_frames = [tp.base_frame(p) for p in self.platforms]
 
         def parts(topic: str, part: str) -> Any:
-            return (LegForces, 0, lambda m: cv.leg_forces_from_msg(
-                m, topic, part=part, frame=tp.FRAME_WORLD, size=n)[:2])
+            return (
+                LegForces,
+                0,
+                lambda m: cv.leg_forces_from_msg(m, topic, part=part, frame=tp.FRAME_WORLD, size=n)[
+                    :2
+                ],
+            )
 
         self.inputs(
             {
@@ -51,8 +56,9 @@ class CoordinatorNode(LockstepNode):
         for i, pub in enumerate(self.pub_commands):
             sl = slice(6 * i, 6 * i + 6)
             pub.publish(
-                cv.leg_forces(k, dt, self.base_frames[i], "command", out.per_platform[i],
-                              out.saturated[sl])
+                cv.leg_forces(
+                    k, dt, self.base_frames[i], "command", out.per_platform[i], out.saturated[sl]
+                )
             )
         self.sent()
         self.pub_stacked.publish(

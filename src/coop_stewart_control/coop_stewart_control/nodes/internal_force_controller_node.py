@@ -12,13 +12,13 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
-from coop_stewart_sim import topics as tp
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import INTERNAL_FORCE_CONTROLLER
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
 
 from coop_stewart_control import build
+from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
+from coop_stewart_sim import topics as tp
 
 __all__ = ["InternalForceControllerNode", "main"]
 
@@ -34,7 +34,9 @@ class InternalForceControllerNode(LockstepNode):
             {
                 tp.OBJECT_STATE: (ObjectState, 0, lambda m: cv.object_state_from_msg(m)[:2]),
                 tp.OBJECT_CONTACT_WRENCHES: (
-                    ContactWrenches, 1, lambda m: cv.contact_wrenches_from_msg(m, frames)
+                    ContactWrenches,
+                    1,
+                    lambda m: cv.contact_wrenches_from_msg(m, frames),
                 ),
             }
         )
@@ -46,9 +48,7 @@ class InternalForceControllerNode(LockstepNode):
         self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "internal", out.F_internal))
         self.sent()
         self.pub_state.publish(
-            cv.internal_state(
-                k, dt, self.platforms, out.reference_W, out.measured_W, out.output_W
-            )
+            cv.internal_state(k, dt, self.platforms, out.reference_W, out.measured_W, out.output_W)
         )
         if k == self.steps - 1:
             self.finish()

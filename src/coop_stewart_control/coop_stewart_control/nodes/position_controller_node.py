@@ -15,8 +15,6 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
-from coop_stewart_sim import topics as tp
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import POSITION_CONTROLLER
@@ -25,6 +23,8 @@ from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
 from numpy.typing import NDArray
 
 from coop_stewart_control import build
+from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
+from coop_stewart_sim import topics as tp
 
 __all__ = ["PositionControllerNode", "main"]
 
@@ -44,7 +44,9 @@ class PositionControllerNode(LockstepNode):
             {
                 tp.OBJECT_STATE: (ObjectState, 0, _state_in),
                 tp.OBJECT_CONTACT_WRENCHES: (
-                    ContactWrenches, 1, lambda m: cv.contact_wrenches_from_msg(m, frames)
+                    ContactWrenches,
+                    1,
+                    lambda m: cv.contact_wrenches_from_msg(m, frames),
                 ),
             }
         )

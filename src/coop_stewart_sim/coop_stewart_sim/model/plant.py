@@ -8,6 +8,10 @@ Step k (DESIGN.md "Lockstep on sim time"):
 2. :class:`ObjectWorld` gathers the N contributions, solves the constrained object acceleration,
    recovers the contact wrenches and integrates to state k+1.
 
+Fault hooks (see :mod:`.faults`): :meth:`PlatformPlant.set_actuator_fault` makes one leg's
+actuator stuck or weakened (the applied force then differs from the command, and
+:class:`PlantOutput` reports both); :meth:`ObjectWorld.set_object` changes the true payload.
+
 The embedded simulation and the ROS nodes call these same methods in the same order.
 """
 
@@ -26,10 +30,12 @@ from .coupled import (
     solve_object_acceleration,
 )
 from .errors import ModelError
+from .faults import ActuatorFault
 from .integrator import ObjectState, integrate_step
 from .platform import (
     PlatformKinematics,
     PlatformModel,
+    WorkspaceReport,
     inverse_kinematics,
     platform_dynamics,
     workspace_report,
@@ -89,9 +95,11 @@ class PlantOutput:
     contribution: PlatformContribution
     kinematics: PlatformKinematics
     leg_velocity: FloatArray  # (6,) m/s
-    leg_force: FloatArray  # (6,) N, as applied over the step
+    leg_force: FloatArray  # (6,) N, as applied over the step (after any actuator fault)
     cond_H: float
     stroke_margin_min_m: float
+    workspace: WorkspaceReport  # stroke margins, joint cones, cond(H) at the step's pose
+    leg_force_command: FloatArray  # (6,) N, as commanded (equals leg_force without a fault)
 
 
 class PlatformPlant:
@@ -99,12 +107,52 @@ class PlatformPlant:
 
     def __init__(self, gp: GraspedPlatform) -> None:
         self.gp = gp
+        self.actuator_faults: dict[int, ActuatorFault] = {}
+        self._stuck_N: dict[int, float] = {}
+        self._last_applied: FloatArray | None = None
+
+    def set_actuator_fault(self, fault: ActuatorFault) -> None:
+        """From the next :meth:`step` on, leg ``fault.leg`` is stuck or weakened.
+
+        ``stuck``: the leg keeps applying the force it applied at the last step before this
+        call (the first command, if no step was made yet); ``weakened``: it applies
+        ``fault.factor`` x its command. A later fault on the same leg replaces the earlier one.
+        """
+        j = fault.index
+        self.actuator_faults[j] = fault
+        self._stuck_N.pop(j, None)
+        if fault.mode == "stuck" and self._last_applied is not None:
+            self._stuck_N[j] = float(self._last_applied[j])
+
+    def clear_actuator_faults(self) -> None:
+        """All actuators healthy again."""
+        self.actuator_faults.clear()
+        self._stuck_N.clear()
+
+    def applied_forces(self, command: FloatArray) -> FloatArray:
+        """Leg forces the actuators produce for ``command`` (6,) under the current faults."""
+        if not self.actuator_faults:
+            return command
+        F = command.copy()
+        for j, fault in self.actuator_faults.items():
+            if fault.mode == "weakened":
+                F[j] = fault.factor * command[j]
+            else:
+                F[j] = self._stuck_N.setdefault(j, float(command[j]))
+        return F
 
     def step(self, state: ObjectState, leg_forces: ArrayLike) -> PlantOutput:
-        """Contribution at the grasp for the object state of step k and the step's leg forces."""
-        F = np.asarray(leg_forces, dtype=np.float64)
-        if F.shape != (6,) or not np.all(np.isfinite(F)):
-            raise ModelError(f"{self.gp.model.name}: leg_forces must be 6 finite values, got {F!r}")
+        """Contribution at the grasp for the object state of step k and the step's leg forces.
+
+        ``leg_forces`` (6,) [N] is the command; the actuators apply :meth:`applied_forces` of it.
+        """
+        F_cmd = np.asarray(leg_forces, dtype=np.float64)
+        if F_cmd.shape != (6,) or not np.all(np.isfinite(F_cmd)):
+            raise ModelError(
+                f"{self.gp.model.name}: leg_forces must be 6 finite values, got {F_cmd!r}"
+            )
+        F = self.applied_forces(F_cmd)
+        self._last_applied = F
         p_i, R_WP, r_i, t_i = platform_state_at_grasp(self.gp, state)
         kin = inverse_kinematics(self.gp.model, p_i, R_WP)
         J, eta = platform_dynamics(self.gp.model, kin, R_WP, t_i)
@@ -119,6 +167,8 @@ class PlatformPlant:
             leg_force=F,
             cond_H=rep.cond_H,
             stroke_margin_min_m=rep.stroke_margin_min_m,
+            workspace=rep,
+            leg_force_command=F_cmd,
         )
 
 
@@ -154,7 +204,9 @@ class ObjectWorld:
         self.step_index = 0
 
     def set_object(self, obj: ObjectModel) -> None:
-        """Change the true object (payload change fault)."""
+        """Change the true object from the next :meth:`step` on (payload change fault)."""
+        if not isinstance(obj, ObjectModel):
+            raise ModelError(f"obj: {type(obj).__name__} given, required ObjectModel")
         self.obj = obj
 
     def grasp_positions(self, state: ObjectState | None = None) -> FloatArray:

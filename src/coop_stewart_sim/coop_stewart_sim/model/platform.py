@@ -58,17 +58,6 @@ GRAVITY_W.setflags(write=False)
 _N_LEGS = 6
 #: Relative tolerance of the symmetry check of inertia matrices.
 _SYMMETRY_RTOL = 1e-9
-#: Column permutations for the row-wise cross product of (n, 3) arrays.
-_I1 = np.array([1, 2, 0])
-_I2 = np.array([2, 0, 1])
-
-
-def _cross_rows(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise cross product of two (n, 3) arrays (faster than ``np.cross`` for small n)."""
-    result: FloatArray = a.take(_I1, axis=1) * b.take(_I2, axis=1) - a.take(_I2, axis=1) * b.take(
-        _I1, axis=1
-    )
-    return result
 
 
 # --------------------------------------------------------------------------------------------
@@ -176,10 +165,17 @@ class PlatformModel:
     rod_inertia: float
     gravity_W: FloatArray = field(default_factory=lambda: GRAVITY_W.copy())
     base_normal_W: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
-    # derived constants of the hot path, computed in __post_init__
-    _inertia_ref_P: FloatArray = field(init=False, repr=False)
-    _joint_radius_sq: FloatArray = field(init=False, repr=False)
-    _ones_rsq: FloatArray = field(init=False, repr=False)
+    # derived constants of the hot path as python floats, computed in __post_init__
+    #: per leg ``(p_k (3), b_k (3), |p_k|^2)``
+    _legs: tuple[tuple[float, float, float, float, float, float, float], ...] = field(
+        init=False, repr=False
+    )
+    #: leg mass constants ``(m2, m2 e2, b1, b2, b3)``, see :func:`platform_dynamics`
+    _leg_consts: tuple[float, float, float, float, float] = field(init=False, repr=False)
+    #: platform body ``(m, com_P (3), inertia about o in platform axes, row-major (9))``
+    _body: tuple[float, ...] = field(init=False, repr=False)
+    _gravity: tuple[float, float, float] = field(init=False, repr=False)
+    _normal: tuple[float, float, float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         def put(attr: str, value: object) -> None:
@@ -229,14 +225,23 @@ class PlatformModel:
         c = self.com_P
         # body inertia about the reference point o, platform axes (parallel-axis theorem)
         ref = inertia + self.mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
-        ref.setflags(write=False)
-        put("_inertia_ref_P", ref)
-        radius_sq = np.einsum("ij,ij->i", self.platform_joints_P, self.platform_joints_P)
-        radius_sq.setflags(write=False)
-        put("_joint_radius_sq", radius_sq)  # |rho_k|^2 = |p_k|^2 at any pose
-        ones_rsq = np.stack((np.ones(_N_LEGS), radius_sq), axis=1)
-        ones_rsq.setflags(write=False)
-        put("_ones_rsq", ones_rsq)
+        legs = []
+        for (x, y, z), (bx, by, bz) in zip(
+            self.platform_joints_P.tolist(), self.base_joints_W.tolist(), strict=True
+        ):
+            legs.append((x, y, z, bx, by, bz, x * x + y * y + z * z))  # |rho_k|^2 = |p_k|^2
+        put("_legs", tuple(legs))
+        m2 = self.rod_mass
+        m1e1 = self.cylinder_mass * self.cylinder_com_offset
+        m2e2 = m2 * self.rod_com_offset
+        b2 = m1e1 * self.cylinder_com_offset + self.cylinder_inertia + self.rod_inertia
+        b2 += m2e2 * self.rod_com_offset
+        put("_leg_consts", (m2, m2e2, -2.0 * m2e2, b2, m1e1 - m2e2))
+        put("_body", (self.mass, *self.com_P.tolist(), *ref.reshape(9).tolist()))
+        gx, gy, gz = self.gravity_W.tolist()
+        put("_gravity", (gx, gy, gz))
+        nx, ny, nz = normal.tolist()
+        put("_normal", (nx, ny, nz))
 
     @property
     def leg_mass(self) -> float:
@@ -253,12 +258,17 @@ class PlatformKinematics:
         unit_W: (6, 3) leg unit vectors ``s_k`` (base to platform).
         rho_W: (6, 3) ``rho_k = R_WP p_k``, reference point to platform joint k [m].
         H: (6, 6) force map, column k = ``[s_k; rho_k x s_k]``; ``l_dot = H^T t``.
+
+    :func:`inverse_kinematics` returns read-only arrays (views of one buffer) and keeps the same
+    numbers per leg as python floats for :func:`platform_dynamics` and :func:`workspace_report`.
     """
 
     lengths: FloatArray
     unit_W: FloatArray
     rho_W: FloatArray
     H: FloatArray
+    #: per leg ``(l, s (3), rho x s (3), rho (3))``; None unless made by inverse_kinematics
+    _legs: tuple[tuple[float, ...], ...] | None = field(default=None, init=False, repr=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -438,21 +448,66 @@ def massless_legs(model: PlatformModel) -> PlatformModel:
 # --------------------------------------------------------------------------------------------
 # kinematics
 # --------------------------------------------------------------------------------------------
+def _rows(R: ArrayLike) -> list[list[float]]:
+    """A (3, 3) matrix as nested python float lists."""
+    rows: list[list[float]] = np.asarray(R, dtype=np.float64).tolist()
+    return rows
+
+
+def _kin_legs(kin: PlatformKinematics) -> tuple[tuple[float, ...], ...]:
+    """Per leg ``(l, s (3), rho x s (3), rho (3))`` of ``kin`` (cached by inverse_kinematics)."""
+    legs = kin._legs
+    if legs is None:
+        lengths: list[float] = kin.lengths.tolist()
+        h_t: list[list[float]] = np.asarray(kin.H).T.tolist()
+        rho: list[list[float]] = kin.rho_W.tolist()
+        legs = tuple((l, *h, *r) for l, h, r in zip(lengths, h_t, rho, strict=True))
+    return legs
+
+
 def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) -> PlatformKinematics:
     """Leg lengths, directions and force map at platform pose ``(p_W, R_WP)``.
 
     ``p_W`` is the platform reference point (grasp point) in world [m], ``R_WP`` the platform
-    rotation (platform to world). Inputs are not validated (hot path).
+    rotation (platform to world). Inputs are not validated (hot path). The returned arrays are
+    read-only.
     """
-    R = np.asarray(R_WP, dtype=np.float64)
-    rho = model.platform_joints_P @ R.T
-    legs = rho + (np.asarray(p_W, dtype=np.float64) - model.base_joints_W)
-    lengths = np.sqrt((legs * legs).sum(axis=1))
-    unit = legs / lengths[:, None]
-    h_t = np.empty((_N_LEGS, 6))  # H^T, one row per leg
-    h_t[:, :3] = unit
-    h_t[:, 3:] = _cross_rows(rho, unit)
-    return PlatformKinematics(lengths=lengths, unit_W=unit, rho_W=rho, H=h_t.T)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
+    px, py, pz = np.asarray(p_W, dtype=np.float64).tolist()
+    h_t: list[float] = []  # H^T row-major: one row [s; rho x s] per leg
+    rho: list[float] = []
+    lengths: list[float] = []
+    legs = []
+    for x, y, z, bx, by, bz, _ in model._legs:
+        rx = r00 * x + r01 * y + r02 * z
+        ry = r10 * x + r11 * y + r12 * z
+        rz = r20 * x + r21 * y + r22 * z
+        lx = rx + (px - bx)
+        ly = ry + (py - by)
+        lz = rz + (pz - bz)
+        length = math.sqrt(lx * lx + ly * ly + lz * lz)
+        sx = lx / length
+        sy = ly / length
+        sz = lz / length
+        mx = ry * sz - rz * sy
+        my = rz * sx - rx * sz
+        mz = rx * sy - ry * sx
+        h_t += (sx, sy, sz, mx, my, mz)
+        rho += (rx, ry, rz)
+        lengths.append(length)
+        legs.append((length, sx, sy, sz, mx, my, mz, rx, ry, rz))
+    buf = np.array(h_t + rho + lengths)
+    buf.flags.writeable = False
+    ht = buf[:36].reshape(6, 6)
+    kin = object.__new__(PlatformKinematics)
+    kin.__dict__.update(
+        lengths=buf[54:],
+        unit_W=ht[:, :3],
+        rho_W=buf[36:54].reshape(6, 3),
+        H=ht.T,
+        _legs=tuple(legs),
+    )
+    return kin
 
 
 def leg_velocities(kin: PlatformKinematics, twist: ArrayLike) -> FloatArray:
@@ -505,21 +560,37 @@ def workspace_report(
     model: PlatformModel, kin: PlatformKinematics, R_WP: ArrayLike
 ) -> WorkspaceReport:
     """Stroke margins, joint cone angles and scaled cond(H) of one pose (no exception)."""
-    R = np.asarray(R_WP, dtype=np.float64)
-    lengths = kin.lengths
-    margin = np.minimum(lengths - model.leg_length_min, model.leg_length_max - lengths)
-    base_cone = np.arccos(np.clip(kin.unit_W @ model.base_normal_W, -1.0, 1.0))
-    top_cone = np.arccos(np.clip(kin.unit_W @ R[:, 2], -1.0, 1.0))
-    scaled = kin.H.copy()
-    scaled[3:] /= model.radius_m
+    _, _, (zx, zy, zz) = np.asarray(R_WP, dtype=np.float64).T.tolist()  # platform normal R e_z
+    nx, ny, nz = model._normal
+    l_min, l_max, radius = model.leg_length_min, model.leg_length_max, model.radius_m
+    acos = math.acos
+    margin: list[float] = []
+    base: list[float] = []
+    top: list[float] = []
+    scaled: list[float] = []  # H^T with the moment columns divided by radius_m
+    for length, sx, sy, sz, mx, my, mz, *_ in _kin_legs(kin):
+        retracted = length - l_min
+        extended = l_max - length
+        margin.append(retracted if retracted < extended else extended)
+        # cosines clipped to [-1, 1] (a nan stays nan)
+        cb = sx * nx + sy * ny + sz * nz
+        ct = sx * zx + sy * zy + sz * zz
+        base.append(acos(1.0 if cb > 1.0 else -1.0 if cb < -1.0 else cb))
+        top.append(acos(1.0 if ct > 1.0 else -1.0 if ct < -1.0 else ct))
+        scaled += (sx, sy, sz, mx / radius, my / radius, mz / radius)
+    # cond = s_max / s_min of the same matrix as np.linalg.cond, without its stack handling
+    sv = np.linalg.svd(np.array(scaled).reshape(6, 6).T, compute_uv=False).tolist()
+    s_max, s_min = sv[0], sv[-1]
+    buf = np.array(margin + base + top)
+    buf.flags.writeable = False
     return WorkspaceReport(
-        stroke_margin_min_m=float(np.min(margin)),
-        base_cone_max_rad=float(np.max(base_cone)),
-        top_cone_max_rad=float(np.max(top_cone)),
-        cond_H=float(np.linalg.cond(scaled)),
-        stroke_margin_m=margin,
-        base_cone_rad=base_cone,
-        top_cone_rad=top_cone,
+        stroke_margin_min_m=min(margin),
+        base_cone_max_rad=max(base),
+        top_cone_max_rad=max(top),
+        cond_H=s_max / s_min if s_min != 0.0 else math.inf,
+        stroke_margin_m=buf[:6],
+        base_cone_rad=buf[6:12],
+        top_cone_rad=buf[12:],
     )
 
 
@@ -597,50 +668,135 @@ def platform_dynamics(
     ``kin`` must be :func:`inverse_kinematics` at the same pose. Inputs are not validated.
     The closed-chain test holds this to a Pinocchio multibody model of platform and legs.
     """
-    R = np.asarray(R_WP, dtype=np.float64)
-    tw = np.asarray(twist, dtype=np.float64)
-    vx, vy, vz, wx, wy, wz = tw.tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
+    vx, vy, vz, wx, wy, wz = np.asarray(twist, dtype=np.float64).tolist()
     ww = wx * wx + wy * wy + wz * wz
-    gx, gy, gz = model.gravity_W.tolist()
-    rho = kin.rho_W
-    s = kin.unit_W
-    H = kin.H
+    gx, gy, gz = model._gravity
+    # leg constants: mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l, gam = -(b1 + 2 b2/l) l_dot/l
+    m2, m2e2, b1, b2, b3 = model._leg_consts
 
-    # ---- leg constants: mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l, gam = -(b1 + 2 b2/l) l_dot/l
-    m2 = model.rod_mass
-    m1e1 = model.cylinder_mass * model.cylinder_com_offset
-    m2e2 = m2 * model.rod_com_offset
-    b1 = -2.0 * m2e2
-    b2 = m1e1 * model.cylinder_com_offset + model.cylinder_inertia + model.rod_inertia
-    b2 += m2e2 * model.rod_com_offset
-    b3 = m1e1 - m2e2
+    # ---- per-leg scalars and their sums over the legs k (python floats: 6 legs are too few
+    # for numpy's per-call overhead) ----
+    # weighted moments: h_mu = sum mu rho, h_c = sum c rho, h_k = sum kappa rho,
+    # S_mu w = sum mu (rho.w) rho, S_c w = sum c (rho.w) rho
+    hmx = hmy = hmz = hcx = hcy = hcz = hkx = hky = hkz = 0.0
+    smx = smy = smz = scx = scy = scz = 0.0
+    mu_sum = mu_rsq = c_sum = c_rsq = kappa_sum = 0.0
+    e0 = e1 = e2 = e3 = e4 = e5 = 0.0  # H a
+    # sum mu_m2 h h^T (h = column k of H, upper triangle) and sum mu rho rho^T
+    j00 = j01 = j02 = j03 = j04 = j05 = j11 = j12 = j13 = j14 = j15 = 0.0
+    j22 = j23 = j24 = j25 = j33 = j34 = j35 = j44 = j45 = j55 = 0.0
+    q00 = q01 = q02 = q11 = q12 = q22 = 0.0
+    for (length, sx, sy, sz, mx, my, mz, rx, ry, rz), joint in zip(
+        _kin_legs(kin), model._legs, strict=True
+    ):
+        rsq = joint[6]
+        inv_l = 1.0 / length
+        inv_l2 = inv_l * inv_l
+        l_dot = sx * vx + sy * vy + sz * vz + mx * wx + my * wy + mz * wz  # H^T t
+        vax = vx + (wy * rz - wz * ry)  # v_a = v + w x rho
+        vay = vy + (wz * rx - wx * rz)
+        vaz = vz + (wx * ry - wy * rx)
+        perp_sq = vax * vax + vay * vay + vaz * vaz - l_dot * l_dot  # l^2 |w_L|^2
+        sw = sx * wx + sy * wy + sz * wz
+        sg = sx * gx + sy * gy + sz * gz
+        rw = rx * wx + ry * wy + rz * wz
+        s_cen = sw * rw - ww * (sx * rx + sy * ry + sz * rz)  # s . (w x (w x rho))
+        mu_m2 = (b1 + b2 * inv_l) * inv_l
+        mu = mu_m2 + m2
+        kappa_m2 = b3 * inv_l
+        kappa = kappa_m2 + m2
+        c_va = -(b1 + 2.0 * b2 * inv_l) * l_dot * inv_l2  # gam / l
+        # z_k = M_ak (w x (w x rho_k)) + q_k = mu cen_k + a_k s_k + c_k v_a,k - kappa_k g
+        a_s = m2e2 * perp_sq * inv_l2 + kappa_m2 * sg - mu_m2 * s_cen - c_va * l_dot
+        e0 += a_s * sx
+        e1 += a_s * sy
+        e2 += a_s * sz
+        e3 += a_s * mx
+        e4 += a_s * my
+        e5 += a_s * mz
+        tx = mu * rx
+        ty = mu * ry
+        tz = mu * rz
+        hmx += tx
+        hmy += ty
+        hmz += tz
+        q00 += tx * rx
+        q01 += tx * ry
+        q02 += tx * rz
+        q11 += ty * ry
+        q12 += ty * rz
+        q22 += tz * rz
+        hcx += c_va * rx
+        hcy += c_va * ry
+        hcz += c_va * rz
+        hkx += kappa * rx
+        hky += kappa * ry
+        hkz += kappa * rz
+        mrw = mu * rw
+        smx += mrw * rx
+        smy += mrw * ry
+        smz += mrw * rz
+        crw = c_va * rw
+        scx += crw * rx
+        scy += crw * ry
+        scz += crw * rz
+        mu_sum += mu
+        mu_rsq += mu * rsq
+        c_sum += c_va
+        c_rsq += c_va * rsq
+        kappa_sum += kappa
+        ux = mu_m2 * sx
+        uy = mu_m2 * sy
+        uz = mu_m2 * sz
+        ox = mu_m2 * mx
+        oy = mu_m2 * my
+        oz = mu_m2 * mz
+        j00 += ux * sx
+        j01 += ux * sy
+        j02 += ux * sz
+        j03 += ux * mx
+        j04 += ux * my
+        j05 += ux * mz
+        j11 += uy * sy
+        j12 += uy * sz
+        j13 += uy * mx
+        j14 += uy * my
+        j15 += uy * mz
+        j22 += uz * sz
+        j23 += uz * mx
+        j24 += uz * my
+        j25 += uz * mz
+        j33 += ox * mx
+        j34 += ox * my
+        j35 += ox * mz
+        j44 += oy * my
+        j45 += oy * mz
+        j55 += oz * mz
 
-    # ---- per-leg scalars, vectorised over the legs k ----
-    inv_l = 1.0 / kin.lengths
-    inv_l2 = inv_l * inv_l
-    l_dot = H.T @ tw
-    v_a = rho @ np.array([[0.0, wz, -wy], [-wz, 0.0, wx], [wy, -wx, 0.0]]) + tw[:3]  # v + w x rho
-    perp_sq = (v_a * v_a).sum(axis=1) - l_dot * l_dot  # l^2 |w_L|^2
-    sw, sg = (s @ np.array([[wx, gx], [wy, gy], [wz, gz]])).T
-    rw = rho @ tw[3:]
-    s_cen = sw * rw - ww * (s * rho).sum(axis=1)  # s . (w x (w x rho))
-    mu_m2 = (b1 + b2 * inv_l) * inv_l
-    mu = mu_m2 + m2
-    kappa_m2 = b3 * inv_l
-    c_va = -(b1 + 2.0 * b2 * inv_l) * l_dot * inv_l2  # gam / l
-    # z_k = M_ak (w x (w x rho_k)) + q_k = mu cen_k + a_k s_k + c_k v_a,k - kappa_k g
-    a_s = m2e2 * perp_sq * inv_l2 + kappa_m2 * sg - mu_m2 * s_cen - c_va * l_dot
-    weights = np.array([mu, c_va, kappa_m2 + m2, mu * rw, c_va * rw])
-    (hmx, hmy, hmz), (hcx, hcy, hcz), (hkx, hky, hkz), (smx, smy, smz), (scx, scy, scz) = (
-        weights @ rho
-    ).tolist()  # sum mu rho, sum c rho, sum kappa rho, S_mu w, S_c w  (S = sum rho rho^T)
-    (mu_sum, mu_rsq), (c_sum, c_rsq), (kappa_sum, _) = (weights[:3] @ model._ones_rsq).tolist()
-
-    # ---- platform body: CoM offset c, inertia about o ----
-    m = model.mass
-    cx, cy, cz = (R @ model.com_P).tolist()
-    i_ref = R @ model._inertia_ref_P @ R.T
-    ix, iy, iz = (i_ref @ tw[3:]).tolist()
+    # ---- platform body: CoM offset c = R com_P, inertia about o i_ref = R I_ref R^T ----
+    m, cpx, cpy, cpz, a00, a01, a02, a10, a11, a12, a20, a21, a22 = model._body
+    cx = r00 * cpx + r01 * cpy + r02 * cpz
+    cy = r10 * cpx + r11 * cpy + r12 * cpz
+    cz = r20 * cpx + r21 * cpy + r22 * cpz
+    t00 = r00 * a00 + r01 * a10 + r02 * a20  # T = R I_ref
+    t01 = r00 * a01 + r01 * a11 + r02 * a21
+    t02 = r00 * a02 + r01 * a12 + r02 * a22
+    t10 = r10 * a00 + r11 * a10 + r12 * a20
+    t11 = r10 * a01 + r11 * a11 + r12 * a21
+    t12 = r10 * a02 + r11 * a12 + r12 * a22
+    t20 = r20 * a00 + r21 * a10 + r22 * a20
+    t21 = r20 * a01 + r21 * a11 + r22 * a21
+    t22 = r20 * a02 + r21 * a12 + r22 * a22
+    i00 = t00 * r00 + t01 * r01 + t02 * r02  # i_ref = T R^T (symmetric)
+    i01 = t00 * r10 + t01 * r11 + t02 * r12
+    i02 = t00 * r20 + t01 * r21 + t02 * r22
+    i11 = t10 * r10 + t11 * r11 + t12 * r12
+    i12 = t10 * r20 + t11 * r21 + t12 * r22
+    i22 = t20 * r20 + t21 * r21 + t22 * r22
+    ix = i00 * wx + i01 * wy + i02 * wz
+    iy = i01 * wx + i11 * wy + i12 * wz
+    iz = i02 * wx + i12 * wy + i22 * wz
     wc = wx * cx + wy * cy + wz * cz
     cc = cx * cx + cy * cy + cz * cz
     # I_c w = I_ref w - m (|c|^2 w - c (c.w)), minus S_mu w
@@ -667,32 +823,37 @@ def platform_dynamics(
     tx += m * (wc * (cy * wz - cz * wy) - (cy * gz - cz * gy))
     ty += m * (wc * (cz * wx - cx * wz) - (cz * gx - cx * gz))
     tz += m * (wc * (cx * wy - cy * wx) - (cx * gy - cy * gx))
-    rest = np.array(
+    eta = np.array(
         [
-            wx * wf - ww * fx + wy * hcz - wz * hcy + c_sum * vx - mg * gx,
-            wy * wf - ww * fy + wz * hcx - wx * hcz + c_sum * vy - mg * gy,
-            wz * wf - ww * fz + wx * hcy - wy * hcx + c_sum * vz - mg * gz,
-            tx,
-            ty,
-            tz,
+            e0 + (wx * wf - ww * fx + wy * hcz - wz * hcy + c_sum * vx - mg * gx),
+            e1 + (wy * wf - ww * fy + wz * hcx - wx * hcz + c_sum * vy - mg * gy),
+            e2 + (wz * wf - ww * fz + wx * hcy - wy * hcx + c_sum * vz - mg * gz),
+            e3 + tx,
+            e4 + ty,
+            e5 + tz,
         ]
     )
-    eta: FloatArray = H @ a_s + rest
 
-    # ---- J = H diag(nu) H^T + point masses mu_k at rho_k + platform body ----
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = (
-        i_ref - rho.T @ (mu[:, None] * rho)
-    ).tolist()
+    # ---- J = H diag(nu) H^T + point masses mu_k at rho_k + platform body, nu = -mu_m2 ----
     mt = m + mu_sum
-    block = np.array(
-        [
-            [mt, 0.0, 0.0, 0.0, fz, -fy],
-            [0.0, mt, 0.0, -fz, 0.0, fx],
-            [0.0, 0.0, mt, fy, -fx, 0.0],
-            [0.0, -fz, fy, r00 + mu_rsq, r01, r02],
-            [fz, 0.0, -fx, r10, r11 + mu_rsq, r12],
-            [-fy, fx, 0.0, r20, r21, r22 + mu_rsq],
-        ]
-    )
-    J: FloatArray = (H * mu_m2) @ H.T
-    return block - J, eta
+    d0 = mt - j00
+    d1 = mt - j11
+    d2 = mt - j22
+    d3 = i00 - q00 + mu_rsq - j33
+    d4 = i11 - q11 + mu_rsq - j44
+    d5 = i22 - q22 + mu_rsq - j55
+    k01, k02, k03, k04, k05 = -j01, -j02, -j03, fz - j04, -fy - j05
+    k12, k13, k14, k15 = -j12, -fz - j13, -j14, fx - j15
+    k23, k24, k25 = fy - j23, -fx - j24, -j25
+    k34, k35, k45 = i01 - q01 - j34, i02 - q02 - j35, i12 - q12 - j45
+    # fmt: off
+    J = np.array([
+        d0, k01, k02, k03, k04, k05,
+        k01, d1, k12, k13, k14, k15,
+        k02, k12, d2, k23, k24, k25,
+        k03, k13, k23, d3, k34, k35,
+        k04, k14, k24, k34, d4, k45,
+        k05, k15, k25, k35, k45, d5,
+    ]).reshape(6, 6)
+    # fmt: on
+    return J, eta

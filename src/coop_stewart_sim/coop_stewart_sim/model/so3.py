@@ -49,9 +49,10 @@ def vee(S: ArrayLike) -> FloatArray:
     return 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
 
 
-def exp_so3(phi: ArrayLike) -> FloatArray:
-    """Rotation matrix ``exp([phi]x)`` of a rotation vector ``phi`` [rad] (Rodrigues' formula)."""
-    x, y, z = np.asarray(phi, dtype=np.float64).reshape(3).tolist()
+def _exp_rows(
+    x: float, y: float, z: float
+) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
+    """Rows of ``exp([phi]x)`` for ``phi = (x, y, z)`` as python floats (see :func:`exp_so3`)."""
     t2 = x * x + y * y + z * z
     if t2 < _SMALL_ANGLE_RAD * _SMALL_ANGLE_RAD:
         a = 1.0 - t2 / 6.0
@@ -62,13 +63,17 @@ def exp_so3(phi: ArrayLike) -> FloatArray:
         h = math.sin(0.5 * t)
         b = 2.0 * h * h / t2
     # R = I + a K + b K^2 with K = hat(phi), K^2 = phi phi^T - t2 I
-    return np.array(
-        [
-            [1.0 + b * (x * x - t2), b * x * y - a * z, b * x * z + a * y],
-            [b * x * y + a * z, 1.0 + b * (y * y - t2), b * y * z - a * x],
-            [b * x * z - a * y, b * y * z + a * x, 1.0 + b * (z * z - t2)],
-        ]
+    return (
+        (1.0 + b * (x * x - t2), b * x * y - a * z, b * x * z + a * y),
+        (b * x * y + a * z, 1.0 + b * (y * y - t2), b * y * z - a * x),
+        (b * x * z - a * y, b * y * z + a * x, 1.0 + b * (z * z - t2)),
     )
+
+
+def exp_so3(phi: ArrayLike) -> FloatArray:
+    """Rotation matrix ``exp([phi]x)`` of a rotation vector ``phi`` [rad] (Rodrigues' formula)."""
+    x, y, z = np.asarray(phi, dtype=np.float64).reshape(3).tolist()
+    return np.array(_exp_rows(x, y, z))
 
 
 def log_so3(R: ArrayLike) -> FloatArray:

@@ -9,19 +9,12 @@ raise :class:`ConversionError` naming the topic, the field and the value. The co
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from coop_stewart_msgs.msg import (
-    ContactWrenches,
-    ControllerState,
-    LegForces,
-    ObjectState,
-    PlatformContribution,
-    RunStatus,
-)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (
     Accel,
@@ -38,13 +31,21 @@ from geometry_msgs.msg import (
 )
 from numpy.typing import ArrayLike, NDArray
 from rosgraph_msgs.msg import Clock
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
+from coop_stewart_msgs.msg import (
+    ContactWrenches,
+    ControllerState,
+    LegForces,
+    ObjectState,
+    PlatformContribution,
+    RunStatus,
+)
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
 from coop_stewart_sim.model.integrator import ObjectState as State
+from coop_stewart_sim.model.so3 import log_so3
 
 __all__ = [
     "ConversionError",
@@ -58,10 +59,12 @@ __all__ = [
     "joint_state",
     "leg_forces",
     "leg_forces_from_msg",
+    "matrix_from_quaternion",
     "object_state",
     "object_state_from_msg",
-    "position_state",
     "pose",
+    "position_state",
+    "quaternion_from_matrix",
     "run_status",
     "stamp_ns",
     "workspace_diagnostics",
@@ -98,16 +101,55 @@ def _header(k: int, dt: float, frame: str) -> Header:
     return Header(stamp=Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S), frame_id=frame)
 
 
-def _vec(v: Sequence[float]) -> Vector3:
+def _vec(v: ArrayLike) -> Vector3:
+    v = np.asarray(v, dtype=np.float64)
     return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
-def _wrench(w: Sequence[float]) -> Wrench:
+def _wrench(w: ArrayLike) -> Wrench:
+    w = np.asarray(w, dtype=np.float64)
     return Wrench(force=_vec(w[0:3]), torque=_vec(w[3:6]))
 
 
+def quaternion_from_matrix(R: ArrayLike) -> list[float]:
+    """Unit quaternion ``[x, y, z, w]`` of a rotation matrix, bit for bit scipy's ``from_matrix``.
+
+    The same branch choice (largest of the diagonal and the trace) and hence the same sign as
+    the embedded simulation's bag, at a tenth of scipy's cost for a single rotation.
+    """
+    m = np.asarray(R, dtype=np.float64).reshape(3, 3).tolist()
+    tr = m[0][0] + m[1][1] + m[2][2]
+    vals = [m[0][0], m[1][1], m[2][2], tr]
+    c = vals.index(max(vals))
+    if c != 3:
+        i, j, k = c, (c + 1) % 3, (c + 2) % 3
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[i] = 1.0 - tr + 2.0 * m[i][i]
+        q[j] = m[j][i] + m[i][j]
+        q[k] = m[k][i] + m[i][k]
+        q[3] = m[k][j] - m[j][k]
+    else:
+        q = [m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1], 1.0 + tr]
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return [x / n for x in q]
+
+
+def matrix_from_quaternion(q: Sequence[float]) -> F64:
+    """Rotation matrix of a quaternion ``[x, y, z, w]`` (normalised first, as scipy does)."""
+    x, y, z, w = (float(v) for v in q)
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array(
+        [
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
+            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
+            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)],
+        ]
+    )
+
+
 def _pose(p: ArrayLike, R: ArrayLike) -> Pose:
-    q = Rotation.from_matrix(np.asarray(R)).as_quat()
+    q = quaternion_from_matrix(R)
     pv = np.asarray(p, dtype=np.float64)
     return Pose(
         position=Point(x=float(pv[0]), y=float(pv[1]), z=float(pv[2])),
@@ -168,7 +210,7 @@ def object_state_from_msg(msg: ObjectState) -> tuple[int, State, F64]:
     v = _finite(topic, "twist.linear", _xyz(msg.twist.linear))
     w = _finite(topic, "twist.angular", _xyz(msg.twist.angular))
     a = _finite(topic, "accel", (*_xyz(msg.accel.linear), *_xyz(msg.accel.angular)))
-    R = Rotation.from_quat(q).as_matrix()
+    R = matrix_from_quaternion(q.tolist())
     return int(msg.step), State(p_W=p, R_WO=R, v_W=v, w_W=w), a
 
 
@@ -193,12 +235,16 @@ def contact_wrenches_from_msg(msg: ContactWrenches, frames: Sequence[str]) -> tu
     topic = tp.OBJECT_CONTACT_WRENCHES
     _frame(topic, msg.header, tp.FRAME_WORLD)
     if list(msg.frame_id) != list(frames):
-        raise ConversionError(f"{topic}: grasp frames {list(msg.frame_id)}, expected {list(frames)}")
+        raise ConversionError(
+            f"{topic}: grasp frames {list(msg.frame_id)}, expected {list(frames)}"
+        )
     rows = [_wrench_row(w) for w in msg.wrench]
     return int(msg.step), _finite(topic, "wrench", rows, 6 * len(frames)).reshape(-1)
 
 
-def wrench_in_frame(k: int, dt: float, frame: str, F_W: ArrayLike, R_WF: ArrayLike) -> WrenchStamped:
+def wrench_in_frame(
+    k: int, dt: float, frame: str, F_W: ArrayLike, R_WF: ArrayLike
+) -> WrenchStamped:
     """WrenchStamped of the world wrench ``F_W`` (6,) expressed in the axes of frame F.
 
     The moment stays about the same point; only the coordinates change (``R_WF^T``).
@@ -211,12 +257,13 @@ def wrench_in_frame(k: int, dt: float, frame: str, F_W: ArrayLike, R_WF: ArrayLi
 
 
 def inertia(k: int, dt: float, frame: str, theta: ArrayLike) -> InertiaStamped:
-    """InertiaStamped of ``theta = [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]`` about the CoM (kg, kg m^2)."""
+    """InertiaStamped of ``theta = [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]`` (kg, kg m^2), CoM."""
     th = [float(x) for x in np.asarray(theta, dtype=np.float64)]
     return InertiaStamped(
         header=_header(k, dt, frame),
-        inertia=Inertia(m=th[0], com=Vector3(), ixx=th[1], ixy=th[2], ixz=th[3], iyy=th[4],
-                        iyz=th[5], izz=th[6]),
+        inertia=Inertia(
+            m=th[0], com=Vector3(), ixx=th[1], ixy=th[2], ixz=th[3], iyy=th[4], iyz=th[5], izz=th[6]
+        ),
     )
 
 
@@ -251,8 +298,15 @@ def leg_forces_from_msg(
 
 
 def contribution(
-    k: int, dt: float, frame: str, index: int, c: Contribution,
-    lengths: ArrayLike, velocities: ArrayLike, forces: ArrayLike, cond_H: float,
+    k: int,
+    dt: float,
+    frame: str,
+    index: int,
+    c: Contribution,
+    lengths: ArrayLike,
+    velocities: ArrayLike,
+    forces: ArrayLike,
+    cond_H: float,
 ) -> PlatformContribution:
     """``/<p>/contribution`` of platform ``index`` (1-based) at step k (world, grasp point)."""
     return PlatformContribution(
@@ -293,7 +347,12 @@ def joint_state(
 
 
 def workspace_diagnostics(
-    k: int, dt: float, platform: str, margin_m: float, cond_H: float, force_abs_max_N: float,
+    k: int,
+    dt: float,
+    platform: str,
+    margin_m: float,
+    cond_H: float,
+    force_abs_max_N: float,
     saturated_legs: int,
 ) -> DiagnosticArray:
     """``/diagnostics`` with one ``<platform>/workspace`` status over a window of steps.
@@ -318,8 +377,11 @@ def workspace_diagnostics(
         "saturated_legs": str(saturated_legs),
     }
     status = DiagnosticStatus(
-        level=bytes([level]), name=f"{platform}/workspace", message="; ".join(problems) or "ok",
-        hardware_id=platform, values=[KeyValue(key=a, value=b) for a, b in values.items()],
+        level=bytes([level]),
+        name=f"{platform}/workspace",
+        message="; ".join(problems) or "ok",
+        hardware_id=platform,
+        values=[KeyValue(key=a, value=b) for a, b in values.items()],
     )
     return DiagnosticArray(header=_header(k, dt, tp.FRAME_WORLD), status=[status])
 
@@ -328,8 +390,7 @@ def workspace_diagnostics(
 
 
 def _rotvec(R: ArrayLike) -> F64:
-    out: F64 = Rotation.from_matrix(np.asarray(R)).as_rotvec()
-    return out
+    return log_so3(R)
 
 
 def position_state(
@@ -347,14 +408,19 @@ def position_state(
 
 
 def internal_state(
-    k: int, dt: float, platforms: Sequence[str], reference: ArrayLike, measured: ArrayLike,
+    k: int,
+    dt: float,
+    platforms: Sequence[str],
+    reference: ArrayLike,
+    measured: ArrayLike,
     output: ArrayLike,
 ) -> ControllerState:
     """``/internal_force_controller/state``: P F_int_d, P F_e (one step old), P (F_d - K_f y)."""
     ref = np.asarray(reference, dtype=np.float64)
     meas = np.asarray(measured, dtype=np.float64)
     msg = ControllerState(
-        header=_header(k, dt, tp.FRAME_WORLD), step=k,
+        header=_header(k, dt, tp.FRAME_WORLD),
+        step=k,
         names=[f"{p}.{u}" for p in platforms for u in WRENCH_NAMES],
     )
     msg.reference = ref.tolist()

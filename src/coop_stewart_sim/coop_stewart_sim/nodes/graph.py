@@ -66,61 +66,124 @@ class ParamSpec:
         if not ok:
             raise ValueError(f"{where}: parameter {self.name}: {value!r} is not a {self.kind}")
         if self.choices and value not in self.choices:
-            raise ValueError(f"{where}: parameter {self.name}: {value!r} is not one of {self.choices}")
+            raise ValueError(
+                f"{where}: parameter {self.name}: {value!r} is not one of {self.choices}"
+            )
         if self.kind in ("double", "integer"):
             x = float(value)  # type: ignore[arg-type]
             if x != x or (self.minimum is not None and x < self.minimum):
-                raise ValueError(f"{where}: parameter {self.name}: {value!r} < minimum {self.minimum}")
+                raise ValueError(
+                    f"{where}: parameter {self.name}: {value!r} < minimum {self.minimum}"
+                )
             if self.maximum is not None and x > self.maximum:
-                raise ValueError(f"{where}: parameter {self.name}: {value!r} > maximum {self.maximum}")
+                raise ValueError(
+                    f"{where}: parameter {self.name}: {value!r} > maximum {self.maximum}"
+                )
 
 
 _COMMON = (
     ParamSpec("scenario_file", "string", "paper", "scenario: built-in name or path of a YAML file"),
-    ParamSpec("duration_s", "double", 0.0, "simulated duration (s); 0 = the scenario's duration_s",
-              0.0, 3600.0),
-    ParamSpec("step_timeout_s", "double", 5.0,
-              "wall-clock deadline (s) on each wait for a step's inputs", 0.01, 3600.0),
-    ParamSpec("discovery_timeout_s", "double", 30.0,
-              "wall-clock deadline (s) for discovery: peers matched and announced ready",
-              0.1, 3600.0),
-    ParamSpec("record", "bool", True,
-              "a recorder subscribes to every topic: publishers wait until it is matched"),
-    ParamSpec("timing_log", "string", "",
-              "if set: CSV file of per-step monotonic wall-clock times (ns), for benchmarks"),
+    ParamSpec(
+        "duration_s",
+        "double",
+        0.0,
+        "simulated duration (s); 0 = the scenario's duration_s",
+        0.0,
+        3600.0,
+    ),
+    ParamSpec(
+        "step_timeout_s",
+        "double",
+        5.0,
+        "wall-clock deadline (s) on each wait for a step's inputs",
+        0.01,
+        3600.0,
+    ),
+    ParamSpec(
+        "discovery_timeout_s",
+        "double",
+        30.0,
+        "wall-clock deadline (s) for discovery: peers matched and announced ready",
+        0.1,
+        3600.0,
+    ),
+    ParamSpec(
+        "record",
+        "bool",
+        True,
+        "a recorder subscribes to every topic: publishers wait until it is matched",
+    ),
+    ParamSpec(
+        "timing_log",
+        "string",
+        "",
+        "if set: CSV file of per-step monotonic wall-clock times (ns), for benchmarks",
+    ),
 )
-_LAW = ParamSpec("law", "string", "", "control law; empty = the scenario's control.law",
-                 choices=("", "paper", "distributed"))
+_LAW = ParamSpec(
+    "law",
+    "string",
+    "",
+    "control law; empty = the scenario's control.law",
+    choices=("", "paper", "distributed"),
+)
 
 PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
     OBJECT_WORLD: (
         *_COMMON,
-        ParamSpec("real_time_factor", "double", 0.0,
-                  "pace the loop to this multiple of real time (-); 0 = as fast as possible",
-                  0.0, 1000.0),
-        ParamSpec("wait_for", "string", "",
-                  "comma-separated extra node names (observers) whose RunStatus RUNNING the "
-                  "first step waits for"),
+        ParamSpec(
+            "real_time_factor",
+            "double",
+            0.0,
+            "pace the loop to this multiple of real time (-); 0 = as fast as possible",
+            0.0,
+            1000.0,
+        ),
+        ParamSpec(
+            "wait_for",
+            "string",
+            "",
+            "comma-separated extra node names (observers) whose RunStatus RUNNING the "
+            "first step waits for",
+        ),
     ),
     POSITION_CONTROLLER: (*_COMMON, _LAW),
     INTERNAL_FORCE_CONTROLLER: _COMMON,
     COORDINATOR: _COMMON,
     PLATFORM_ROLE: (
         *_COMMON,
-        ParamSpec("platform_index", "integer", 1,
-                  "1-based index of this platform in the scenario's platforms list (-)", 1, 64),
+        ParamSpec(
+            "platform_index",
+            "integer",
+            1,
+            "1-based index of this platform in the scenario's platforms list (-)",
+            1,
+            64,
+        ),
     ),
     RECORDER: (
         *(p for p in _COMMON if p.name not in ("record", "timing_log")),
         _LAW,
         ParamSpec("bag_path", "string", "bag", "directory of the new bag (must not exist)"),
-        ParamSpec("storage", "string", "mcap", "rosbag2 storage plugin",
-                  choices=("mcap", "sqlite3")),
-        ParamSpec("flush_period_s", "double", 0.5,
-                  "wall-clock period (s) of closing a chunk / committing to disk", 0.01, 60.0),
-        ParamSpec("quiet_s", "double", 0.5,
-                  "after the end of the run, close once no message came for this long (s)",
-                  0.01, 60.0),
+        ParamSpec(
+            "storage", "string", "mcap", "rosbag2 storage plugin", choices=("mcap", "sqlite3")
+        ),
+        ParamSpec(
+            "flush_period_s",
+            "double",
+            0.5,
+            "wall-clock period (s) of closing a chunk / committing to disk",
+            0.01,
+            60.0,
+        ),
+        ParamSpec(
+            "quiet_s",
+            "double",
+            0.5,
+            "after the end of the run, close once no message came for this long (s)",
+            0.01,
+            60.0,
+        ),
     ),
 }
 
@@ -153,14 +216,24 @@ def wiring(platforms: Sequence[str]) -> dict[str, Wiring]:
     pt = tp.platform_topic
     out = {
         OBJECT_WORLD: Wiring(
-            (tp.CLOCK, tp.OBJECT_STATE, tp.OBJECT_POSE, tp.OBJECT_INERTIA_TRUE,
-             tp.OBJECT_CONTACT_WRENCHES,
-             *(pt(p, w) for p in platforms for w in ("grasp_wrench", "internal_wrench"))),
+            (
+                tp.CLOCK,
+                tp.OBJECT_STATE,
+                tp.OBJECT_POSE,
+                tp.OBJECT_INERTIA_TRUE,
+                tp.OBJECT_CONTACT_WRENCHES,
+                *(pt(p, w) for p in platforms for w in ("grasp_wrench", "internal_wrench")),
+            ),
             tuple(pt(p, "contribution") for p in platforms),
         ),
         POSITION_CONTROLLER: Wiring(
-            (tp.MOTION_FORCES, tp.ESTIMATE, tp.POSITION_STATE, tp.OBJECT_POSE_DESIRED,
-             tp.OBJECT_WRENCH_COMMAND),
+            (
+                tp.MOTION_FORCES,
+                tp.ESTIMATE,
+                tp.POSITION_STATE,
+                tp.OBJECT_POSE_DESIRED,
+                tp.OBJECT_WRENCH_COMMAND,
+            ),
             (tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES),
         ),
         INTERNAL_FORCE_CONTROLLER: Wiring(

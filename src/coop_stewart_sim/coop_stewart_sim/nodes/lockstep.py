@@ -18,6 +18,7 @@ checks the deadlines in between.
 
 from __future__ import annotations
 
+import functools
 import resource
 import sys
 import time
@@ -27,7 +28,6 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from coop_stewart_msgs.msg import RunStatus
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
@@ -36,7 +36,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import try_shutdown
 
+from coop_stewart_msgs.msg import RunStatus
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import (
@@ -78,8 +80,6 @@ FLUSH_TIMEOUT_S = 5.0
 #: loop's readers; the depth leaves a slow recorder or observer about a second of slack.
 STEP_QOS_DEPTH = 1000
 STATUS_QOS_DEPTH = 100
-#: Exceptions of the core and of the conversions that turn a step into a FAULT.
-STEP_ERRORS: tuple[type[BaseException], ...] = (ValueError, np.linalg.LinAlgError)
 
 
 class LockstepError(RuntimeError):
@@ -88,7 +88,7 @@ class LockstepError(RuntimeError):
 
 def step_qos() -> QoSProfile:
     """Per-step topics: reliable, volatile, a history that loses nothing in lockstep."""
-    return QoSProfile(
+    return QoSProfile(  # type: ignore[no-untyped-call]
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
         history=HistoryPolicy.KEEP_LAST,
@@ -98,7 +98,7 @@ def step_qos() -> QoSProfile:
 
 def status_qos() -> QoSProfile:
     """``/run_status`` and ``/run_info``: reliable and latched (late joiners get the last ones)."""
-    return QoSProfile(
+    return QoSProfile(  # type: ignore[no-untyped-call]
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL,
         history=HistoryPolicy.KEEP_LAST,
@@ -109,7 +109,7 @@ def status_qos() -> QoSProfile:
 def make_executor() -> Any:
     """The EventsExecutor (2.6x the steps/s of SingleThreadedExecutor here), else the latter."""
     try:
-        from rclpy.experimental import EventsExecutor
+        from rclpy.experimental import EventsExecutor  # type: ignore[attr-defined]
 
         return EventsExecutor()
     except ImportError:  # pragma: no cover - older rclpy
@@ -128,7 +128,9 @@ _KINDS = {
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
     d = ParameterDescriptor(
-        name=spec.name, type=_KINDS[spec.kind], description=spec.description,
+        name=spec.name,
+        type=_KINDS[spec.kind],
+        description=spec.description,
         read_only=spec.read_only,
     )
     if spec.choices:
@@ -208,7 +210,9 @@ class LockstepNode(Node):
     def __init__(self, role: str, default_name: str) -> None:
         super().__init__(
             default_name,
-            parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, True)],
+            parameter_overrides=[
+                Parameter("use_sim_time", Parameter.Type.BOOL, True)  # type: ignore[no-untyped-call]
+            ],
         )
         self.p = declare_parameters(self, PARAMETERS[role])
         self.scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
@@ -244,7 +248,7 @@ class LockstepNode(Node):
         self.gate = StepGate(self.label, {t: lag for t, (_, lag, _) in spec.items()})
         for topic, (msg_type, _, convert) in spec.items():
             self._inputs[topic] = self.create_subscription(
-                msg_type, topic, lambda m, t=topic, c=convert: self._on_input(t, c, m), step_qos()
+                msg_type, topic, functools.partial(self._on_input, topic, convert), step_qos()
             )
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
@@ -273,7 +277,7 @@ class LockstepNode(Node):
                 self._t_in = time.monotonic_ns()
                 self.on_step(self.gate.k - 1, values)
                 self._waiting_since = time.monotonic()
-        except (*STEP_ERRORS, LockstepError) as exc:
+        except (ValueError, np.linalg.LinAlgError, LockstepError) as exc:
             k = self.gate.k
             self.fault(f"step {k} (t = {k * self.dt:.3f} s): {exc}")
 
@@ -281,8 +285,9 @@ class LockstepNode(Node):
         """Per-step publishers and inputs that have not yet matched all their peers."""
         out = []
         for topic, pub in self._pubs.items():
-            n, need = pub.get_subscription_count(), expected_subscribers(
-                self.graph, topic, record=self.record
+            n, need = (
+                pub.get_subscription_count(),
+                expected_subscribers(self.graph, topic, record=self.record),
             )
             if n < need:
                 out.append(f"{topic} has {n} of {need} subscribers")
@@ -315,7 +320,9 @@ class LockstepNode(Node):
             return
         if self.gate is None:
             return
-        limit = self.p["step_timeout_s"] + (self.p["discovery_timeout_s"] if self.gate.k == 0 else 0.0)
+        limit = self.p["step_timeout_s"] + (
+            self.p["discovery_timeout_s"] if self.gate.k == 0 else 0.0
+        )
         if now - self._waiting_since > limit:
             self.fault(
                 f"no {', '.join(self.gate.missing())} within {limit:g} s "
@@ -390,12 +397,15 @@ def main_of(factory: Callable[[], LockstepNode], name: str, args: list[str] | No
             node.poll()
         node.flush()
         ru = resource.getrusage(resource.RUSAGE_SELF)
-        print(f"coop {node.label}: {node.outcome}; cpu {ru.ru_utime + ru.ru_stime:.2f} s",
-              file=sys.stderr, flush=True)
+        print(
+            f"coop {node.label}: {node.outcome}; cpu {ru.ru_utime + ru.ru_stime:.2f} s",
+            file=sys.stderr,
+            flush=True,
+        )
         return node.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         return EXIT_INTERRUPTED
     finally:
         if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+            node.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()

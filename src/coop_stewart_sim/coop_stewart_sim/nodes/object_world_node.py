@@ -18,15 +18,16 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from coop_stewart_control import build
 from coop_stewart_control.core.controllers import grasp_geometry
-from coop_stewart_msgs.msg import ContactWrenches, ObjectState, PlatformContribution
 from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 
+from coop_stewart_control import build
+from coop_stewart_msgs.msg import ContactWrenches, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.integrator import ObjectState as State
@@ -66,19 +67,19 @@ class ObjectWorldNode(LockstepNode):
             self.publisher(WrenchStamped, tp.platform_topic(p, "internal_wrench"))
             for p in self.platforms
         ]
+        self.contribution_topics = [tp.platform_topic(p, "contribution") for p in self.platforms]
         self.inputs(
             {
-                tp.platform_topic(p, "contribution"): (
-                    PlatformContribution, 0,
-                    lambda m, t=tp.platform_topic(p, "contribution"), f=gf, i=i + 1: (
-                        cv.contribution_from_msg(m, t, frame=f, index=i)
-                    ),
-                )
-                for i, (p, gf) in enumerate(zip(self.platforms, self.grasp_frames, strict=True))
+                topic: (PlatformContribution, 0, self._contribution_in(topic, i + 1))
+                for i, topic in enumerate(self.contribution_topics)
             }
         )
         self.pace = float(self.p["real_time_factor"])
         self._wall_start = 0.0
+
+    def _contribution_in(self, topic: str, index: int) -> Callable[[Any], tuple[int, Any]]:
+        frame = self.grasp_frames[index - 1]
+        return lambda m: cv.contribution_from_msg(m, topic, frame=frame, index=index)
 
     def peers_missing(self) -> list[str]:
         missing = sorted(self.expected_peers - self.peers_ready)
@@ -89,7 +90,8 @@ class ObjectWorldNode(LockstepNode):
         print(
             f"coop {self.label}: {len(self.expected_peers)} peers ready after "
             f"{started - self._t_start:.2f} s; running {self.steps} steps",
-            file=sys.stderr, flush=True,
+            file=sys.stderr,
+            flush=True,
         )
         self._wall_start = started
         self._publish_state(0, self.world.state, np.zeros(6))
@@ -115,7 +117,7 @@ class ObjectWorldNode(LockstepNode):
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         state = self.world.state
-        contributions = [inputs[tp.platform_topic(p, "contribution")] for p in self.platforms]
+        contributions = [inputs[t] for t in self.contribution_topics]
         res = self.world.step(contributions)
         if not (np.all(np.isfinite(res.xdd)) and np.all(np.isfinite(res.F_e))):
             raise ModelError(f"non-finite acceleration or contact wrench at step {k}")
@@ -138,7 +140,9 @@ class ObjectWorldNode(LockstepNode):
             wall = time.monotonic() - self._wall_start
             print(
                 f"coop {self.label}: FINISHED {self.steps} steps in {wall:.3f} s "
-                f"({self.steps / wall:.0f} steps/s)", file=sys.stderr, flush=True,
+                f"({self.steps / wall:.0f} steps/s)",
+                file=sys.stderr,
+                flush=True,
             )
             self.finish()
         else:

@@ -15,11 +15,11 @@ import sys
 from typing import Any
 
 import numpy as np
-from coop_stewart_control import build
-from coop_stewart_msgs.msg import LegForces, ObjectState, PlatformContribution
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
+from coop_stewart_control import build
+from coop_stewart_msgs.msg import LegForces, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import PLATFORM_ROLE
@@ -42,7 +42,7 @@ class PlatformNode(LockstepNode):
         self.plant = build.plants(self.scn)[index - 1]
         self.grasp_frame = tp.grasp_frame(self.label)
         self.base_frame = tp.base_frame(self.label)
-        cmd = tp.platform_topic(self.label, "command")
+        cmd = self.command_topic = tp.platform_topic(self.label, "command")
         self.pub_contribution = self.publisher(
             PlatformContribution, tp.platform_topic(self.label, "contribution")
         )
@@ -51,7 +51,7 @@ class PlatformNode(LockstepNode):
         self.inputs(
             {
                 tp.OBJECT_STATE: (ObjectState, 0, self._state_in),
-                cmd: (LegForces, 0, lambda m, t=cmd: self._command_in(t, m)),
+                cmd: (LegForces, 0, self._command_in),
             }
         )
         self._window_reset()
@@ -61,9 +61,9 @@ class PlatformNode(LockstepNode):
         k, state, _ = cv.object_state_from_msg(msg)
         return k, state
 
-    def _command_in(self, topic: str, msg: LegForces) -> tuple[int, Any]:
+    def _command_in(self, msg: LegForces) -> tuple[int, Any]:
         k, F, sat = cv.leg_forces_from_msg(
-            msg, topic, part="command", frame=self.base_frame, size=6
+            msg, self.command_topic, part="command", frame=self.base_frame, size=6
         )
         return k, (F, sat)
 
@@ -74,8 +74,15 @@ class PlatformNode(LockstepNode):
         lengths = out.kinematics.lengths
         self.pub_contribution.publish(
             cv.contribution(
-                k, self.dt, self.grasp_frame, self.index, out.contribution, lengths,
-                out.leg_velocity, out.leg_force, out.cond_H,
+                k,
+                self.dt,
+                self.grasp_frame,
+                self.index,
+                out.contribution,
+                lengths,
+                out.leg_velocity,
+                out.leg_force,
+                out.cond_H,
             )
         )
         self.sent()
@@ -87,7 +94,12 @@ class PlatformNode(LockstepNode):
         if k % cv.DIAGNOSTICS_PERIOD_STEPS == 0 or last:
             self.pub_diag.publish(
                 cv.workspace_diagnostics(
-                    k, self.dt, self.label, self._margin, self._cond, self._force,
+                    k,
+                    self.dt,
+                    self.label,
+                    self._margin,
+                    self._cond,
+                    self._force,
                     int(np.count_nonzero(self._saturated)),
                 )
             )

@@ -1,0 +1,421 @@
+"""Fault injection: each scenario fault as frozen data, plus the helpers that apply it (no rclpy).
+
+Time enters as floats: a fault with ``at_s`` acts from the first step ``k`` with
+``k dt >= at_s`` (:func:`first_step`). Defined behaviour of each fault, the same in the embedded
+simulation and in the multi-process run:
+
+* :class:`PayloadChange`: from ``at_s`` the TRUE object (the plant) has the new mass, and the
+  new inertia if one is given (else its inertia is unchanged). The controllers are not told; the
+  adaptive law has to find the new mass.
+* :class:`GraspOffsetError`: the CONTROLLERS' model of grasp ``i`` is ``r_i_b + offset_O``
+  (object frame) from ``at_s`` on; the plant keeps the true grasp. Tracking stays bounded, the
+  internal wrench the controllers measure in their (wrong) null space is not what they want.
+* :class:`SensorFault`: F/T sensor noise and bias on the contact wrenches the controllers
+  RECEIVE (never on the plant): ``F_meas = F_e + blkdiag(R_WG, R_WG) (bias_G + std_G * n)`` with
+  ``n ~ N(0, I6)`` drawn from ``numpy.random.default_rng([seed, grasp, step])``: stateless, so
+  every process that applies it draws the same numbers. Bias and std are in the grasp (sensor)
+  frame ``[fx, fy, fz (N), tx, ty, tz (N m)]``.
+* :class:`MessageDrop` / :class:`MessageDelay`: the contact-wrench messages from the object to
+  the controllers (:class:`WrenchChannel`). Message ``j`` (wrenches measured at step ``j``)
+  normally reaches the controllers at step ``j + 1``. A drop loses the messages that would arrive
+  at steps ``[k0, k0 + steps)``; a delay makes those arriving in its window arrive ``steps``
+  later. At each step the controllers use the newest message that has arrived and REUSE it while
+  no newer one has (zero-order hold; the embedded stand-in for a missing or late DDS sample).
+* :class:`ActuatorFault`: one leg of one platform. ``stuck``: the applied force stays at the
+  force that leg applied on the step before the fault (at the first command if the fault is at
+  step 0); ``weakened``: applied = ``factor`` x command. The command the coordinator sends is
+  unchanged, so ``applied != commanded``: the ``actuator_tracking`` monitor catches it.
+* :class:`NodeKill`: kills a process of the multi-process run (the launcher's business); the
+  embedded simulation has no processes and rejects a scenario that asks for one.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import ModelError
+from .rigid_object import ObjectModel
+
+__all__ = [
+    "ActuatorFault",
+    "Delivery",
+    "Fault",
+    "FaultSchedule",
+    "GraspOffsetError",
+    "MessageDelay",
+    "MessageDrop",
+    "NodeKill",
+    "PayloadChange",
+    "SensorFault",
+    "WrenchChannel",
+    "first_step",
+    "measure_wrenches",
+]
+
+FloatArray = NDArray[np.float64]
+ActuatorMode = Literal["stuck", "weakened"]
+#: Slack (in steps) of :func:`first_step` against round-off in ``at_s / dt``.
+_STEP_SLACK = 1e-9
+
+
+def first_step(at_s: float, dt: float) -> int:
+    """First step ``k`` with ``k dt >= at_s`` [s] (0 for ``at_s <= 0``)."""
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ModelError(f"dt: value {dt!r} violates limit > 0 (finite)")
+    if math.isinf(at_s) and at_s > 0:
+        return 2**62
+    if not math.isfinite(at_s):
+        raise ModelError(f"at_s: value {at_s!r} is not finite")
+    return max(0, math.ceil(at_s / dt - _STEP_SLACK))
+
+
+def _time(name: str, value: float, *, allow_inf: bool = False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name}: value {value!r} is not a number") from exc
+    if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)) or x < 0.0:
+        raise ModelError(f"{name}: value {x} violates limit >= 0 (finite)")
+    return x
+
+
+def _count(name: str, value: int, *, lower: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lower:
+        raise ModelError(f"{name}: value {value!r} violates limit integer >= {lower}")
+    return int(value)
+
+
+def _vector(name: str, value: ArrayLike, size: int, *, non_negative: bool = False) -> FloatArray:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name}: {value!r} is not convertible to a float array") from exc
+    if arr.shape != (size,):
+        raise ModelError(f"{name}: shape {arr.shape} does not match required shape ({size},)")
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"{name}: value {arr.tolist()} is not finite (limit: all entries finite)")
+    if non_negative and np.any(arr < 0.0):
+        j = int(np.argmax(arr < 0.0))
+        raise ModelError(f"{name}[{j}]: value {arr[j]} violates limit >= 0")
+    arr.setflags(write=False)
+    return arr
+
+
+def _platform(index: int, name: str) -> None:
+    _count("platform_index", index, lower=0)
+    if not isinstance(name, str):
+        raise ModelError(f"platform: value {name!r} is not a str")
+
+
+@dataclass(frozen=True, eq=False)
+class PayloadChange:
+    """The true object changes at ``at_s`` [s]: new ``mass`` [kg], new ``inertia_B`` (3,3,
+    body frame about the CoM, kg m^2) or None to keep the current inertia."""
+
+    at_s: float
+    mass: float
+    inertia_B: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "at_s", _time("payload.at_s", self.at_s))
+        # ObjectModel validates mass and inertia (physically consistent) and names the field.
+        inertia = np.eye(3) if self.inertia_B is None else self.inertia_B
+        try:
+            checked = ObjectModel(mass=self.mass, inertia_B=np.asarray(inertia, np.float64))
+        except (TypeError, ValueError) as exc:
+            raise ModelError(f"payload.{exc}") from None
+        object.__setattr__(self, "mass", checked.mass)
+        if self.inertia_B is not None:
+            object.__setattr__(self, "inertia_B", checked.inertia_B)
+
+    def new_object(self, current: ObjectModel) -> ObjectModel:
+        """The object after the change (``current``'s inertia if none was given)."""
+        inertia = current.inertia_B if self.inertia_B is None else self.inertia_B
+        return ObjectModel(mass=self.mass, inertia_B=inertia)
+
+    def describe(self) -> str:
+        tail = "" if self.inertia_B is None else ", new inertia"
+        return f"payload change to {self.mass:.6g} kg{tail} at {self.at_s:g} s"
+
+
+@dataclass(frozen=True, eq=False)
+class GraspOffsetError:
+    """From ``at_s`` the controllers place grasp ``platform_index`` at ``r_i_b + offset_O``."""
+
+    at_s: float
+    platform_index: int
+    platform: str
+    offset_O: FloatArray  # (3,) m, object frame
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "at_s", _time("grasp_offset.at_s", self.at_s))
+        _platform(self.platform_index, self.platform)
+        object.__setattr__(self, "offset_O", _vector("grasp_offset.offset_O", self.offset_O, 3))
+
+    def describe(self) -> str:
+        off = ", ".join(f"{x:.4g}" for x in self.offset_O)
+        return f"{self.platform}: controllers' grasp offset by [{off}] m at {self.at_s:g} s"
+
+
+@dataclass(frozen=True, eq=False)
+class SensorFault:
+    """Noise and bias on the F/T sensor of grasp ``platform_index`` (None: every grasp) from
+    ``at_s`` to ``until_s`` [s] (``inf``: to the end). ``noise_std`` and ``bias`` (6,) are in the
+    grasp frame [N, N, N, N m, N m, N m]; ``seed`` >= 0 seeds the stateless generator."""
+
+    at_s: float
+    noise_std: FloatArray
+    bias: FloatArray
+    seed: int = 0
+    platform_index: int | None = None
+    platform: str = ""
+    until_s: float = math.inf
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "at_s", _time("ft_sensor.at_s", self.at_s))
+        until = _time("ft_sensor.until_s", self.until_s, allow_inf=True)
+        if until < self.at_s:
+            raise ModelError(f"ft_sensor.until_s: value {until} violates limit >= at_s {self.at_s}")
+        object.__setattr__(self, "until_s", until)
+        std = _vector("ft_sensor.noise_std", self.noise_std, 6, non_negative=True)
+        object.__setattr__(self, "noise_std", std)
+        object.__setattr__(self, "bias", _vector("ft_sensor.bias", self.bias, 6))
+        object.__setattr__(self, "seed", _count("ft_sensor.seed", self.seed, lower=0))
+        if self.platform_index is not None:
+            _platform(self.platform_index, self.platform)
+
+    def active(self, step: int, dt: float) -> bool:
+        return first_step(self.at_s, dt) <= step < first_step(self.until_s, dt)
+
+    def describe(self) -> str:
+        who = self.platform or "every grasp"
+        return (
+            f"{who}: F/T noise std {self.noise_std.tolist()} bias {self.bias.tolist()} "
+            f"from {self.at_s:g} s"
+        )
+
+
+@dataclass(frozen=True)
+class MessageDrop:
+    """The contact-wrench messages that would reach the controllers at the ``steps`` steps from
+    ``at_s`` on are lost."""
+
+    at_s: float
+    steps: int = 1
+    topic: str = "contact_wrenches"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "at_s", _time("drop.at_s", self.at_s))
+        object.__setattr__(self, "steps", _count("drop.steps", self.steps))
+
+    def window(self, dt: float) -> tuple[int, int]:
+        k0 = first_step(self.at_s, dt)
+        return k0, k0 + self.steps
+
+    def describe(self) -> str:
+        return f"{self.topic}: {self.steps} message(s) dropped from {self.at_s:g} s"
+
+
+@dataclass(frozen=True)
+class MessageDelay:
+    """Contact-wrench messages that would reach the controllers in ``[at_s, until_s)`` arrive
+    ``steps`` steps later."""
+
+    at_s: float
+    steps: int
+    until_s: float = math.inf
+    topic: str = "contact_wrenches"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "at_s", _time("delay.at_s", self.at_s))
+        object.__setattr__(self, "steps", _count("delay.steps", self.steps))
+        until = _time("delay.until_s", self.until_s, allow_inf=True)
+        if until < self.at_s:
+            raise ModelError(f"delay.until_s: value {until} violates limit >= at_s {self.at_s}")
+        object.__setattr__(self, "until_s", until)
+
+    def window(self, dt: float) -> tuple[int, int]:
+        return first_step(self.at_s, dt), first_step(self.until_s, dt)
+
+    def describe(self) -> str:
+        end = "the end" if math.isinf(self.until_s) else f"{self.until_s:g} s"
+        return f"{self.topic}: delayed by {self.steps} step(s) from {self.at_s:g} s to {end}"
+
+
+@dataclass(frozen=True)
+class ActuatorFault:
+    """Leg ``leg`` (1..6, as ``leg1..leg6``) of platform ``platform_index`` is ``stuck`` or
+    ``weakened`` (applied force = ``factor`` x command, ``0 <= factor <= 1``) from ``at_s``."""
+
+    at_s: float
+    platform_index: int
+    platform: str
+    leg: int
+    mode: ActuatorMode
+    factor: float = 0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "at_s", _time("actuator.at_s", self.at_s))
+        _platform(self.platform_index, self.platform)
+        leg = _count("actuator.leg", self.leg)
+        if leg > 6:
+            raise ModelError(f"actuator.leg: value {leg} violates limit 1..6")
+        if self.mode not in ("stuck", "weakened"):
+            raise ModelError(f"actuator.mode: {self.mode!r} is not one of ('stuck', 'weakened')")
+        f = float(self.factor)
+        if not (math.isfinite(f) and 0.0 <= f <= 1.0):
+            raise ModelError(f"actuator.factor: value {self.factor!r} violates limit 0..1")
+        object.__setattr__(self, "factor", f)
+
+    @property
+    def index(self) -> int:
+        """0-based leg index into a platform's (6,) force vector."""
+        return self.leg - 1
+
+    def describe(self) -> str:
+        what = "stuck" if self.mode == "stuck" else f"weakened to {self.factor:g} x command"
+        return f"{self.platform} leg {self.leg} actuator {what} at {self.at_s:g} s"
+
+
+@dataclass(frozen=True)
+class NodeKill:
+    """The multi-process launcher kills node ``node`` at ``at_s`` (schema only here)."""
+
+    at_s: float
+    node: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "at_s", _time("kill.at_s", self.at_s))
+        if not isinstance(self.node, str) or not self.node:
+            raise ModelError(f"kill.node: value {self.node!r} is not a node name")
+
+    def describe(self) -> str:
+        return f"node {self.node} killed at {self.at_s:g} s"
+
+
+Fault = (
+    PayloadChange
+    | GraspOffsetError
+    | SensorFault
+    | MessageDrop
+    | MessageDelay
+    | ActuatorFault
+    | NodeKill
+)
+
+
+class FaultSchedule:
+    """The faults of a run by step: which ones start at step k, and the time-windowed ones."""
+
+    def __init__(self, faults: Sequence[Fault], dt: float) -> None:
+        self.faults = tuple(faults)
+        self.dt = float(dt)
+        self._start: dict[int, list[Fault]] = {}
+        for f in self.faults:
+            self._start.setdefault(first_step(f.at_s, self.dt), []).append(f)
+
+    def starting(self, step: int) -> list[Fault]:
+        """Faults whose first step is ``step``, in scenario order."""
+        return list(self._start.get(step, ()))
+
+    @property
+    def sensors(self) -> tuple[SensorFault, ...]:
+        return tuple(f for f in self.faults if isinstance(f, SensorFault))
+
+    @property
+    def drops(self) -> tuple[MessageDrop, ...]:
+        return tuple(f for f in self.faults if isinstance(f, MessageDrop))
+
+    @property
+    def delays(self) -> tuple[MessageDelay, ...]:
+        return tuple(f for f in self.faults if isinstance(f, MessageDelay))
+
+    @property
+    def kills(self) -> tuple[NodeKill, ...]:
+        return tuple(f for f in self.faults if isinstance(f, NodeKill))
+
+
+def measure_wrenches(
+    F_e: ArrayLike,
+    R_WG: Sequence[ArrayLike],
+    sensors: Sequence[SensorFault],
+    step: int,
+    dt: float,
+) -> FloatArray:
+    """What the F/T sensors report at ``step``: ``F_e`` (6N,) plus the active sensor faults.
+
+    ``R_WG[i]`` is grasp i's frame in world at that step (``R_WO R_OG``). Each active fault adds
+    ``blkdiag(R, R) (bias + std * n)`` at its grasp(s), ``n`` from
+    ``default_rng([seed, i, step])``. Returns a new array; ``F_e`` is not changed.
+    """
+    out = np.array(F_e, dtype=np.float64)
+    n = len(R_WG)
+    if out.shape != (6 * n,):
+        raise ModelError(f"F_e: shape {out.shape} does not match required shape ({6 * n},)")
+    for s in sensors:
+        if not s.active(step, dt):
+            continue
+        grasps = range(n) if s.platform_index is None else (s.platform_index,)
+        for i in grasps:
+            if i >= n:
+                raise ModelError(f"ft_sensor.platform_index: value {i} violates limit < {n}")
+            e = s.bias.copy()
+            if np.any(s.noise_std > 0.0):
+                e = e + s.noise_std * np.random.default_rng([s.seed, i, step]).standard_normal(6)
+            R = np.asarray(R_WG[i], dtype=np.float64)
+            out[6 * i : 6 * i + 3] += R @ e[:3]
+            out[6 * i + 3 : 6 * i + 6] += R @ e[3:]
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Delivery:
+    """What the controllers hold at a step: the newest contact wrenches that arrived (None
+    before the first), the step they were measured at (-1 if none) and whether they arrived at
+    this very step (``fresh``) or are being reused."""
+
+    wrenches: FloatArray | None
+    measured_step: int
+    fresh: bool
+
+
+class WrenchChannel:
+    """Delivery of the step-tagged contact wrenches to the controllers, with drops and delays.
+
+    ``send(j, F)`` after step j; ``receive(k)`` at step k returns the newest message that has
+    arrived by then (see the module docstring for the timing).
+    """
+
+    def __init__(
+        self, drops: Sequence[MessageDrop] = (), delays: Sequence[MessageDelay] = (), *, dt: float
+    ) -> None:
+        self.dt = float(dt)
+        self._drops = [d.window(self.dt) for d in drops]
+        self._delays = [(*d.window(self.dt), d.steps) for d in delays]
+        self._pending: list[tuple[int, int, FloatArray]] = []  # (arrival step, measured, F)
+        self._last: FloatArray | None = None
+        self._last_step = -1
+        self.dropped = 0
+
+    def send(self, step: int, wrenches: ArrayLike) -> None:
+        arrival = step + 1
+        if any(a <= arrival < b for a, b in self._drops):
+            self.dropped += 1
+            return
+        delay = max((d for a, b, d in self._delays if a <= arrival < b), default=0)
+        self._pending.append((arrival + delay, step, np.array(wrenches, dtype=np.float64)))
+
+    def receive(self, step: int) -> Delivery:
+        arrived = [m for m in self._pending if m[0] <= step]
+        self._pending = [m for m in self._pending if m[0] > step]
+        fresh = False
+        for _, measured, F in arrived:
+            if measured > self._last_step:  # an older message arriving late is discarded
+                self._last, self._last_step, fresh = F, measured, True
+        return Delivery(wrenches=self._last, measured_step=self._last_step, fresh=fresh)

@@ -1,0 +1,231 @@
+"""``scripts/coop run`` as a subprocess: exit code, bags read by two readers, faults, no leftovers.
+
+Every launcher started here carries a marker in its environment, which its children inherit;
+after each test the process table must hold no process with that marker.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+import uuid
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from coop_tools import bag
+from coop_tools.workspace import ROOT
+
+COOP = ROOT / "scripts" / "coop"
+DURATION_S = 0.2
+STEPS = round(DURATION_S * 1000)
+RUN_DEADLINE_S = 120.0
+NOT_PER_STEP = ("/diagnostics", "/run_status", "/run_info")
+CUSTOM = (
+    "/object/state",
+    "/platform1/contribution",
+    "/object/contact_wrenches",
+    "/coordinator/leg_forces",
+    "/position_controller/state",
+)
+
+
+def _marked() -> list[tuple[int, str]]:
+    """(pid, command line) of every process whose environment holds this test's marker."""
+    marker = os.environ.get("COOP_E2E_MARKER", "").encode()
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            if marker and marker in (d / "environ").read_bytes():
+                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                out.append((int(d.name), cmd))
+        except OSError:
+            continue
+    return out
+
+
+@pytest.fixture
+def marker(monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
+    value = f"coop-e2e-{uuid.uuid4().hex}"
+    monkeypatch.setenv("COOP_E2E_MARKER", value)
+    yield value
+    deadline = time.monotonic() + 2.0
+    while _marked() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = _marked()
+    for pid, _ in left:  # do not leak them into the next test, but fail this one
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    assert not left, f"processes left behind: {left}"
+
+
+def _coop_run(out: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    cmd = [
+        sys.executable,
+        str(COOP),
+        "run",
+        "--duration",
+        str(DURATION_S),
+        "--out",
+        str(out),
+        "--no-report",
+        *args,
+    ]
+    return subprocess.run(
+        cmd, capture_output=True, text=True, timeout=RUN_DEADLINE_S, check=False, cwd=ROOT
+    )
+
+
+def _check_counts(counts: dict[str, int], steps: int) -> None:
+    per_step = {t: n for t, n in counts.items() if t not in NOT_PER_STEP}
+    assert len(per_step) >= 20, sorted(per_step)
+    assert set(per_step.values()) == {steps}, per_step
+    assert counts["/run_info"] == 1
+
+
+@pytest.mark.e2e
+def test_run_mcap_reads_back_with_rosbags_and_mcap(tmp_path: Path, marker: str) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    r = _coop_run(tmp_path, "--storage", "mcap")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "metrics.json" in r.stdout
+    _check_counts(bag.message_counts(tmp_path / "bag"), STEPS)
+    series = bag.read_bag(tmp_path / "bag")
+    assert series.n_steps == STEPS and series.info.mode == "ros"
+    (mcap_file,) = (tmp_path / "bag").glob("*.mcap")
+    counts: Counter[str] = Counter()
+    decoded = {}
+    with mcap_file.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _schema, channel, _message, msg in reader.iter_decoded_messages():
+            counts[channel.topic] += 1
+            decoded.setdefault(channel.topic, msg)
+    _check_counts(dict(counts), STEPS)
+    for topic in CUSTOM:
+        assert topic in decoded, topic
+    assert decoded["/object/state"].step == 0
+    assert len(decoded["/platform1/contribution"].apparent_inertia) == 36
+    assert decoded["/platform1/grasp_wrench"].header.frame_id == "platform1_grasp"
+
+
+@pytest.mark.e2e
+def test_run_sqlite3_reads_back_with_rosbags_and_sqlite(tmp_path: Path, marker: str) -> None:
+    r = _coop_run(tmp_path, "--storage", "sqlite3")
+    assert r.returncode == 0, r.stdout + r.stderr
+    (db,) = (tmp_path / "bag").glob("*.db3")
+    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        rows = con.execute(
+            "SELECT t.name, t.type, COUNT(m.id) FROM topics t LEFT JOIN messages m "
+            "ON m.topic_id = t.id GROUP BY t.id"
+        ).fetchall()
+        blobs = dict(
+            con.execute(
+                "SELECT t.name, m.data FROM messages m JOIN topics t ON m.topic_id = t.id "
+                "WHERE t.name IN ('/object/state', '/platform1/contribution') ORDER BY m.id"
+            ).fetchall()
+        )
+    finally:
+        con.close()
+    _check_counts({name: n for name, _, n in rows}, STEPS)
+    types = {name: t for name, t, _ in rows}
+    assert types["/object/state"] == "coop_stewart_msgs/msg/ObjectState"
+    store = bag.make_typestore()
+    contrib = store.deserialize_cdr(
+        blobs["/platform1/contribution"], types["/platform1/contribution"]
+    )
+    assert contrib.platform == 1 and contrib.apparent_inertia.shape == (36,)
+    assert bag.read_bag(tmp_path / "bag").n_steps == STEPS
+
+
+def _pid_of(node: str) -> int | None:
+    for pid, cmd in _marked():
+        if f"__node:={node} " in cmd + " ":
+            return pid
+    return None
+
+
+def _start_long_run(out: Path) -> subprocess.Popen[str]:
+    cmd = [
+        sys.executable,
+        str(COOP),
+        "run",
+        "--duration",
+        "20",
+        "--out",
+        str(out),
+        "--no-report",
+        "--step-timeout",
+        "2",
+    ]
+    return subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT
+    )
+
+
+def _wait_running(out: Path, proc: subprocess.Popen[str], deadline_s: float = 60.0) -> None:
+    log = out / "logs" / "object_world.log"
+    deadline = time.monotonic() + deadline_s
+    while time.monotonic() < deadline:
+        if log.is_file() and "peers ready" in log.read_text(errors="replace"):
+            time.sleep(0.5)  # a few hundred steps into the run
+            return
+        assert proc.poll() is None, proc.communicate()[0]
+        time.sleep(0.1)
+    raise AssertionError(f"the run did not start within {deadline_s} s")
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_killed_node_is_reported_by_name_and_bag_still_reads(tmp_path: Path, marker: str) -> None:
+    proc = _start_long_run(tmp_path)
+    try:
+        _wait_running(tmp_path, proc)
+        pid = _pid_of("platform2")
+        assert pid is not None, _marked()
+        os.kill(pid, signal.SIGKILL)
+        out, _ = proc.communicate(timeout=RUN_DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode != 0
+    assert "platform2 died: killed by SIGKILL" in out, out
+    series = bag.read_bag(tmp_path / "bag")  # closed and readable up to the last full step
+    assert 0 < series.n_steps < 20_000
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_hung_node_is_a_named_step_timeout(tmp_path: Path, marker: str) -> None:
+    proc = _start_long_run(tmp_path)
+    try:
+        _wait_running(tmp_path, proc)
+        pid = _pid_of("coordinator")
+        assert pid is not None, _marked()
+        os.kill(pid, signal.SIGSTOP)  # alive and matched, but silent: only deadlines catch it
+        out, _ = proc.communicate(timeout=RUN_DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode != 0
+    # The platforms wait for the coordinator's commands: the first to give up names the topic.
+    assert re.search(
+        r"platform\d died: exit code 1 .*\n.*FAULT: no /platform\d/command step \d+ "
+        r"within 2 s",
+        out,
+    ), out
+    assert bag.read_bag(tmp_path / "bag").n_steps > 0

@@ -1,0 +1,100 @@
+"""The multi-process system agrees with the embedded simulation, and its protocol holds.
+
+The run goes through the launcher as a library (every node its own process, recorder on); the
+bag it records is read back and compared, step by step, with ``coop_tools.sim.simulate`` of the
+same scenario: the two call the same core functions in the same order, so they agree to
+round-off.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from coop_stewart_sim.scenario import load_scenario
+from coop_tools import bag
+from coop_tools.launcher import RunOptions, run
+from coop_tools.sim import simulate
+
+DURATION_S = 0.3
+TOL = 1e-9
+COMPARED = [
+    "p_W", "q_WO", "v_W", "w_W", "acc_W", "p_d_W", "q_d_WO", "F_e", "F_int", "wrench_cmd",
+    "theta_hat", "leg_length", "leg_velocity", "leg_force", "leg_motion", "leg_internal",
+    "saturated", "cond_H", "contrib_inertia", "contrib_bias", "v_cmd", "int_ref", "int_meas",
+    "int_out",
+]  # fmt: skip
+
+
+@pytest.mark.ros
+def test_multi_process_run_matches_embedded_simulation(tmp_path: Path) -> None:
+    res = run(
+        RunOptions(scenario="paper", duration_s=DURATION_S, out=tmp_path, report=False),
+        echo=lambda s: None,
+    )
+    assert res.exit_code == 0, res.failure
+    steps = round(DURATION_S * 1000)
+    counts = bag.message_counts(res.bag)  # type: ignore[arg-type]
+    per_step = {
+        t: n for t, n in counts.items() if t not in ("/diagnostics", "/run_status", "/run_info")
+    }
+    assert set(per_step.values()) == {steps}, per_step  # nothing lost, nothing doubled
+    got = bag.read_bag(res.bag)  # type: ignore[arg-type]
+    assert got.info.mode == "ros" and got.n_steps == steps
+    ref, outcome = simulate(load_scenario("paper").with_overrides(duration_s=DURATION_S))
+    assert outcome.state == "FINISHED" and ref.n_steps == steps
+    for name in COMPARED:
+        a = np.asarray(getattr(got, name), dtype=float)
+        b = np.asarray(getattr(ref, name), dtype=float)
+        if name == "acc_W":  # the last step's acceleration is in no message
+            a, b = a[:-1], b[:-1]
+        err = float(np.max(np.abs(a - b)))
+        assert err <= TOL, f"{name}: max |ros - embedded| = {err:.3e} > {TOL}"
+    assert (tmp_path / "metrics.json").is_file()
+
+
+@pytest.mark.ros
+def test_missing_node_is_a_named_discovery_fault(tmp_path: Path) -> None:
+    # Everything but platform2: object_world must give up at its discovery deadline and say who.
+    only = (
+        "recorder",
+        "object_world",
+        "platform1",
+        "position_controller",
+        "internal_force_controller",
+        "coordinator",
+    )
+    res = run(
+        RunOptions(
+            scenario="paper",
+            duration_s=0.05,
+            out=tmp_path,
+            only=only,
+            report=False,
+            discovery_timeout_s=2.0,
+            step_timeout_s=1.0,
+        ),
+        echo=lambda s: None,
+    )
+    assert res.exit_code != 0
+    log = (tmp_path / "logs" / "object_world.log").read_text()
+    assert "discovery not complete" in log and "platform2" in log, log
+    assert "object_world died: exit code 1 (FAULT or error)" in res.failure, res.failure
+    assert res.exit_codes["object_world"] == 1
+
+
+@pytest.mark.ros
+def test_step_gate_order_lag_and_missing() -> None:
+    from coop_stewart_sim.nodes.lockstep import LockstepError, StepGate
+
+    g = StepGate("position_controller", {"/object/state": 0, "/object/contact_wrenches": 1})
+    assert g.pop() is None
+    g.put("/object/state", 0, "s0")
+    assert g.pop() == {"/object/state": "s0"}  # step 0 needs no contact wrenches
+    g.put("/object/state", 1, "s1")
+    assert g.pop() is None and g.missing() == ["/object/contact_wrenches step 0"]
+    g.put("/object/contact_wrenches", 0, "c0")
+    assert g.pop() == {"/object/state": "s1", "/object/contact_wrenches": "c0"}
+    with pytest.raises(LockstepError, match="delivered step 3, expected step 2"):
+        g.put("/object/state", 3, "s3")

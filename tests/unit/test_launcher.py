@@ -1,0 +1,166 @@
+"""The launcher's pure part: command lines, --only, parameter checks (no process is started)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from coop_stewart_sim.nodes.graph import (
+    PARAMETERS,
+    expected_publishers,
+    expected_subscribers,
+    lockstep_nodes,
+    role_of,
+    wiring,
+)
+from coop_stewart_sim.scenario import ScenarioError
+from coop_tools.launcher import (
+    LaunchError,
+    RunOptions,
+    build_commands,
+    describe_exit,
+    node_command,
+    parse_only,
+    run,
+)
+
+PLATFORMS = ["platform1", "platform2"]
+SCN = Path("/x/scenarios/paper.yaml")
+BAG = Path("/tmp/out/bag")
+PY = "/venv/bin/python"
+
+
+def _params(argv: tuple[str, ...]) -> dict[str, str]:
+    out = {}
+    for i, a in enumerate(argv):
+        if a == "-p":
+            key, value = argv[i + 1].split(":=", 1)
+            out[key] = value
+    return out
+
+
+@pytest.mark.unit
+def test_every_node_gets_a_command_recorder_first_object_world_last() -> None:
+    cmds = build_commands(RunOptions(), SCN, PLATFORMS, BAG, PY)
+    names = [c.name for c in cmds]
+    assert names[0] == "recorder" and names[-1] == "object_world"
+    assert sorted(names) == sorted(["recorder", *lockstep_nodes(PLATFORMS)])
+    by_name = {c.name: c for c in cmds}
+    p2 = by_name["platform2"].argv
+    assert p2[:3] == (PY, "-m", "coop_stewart_sim.nodes.platform_node")
+    assert "__node:=platform2" in p2
+    assert _params(p2)["platform_index"] == "2"
+    assert _params(p2)["scenario_file"] == f"'{SCN}'"
+    assert by_name["recorder"].argv[2] == "coop_tools.recorder"
+    assert _params(by_name["recorder"].argv)["bag_path"] == f"'{BAG}'"
+    assert by_name["position_controller"].argv[2] == (
+        "coop_stewart_control.nodes.position_controller_node"
+    )
+
+
+@pytest.mark.unit
+def test_options_reach_the_nodes_as_typed_parameters() -> None:
+    opts = RunOptions(
+        duration_s=2,
+        law="distributed",
+        storage="sqlite3",
+        real_time=1.0,
+        step_timeout_s=3,
+        wait_for=("observer",),
+    )
+    cmds = {c.name: _params(c.argv) for c in build_commands(opts, SCN, PLATFORMS, BAG, PY)}
+    assert cmds["object_world"]["real_time_factor"] == "1.0"
+    assert cmds["object_world"]["wait_for"] == "'observer'"
+    assert cmds["object_world"]["duration_s"] == "2.0"  # a double, not the integer 2
+    assert cmds["position_controller"]["law"] == "'distributed'"
+    assert cmds["recorder"]["storage"] == "'sqlite3'"
+    assert cmds["coordinator"]["step_timeout_s"] == "3.0"
+    assert cmds["coordinator"]["record"] == "true"
+    assert "law" not in cmds["coordinator"]
+
+
+@pytest.mark.unit
+def test_three_platforms_are_named_from_the_scenario() -> None:
+    names = ["platform1", "platform2", "platform3"]
+    cmds = build_commands(RunOptions(), SCN, names, BAG, PY)
+    idx = {c.name: _params(c.argv).get("platform_index") for c in cmds}
+    assert idx["platform3"] == "3" and idx["platform1"] == "1"
+
+
+@pytest.mark.unit
+def test_only_starts_a_subset_in_run_order() -> None:
+    only = parse_only("object_world, platform1,recorder", PLATFORMS)
+    assert only == ("recorder", "object_world", "platform1")
+    cmds = build_commands(RunOptions(only=only), SCN, PLATFORMS, BAG, PY)
+    assert [c.name for c in cmds] == ["recorder", "platform1", "object_world"]
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("text", ["platfrom1", "object_world,platform3", "coordinator,plant"])
+def test_only_rejects_unknown_names(text: str) -> None:
+    with pytest.raises(LaunchError, match="unknown node"):
+        parse_only(text, PLATFORMS)
+
+
+@pytest.mark.unit
+def test_only_rejects_empty() -> None:
+    with pytest.raises(LaunchError, match="no node name"):
+        parse_only(" , ", PLATFORMS)
+
+
+@pytest.mark.unit
+def test_undeclared_or_bad_parameters_are_rejected_before_start() -> None:
+    with pytest.raises(LaunchError, match="undeclared parameter 'platfrom_index'"):
+        node_command("platform1", "platform", {"platfrom_index": 1}, PY)
+    with pytest.raises(LaunchError, match="platform_index: 0 < minimum 1"):
+        node_command("platform1", "platform", {"platform_index": 0}, PY)
+    with pytest.raises(LaunchError, match="is not a double"):
+        node_command("object_world", "object_world", {"real_time_factor": "fast"}, PY)
+    with pytest.raises(LaunchError, match="not one of"):
+        node_command("recorder", "recorder", {"storage": "rosbag1"}, PY)
+    with pytest.raises(ValueError, match="unknown node 'plant'"):
+        role_of("plant", PLATFORMS)
+
+
+@pytest.mark.unit
+def test_unknown_node_in_only_fails_before_any_process(tmp_path: Path) -> None:
+    with pytest.raises(LaunchError):
+        run(RunOptions(only=("nobody",), out=tmp_path), echo=lambda s: None)
+    assert not (tmp_path / "logs").exists()
+
+
+@pytest.mark.unit
+def test_bad_scenario_fails_before_any_process(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("extends: paper\nduratoin_s: 1.0\n")
+    with pytest.raises(ScenarioError, match="duratoin_s"):
+        run(RunOptions(scenario=str(bad), out=tmp_path / "out"), echo=lambda s: None)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.unit
+def test_every_role_declares_the_common_parameters_once() -> None:
+    for role, specs in PARAMETERS.items():
+        names = [s.name for s in specs]
+        assert len(names) == len(set(names)), role
+        assert {"scenario_file", "duration_s", "step_timeout_s"} <= set(names), role
+        assert all(s.description for s in specs), role
+
+
+@pytest.mark.unit
+def test_wiring_every_input_has_a_publisher_and_counts_include_the_recorder() -> None:
+    g = wiring(PLATFORMS)
+    for name, w in g.items():
+        for topic in w.subscribes:
+            assert expected_publishers(g, topic) == 1, (name, topic)
+    assert expected_subscribers(g, "/object/state", record=True) == 5  # 2 ctrl, 2 plants, rec
+    assert expected_subscribers(g, "/object/state", record=False) == 4
+    assert expected_subscribers(g, "/clock", record=True) == len(g) + 1
+    assert expected_publishers(g, "/diagnostics") == 2
+
+
+@pytest.mark.unit
+def test_describe_exit() -> None:
+    assert describe_exit(-9) == "killed by SIGKILL"
+    assert "FAULT" in describe_exit(1)
+    assert "finished" in describe_exit(0)
