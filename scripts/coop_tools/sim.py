@@ -357,7 +357,8 @@ def _record(
     s.wrench_cmd[k] = po.wrench_cmd
     s.theta_hat[k] = po.theta_hat
     s.v_cmd[k] = po.v_cmd
-    s.leg_force[k] = co.F_command.reshape(n, 6)
+    # Applied by the actuators (the coordinator's command unless a leg is stuck or weakened).
+    s.leg_force[k] = np.stack([o.leg_force for o in outs])
     s.saturated[k] = co.saturated.reshape(n, 6)
     s.leg_motion[k] = po.F_motion.reshape(n, 6)
     s.leg_internal[k] = io.F_internal.reshape(n, 6)

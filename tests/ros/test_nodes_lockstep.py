@@ -56,32 +56,20 @@ def test_multi_process_run_matches_embedded_simulation(tmp_path: Path) -> None:
 
 @pytest.mark.ros
 def test_missing_node_is_a_named_discovery_fault(tmp_path: Path) -> None:
-    # Everything but platform2: object_world must give up at its discovery deadline and say who.
-    only = (
-        "recorder",
-        "object_world",
-        "platform1",
-        "position_controller",
-        "internal_force_controller",
-        "coordinator",
-    )
+    # Everything but platform2: its peers give up at their discovery deadline and say what is
+    # missing (object_world: no RunStatus from platform2; coordinator: no subscriber of
+    # /platform2/command); the launcher reports the first of them and stops the rest.
+    only = ("recorder", "object_world", "platform1", "position_controller",
+            "internal_force_controller", "coordinator")  # fmt: skip
     res = run(
-        RunOptions(
-            scenario="paper",
-            duration_s=0.05,
-            out=tmp_path,
-            only=only,
-            report=False,
-            discovery_timeout_s=2.0,
-            step_timeout_s=1.0,
-        ),
+        RunOptions(scenario="paper", duration_s=0.05, out=tmp_path, only=only, report=False,
+                   discovery_timeout_s=8.0, step_timeout_s=1.0),
         echo=lambda s: None,
-    )
+    )  # fmt: skip
     assert res.exit_code != 0
-    log = (tmp_path / "logs" / "object_world.log").read_text()
-    assert "discovery not complete" in log and "platform2" in log, log
-    assert "object_world died: exit code 1 (FAULT or error)" in res.failure, res.failure
-    assert res.exit_codes["object_world"] == 1
+    assert "discovery not complete within 8 s" in res.failure, res.failure
+    assert "platform2" in res.failure, res.failure
+    assert any(code == 1 for code in res.exit_codes.values()), res.exit_codes
 
 
 @pytest.mark.ros

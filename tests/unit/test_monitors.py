@@ -76,7 +76,8 @@ def test_stroke_message_names_platform_leg_value_and_limit() -> None:
         ({"base_deg": 32.5}, "base_cone", mon.Level.ERROR),
         ({"top_deg": 20.0}, "top_cone", mon.Level.OK),  # limit 36 deg
         ({"top_deg": 36.5}, "top_cone", mon.Level.ERROR),
-        ({"cond": 9.0}, "cond_H", mon.Level.OK),  # reference cond_max = 10 < warning 100
+        ({"cond": 7.0}, "cond_H", mon.Level.OK),  # reference cond_max = 10, warning 8
+        ({"cond": 9.0}, "cond_H", mon.Level.WARN),
         ({"cond": 11.0}, "cond_H", mon.Level.ERROR),
         ({"cond": math.inf}, "cond_H", mon.Level.ERROR),
         ({"cond": math.nan}, "cond_H", mon.Level.ERROR),
@@ -214,7 +215,7 @@ def test_flag_reaction_never_stops() -> None:
     [
         (lambda: mon.StrokeMonitor(reaction="panic"), r"stroke\.reaction: 'panic'"),  # type: ignore[arg-type]
         (lambda: mon.StrokeMonitor(warn_margin_m=-1.0), r"stroke\.warn_margin_m: value -1"),
-        (lambda: mon.CondMonitor(warn=math.nan), r"cond_H\.warn: value nan"),
+        (lambda: mon.CondMonitor(warn_fraction=math.nan), r"cond_H\.warn_fraction: value nan"),
         (lambda: mon.ActuatorTrackingMonitor(tolerance_N=0.0), r"tolerance_N: value 0"),
         (lambda: mon.WrenchBound(warn_fraction=2.0), r"internal_wrench\.warn_fraction: value 2"),
         (lambda: mon.TrackingMonitor(orientation_max_rad=4.0), r"orientation_max_rad: value 4"),
@@ -270,21 +271,25 @@ def test_defaults_keep_the_reference_run_quiet() -> None:
 
 @pytest.mark.unit
 def test_stop_reaction_ends_the_run_with_message_and_keeps_completed_steps() -> None:
-    # The paper-mode internal wrench passes 250 N in its early transient (it peaks near 340 N).
-    scn = load_scenario("paper").with_overrides(
-        monitors={"internal_wrench": {"force_max_N": 250.0, "reaction": "stop"}}
-    )
-    series, out = simulate(scn, steps=1500)
+    # The shortest leg shrinks from 2.400 m at t = 0 along the paper's path: a retracted stroke
+    # end moved to 2.39 m is reached after a few tenths of a second.
+    scn = load_scenario("paper").with_overrides(**{"hexapod.leg_min_m": 2.39})
+    series, out = simulate(scn, steps=1000)
     assert out.state == "STOPPED"
-    assert out.stopped_by is not None and out.stopped_by.monitor == "internal_wrench"
+    ev = out.stopped_by
+    assert ev is not None and ev.monitor == "stroke" and ev.level is mon.Level.ERROR
     k = out.steps_done
-    assert 0 < k < 1500 and series.n_steps == k  # every completed step, not the stopped one
-    assert out.message.startswith(f"step {k} (t = {k * scn.dt_s:.3f} s): monitor internal_wrench: ")
-    assert "force internal" in out.message and "above limit 250 N" in out.message
-    assert out.stopped_by.value > 250.0
-    # The stop used the wrenches the controller held at step k (measured at k-1): below before.
-    f_prev = np.linalg.norm(series.int_meas[-1, :, :3], axis=1)
-    assert np.all(f_prev <= 250.0)
+    assert 100 < k < 1000 and series.n_steps == k  # every completed step, not the stopped one
+    assert out.message.startswith(f"step {k} (t = {k * scn.dt_s:.3f} s): monitor stroke: ")
+    assert f"{ev.platform} {ev.item} stroke margin -" in out.message
+    assert out.message.endswith("m below limit 0 m (reaction stop)")
+    assert ev.value < 0.0 and ev.limit == 0.0
+    # The completed steps were all inside the (moved) stroke.
+    assert series.leg_length.min() >= 2.39
+    # WARN from step 0 (within 5 cm of the end), then the ERROR: both transitions recorded.
+    stroke = [r for r in out.events if r.event.key == ("stroke", ev.platform)]
+    assert [(r.step, r.event.level) for r in stroke] == [(0, mon.Level.WARN), (k, mon.Level.ERROR)]
+    assert series.info.extra["monitor_events"][-1]["monitor"] == "stroke"
 
 
 @pytest.mark.unit

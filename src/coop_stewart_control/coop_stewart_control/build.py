@@ -334,7 +334,9 @@ def monitor_config(scn: Scenario) -> mon.MonitorConfig:
             warn_margin_rad=math.radians(m.joint_cones.warn_margin_deg),
         ),
         cond_H=mon.CondMonitor(
-            enabled=m.cond_H.enabled, reaction=m.cond_H.reaction, warn=m.cond_H.warn
+            enabled=m.cond_H.enabled,
+            reaction=m.cond_H.reaction,
+            warn_fraction=m.cond_H.warn_fraction,
         ),
         actuator_force=mon.ActuatorForceMonitor(
             enabled=m.actuator_force.enabled, reaction=m.actuator_force.reaction

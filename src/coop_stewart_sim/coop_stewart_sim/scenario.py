@@ -38,10 +38,19 @@ class ScenarioError(ValueError):
     """A scenario file is malformed or describes a run that cannot work; says key, value, limit."""
 
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+#: Bounds that keep every number far from float overflow in the models (a position of 1e300 m
+#: is a typo, not a robot): lengths, angles and accelerations, inertias, wrenches, parameters.
+Finite = Annotated[float, Field(allow_inf_nan=False, ge=-1e4, le=1e4)]
+InertiaEntry = Annotated[float, Field(allow_inf_nan=False, ge=-1e8, le=1e8)]
+WrenchEntry = Annotated[float, Field(allow_inf_nan=False, ge=-1e7, le=1e7)]
+ParamEntry = Annotated[float, Field(allow_inf_nan=False, ge=-1e8, le=1e8)]
 Vec3 = tuple[Finite, Finite, Finite]
-Vec6 = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
-Mat3 = tuple[Vec3, Vec3, Vec3]
+Vec6 = tuple[WrenchEntry, WrenchEntry, WrenchEntry, WrenchEntry, WrenchEntry, WrenchEntry]
+Mat3 = tuple[
+    tuple[InertiaEntry, InertiaEntry, InertiaEntry],
+    tuple[InertiaEntry, InertiaEntry, InertiaEntry],
+    tuple[InertiaEntry, InertiaEntry, InertiaEntry],
+]
 Angles6 = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
 
 
@@ -147,13 +156,15 @@ class AdaptationConfig(_Strict):
     gains: tuple[Annotated[float, Field(ge=0.0, le=1e6)], ...] = Field(
         description="per-parameter gradient gains for [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]"
     )
-    theta_initial: tuple[Finite, Finite, Finite, Finite, Finite, Finite, Finite]
-    mass_min_kg: Annotated[float, Field(gt=0.0)] = 1.0
-    mass_max_kg: Annotated[float, Field(gt=0.0)] = 1e4
-    inertia_eps_kg_m2: Annotated[float, Field(gt=0.0)] = 1e-3
-    dead_zone_N: Annotated[float, Field(ge=0.0)] = 0.0
+    theta_initial: tuple[
+        ParamEntry, ParamEntry, ParamEntry, ParamEntry, ParamEntry, ParamEntry, ParamEntry
+    ]
+    mass_min_kg: Annotated[float, Field(gt=0.0, le=1e5)] = 1.0
+    mass_max_kg: Annotated[float, Field(gt=0.0, le=1e6)] = 1e4
+    inertia_eps_kg_m2: Annotated[float, Field(gt=0.0, le=1e3)] = 1e-3
+    dead_zone_N: Annotated[float, Field(ge=0.0, le=1e6)] = 0.0
     rls_forgetting: Annotated[float, Field(gt=0.0, le=1.0)] = 0.999
-    rls_initial_cov: Annotated[float, Field(gt=0.0)] = 1.0
+    rls_initial_cov: Annotated[float, Field(gt=0.0, le=1e9)] = 1.0
     filter_rad_s: Annotated[float, Field(gt=0.0, le=1e4)] = 20.0
 
     @model_validator(mode="after")
@@ -207,11 +218,11 @@ class ConeMonitorConfig(_Strict):
 
 
 class CondMonitorConfig(_Strict):
-    """cond(H): ERROR above ``hexapod.cond_max``, WARN above ``warn``."""
+    """cond(H): ERROR above ``hexapod.cond_max``, WARN above ``warn_fraction`` of it."""
 
     enabled: bool = True
     reaction: Reaction = "stop"
-    warn: Annotated[float, Field(ge=1.0, le=1e12)] = 100.0
+    warn_fraction: Fraction = 0.8
 
 
 class ActuatorForceMonitorConfig(_Strict):
@@ -477,17 +488,40 @@ def _validate(data: Any, *, source: str) -> Scenario:
         )
     # YAML lists arrive as lists; the schema wants tuples in strict mode.
     try:
-        return Scenario.model_validate(_lists_to_tuples(data))
+        converted = _lists_to_tuples(data)
+    except ScenarioError as exc:
+        raise ScenarioError(f"scenario {source}: {exc}") from None
+    try:
+        return Scenario.model_validate(converted)
     except ValidationError as exc:
         raise ScenarioError(_format_errors(exc, source)) from None
 
 
+#: Limits on what a scenario file may hold (a scenario has a few hundred values).
+MAX_SCENARIO_BYTES = 1_000_000
+MAX_NESTING = 32
+MAX_VALUES = 100_000
+
+
 def _lists_to_tuples(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _lists_to_tuples(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return tuple(_lists_to_tuples(v) for v in x)
-    return x
+    """Lists -> tuples, rejecting recursive (``&a [*a]``), too deep or alias-bombed data."""
+    budget = [MAX_VALUES]
+
+    def conv(v: Any, depth: int) -> Any:
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise ScenarioError(
+                f"more than {MAX_VALUES} values (limit {MAX_VALUES}; YAML aliases?)"
+            )
+        if depth > MAX_NESTING:
+            raise ScenarioError(f"nesting deeper than {MAX_NESTING} levels (recursive alias?)")
+        if isinstance(v, dict):
+            return {k: conv(w, depth + 1) for k, w in v.items()}
+        if isinstance(v, list):
+            return tuple(conv(w, depth + 1) for w in v)
+        return v
+
+    return conv(x, 0)
 
 
 def builtin_scenarios() -> list[str]:
@@ -511,7 +545,22 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):  # type: ignore[misc]
-    """SafeLoader that rejects a mapping with the same key twice (YAML would keep the last)."""
+    """SafeLoader that rejects a mapping with the same key twice (YAML would keep the last) and
+    nesting deeper than :data:`MAX_NESTING` (before Python's recursion limit is reached)."""
+
+    _depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > MAX_NESTING:
+                mark = self.peek_event().start_mark
+                raise ScenarioError(
+                    f"nesting deeper than {MAX_NESTING} levels (line {mark.line + 1})"
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
 
 def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> Any:
@@ -538,11 +587,18 @@ _UniqueKeyLoader.add_constructor(
 
 def _read_yaml(path: Path) -> Any:
     try:
+        size = path.stat().st_size
+        if size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(f"file size {size} bytes exceeds limit {MAX_SCENARIO_BYTES} bytes")
         return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)
     except ScenarioError as exc:
         raise ScenarioError(f"scenario {path}: {exc}") from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f"scenario {path}: malformed YAML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(
+            f"scenario {path}: malformed YAML: nesting too deep (limit {MAX_NESTING} levels)"
+        ) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"scenario {path}: cannot read: {exc}") from None
 

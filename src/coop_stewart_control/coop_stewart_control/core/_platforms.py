@@ -1,19 +1,25 @@
 """The controllers' model of N grasped Stewart platforms, vectorised over the platforms.
 
-Private to the control core. Same physics and formulas as the model's
-``inverse_kinematics`` and ``platform_dynamics`` (PHYSICS.md section 5; see
-``coop_stewart_sim.model.platform``), evaluated for all N platforms with one numpy call per
-quantity instead of N (a few dozen calls per step instead of a few dozen per platform), and
-returning what the control laws need: the force maps ``H_i`` and the platform wrenches
-``J_i t_dot_i + eta_i`` for a desired grasp acceleration, without forming ``J_i``.
+Private to the control core. Same physics as the model's grasp map (``coop_stewart_sim.model.
+grasp``), ``inverse_kinematics`` and ``platform_dynamics`` (PHYSICS.md sections 2 and 5), with
+three differences that only change round-off:
 
-The results equal the model's to round-off; ``tests/unit/test_laws.py`` checks the two against
-each other on random poses and twists, so a change of the model shows up there.
+* every quantity is computed for all N platforms (all 6N legs) with one numpy call, where the
+  model makes one call per platform: the per-step cost is a few dozen small numpy calls, not a
+  few dozen per platform;
+* the control laws need the platform wrench ``J_i t_dot_i + eta_i`` for one grasp acceleration,
+  so :meth:`PlatformBatch.wrenches` applies ``J_i`` to ``t_dot_i`` without forming it;
+* terms that cancel exactly are left out (the body's ``m (w.c) (w x c)`` in ``w x I_c w``
+  against ``m (w.c) (c x w)``).
+
+``tests/unit/test_laws.py`` checks the results against the model's functions on random poses,
+twists and platforms, so a change of the model shows up there.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from coop_stewart_sim.model.integrator import ObjectState
@@ -23,32 +29,73 @@ from scipy.linalg.lapack import dgesv as _dgesv
 
 FloatArray = NDArray[np.float64]
 
+_I1 = np.array([1, 2, 0])
+_I2 = np.array([2, 0, 1])
+_ONES3 = np.ones(3)
 
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Cross product over the last axis of broadcastable (..., 3) arrays (no ``np.cross``)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+#: ``(x @ _HAT_MAP).reshape(..., 3, 3)`` is ``hat(x)`` for rows ``x`` (3,).
+_HAT_MAP = np.zeros((3, 9))
+for _j, _k, _i, _sign in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0), (1, 2, 0, -1.0),
+                          (2, 0, 1, -1.0), (2, 1, 0, 1.0)):  # fmt: skip
+    _HAT_MAP[_i, 3 * _j + _k] = _sign
+#: ``(concat(a, b, c) @ _HAT_TRIPLE).reshape(..., 3, 9)`` is ``[hat(a) | hat(b) | hat(c)]``.
+_HAT_TRIPLE = np.zeros((9, 27))
+for _r in range(3):
+    for _q in range(3):
+        _HAT_TRIPLE[3 * _q : 3 * _q + 3, 9 * _r + 3 * _q : 9 * _r + 3 * _q + 3] = _HAT_MAP[
+            :, 3 * _r : 3 * _r + 3
+        ]
 
-
-#: Row-major positions, inside one grasp's (6, 6) block of G, of the skew entries of [r]x
-#: (rows 3..5, columns 0..2), the component of r each one takes and its sign.
+#: Positions in one grasp's (6, 6) block of G of the entries of [r]x (rows 3..5, columns
+#: 0..2), the component of r each one takes and its sign.
 _SKEW_ROW = np.array([3, 3, 4, 4, 5, 5])
 _SKEW_COL = np.array([1, 2, 0, 2, 0, 1])
 _SKEW_COMPONENT = np.array([2, 1, 2, 0, 1, 0])
 _SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
 
 
+def _hat_T(x: float, y: float, z: float) -> FloatArray:
+    """``hat(v)^T`` of ``v = (x, y, z)``: ``u @ _hat_T(v)`` is ``v x u`` for rows ``u``."""
+    return np.array([[0.0, z, -y], [-z, 0.0, x], [y, -x, 0.0]])
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross product over the last axis of two arrays of the same (..., 3) shape."""
+    out: FloatArray = a.take(_I1, axis=-1) * b.take(_I2, axis=-1) - a.take(_I2, axis=-1) * b.take(
+        _I1, axis=-1
+    )
+    return out
+
+
+class Kinematics(NamedTuple):
+    """:meth:`PlatformBatch.kinematics` of N platforms (world)."""
+
+    R_WP: FloatArray  # (N, 3, 3) platform rotations
+    s_rho: FloatArray  # (N, 12, 3) leg unit vectors s_k (rows 0..5), then rho_k (rows 6..11)
+    lengths: FloatArray  # (N, 6) leg lengths
+    H: FloatArray  # (N, 6, 6) force maps, column k = [s_k; rho_k x s_k]
+
+    @property
+    def unit(self) -> FloatArray:
+        """(N, 6, 3) leg unit vectors ``s_k``."""
+        return self.s_rho[:, :6]
+
+    @property
+    def rho(self) -> FloatArray:
+        """(N, 6, 3) ``rho_k = R_WP p_k``, reference point to platform joint k."""
+        return self.s_rho[:, 6:]
+
+
 class PlatformBatch:
     """Constants of N grasped platforms, stacked, and the per-step grasp geometry, kinematics
-    and dynamics (the inputs are trusted: float64, right shapes, finite)."""
+    and dynamics (inputs are trusted: float64, right shapes, finite)."""
 
     def __init__(self, platforms: Sequence[GraspedPlatform], length_scale_m: float) -> None:
         models = [gp.model for gp in platforms]
         n = len(platforms)
         self.n = n
         self.length_scale_m = length_scale_m
-        # grasp map template, flat positions of the [r_i]x entries, W^-1 diagonal, identity
+        # ---- grasps: template of G, flat positions of the [r_i]x entries, W^-1, identity
         G0 = np.zeros((6, 6 * n))
         for i in range(n):
             G0[:, 6 * i : 6 * i + 6] = np.eye(6)
@@ -59,33 +106,33 @@ class PlatformBatch:
         self.eye = np.eye(6 * n)
         self.grasp_O = np.array([gp.grasp_O for gp in platforms])  # (N, 3)
         self.R_OG = np.array([gp.R_OG for gp in platforms])  # (N, 3, 3)
+        # ---- platforms
         self.joints_P = np.array([m.platform_joints_P for m in models])  # (N, 6, 3)
         self.base_W = np.array([m.base_joints_W for m in models])  # (N, 6, 3)
-        self.gravity = np.array([m.gravity_W for m in models])  # (N, 3)
+        gravity = np.array([m.gravity_W for m in models])  # (N, 3)
+        self.gravity = gravity
 
         def col(values: list[float]) -> FloatArray:
             return np.array(values, dtype=np.float64)[:, None]  # (N, 1), broadcasts over legs
 
+        # leg constants: mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l, gam = -(b1 + 2 b2/l) l_dot/l
         m2 = [m.rod_mass for m in models]
         m1e1 = [m.cylinder_mass * m.cylinder_com_offset for m in models]
         m2e2 = [r * m.rod_com_offset for r, m in zip(m2, models, strict=True)]
-        # leg constants: mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l
+        b2 = [
+            a * m.cylinder_com_offset + m.cylinder_inertia + m.rod_inertia + e * m.rod_com_offset
+            for a, e, m in zip(m1e1, m2e2, models, strict=True)
+        ]
         self.m2 = col(m2)
         self.m2e2 = col(m2e2)
-        self.b1 = col([-2.0 * x for x in m2e2])
-        self.b2 = col(
-            [
-                a * m.cylinder_com_offset
-                + m.cylinder_inertia
-                + m.rod_inertia
-                + e * m.rod_com_offset
-                for a, e, m in zip(m1e1, m2e2, models, strict=True)
-            ]
-        )
+        self.b1 = col([-2.0 * e for e in m2e2])
+        self.b2 = col(b2)
         self.b3 = col([a - e for a, e in zip(m1e1, m2e2, strict=True)])
-        # platform body: mass, CoM and inertia about the reference point o (parallel axes)
-        self.mass = np.array([m.mass for m in models])  # (N,)
-        self.com_P = np.array([m.com_P for m in models])  # (N, 3)
+        self.neg_b1 = -self.b1
+        self.neg_2b2 = -2.0 * self.b2
+        # body: mass, CoM, inertia about the reference point o (parallel axes)
+        self.mass = col([m.mass for m in models])  # (N, 1)
+        self.com_P = np.array([m.com_P for m in models])[:, :, None]  # (N, 3, 1)
         self.inertia_ref_P = np.array(
             [
                 m.inertia_com_P
@@ -95,6 +142,13 @@ class PlatformBatch:
         )  # (N, 3, 3)
         radius_sq = np.einsum("nkj,nkj->nk", self.joints_P, self.joints_P)  # |rho_k|^2
         self.ones_rsq = np.stack((np.ones_like(radius_sq), radius_sq), axis=2)  # (N, 6, 2)
+        self.mass_0mm = np.concatenate((np.zeros((n, 1)), self.mass, self.mass), axis=1)
+        # per-step work arrays of wrenches() with -g_i in place: columns [w, alpha, v, acc, -g]
+        # and one row [v, acc, -g] per platform
+        self.columns = np.zeros((n, 3, 5))
+        self.columns[:, :, 4] = -gravity
+        self.row = np.zeros((n, 9))
+        self.row[:, 6:] = -gravity
 
     # ---- grasp geometry (as coop_stewart_sim.model.grasp) ----
     def grasp_points(self, R: FloatArray) -> FloatArray:
@@ -122,104 +176,104 @@ class PlatformBatch:
         out: FloatArray = self.eye - G_pinv @ G
         return out
 
-    @staticmethod
-    def grasp_accelerations(state: ObjectState, r_W: FloatArray, xdd: FloatArray) -> FloatArray:
-        """``t_dot_i = [a + alpha x r_i + w x (w x r_i); alpha]`` (N, 6): ``G^T xdd + gdot``."""
-        w = state.w_W
-        a, alpha = xdd[:3], xdd[3:]
-        cen = w * (r_W @ w)[:, None] - float(w @ w) * r_W  # w x (w x r)
-        lin = a + _cross(alpha, r_W) + cen
-        return np.concatenate((lin, np.broadcast_to(alpha, lin.shape)), axis=1)
-
-    def kinematics(
-        self, state: ObjectState, r_W: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """Inverse kinematics of every platform at the grasp for the object ``state``.
-
-        Returns ``(R_WP (N,3,3), rho (N,6,3), unit (N,6,3), lengths (N,6), H (N,6,6))``.
-        """
+    # ---- platforms (as coop_stewart_sim.model.platform) ----
+    def kinematics(self, state: ObjectState, r_W: FloatArray) -> Kinematics:
+        """Inverse kinematics of every platform at its grasp ``r_W`` (N, 3) for ``state``."""
+        n = self.n
         R_WP = np.matmul(state.R_WO, self.R_OG)
-        rho = np.matmul(self.joints_P, R_WP.transpose(0, 2, 1))
+        s_rho = np.empty((n, 12, 3))
+        rho = s_rho[:, 6:]
+        np.matmul(self.joints_P, R_WP.transpose(0, 2, 1), out=rho)  # rho_k = R_WP p_k
         legs = rho + ((state.p_W + r_W)[:, None, :] - self.base_W)
-        lengths = np.sqrt((legs * legs).sum(axis=2))
-        unit = legs / lengths[:, :, None]
-        H_T = np.concatenate((unit, _cross(rho, unit)), axis=2)  # one row per leg
-        return R_WP, rho, unit, lengths, H_T.transpose(0, 2, 1)
+        lengths = np.sqrt((legs * legs) @ _ONES3)
+        unit = s_rho[:, :6]
+        np.divide(legs, lengths[:, :, None], out=unit)
+        H = np.empty((n, 6, 6))
+        H[:, :3] = unit.transpose(0, 2, 1)
+        H[:, 3:] = _cross(rho, unit).transpose(0, 2, 1)
+        return Kinematics(R_WP, s_rho, lengths, H)
 
     def wrenches(
-        self,
-        state: ObjectState,
-        r_W: FloatArray,
-        kin: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
-        t_dot: FloatArray,
+        self, state: ObjectState, r_W: FloatArray, kin: Kinematics, xdd: FloatArray
     ) -> FloatArray:
-        """``J_i t_dot_i + eta_i`` (N, 6) at the grasp twists ``[v + w x r_i; w]``.
+        """``J_i t_dot_i + eta_i`` (N, 6) for the object acceleration ``xdd = [a; alpha]`` (6,).
 
-        ``kin`` is :meth:`kinematics` at ``state``; ``t_dot`` (N, 6) the grasp accelerations.
-        Term by term the formulas of ``platform_dynamics`` (body plus six massive legs).
+        Grasp twists ``t_i = [v + w x r_i; w]``, grasp accelerations ``t_dot_i = G_i^T xdd +
+        [w x (w x r_i); 0]``; ``kin`` is :meth:`kinematics` at ``state``. ``J t_dot + eta =
+        H (a_s - (mu - m2) H^T t_dot) + body and point-mass terms``, the terms of
+        ``platform_dynamics`` (body plus six legs).
         """
-        R_WP, rho, s, lengths, H = kin
-        w = state.w_W
+        n = self.n
+        R_WP, s_rho, lengths, H = kin
+        rho = s_rho[:, 6:]
+        s = s_rho[:, :6]
+        w, alpha = state.w_W, xdd[3:]
         wx, wy, wz = w.tolist()
+        ax, ay, az, bx, by, bz = xdd.tolist()
+        vx, vy, vz = state.v_W.tolist()
         ww = wx * wx + wy * wy + wz * wz
-        v = state.v_W + _cross(w, r_W)  # (N, 3) grasp point velocities
-        g = self.gravity
-        tw = np.concatenate((v, np.broadcast_to(w, v.shape)), axis=1)  # (N, 6)
+        # u @ maps[:, :3] = w x u; r @ maps[:, 3:6] = alpha x r + w (w.r) - |w|^2 r;
+        # u @ maps[:, 6:] = alpha x u
+        maps = np.array(
+            [
+                [0.0, wz, -wy, wx * wx - ww, bz + wx * wy, wx * wz - by, 0.0, bz, -by],
+                [-wz, 0.0, wx, wy * wx - bz, wy * wy - ww, bx + wy * wz, -bz, 0.0, bx],
+                [wy, -wx, 0.0, by + wz * wx, wz * wy - bx, wz * wz - ww, by, -bx, 0.0],
+            ]
+        )
+        WT = maps[:, :3]
+        # vectors of each platform as columns [w, alpha, v_i, acc_i, -g_i] (N, 3, 5) and as one
+        # row [v_i, acc_i, -g_i] (N, 9); v_i, acc_i: velocity, acceleration of the grasp point
+        cols, row = self.columns, self.row
+        row[:, :6] = r_W @ maps[:, :6] + np.array([vx, vy, vz, ax, ay, az])
+        cols[:, :, 0] = w
+        cols[:, :, 1] = alpha
+        cols[:, :, 2:4] = row[:, :6].reshape(n, 2, 3).transpose(0, 2, 1)
+        v = row[:, :3]
 
+        # ---- per leg (N, 6) ----
+        dots = np.matmul(s_rho, cols)  # s_k, rho_k . [w, alpha, v, acc, -g]
+        # [l_dot, H^T t_dot] = s.[v, acc] + (rho x s).[w, alpha]
+        lh = dots[:, :6, 2:4].transpose(0, 2, 1) + np.matmul(cols[0, :, :2].T, H[:, 3:])
+        l_dot, ht = lh[:, 0], lh[:, 1]
         inv_l = 1.0 / lengths
         inv_l2 = inv_l * inv_l
-        l_dot = np.matmul(tw[:, None, :], H)[:, 0, :]  # H^T t, (N, 6)
-        w_hat_T = np.array([[0.0, wz, -wy], [-wz, 0.0, wx], [wy, -wx, 0.0]])
-        v_a = rho @ w_hat_T + v[:, None, :]  # v + w x rho
-        perp_sq = (v_a * v_a).sum(axis=2) - l_dot * l_dot
-        sw = s @ w
-        sg = np.matmul(s, g[:, :, None])[:, :, 0]
-        rw = rho @ w
-        s_cen = sw * rw - ww * (s * rho).sum(axis=2)  # s . (w x (w x rho))
+        v_a = rho @ WT + v[:, None, :]  # v + w x rho_k
+        perp_sq = (v_a * v_a) @ _ONES3 - l_dot * l_dot  # l^2 |w_L|^2
+        rw = dots[:, 6:, 0]
+        s_cen = dots[:, :6, 0] * rw - ww * ((s * rho) @ _ONES3)  # s . (w x (w x rho))
         mu_m2 = (self.b1 + self.b2 * inv_l) * inv_l
         mu = mu_m2 + self.m2
         kappa_m2 = self.b3 * inv_l
-        c_va = -(self.b1 + 2.0 * self.b2 * inv_l) * l_dot * inv_l2
-        a_s = self.m2e2 * perp_sq * inv_l2 + kappa_m2 * sg - mu_m2 * s_cen - c_va * l_dot
-        weights = np.stack((mu, c_va, kappa_m2 + self.m2, mu * rw, c_va * rw), axis=1)
-        sums_rho = np.matmul(weights, rho)  # (N, 5, 3)
-        h_mu, h_c, h_k, s_mu_w, s_c_w = (sums_rho[:, j] for j in range(5))
-        sums = np.matmul(weights[:, :3], self.ones_rsq)  # (N, 3, 2)
-        mu_sum, mu_rsq = sums[:, 0, 0:1], sums[:, 0, 1:2]
-        c_sum, c_rsq = sums[:, 1, 0:1], sums[:, 1, 1:2]
-        kappa_sum = sums[:, 2, 0:1]
+        c_va = (self.neg_b1 + self.neg_2b2 * inv_l) * l_dot * inv_l2
+        a_s = (
+            self.m2e2 * perp_sq * inv_l2 - kappa_m2 * dots[:, :6, 4] - mu_m2 * s_cen - c_va * l_dot
+        )
+        legs_sum = np.matmul(H, (a_s - mu_m2 * ht)[:, :, None])[:, :, 0]
+        weights = np.concatenate(
+            (c_va, mu, kappa_m2 + self.m2, mu * rw, c_va * rw + mu * dots[:, 6:, 1]), axis=1
+        ).reshape(n, 5, 6)
+        # sum c rho, mu rho, kappa rho, S_mu w, S_c w + sum mu (rho.alpha) rho
+        h = np.matmul(weights, rho)
+        sums = np.matmul(weights[:, :3], self.ones_rsq)  # [sum c, mu, kappa] x [1, |rho|^2]
 
-        m = self.mass[:, None]
-        c = np.matmul(R_WP, self.com_P[:, :, None])[:, :, 0]  # (N, 3) body CoM offset
+        # ---- body and totals (N, 3) ----
+        c = np.matmul(R_WP, self.com_P)[:, :, 0]
         i_ref = np.matmul(np.matmul(R_WP, self.inertia_ref_P), R_WP.transpose(0, 2, 1))
-        wc = c @ w
-        cc = (c * c).sum(axis=1)
-        # I_c w - S_mu w, with I_c w = I_ref w - m (|c|^2 w - c (c.w))
-        i_w = (i_ref @ w) - m * (cc[:, None] * w - c * wc[:, None]) - s_mu_w
-        f = m * c + h_mu
-        wf = f @ w
-        force = wf[:, None] * w - ww * f + _cross(w, h_c) + c_sum * v - (m + kappa_sum) * g
-        torque = (
-            _cross(w, i_w)
-            + c_rsq * w
-            - s_c_w
-            + _cross(h_c, v)
-            - _cross(h_k, g)
-            + m * (wc[:, None] * _cross(c, w) - _cross(c, g))
-        )
-        eta = np.matmul(H, a_s[:, :, None])[:, :, 0] + np.concatenate((force, torque), axis=1)
-
-        # J t_dot = block t_dot - H (mu_m2 * H^T t_dot), block = body plus point masses mu_k
-        a, alpha = t_dot[:, :3], t_dot[:, 3:]
-        mt = m + mu_sum
-        ht = np.matmul(t_dot[:, None, :], H)[:, 0, :]  # H^T t_dot
-        rho_alpha = np.matmul(rho, alpha[:, :, None])[:, :, 0]  # (N, 6)
-        inertia_alpha = (
-            np.matmul(i_ref, alpha[:, :, None])[:, :, 0]
-            - np.matmul((mu * rho_alpha)[:, None, :], rho)[:, 0, :]
-            + mu_rsq * alpha
-        )
-        block = np.concatenate((mt * a + _cross(alpha, f), _cross(f, a) + inertia_alpha), axis=1)
-        J_t = block - np.matmul(H, (mu_m2 * ht)[:, :, None])[:, :, 0]
-        out: FloatArray = J_t + eta
+        i_wa = np.matmul(i_ref, cols[:, :, :2])  # [I_ref w, I_ref alpha]
+        mc = self.mass * c
+        f = mc + h[:, 1]
+        # [w x (w x f + h_c), w x (I_ref w - S_mu w)]
+        q = np.concatenate((f @ WT + h[:, 0], i_wa[:, :, 0] - h[:, 3]), axis=1)
+        w_cross = (q.reshape(n, 2, 3) @ WT).reshape(n, 6)
+        # [hat(h_c) | hat(f) | hat(m c + h_kappa)] [v; acc; -g]
+        hats = (np.concatenate((h[:, 0], f, mc + h[:, 2]), axis=1) @ _HAT_TRIPLE).reshape(n, 3, 9)
+        # force: c v + (m + mu) acc - (m + kappa) g + alpha x f (+ w_cross, legs_sum)
+        force = np.matmul(cols[:, :, 2:], (sums[:, :, 0] + self.mass_0mm)[:, :, None])[:, :, 0]
+        force += f @ maps[:, 6:]
+        # torque: (sum c |rho|^2) w + (sum mu |rho|^2) alpha + h_c x v + f x acc
+        # - (m c + h_kappa) x g + I_ref alpha - S_c w - sum mu (rho.alpha) rho (+ w_cross, ...)
+        torque = np.matmul(cols[:, :, :2], sums[:, :2, 1:2])[:, :, 0]
+        torque += np.matmul(hats, row[:, :, None])[:, :, 0] + i_wa[:, :, 1] - h[:, 4]
+        out: FloatArray = w_cross + np.concatenate((force, torque), axis=1) + legs_sum
         return out

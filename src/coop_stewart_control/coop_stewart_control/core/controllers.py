@@ -234,9 +234,9 @@ class PositionController:
         r_W = b.grasp_points(R)
         G = b.grasp_map(r_W)
         kin = b.kinematics(state, r_W)
-        H_b = kin[4]
-        t_dot_d = b.grasp_accelerations(state, r_W, v_cmd)  # G^T v + Gdot^T xd, per grasp
-        platform_wrench = b.wrenches(state, r_W, kin, t_dot_d).reshape(-1)  # J t_dot_d + eta
+        H_b = kin.H
+        # J t_dot_d + eta of every platform, t_dot_d = G^T v_cmd + Gdot^T xd
+        platform_wrench = b.wrenches(state, r_W, kin, v_cmd).reshape(-1)
         wrench = _object_wrench_unchecked(theta, R, w, v_cmd, self.gravity_W)
         if self.law == "paper":
             F = _paper_law_unchecked(wrench, G, H_b, platform_wrench)
@@ -295,7 +295,7 @@ class InternalForceController:
             dt = as_finite_scalar("dt", dt, minimum=0.0)
             y_O = np.asarray(self.state.y_O, dtype=np.float64)
             self.state, out = _internal_force_step_unchecked(y_O, cfg, meas, R, P, Fd_W, dt)
-        F = _solve_each(b.kinematics(state, r_W)[4], out)  # H_i^-1 out_i
+        F = _solve_each(b.kinematics(state, r_W).H, out)  # H_i^-1 out_i
         return InternalOutput(F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=P)
 
 

@@ -27,7 +27,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import ControlError, as_finite_array, as_finite_scalar
-from .regressor import N_PARAMS, _regressor_unchecked, regressor
+from .regressor import N_PARAMS, _object_wrench_theta, regressor
 from .trajectory import PathSample
 
 __all__ = [
@@ -177,8 +177,7 @@ def _object_wrench_unchecked(
     g: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """:func:`object_wrench_demand` on checked float64 inputs (hot path)."""
-    out: NDArray[np.float64] = _regressor_unchecked(R, w, vc[:3], vc[3:], g) @ th
-    return out
+    return _object_wrench_theta(th, R, w, vc, g)
 
 
 def _platform_terms(

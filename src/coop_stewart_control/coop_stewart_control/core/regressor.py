@@ -96,16 +96,68 @@ def _regressor_unchecked(
     wd_W: NDArray[np.float64],
     g_W: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """:func:`regressor` on float64 arrays of the right shapes (not checked: hot path)."""
-    R_T = R_WB.T
-    w_B = R_T @ w_W
-    wd_B = R_T @ wd_W
-    x, y, z = w_B.tolist()
-    hat_w = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    """:func:`regressor` on float64 arrays of the right shapes (not checked: hot path).
+
+    ``Y[3:, 1:] = R (L(w_dot_B) + [w_B]x L(w_B))`` with the (3, 6) bracket written out.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_WB.tolist()
+    wx, wy, wz = w_W.tolist()
+    dx, dy, dz = wd_W.tolist()
+    # body-frame rates R^T w, R^T w_dot
+    a1 = r00 * wx + r10 * wy + r20 * wz
+    a2 = r01 * wx + r11 * wy + r21 * wz
+    a3 = r02 * wx + r12 * wy + r22 * wz
+    d1 = r00 * dx + r10 * dy + r20 * dz
+    d2 = r01 * dx + r11 * dy + r21 * dz
+    d3 = r02 * dx + r12 * dy + r22 * dz
+    bracket = np.array(
+        [
+            [d1, d2 - a3 * a1, d3 + a2 * a1, -a3 * a2, a2 * a2 - a3 * a3, a2 * a3],
+            [a3 * a1, d1 + a3 * a2, a3 * a3 - a1 * a1, d2, d3 - a1 * a2, -a1 * a3],
+            [-a2 * a1, a1 * a1 - a2 * a2, d1 - a2 * a3, a1 * a2, d2 + a1 * a3, d3],
+        ]
+    )
     Y = np.zeros((6, N_PARAMS))
     Y[:3, 0] = a_W - g_W
-    Y[3:, 1:] = R_WB @ (_inertia_L_unchecked(wd_B) + hat_w @ _inertia_L_unchecked(w_B))
+    Y[3:, 1:] = R_WB @ bracket
     return Y
+
+
+def _object_wrench_theta(
+    theta: NDArray[np.float64],
+    R_WB: NDArray[np.float64],
+    w_W: NDArray[np.float64],
+    xdd: NDArray[np.float64],
+    g_W: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """``Y(R, w, xdd) theta = [m (a - g); R (I_b w_dot_B + w_B x I_b w_B)]`` (6,) directly."""
+    m, ixx, ixy, ixz, iyy, iyz, izz = theta.tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_WB.tolist()
+    wx, wy, wz = w_W.tolist()
+    ax, ay, az, dx, dy, dz = xdd.tolist()
+    gx, gy, gz = g_W.tolist()
+    a1 = r00 * wx + r10 * wy + r20 * wz
+    a2 = r01 * wx + r11 * wy + r21 * wz
+    a3 = r02 * wx + r12 * wy + r22 * wz
+    d1 = r00 * dx + r10 * dy + r20 * dz
+    d2 = r01 * dx + r11 * dy + r21 * dz
+    d3 = r02 * dx + r12 * dy + r22 * dz
+    h1 = ixx * a1 + ixy * a2 + ixz * a3  # I_b w_B
+    h2 = ixy * a1 + iyy * a2 + iyz * a3
+    h3 = ixz * a1 + iyz * a2 + izz * a3
+    t1 = ixx * d1 + ixy * d2 + ixz * d3 + (a2 * h3 - a3 * h2)
+    t2 = ixy * d1 + iyy * d2 + iyz * d3 + (a3 * h1 - a1 * h3)
+    t3 = ixz * d1 + iyz * d2 + izz * d3 + (a1 * h2 - a2 * h1)
+    return np.array(
+        [
+            m * (ax - gx),
+            m * (ay - gy),
+            m * (az - gz),
+            r00 * t1 + r01 * t2 + r02 * t3,
+            r10 * t1 + r11 * t2 + r12 * t3,
+            r20 * t1 + r21 * t2 + r22 * t3,
+        ]
+    )
 
 
 def regressor_momentum(R: ArrayLike, w: ArrayLike, p_dot: ArrayLike) -> NDArray[np.float64]:

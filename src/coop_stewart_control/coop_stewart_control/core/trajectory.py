@@ -10,7 +10,7 @@ to describe the desired path (PHYSICS.md section 4): ``R = Rz(alpha) Ry(beta) Rx
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -236,10 +236,10 @@ class MultisinePath:
     def sample(self, t: float) -> PathSample:
         """Desired object state at time ``t`` [s]."""
         q, qd, qdd = self.coordinates(t)
-        # A non-finite t (or an overflow) is reported by PathSample's own checks.
         if not math.isfinite(float(q.sum() + qd.sum() + qdd.sum())):
-            return _sample_from(q, qd, qdd, PathSample)
-        return _sample_from(q, qd, qdd, PathSample._trusted)
+            # a non-finite t (or an overflow): PathSample's own checks name the entry
+            return _sample_checked(q, qd, qdd)
+        return _sample_trusted(q.tolist(), qd.tolist(), qdd.tolist())
 
 
 def _row_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -247,11 +247,8 @@ def _row_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
-def _sample_from(
-    q: NDArray[np.float64],
-    qd: NDArray[np.float64],
-    qdd: NDArray[np.float64],
-    make: Callable[..., PathSample],
+def _sample_checked(
+    q: NDArray[np.float64], qd: NDArray[np.float64], qdd: NDArray[np.float64]
 ) -> PathSample:
     alpha, beta, gamma = q[3], q[4], q[5]
     # Euler rates in the order T expects: [gamma_dot, beta_dot, alpha_dot].
@@ -259,11 +256,42 @@ def _sample_from(
     rate_dot = qdd[[5, 4, 3]]
     T = euler_rate_matrix_zyx(alpha, beta)
     T_dot = euler_rate_matrix_zyx_dot(alpha, beta, qd[3], qd[4])
-    return make(
-        p=q[:3].copy(),
-        v=qd[:3].copy(),
-        a=qdd[:3].copy(),
+    return PathSample(
+        p=q[:3],
+        v=qd[:3],
+        a=qdd[:3],
         R=rot_zyx(alpha, beta, gamma),
         w=T @ rate,
         w_dot=T @ rate_dot + T_dot @ rate,
+    )
+
+
+def _sample_trusted(q: list[float], qd: list[float], qdd: list[float]) -> PathSample:
+    """The sample from finite coordinates, written out in scalars (same formulas as
+    ``rot_zyx``, ``euler_rate_matrix_zyx`` and ``euler_rate_matrix_zyx_dot``)."""
+    alpha, beta, gamma = q[3], q[4], q[5]
+    ad, bd, gd = qd[3], qd[4], qd[5]
+    add, bdd, gdd = qdd[3], qdd[4], qdd[5]
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    cb, sb = math.cos(beta), math.sin(beta)
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    R = np.array(
+        [
+            [ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg],
+            [sa * cb, sa * sb * sg + ca * cg, sa * sb * cg - ca * sg],
+            [-sb, cb * sg, cb * cg],
+        ]
+    )
+    # w = T [gd, bd, ad], T = [[ca cb, -sa, 0], [sa cb, ca, 0], [-sb, 0, 1]]
+    w = np.array([ca * cb * gd - sa * bd, sa * cb * gd + ca * bd, -sb * gd + ad])
+    # w_dot = T [gdd, bdd, add] + T_dot [gd, bd, ad]
+    w_dot = np.array(
+        [
+            ca * cb * gdd - sa * bdd + (-sa * cb * ad - ca * sb * bd) * gd - ca * ad * bd,
+            sa * cb * gdd + ca * bdd + (ca * cb * ad - sa * sb * bd) * gd - sa * ad * bd,
+            -sb * gdd + add - cb * bd * gd,
+        ]
+    )
+    return PathSample._trusted(
+        p=np.array(q[:3]), v=np.array(qd[:3]), a=np.array(qdd[:3]), R=R, w=w, w_dot=w_dot
     )

@@ -9,7 +9,8 @@ the CoM, and ``G^T xd`` stacks the grasp twists ``t_i = [p_dot + w x r_i; w]``.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import functools
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -42,26 +43,40 @@ def grasp_map(r_W: ArrayLike) -> FloatArray:
         ModelError: if ``r_W`` is not of shape (N, 3) with N >= 2.
     """
     r = _grasp_points(r_W)
-    n = r.shape[0]
-    G = np.zeros((6, 6 * n))
-    for i in range(n):
-        x, y, z = r[i].tolist()
-        c = 6 * i
-        G[0, c] = G[1, c + 1] = G[2, c + 2] = 1.0
-        G[3, c + 3] = G[4, c + 4] = G[5, c + 5] = 1.0
-        G[3:, c : c + 3] = ((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
-    return G
+    g0: list[float] = []
+    g1: list[float] = []
+    g2: list[float] = []
+    g3: list[float] = []
+    g4: list[float] = []
+    g5: list[float] = []
+    for x, y, z in r.tolist():
+        g0 += (1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        g1 += (0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+        g2 += (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+        g3 += (0.0, -z, y, 1.0, 0.0, 0.0)
+        g4 += (z, 0.0, -x, 0.0, 1.0, 0.0)
+        g5 += (-y, x, 0.0, 0.0, 0.0, 1.0)
+    return np.array(g0 + g1 + g2 + g3 + g4 + g5).reshape(6, -1)
 
 
 def grasp_velocity_bias(r_W: ArrayLike, w_W: ArrayLike) -> FloatArray:
     """``d/dt(G^T) xd`` (6N,): stacked ``[w x (w x r_i); 0]``, so ``t_dot = G^T xdd + this``."""
     r = _grasp_points(r_W)
-    w = np.asarray(w_W, dtype=np.float64).reshape(3)
-    cen = w * (r @ w)[:, None] - float(w @ w) * r  # w x (w x r) = w (w.r) - |w|^2 r
-    out = np.zeros((r.shape[0], 6))
-    out[:, :3] = cen
-    result: FloatArray = out.reshape(-1)
-    return result
+    wx, wy, wz = np.asarray(w_W, dtype=np.float64).reshape(3).tolist()
+    ww = wx * wx + wy * wy + wz * wz
+    out: list[float] = []
+    for x, y, z in r.tolist():
+        rw = x * wx + y * wy + z * wz
+        out += (wx * rw - ww * x, wy * rw - ww * y, wz * rw - ww * z, 0.0, 0.0, 0.0)
+    return np.array(out)  # w x (w x r) = w (w.r) - |w|^2 r
+
+
+@functools.lru_cache(maxsize=16)
+def _inverse_weights(n: int, length_scale_m: float) -> FloatArray:
+    """Diagonal of ``W^-1`` for n grasps (read-only)."""
+    w_inv = np.tile(np.repeat([1.0, length_scale_m**2], 3), n)
+    w_inv.setflags(write=False)
+    return w_inv
 
 
 def weighted_pinv(G: ArrayLike, length_scale_m: float = 1.0) -> FloatArray:
@@ -79,11 +94,8 @@ def weighted_pinv(G: ArrayLike, length_scale_m: float = 1.0) -> FloatArray:
         raise ModelError(f"G: shape {g.shape} does not match required shape (6, 6N), N >= 2")
     if not length_scale_m > 0.0:
         raise ModelError(f"length_scale_m: value {length_scale_m} violates limit > 0")
-    n = g.shape[1] // 6
-    w_inv = np.tile(np.repeat([1.0, length_scale_m**2], 3), n)  # diagonal of W^-1
-    gw = g * w_inv  # G W^-1
-    result: FloatArray = np.linalg.solve(gw @ g.T, gw).T
-    return result
+    gw: FloatArray = g * _inverse_weights(g.shape[1] // 6, float(length_scale_m))  # G W^-1
+    return cast(FloatArray, np.linalg.solve(gw @ g.T, gw).T)
 
 
 def internal_projector(G: ArrayLike, G_pinv: ArrayLike) -> FloatArray:

@@ -13,13 +13,14 @@ R stays on SO(3) to round-off because it is only ever multiplied by exact rotati
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ModelError
-from .so3 import exp_so3
+from .so3 import _exp_rows
 
 __all__ = ["ObjectState", "integrate_step"]
 
@@ -33,7 +34,7 @@ def _vector(name: str, value: ArrayLike, shape: tuple[int, ...]) -> FloatArray:
     arr = np.array(value, dtype=np.float64)
     if arr.shape != shape:
         raise ModelError(f"{name}: shape {arr.shape} does not match required shape {shape}")
-    if not np.all(np.isfinite(arr)):
+    if not all(map(math.isfinite, arr.reshape(-1).tolist())):
         raise ModelError(f"{name}: value {arr.tolist()} is not finite")
     arr.setflags(write=False)
     return arr
@@ -49,6 +50,8 @@ class ObjectState:
         v_W: (3,) CoM velocity [m/s].
         w_W: (3,) angular velocity [rad/s].
 
+    All four arrays are read-only.
+
     Raises:
         ModelError: on wrong shapes, non-finite entries, or ``R_WO`` not a rotation within
             ``ROTATION_TOL``.
@@ -58,12 +61,27 @@ class ObjectState:
     R_WO: FloatArray
     v_W: FloatArray
     w_W: FloatArray
+    #: ``as_vector()`` as python floats, kept by the unchecked constructor of integrate_step
+    _x: tuple[float, ...] | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "p_W", _vector("p_W", self.p_W, (3,)))
         R = _vector("R_WO", self.R_WO, (3, 3))
-        ortho = float(np.max(np.abs(R @ R.T - np.eye(3))))
-        det = float(np.linalg.det(R))
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        # max |R R^T - I| over its entries (symmetric, so the upper triangle) and det R
+        ortho = max(
+            abs(r00 * r00 + r01 * r01 + r02 * r02 - 1.0),
+            abs(r10 * r10 + r11 * r11 + r12 * r12 - 1.0),
+            abs(r20 * r20 + r21 * r21 + r22 * r22 - 1.0),
+            abs(r00 * r10 + r01 * r11 + r02 * r12),
+            abs(r00 * r20 + r01 * r21 + r02 * r22),
+            abs(r10 * r20 + r11 * r21 + r12 * r22),
+        )
+        det = (
+            r00 * (r11 * r22 - r12 * r21)
+            - r01 * (r10 * r22 - r12 * r20)
+            + r02 * (r10 * r21 - r11 * r20)
+        )
         if ortho > ROTATION_TOL or abs(det - 1.0) > ROTATION_TOL:
             raise ModelError(
                 f"R_WO: orthonormality error {ortho:.3e}, det {det:.12g} violate limit "
@@ -72,6 +90,20 @@ class ObjectState:
         object.__setattr__(self, "R_WO", R)
         object.__setattr__(self, "v_W", _vector("v_W", self.v_W, (3,)))
         object.__setattr__(self, "w_W", _vector("w_W", self.w_W, (3,)))
+
+    @classmethod
+    def _unchecked(cls, x: tuple[float, ...]) -> ObjectState:
+        """State from ``x = [p, R row-major, v, w]`` (18 python floats) without validation.
+
+        For results that are valid by construction (:func:`integrate_step`).
+        """
+        buf = np.array(x)
+        buf.flags.writeable = False
+        state = object.__new__(cls)
+        state.__dict__.update(
+            p_W=buf[:3], R_WO=buf[3:12].reshape(3, 3), v_W=buf[12:15], w_W=buf[15:], _x=x
+        )
+        return state
 
     @property
     def xd(self) -> FloatArray:
@@ -92,16 +124,49 @@ class ObjectState:
 def integrate_step(state: ObjectState, xdd: ArrayLike, dt: float) -> ObjectState:
     """Advance ``state`` by ``dt`` [s] with the acceleration ``xdd = [p_ddot; w_dot]`` (world).
 
-    Semi-implicit Euler on SO(3), see the module docstring.
+    Semi-implicit Euler on SO(3), see the module docstring. The new rotation is an exact
+    rotation times ``R_k``, so the result skips the validation of :class:`ObjectState`.
 
     Raises:
         ModelError: if ``dt`` is not positive and finite or ``xdd`` not a finite (6,) array.
     """
-    if not (np.isfinite(dt) and dt > 0.0):
+    if not (math.isfinite(dt) and dt > 0.0):
         raise ModelError(f"dt: value {dt} violates limit > 0 (finite)")
     a = np.asarray(xdd, dtype=np.float64)
-    if a.shape != (6,) or not np.all(np.isfinite(a)):
-        raise ModelError(f"xdd: shape {a.shape} / value {a.tolist()} is not a finite (6,) array")
-    v = state.v_W + dt * a[:3]
-    w = state.w_W + dt * a[3:]
-    return ObjectState(p_W=state.p_W + dt * v, R_WO=exp_so3(dt * w) @ state.R_WO, v_W=v, w_W=w)
+    acc: list[float] = a.tolist()
+    if a.shape != (6,) or not all(map(math.isfinite, acc)):
+        raise ModelError(f"xdd: shape {a.shape} / value {acc} is not a finite (6,) array")
+    x = state._x
+    if x is None:
+        x = tuple(state.as_vector().tolist())
+    p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22, v0, v1, v2, w0, w1, w2 = x
+    ax, ay, az, bx, by, bz = acc
+    v0 += dt * ax
+    v1 += dt * ay
+    v2 += dt * az
+    w0 += dt * bx
+    w1 += dt * by
+    w2 += dt * bz
+    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = _exp_rows(dt * w0, dt * w1, dt * w2)
+    return ObjectState._unchecked(
+        (
+            p0 + dt * v0,
+            p1 + dt * v1,
+            p2 + dt * v2,
+            e00 * r00 + e01 * r10 + e02 * r20,  # exp(dt [w]x) R
+            e00 * r01 + e01 * r11 + e02 * r21,
+            e00 * r02 + e01 * r12 + e02 * r22,
+            e10 * r00 + e11 * r10 + e12 * r20,
+            e10 * r01 + e11 * r11 + e12 * r21,
+            e10 * r02 + e11 * r12 + e12 * r22,
+            e20 * r00 + e21 * r10 + e22 * r20,
+            e20 * r01 + e21 * r11 + e22 * r21,
+            e20 * r02 + e21 * r12 + e22 * r22,
+            v0,
+            v1,
+            v2,
+            w0,
+            w1,
+            w2,
+        )
+    )

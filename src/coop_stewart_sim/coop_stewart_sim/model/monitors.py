@@ -11,8 +11,8 @@ monitor (``name``)            value, unit                                 WARN /
                               ``min(l - l_min, l_max - l)``               / margin < 0
 ``base_cone`` (U joint)       largest leg angle to the base normal, deg   angle > limit - margin
 ``top_cone`` (S joint)        largest leg angle to the platform normal    / angle > limit
-``cond_H``                    cond(H), moment rows / platform radius      cond > ``warn`` / cond >
-                                                                          the model's ``cond_max``
+``cond_H``                    cond(H), moment rows / platform radius      cond > ``warn_fraction``
+                                                                          x / > ``cond_max``
 ``actuator_force``            largest leg force demand ``|F_m + F_f|``, N applied > continuous
                                                                           rating / demand > peak
                                                                           rating (clipped)
@@ -150,16 +150,15 @@ class ConeMonitor:
 
 @dataclass(frozen=True)
 class CondMonitor:
-    """ERROR when cond(H) exceeds the model's ``cond_max``, WARN above ``warn``."""
+    """ERROR when cond(H) exceeds the model's ``cond_max``, WARN above ``warn_fraction`` of it."""
 
     enabled: bool = True
     reaction: Reaction = "stop"
-    warn: float = 100.0
+    warn_fraction: float = 0.8
 
     def __post_init__(self) -> None:
         _check_reaction("cond_H", self.reaction)
-        if not (isinstance(self.warn, int | float) and math.isfinite(self.warn) and self.warn >= 1):
-            raise ModelError(f"cond_H.warn: value {self.warn!r} violates limit >= 1 (finite)")
+        _check_positive("cond_H.warn_fraction", self.warn_fraction, upper=1.0)
 
 
 @dataclass(frozen=True)
@@ -438,7 +437,7 @@ def check_workspace_limits(
         out.append(
             _event(
                 "cond_H", name, "", float(report.cond_H), model.cond_max,
-                min(c3.warn, model.cond_max), "", c3.reaction,
+                c3.warn_fraction * model.cond_max, "", c3.reaction,
             )
         )  # fmt: skip
     return out

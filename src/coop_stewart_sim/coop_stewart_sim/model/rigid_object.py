@@ -99,6 +99,37 @@ def object_from_theta(theta: ArrayLike) -> ObjectModel:
     return ObjectModel(mass=m, inertia_B=inertia)
 
 
+def _object_terms_scalars(
+    model: ObjectModel, R_WO: ArrayLike, w_W: ArrayLike, gravity_W: ArrayLike
+) -> tuple[float, tuple[float, float, float, float, float, float], list[float]]:
+    """:func:`object_terms` as python floats: ``m``, ``I_w`` as (xx, xy, xz, yy, yz, zz), ``n``."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R_WO, dtype=np.float64).tolist()
+    wx, wy, wz = np.asarray(w_W, dtype=np.float64).tolist()
+    gx, gy, gz = np.asarray(gravity_W, dtype=np.float64).tolist()
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = model.inertia_B.tolist()
+    m = model.mass
+    t00 = r00 * a00 + r01 * a10 + r02 * a20  # T = R I_b
+    t01 = r00 * a01 + r01 * a11 + r02 * a21
+    t02 = r00 * a02 + r01 * a12 + r02 * a22
+    t10 = r10 * a00 + r11 * a10 + r12 * a20
+    t11 = r10 * a01 + r11 * a11 + r12 * a21
+    t12 = r10 * a02 + r11 * a12 + r12 * a22
+    t20 = r20 * a00 + r21 * a10 + r22 * a20
+    t21 = r20 * a01 + r21 * a11 + r22 * a21
+    t22 = r20 * a02 + r21 * a12 + r22 * a22
+    i00 = t00 * r00 + t01 * r01 + t02 * r02  # I_w = T R^T (symmetric)
+    i01 = t00 * r10 + t01 * r11 + t02 * r12
+    i02 = t00 * r20 + t01 * r21 + t02 * r22
+    i11 = t10 * r10 + t11 * r11 + t12 * r12
+    i12 = t10 * r20 + t11 * r21 + t12 * r22
+    i22 = t20 * r20 + t21 * r21 + t22 * r22
+    ix = i00 * wx + i01 * wy + i02 * wz
+    iy = i01 * wx + i11 * wy + i12 * wz
+    iz = i02 * wx + i12 * wy + i22 * wz
+    n = [-m * gx, -m * gy, -m * gz, wy * iz - wz * iy, wz * ix - wx * iz, wx * iy - wy * ix]
+    return m, (i00, i01, i02, i11, i12, i22), n
+
+
 def object_terms(
     model: ObjectModel, R_WO: ArrayLike, w_W: ArrayLike, gravity_W: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
@@ -106,20 +137,18 @@ def object_terms(
 
     ``M xdd + n = G F_e``.
     """
-    R = np.asarray(R_WO, dtype=np.float64)
-    w = np.asarray(w_W, dtype=np.float64)
-    i_w = R @ model.inertia_B @ R.T
-    M = np.zeros((6, 6))
-    M[0, 0] = M[1, 1] = M[2, 2] = model.mass
-    M[3:, 3:] = i_w
-    iw = i_w @ w
-    wx, wy, wz = w.tolist()
-    n = np.empty(6)
-    n[:3] = -model.mass * np.asarray(gravity_W, dtype=np.float64)
-    n[3] = wy * iw[2] - wz * iw[1]
-    n[4] = wz * iw[0] - wx * iw[2]
-    n[5] = wx * iw[1] - wy * iw[0]
-    return M, n
+    m, (i00, i01, i02, i11, i12, i22), n = _object_terms_scalars(model, R_WO, w_W, gravity_W)
+    # fmt: off
+    M = np.array([
+        m, 0.0, 0.0, 0.0, 0.0, 0.0,
+        0.0, m, 0.0, 0.0, 0.0, 0.0,
+        0.0, 0.0, m, 0.0, 0.0, 0.0,
+        0.0, 0.0, 0.0, i00, i01, i02,
+        0.0, 0.0, 0.0, i01, i11, i12,
+        0.0, 0.0, 0.0, i02, i12, i22,
+    ]).reshape(6, 6)
+    # fmt: on
+    return M, np.array(n)
 
 
 def newton_euler_wrench(

@@ -273,13 +273,18 @@ class LockstepNode(Node):
         try:
             step, value = convert(msg)
             self.gate.put(topic, step, value)
-            while self.outcome is None and (values := self.gate.pop()) is not None:
-                self._t_in = time.monotonic_ns()
-                self.on_step(self.gate.k - 1, values)
-                self._waiting_since = time.monotonic()
-        except (ValueError, np.linalg.LinAlgError, LockstepError) as exc:
-            k = self.gate.k
-            self.fault(f"step {k} (t = {k * self.dt:.3f} s): {exc}")
+        except (ValueError, LockstepError) as exc:
+            self.fault(f"input {topic}: {exc}")
+            return
+        while self.outcome is None and (values := self.gate.pop()) is not None:
+            k = self.gate.k - 1
+            self._t_in = time.monotonic_ns()
+            try:
+                self.on_step(k, values)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                self.fault(f"step {k} (t = {k * self.dt:.3f} s): {exc}")
+                return
+            self._waiting_since = time.monotonic()
 
     def unmatched(self) -> list[str]:
         """Per-step publishers and inputs that have not yet matched all their peers."""
@@ -352,7 +357,7 @@ class LockstepNode(Node):
             return
         print(f"coop {self.label}: FAULT: {message}", file=sys.stderr, flush=True)
         self.outcome, self.exit_code = "FAULT", EXIT_FAULT
-        self.status(RunStatus.FAULT, f"{self.label}: {message}")
+        self.status(RunStatus.FAULT, message)
 
     def stop(self, message: str) -> None:
         if self.outcome is not None:
