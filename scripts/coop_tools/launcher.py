@@ -285,7 +285,7 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
         ScenarioError: the scenario does not load or its path is infeasible (nothing started).
         LaunchError: an unknown node or parameter (nothing started).
     """
-    from coop_stewart_control import build
+    import coop_stewart_control.build as build
 
     scenario_file = resolve_scenario_path(opts.scenario).resolve()
     scn = load_scenario(scenario_file)

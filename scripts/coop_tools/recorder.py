@@ -69,6 +69,8 @@ POLL_S = 0.05
 DRAIN_QUIET_S = 0.2
 DRAIN_MAX_S = 3.0
 _NS_PER_S = 1_000_000_000
+#: The recorder gives up after this many step deadlines without any message.
+IDLE_STEPS = 3
 #: Topics that do not carry one message per step.
 NOT_PER_STEP = (tp.DIAGNOSTICS, tp.RUN_STATUS)
 
@@ -202,8 +204,9 @@ class Recorder(Node):
             limit = self.p["discovery_timeout_s"] + self.p["step_timeout_s"]
             if now - self._t_start > limit:
                 return f"FAULT: the run did not start within {limit:g} s"
-        elif now - self._last_msg > self.p["step_timeout_s"]:
-            return f"FAULT: no message for {self.p['step_timeout_s']:g} s"
+        elif now - self._last_msg > IDLE_STEPS * self.p["step_timeout_s"]:
+            # Longer than the nodes' own step deadline: their named FAULT comes first.
+            return f"FAULT: no message for {IDLE_STEPS * self.p['step_timeout_s']:g} s"
         return None
 
     def _status(self, state: int, message: str) -> None:

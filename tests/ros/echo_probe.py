@@ -3,8 +3,9 @@
 Subscribes to ``/platform1/grasp_wrench`` (WrenchStamped), ``/object/pose`` (PoseStamped) and
 ``/platform1/legs`` (JointState); once its subscriptions have matched their publishers it says
 so on ``/run_status`` (node ``observer``), so that the launcher's ``--wait-for observer`` holds
-step 0 until it listens. It stops when object_world reports the end of the run or after
-``--max-s``, and prints one JSON line: per topic, the stamps (ns) and frame ids received.
+step 0 until it listens. It stops when it has ``--steps`` messages of each topic, when
+object_world reports the end of the run, or after ``--max-s``, and prints one JSON line: per
+topic, the stamps (ns) and frame ids received.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ QUIET_S = 1.0
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--max-s", type=float, default=60.0)
+    ap.add_argument("--steps", type=int, default=0, help="stop once this many of each arrived")
     args = ap.parse_args()
     rclpy.init()
     node = rclpy.create_node(NAME)
@@ -85,6 +87,8 @@ def main() -> int:
                     status.publish(RunStatus(state=RunStatus.RUNNING, node=NAME, message="ready"))
                     announced = True
             if state["ended"] and now - max(state["ended"], state["last"]) > QUIET_S:
+                break
+            if args.steps and all(len(g["stamps"]) >= args.steps for g in got.values()):
                 break
         print(json.dumps(got), flush=True)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):

@@ -21,7 +21,14 @@ PROBE_DEADLINE_S = 90.0
 def test_standard_type_subscriber_gets_every_step_in_order(tmp_path: Path) -> None:
     env = coop_environment()  # the test session's ROS_DOMAIN_ID and loopback-only discovery
     probe = subprocess.Popen(
-        [sys.executable, str(HERE / "echo_probe.py"), "--max-s", str(PROBE_DEADLINE_S)],
+        [
+            sys.executable,
+            str(HERE / "echo_probe.py"),
+            "--max-s",
+            str(PROBE_DEADLINE_S),
+            "--steps",
+            str(round(DURATION_S * 1000)),
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -45,7 +52,7 @@ def test_standard_type_subscriber_gets_every_step_in_order(tmp_path: Path) -> No
         if probe.poll() is None:
             probe.kill()
             probe.wait(timeout=10)
-    assert res.exit_code == 0, res.failure
+    assert res.exit_code == 0, f"{res.failure}\nprobe: {err[-2000:]}"
     assert probe.returncode == 0, err[-2000:]
     got = json.loads(out.strip().splitlines()[-1])
     steps = round(DURATION_S * 1000)

@@ -340,3 +340,76 @@ def test_filtered_adaptation_converges() -> None:
     np.testing.assert_allclose(state.theta_hat, THETA_TRUE, rtol=0.0, atol=1e-4)
     with pytest.raises(ConfigError, match="regressor"):
         adaptation_step_filtered(state, AdaptationConfig(), Y1, Yg, np.zeros(6), dt)
+
+
+# --------------------------------------------------------------------------------------------
+# Fast per-step path
+# --------------------------------------------------------------------------------------------
+
+
+def _projection_reference(theta: np.ndarray, cfg: AdaptationConfig) -> np.ndarray:
+    """project_theta as specified: mass clip, eigvalsh test, project_inertia if inconsistent."""
+    th = np.array(theta, dtype=np.float64)
+    th[0] = min(max(th[0], cfg.mass_min), cfg.mass_max)
+    if not is_physically_consistent(th, eps=cfg.eps, mass_min=0.0):
+        p = project_inertia(inertia_from_theta(th), cfg.eps)
+        th[1:] = [p[0, 0], p[0, 1], p[0, 2], p[1, 1], p[1, 2], p[2, 2]]
+    return th
+
+
+@pytest.mark.unit
+def test_fast_projection_is_exactly_project_theta() -> None:
+    """The eigenvalue-free consistency test only skips work: results are bit for bit equal,
+    also right at the boundary of the consistent set and far outside it."""
+    from coop_stewart_control.core.adaptation import _project_theta_unchecked, _surely_consistent
+
+    rng = np.random.default_rng(400)
+    skipped = 0
+    for k in range(3000):
+        eps = (0.0, 1e-6, 1e-3, 0.5)[k % 4]
+        cfg = AdaptationConfig(mass_min=1.0, mass_max=500.0, eps=eps)
+        A = rng.normal(size=(3, 3))
+        scale = 10.0 ** rng.uniform(-3.0, 3.0)
+        S = A @ A.T
+        kind = k % 4
+        if kind == 0:  # second moment as inertia: often violates the triangle inequality
+            inertia = S * scale
+        elif kind == 1:  # consistent, a relative 1e-10 from a face
+            inertia = (np.trace(S) * np.eye(3) - S) * scale
+            inertia += rng.normal(scale=1e-10 * scale, size=(3, 3))
+        elif kind == 2:  # projected: a hair inside a face, where the estimate usually sits
+            inertia = inertia_from_theta(project_theta(_theta(100.0, S * scale), cfg))
+            inertia += rng.normal(scale=1e-11 * scale, size=(3, 3))
+        else:  # symmetric, indefinite
+            inertia = (A + A.T) * scale
+        theta = _theta(float(rng.uniform(-10.0, 600.0)), 0.5 * (inertia + inertia.T))
+        expected = project_theta(theta, cfg)
+        np.testing.assert_array_equal(expected, _projection_reference(theta, cfg))
+        np.testing.assert_array_equal(_project_theta_unchecked(theta.copy(), cfg), expected)
+        if _surely_consistent(*theta[1:].tolist(), eps):
+            skipped += 1
+            assert is_physically_consistent(expected, eps=eps)
+            np.testing.assert_array_equal(expected[1:], theta[1:])
+    assert skipped > 500  # the cheap test does decide most consistent cases
+    with pytest.raises(ValueError, match="theta"):
+        _project_theta_unchecked(np.array([np.nan, 1.0, 0, 0, 1.0, 0, 1.0]), AdaptationConfig())
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("law", ["gradient", "rls", "none"])
+def test_adaptation_step_shares_one_array_only_where_the_law_allows(law: str) -> None:
+    cfg = AdaptationConfig(law=law, gains=0.5, rls_forgetting=0.99, mass_min=1.0)  # type: ignore[arg-type]
+    rng = np.random.default_rng(401)
+    state = AdaptationState.initial([150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81], cfg)
+    for _ in range(50):
+        Y = regressor(
+            Rotation.random(random_state=rng).as_matrix(), *rng.normal(size=(3, 3)), GRAVITY_W
+        )
+        F = Y @ THETA_TRUE + rng.normal(scale=1.0, size=6)
+        new, E = adaptation_step(state, cfg, Y, F, 1e-3)
+        np.testing.assert_allclose(E, Y @ state.theta_hat - F, rtol=1e-14, atol=1e-10)
+        for arr in (new.theta_hat, new.theta_raw, new.cov):
+            assert not arr.flags.writeable
+        assert is_physically_consistent(new.theta_hat, eps=cfg.eps)
+        state = new
+    assert state.updates == (0 if law == "none" else 50)

@@ -132,3 +132,72 @@ def test_rotate_grasp_wrenches_is_blockwise() -> None:
 def test_config_validation_names_the_key(kwargs: dict[str, object], needle: str) -> None:
     with pytest.raises(ConfigError, match=needle):
         InternalForceConfig(**kwargs)  # type: ignore[arg-type]
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("n", [2, 3])
+def test_internal_force_controller_equals_the_public_functions(n: int) -> None:
+    """The controller's per-step fast path against its step composed of the public functions."""
+    import dataclasses
+
+    from coop_stewart_control.core.controllers import InternalForceController, grasp_geometry
+    from coop_stewart_sim.model.integrator import ObjectState
+    from coop_stewart_sim.model.plant import GraspedPlatform, platform_state_at_grasp
+    from coop_stewart_sim.model.platform import inverse_kinematics, reference_hexapod
+
+    rng = np.random.default_rng(300 + n)
+    gps = []
+    for i in range(n):
+        angle = 2.0 * np.pi * i / n
+        radial = 1.1 * np.array([np.sin(angle), -np.cos(angle), 0.0])
+        model = reference_hexapod(f"p{i}", radial + np.array([0.0, 0.0, -1.39]))
+        grasp = radial + np.array([0.0, 0.0, -0.1])
+        gps.append(GraspedPlatform(model=model, grasp_O=grasp, R_OG=np.eye(3)))
+    cfg = InternalForceConfig(
+        n_grasps=n, K_f=rng.uniform(0.0, 30.0, 6 * n), F_int_d_O=rng.normal(scale=200, size=6 * n)
+    )
+    ctrl = InternalForceController(gps, cfg, length_scale_m=0.7)
+    ref_state = InternalForceState.zeros(n)
+    dt = 1e-3
+    F_e = None
+    for k in range(30):
+        if k == 15:  # a grasp_offset fault reassigns the controller's grasps
+            moved = dataclasses.replace(gps[0], grasp_O=gps[0].grasp_O + np.array([0.01, 0, 0]))
+            ctrl.platforms = [moved, *ctrl.platforms[1:]]
+        R = Rotation.from_rotvec(rng.normal(scale=0.1, size=3)).as_matrix()
+        state = ObjectState(
+            np.array([0.0, 0.0, 1.0]) + rng.normal(scale=0.02, size=3), R, rng.normal(size=3),
+            rng.normal(size=3),
+        )  # fmt: skip
+        # reference: the previous implementation, public functions only
+        geo = grasp_geometry(ctrl.platforms, R, 0.7)
+        ref = geo.P @ rotate_grasp_wrenches(R, cfg.setpoint_O)
+        if F_e is None:
+            meas = np.zeros(6 * n)
+            out = geo.P @ rotate_grasp_wrenches(R, cfg.setpoint_O - cfg.gains * ref_state.y_O)
+        else:
+            meas = geo.P @ F_e
+            ref_state, out = internal_force_step(ref_state, cfg, meas, R, geo.P, dt)
+        H = []
+        for gp in ctrl.platforms:
+            p_i, R_WP, _, _ = platform_state_at_grasp(gp, state)
+            H.append(inverse_kinematics(gp.model, p_i, R_WP).H)
+        F = np.concatenate(
+            [np.linalg.solve(H_i, out[6 * i : 6 * i + 6]) for i, H_i in enumerate(H)]
+        )
+        got = ctrl.step(state, F_e, dt)
+        for name, want in (
+            ("F_internal", F), ("reference_W", ref), ("measured_W", meas), ("output_W", out),
+            ("P", geo.P),
+        ):  # fmt: skip
+            scale = max(1.0, float(np.max(np.abs(want))))
+            np.testing.assert_allclose(
+                getattr(got, name), want, rtol=0, atol=1e-12 * scale, err_msg=name
+            )
+        np.testing.assert_allclose(ctrl.state.y_O, ref_state.y_O, rtol=0, atol=1e-12)
+        assert not ctrl.state.y_O.flags.writeable
+        F_e = rng.normal(scale=300.0, size=6 * n)
+    with pytest.raises(ValueError, match="F_e_prev"):
+        ctrl.step(state, np.full(6 * n, np.nan), dt)
+    with pytest.raises(ValueError, match="dt"):
+        ctrl.step(state, np.zeros(6 * n), -1.0)

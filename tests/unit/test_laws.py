@@ -390,3 +390,283 @@ def test_core_never_imports_rclpy() -> None:
             elif isinstance(node, ast.ImportFrom) and node.module is not None:
                 names = [node.module]
             assert not any(n.split(".")[0] == "rclpy" for n in names), f"{path.name}: {names}"
+
+
+# ------------------------------------------------------------------------------------------
+# Fast per-step path: closed forms and the controllers' platform model against the references
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_min_norm_leg_forces_is_the_pseudo_inverse(n: int) -> None:
+    rng = np.random.default_rng(100 + n)
+    for _ in range(5):
+        sc = make_scene(rng, n)
+        v = rng.normal(size=6)
+        F = paper_law(sc.theta, sc.R, sc.w, v, GRAVITY_W, **plant_kwargs(sc))  # type: ignore[arg-type]
+        B = sc.G @ sc.Hbig()
+        rhs = sc.M_c() @ v + sc.h_c()
+        expected = np.linalg.pinv(B) @ rhs
+        np.testing.assert_allclose(F, expected, rtol=0.0, atol=1e-11 * np.max(np.abs(expected)))
+
+
+@pytest.mark.unit
+def test_min_norm_leg_forces_falls_back_to_least_squares_when_rank_deficient() -> None:
+    from coop_stewart_control.core.laws import _min_norm_leg_forces
+
+    rng = np.random.default_rng(110)
+    sc = make_scene(rng, 2)
+    H = np.array(sc.H)
+    H[:, :, 0] = 0.0  # leg 1 of each platform does nothing: B = G H has rank 6 still ...
+    rhs = rng.normal(size=6)
+    F = _min_norm_leg_forces(sc.G, H, rhs)
+    np.testing.assert_allclose(F, np.linalg.pinv(sc.G @ block_diag(list(H))) @ rhs, atol=1e-10)
+    H[:, 0, :] = 0.0  # ... but no force along x at all: rank 5, Cholesky fails, lstsq answers
+    F = _min_norm_leg_forces(sc.G, H, rhs)
+    lstsq, *_ = np.linalg.lstsq(sc.G @ block_diag(list(H)), rhs, rcond=None)
+    np.testing.assert_allclose(F, lstsq, atol=1e-10)
+
+
+def _grasped_platforms(rng: np.random.Generator, n: int) -> list[object]:
+    from coop_stewart_sim.model.plant import GraspedPlatform
+    from coop_stewart_sim.model.platform import reference_hexapod
+
+    out = []
+    for i in range(n):
+        angle = 2.0 * np.pi * i / n
+        center = 1.1 * np.array([np.sin(angle), -np.cos(angle), 0.0]) + [0.0, 0.0, -1.39]
+        model = reference_hexapod(
+            f"p{i}", center + rng.normal(scale=0.02, size=3), leg_mass=bool(i % 2 == 0)
+        )
+        grasp = 1.1 * np.array([np.sin(angle), -np.cos(angle), 0.0]) + [0.0, 0.0, -0.1]
+        R_OG = Rotation.from_rotvec(rng.normal(scale=0.05, size=3)).as_matrix()
+        out.append(
+            GraspedPlatform(model=model, grasp_O=grasp + rng.normal(scale=0.01, size=3), R_OG=R_OG)
+        )
+    return out
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_platform_batch_equals_the_platform_model(n: int) -> None:
+    """The controllers' vectorised platform model against the model's own functions."""
+    from coop_stewart_control.core._platforms import PlatformBatch
+    from coop_stewart_sim.model.grasp import (
+        grasp_map as model_grasp_map,
+    )
+    from coop_stewart_sim.model.grasp import (
+        internal_projector,
+    )
+    from coop_stewart_sim.model.grasp import (
+        weighted_pinv as model_weighted_pinv,
+    )
+    from coop_stewart_sim.model.integrator import ObjectState
+    from coop_stewart_sim.model.plant import platform_state_at_grasp
+    from coop_stewart_sim.model.platform import inverse_kinematics, platform_dynamics
+
+    rng = np.random.default_rng(120 + n)
+    gps = _grasped_platforms(rng, n)
+    for length in (1.0, 0.4):
+        batch = PlatformBatch(gps, length)  # type: ignore[arg-type]
+        for _ in range(10):
+            R = Rotation.from_rotvec(rng.normal(scale=0.15, size=3)).as_matrix()
+            state = ObjectState(
+                p_W=np.array([0.0, 0.0, 1.0]) + rng.normal(scale=0.05, size=3),
+                R_WO=R,
+                v_W=rng.normal(size=3),
+                w_W=rng.normal(size=3),
+            )
+            xdd = rng.normal(size=6)
+            r_W = batch.grasp_points(R)
+            G = batch.grasp_map(r_W)
+            Gp = batch.weighted_pinv(G)
+            np.testing.assert_allclose(G, model_grasp_map(r_W), rtol=0, atol=1e-15)
+            np.testing.assert_allclose(Gp, model_weighted_pinv(G, length), rtol=0, atol=1e-13)
+            np.testing.assert_allclose(
+                batch.projector(G, Gp), internal_projector(G, Gp), rtol=0, atol=1e-15
+            )
+            kin = batch.kinematics(state, r_W)
+            wrench = batch.wrenches(state, r_W, kin, xdd)
+            w = state.w_W
+            for i, gp in enumerate(gps):
+                p_i, R_WP, r_i, t_i = platform_state_at_grasp(gp, state)  # type: ignore[arg-type]
+                np.testing.assert_allclose(r_W[i], r_i, rtol=0, atol=1e-15)
+                ref = inverse_kinematics(gp.model, p_i, R_WP)  # type: ignore[attr-defined]
+                np.testing.assert_allclose(kin.H[i], ref.H, rtol=0, atol=1e-14)
+                np.testing.assert_allclose(kin.lengths[i], ref.lengths, rtol=0, atol=1e-14)
+                np.testing.assert_allclose(kin.unit[i], ref.unit_W, rtol=0, atol=1e-15)
+                np.testing.assert_allclose(kin.rho[i], ref.rho_W, rtol=0, atol=1e-15)
+                J, eta = platform_dynamics(gp.model, ref, R_WP, t_i)  # type: ignore[attr-defined]
+                t_dot = np.concatenate(
+                    [xdd[:3] + np.cross(xdd[3:], r_i) + np.cross(w, np.cross(w, r_i)), xdd[3:]]
+                )
+                expected = J @ t_dot + eta
+                scale = np.max(np.abs(expected))
+                np.testing.assert_allclose(wrench[i], expected, rtol=0, atol=1e-13 * scale)
+
+
+def _reference_position_step(  # type: ignore[no-untyped-def]
+    pc, adapt, t, state, previous, dt
+):
+    """The position controller's step composed of the public functions (the oracle)."""
+    from coop_stewart_control.core import (
+        adaptation_step,
+        adaptation_step_filtered,
+        regressor,
+        regressor_gravity,
+        regressor_momentum,
+    )
+    from coop_stewart_control.core.controllers import grasp_geometry
+    from coop_stewart_sim.model.grasp import grasp_velocity_bias
+    from coop_stewart_sim.model.plant import platform_state_at_grasp
+    from coop_stewart_sim.model.platform import inverse_kinematics, platform_dynamics
+
+    E = np.zeros(6)
+    if previous is not None:
+        prev, xdd_prev, F_e_prev = previous
+        geo = grasp_geometry(pc.platforms, prev.R_WO, pc.length_scale_m)
+        F_star = geo.G @ F_e_prev
+        if pc.cfg.regressor == "filtered":
+            Y1 = regressor_momentum(prev.R_WO, prev.w_W, prev.v_W)
+            Yg = regressor_gravity(pc.gravity_W)
+            adapt, E = adaptation_step_filtered(adapt, pc.cfg, Y1, Yg, F_star, dt)
+        else:
+            a = np.asarray(xdd_prev)
+            Y = regressor(prev.R_WO, prev.w_W, a[:3], a[3:], pc.gravity_W)
+            adapt, E = adaptation_step(adapt, pc.cfg, Y, F_star, dt)
+    theta = np.asarray(adapt.theta_hat)
+    des = pc.path.sample(t)
+    v_cmd = tracking_acceleration(des, state.p_W, state.R_WO, state.v_W, state.w_W, pc.lam)
+    geo = grasp_geometry(pc.platforms, state.R_WO, pc.length_scale_m)
+    H, J, eta = [], [], []
+    for gp in pc.platforms:
+        p_i, R_WP, _, t_i = platform_state_at_grasp(gp, state)
+        kin = inverse_kinematics(gp.model, p_i, R_WP)
+        J_i, eta_i = platform_dynamics(gp.model, kin, R_WP, t_i)
+        H.append(kin.H)
+        J.append(J_i)
+        eta.append(eta_i)
+    kw = {"G": geo.G, "H": H, "J": J, "eta": np.concatenate(eta)}
+    kw["gdot"] = grasp_velocity_bias(geo.r_W, state.w_W)
+    args = (theta, state.R_WO, state.w_W, v_cmd, pc.gravity_W)
+    if pc.law == "paper":
+        F = paper_law(*args, **kw)
+    elif pc.law == "distributed":
+        F = distributed_law(*args, G_W_pinv=geo.G_pinv, P=geo.P, **kw)
+    else:
+        F = paper_law_literal_uncorrected(*args, **kw)
+    expected = {"F_motion": F, "theta_hat": theta, "v_cmd": v_cmd, "E": E}
+    expected["wrench_cmd"] = object_wrench_demand(*args)
+    return adapt, expected, des
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("law", ["paper", "distributed", "paper_literal"])
+@pytest.mark.parametrize(
+    "adaptation", [("gradient", "ideal"), ("rls", "ideal"), ("gradient", "filtered")]
+)
+def test_position_controller_equals_the_public_functions(
+    law: str, adaptation: tuple[str, str]
+) -> None:
+    """The per-step fast path against the same step composed of the public functions, also
+    across a change of the controller's grasps (a grasp_offset fault reassigns them)."""
+    import dataclasses
+
+    from coop_stewart_control.core import AdaptationConfig
+    from coop_stewart_control.core.controllers import PositionController
+    from coop_stewart_sim.model.integrator import ObjectState
+    from coop_stewart_sim.model.so3 import exp_so3 as expm
+
+    rng = np.random.default_rng(130)
+    gps = _grasped_platforms(rng, 3)
+    path = MultisinePath(
+        x=MultisineAxis(amplitude=(0.1,), omega=(0.5,)),
+        z=MultisineAxis(offset=1.0, amplitude=(0.05,), omega=(1.0,)),
+        alpha=MultisineAxis(amplitude=(0.1,), omega=(0.7,)),
+    )
+    cfg = AdaptationConfig(
+        law=adaptation[0], regressor=adaptation[1], gains=0.01, mass_min=10.0,  # type: ignore[arg-type]
+    )  # fmt: skip
+    theta0 = [150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81]  # not realizable: projected
+    pc = PositionController(
+        gps, path, law=law, lam=10.0, gravity_W=GRAVITY_W, adaptation=cfg,  # type: ignore[arg-type]
+        theta_initial=theta0, length_scale_m=0.8,
+    )  # fmt: skip
+    adapt = pc.adapt
+    dt = 1e-3
+    state = ObjectState(np.array([0.0, 0.0, 0.99]), np.eye(3), np.zeros(3), np.zeros(3))
+    previous = None
+    for k in range(40):
+        t = k * dt
+        if k == 25:
+            gp = pc.platforms[1]
+            moved = dataclasses.replace(gp, grasp_O=gp.grasp_O + np.array([0.0, 0.02, 0.0]))
+            pc.platforms = [pc.platforms[0], moved, pc.platforms[2]]
+        adapt, expected, des = _reference_position_step(pc, adapt, t, state, previous, dt)
+        out = pc.step(t, state, previous=previous, dt=dt)
+        for name, want in expected.items():
+            scale = max(1.0, float(np.max(np.abs(want))))
+            np.testing.assert_allclose(
+                getattr(out, name), want, rtol=1e-12, atol=1e-12 * scale, err_msg=name
+            )
+        np.testing.assert_allclose(out.desired.R, des.R, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out.theta_hat, adapt.theta_hat, rtol=1e-12, atol=1e-12)
+        # an arbitrary next state and measurements (the controller need not be in the loop)
+        xdd = rng.normal(scale=0.5, size=6)
+        F_e = rng.normal(scale=300.0, size=18)
+        nxt = ObjectState(
+            state.p_W + dt * rng.normal(scale=0.1, size=3),
+            expm(dt * rng.normal(scale=0.2, size=3)) @ state.R_WO,
+            rng.normal(scale=0.1, size=3),
+            rng.normal(scale=0.2, size=3),
+        )
+        previous, state = (state, xdd, F_e), nxt
+
+
+@pytest.mark.unit
+def test_position_controller_rejects_bad_measurements() -> None:
+    from coop_stewart_control.core import AdaptationConfig
+    from coop_stewart_control.core.controllers import PositionController
+    from coop_stewart_sim.model.integrator import ObjectState
+
+    rng = np.random.default_rng(131)
+    gps = _grasped_platforms(rng, 2)
+    pc = PositionController(
+        gps, MultisinePath(), law="paper", lam=5.0, gravity_W=GRAVITY_W,  # type: ignore[arg-type]
+        adaptation=AdaptationConfig(), theta_initial=[200.0, 38, 0, 0, 17, 0, 54],
+    )  # fmt: skip
+    s = ObjectState(np.array([0.0, 0.0, 1.0]), np.eye(3), np.zeros(3), np.zeros(3))
+    pc.step(0.0, s, previous=None, dt=1e-3)
+    bad_F = np.zeros(12)
+    bad_F[3] = np.nan
+    with pytest.raises(ControlError, match="F_e_prev"):
+        pc.step(1e-3, s, previous=(s, np.zeros(6), bad_F), dt=1e-3)
+    with pytest.raises(ControlError, match="xdd_prev"):
+        pc.step(1e-3, s, previous=(s, np.full(6, np.inf), np.zeros(12)), dt=1e-3)
+    with pytest.raises(ControlError, match="F_e_prev"):
+        pc.step(1e-3, s, previous=(s, np.zeros(6), np.zeros(6)), dt=1e-3)
+    with pytest.raises(ControlError, match="dt"):
+        pc.step(1e-3, s, previous=(s, np.zeros(6), np.zeros(12)), dt=0.0)
+    with pytest.raises(ControlError, match="t"):
+        pc.step(np.nan, s, previous=None, dt=1e-3)
+
+
+@pytest.mark.unit
+def test_coordinator_fast_path_equals_saturate_leg_forces() -> None:
+    from coop_stewart_control.core.controllers import Coordinator
+
+    rng = np.random.default_rng(132)
+    co = Coordinator([2000.0, 3000.0], 2)
+    for _ in range(20):
+        Fm, Fi = rng.normal(scale=1500.0, size=(2, 12))
+        out = co.step(Fm, Fi)
+        F_ref, sat_ref = saturate_leg_forces(Fm + Fi, np.repeat([2000.0, 3000.0], 6))
+        np.testing.assert_array_equal(out.F_command, F_ref)
+        np.testing.assert_array_equal(out.saturated, sat_ref)
+        np.testing.assert_array_equal(np.concatenate(out.per_platform), F_ref)
+    with pytest.raises(ControlError, match="F"):
+        co.step(np.full(12, np.nan), np.zeros(12))
+    co.limits = np.repeat([2000.0, 0.0], 6)  # invalid limits still reported
+    with pytest.raises(ControlError, match="limit_N"):
+        co.step(np.zeros(12), np.zeros(12))

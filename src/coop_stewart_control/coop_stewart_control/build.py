@@ -223,6 +223,9 @@ def check_scenario(scn: Scenario) -> None:
         ("path", path),
         ("monitors", monitor_config),
         ("faults", faults),
+        ("control", position_controller),
+        ("control", internal_force_controller),
+        ("control", coordinator),
     ):
         try:
             fn(scn)

@@ -53,6 +53,7 @@ _MODES: tuple[str, ...] = ("ideal", "filtered")
 CONSISTENCY_RTOL = 1e-10
 #: A projected inertia lands this far (relative to the input's scale) inside the consistent set.
 _PROJECTION_MARGIN = 1e-12
+_TINY = float(np.finfo(np.float64).tiny)
 
 
 def _per_param(key: str, value: float | Sequence[float] | NDArray[np.float64]) -> tuple[float, ...]:
@@ -175,14 +176,25 @@ class AdaptationConfig:
 
 
 def _tolerance(moments: NDArray[np.float64], eps: float) -> float:
-    scale = max(float(np.max(np.abs(moments))), eps, np.finfo(np.float64).tiny)
+    scale = max(max(abs(float(x)) for x in moments.tolist()), eps, _TINY)
     return CONSISTENCY_RTOL * scale
 
 
 def _moments_consistent(moments: NDArray[np.float64], eps: float) -> bool:
-    tol = _tolerance(moments, eps)
-    total = float(np.sum(moments))
-    return bool(np.all(moments >= eps - tol) and np.all(2.0 * moments <= total + tol))
+    """Floors ``l_i >= eps`` and triangle inequalities ``2 l_i <= sum l``, both to ``tol``
+    (scalar arithmetic: the same decisions as the vectorised test, at a fraction of the cost)."""
+    l0, l1, l2 = moments.tolist()
+    tol = CONSISTENCY_RTOL * max(abs(l0), abs(l1), abs(l2), eps, _TINY)
+    floor = eps - tol
+    top = (l0 + l1) + l2 + tol
+    return bool(
+        l0 >= floor
+        and l1 >= floor
+        and l2 >= floor
+        and 2.0 * l0 <= top
+        and 2.0 * l1 <= top
+        and 2.0 * l2 <= top
+    )
 
 
 def is_physically_consistent(
@@ -254,18 +266,25 @@ def _project_moments(moments: NDArray[np.float64], eps: float) -> NDArray[np.flo
     """
     if _moments_consistent(moments, eps):
         return moments.copy()
+    return _project_moments_outside(moments, eps)
+
+
+def _project_moments_outside(moments: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
+    """:func:`_project_moments` of moments known to be inconsistent."""
     # Aim a hair inside the set so that round-off of the rebuild (relative to the INPUT's
     # scale, which may be far larger than the result's) cannot push the result outside.
-    margin = _PROJECTION_MARGIN * max(float(np.max(np.abs(moments))), eps)
+    l0, l1, l2 = moments.tolist()
+    margin = _PROJECTION_MARGIN * max(max(abs(l0), abs(l1), abs(l2)), eps)
     b = np.array([eps, eps, eps, 0.0, 0.0, 0.0]) + margin
     residual = b - _MOMENT_A @ moments  # (6,)
     candidates = moments + np.einsum("sij,sj->si", _FACE_Q, _FACE_MASK * residual)  # (S, 3)
     tol = 1e-3 * _tolerance(moments, eps)
-    feasible = np.all(candidates @ _MOMENT_A.T >= b - tol, axis=1)
-    if not np.any(feasible):  # pragma: no cover - the set is non-empty for every eps >= 0
+    feasible = (candidates @ _MOMENT_A.T >= b - tol).all(axis=1)
+    if not feasible.any():  # pragma: no cover - the set is non-empty for every eps >= 0
         raise ControlError(f"inertia projection found no feasible point for moments {moments}")
-    dist = np.where(feasible, np.linalg.norm(candidates - moments, axis=1), np.inf)
-    out: NDArray[np.float64] = candidates[int(np.argmin(dist))]
+    d = candidates - moments
+    dist = np.where(feasible, np.sqrt(np.add.reduce(d * d, axis=1)), np.inf)  # |d| per face
+    out: NDArray[np.float64] = candidates[int(dist.argmin())]
     return out
 
 
@@ -279,11 +298,16 @@ def project_inertia(inertia_b: ArrayLike, eps: float = 0.0) -> NDArray[np.float6
     """
     i_b = as_finite_array("inertia_b", inertia_b, (3, 3))
     eps = as_finite_scalar("eps", eps, minimum=0.0)
+    return _project_inertia_unchecked(i_b, eps)
+
+
+def _project_inertia_unchecked(i_b: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
+    """:func:`project_inertia` of a finite float64 (3, 3) with ``eps >= 0``."""
     sym = 0.5 * (i_b + i_b.T)
     moments, axes = np.linalg.eigh(sym)
     if _moments_consistent(moments, eps):
         return sym
-    fixed = _project_moments(moments, eps)
+    fixed = _project_moments_outside(moments, eps)
     out: NDArray[np.float64] = (axes * fixed) @ axes.T
     return 0.5 * (out + out.T)
 
@@ -295,11 +319,17 @@ def project_theta(theta: ArrayLike, cfg: AdaptationConfig) -> NDArray[np.float64
     floor ``cfg.eps``. Parameters that are already consistent are returned unchanged (a copy).
     """
     th = as_finite_array("theta", theta, (N_PARAMS,)).copy()
+    return _project_theta_exact(th, cfg)
+
+
+def _project_theta_exact(th: NDArray[np.float64], cfg: AdaptationConfig) -> NDArray[np.float64]:
+    """:func:`project_theta` of a finite float64 (7,) array, modified in place."""
     th[0] = min(max(th[0], cfg.mass_min), cfg.mass_max)
-    inertia = inertia_from_theta(th)
+    _, ixx, ixy, ixz, iyy, iyz, izz = th.tolist()
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     moments = np.asarray(np.linalg.eigvalsh(inertia), dtype=np.float64)
     if not _moments_consistent(moments, cfg.eps):
-        p = project_inertia(inertia, cfg.eps)
+        p = _project_inertia_unchecked(inertia, cfg.eps)
         th[1:] = [p[0, 0], p[0, 1], p[0, 2], p[1, 1], p[1, 2], p[2, 2]]
     return th
 
@@ -355,9 +385,6 @@ def _surely_consistent(
     return _positive_definite_3(hi - ixx, -ixy, -ixz, hi - iyy, -iyz, hi - izz)
 
 
-_TINY = float(np.finfo(np.float64).tiny)
-
-
 def _project_theta_unchecked(th: NDArray[np.float64], cfg: AdaptationConfig) -> NDArray[np.float64]:
     """:func:`project_theta` of a fresh float64 (7,) array, modified in place if possible.
 
@@ -367,10 +394,12 @@ def _project_theta_unchecked(th: NDArray[np.float64], cfg: AdaptationConfig) -> 
     """
     m, ixx, ixy, ixz, iyy, iyz, izz = th.tolist()
     finite = math.isfinite(m + ixx + ixy + ixz + iyy + iyz + izz)
-    if finite and _surely_consistent(ixx, ixy, ixz, iyy, iyz, izz, cfg.eps):
+    if not finite:
+        return project_theta(th, cfg)  # raises, naming the entry
+    if _surely_consistent(ixx, ixy, ixz, iyy, iyz, izz, cfg.eps):
         th[0] = min(max(th[0], cfg.mass_min), cfg.mass_max)
         return th
-    return project_theta(th, cfg)
+    return _project_theta_exact(th, cfg)
 
 
 # --------------------------------------------------------------------------------------------

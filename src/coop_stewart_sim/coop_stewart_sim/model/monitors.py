@@ -4,26 +4,22 @@ Each monitor turns the signals of one lockstep step into :class:`MonitorEvent` s
 and platform (the worst leg or component), at every level, so that a node can publish them all on
 ``/diagnostics`` and a run can record what went wrong:
 
-============================  ==========================================  =======================
-monitor (``name``)            value, unit                                 WARN / ERROR when
-============================  ==========================================  =======================
-``stroke``                    min over legs of the stroke margin, m       margin < ``warn_margin_m``
-                              ``min(l - l_min, l_max - l)``               / margin < 0
-``base_cone`` (U joint)       largest leg angle to the base normal, deg   angle > limit - margin
-``top_cone`` (S joint)        largest leg angle to the platform normal    / angle > limit
-``cond_H``                    cond(H), moment rows / platform radius      cond > ``warn_fraction``
-                                                                          x / > ``cond_max``
-``actuator_force``            largest leg force demand ``|F_m + F_f|``, N applied > continuous
-                                                                          rating / demand > peak
-                                                                          rating (clipped)
-``actuator_tracking``         largest ``|applied - commanded|`` leg       - / > ``tolerance_N``
-                              force, N (stuck or weakened actuator)
-``internal_wrench``           ``|f|`` and ``|tau|`` of ``P F_e`` at the   > ``warn_fraction`` x
-                              grasp, N and N m                            bound / > bound
-``internal_error``            ``|f|``, ``|tau|`` of ``P F_e - P F_int_d``  same
-``tracking``                  ``|p - p_d|`` (m), ``|log(R R_d^T)|`` (rad)  same
-``non_finite``                number of non-finite entries                - / any (always stop)
-============================  ==========================================  =======================
+* ``stroke``: smallest stroke margin ``min(l - l_min, l_max - l)`` over the legs [m];
+  WARN below ``warn_margin_m``, ERROR below 0.
+* ``base_cone`` (U joint) / ``top_cone`` (S joint): largest leg angle to the base / platform
+  normal [deg]; WARN within ``warn_margin`` of the model's limit, ERROR beyond it.
+* ``cond_H``: cond(H) with the moment rows divided by the platform radius; WARN above
+  ``warn_fraction`` x the model's ``cond_max``, ERROR above ``cond_max``.
+* ``actuator_force``: largest leg force [N]; WARN when an applied force exceeds the continuous
+  rating, ERROR when a demand ``F_motion + F_internal`` exceeds the peak rating (it was clipped).
+* ``actuator_tracking``: largest ``|applied - commanded|`` leg force [N] (a stuck or weakened
+  actuator); ERROR above ``tolerance_N``.
+* ``internal_wrench``: ``|f|`` [N] and ``|tau|`` [N m] of ``P F_e`` at each grasp;
+  ``internal_error``: the same of ``P F_e - P F_int_d``; WARN above ``warn_fraction`` of the
+  bound, ERROR above it.
+* ``tracking``: object position error ``|p - p_d|`` [m] and orientation error
+  ``|log(R R_d^T)|`` [rad]; WARN / ERROR as for the internal wrench.
+* ``non_finite``: number of NaN / inf entries in the named arrays; ERROR if any (always stop).
 
 Every monitor has a *reaction* for its ERROR level, configured per monitor (scenario key
 ``monitors:``): ``"flag"`` records the event and the run goes on (leg forces are saturated by the
@@ -42,14 +38,13 @@ import enum
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ModelError
 from .platform import PlatformModel, WorkspaceReport
-from .so3 import log_so3
 
 __all__ = [
     "MONITOR_NAMES",
@@ -258,8 +253,7 @@ _QUANTITY = {
 _LOWER_BOUND = frozenset({"stroke"})
 
 
-@dataclass(frozen=True, slots=True)
-class MonitorEvent:
+class MonitorEvent(NamedTuple):
     """One monitor's verdict for one platform (or the object / the system) at one step.
 
     Attributes:
@@ -338,7 +332,8 @@ class MonitorEvent:
 
 @dataclass(frozen=True)
 class MonitorReport:
-    """All events of one step, in :data:`MONITOR_NAMES` order then platform order."""
+    """All events of one step: ``non_finite``, then platform by platform its workspace and
+    actuator monitors, then the internal wrench per grasp, then the object's tracking."""
 
     events: tuple[MonitorEvent, ...]
 
@@ -355,18 +350,13 @@ class MonitorReport:
     @property
     def stop(self) -> MonitorEvent | None:
         """The first event that asks for a stop (``non_finite`` first), or None."""
-        return next((e for e in self.events if e.stops), None)
+        for e in self.events:
+            if e.level is Level.ERROR and e.reaction == "stop":
+                return e
+        return None
 
 
-def _level(value: float, error: float, warn: float, *, lower: bool = False) -> Level:
-    """Level of ``value`` against an ERROR limit and a WARN threshold (NaN is an ERROR)."""
-    if lower:
-        if not value >= error:
-            return Level.ERROR
-        return Level.WARN if value < warn else Level.OK
-    if not value <= error:
-        return Level.ERROR
-    return Level.WARN if value > warn else Level.OK
+_OK, _WARN, _ERROR = Level.OK, Level.WARN, Level.ERROR
 
 
 def _event(
@@ -378,21 +368,31 @@ def _event(
     warn: float,
     unit: str,
     reaction: Reaction,
-    *,
-    lower: bool = False,
     detail: str = "",
 ) -> MonitorEvent:
-    lvl = _level(value, error, warn, lower=lower)
-    limit = warn if lvl is Level.WARN else error
-    return MonitorEvent(monitor, platform, item, value, limit, unit, lvl, reaction, detail)
+    """Event of a value that must stay below ``error`` (WARN above ``warn``); NaN is an ERROR."""
+    if not value <= error:
+        return MonitorEvent(monitor, platform, item, value, error, unit, _ERROR, reaction, detail)
+    if value > warn:
+        return MonitorEvent(monitor, platform, item, value, warn, unit, _WARN, reaction, detail)
+    return MonitorEvent(monitor, platform, item, value, error, unit, _OK, reaction, detail)
 
 
-def _worst(values: FloatArray, *, lower: bool) -> int:
-    """Index of the worst entry (smallest if ``lower``), NaN counting as the worst."""
-    bad = np.flatnonzero(~np.isfinite(values))
-    if bad.size:
-        return int(bad[0])
-    return int(np.argmin(values) if lower else np.argmax(values))
+def _worst(values: list[float], *, lower: bool) -> int:
+    """Index of the worst entry (smallest if ``lower``), the first NaN counting as the worst."""
+    total = sum(values)
+    if total != total:  # a NaN (or inf - inf) somewhere
+        for k, v in enumerate(values):
+            if v != v:
+                return k
+    return values.index(min(values) if lower else max(values))
+
+
+def _as_list(x: ArrayLike) -> list[float]:
+    if type(x) is np.ndarray and x.dtype == np.float64:
+        out: list[float] = x.ravel().tolist()
+        return out
+    return [float(v) for v in np.asarray(x, dtype=np.float64).ravel().tolist()]
 
 
 # --------------------------------------------------------------------------------------------
@@ -408,28 +408,30 @@ def check_workspace_limits(
     """
     out: list[MonitorEvent] = []
     if cfg.stroke.enabled:
-        margin = np.asarray(report.stroke_margin_m, dtype=np.float64)
+        margin = _as_list(report.stroke_margin_m)
         k = _worst(margin, lower=True)
         c = cfg.stroke
-        out.append(
-            _event(
-                "stroke", name, f"leg {k + 1}", float(margin[k]), 0.0, c.warn_margin_m, "m",
-                c.reaction, lower=True,
+        v, item = margin[k], f"leg {k + 1}"
+        if not v >= 0.0:  # the margin must stay above 0 m; NaN is an ERROR
+            out.append(MonitorEvent("stroke", name, item, v, 0.0, "m", _ERROR, c.reaction))
+        elif v < c.warn_margin_m:
+            out.append(
+                MonitorEvent("stroke", name, item, v, c.warn_margin_m, "m", _WARN, c.reaction)
             )
-        )  # fmt: skip
+        else:
+            out.append(MonitorEvent("stroke", name, item, v, 0.0, "m", _OK, c.reaction))
     if cfg.joint_cones.enabled:
         c2 = cfg.joint_cones
         for monitor, angles, limit in (
             ("base_cone", report.base_cone_rad, model.base_cone_max_rad),
             ("top_cone", report.top_cone_rad, model.top_cone_max_rad),
         ):
-            a = np.asarray(angles, dtype=np.float64)
+            a = _as_list(angles)
             k = _worst(a, lower=False)
             out.append(
                 _event(
-                    monitor, name, f"leg {k + 1}", math.degrees(float(a[k])),
-                    math.degrees(limit), math.degrees(max(limit - c2.warn_margin_rad, 0.0)),
-                    "deg", c2.reaction,
+                    monitor, name, f"leg {k + 1}", math.degrees(a[k]), math.degrees(limit),
+                    math.degrees(max(limit - c2.warn_margin_rad, 0.0)), "deg", c2.reaction,
                 )
             )  # fmt: skip
     if cfg.cond_H.enabled:
@@ -462,44 +464,43 @@ def check_actuators(
     rating.
     """
     out: list[MonitorEvent] = []
-    demand = None if demand_N is None else np.abs(np.asarray(demand_N, dtype=np.float64))
-    command = None if command_N is None else np.asarray(command_N, dtype=np.float64)
-    applied = None if applied_N is None else np.asarray(applied_N, dtype=np.float64)
-    if cfg.actuator_force.enabled and (demand is not None or command is not None):
+    command = None if command_N is None else _as_list(command_N)
+    applied = None if applied_N is None else _as_list(applied_N)
+    if cfg.actuator_force.enabled and (demand_N is not None or command is not None):
+        demand = None if demand_N is None else [abs(v) for v in _as_list(demand_N)]
         actual = applied if applied is not None else command
         peak, cont = model.force_peak_N, model.force_continuous_N
         reaction = cfg.actuator_force.reaction
-        if demand is not None and not bool(np.all(demand <= peak)):
-            k = _worst(demand, lower=False)
+        mags = demand if demand is not None else [abs(v) for v in actual or ()]
+        k = _worst(mags, lower=False)
+        act = [abs(v) for v in actual] if actual is not None else []
+        j = _worst(act, lower=False) if act else 0
+        if demand is not None and not demand[k] <= peak:
             ev = MonitorEvent(
-                "actuator_force", name, f"leg {k + 1}", float(demand[k]), peak, "N",
-                Level.ERROR, reaction, f"clipped to {peak:.4g} N",
+                "actuator_force", name, f"leg {k + 1}", demand[k], peak, "N", _ERROR, reaction,
+                f"clipped to {peak:.4g} N",
             )  # fmt: skip
-        elif actual is not None and not bool(np.all(np.abs(actual) <= cont)):
-            k = _worst(np.abs(actual), lower=False)
+        elif act and not act[j] <= cont:
             ev = MonitorEvent(
-                "actuator_force", name, f"leg {k + 1}", float(abs(actual[k])), cont, "N",
-                Level.WARN, reaction, "continuous rating exceeded",
+                "actuator_force", name, f"leg {j + 1}", act[j], cont, "N", _WARN, reaction,
+                "continuous rating exceeded",
             )  # fmt: skip
         else:
-            mags = demand if demand is not None else np.abs(actual)  # type: ignore[arg-type]
-            k = _worst(mags, lower=False)
             ev = MonitorEvent(
-                "actuator_force", name, f"leg {k + 1}", float(mags[k]), peak, "N", Level.OK,
-                reaction,
-            )  # fmt: skip
+                "actuator_force", name, f"leg {k + 1}", mags[k], peak, "N", _OK, reaction
+            )
         out.append(ev)
     if cfg.actuator_tracking.enabled and command is not None and applied is not None:
         c = cfg.actuator_tracking
-        diff = np.abs(applied - command)
+        diff = [abs(a - b) for a, b in zip(applied, command, strict=True)]
         k = _worst(diff, lower=False)
         detail = ""
         if not diff[k] <= c.tolerance_N:
             detail = f"commanded {command[k]:.4g} N, applied {applied[k]:.4g} N"
         out.append(
             _event(
-                "actuator_tracking", name, f"leg {k + 1}", float(diff[k]), c.tolerance_N,
-                c.tolerance_N, "N", c.reaction, detail=detail,
+                "actuator_tracking", name, f"leg {k + 1}", diff[k], c.tolerance_N,
+                c.tolerance_N, "N", c.reaction, detail,
             )
         )  # fmt: skip
     return out
@@ -519,30 +520,34 @@ def check_internal_wrench(
     same layout, or None (``internal_error`` not checked). One event per grasp and quantity.
     """
     n = len(names)
-    fi = np.asarray(internal_W, dtype=np.float64).reshape(n, 6)
+    fi = np.asarray(internal_W, dtype=np.float64).reshape(2 * n, 3)
     out: list[MonitorEvent] = []
     pairs: list[tuple[WrenchBound, FloatArray]] = [(cfg.internal_wrench, fi)]
     if reference_W is not None:
-        ref = np.asarray(reference_W, dtype=np.float64).reshape(n, 6)
+        ref = np.asarray(reference_W, dtype=np.float64).reshape(2 * n, 3)
         pairs.append((cfg.internal_error, fi - ref))
     for bound, w in pairs:
         if not bound.enabled:
             continue
-        f = np.sqrt(np.sum(w[:, :3] ** 2, axis=1))
-        tau = np.sqrt(np.sum(w[:, 3:] ** 2, axis=1))
+        norms = np.sqrt((w * w).sum(axis=1)).tolist()  # |f_1|, |tau_1|, |f_2|, ...
         frac = bound.warn_fraction
+        fmax, tmax = bound.force_max_N, bound.moment_max_Nm
         for i, pname in enumerate(names):
-            for item, value, limit, unit in (
-                ("force", float(f[i]), bound.force_max_N, "N"),
-                ("moment", float(tau[i]), bound.moment_max_Nm, "N m"),
-            ):
-                out.append(
-                    _event(
-                        bound.name, pname, item, value, limit, frac * limit, unit,
-                        bound.reaction,
-                    )
-                )  # fmt: skip
+            f, tau = norms[2 * i], norms[2 * i + 1]
+            out.append(
+                _event(bound.name, pname, "force", f, fmax, frac * fmax, "N", bound.reaction)
+            )
+            out.append(
+                _event(bound.name, pname, "moment", tau, tmax, frac * tmax, "N m", bound.reaction)
+            )
     return out
+
+
+def _rotation_angle(R: FloatArray) -> float:
+    """``|log(R)|`` [rad] of a rotation matrix, accurate near 0 and pi (atan2 form)."""
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    s = 0.5 * math.sqrt((h - f) ** 2 + (c - g) ** 2 + (d - b) ** 2)
+    return math.atan2(s, 0.5 * (a + e + i - 1.0))
 
 
 def check_tracking(
@@ -552,13 +557,11 @@ def check_tracking(
     c = cfg.tracking
     if not c.enabled:
         return []
-    e_p = float(np.linalg.norm(np.asarray(p_W, np.float64) - np.asarray(p_d_W, np.float64)))
+    (x, y, z), (xd, yd, zd) = _as_list(p_W), _as_list(p_d_W)
+    e_p = math.sqrt((x - xd) ** 2 + (y - yd) ** 2 + (z - zd) ** 2)
     R = np.asarray(R_WO, dtype=np.float64)
     Rd = np.asarray(R_d_WO, dtype=np.float64)
-    if np.all(np.isfinite(R)) and np.all(np.isfinite(Rd)):
-        e_o = float(np.linalg.norm(log_so3(R @ Rd.T)))
-    else:
-        e_o = math.nan
+    e_o = _rotation_angle(R @ Rd.T)
     frac = c.warn_fraction
     return [
         _event("tracking", "", "position", e_p, c.position_max_m, frac * c.position_max_m, "m",
@@ -571,18 +574,23 @@ def check_tracking(
 def check_finite(arrays: Mapping[str, ArrayLike | float], *, platform: str = "") -> MonitorEvent:
     """``non_finite``: one event over all named arrays; ERROR (always ``stop``) if any entry is
     NaN or infinite. ``item`` names the first offending array and entry."""
+    quick = 0.0
+    with np.errstate(all="ignore"):  # an overflowing sum is re-checked entry by entry below
+        for v in arrays.values():
+            quick += v.sum() if isinstance(v, np.ndarray) else float(np.sum(v))
+    if math.isfinite(quick):
+        return MonitorEvent("non_finite", platform, "", 0.0, 0.0, "", _OK, "stop")
+    values = [np.asarray(v, dtype=np.float64) for v in arrays.values()]
     total = 0
     first = ""
-    for key, value in arrays.items():
-        a = np.asarray(value, dtype=np.float64)
+    for key, a in zip(arrays, values, strict=True):
         bad = ~np.isfinite(a)
         count = int(np.count_nonzero(bad))
         if count and not first:
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
-            shown = "" if a.ndim == 0 else str(list(idx))
-            first = f"{key}{shown} = {a[idx] if a.ndim else float(a)}"
+            first = f"{key}{list(idx) if a.ndim else ''} = {a[idx] if a.ndim else float(a)}"
         total += count
-    level = Level.ERROR if total else Level.OK
+    level = _ERROR if total else _OK
     return MonitorEvent("non_finite", platform, first, float(total), 0.0, "", level, "stop")
 
 
@@ -636,24 +644,18 @@ def evaluate(
     events: list[MonitorEvent] = []
     if finite is not None:
         events.append(check_finite(finite))
-    per_name: dict[str, list[MonitorEvent]] = {m: [] for m in MONITOR_NAMES}
     for sig in platforms:
         if sig.workspace is not None:
-            for e in check_workspace_limits(sig.name, sig.model, sig.workspace, cfg):
-                per_name[e.monitor].append(e)
-        for e in check_actuators(
+            events += check_workspace_limits(sig.name, sig.model, sig.workspace, cfg)
+        events += check_actuators(
             sig.name, sig.model, cfg,
             demand_N=sig.demand_N, command_N=sig.command_N, applied_N=sig.applied_N,
-        ):  # fmt: skip
-            per_name[e.monitor].append(e)
+        )  # fmt: skip
     if internal_W is not None:
         names = [s.name for s in platforms]
-        for e in check_internal_wrench(names, internal_W, cfg, reference_W=internal_reference_W):
-            per_name[e.monitor].append(e)
+        events += check_internal_wrench(names, internal_W, cfg, reference_W=internal_reference_W)
     if tracking is not None:
-        per_name["tracking"] += check_tracking(*tracking, cfg)
-    for m in MONITOR_NAMES[1:]:
-        events += per_name[m]
+        events += check_tracking(*tracking, cfg)
     return MonitorReport(events=tuple(events))
 
 
@@ -676,8 +678,8 @@ class EventLog:
     """The level transitions of a run, per ``(monitor, platform)``; bounded.
 
     A flag-level problem that lasts many steps is recorded once when it starts (and again when
-    its level changes or it clears), not at every step. ``steps_at`` counts the steps spent at
-    each level; ``worst`` keeps the first event at the highest level reached.
+    its level changes or it clears), not at every step. ``steps_at[key]`` counts the steps spent
+    at ``[WARN, ERROR]``; ``worst`` keeps the first event at the highest level reached.
     """
 
     def __init__(self, *, max_records: int = 10000) -> None:
@@ -688,26 +690,32 @@ class EventLog:
         self.dropped = 0
         self.steps_at: dict[tuple[str, str], list[int]] = {}
         self.worst: dict[tuple[str, str], RecordedEvent] = {}
-        self._levels: dict[tuple[str, str], Level] = {}
+        self._levels: dict[tuple[str, str], Level] = {}  # keys currently above OK
 
     def update(self, step: int, t: float, report: MonitorReport) -> list[RecordedEvent]:
         """Take one step's report; return the transitions it caused (also appended to
         ``records``)."""
-        new: list[RecordedEvent] = []
+        events = report.events
+        if not self._levels and all(e.level is _OK for e in events):
+            return []  # the common case: everything OK before and now
         seen: dict[tuple[str, str], MonitorEvent] = {}
-        for e in report.events:  # worst event per key (a platform has two internal quantities)
-            k = e.key
+        for e in events:  # worst event per key (a platform has two internal quantities)
+            k = (e.monitor, e.platform)
             if k not in seen or e.level > seen[k].level:
                 seen[k] = e
+        new: list[RecordedEvent] = []
         for k, e in seen.items():
-            counts = self.steps_at.setdefault(k, [0, 0, 0])
-            counts[int(e.level)] += 1
-            if e.level is not Level.OK and (
-                k not in self.worst or e.level > self.worst[k].event.level
-            ):
-                self.worst[k] = RecordedEvent(step, t, e)
-            if self._levels.get(k, Level.OK) is not e.level:
-                self._levels[k] = e.level
+            lvl = e.level
+            if lvl is not _OK:
+                self.steps_at.setdefault(k, [0, 0])[lvl - 1] += 1
+                w = self.worst.get(k)
+                if w is None or lvl > w.event.level:
+                    self.worst[k] = RecordedEvent(step, t, e)
+            if self._levels.get(k, _OK) is not lvl:
+                if lvl is _OK:
+                    del self._levels[k]
+                else:
+                    self._levels[k] = lvl
                 rec = RecordedEvent(step, t, e)
                 new.append(rec)
                 if len(self.records) < self.max_records:
@@ -720,8 +728,8 @@ class EventLog:
         """Per ``(monitor, platform)`` that left OK: worst event and steps at WARN / ERROR."""
         out: list[dict[str, object]] = []
         for k, rec in self.worst.items():
-            counts = self.steps_at[k]
-            out.append({**rec.as_dict(), "steps_warn": counts[1], "steps_error": counts[2]})
+            warn, error = self.steps_at[k]
+            out.append({**rec.as_dict(), "steps_warn": warn, "steps_error": error})
         return out
 
 

@@ -17,12 +17,17 @@ Frames and names (PHYSICS.md sections 1 and 5):
   inertia).
 
 All quantities are SI (m, rad, kg, N, s). The hot-path functions (:func:`inverse_kinematics`,
-:func:`platform_dynamics`, :func:`leg_velocities`) trust their inputs (validated once in the
-frozen models and at process boundaries) and are vectorised over the six legs.
+:func:`platform_dynamics`, :func:`workspace_report`) trust their inputs (validated once in the
+frozen models and at process boundaries) and loop over the six legs in python floats, which
+beats numpy's per-call overhead on arrays this small. :func:`inverse_kinematics` and
+:func:`platform_dynamics` return read-only arrays and remember their last result per model
+values: a repeated call with bit-identical arguments (as the controllers and the plant make
+within one step) returns the same result objects.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -56,6 +61,29 @@ GRAVITY_W: FloatArray = np.array([0.0, 0.0, -9.81])
 GRAVITY_W.setflags(write=False)
 
 _N_LEGS = 6
+
+# Memo of inverse_kinematics and platform_dynamics. In the embedded loop the position
+# controller, the internal-force controller and the plant evaluate them at bit-identical
+# inputs, each with its own (equal) model, so a model is keyed by an id of its values. One
+# entry per model: the arguments as python floats and the (immutable) result.
+_VALUE_IDS: dict[tuple[float, ...], int] = {}
+_NEXT_VALUE_ID = itertools.count()
+_IK_MEMO: dict[int, tuple[tuple[float, ...], PlatformKinematics]] = {}
+_DYN_MEMO: dict[int, tuple[PlatformKinematics, tuple[float, ...], FloatArray, FloatArray]] = {}
+#: Entries kept per table before it is emptied (bounds memory for many short-lived models).
+_MEMO_MAX = 1024
+
+
+def _value_id(values: tuple[float, ...]) -> int:
+    """Id shared by all models with these values (ids are never reused)."""
+    vid = _VALUE_IDS.get(values)
+    if vid is None:
+        if len(_VALUE_IDS) >= _MEMO_MAX:
+            _VALUE_IDS.clear()
+        vid = _VALUE_IDS[values] = next(_NEXT_VALUE_ID)
+    return vid
+
+
 #: Relative tolerance of the symmetry check of inertia matrices.
 _SYMMETRY_RTOL = 1e-9
 
@@ -176,6 +204,8 @@ class PlatformModel:
     _body: tuple[float, ...] = field(init=False, repr=False)
     _gravity: tuple[float, float, float] = field(init=False, repr=False)
     _normal: tuple[float, float, float] = field(init=False, repr=False)
+    #: equal for models with equal values (key of the memo of the hot-path functions)
+    _value_id: int = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         def put(attr: str, value: object) -> None:
@@ -242,6 +272,34 @@ class PlatformModel:
         put("_gravity", (gx, gy, gz))
         nx, ny, nz = normal.tolist()
         put("_normal", (nx, ny, nz))
+        values = (
+            *self.base_joints_W.reshape(-1).tolist(),
+            *self.platform_joints_P.reshape(-1).tolist(),
+            self.leg_length_min,
+            self.leg_length_max,
+            self.base_cone_max_rad,
+            self.top_cone_max_rad,
+            self.force_continuous_N,
+            self.force_peak_N,
+            self.radius_m,
+            self.cond_max,
+            self.mass,
+            *self.com_P.tolist(),
+            *self.inertia_com_P.reshape(-1).tolist(),
+            self.cylinder_mass,
+            self.cylinder_com_offset,
+            self.cylinder_inertia,
+            self.rod_mass,
+            self.rod_com_offset,
+            self.rod_inertia,
+            gx,
+            gy,
+            gz,
+            nx,
+            ny,
+            nz,
+        )
+        put("_value_id", _value_id(values))
 
     @property
     def leg_mass(self) -> float:
@@ -470,10 +528,15 @@ def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) ->
 
     ``p_W`` is the platform reference point (grasp point) in world [m], ``R_WP`` the platform
     rotation (platform to world). Inputs are not validated (hot path). The returned arrays are
-    read-only.
+    read-only; a call with the same model values and bit-identical arguments as the previous
+    one for that model returns the same object.
     """
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
     px, py, pz = np.asarray(p_W, dtype=np.float64).tolist()
+    key = (px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22)
+    memo = _IK_MEMO.get(model._value_id)
+    if memo is not None and memo[0] == key:
+        return memo[1]
     h_t: list[float] = []  # H^T row-major: one row [s; rho x s] per leg
     rho: list[float] = []
     lengths: list[float] = []
@@ -486,9 +549,12 @@ def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) ->
         ly = ry + (py - by)
         lz = rz + (pz - bz)
         length = math.sqrt(lx * lx + ly * ly + lz * lz)
-        sx = lx / length
-        sy = ly / length
-        sz = lz / length
+        try:
+            sx = lx / length
+            sy = ly / length
+            sz = lz / length
+        except ZeroDivisionError:  # coincident joints: nan/inf (and numpy's warning) as before
+            sx, sy, sz = (np.array([lx, ly, lz]) / length).tolist()
         mx = ry * sz - rz * sy
         my = rz * sx - rx * sz
         mz = rx * sy - ry * sx
@@ -507,6 +573,9 @@ def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) ->
         H=ht.T,
         _legs=tuple(legs),
     )
+    if len(_IK_MEMO) >= _MEMO_MAX:
+        _IK_MEMO.clear()
+    _IK_MEMO[model._value_id] = (key, kin)
     return kin
 
 
@@ -666,10 +735,16 @@ def platform_dynamics(
       ``sum (mu, c)_k rho_k rho_k^T w``.
 
     ``kin`` must be :func:`inverse_kinematics` at the same pose. Inputs are not validated.
-    The closed-chain test holds this to a Pinocchio multibody model of platform and legs.
+    ``J`` and ``eta`` are read-only; a call with the same ``kin`` object, model values and
+    bit-identical ``R_WP`` and ``twist`` as the previous one for that model returns the same
+    arrays. The closed-chain test holds this to a Pinocchio multibody model of platform and legs.
     """
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
     vx, vy, vz, wx, wy, wz = np.asarray(twist, dtype=np.float64).tolist()
+    key = (r00, r01, r02, r10, r11, r12, r20, r21, r22, vx, vy, vz, wx, wy, wz)
+    memo = _DYN_MEMO.get(model._value_id)
+    if memo is not None and memo[0] is kin and memo[1] == key:
+        return memo[2], memo[3]
     ww = wx * wx + wy * wy + wz * wz
     gx, gy, gz = model._gravity
     # leg constants: mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l, gam = -(b1 + 2 b2/l) l_dot/l
@@ -691,7 +766,10 @@ def platform_dynamics(
         _kin_legs(kin), model._legs, strict=True
     ):
         rsq = joint[6]
-        inv_l = 1.0 / length
+        try:
+            inv_l = 1.0 / length
+        except ZeroDivisionError:  # coincident joints: inf (and numpy's warning) as before
+            inv_l = float(np.divide(1.0, length))
         inv_l2 = inv_l * inv_l
         l_dot = sx * vx + sy * vy + sz * vz + mx * wx + my * wy + mz * wz  # H^T t
         vax = vx + (wy * rz - wz * ry)  # v_a = v + w x rho
@@ -856,4 +934,10 @@ def platform_dynamics(
         k05, k15, k25, k35, k45, d5,
     ]).reshape(6, 6)
     # fmt: on
+    J.flags.writeable = False
+    eta.flags.writeable = False
+    if kin._legs is not None:  # made by inverse_kinematics: immutable, so `is` identifies it
+        if len(_DYN_MEMO) >= _MEMO_MAX:
+            _DYN_MEMO.clear()
+        _DYN_MEMO[model._value_id] = (kin, key, J, eta)
     return J, eta

@@ -21,12 +21,12 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import coop_stewart_control.build as build
 import numpy as np
 from coop_stewart_control.core.controllers import grasp_geometry
 from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 
-from coop_stewart_control import build
 from coop_stewart_msgs.msg import ContactWrenches, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.model.errors import ModelError

@@ -14,11 +14,11 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+import coop_stewart_control.build as build
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
-from coop_stewart_control import build
 from coop_stewart_msgs.msg import LegForces, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.nodes import convert as cv
