@@ -145,3 +145,33 @@ def test_path_sample_rejects_bad_shapes() -> None:
             p=np.zeros(3), v=np.zeros(3), a=np.zeros(3), R=np.eye(2), w=np.zeros(3),
             w_dot=np.zeros(3),
         )  # fmt: skip
+
+
+@pytest.mark.unit
+def test_sample_equals_the_checked_construction() -> None:
+    """``sample`` builds the PathSample from scalars without re-validation; compare with the
+    validated construction from ``coordinates`` and the Euler-rate matrices."""
+    from coop_stewart_control.core import ControlError
+    from coop_stewart_control.core.trajectory import _sample_checked
+
+    rng = np.random.default_rng(14)
+    for _ in range(100):
+        axes = {
+            name: MultisineAxis(
+                offset=float(rng.normal()),
+                amplitude=tuple(rng.normal(size=3).tolist()),
+                omega=tuple(rng.uniform(0.0, 3.0, 3).tolist()),
+                phase=tuple(rng.normal(size=3).tolist()),
+            )
+            for name in ("x", "y", "z", "alpha", "beta", "gamma")
+        }
+        path = MultisinePath(**axes)
+        t = float(rng.uniform(0.0, 30.0))
+        fast, ref = path.sample(t), _sample_checked(*path.coordinates(t))
+        for name in ("p", "v", "a", "R", "w", "w_dot"):
+            got, want = getattr(fast, name), getattr(ref, name)
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * max(1.0, np.abs(want).max()))
+            assert not got.flags.writeable
+            assert got.shape == want.shape and got.dtype == np.float64
+    with pytest.raises(ControlError, match="must be finite"), np.errstate(invalid="ignore"):
+        MultisinePath(x=MultisineAxis(amplitude=(1.0,), omega=(1.0,))).sample(float("inf"))

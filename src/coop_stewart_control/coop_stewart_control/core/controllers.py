@@ -43,7 +43,6 @@ from .internal_force import (
     _rotate_unchecked,
 )
 from .laws import (
-    _object_wrench_unchecked,
     _paper_law_unchecked,
     _solve_blocks,
     _solve_each,
@@ -51,6 +50,7 @@ from .laws import (
 )
 from .limits import saturate_leg_forces
 from .regressor import (
+    _object_wrench_theta,
     _regressor_gravity_unchecked,
     _regressor_momentum_unchecked,
     _regressor_unchecked,
@@ -237,7 +237,7 @@ class PositionController:
         H_b = kin.H
         # J t_dot_d + eta of every platform, t_dot_d = G^T v_cmd + Gdot^T xd
         platform_wrench = b.wrenches(state, r_W, kin, v_cmd).reshape(-1)
-        wrench = _object_wrench_unchecked(theta, R, w, v_cmd, self.gravity_W)
+        wrench = _object_wrench_theta(theta, R, w, v_cmd, self.gravity_W)  # Y(v_cmd) theta
         if self.law == "paper":
             F = _paper_law_unchecked(wrench, G, H_b, platform_wrench)
         elif self.law == "distributed":

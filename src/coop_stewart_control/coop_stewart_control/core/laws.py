@@ -27,7 +27,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import ControlError, as_finite_array, as_finite_scalar
-from .regressor import N_PARAMS, _object_wrench_theta, regressor
+from .regressor import N_PARAMS, regressor
 from .trajectory import PathSample
 
 __all__ = [
@@ -167,17 +167,6 @@ def object_wrench_demand(
     th = as_finite_array("theta_hat", theta_hat, (N_PARAMS,))
     vc = as_finite_array("v_cmd", v_cmd, (6,))
     return regressor(R, w, vc[:3], vc[3:], gravity_W) @ th
-
-
-def _object_wrench_unchecked(
-    th: NDArray[np.float64],
-    R: NDArray[np.float64],
-    w: NDArray[np.float64],
-    vc: NDArray[np.float64],
-    g: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """:func:`object_wrench_demand` on checked float64 inputs (hot path)."""
-    return _object_wrench_theta(th, R, w, vc, g)
 
 
 def _platform_terms(

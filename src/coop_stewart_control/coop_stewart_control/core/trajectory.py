@@ -236,10 +236,11 @@ class MultisinePath:
     def sample(self, t: float) -> PathSample:
         """Desired object state at time ``t`` [s]."""
         q, qd, qdd = self.coordinates(t)
-        if not math.isfinite(float(q.sum() + qd.sum() + qdd.sum())):
+        ql, qdl, qddl = q.tolist(), qd.tolist(), qdd.tolist()
+        if not math.isfinite(sum(ql) + sum(qdl) + sum(qddl)):
             # a non-finite t (or an overflow): PathSample's own checks name the entry
             return _sample_checked(q, qd, qdd)
-        return _sample_trusted(q.tolist(), qd.tolist(), qdd.tolist())
+        return _sample_trusted(ql, qdl, qddl)
 
 
 def _row_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
