@@ -113,6 +113,9 @@ def run_info(scn: Scenario, law: str, mode: str, steps: int, scenario_yaml: str 
         theta_true=tuple(float(x) for x in theta_from_object(build.object_model(scn))),
         mode=mode,
         scenario_yaml=scenario_yaml,
+        # Grasp frame orientation in the object frame, per platform: the bag expresses the
+        # grasp wrenches in these frames.
+        extra={"R_OG": [gp.R_OG.tolist() for gp in gps]},
     )
 
 
@@ -416,6 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     yaml_text = resolve_scenario_path(args.scenario).read_text()
     with progress_bar(scn.steps, "simulating") as tick:
         series, outcome = simulate(scn, law=law, progress=tick, scenario_yaml=yaml_text)
+    series.info.extra["wall_s"] = outcome.wall_s  # so that analyze can report the speed
     bag.write_bag(
         series,
         bag_path,

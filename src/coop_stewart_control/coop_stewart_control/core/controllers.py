@@ -13,6 +13,14 @@ Step k, after the object state k is known (DESIGN.md "Lockstep on sim time"):
 
 Each controller holds its own model of the (known) platforms and of the grasps; the object's
 inertial parameters are what the position controller estimates.
+
+Per-step cost: the inputs that come from outside (the previous step's measurements, ``t``,
+``dt``) are checked once at the top of each step; everything below runs on trusted arrays
+(``_..._unchecked`` kernels of the core modules and :class:`._platforms.PlatformBatch`, which
+evaluates the grasp geometry, kinematics and dynamics of all platforms at once). The
+controllers read the constants of their grasps and platform models when they are built and
+again whenever ``platforms`` (or ``length_scale_m``) is reassigned, as a ``grasp_offset`` fault
+does; replace those objects rather than modifying their arrays in place.
 """
 
 from __future__ import annotations
@@ -223,8 +231,9 @@ class PositionController:
         """Motion leg forces for state k; ``previous`` = (state k-1, xdd k-1, F_e k-1) or None."""
         if not math.isfinite(t):
             raise ControlError(f"t: {t} must be finite")
-        E = np.zeros(6)
-        if previous is not None:
+        if previous is None:
+            E = np.zeros(6)
+        else:
             E = self.adapt_from(previous[0], previous[1], previous[2], dt)
         theta = np.asarray(self.adapt.theta_hat, dtype=np.float64)
         des = self.path.sample(t)
@@ -314,6 +323,8 @@ class Coordinator:
         self.limits = None if limits_N is None else np.repeat(np.asarray(limits_N, float), 6)
         if self.limits is not None and self.limits.shape != (6 * self.n,):
             raise ConfigError(f"limits_N: {len(limits_N or [])} values for {self.n} platforms")
+        if self.limits is not None:
+            self.limits.flags.writeable = False  # replace it to change it (checked once each)
         self._checked_limits: FloatArray | None = None
         self._neg_limits = np.zeros(0)
 

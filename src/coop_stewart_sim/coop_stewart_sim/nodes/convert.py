@@ -54,6 +54,7 @@ __all__ = [
     "contact_wrenches_from_msg",
     "contribution",
     "contribution_from_msg",
+    "grasp_wrenches",
     "inertia",
     "internal_state",
     "joint_state",
@@ -254,6 +255,24 @@ def wrench_in_frame(
     return WrenchStamped(
         header=_header(k, dt, frame), wrench=_wrench(np.concatenate([RT @ F[:3], RT @ F[3:]]))
     )
+
+
+def grasp_wrenches(
+    k: int,
+    dt: float,
+    frames: Sequence[str],
+    F_W: ArrayLike,
+    R_WO: ArrayLike,
+    R_OG: Sequence[ArrayLike],
+) -> list[WrenchStamped]:
+    """One WrenchStamped per grasp from the stacked world wrenches ``F_W`` (6N,), each in the
+    axes of its grasp frame ``R_WG = R_WO R_OG`` (moments about the grasp point)."""
+    rows = np.asarray(F_W, dtype=np.float64).reshape(-1, 6)
+    R = np.asarray(R_WO, dtype=np.float64)
+    return [
+        wrench_in_frame(k, dt, f, rows[i], R @ np.asarray(R_OG[i], dtype=np.float64))
+        for i, f in enumerate(frames)
+    ]
 
 
 def inertia(k: int, dt: float, frame: str, theta: ArrayLike) -> InertiaStamped:

@@ -130,12 +130,14 @@ class ObjectWorldNode(LockstepNode):
         self.sent()
         # For people and tools: the measured and internal wrenches at state k, grasp frames.
         geo = grasp_geometry(self.grasped, state.R_WO, self.length_scale_m)
-        F_int = geo.P @ res.F_e
-        for i, gp in enumerate(self.grasped):
-            R_WG = state.R_WO @ gp.R_OG
-            gf, sl = self.grasp_frames[i], slice(6 * i, 6 * i + 6)
-            self.pub_grasp[i].publish(cv.wrench_in_frame(k, self.dt, gf, res.F_e[sl], R_WG))
-            self.pub_internal[i].publish(cv.wrench_in_frame(k, self.dt, gf, F_int[sl], R_WG))
+        R_OG = [gp.R_OG for gp in self.grasped]
+        measured = cv.grasp_wrenches(k, self.dt, self.grasp_frames, res.F_e, state.R_WO, R_OG)
+        internal = cv.grasp_wrenches(
+            k, self.dt, self.grasp_frames, geo.P @ res.F_e, state.R_WO, R_OG
+        )
+        for i, (m, f) in enumerate(zip(measured, internal, strict=True)):
+            self.pub_grasp[i].publish(m)
+            self.pub_internal[i].publish(f)
         if last:
             wall = time.monotonic() - self._wall_start
             print(
