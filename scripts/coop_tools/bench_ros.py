@@ -6,7 +6,7 @@ same call the bare rclpy round trip between two processes (EventsExecutor, the s
 is the floor of every hop of the loop. All times are wall-clock on this machine (CLOCK_MONOTONIC
 is shared by all processes, so cross-process differences are meaningful).
 
-``python -m coop_tools.bench_ros [--duration S]`` prints the JSON (``scripts/coop bench`` embeds
+``scripts/coop bench-ros [--duration S]`` prints the JSON (``scripts/coop bench`` embeds
 it under ``ros``).
 """
 
@@ -210,7 +210,7 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m coop_tools.bench_ros", description=__doc__)
+    ap = argparse.ArgumentParser(prog="scripts/coop bench-ros", description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=20.0, help="simulated s (default 20)")
     ap.add_argument("--pingpong", nargs=2, metavar=("ROLE", "N"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

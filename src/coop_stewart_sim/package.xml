@@ -14,6 +14,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>coop_stewart_msgs</exec_depend>
+  <!-- the sim nodes build their core objects from the scenario with coop_stewart_control.build -->
+  <exec_depend>coop_stewart_control</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

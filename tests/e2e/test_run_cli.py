@@ -222,10 +222,12 @@ def test_hung_node_is_a_named_step_timeout(tmp_path: Path, marker: str) -> None:
             proc.kill()
             proc.wait(timeout=10)
     assert proc.returncode != 0
-    # The platforms wait for the coordinator's commands: the first to give up names the topic.
-    assert re.search(
-        r"platform\d died: exit code 1 .*\n.*FAULT: no /platform\d/command step \d+ "
-        r"within 2 s",
+    # The platforms wait for the coordinator's commands, object_world for the platforms: the
+    # first to give up is reported by name, with the topic and the step it did not get.
+    m = re.search(
+        r"(\w+) died: exit code 1 .*\n(?:.*\n)*?.*coop (\w+): FAULT: no (/\S+) step \d+ within 2 s",
         out,
-    ), out
+    )
+    assert m, out
+    assert m.group(1) == m.group(2) and m.group(3).startswith("/platform"), out
     assert bag.read_bag(tmp_path / "bag").n_steps > 0

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from coop_stewart_sim.model.coupled import (
     CooperativeSystem,
+    PlatformContribution,
     contact_wrenches,
     cooperative_accelerations,
     cooperative_rhs,
@@ -294,3 +295,74 @@ def test_object_state_validation_and_vector_roundtrip() -> None:
     state = ObjectState.from_vector(x)
     np.testing.assert_array_equal(state.as_vector(), x)
     assert math.isclose(float(np.linalg.det(state.R_WO)), 1.0, rel_tol=1e-12)
+
+
+# ------------------------------------------------------------------------------ scalar kernels
+def _dense_grasp_block(r: np.ndarray) -> np.ndarray:
+    return np.block([[np.eye(3), np.zeros((3, 3))], [hat(r), np.eye(3)]])
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_object_solve_and_contact_wrenches_match_dense_formulas(n: int) -> None:
+    """The unrolled congruence and Cholesky equal M + sum G_i Lambda_i G_i^T solved densely."""
+    rng = np.random.default_rng(SEED + 8 + n)
+    obj = object_from_theta(np.array([200.0, 38.0, 1.5, -2.0, 17.0, 0.7, 54.0]))
+    g = np.array([0.0, 0.0, -9.81])
+    for _ in range(10):
+        R = exp_so3(rng.normal(size=3))
+        w = rng.normal(size=3)
+        r_W = rng.uniform(-1.5, 1.5, (n, 3))
+        contribs = []
+        for _ in range(n):
+            X = rng.normal(size=(6, 6))
+            contribs.append(
+                PlatformContribution(
+                    inertia=X @ X.T + 5.0 * np.eye(6), bias=rng.normal(size=6) * 300.0
+                )
+            )
+        M, nn = object_terms(obj, R, w, g)
+        A = M + sum(
+            _dense_grasp_block(r) @ c.inertia @ _dense_grasp_block(r).T
+            for r, c in zip(r_W, contribs, strict=True)
+        )
+        rhs = sum(_dense_grasp_block(r) @ c.bias for r, c in zip(r_W, contribs, strict=True)) - nn
+        xdd = solve_object_acceleration(obj, R, w, r_W, contribs, g)
+        np.testing.assert_allclose(xdd, np.linalg.solve(A, rhs), rtol=1e-12, atol=1e-12)
+        F_e = contact_wrenches(r_W, contribs, xdd)
+        F_ref = np.concatenate(
+            [
+                c.bias - c.inertia @ (_dense_grasp_block(r).T @ xdd)
+                for r, c in zip(r_W, contribs, strict=True)
+            ]
+        )
+        np.testing.assert_allclose(F_e, F_ref, rtol=1e-13, atol=1e-10)
+
+
+def test_object_solve_rejects_an_indefinite_inertia() -> None:
+    r_W = GRASPS_B.copy()
+    bad = PlatformContribution(inertia=-1e6 * np.eye(6), bias=np.zeros(6))
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
+        solve_object_acceleration(OBJECT, np.eye(3), np.zeros(3), r_W, [bad, bad], [0, 0, -9.81])
+
+
+def test_integrated_state_is_read_only_and_consistent() -> None:
+    """integrate_step skips the validation, but its states behave like validated ones."""
+    rng = np.random.default_rng(SEED + 13)
+    x = _random_state(rng)
+    state = integrate_step(ObjectState.from_vector(x), rng.normal(size=6), 0.01)
+    for arr in (state.p_W, state.R_WO, state.v_W, state.w_W):
+        assert not arr.flags.writeable
+    again = ObjectState.from_vector(state.as_vector())  # validates: R is a rotation
+    np.testing.assert_array_equal(again.as_vector(), state.as_vector())
+    np.testing.assert_array_equal(state.xd, np.concatenate((state.v_W, state.w_W)))
+    # the next step from the unchecked state equals the step from its validated copy
+    a = rng.normal(size=6)
+    np.testing.assert_array_equal(
+        integrate_step(state, a, 0.01).as_vector(), integrate_step(again, a, 0.01).as_vector()
+    )
+    with pytest.raises(ModelError, match="xdd"):
+        integrate_step(state, np.array([0.0, np.nan, 0.0, 0.0, 0.0, 0.0]), 0.01)
+    with pytest.raises(ModelError, match="xdd"):
+        integrate_step(state, np.zeros(5), 0.01)
+    with pytest.raises(ModelError, match="dt: value"):
+        integrate_step(state, np.zeros(6), math.inf)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from coop_stewart_sim.model.errors import ForwardKinematicsError, InfeasiblePoseError, ModelError
 from coop_stewart_sim.model.platform import (
+    PlatformKinematics,
     PlatformModel,
     check_workspace,
     forward_kinematics,
@@ -284,3 +285,125 @@ def test_massless_legs_reduce_to_the_platform_body() -> None:
     tau = np.cross(w, I_c @ w) + np.cross(c, f)
     np.testing.assert_allclose(J, J_ref, atol=1e-12)
     np.testing.assert_allclose(eta, np.concatenate((f, tau)), atol=1e-11)
+
+
+# ------------------------------------------------------------------------------ hot-path kernels
+def _numpy_kinematics(model: PlatformModel, p: np.ndarray, R: np.ndarray) -> dict[str, np.ndarray]:
+    """IK by the vector formulas with numpy (reference for the scalar kernel)."""
+    rho = model.platform_joints_P @ R.T
+    legs = rho + (p - model.base_joints_W)
+    lengths = np.linalg.norm(legs, axis=1)
+    unit = legs / lengths[:, None]
+    return {
+        "lengths": lengths,
+        "unit": unit,
+        "rho": rho,
+        "H": np.vstack((unit.T, np.cross(rho, unit).T)),
+    }
+
+
+def test_inverse_kinematics_matches_vector_formulas() -> None:
+    model = _ref()
+    rng = np.random.default_rng(SEED + 6)
+    for _ in range(20):
+        p, R = _pose_near_reference(rng)
+        kin = inverse_kinematics(model, p, R)
+        ref = _numpy_kinematics(model, p, R)
+        np.testing.assert_allclose(kin.lengths, ref["lengths"], rtol=1e-14)
+        np.testing.assert_allclose(kin.unit_W, ref["unit"], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(kin.rho_W, ref["rho"], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(kin.H, ref["H"], rtol=0, atol=1e-14)
+        for arr in (kin.lengths, kin.unit_W, kin.rho_W, kin.H):
+            assert not arr.flags.writeable
+
+
+def test_workspace_report_matches_numpy_reference() -> None:
+    model = _ref()
+    rng = np.random.default_rng(SEED + 7)
+    for _ in range(20):
+        p, R = _pose_near_reference(rng)
+        kin = inverse_kinematics(model, p, R)
+        rep = workspace_report(model, kin, R)
+        scaled = np.array(kin.H)
+        scaled[3:] /= model.radius_m
+        assert rep.cond_H == pytest.approx(np.linalg.cond(scaled), rel=1e-13)
+        margin = np.minimum(kin.lengths - model.leg_length_min, model.leg_length_max - kin.lengths)
+        np.testing.assert_allclose(rep.stroke_margin_m, margin, rtol=1e-14)
+        np.testing.assert_allclose(
+            rep.base_cone_rad, np.arccos(kin.unit_W @ model.base_normal_W), rtol=1e-12
+        )
+        np.testing.assert_allclose(rep.top_cone_rad, np.arccos(kin.unit_W @ R[:, 2]), rtol=1e-12)
+        assert rep.stroke_margin_min_m == np.min(rep.stroke_margin_m)
+        assert rep.base_cone_max_rad == np.max(rep.base_cone_rad)
+        assert rep.top_cone_max_rad == np.max(rep.top_cone_rad)
+
+
+def test_dynamics_of_a_hand_built_kinematics_equal_the_inverse_kinematics_ones() -> None:
+    """platform_dynamics and workspace_report read any PlatformKinematics, not only IK's."""
+    model = _ref()
+    rng = np.random.default_rng(SEED + 8)
+    p, R = _pose_near_reference(rng)
+    twist = rng.normal(size=6)
+    kin = inverse_kinematics(model, p, R)
+    copy = PlatformKinematics(
+        lengths=kin.lengths.copy(), unit_W=kin.unit_W.copy(), rho_W=kin.rho_W.copy(), H=kin.H.copy()
+    )
+    J, eta = platform_dynamics(model, kin, R, twist)
+    J_copy, eta_copy = platform_dynamics(model, copy, R, twist)
+    np.testing.assert_array_equal(J_copy, J)
+    np.testing.assert_array_equal(eta_copy, eta)
+    assert workspace_report(model, copy, R).cond_H == workspace_report(model, kin, R).cond_H
+    np.testing.assert_array_equal(J, J.T)
+
+
+def test_memo_returns_identical_results_only_for_identical_arguments() -> None:
+    """Equal models built apart share the memo; any change of an argument recomputes."""
+    model = _ref()
+    twin = _ref()  # another object with the same values (one per component in the sim)
+    rng = np.random.default_rng(SEED + 9)
+    p, R = _pose_near_reference(rng)
+    twist = rng.normal(size=6)
+    kin = inverse_kinematics(model, p, R)
+    assert inverse_kinematics(twin, p.copy(), R.copy()) is kin
+    J, eta = platform_dynamics(model, kin, R, twist)
+    J_twin, eta_twin = platform_dynamics(twin, kin, R.copy(), twist.copy())
+    assert J_twin is J and eta_twin is eta
+    assert not (J.flags.writeable or eta.flags.writeable)
+    # a change in the last bit of any argument, or another model, gives a fresh evaluation
+    p_next = p.copy()
+    p_next[2] = np.nextafter(p_next[2], np.inf)
+    kin_next = inverse_kinematics(model, p_next, R)
+    assert kin_next is not kin
+    np.testing.assert_allclose(
+        kin_next.lengths, _numpy_kinematics(model, p_next, R)["lengths"], rtol=1e-14
+    )
+    twist_next = twist.copy()
+    twist_next[4] = np.nextafter(twist_next[4], np.inf)
+    J_next, _ = platform_dynamics(model, kin_next, R, twist_next)
+    assert J_next is not J
+    other = massless_legs(model)
+    J_other, _ = platform_dynamics(other, inverse_kinematics(other, p_next, R), R, twist_next)
+    assert not np.allclose(J_other, J_next)
+    # the memo never changes a result: fresh evaluations equal remembered ones
+    fresh = PlatformKinematics(
+        lengths=kin_next.lengths, unit_W=kin_next.unit_W, rho_W=kin_next.rho_W, H=kin_next.H
+    )
+    np.testing.assert_array_equal(platform_dynamics(model, fresh, R, twist_next)[0], J_next)
+
+
+def test_zero_length_leg_gives_nan_like_numpy() -> None:
+    """Coincident joints: nan directions (no ZeroDivisionError), as the vector code gave."""
+    model = hexapod(
+        "p", (0.0, 0.0, 0.0), 0.5, [48, 72, 168, 192, 288, 312], 0.5, [48, 72, 168, 192, 288, 312],
+        [(k, k) for k in range(6)], leg_length_min=1.0, leg_length_max=2.0,
+        base_cone_max_rad=0.5, top_cone_max_rad=0.5, force_continuous_N=1.0, force_peak_N=1.0,
+        mass=1.0, com_P=np.zeros(3), inertia_com_P=np.eye(3), cylinder_mass=1.0,
+        cylinder_com_offset=0.5, cylinder_inertia=0.1, rod_mass=1.0, rod_com_offset=0.5,
+        rod_inertia=0.1, cond_max=10.0,
+    )  # fmt: skip
+    with np.errstate(all="ignore"):
+        kin = inverse_kinematics(model, np.zeros(3), np.eye(3))
+        J, eta = platform_dynamics(model, kin, np.eye(3), np.zeros(6))
+    np.testing.assert_array_equal(kin.lengths, 0.0)
+    assert np.all(np.isnan(kin.unit_W)) and np.all(np.isnan(kin.H))
+    assert np.all(np.isnan(J)) and np.all(np.isnan(eta))

@@ -71,19 +71,21 @@ class Kinematics(NamedTuple):
     """:meth:`PlatformBatch.kinematics` of N platforms (world)."""
 
     R_WP: FloatArray  # (N, 3, 3) platform rotations
-    s_rho: FloatArray  # (N, 12, 3) leg unit vectors s_k (rows 0..5), then rho_k (rows 6..11)
+    s_rho: FloatArray  # (2, N, 6, 3): leg unit vectors s_k, then rho_k = R_WP p_k
     lengths: FloatArray  # (N, 6) leg lengths
     H: FloatArray  # (N, 6, 6) force maps, column k = [s_k; rho_k x s_k]
 
     @property
     def unit(self) -> FloatArray:
         """(N, 6, 3) leg unit vectors ``s_k``."""
-        return self.s_rho[:, :6]
+        out: FloatArray = self.s_rho[0]
+        return out
 
     @property
     def rho(self) -> FloatArray:
         """(N, 6, 3) ``rho_k = R_WP p_k``, reference point to platform joint k."""
-        return self.s_rho[:, 6:]
+        out: FloatArray = self.s_rho[1]
+        return out
 
 
 class PlatformBatch:
@@ -112,8 +114,9 @@ class PlatformBatch:
         gravity = np.array([m.gravity_W for m in models])  # (N, 3)
         self.gravity = gravity
 
-        def col(values: list[float]) -> FloatArray:
-            return np.array(values, dtype=np.float64)[:, None]  # (N, 1), broadcasts over legs
+        def legs(values: list[float]) -> FloatArray:
+            """One value per platform, repeated for its six legs: (6N,)."""
+            return np.repeat(np.array(values, dtype=np.float64), 6)
 
         # leg constants: mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l, gam = -(b1 + 2 b2/l) l_dot/l
         m2 = [m.rod_mass for m in models]
@@ -123,15 +126,15 @@ class PlatformBatch:
             a * m.cylinder_com_offset + m.cylinder_inertia + m.rod_inertia + e * m.rod_com_offset
             for a, e, m in zip(m1e1, m2e2, models, strict=True)
         ]
-        self.m2 = col(m2)
-        self.m2e2 = col(m2e2)
-        self.b1 = col([-2.0 * e for e in m2e2])
-        self.b2 = col(b2)
-        self.b3 = col([a - e for a, e in zip(m1e1, m2e2, strict=True)])
+        self.m2 = legs(m2)
+        self.m2e2 = legs(m2e2)
+        self.b1 = legs([-2.0 * e for e in m2e2])
+        self.b2 = legs(b2)
+        self.b3 = legs([a - e for a, e in zip(m1e1, m2e2, strict=True)])
         self.neg_b1 = -self.b1
         self.neg_2b2 = -2.0 * self.b2
         # body: mass, CoM, inertia about the reference point o (parallel axes)
-        self.mass = col([m.mass for m in models])  # (N, 1)
+        self.mass = np.array([m.mass for m in models])[:, None]  # (N, 1)
         self.com_P = np.array([m.com_P for m in models])[:, :, None]  # (N, 3, 1)
         self.inertia_ref_P = np.array(
             [
@@ -181,12 +184,11 @@ class PlatformBatch:
         """Inverse kinematics of every platform at its grasp ``r_W`` (N, 3) for ``state``."""
         n = self.n
         R_WP = np.matmul(state.R_WO, self.R_OG)
-        s_rho = np.empty((n, 12, 3))
-        rho = s_rho[:, 6:]
+        s_rho = np.empty((2, n, 6, 3))
+        unit, rho = s_rho[0], s_rho[1]
         np.matmul(self.joints_P, R_WP.transpose(0, 2, 1), out=rho)  # rho_k = R_WP p_k
         legs = rho + ((state.p_W + r_W)[:, None, :] - self.base_W)
         lengths = np.sqrt((legs * legs) @ _ONES3)
-        unit = s_rho[:, :6]
         np.divide(legs, lengths[:, :, None], out=unit)
         H = np.empty((n, 6, 6))
         H[:, :3] = unit.transpose(0, 2, 1)
@@ -201,12 +203,12 @@ class PlatformBatch:
         Grasp twists ``t_i = [v + w x r_i; w]``, grasp accelerations ``t_dot_i = G_i^T xdd +
         [w x (w x r_i); 0]``; ``kin`` is :meth:`kinematics` at ``state``. ``J t_dot + eta =
         H (a_s - (mu - m2) H^T t_dot) + body and point-mass terms``, the terms of
-        ``platform_dynamics`` (body plus six legs).
+        ``platform_dynamics`` (body plus six legs). Per-leg quantities are flat (6N,) arrays.
         """
         n = self.n
+        L = 6 * n
         R_WP, s_rho, lengths, H = kin
-        rho = s_rho[:, 6:]
-        s = s_rho[:, :6]
+        s, rho = s_rho[0], s_rho[1]
         w, alpha = state.w_W, xdd[3:]
         wx, wy, wz = w.tolist()
         ax, ay, az, bx, by, bz = xdd.tolist()
@@ -231,28 +233,29 @@ class PlatformBatch:
         cols[:, :, 2:4] = row[:, :6].reshape(n, 2, 3).transpose(0, 2, 1)
         v = row[:, :3]
 
-        # ---- per leg (N, 6) ----
-        dots = np.matmul(s_rho, cols)  # s_k, rho_k . [w, alpha, v, acc, -g]
-        # [l_dot, H^T t_dot] = s.[v, acc] + (rho x s).[w, alpha]
-        lh = dots[:, :6, 2:4].transpose(0, 2, 1) + np.matmul(cols[0, :, :2].T, H[:, 3:])
-        l_dot, ht = lh[:, 0], lh[:, 1]
-        inv_l = 1.0 / lengths
+        # ---- per leg, flat (6N,) ----
+        # s_k, rho_k . [w, alpha, v, acc, -g] as (5, 2, 6N): [column, s or rho, leg]
+        dots = np.matmul(s_rho, cols).transpose(3, 0, 1, 2).reshape(5, 2, L)
+        moment_rows = H[:, 3:]  # (rho_k x s_k) components
+        l_dot = dots[2, 0] + (w @ moment_rows).reshape(L)  # H^T t = s.v + (rho x s).w
+        ht = dots[3, 0] + (alpha @ moment_rows).reshape(L)  # H^T t_dot
+        inv_l = 1.0 / lengths.reshape(L)
         inv_l2 = inv_l * inv_l
         v_a = rho @ WT + v[:, None, :]  # v + w x rho_k
-        perp_sq = (v_a * v_a) @ _ONES3 - l_dot * l_dot  # l^2 |w_L|^2
-        rw = dots[:, 6:, 0]
-        s_cen = dots[:, :6, 0] * rw - ww * ((s * rho) @ _ONES3)  # s . (w x (w x rho))
+        perp_sq = ((v_a * v_a) @ _ONES3).reshape(L) - l_dot * l_dot  # l^2 |w_L|^2
+        rw = dots[0, 1]
+        s_cen = dots[0, 0] * rw - ww * ((s * rho) @ _ONES3).reshape(L)  # s . (w x (w x rho))
         mu_m2 = (self.b1 + self.b2 * inv_l) * inv_l
         mu = mu_m2 + self.m2
         kappa_m2 = self.b3 * inv_l
         c_va = (self.neg_b1 + self.neg_2b2 * inv_l) * l_dot * inv_l2
-        a_s = (
-            self.m2e2 * perp_sq * inv_l2 - kappa_m2 * dots[:, :6, 4] - mu_m2 * s_cen - c_va * l_dot
+        a_s = self.m2e2 * perp_sq * inv_l2 - kappa_m2 * dots[4, 0] - mu_m2 * s_cen - c_va * l_dot
+        legs_sum = np.matmul(H, (a_s - mu_m2 * ht).reshape(n, 6, 1)).reshape(n, 6)
+        weights = (
+            np.concatenate((c_va, mu, kappa_m2 + self.m2, mu * rw, c_va * rw + mu * dots[1, 1]))
+            .reshape(5, n, 6)
+            .transpose(1, 0, 2)
         )
-        legs_sum = np.matmul(H, (a_s - mu_m2 * ht)[:, :, None])[:, :, 0]
-        weights = np.concatenate(
-            (c_va, mu, kappa_m2 + self.m2, mu * rw, c_va * rw + mu * dots[:, 6:, 1]), axis=1
-        ).reshape(n, 5, 6)
         # sum c rho, mu rho, kappa rho, S_mu w, S_c w + sum mu (rho.alpha) rho
         h = np.matmul(weights, rho)
         sums = np.matmul(weights[:, :3], self.ones_rsq)  # [sum c, mu, kappa] x [1, |rho|^2]

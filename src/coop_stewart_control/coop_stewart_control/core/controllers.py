@@ -129,8 +129,8 @@ def _finite_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != (n,):
         raise ControlError(f"{name}: shape {arr.shape} given, expected ({n},)")
-    if not math.isfinite(float(arr.sum())):
-        arr = as_finite_array(name, arr, (n,))  # raises naming the entry (or passes on overflow)
+    if not math.isfinite(float(arr.dot(arr))):  # NaN or inf (or a harmless overflow)
+        arr = as_finite_array(name, arr, (n,))  # raises naming the entry (or passes)
     return arr
 
 
@@ -344,7 +344,7 @@ class Coordinator:
         lim = self.limits
         if lim is None:
             sat = np.zeros(F.shape, dtype=np.bool_)
-        elif self._valid_limits(lim) and math.isfinite(float(F.sum())):
+        elif self._valid_limits(lim) and math.isfinite(float(F.dot(F))):
             sat = np.abs(F) > lim
             F = np.minimum(np.maximum(F, self._neg_limits), lim)
         else:  # invalid limits or non-finite forces: the checked path raises

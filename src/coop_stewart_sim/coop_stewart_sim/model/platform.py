@@ -204,6 +204,8 @@ class PlatformModel:
     _body: tuple[float, ...] = field(init=False, repr=False)
     _gravity: tuple[float, float, float] = field(init=False, repr=False)
     _normal: tuple[float, float, float] = field(init=False, repr=False)
+    #: (6, 1) divisors of the rows of H for cond(H): 1 (force rows), radius_m (moment rows)
+    _row_scale: FloatArray = field(init=False, repr=False)
     #: equal for models with equal values (key of the memo of the hot-path functions)
     _value_id: int = field(init=False, repr=False)
 
@@ -300,6 +302,11 @@ class PlatformModel:
             nz,
         )
         put("_value_id", _value_id(values))
+        row_scale = np.array(
+            [[1.0], [1.0], [1.0], [self.radius_m], [self.radius_m], [self.radius_m]]
+        )
+        row_scale.setflags(write=False)
+        put("_row_scale", row_scale)
 
     @property
     def leg_mass(self) -> float:
@@ -631,13 +638,12 @@ def workspace_report(
     """Stroke margins, joint cone angles and scaled cond(H) of one pose (no exception)."""
     _, _, (zx, zy, zz) = np.asarray(R_WP, dtype=np.float64).T.tolist()  # platform normal R e_z
     nx, ny, nz = model._normal
-    l_min, l_max, radius = model.leg_length_min, model.leg_length_max, model.radius_m
+    l_min, l_max = model.leg_length_min, model.leg_length_max
     acos = math.acos
     margin: list[float] = []
     base: list[float] = []
     top: list[float] = []
-    scaled: list[float] = []  # H^T with the moment columns divided by radius_m
-    for length, sx, sy, sz, mx, my, mz, *_ in _kin_legs(kin):
+    for length, sx, sy, sz, _, _, _, _, _, _ in _kin_legs(kin):
         retracted = length - l_min
         extended = l_max - length
         margin.append(retracted if retracted < extended else extended)
@@ -646,9 +652,9 @@ def workspace_report(
         ct = sx * zx + sy * zy + sz * zz
         base.append(acos(1.0 if cb > 1.0 else -1.0 if cb < -1.0 else cb))
         top.append(acos(1.0 if ct > 1.0 else -1.0 if ct < -1.0 else ct))
-        scaled += (sx, sy, sz, mx / radius, my / radius, mz / radius)
-    # cond = s_max / s_min of the same matrix as np.linalg.cond, without its stack handling
-    sv = np.linalg.svd(np.array(scaled).reshape(6, 6).T, compute_uv=False).tolist()
+    # cond = s_max / s_min of H with the moment rows divided by radius_m, as np.linalg.cond
+    # gives it, without its stack handling
+    sv = np.linalg.svd(kin.H / model._row_scale, compute_uv=False).tolist()
     s_max, s_min = sv[0], sv[-1]
     buf = np.array(margin + base + top)
     buf.flags.writeable = False

@@ -325,14 +325,24 @@ class LockstepNode(Node):
             return
         if self.gate is None:
             return
-        limit = self.p["step_timeout_s"] + (
-            self.p["discovery_timeout_s"] if self.gate.k == 0 else 0.0
-        )
+        limit = self._step_limit()
         if now - self._waiting_since > limit:
             self.fault(
                 f"no {', '.join(self.gate.missing())} within {limit:g} s "
                 f"(last completed step: {self.gate.k - 1})"
             )
+
+    def _step_limit(self) -> float:
+        first = self.gate is not None and self.gate.k == 0
+        return float(self.p["step_timeout_s"] + (self.p["discovery_timeout_s"] if first else 0.0))
+
+    def wait_s(self) -> float:
+        """How long the executor may wait for the next event: until the next deadline, at most
+        :data:`POLL_S` (so a deadline is noticed when it passes, not up to POLL_S later)."""
+        if not self.started or self.gate is None:
+            return POLL_S
+        left = self._waiting_since + self._step_limit() - time.monotonic()
+        return min(POLL_S, max(0.0, left) + 1e-3)
 
     # ------------------------------------------------------------------------- status
     def last_step(self) -> int:
@@ -398,7 +408,7 @@ def main_of(factory: Callable[[], LockstepNode], name: str, args: list[str] | No
         executor = make_executor()
         executor.add_node(node)
         while node.outcome is None:
-            executor.spin_once(timeout_sec=POLL_S)
+            executor.spin_once(timeout_sec=node.wait_s())
             node.poll()
         node.flush()
         ru = resource.getrusage(resource.RUSAGE_SELF)
