@@ -14,8 +14,8 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>coop_stewart_msgs</exec_depend>
-  <!-- the sim nodes build their core objects from the scenario with coop_stewart_control.build -->
-  <exec_depend>coop_stewart_control</exec_depend>
+  <!-- The sim nodes also import coop_stewart_control.build at run time (scenario -> core objects).
+       It cannot be declared here: coop_stewart_control depends on this package (cycle). -->
 
   <test_depend>python3-pytest</test_depend>
 
