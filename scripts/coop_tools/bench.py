@@ -1,5 +1,9 @@
 """``scripts/coop bench``: measured speed of the closed loop, written as JSON.
 
+ROS (``ros``): the multi-process real-time factor at 1 kHz control (recorder on), a per-step
+latency breakdown and the bare rclpy hop round trip measured in the same run (its floor); see
+:mod:`coop_tools.bench_ros`. ``--ros-duration 0`` skips it.
+
 Embedded: control steps per second of the whole loop (every plant, the object, both controllers
 and the coordinator, series recording included, no bag) for 2, 3 and 4 platforms, median of
 ``--repeat`` runs of ``--steps`` steps, plus a cProfile of where the time goes (2 platforms).
@@ -83,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs/bench.json"))
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--ros-duration", type=float, default=5.0, help="simulated s of the ROS run (0: skip)"
+    )
     args = ap.parse_args(argv)
     result: dict[str, Any] = {
         "machine": {
@@ -93,6 +100,10 @@ def main(argv: list[str] | None = None) -> int:
         },
         "embedded": embedded_benchmark(args.steps, args.repeat),
     }
+    if args.ros_duration > 0:
+        from coop_tools.bench_ros import ros_benchmark
+
+        result["ros"] = ros_benchmark(args.ros_duration)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     e = result["embedded"]
@@ -100,6 +111,12 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"embedded, {n} platforms ({r['scenario']}): {r['steps_per_s_median']:.0f} steps/s "
             f"({r['us_per_step']:.0f} us/step)"
+        )
+    if "ros" in result:
+        r = result["ros"]
+        print(
+            f"ros: real-time factor {r['real_time_factor']:.3f} at 1 kHz, "
+            f"hop RTT median {r['hop_rtt_ms_median']:.3f} ms"
         )
     print(f"written: {args.out}")
     return 0
