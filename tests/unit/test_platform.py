@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 from dataclasses import replace
 
 import numpy as np
@@ -365,6 +366,7 @@ def test_memo_returns_identical_results_only_for_identical_arguments() -> None:
     twist = rng.normal(size=6)
     kin = inverse_kinematics(model, p, R)
     assert inverse_kinematics(twin, p.copy(), R.copy()) is kin
+    assert inverse_kinematics(pickle.loads(pickle.dumps(model)), p, R) is kin
     J, eta = platform_dynamics(model, kin, R, twist)
     J_twin, eta_twin = platform_dynamics(twin, kin, R.copy(), twist.copy())
     assert J_twin is J and eta_twin is eta

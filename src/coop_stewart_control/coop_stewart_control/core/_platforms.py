@@ -54,11 +54,6 @@ _SKEW_COMPONENT = np.array([2, 1, 2, 0, 1, 0])
 _SKEW_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
 
 
-def _hat_T(x: float, y: float, z: float) -> FloatArray:
-    """``hat(v)^T`` of ``v = (x, y, z)``: ``u @ _hat_T(v)`` is ``v x u`` for rows ``u``."""
-    return np.array([[0.0, z, -y], [-z, 0.0, x], [y, -x, 0.0]])
-
-
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """Cross product over the last axis of two arrays of the same (..., 3) shape."""
     out: FloatArray = a.take(_I1, axis=-1) * b.take(_I2, axis=-1) - a.take(_I2, axis=-1) * b.take(

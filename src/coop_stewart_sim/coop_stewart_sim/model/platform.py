@@ -274,7 +274,16 @@ class PlatformModel:
         put("_gravity", (gx, gy, gz))
         nx, ny, nz = normal.tolist()
         put("_normal", (nx, ny, nz))
-        values = (
+        put("_value_id", _value_id(self._values()))
+        row_scale = np.array(
+            [[1.0], [1.0], [1.0], [self.radius_m], [self.radius_m], [self.radius_m]]
+        )
+        row_scale.setflags(write=False)
+        put("_row_scale", row_scale)
+
+    def _values(self) -> tuple[float, ...]:
+        """Every number of the model (equal tuples: interchangeable models)."""
+        return (
             *self.base_joints_W.reshape(-1).tolist(),
             *self.platform_joints_P.reshape(-1).tolist(),
             self.leg_length_min,
@@ -294,19 +303,14 @@ class PlatformModel:
             self.rod_mass,
             self.rod_com_offset,
             self.rod_inertia,
-            gx,
-            gy,
-            gz,
-            nx,
-            ny,
-            nz,
+            *self.gravity_W.tolist(),
+            *self.base_normal_W.tolist(),
         )
-        put("_value_id", _value_id(values))
-        row_scale = np.array(
-            [[1.0], [1.0], [1.0], [self.radius_m], [self.radius_m], [self.radius_m]]
-        )
-        row_scale.setflags(write=False)
-        put("_row_scale", row_scale)
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        # unpickled in another process: the memo id is only meaningful in this one
+        self.__dict__.update(state)
+        object.__setattr__(self, "_value_id", _value_id(self._values()))
 
     @property
     def leg_mass(self) -> float:
