@@ -17,6 +17,7 @@ The embedded simulation and the ROS nodes call these same methods in the same or
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -84,7 +85,13 @@ def platform_state_at_grasp(
     r_i = state.R_WO @ gp.grasp_O
     p_i = state.p_W + r_i
     R_WP = state.R_WO @ gp.R_OG
-    t_i = np.concatenate([state.v_W + np.cross(state.w_W, r_i), state.w_W])
+    # v + w x r, written out (np.cross costs ~10 us on 3-vectors; same arithmetic).
+    ax, ay, az = state.w_W.tolist()
+    bx, by, bz = r_i.tolist()
+    vx, vy, vz = state.v_W.tolist()
+    t_i = np.array(
+        [vx + (ay * bz - az * by), vy + (az * bx - ax * bz), vz + (ax * by - ay * bx), ax, ay, az]
+    )
     return p_i, R_WP, r_i, t_i
 
 
@@ -147,7 +154,7 @@ class PlatformPlant:
         ``leg_forces`` (6,) [N] is the command; the actuators apply :meth:`applied_forces` of it.
         """
         F_cmd = np.asarray(leg_forces, dtype=np.float64)
-        if F_cmd.shape != (6,) or not np.all(np.isfinite(F_cmd)):
+        if F_cmd.shape != (6,) or not all(map(math.isfinite, F_cmd.tolist())):
             raise ModelError(
                 f"{self.gp.model.name}: leg_forces must be 6 finite values, got {F_cmd!r}"
             )
@@ -156,8 +163,12 @@ class PlatformPlant:
         p_i, R_WP, r_i, t_i = platform_state_at_grasp(self.gp, state)
         kin = inverse_kinematics(self.gp.model, p_i, R_WP)
         J, eta = platform_dynamics(self.gp.model, kin, R_WP, t_i)
-        w = state.w_W
-        gdot_i = np.concatenate([np.cross(w, np.cross(w, r_i)), np.zeros(3)])
+        # d/dt(G_i^T) xd = [w x (w x r_i); 0] = [w (w.r) - |w|^2 r; 0], written out.
+        wx, wy, wz = state.w_W.tolist()
+        x, y, z = r_i.tolist()
+        rw = x * wx + y * wy + z * wz
+        ww = wx * wx + wy * wy + wz * wz
+        gdot_i = np.array([wx * rw - ww * x, wy * rw - ww * y, wz * rw - ww * z, 0.0, 0.0, 0.0])
         contrib = platform_contribution(J, eta, kin.H, F, gdot_i)
         rep = workspace_report(self.gp.model, kin, R_WP)
         return PlantOutput(
