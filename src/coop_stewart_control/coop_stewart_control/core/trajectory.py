@@ -181,6 +181,11 @@ class MultisinePath:
     beta: MultisineAxis = field(default_factory=MultisineAxis)
     gamma: MultisineAxis = field(default_factory=MultisineAxis)
     _arrays: _AxisArrays = field(init=False, repr=False, compare=False)
+    # per axis (offset, [(amplitude, omega, phase, amplitude omega, amplitude omega^2), ...]),
+    # for the scalar evaluation of short paths (None: evaluate with arrays)
+    _terms: tuple[tuple[float, tuple[tuple[float, ...], ...]], ...] | None = field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         axes = [getattr(self, name) for name in AXIS_NAMES]
@@ -201,6 +206,22 @@ class MultisinePath:
         offset = np.array([a.offset for a in axes], dtype=np.float64)
         arrays = _AxisArrays(offset, amp, om, ph, amp * om, amp * om**2)
         object.__setattr__(self, "_arrays", arrays)
+        terms = None
+        if sum(len(a.amplitude) for a in axes) <= _SCALAR_TERMS_MAX:
+            terms = tuple(
+                (
+                    float(offset[i]),
+                    tuple(
+                        tuple(
+                            float(x[i, j])
+                            for x in (amp, om, ph, arrays.amp_omega, arrays.amp_omega2)
+                        )
+                        for j in range(len(axis.amplitude))
+                    ),
+                )
+                for i, axis in enumerate(axes)
+            )
+        object.__setattr__(self, "_terms", terms)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, key: str = "trajectory") -> MultisinePath:
@@ -235,12 +256,42 @@ class MultisinePath:
 
     def sample(self, t: float) -> PathSample:
         """Desired object state at time ``t`` [s]."""
-        q, qd, qdd = self.coordinates(t)
-        ql, qdl, qddl = q.tolist(), qd.tolist(), qdd.tolist()
+        t = float(t)
+        if self._terms is None or not math.isfinite(t):
+            q, qd, qdd = self.coordinates(t)
+            ql, qdl, qddl = q.tolist(), qd.tolist(), qdd.tolist()
+        else:
+            ql, qdl, qddl = _scalar_coordinates(self._terms, t)
         if not math.isfinite(sum(ql) + sum(qdl) + sum(qddl)):
             # a non-finite t (or an overflow): PathSample's own checks name the entry
-            return _sample_checked(q, qd, qdd)
+            return _sample_checked(*self.coordinates(t))
         return _sample_trusted(ql, qdl, qddl)
+
+
+#: Paths with at most this many sine terms in all are sampled with scalar arithmetic.
+_SCALAR_TERMS_MAX = 24
+
+
+def _scalar_coordinates(
+    terms: tuple[tuple[float, tuple[tuple[float, ...], ...]], ...], t: float
+) -> tuple[list[float], list[float], list[float]]:
+    """:meth:`MultisinePath.coordinates` in scalars (same formulas and order of the sums)."""
+    q: list[float] = []
+    qd: list[float] = []
+    qdd: list[float] = []
+    sin, cos = math.sin, math.cos
+    for offset, axis_terms in terms:
+        x = dx = ddx = 0.0
+        for amp, om, ph, amp_om, amp_om2 in axis_terms:
+            arg = om * t + ph
+            s = sin(arg)
+            x += amp * s
+            dx += amp_om * cos(arg)
+            ddx += amp_om2 * s
+        q.append(offset + x)
+        qd.append(dx)
+        qdd.append(-ddx)
+    return q, qd, qdd
 
 
 def _row_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:

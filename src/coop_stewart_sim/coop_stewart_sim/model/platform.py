@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -84,6 +85,16 @@ def _value_id(values: tuple[float, ...]) -> int:
     return vid
 
 
+#: The leg mass fields of :class:`PlatformModel`.
+_LEG_FIELDS = (
+    "cylinder_mass",
+    "cylinder_com_offset",
+    "cylinder_inertia",
+    "rod_mass",
+    "rod_com_offset",
+    "rod_inertia",
+)
+
 #: Relative tolerance of the symmetry check of inertia matrices.
 _SYMMETRY_RTOL = 1e-9
 
@@ -91,24 +102,34 @@ _SYMMETRY_RTOL = 1e-9
 # --------------------------------------------------------------------------------------------
 # validation helpers
 # --------------------------------------------------------------------------------------------
-def _frozen_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> FloatArray:
+def _float_array(name: str, value: object, shape: tuple[int, ...]) -> FloatArray:
+    """``value`` as a new (writable) finite float array of ``shape``; text is not a number."""
     try:
+        if np.asarray(value).dtype.kind in "USV":
+            raise TypeError("text is not a number")
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ModelError(f"{name}: not convertible to a float array ({exc})") from exc
+        raise ModelError(f"{name}: value {value!r} is not convertible to a float array ({exc})") from None
     if arr.shape != shape:
         raise ModelError(f"{name}: shape {arr.shape} does not match required shape {shape}")
     if not np.all(np.isfinite(arr)):
         raise ModelError(f"{name}: value {arr.tolist()} is not finite (limit: all entries finite)")
+    return arr
+
+
+def _frozen_array(name: str, value: object, shape: tuple[int, ...]) -> FloatArray:
+    arr = _float_array(name, value, shape)
     arr.setflags(write=False)
     return arr
 
 
 def _scalar(
-    name: str, value: float, *, lower: float, strict: bool, upper: float = math.inf
+    name: str, value: object, *, lower: float, strict: bool, upper: float = math.inf
 ) -> float:
     try:
-        x = float(value)
+        if isinstance(value, (str, bytes)):
+            raise TypeError("text is not a number")
+        x = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError) as exc:
         raise ModelError(f"{name}: value {value!r} is not a number") from exc
     if not math.isfinite(x):
@@ -239,14 +260,7 @@ class PlatformModel:
         inertia = _frozen_array("inertia_com_P", self.inertia_com_P, (3, 3))
         _check_inertia("inertia_com_P", inertia, allow_zero=False)
         put("inertia_com_P", inertia)
-        for attr in (
-            "cylinder_mass",
-            "cylinder_com_offset",
-            "cylinder_inertia",
-            "rod_mass",
-            "rod_com_offset",
-            "rod_inertia",
-        ):
+        for attr in _LEG_FIELDS:
             put(attr, _scalar(attr, getattr(self, attr), lower=0.0, strict=False))
         put("gravity_W", _frozen_array("gravity_W", self.gravity_W, (3,)))
         normal = _frozen_array("base_normal_W", self.base_normal_W, (3,))
@@ -256,7 +270,13 @@ class PlatformModel:
         put("base_normal_W", normal)
         c = self.com_P
         # body inertia about the reference point o, platform axes (parallel-axis theorem)
-        ref = inertia + self.mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        with np.errstate(over="ignore", invalid="ignore"):
+            ref = inertia + self.mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        if not np.all(np.isfinite(ref)):
+            raise ModelError(
+                f"com_P: value {c.tolist()} with mass {self.mass:.6g} kg overflows the body "
+                f"inertia about the platform reference point (limit: mass |com_P|^2 finite)"
+            )
         legs = []
         for (x, y, z), (bx, by, bz) in zip(
             self.platform_joints_P.tolist(), self.base_joints_W.tolist(), strict=True
@@ -268,7 +288,15 @@ class PlatformModel:
         m2e2 = m2 * self.rod_com_offset
         b2 = m1e1 * self.cylinder_com_offset + self.cylinder_inertia + self.rod_inertia
         b2 += m2e2 * self.rod_com_offset
-        put("_leg_consts", (m2, m2e2, -2.0 * m2e2, b2, m1e1 - m2e2))
+        leg_consts = (m2, m2e2, -2.0 * m2e2, b2, m1e1 - m2e2)
+        if not math.isfinite(sum(leg_consts)):
+            # a product m e^2 overflowed: blame the largest of the leg's numbers
+            attr = max(_LEG_FIELDS, key=lambda a: float(getattr(self, a)))
+            raise ModelError(
+                f"{attr}: value {getattr(self, attr):.6g} overflows the leg mass constants "
+                f"m1 e1^2 + m2 e2^2 + It1 + It2 (limit: finite)"
+            )
+        put("_leg_consts", leg_consts)
         put("_body", (self.mass, *self.com_P.tolist(), *ref.reshape(9).tolist()))
         gx, gy, gz = self.gravity_W.tolist()
         put("_gravity", (gx, gy, gz))
@@ -402,32 +430,56 @@ def hexapod(
     ``platform_radius``. Other keywords are the :class:`PlatformModel` fields.
 
     Raises:
-        ModelError: on wrong counts or indices, and from :class:`PlatformModel` validation.
+        ModelError: on a radius that is not a positive finite number, angles that are not six
+            finite numbers, leg pairs that are not six pairs of indices in [0, 6), and from
+            :class:`PlatformModel` validation; the message names the argument.
     """
-    if len(base_angles_deg) != _N_LEGS or len(platform_angles_deg) != _N_LEGS:
+    b_radius = _scalar("base_radius", base_radius, lower=0.0, strict=True)
+    p_radius = _scalar("platform_radius", platform_radius, lower=0.0, strict=True)
+    counts = []
+    for arg, angles in (("base_angles_deg", base_angles_deg), ("platform_angles_deg", platform_angles_deg)):
+        try:
+            counts.append(len(angles))
+        except TypeError:
+            raise ModelError(f"{arg}: value {angles!r} is not a sequence of {_N_LEGS} angles") from None
+    if counts != [_N_LEGS, _N_LEGS]:
         raise ModelError(
-            f"hexapod: got {len(base_angles_deg)} base and {len(platform_angles_deg)} platform "
+            f"hexapod: got {counts[0]} base and {counts[1]} platform "
             f"angles, required {_N_LEGS} each"
         )
-    if len(leg_pairs) != _N_LEGS:
-        raise ModelError(f"leg_pairs: {len(leg_pairs)} pairs, required {_N_LEGS}")
+    base_ang = np.radians(_float_array("base_angles_deg", base_angles_deg, (_N_LEGS,)))
+    plat_ang = np.radians(_float_array("platform_angles_deg", platform_angles_deg, (_N_LEGS,)))
+    try:
+        n_pairs = len(leg_pairs)
+    except TypeError:
+        raise ModelError(f"leg_pairs: value {leg_pairs!r} is not a sequence of pairs") from None
+    if n_pairs != _N_LEGS:
+        raise ModelError(f"leg_pairs: {n_pairs} pairs, required {_N_LEGS}")
     center = _frozen_array("base_center_W", base_center_W, (3,))
-    base_ang = np.radians(np.asarray(base_angles_deg, dtype=np.float64))
-    plat_ang = np.radians(np.asarray(platform_angles_deg, dtype=np.float64))
     base_circle = np.stack(
-        (base_radius * np.cos(base_ang), base_radius * np.sin(base_ang), np.zeros(_N_LEGS)), axis=1
+        (b_radius * np.cos(base_ang), b_radius * np.sin(base_ang), np.zeros(_N_LEGS)), axis=1
     )
     plat_circle = np.stack(
-        (platform_radius * np.cos(plat_ang), platform_radius * np.sin(plat_ang), np.zeros(_N_LEGS)),
+        (p_radius * np.cos(plat_ang), p_radius * np.sin(plat_ang), np.zeros(_N_LEGS)),
         axis=1,
     )
     base_idx: list[int] = []
     plat_idx: list[int] = []
-    for k, (bi, pj) in enumerate(leg_pairs):
+    for k, pair in enumerate(leg_pairs):
+        try:
+            if isinstance(pair, (str, bytes)):
+                raise TypeError
+            first, second = pair
+            bi, pj = operator.index(first), operator.index(second)
+        except (TypeError, ValueError):
+            raise ModelError(
+                f"leg_pairs[{k}]: value {pair!r} is not a pair of integer joint indices "
+                f"(limit: [0, {_N_LEGS}))"
+            ) from None
         if not (0 <= bi < _N_LEGS and 0 <= pj < _N_LEGS):
             raise ModelError(f"leg_pairs[{k}]: indices ({bi}, {pj}) outside limit [0, {_N_LEGS})")
-        base_idx.append(int(bi))
-        plat_idx.append(int(pj))
+        base_idx.append(bi)
+        plat_idx.append(pj)
     return PlatformModel(
         name=name,
         base_joints_W=center + base_circle[base_idx],
@@ -438,18 +490,18 @@ def hexapod(
         top_cone_max_rad=top_cone_max_rad,
         force_continuous_N=force_continuous_N,
         force_peak_N=force_peak_N,
-        radius_m=platform_radius if radius_m is None else radius_m,
+        radius_m=p_radius if radius_m is None else radius_m,
         cond_max=cond_max,
         mass=mass,
-        com_P=np.asarray(com_P, dtype=np.float64),
-        inertia_com_P=np.asarray(inertia_com_P, dtype=np.float64),
+        com_P=com_P,  # type: ignore[arg-type]  # converted and checked by PlatformModel
+        inertia_com_P=inertia_com_P,  # type: ignore[arg-type]
         cylinder_mass=cylinder_mass,
         cylinder_com_offset=cylinder_com_offset,
         cylinder_inertia=cylinder_inertia,
         rod_mass=rod_mass,
         rod_com_offset=rod_com_offset,
         rod_inertia=rod_inertia,
-        gravity_W=np.asarray(gravity_W, dtype=np.float64),
+        gravity_W=gravity_W,  # type: ignore[arg-type]
     )
 
 
@@ -534,20 +586,48 @@ def _kin_legs(kin: PlatformKinematics) -> tuple[tuple[float, ...], ...]:
     return legs
 
 
+def _check_pose(p_W: object, R_WP: object) -> None:
+    """Raise the ModelError naming ``p_W`` or ``R_WP`` (slow path of inverse_kinematics).
+
+    Values whose sum overflows (all entries finite but huge) are rejected too: no pose of a
+    platform is that far away.
+    """
+    p = _float_array("p_W", p_W, (3,))
+    R = _float_array("R_WP", R_WP, (3, 3))
+    raise ModelError(
+        f"p_W: value {p.tolist()} with R_WP {R.tolist()} overflows (limit: finite entries "
+        f"whose sum is finite)"
+    )
+
+
 def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) -> PlatformKinematics:
     """Leg lengths, directions and force map at platform pose ``(p_W, R_WP)``.
 
     ``p_W`` is the platform reference point (grasp point) in world [m], ``R_WP`` the platform
-    rotation (platform to world). Inputs are not validated (hot path). The returned arrays are
-    read-only; a call with the same model values and bit-identical arguments as the previous
-    one for that model returns the same object.
+    rotation (platform to world). Only their shapes and finiteness are checked (hot path: the
+    rotation is not checked to be one). The returned arrays are read-only; a call with the same
+    model values and bit-identical arguments as the previous one for that model returns the
+    same object.
+
+    Raises:
+        ModelError: if ``p_W`` is not a finite (3,) array or ``R_WP`` not a finite (3, 3) one.
     """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
-    px, py, pz = np.asarray(p_W, dtype=np.float64).tolist()
+    try:
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
+        px, py, pz = np.asarray(p_W, dtype=np.float64).tolist()
+    except (TypeError, ValueError):
+        _check_pose(p_W, R_WP)
+        raise
     key = (px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22)
     memo = _IK_MEMO.get(model._value_id)
     if memo is not None and memo[0] == key:
         return memo[1]
+    try:  # a list entry (a wrong shape) raises, a nan or inf gives False
+        finite = math.isfinite(px + py + pz + r00 + r01 + r02 + r10 + r11 + r12 + r20 + r21 + r22)
+    except TypeError:
+        finite = False
+    if not finite:
+        _check_pose(p_W, R_WP)
     h_t: list[float] = []  # H^T row-major: one row [s; rho x s] per leg
     rho: list[float] = []
     lengths: list[float] = []
