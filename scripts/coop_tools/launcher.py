@@ -51,6 +51,7 @@ __all__ = [
     "RunOptions",
     "RunResult",
     "build_commands",
+    "kill_steps",
     "main",
     "parse_only",
     "run",
@@ -71,9 +72,20 @@ EXIT_MEANING = {
     0: "finished",
     1: "FAULT or error",
     2: "configuration error",
-    3: "stopped by a peer's FAULT",
+    3: "stopped by a peer's FAULT or controlled stop",
+    4: "controlled stop: a monitor asked for it",
     130: "interrupted",
 }
+#: Exit codes of the launcher (``scripts/coop run``).
+EXIT_OK = 0
+EXIT_FAILED = 1  # a node died, reported FAULT, missed a deadline; or the bag cannot be read
+EXIT_USAGE = 2  # bad scenario or options: nothing was started
+EXIT_MONITOR_STOP = 3  # a monitor's reaction "stop" ended the run (controlled stop)
+EXIT_SIGINT = 130  # SIGINT to the launcher (Ctrl-C)
+EXIT_SIGTERM = 143  # SIGTERM to the launcher
+#: Exit codes of nodes that did not fail by themselves (a peer's FAULT, an interrupt).
+_SECONDARY = (3, 130)
+_MONITOR_STOP = 4
 #: SIGINT, SIGTERM, SIGKILL: how long each may take before the next is sent (s).
 STOP_TIMEOUTS_S = (5.0, 3.0, 2.0)
 POLL_S = 0.1
@@ -177,9 +189,20 @@ def node_command(name: str, role: str, params: Mapping[str, object], python: str
 
 
 def build_commands(
-    opts: RunOptions, scenario_file: Path, platforms: Sequence[str], bag_path: Path, python: str
+    opts: RunOptions,
+    scenario_file: Path,
+    platforms: Sequence[str],
+    bag_path: Path,
+    python: str,
+    *,
+    kills: Mapping[str, int] | None = None,
 ) -> list[NodeCommand]:
-    """Every process of the run (recorder first, object_world last), filtered by ``--only``."""
+    """Every process of the run (recorder first, object_world last), filtered by ``--only``.
+
+    ``kills`` maps a lockstep node to the step at which it is SIGKILLed (the scenario's
+    ``kill`` faults, see :func:`kill_steps`); that node gets ``kill_at_step``.
+    """
+    kills = dict(kills or {})
     names = [RECORDER] if opts.record else []
     names += [
         *platforms,
@@ -205,6 +228,8 @@ def build_commands(
             params["record"] = opts.record
             if opts.timing_dir is not None:
                 params["timing_log"] = str(opts.timing_dir / f"{name}.csv")
+            if name in kills:
+                params["kill_at_step"] = int(kills[name])
         if role == "platform":
             params["platform_index"] = list(platforms).index(name) + 1
         if role == "position_controller":
@@ -214,6 +239,28 @@ def build_commands(
             if opts.wait_for:
                 params["wait_for"] = ",".join(opts.wait_for)
         out.append(node_command(name, role, params, python))
+    return out
+
+
+def kill_steps(scn: Any, platforms: Sequence[str]) -> dict[str, int]:
+    """Node -> step of the scenario's ``kill`` faults (the first one per node).
+
+    Raises:
+        LaunchError: a kill names the recorder or a node this scenario does not have.
+    """
+    import coop_stewart_control.build as build
+    from coop_stewart_sim.model import faults as fl
+
+    known = lockstep_nodes(platforms)
+    out: dict[str, int] = {}
+    for f in build.faults(scn):
+        if isinstance(f, fl.NodeKill):
+            if f.node not in known:
+                raise LaunchError(
+                    f"faults: kill.node: {f.node!r} is not a lockstep node of this run; "
+                    f"one of {known} (the recorder is not killed by a scenario)"
+                )
+            out.setdefault(f.node, fl.first_step(f.at_s, scn.dt_s))
     return out
 
 
@@ -278,6 +325,23 @@ def _raise_terminated(_signum: int, _frame: FrameType | None) -> None:
     raise _Terminated
 
 
+class _SignalsDeferred:
+    """While the children are stopped and the bag closed, SIGINT and SIGTERM are noted, not
+    raised: a second Ctrl-C must not leave a child process or an unclosed bag behind."""
+
+    def __enter__(self) -> _SignalsDeferred:
+        self.got: list[int] = []
+        self._old = {
+            s: signal.signal(s, lambda n, _f: self.got.append(n))
+            for s in (signal.SIGINT, signal.SIGTERM)
+        }
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
 def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     """Run the system; returns its outcome (never leaves a child process behind).
 
@@ -292,13 +356,16 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     if opts.duration_s is not None:
         scn = scn.with_overrides(duration_s=opts.duration_s)
     law = opts.law or scn.control.law
-    build.check_path_feasible(scn)
+    build.check_scenario(scn)
     platforms = [p.name for p in scn.platforms]
     if opts.only is not None:
         parse_only(",".join(opts.only), platforms)
+    kills = kill_steps(scn, platforms)
     out = opts.out or Path("runs") / f"run-{scn.name}-{law}"
     bag_path = out / "bag"
-    commands = build_commands(opts, scenario_file, platforms, bag_path, str(venv_python()))
+    commands = build_commands(
+        opts, scenario_file, platforms, bag_path, str(venv_python()), kills=kills
+    )
     if not commands:
         raise LaunchError("--only: nothing to start")
     out.mkdir(parents=True, exist_ok=True)
@@ -320,9 +387,12 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
             f"coop run: starting only {', '.join(c.name for c in commands)}; "
             f"{', '.join(others) or 'nothing'} must run elsewhere"
         )
+    for node, k in kills.items():
+        echo(f"coop run: fault injection: {node} is SIGKILLed at step {k} (t = {k * scn.dt_s:g} s)")
     children: list[_Child] = []
     result = RunResult(exit_code=0, out=out, bag=bag_path if started_recorder else None)
     old_term = signal.signal(signal.SIGTERM, _raise_terminated)
+    interrupted: int = 0
     t0 = time.monotonic()
     try:
         for cmd in commands:
@@ -347,25 +417,41 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
                 scn.dt_s / max(opts.real_time, 1e-9) if opts.real_time > 0 else WALL_PER_STEP_S,
             )
         )
-        result.failure = _watch(children, t0 + limit)
-    except (KeyboardInterrupt, _Terminated):
-        result.failure = "interrupted (SIGINT/SIGTERM to the launcher)"
+        result.failure = _watch(children, t0 + limit, kills)
+    except KeyboardInterrupt:
+        interrupted = int(signal.SIGINT)
+    except _Terminated:
+        interrupted = int(signal.SIGTERM)
     finally:
         signal.signal(signal.SIGTERM, old_term)
-        _shutdown(children, nodes_done=not result.failure)
-        for ch in children:
-            ch.log_file.close()
-            result.exit_codes[ch.cmd.name] = ch.proc.returncode
+        with _SignalsDeferred():
+            if interrupted:
+                result.failure = (
+                    f"interrupted by {signal.Signals(interrupted).name} to the launcher; "
+                    "the nodes were stopped and the bag closed"
+                )
+            # After a monitor's controlled stop the recorder closes the bag by itself.
+            done = not result.failure or result.failure.startswith("controlled stop")
+            _shutdown(children, nodes_done=done)
+            for ch in children:
+                ch.log_file.close()
+                result.exit_codes[ch.cmd.name] = ch.proc.returncode
     wall = time.monotonic() - t0
     result.loop_wall_s = _loop_wall(logs / f"{OBJECT_WORLD}.log")
     if result.failure:
-        echo(f"coop run: FAILED: {result.failure}")
-        result.exit_code = 1
+        stopped = result.failure.startswith("controlled stop")
+        echo(f"coop run: {'STOPPED' if stopped else 'FAILED'}: {result.failure}")
+        result.exit_code = {
+            int(signal.SIGINT): EXIT_SIGINT,
+            int(signal.SIGTERM): EXIT_SIGTERM,
+        }.get(interrupted, EXIT_MONITOR_STOP if stopped else EXIT_FAILED)
     _finish(result, opts, scn.name, law, wall, echo)
     return result
 
 
-def _watch(children: Sequence[_Child], deadline: float) -> str:
+def _watch(
+    children: Sequence[_Child], deadline: float, kills: Mapping[str, int] | None = None
+) -> str:
     """Wait until every node finished (''), one failed, or the deadline; returns the failure."""
     nodes = [c for c in children if c.cmd.role != RECORDER]
     while True:
@@ -377,7 +463,7 @@ def _watch(children: Sequence[_Child], deadline: float) -> str:
             while time.monotonic() < settle and not _primary(children):
                 time.sleep(POLL_S)
             time.sleep(SETTLE_S)
-            return _root_cause(children)
+            return _root_cause(children, kills or {})
         if nodes and all(c.proc.poll() == 0 for c in nodes):
             return ""
         if not nodes and all(c.proc.poll() is not None for c in children):
@@ -392,20 +478,47 @@ def _watch(children: Sequence[_Child], deadline: float) -> str:
 
 def _primary(children: Sequence[_Child]) -> list[_Child]:
     """Processes that failed by themselves (not stopped by a peer's FAULT, not interrupted)."""
-    return [c for c in children if c.proc.poll() not in (None, 0, 3, 130)]
+    return [c for c in children if c.proc.poll() not in (None, 0, *_SECONDARY)]
 
 
-def _root_cause(children: Sequence[_Child]) -> str:
-    """The process that failed first in spirit: killed or FAULT before 'stopped by a peer'."""
+def _root_cause(children: Sequence[_Child], kills: Mapping[str, int]) -> str:
+    """The process that failed first in spirit: killed or FAULT before 'stopped by a peer'.
+
+    A node that ended the run by a monitor's controlled stop (exit 4) gives a message that
+    starts with ``controlled stop`` and quotes the monitor's message from its log.
+    """
     done = [(c, c.proc.returncode) for c in children if c.proc.returncode not in (None, 0)]
-    primary = [x for x in done if x[1] not in (3, 130)] or done
+    primary = [x for x in done if x[1] not in _SECONDARY] or done
+    stops = [ch for ch, code in primary if code == _MONITOR_STOP]
+    if stops and len(stops) == len(primary):
+        msgs = [f"{ch.cmd.name}: {_stop_message(ch.log)}" for ch in stops]
+        return "controlled stop by a monitor: " + "; ".join(msgs)
     lines = []
     for ch, code in primary:
+        injected = ""
+        if code == -signal.SIGKILL and ch.cmd.name in kills:
+            injected = f" (fault injection: the scenario's kill at step {kills[ch.cmd.name]})"
+        if ch.cmd.role == RECORDER and code < 0:
+            injected = (
+                "; the bag has no metadata: recover the part written before with "
+                "scripts/coop recover BAG_DIR"
+            )
         lines.append(
-            f"{ch.cmd.name} died: {describe_exit(code)}; last lines of {ch.log}:\n"
+            f"{ch.cmd.name} died: {describe_exit(code)}{injected}; last lines of {ch.log}:\n"
             f"{_log_tail(ch.log)}"
         )
     return "\n".join(lines)
+
+
+_STOP_LINE = re.compile(r"STOPPED by monitor: (.*)")
+
+
+def _stop_message(log: Path) -> str:
+    try:
+        m = _STOP_LINE.search(log.read_text(errors="replace"))
+    except OSError:
+        return "(no log)"
+    return m.group(1).strip() if m else "(no monitor message in the log)"
 
 
 def _shutdown(children: Sequence[_Child], *, nodes_done: bool) -> None:
@@ -449,8 +562,11 @@ def _finish(
     try:
         series = bag.read_bag(result.bag)
     except bag.BagError as exc:
-        echo(f"coop run: the bag cannot be read: {exc}")
-        result.exit_code = 1
+        echo(
+            f"coop run: the bag cannot be read: {exc}\n"
+            f"  what was written before is recoverable: scripts/coop recover {result.bag}"
+        )
+        result.exit_code = result.exit_code or EXIT_FAILED
         return
     result.series = series
     m = metrics.compute_metrics(series, wall_s=result.loop_wall_s or wall)
@@ -552,7 +668,7 @@ def main(argv: list[str] | None = None) -> int:
         result = run(opts)
     except (ScenarioError, LaunchError) as exc:
         print(f"coop run: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     return result.exit_code
 
 

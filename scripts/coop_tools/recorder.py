@@ -10,9 +10,9 @@ written at t = 0. Record timestamps are sim time: the last ``/clock`` the record
 
 The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
 sqlite3: the transaction is committed), so a SIGKILL loses at most the last period. The bag is
-closed on SIGINT/SIGTERM (after draining what already arrived), once the run ended (FINISHED or
-FAULT on ``/run_status``) and every per-step topic is complete or nothing came for ``quiet_s``,
-and when the run stalls past its deadlines.
+closed on SIGINT/SIGTERM (after draining what already arrived), once the run ended (FINISHED,
+STOPPED or FAULT on ``/run_status``) and every per-step topic is complete or nothing came for
+``quiet_s``, and when the run stalls past its deadlines.
 """
 
 from __future__ import annotations
@@ -176,8 +176,8 @@ class Recorder(Node):
         msg = deserialize_message(data, RunStatus)
         if msg.node == RECORDER:
             return
-        if msg.state == RunStatus.FAULT or (
-            msg.node == OBJECT_WORLD and msg.state in (RunStatus.FINISHED, RunStatus.STOPPED)
+        if msg.state in (RunStatus.FAULT, RunStatus.STOPPED) or (
+            msg.node == OBJECT_WORLD and msg.state == RunStatus.FINISHED
         ):
             self.ended = True
             self.outcome = self.outcome or f"{msg.node}: {msg.message or 'FINISHED'}"

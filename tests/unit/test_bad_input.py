@@ -8,13 +8,15 @@ message names what was wrong, and never a bare numpy/scipy/pydantic/yaml excepti
 
 ``test_known_escapes`` lists, as strict xfails, the places where a core function of another
 module still lets a bare exception out or accepts an impossible value silently; each turns into
-a failure (XPASS) once fixed, so the marker has to be removed then.
+a failure (XPASS) once fixed, so the marker has to be removed then. ``test_former_escapes``
+holds the fixed ones (the plant model's), now ordinary tests of the exception contract.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import re
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -501,7 +503,8 @@ def test_multisine_path(
 
 
 # --------------------------------------------------------------------------------------------
-# known escapes in other modules (strict xfails: remove the marker when fixed)
+# former escapes of the plant model (fixed), and known escapes in other modules (strict xfails:
+# move a case to FORMER_ESCAPES when it is fixed)
 # --------------------------------------------------------------------------------------------
 def _model() -> Any:
     return reference_hexapod("p", (0.0, -1.1, -1.39))
@@ -518,77 +521,144 @@ def _coincident_leg() -> Any:
     return workspace_report(m, kin, np.eye(3))
 
 
-KNOWN_ESCAPES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
+FORMER_ESCAPES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
     (
-        "inverse_kinematics NaN pose returns NaN lengths",
+        "inverse_kinematics NaN pose",
         lambda: inverse_kinematics(_model(), (NAN, 0.0, 1.0), np.eye(3)),
         ModelError, "p_W",
     ),
     (
-        "inverse_kinematics (2,) position: numpy broadcast ValueError",
+        "inverse_kinematics (2,) position",
         lambda: inverse_kinematics(_model(), (0.0, 1.0), np.eye(3)),
         ModelError, "p_W",
     ),
     (
-        "forward_kinematics negative lengths: not rejected, only 'did not converge'",
+        "forward_kinematics negative lengths",
         lambda: forward_kinematics(_model(), [-2.0] * 6, (0.0, -1.1, 0.94), np.eye(3)),
         ModelError, "lengths",
     ),
     (
-        "forward_kinematics (2,) guess: numpy reshape ValueError",
+        "forward_kinematics (2,) guess",
         lambda: forward_kinematics(_model(), [2.4] * 6, (0.0, -1.1), np.eye(3)),
         ModelError, "p_guess",
     ),
     (
-        "hexapod base_radius NaN: message names base_joints_W, not base_radius",
+        "hexapod base_radius NaN",
         lambda: hexapod("p", (0, 0, 0), NAN, REFERENCE_BASE_ANGLES_DEG, 0.5,
                         REFERENCE_PLATFORM_ANGLES_DEG, REFERENCE_LEG_PAIRS, **HEX_KW),
         ModelError, "base_radius",
     ),
     (
-        "hexapod negative platform_radius accepted",
+        "hexapod negative platform_radius",
         lambda: hexapod("p", (0, 0, 0), 0.9, REFERENCE_BASE_ANGLES_DEG, -0.5,
                         REFERENCE_PLATFORM_ANGLES_DEG, REFERENCE_LEG_PAIRS, **HEX_KW),
         ModelError, "platform_radius",
     ),
     (
-        "hexapod base_radius str: numpy UFuncTypeError",
+        "hexapod base_radius str",
         lambda: hexapod("p", (0, 0, 0), "0.9", REFERENCE_BASE_ANGLES_DEG, 0.5,  # type: ignore[arg-type]
                         REFERENCE_PLATFORM_ANGLES_DEG, REFERENCE_LEG_PAIRS, **HEX_KW),
         ModelError, "base_radius",
     ),
     (
-        "hexapod angles str: numpy ValueError",
+        "hexapod angles str",
         lambda: hexapod("p", (0, 0, 0), 0.9, ["a"] * 6, 0.5,  # type: ignore[list-item]
                         REFERENCE_PLATFORM_ANGLES_DEG, REFERENCE_LEG_PAIRS, **HEX_KW),
         ModelError, "base_angles_deg",
     ),
     (
-        "hexapod leg_pairs of str: TypeError from a comparison",
+        "hexapod leg_pairs of str",
         lambda: hexapod("p", (0, 0, 0), 0.9, REFERENCE_BASE_ANGLES_DEG, 0.5,
                         REFERENCE_PLATFORM_ANGLES_DEG, [("a", "b")] * 6, **HEX_KW),  # type: ignore[list-item]
         ModelError, "leg_pairs",
     ),
     (
-        "hexapod inertia_com_P str: numpy ValueError",
+        "hexapod inertia_com_P str",
         lambda: _hexapod(inertia_com_P="abc"),
         ModelError, "inertia_com_P",
     ),
     (
-        "workspace_report with a zero-length leg: LinAlgError 'SVD did not converge'",
+        "workspace_report with a zero-length leg",
         _coincident_leg,
         ModelError, "leg",
     ),
     (
-        "grasp_map NaN grasp point returns NaN",
+        "grasp_map NaN grasp point",
         lambda: grasp_map(np.array([[NAN, 0.0, 0.0], [0.0, 1.0, 0.0]])),
         ModelError, "r_W",
     ),
     (
-        "ObjectModel inertia_B str: numpy ValueError",
+        "ObjectModel inertia_B str",
         lambda: ObjectModel(mass=200.0, inertia_B="abc"),  # type: ignore[arg-type]
         ModelError, "inertia_B",
     ),
+    (
+        "hexapod com_P huge: overflows the body inertia to inf",
+        lambda: _hexapod(com_P=(1e200, 0.0, 0.0)),
+        ModelError, "com_P",
+    ),
+    (
+        "hexapod cylinder_com_offset huge: overflows the leg constants to inf",
+        lambda: _hexapod(cylinder_com_offset=1e300),
+        ModelError, "cylinder_com_offset",
+    ),
+    (
+        "hexapod leg_pairs of floats",
+        lambda: hexapod("p", (0, 0, 0), 0.9, REFERENCE_BASE_ANGLES_DEG, 0.5,
+                        REFERENCE_PLATFORM_ANGLES_DEG, [(0.0, 0.5)] * 6, **HEX_KW),  # type: ignore[list-item]
+        ModelError, "leg_pairs",
+    ),
+    (
+        "inverse_kinematics (3, 1) position",
+        lambda: inverse_kinematics(_model(), np.zeros((3, 1)), np.eye(3)),
+        ModelError, "p_W",
+    ),
+    (
+        "inverse_kinematics inf rotation",
+        lambda: inverse_kinematics(_model(), (0.0, -1.1, 1.0), np.diag([1.0, INF, 1.0])),
+        ModelError, "R_WP",
+    ),
+    (
+        "inverse_kinematics (2, 3) rotation",
+        lambda: inverse_kinematics(_model(), (0.0, -1.1, 1.0), np.eye(3)[:2]),
+        ModelError, "R_WP",
+    ),
+    (
+        "forward_kinematics zero length",
+        lambda: forward_kinematics(_model(), [2.4] * 5 + [0.0], (0.0, -1.1, 0.94), np.eye(3)),
+        ModelError, "lengths",
+    ),
+    (
+        "forward_kinematics NaN rotation guess",
+        lambda: forward_kinematics(_model(), [2.4] * 6, (0.0, -1.1, 0.94), np.full((3, 3), NAN)),
+        ModelError, "R_guess",
+    ),
+    (
+        "grasp_map text grasp points",
+        lambda: grasp_map([["a", "b", "c"], ["d", "e", "f"]]),
+        ModelError, "r_W",
+    ),
+    (
+        "ObjectModel mass str",
+        lambda: ObjectModel(mass="200", inertia_B=np.diag([1.0, 1.0, 1.0])),  # type: ignore[arg-type]
+        ModelError, "mass",
+    ),
+]  # fmt: skip
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize(
+    ("call", "error", "name"),
+    [pytest.param(c, e, n, id=i) for i, c, e, n in FORMER_ESCAPES],
+)
+def test_former_escapes(call: Callable[[], object], error: type[Exception], name: str) -> None:
+    """Once escapes of the plant model: now exactly ``error``, its message led by the argument."""
+    with np.errstate(all="ignore"), pytest.raises(error, match=rf"^{re.escape(name)}\b") as info:
+        call()
+    assert info.type is error, info.value
+
+
+KNOWN_ESCAPES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
     (
         "InternalForceConfig K_f str: numpy ValueError",
         lambda: InternalForceConfig(n_grasps=2, K_f="20"),  # type: ignore[arg-type]

@@ -156,7 +156,8 @@ def test_wiring_every_input_has_a_publisher_and_counts_include_the_recorder() ->
     assert expected_subscribers(g, "/object/state", record=True) == 5  # 2 ctrl, 2 plants, rec
     assert expected_subscribers(g, "/object/state", record=False) == 4
     assert expected_subscribers(g, "/clock", record=True) == len(g) + 1
-    assert expected_publishers(g, "/diagnostics") == 2
+    # every platform and the three control nodes report their monitors
+    assert expected_publishers(g, "/diagnostics") == 2 + 3
 
 
 @pytest.mark.unit

@@ -409,3 +409,49 @@ def test_zero_length_leg_gives_nan_like_numpy() -> None:
     np.testing.assert_array_equal(kin.lengths, 0.0)
     assert np.all(np.isnan(kin.unit_W)) and np.all(np.isnan(kin.H))
     assert np.all(np.isnan(J)) and np.all(np.isnan(eta))
+
+
+def test_zero_length_leg_is_a_model_error_in_the_workspace_check() -> None:
+    """workspace_report / check_workspace name the coincident leg (no LinAlgError from the SVD)."""
+    angles = [48, 72, 168, 192, 288, 312]
+    model = hexapod(
+        "p", (0.0, 0.0, 0.0), 0.5, angles, 0.5, angles, [(k, k) for k in range(6)],
+        leg_length_min=1.0, leg_length_max=2.0, base_cone_max_rad=0.5, top_cone_max_rad=0.5,
+        force_continuous_N=1.0, force_peak_N=1.0, mass=1.0, com_P=np.zeros(3),
+        inertia_com_P=np.eye(3), cylinder_mass=1.0, cylinder_com_offset=0.5,
+        cylinder_inertia=0.1, rod_mass=1.0, rod_com_offset=0.5, rod_inertia=0.1, cond_max=10.0,
+    )  # fmt: skip
+    with np.errstate(all="ignore"):
+        kin = inverse_kinematics(model, np.zeros(3), np.eye(3))
+    for check in (workspace_report, check_workspace):
+        with pytest.raises(ModelError, match=r"^leg 0: length 0 m violates limit > 0 \(a platform"):
+            check(model, kin, np.eye(3))
+
+
+def test_hexapod_accepts_integer_like_leg_pairs_and_checks_inputs_once() -> None:
+    """numpy integer indices are indices; validation does not change the model's numbers."""
+    pairs = [(np.int64(k), np.int32(k)) for k in range(6)]
+    ref = _ref()
+    model = hexapod(
+        "platform1", BASE_1, 0.9, [12.0, 108.0, 132.0, 228.0, 252.0, 348.0], 0.5,
+        np.array([48.0, 72.0, 168.0, 192.0, 288.0, 312.0]), pairs,
+        leg_length_min=1.74, leg_length_max=3.04, base_cone_max_rad=math.radians(32.0),
+        top_cone_max_rad=math.radians(36.0), force_continuous_N=2000.0, force_peak_N=3000.0,
+        mass=80.0, com_P=[0.0, 0.0, -0.05], inertia_com_P=np.diag([7.0, 7.0, 12.0]),
+        cylinder_mass=30.0, cylinder_com_offset=0.6, cylinder_inertia=7.2, rod_mass=10.0,
+        rod_com_offset=0.75, rod_inertia=2.1, cond_max=10.0,
+    )  # fmt: skip
+    assert model._values() == ref._values()
+    p, R = np.array([0.0, -1.1, 0.9]), np.eye(3)
+    np.testing.assert_array_equal(
+        inverse_kinematics(model, p, R).H, inverse_kinematics(ref, p.copy(), R.copy()).H
+    )
+
+
+def test_forward_kinematics_returns_writable_arrays() -> None:
+    model = _ref()
+    p0, R0 = np.array([0.0, -1.1, 0.9]), exp_so3([0.01, 0.02, 0.0])
+    lengths = inverse_kinematics(model, p0, R0).lengths
+    p, R = forward_kinematics(model, lengths, p0, R0)
+    assert p.flags.writeable and R.flags.writeable
+    np.testing.assert_allclose(p, p0, atol=1e-9)

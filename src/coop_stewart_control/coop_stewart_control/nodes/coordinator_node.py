@@ -5,6 +5,13 @@ Step k needs ``/position_controller/leg_forces`` and ``/internal_force_controlle
 of step k (the step gate watches that both arrive, in order, before the deadline). It calls
 :meth:`Coordinator.step` and publishes ``/<p>/command`` for every platform (what the platforms
 wait for, base frame), then the stacked applied forces ``/coordinator/leg_forces`` (world).
+
+Its share of the runtime monitors is ``actuator_force`` (the demand ``F_motion + F_internal``
+against the peak rating, the command against the continuous one), one ``/diagnostics`` status
+per platform. A stop (its own monitor's) goes through
+:class:`~coop_stewart_sim.model.monitors.SafeHold`: the command of step k is not sent, the last
+safe one (step k-1, which the platforms applied) stays the last command of the run, and the run
+ends with ``RunStatus STOPPED`` and the monitor's message.
 """
 
 from __future__ import annotations
@@ -12,9 +19,12 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import COORDINATOR
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
+from diagnostic_msgs.msg import DiagnosticArray
 
 from coop_stewart_control import build
 from coop_stewart_msgs.msg import LegForces
@@ -33,6 +43,12 @@ class CoordinatorNode(LockstepNode):
         ]
         self.pub_stacked = self.publisher(LegForces, tp.COMMAND_FORCES)
         self.base_frames = [tp.base_frame(p) for p in self.platforms]
+        self.monitor_cfg = build.monitor_config(self.scn)
+        self.models = [gp.model for gp in build.grasped_platforms(self.scn)]
+        self.hold = mon.SafeHold()
+        self.diagnostics = DiagnosticsOutput(
+            self.publisher(DiagnosticArray, tp.DIAGNOSTICS), COORDINATOR, self.dt, self.steps
+        )
 
         def parts(topic: str, part: str) -> Any:
             return (
@@ -51,7 +67,29 @@ class CoordinatorNode(LockstepNode):
         )
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
-        out = self.coordinator.step(inputs[tp.MOTION_FORCES], inputs[tp.INTERNAL_FORCES])
+        F_motion, F_internal = inputs[tp.MOTION_FORCES], inputs[tp.INTERNAL_FORCES]
+        out = self.coordinator.step(F_motion, F_internal)
+        demand = F_motion + F_internal
+        signals = [
+            mon.PlatformSignals(
+                name=name,
+                model=self.models[i],
+                demand_N=demand[6 * i : 6 * i + 6],
+                command_N=out.per_platform[i],
+            )
+            for i, name in enumerate(self.platforms)
+        ]
+        report = mon.evaluate(self.monitor_cfg, platforms=signals)
+        self.hold.update(out.F_command, report)
+        if self.check(k, report, self.diagnostics):
+            held = (
+                "none (stopped at the first step)"
+                if self.hold.last_safe is None
+                else (f"the command of step {k - 1}")
+            )
+            print(f"coop {self.label}: holding the last safe command: {held}", file=sys.stderr,
+                  flush=True)  # fmt: skip
+            return
         dt = self.dt
         for i, pub in enumerate(self.pub_commands):
             sl = slice(6 * i, 6 * i + 6)

@@ -5,6 +5,14 @@ step k-1 (the F/T sensors' one-sample delay). It calls :meth:`InternalForceContr
 publishes the internal part of the leg forces ``/internal_force_controller/leg_forces`` (what
 the coordinator waits for), then its controller state (reference P F_int_d, measured P F_e,
 output, world).
+
+Faults and monitors as the embedded loop (``coop_tools.sim``): a ``grasp_offset`` fault that
+starts at step k replaces the controller's grasp model; the contact wrenches it uses are the
+measured ones (:class:`~coop_stewart_sim.nodes.monitoring.MeasuredWrenches`), so the state's
+``feedback`` is ``P`` times the measured, not the true, wrenches. Its share of the monitors:
+``internal_wrench`` and ``internal_error`` per grasp and ``non_finite`` of its output (one
+``/diagnostics`` status per platform); a stop ends the run before step k's internal part is
+published.
 """
 
 from __future__ import annotations
@@ -12,9 +20,13 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+from coop_stewart_sim.model import faults as fl
+from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import INTERNAL_FORCE_CONTROLLER
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput, MeasuredWrenches
+from diagnostic_msgs.msg import DiagnosticArray
 
 from coop_stewart_control import build
 from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
@@ -30,6 +42,18 @@ class InternalForceControllerNode(LockstepNode):
         frames = [tp.grasp_frame(p) for p in self.platforms]
         self.pub_forces = self.publisher(LegForces, tp.INTERNAL_FORCES)
         self.pub_state = self.publisher(ControllerState, tp.INTERNAL_STATE)
+        gps = build.grasped_platforms(self.scn)
+        self.schedule = fl.FaultSchedule(build.faults(self.scn), self.dt)
+        self.wrenches = MeasuredWrenches(self.schedule, [gp.R_OG for gp in gps], self.dt)
+        self.monitor_cfg = build.monitor_config(self.scn)
+        # Names and models only: the internal-wrench monitors need the platform names.
+        self.signals = [mon.PlatformSignals(name=p, model=gp.model)
+                        for p, gp in zip(self.platforms, gps, strict=True)]  # fmt: skip
+        self.diagnostics = DiagnosticsOutput(
+            self.publisher(DiagnosticArray, tp.DIAGNOSTICS), INTERNAL_FORCE_CONTROLLER, self.dt,
+            self.steps,
+        )  # fmt: skip
+        self._previous_state: Any = None
         self.inputs(
             {
                 tp.OBJECT_STATE: (ObjectState, 0, lambda m: cv.object_state_from_msg(m)[:2]),
@@ -42,8 +66,25 @@ class InternalForceControllerNode(LockstepNode):
         )
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
-        F_e_prev = inputs.get(tp.OBJECT_CONTACT_WRENCHES)  # None at step 0
-        out = self.controller.step(inputs[tp.OBJECT_STATE], F_e_prev, self.dt)
+        for f in self.schedule.starting(k):
+            if isinstance(f, fl.GraspOffsetError):
+                t = k * self.dt
+                self.controller.platforms = build.controller_grasped_platforms(self.scn, t)
+        state = inputs[tp.OBJECT_STATE]
+        F_recv = self.wrenches.receive(
+            k, inputs.get(tp.OBJECT_CONTACT_WRENCHES), self._previous_state
+        )  # None at step 0
+        self._previous_state = state
+        out = self.controller.step(state, F_recv, self.dt)
+        report = mon.evaluate(
+            self.monitor_cfg,
+            platforms=self.signals,
+            internal_W=None if F_recv is None else out.measured_W,
+            internal_reference_W=None if F_recv is None else out.reference_W,
+            finite={"internal_force_controller.F_internal": out.F_internal},
+        )
+        if self.check(k, report, self.diagnostics):
+            return
         dt = self.dt
         self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "internal", out.F_internal))
         self.sent()

@@ -7,6 +7,13 @@ as the embedded simulation does, and publishes the motion part of the leg forces
 ``/position_controller/leg_forces`` (what the coordinator waits for), then the estimate, the
 controller state, the desired pose and the object wrench it asks for.
 
+Faults and monitors as the embedded loop (``coop_tools.sim``): a ``grasp_offset`` fault that
+starts at step k replaces the controller's grasp model; the contact wrenches it uses are the
+measured ones (:class:`~coop_stewart_sim.nodes.monitoring.MeasuredWrenches`: F/T noise and bias,
+dropped and delayed messages). Its share of the monitors: ``tracking`` and ``non_finite`` of the
+object state, the estimate, the motion part and the wrenches received (``/diagnostics`` status
+``position_controller/object``); a stop ends the run before step k's motion part is published.
+
 Parameters (besides the common ones): ``law`` (``paper`` or ``distributed``; empty = scenario).
 """
 
@@ -15,10 +22,14 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+from coop_stewart_sim.model import faults as fl
+from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import POSITION_CONTROLLER
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput, MeasuredWrenches
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
 from numpy.typing import NDArray
 
@@ -51,15 +62,47 @@ class PositionControllerNode(LockstepNode):
             }
         )
         self._previous_state: State | None = None
+        self.schedule = fl.FaultSchedule(build.faults(self.scn), self.dt)
+        self.wrenches = MeasuredWrenches(
+            self.schedule, [gp.R_OG for gp in build.grasped_platforms(self.scn)], self.dt
+        )
+        self.monitor_cfg = build.monitor_config(self.scn)
+        self.diagnostics = DiagnosticsOutput(
+            self.publisher(DiagnosticArray, tp.DIAGNOSTICS), POSITION_CONTROLLER, self.dt,
+            self.steps,
+        )  # fmt: skip
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
+        for f in self.schedule.starting(k):
+            if isinstance(f, fl.GraspOffsetError):
+                t = k * self.dt
+                self.controller.platforms = build.controller_grasped_platforms(self.scn, t)
         state, xdd_prev = inputs[tp.OBJECT_STATE]
+        F_recv = self.wrenches.receive(
+            k, inputs.get(tp.OBJECT_CONTACT_WRENCHES), self._previous_state
+        )
         previous = None
-        if k > 0:
-            assert self._previous_state is not None
-            previous = (self._previous_state, xdd_prev, inputs[tp.OBJECT_CONTACT_WRENCHES])
+        if self._previous_state is not None and F_recv is not None:
+            previous = (self._previous_state, xdd_prev, F_recv)
         out = self.controller.step(k * self.dt, state, previous=previous, dt=self.dt)
         self._previous_state = state
+        finite = {
+            "object.state.p": state.p_W,
+            "object.state.R": state.R_WO,
+            "object.state.v": state.v_W,
+            "object.state.w": state.w_W,
+            "position_controller.theta_hat": out.theta_hat,
+            "position_controller.F_motion": out.F_motion,
+        }
+        if F_recv is not None:
+            finite["contact_wrenches.received"] = F_recv
+        report = mon.evaluate(
+            self.monitor_cfg,
+            tracking=(state.p_W, state.R_WO, out.desired.p, out.desired.R),
+            finite=finite,
+        )
+        if self.check(k, report, self.diagnostics):
+            return
         dt = self.dt
         self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "motion", out.F_motion))
         self.sent()

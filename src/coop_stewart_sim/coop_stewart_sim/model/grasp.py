@@ -10,6 +10,7 @@ the CoM, and ``G^T xd`` stacks the grasp twists ``t_i = [p_dot + w x r_i; w]``.
 from __future__ import annotations
 
 import functools
+import math
 from typing import NamedTuple, cast
 
 import numpy as np
@@ -29,27 +30,39 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-def _grasp_points(r_W: ArrayLike) -> FloatArray:
-    r = np.asarray(r_W, dtype=np.float64)
+def _grasp_points(r_W: ArrayLike) -> list[list[float]]:
+    """``r_W`` as nested python float lists, checked to be a finite (N >= 2, 3) array."""
+    try:
+        r = np.asarray(r_W, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(
+            f"r_W: value {r_W!r} is not convertible to a float array ({exc})"
+        ) from None
     if r.ndim != 2 or r.shape[1] != 3 or r.shape[0] < 2:
         raise ModelError(f"r_W: shape {r.shape} does not match required shape (N >= 2, 3)")
-    return r
+    rows: list[list[float]] = r.tolist()
+    # one sum on the fast path; an overflowing sum of finite entries is not an error
+    if not math.isfinite(sum(map(sum, rows))) and not all(
+        math.isfinite(v) for row in rows for v in row
+    ):
+        raise ModelError(f"r_W: value {rows} is not finite (limit: all entries finite)")
+    return rows
 
 
 def grasp_map(r_W: ArrayLike) -> FloatArray:
     """Grasp map ``G`` (6 x 6N) for grasp offsets ``r_W`` (N, 3) [m], world coordinates.
 
     Raises:
-        ModelError: if ``r_W`` is not of shape (N, 3) with N >= 2.
+        ModelError: if ``r_W`` is not a finite array of shape (N, 3) with N >= 2.
     """
-    r = _grasp_points(r_W)
+    rows = _grasp_points(r_W)
     g0: list[float] = []
     g1: list[float] = []
     g2: list[float] = []
     g3: list[float] = []
     g4: list[float] = []
     g5: list[float] = []
-    for x, y, z in r.tolist():
+    for x, y, z in rows:
         g0 += (1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         g1 += (0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
         g2 += (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
@@ -61,11 +74,11 @@ def grasp_map(r_W: ArrayLike) -> FloatArray:
 
 def grasp_velocity_bias(r_W: ArrayLike, w_W: ArrayLike) -> FloatArray:
     """``d/dt(G^T) xd`` (6N,): stacked ``[w x (w x r_i); 0]``, so ``t_dot = G^T xdd + this``."""
-    r = _grasp_points(r_W)
+    rows = _grasp_points(r_W)
     wx, wy, wz = np.asarray(w_W, dtype=np.float64).reshape(3).tolist()
     ww = wx * wx + wy * wy + wz * wz
     out: list[float] = []
-    for x, y, z in r.tolist():
+    for x, y, z in rows:
         rw = x * wx + y * wy + z * wz
         out += (wx * rw - ww * x, wy * rw - ww * y, wz * rw - ww * z, 0.0, 0.0, 0.0)
     return np.array(out)  # w x (w x r) = w (w.r) - |w|^2 r

@@ -18,8 +18,10 @@ Frames and names (PHYSICS.md sections 1 and 5):
 
 All quantities are SI (m, rad, kg, N, s). The hot-path functions (:func:`inverse_kinematics`,
 :func:`platform_dynamics`, :func:`workspace_report`) trust their inputs (validated once in the
-frozen models and at process boundaries) and loop over the six legs in python floats, which
-beats numpy's per-call overhead on arrays this small. :func:`inverse_kinematics` and
+frozen models and at process boundaries) except for cheap checks (the pose's shape and
+finiteness in :func:`inverse_kinematics` on a miss of its memo, one nan test of cond(H) in
+:func:`workspace_report` for a degenerate leg) and loop over the six legs in python
+floats, which beats numpy's per-call overhead on arrays this small. :func:`inverse_kinematics` and
 :func:`platform_dynamics` return read-only arrays and remember their last result per model
 values: a repeated call with bit-identical arguments (as the controllers and the plant make
 within one step) returns the same result objects.
@@ -32,6 +34,7 @@ import math
 import operator
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import NoReturn
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -109,7 +112,9 @@ def _float_array(name: str, value: object, shape: tuple[int, ...]) -> FloatArray
             raise TypeError("text is not a number")
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise ModelError(f"{name}: value {value!r} is not convertible to a float array ({exc})") from None
+        raise ModelError(
+            f"{name}: value {value!r} is not convertible to a float array ({exc})"
+        ) from None
     if arr.shape != shape:
         raise ModelError(f"{name}: shape {arr.shape} does not match required shape {shape}")
     if not np.all(np.isfinite(arr)):
@@ -437,11 +442,16 @@ def hexapod(
     b_radius = _scalar("base_radius", base_radius, lower=0.0, strict=True)
     p_radius = _scalar("platform_radius", platform_radius, lower=0.0, strict=True)
     counts = []
-    for arg, angles in (("base_angles_deg", base_angles_deg), ("platform_angles_deg", platform_angles_deg)):
+    for arg, angles in (
+        ("base_angles_deg", base_angles_deg),
+        ("platform_angles_deg", platform_angles_deg),
+    ):
         try:
             counts.append(len(angles))
         except TypeError:
-            raise ModelError(f"{arg}: value {angles!r} is not a sequence of {_N_LEGS} angles") from None
+            raise ModelError(
+                f"{arg}: value {angles!r} is not a sequence of {_N_LEGS} angles"
+            ) from None
     if counts != [_N_LEGS, _N_LEGS]:
         raise ModelError(
             f"hexapod: got {counts[0]} base and {counts[1]} platform "
@@ -493,15 +503,15 @@ def hexapod(
         radius_m=p_radius if radius_m is None else radius_m,
         cond_max=cond_max,
         mass=mass,
-        com_P=com_P,  # type: ignore[arg-type]  # converted and checked by PlatformModel
-        inertia_com_P=inertia_com_P,  # type: ignore[arg-type]
+        com_P=_float_array("com_P", com_P, (3,)),
+        inertia_com_P=_float_array("inertia_com_P", inertia_com_P, (3, 3)),
         cylinder_mass=cylinder_mass,
         cylinder_com_offset=cylinder_com_offset,
         cylinder_inertia=cylinder_inertia,
         rod_mass=rod_mass,
         rod_com_offset=rod_com_offset,
         rod_inertia=rod_inertia,
-        gravity_W=gravity_W,  # type: ignore[arg-type]
+        gravity_W=_float_array("gravity_W", gravity_W, (3,)),
     )
 
 
@@ -586,7 +596,7 @@ def _kin_legs(kin: PlatformKinematics) -> tuple[tuple[float, ...], ...]:
     return legs
 
 
-def _check_pose(p_W: object, R_WP: object) -> None:
+def _check_pose(p_W: object, R_WP: object) -> NoReturn:
     """Raise the ModelError naming ``p_W`` or ``R_WP`` (slow path of inverse_kinematics).
 
     Values whose sum overflows (all entries finite but huge) are rejected too: no pose of a
@@ -615,9 +625,12 @@ def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) ->
     try:
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
         px, py, pz = np.asarray(p_W, dtype=np.float64).tolist()
-    except (TypeError, ValueError):
+    except (TypeError, ValueError):  # wrong shape or not numbers
+        unpacked = False
+    else:
+        unpacked = True
+    if not unpacked:
         _check_pose(p_W, R_WP)
-        raise
     key = (px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22)
     memo = _IK_MEMO.get(model._value_id)
     if memo is not None and memo[0] == key:
@@ -691,13 +704,20 @@ def forward_kinematics(
     ``H^T [dp; dphi] = -(l(p, R) - lengths)``. Converges to the assembly mode nearest the guess.
 
     Raises:
-        ModelError: if ``lengths`` is not a finite (6,) array.
+        ModelError: if ``lengths`` is not a finite positive (6,) array, ``p_guess`` not a finite
+            (3,) one or ``R_guess`` not a finite (3, 3) one.
         ForwardKinematicsError: if ``max|l - lengths| > tol`` after ``max_iter`` iterations or
             if H is singular on the way.
     """
     target = _frozen_array("lengths", lengths, (_N_LEGS,))
-    p = np.array(p_guess, dtype=np.float64).reshape(3)
-    R = np.array(R_guess, dtype=np.float64).reshape(3, 3)
+    shortest = float(np.min(target))
+    if not shortest > 0.0:
+        raise ModelError(
+            f"lengths: value {target.tolist()} violates limit > 0 (leg {int(np.argmin(target))} "
+            f"is {shortest:.6g} m)"
+        )
+    p = _float_array("p_guess", p_guess, (3,))
+    R = _float_array("R_guess", R_guess, (3, 3))
     residual = math.inf
     for iteration in range(max_iter + 1):
         kin = inverse_kinematics(model, p, R)
@@ -711,15 +731,38 @@ def forward_kinematics(
             delta = np.linalg.solve(kin.H.T, -err)
         except np.linalg.LinAlgError as exc:
             raise ForwardKinematicsError(iteration, residual, tol, "singular H") from exc
+        if not math.isfinite(float(np.sum(np.abs(delta)))):
+            raise ForwardKinematicsError(iteration, residual, tol, "non-finite Newton step")
         p = p + delta[:3]
         R = exp_so3(delta[3:]) @ R
     raise ForwardKinematicsError(max_iter, residual, tol)
 
 
+def _degenerate_leg(kin: PlatformKinematics) -> NoReturn:
+    """Raise the ModelError naming the first leg of ``kin`` with a zero or non-finite length
+    or a non-finite direction (slow path of :func:`workspace_report`)."""
+    for k, (length, *h, _, _, _) in enumerate(_kin_legs(kin)):
+        if not math.isfinite(length):
+            raise ModelError(f"leg {k}: length {length} m is not finite (limit: finite)")
+        if not length > 0.0:
+            raise ModelError(
+                f"leg {k}: length {length:.6g} m violates limit > 0 (a platform joint coincides "
+                f"with its base joint)"
+            )
+        if not all(map(math.isfinite, h)):
+            raise ModelError(f"leg {k}: column {h} of H is not finite (limit: all finite)")
+    raise ModelError("kin: H is not finite (limit: all entries finite)")
+
+
 def workspace_report(
     model: PlatformModel, kin: PlatformKinematics, R_WP: ArrayLike
 ) -> WorkspaceReport:
-    """Stroke margins, joint cone angles and scaled cond(H) of one pose (no exception)."""
+    """Stroke margins, joint cone angles and scaled cond(H) of one pose.
+
+    Raises:
+        ModelError: if a leg of ``kin`` has zero length (a platform joint on its base joint) or
+            a non-finite length or direction; a pose outside the limits raises nothing.
+    """
     _, _, (zx, zy, zz) = np.asarray(R_WP, dtype=np.float64).T.tolist()  # platform normal R e_z
     nx, ny, nz = model._normal
     l_min, l_max = model.leg_length_min, model.leg_length_max
@@ -738,8 +781,13 @@ def workspace_report(
         top.append(acos(1.0 if ct > 1.0 else -1.0 if ct < -1.0 else ct))
     # cond = s_max / s_min of H with the moment rows divided by radius_m, as np.linalg.cond
     # gives it, without its stack handling
-    sv = np.linalg.svd(kin.H / model._row_scale, compute_uv=False).tolist()
+    try:
+        sv = np.linalg.svd(kin.H / model._row_scale, compute_uv=False).tolist()
+    except np.linalg.LinAlgError:  # H not finite
+        sv = [math.nan]
     s_max, s_min = sv[0], sv[-1]
+    if s_max != s_max:  # nan: a degenerate leg
+        _degenerate_leg(kin)
     buf = np.array(margin + base + top)
     buf.flags.writeable = False
     return WorkspaceReport(

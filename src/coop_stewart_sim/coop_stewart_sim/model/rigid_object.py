@@ -48,12 +48,21 @@ class ObjectModel:
 
     def __post_init__(self) -> None:
         try:
+            if isinstance(self.mass, (str, bytes)):
+                raise TypeError("text is not a number")
             mass = float(self.mass)
         except (TypeError, ValueError) as exc:
             raise ModelError(f"mass: value {self.mass!r} is not a number") from exc
         if not (math.isfinite(mass) and mass > 0.0):
             raise ModelError(f"mass: value {mass} violates limit > 0 (finite)")
-        inertia = np.array(self.inertia_B, dtype=np.float64)
+        try:
+            if np.asarray(self.inertia_B).dtype.kind in "USV":
+                raise TypeError("text is not a number")
+            inertia = np.array(self.inertia_B, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ModelError(
+                f"inertia_B: value {self.inertia_B!r} is not convertible to a float array ({exc})"
+            ) from None
         if inertia.shape != (3, 3):
             raise ModelError(f"inertia_B: shape {inertia.shape} does not match required (3, 3)")
         if not np.all(np.isfinite(inertia)):

@@ -45,6 +45,7 @@ from coop_stewart_msgs.msg import (
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
 from coop_stewart_sim.model.integrator import ObjectState as State
+from coop_stewart_sim.model.monitors import Level, MonitorEvent
 from coop_stewart_sim.model.so3 import log_so3
 
 __all__ = [
@@ -61,6 +62,7 @@ __all__ = [
     "leg_forces",
     "leg_forces_from_msg",
     "matrix_from_quaternion",
+    "monitor_diagnostics",
     "object_state",
     "object_state_from_msg",
     "pose",
@@ -68,7 +70,6 @@ __all__ = [
     "quaternion_from_matrix",
     "run_status",
     "stamp_ns",
-    "workspace_diagnostics",
     "wrench_in_frame",
 ]
 
@@ -78,11 +79,8 @@ NS_PER_S = 1_000_000_000
 QUATERNION_NORM_TOL = 1e-6
 POSITION_NAMES = ["x[m]", "y[m]", "z[m]", "rx[rad]", "ry[rad]", "rz[rad]"]
 WRENCH_NAMES = ["fx[N]", "fy[N]", "fz[N]", "tx[N m]", "ty[N m]", "tz[N m]"]
-#: /diagnostics: published every this many steps and at the last step (as the embedded bag).
+#: /diagnostics: published every this many steps, at the last step and on a level change.
 DIAGNOSTICS_PERIOD_STEPS = 100
-#: WARN below this stroke margin (m) or above this cond(H) (-); the same as coop_tools.bag's.
-STROKE_MARGIN_WARN_M = 0.05
-COND_H_WARN = 100.0
 
 
 class ConversionError(ValueError):
@@ -365,44 +363,42 @@ def joint_state(
     )
 
 
-def workspace_diagnostics(
-    k: int,
-    dt: float,
-    platform: str,
-    margin_m: float,
-    cond_H: float,
-    force_abs_max_N: float,
-    saturated_legs: int,
+def monitor_diagnostics(
+    k: int, dt: float, node: str, events: Sequence[MonitorEvent]
 ) -> DiagnosticArray:
-    """``/diagnostics`` with one ``<platform>/workspace`` status over a window of steps.
+    """``/diagnostics`` of one node's monitor events at step k: one status per platform.
 
-    Levels and wording as the embedded bag's (``coop_tools.bag``): ERROR when a leg left its
-    stroke, WARN near a stroke end, at a large cond(H) or when a leg saturated, else OK.
+    Events are grouped by platform (``object`` for object-level ones such as ``tracking``);
+    a status is named ``<node>/<platform>``, its level is the worst event's (the core's
+    :class:`~coop_stewart_sim.model.monitors.Level` values are DiagnosticStatus' OK / WARN /
+    ERROR), its message lists the events above OK (else ``ok``), and ``values`` hold every
+    event: ``<monitor>.<item>`` -> ``value unit (level, limit L unit, reaction R)``.
     """
-    problems = []
-    if margin_m < 0.0:
-        problems.append(f"leg outside stroke by {-margin_m:.4f} m")
-    elif margin_m < STROKE_MARGIN_WARN_M:
-        problems.append(f"stroke margin {margin_m:.4f} m < {STROKE_MARGIN_WARN_M} m")
-    if cond_H > COND_H_WARN:
-        problems.append(f"cond(H) {cond_H:.1f} > {COND_H_WARN:g}")
-    if saturated_legs:
-        problems.append(f"{saturated_legs} leg(s) saturated")
-    level = 2 if margin_m < 0.0 else (1 if problems else 0)
-    values = {
-        "stroke_margin_min_m": f"{margin_m:.9g}",
-        "cond_H": f"{cond_H:.9g}",
-        "force_abs_max_N": f"{force_abs_max_N:.9g}",
-        "saturated_legs": str(saturated_legs),
-    }
-    status = DiagnosticStatus(
-        level=bytes([level]),
-        name=f"{platform}/workspace",
-        message="; ".join(problems) or "ok",
-        hardware_id=platform,
-        values=[KeyValue(key=a, value=b) for a, b in values.items()],
-    )
-    return DiagnosticArray(header=_header(k, dt, tp.FRAME_WORLD), status=[status])
+    groups: dict[str, list[MonitorEvent]] = {}
+    for e in events:
+        groups.setdefault(e.platform or tp.FRAME_OBJECT, []).append(e)
+    statuses = []
+    for who, evs in groups.items():
+        level = max(int(e.level) for e in evs)
+        problems = [e.message for e in evs if e.level is not Level.OK]
+        values = [
+            KeyValue(
+                key=f"{e.monitor}.{e.item}" if e.item else e.monitor,
+                value=f"{e.value:.9g} {e.unit} ({e.level.name}, limit {e.limit:.9g} {e.unit}, "
+                f"reaction {e.reaction})",
+            )
+            for e in evs
+        ]
+        statuses.append(
+            DiagnosticStatus(
+                level=bytes([level]),
+                name=f"{node}/{who}",
+                message="; ".join(problems) or "ok",
+                hardware_id=who,
+                values=values,
+            )
+        )
+    return DiagnosticArray(header=_header(k, dt, tp.FRAME_WORLD), status=statuses)
 
 
 # ------------------------------------------------------------------------------- controllers

@@ -119,6 +119,15 @@ _COMMON = (
         "",
         "if set: CSV file of per-step monotonic wall-clock times (ns), for benchmarks",
     ),
+    ParamSpec(
+        "kill_at_step",
+        "integer",
+        -1,
+        "fault injection (the scenario's kill fault, set by the launcher): the process is "
+        "SIGKILLed when step k = this value is due (-); -1 = never",
+        -1,
+        2**62,
+    ),
 )
 _LAW = ParamSpec(
     "law",
@@ -162,7 +171,7 @@ PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
         ),
     ),
     RECORDER: (
-        *(p for p in _COMMON if p.name not in ("record", "timing_log")),
+        *(p for p in _COMMON if p.name not in ("record", "timing_log", "kill_at_step")),
         _LAW,
         ParamSpec("bag_path", "string", "bag", "directory of the new bag (must not exist)"),
         ParamSpec(
@@ -233,15 +242,16 @@ def wiring(platforms: Sequence[str]) -> dict[str, Wiring]:
                 tp.POSITION_STATE,
                 tp.OBJECT_POSE_DESIRED,
                 tp.OBJECT_WRENCH_COMMAND,
+                tp.DIAGNOSTICS,
             ),
             (tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES),
         ),
         INTERNAL_FORCE_CONTROLLER: Wiring(
-            (tp.INTERNAL_FORCES, tp.INTERNAL_STATE),
+            (tp.INTERNAL_FORCES, tp.INTERNAL_STATE, tp.DIAGNOSTICS),
             (tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES),
         ),
         COORDINATOR: Wiring(
-            (*(pt(p, "command") for p in platforms), tp.COMMAND_FORCES),
+            (*(pt(p, "command") for p in platforms), tp.COMMAND_FORCES, tp.DIAGNOSTICS),
             (tp.MOTION_FORCES, tp.INTERNAL_FORCES),
         ),
     }

@@ -10,7 +10,13 @@ The base class then
   in order) and calls ``on_step(k, inputs)`` once all of them are in;
 * turns a wait that passes its wall-clock deadline into a FAULT that names the node, the topic and
   the step, reported on ``/run_status`` and stderr, and a non-zero exit code;
-* stops when a peer reports FAULT and finishes when ``object_world`` reports FINISHED.
+* stops when a peer reports FAULT or STOPPED and finishes when ``object_world`` reports
+  FINISHED;
+* ends the run with a controlled stop (:meth:`LockstepNode.check`) when its share of the
+  runtime monitors asks for one: ``RunStatus STOPPED`` with the monitor's message, exit code
+  :data:`EXIT_MONITOR_STOP`, and the step's outputs are not published (the step is not done);
+* SIGKILLs itself when step ``kill_at_step`` is due (the scenario's ``kill`` fault; the
+  launcher sets the parameter): a real SIGKILL at a deterministic step.
 
 Nothing here is driven by a timer: :func:`main_of` spins the executor one event at a time and
 checks the deadlines in between.
@@ -19,7 +25,9 @@ checks the deadlines in between.
 from __future__ import annotations
 
 import functools
+import os
 import resource
+import signal
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -56,6 +64,7 @@ __all__ = [
     "EXIT_FAULT",
     "EXIT_FINISHED",
     "EXIT_INTERRUPTED",
+    "EXIT_MONITOR_STOP",
     "EXIT_STOPPED",
     "LockstepError",
     "LockstepNode",
@@ -70,7 +79,8 @@ __all__ = [
 EXIT_FINISHED = 0
 EXIT_FAULT = 1
 EXIT_CONFIG = 2
-EXIT_STOPPED = 3  # a peer reported FAULT
+EXIT_STOPPED = 3  # a peer reported FAULT, or a peer's monitor stopped the run
+EXIT_MONITOR_STOP = 4  # this node's monitor asked for a controlled stop
 EXIT_INTERRUPTED = 130
 #: Longest the executor waits for an event before the deadlines are checked again (s).
 POLL_S = 0.05
@@ -278,6 +288,13 @@ class LockstepNode(Node):
             return
         while self.outcome is None and (values := self.gate.pop()) is not None:
             k = self.gate.k - 1
+            if k == self.p["kill_at_step"]:
+                print(
+                    f"coop {self.label}: fault injection: SIGKILL at step {k}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                os.kill(os.getpid(), signal.SIGKILL)
             self._t_in = time.monotonic_ns()
             try:
                 self.on_step(k, values)
@@ -359,6 +376,8 @@ class LockstepNode(Node):
             self.peers_ready.add(msg.node)
         elif msg.state == RunStatus.FAULT:
             self.stop(f"stopped: {msg.node} reported FAULT: {msg.message}")
+        elif msg.state == RunStatus.STOPPED and msg.node != OBJECT_WORLD:
+            self.stop(f"stopped: {msg.node} reported STOPPED: {msg.message}")
         elif msg.node == OBJECT_WORLD and msg.state in (RunStatus.FINISHED, RunStatus.STOPPED):
             self.finish()
 
@@ -374,6 +393,34 @@ class LockstepNode(Node):
             return
         print(f"coop {self.label}: {message}", file=sys.stderr, flush=True)
         self.outcome, self.exit_code = "STOPPED", EXIT_STOPPED
+        self.status(RunStatus.STOPPED, message)
+
+    def check(self, k: int, report: Any, diagnostics: Any = None) -> bool:
+        """Publish this node's monitor ``report`` of step k; True if the run must stop here.
+
+        A stopping event ends the run before step k's outputs are published: ``non_finite``
+        as a FAULT, any other as a controlled stop (``STOPPED``, exit
+        :data:`EXIT_MONITOR_STOP`), the message worded as the embedded simulation's.
+        """
+        from coop_stewart_sim.nodes.monitoring import stop_message
+
+        if diagnostics is not None:
+            diagnostics.update(k, report)
+        stop = report.stop
+        if stop is None:
+            return False
+        message = stop_message(k, self.dt, stop)
+        if stop.monitor == "non_finite":
+            self.fault(message)
+        else:
+            self.monitor_stop(message)
+        return True
+
+    def monitor_stop(self, message: str) -> None:
+        if self.outcome is not None:
+            return
+        print(f"coop {self.label}: STOPPED by monitor: {message}", file=sys.stderr, flush=True)
+        self.outcome, self.exit_code = "STOPPED", EXIT_MONITOR_STOP
         self.status(RunStatus.STOPPED, message)
 
     def finish(self) -> None:

@@ -10,6 +10,12 @@ and tools, ``/<p>/grasp_wrench`` and ``/<p>/internal_wrench``
 (stamp t_k, grasp frame) and ``/object/pose``, ``/object/inertia_true`` of step k+1. After the
 last step it reports FINISHED on ``/run_status``.
 
+A ``payload`` fault of the scenario that starts at step k changes the true object
+(:meth:`ObjectWorld.set_object`) before step k is solved, as in the embedded loop;
+``/object/inertia_true`` then carries the new parameters. The contact wrenches it publishes are
+the true ones; F/T noise, bias, drops and delays are applied where they are measured and
+received, in the controllers (:class:`~coop_stewart_sim.nodes.monitoring.MeasuredWrenches`).
+
 Parameters (besides the common ones): ``real_time_factor`` (0 = as fast as possible),
 ``wait_for`` (observers to wait for before step 0).
 """
@@ -29,6 +35,7 @@ from rosgraph_msgs.msg import Clock
 
 from coop_stewart_msgs.msg import ContactWrenches, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
+from coop_stewart_sim.model import faults as fl
 from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.rigid_object import theta_from_object
@@ -75,6 +82,7 @@ class ObjectWorldNode(LockstepNode):
             }
         )
         self.pace = float(self.p["real_time_factor"])
+        self.schedule = fl.FaultSchedule(build.faults(scn), self.dt)
         self._wall_start = 0.0
 
     def _contribution_in(self, topic: str, index: int) -> Callable[[Any], tuple[int, Any]]:
@@ -94,6 +102,7 @@ class ObjectWorldNode(LockstepNode):
             flush=True,
         )
         self._wall_start = started
+        self._apply_faults(0)
         self._publish_state(0, self.world.state, np.zeros(6))
         self._publish_pose(0, self.world.state)
 
@@ -148,7 +157,17 @@ class ObjectWorldNode(LockstepNode):
             )
             self.finish()
         else:
+            self._apply_faults(k + 1)
             self._publish_pose(k + 1, res.next_state)
+
+    def _apply_faults(self, k: int) -> None:
+        """Payload changes that start at step k (nothing reads the object before step k)."""
+        for f in self.schedule.starting(k):
+            if isinstance(f, fl.PayloadChange):
+                self.world.set_object(f.new_object(self.world.obj))
+                self.theta_true = theta_from_object(self.world.obj)
+                print(f"coop {self.label}: fault injected at step {k}: {f.describe()}",
+                      file=sys.stderr, flush=True)  # fmt: skip
 
     def _publish_pose(self, k: int, state: State) -> None:
         self.pub_pose.publish(cv.pose(k, self.dt, tp.FRAME_WORLD, state.p_W, state.R_WO))

@@ -1,29 +1,36 @@
 """``platform<i>``: the plant of one Stewart platform (one process per platform of the scenario).
 
-Step k: takes ``/object/state`` (step k) and its ``/<p>/command`` (step k), calls
-:meth:`PlatformPlant.step`, and publishes its task-space contribution ``/<p>/contribution``
-(what object_world waits for), then ``/<p>/legs`` and, every
-:data:`~coop_stewart_sim.nodes.convert.DIAGNOSTICS_PERIOD_STEPS` steps and at the last one,
-its workspace status on ``/diagnostics``.
+Step k: applies the scenario's actuator faults of this platform that start at step k (a stuck or
+weakened leg, :meth:`PlatformPlant.set_actuator_fault`), takes ``/object/state`` (step k) and its
+``/<p>/command`` (step k), calls :meth:`PlatformPlant.step`, runs its share of the runtime
+monitors (stroke, joint cones, cond(H) at the pose; ``actuator_tracking``: applied vs commanded
+force; ``actuator_force`` is the coordinator's, which has the demand), and publishes its
+task-space contribution ``/<p>/contribution`` (what object_world waits for) and ``/<p>/legs``.
+A monitor's stop ends the run before the contribution of step k is published, as the embedded
+simulation ends it before step k is integrated. ``/diagnostics``: one status for this platform
+(see :class:`~coop_stewart_sim.nodes.monitoring.DiagnosticsOutput`).
 
 Parameters (besides the common ones): ``platform_index`` (1-based, scenario order).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from typing import Any
 
 import coop_stewart_control.build as build
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from coop_stewart_msgs.msg import LegForces, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
+from coop_stewart_sim.model import faults as fl
+from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import PLATFORM_ROLE
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
 
 __all__ = ["PlatformNode", "main"]
 
@@ -40,6 +47,12 @@ class PlatformNode(LockstepNode):
         self.index = index
         self.label = self.platforms[index - 1]
         self.plant = build.plants(self.scn)[index - 1]
+        self.schedule = fl.FaultSchedule(build.faults(self.scn), self.dt)
+        cfg = build.monitor_config(self.scn)
+        # actuator_force needs the demand before the limits: the coordinator checks it.
+        self.monitor_cfg = dataclasses.replace(
+            cfg, actuator_force=mon.ActuatorForceMonitor(enabled=False)
+        )
         self.grasp_frame = tp.grasp_frame(self.label)
         self.base_frame = tp.base_frame(self.label)
         cmd = self.command_topic = tp.platform_topic(self.label, "command")
@@ -47,14 +60,15 @@ class PlatformNode(LockstepNode):
             PlatformContribution, tp.platform_topic(self.label, "contribution")
         )
         self.pub_legs = self.publisher(JointState, tp.platform_topic(self.label, "legs"))
-        self.pub_diag = self.publisher(DiagnosticArray, tp.DIAGNOSTICS)
+        self.diagnostics = DiagnosticsOutput(
+            self.publisher(DiagnosticArray, tp.DIAGNOSTICS), self.label, self.dt, self.steps
+        )
         self.inputs(
             {
                 tp.OBJECT_STATE: (ObjectState, 0, self._state_in),
                 cmd: (LegForces, 0, self._command_in),
             }
         )
-        self._window_reset()
 
     @staticmethod
     def _state_in(msg: ObjectState) -> tuple[int, Any]:
@@ -62,15 +76,29 @@ class PlatformNode(LockstepNode):
         return k, state
 
     def _command_in(self, msg: LegForces) -> tuple[int, Any]:
-        k, F, sat = cv.leg_forces_from_msg(
+        k, F, _sat = cv.leg_forces_from_msg(
             msg, self.command_topic, part="command", frame=self.base_frame, size=6
         )
-        return k, (F, sat)
+        return k, F
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
+        for f in self.schedule.starting(k):
+            if isinstance(f, fl.ActuatorFault) and f.platform_index == self.index - 1:
+                self.plant.set_actuator_fault(f)
+                print(f"coop {self.label}: fault injected at step {k}: {f.describe()}",
+                      file=sys.stderr, flush=True)  # fmt: skip
         state = inputs[tp.OBJECT_STATE]
-        F, sat = inputs[tp.platform_topic(self.label, "command")]
+        F = inputs[self.command_topic]
         out = self.plant.step(state, F)
+        signals = mon.PlatformSignals(
+            name=self.label,
+            model=self.plant.gp.model,
+            workspace=out.workspace,
+            command_N=out.leg_force_command,
+            applied_N=out.leg_force,
+        )
+        if self.check(k, mon.evaluate(self.monitor_cfg, platforms=[signals]), self.diagnostics):
+            return
         lengths = out.kinematics.lengths
         self.pub_contribution.publish(
             cv.contribution(
@@ -89,34 +117,8 @@ class PlatformNode(LockstepNode):
         self.pub_legs.publish(
             cv.joint_state(k, self.dt, self.base_frame, lengths, out.leg_velocity, out.leg_force)
         )
-        self._window_add(out.stroke_margin_min_m, out.cond_H, out.leg_force, sat)
-        last = k == self.steps - 1
-        if k % cv.DIAGNOSTICS_PERIOD_STEPS == 0 or last:
-            self.pub_diag.publish(
-                cv.workspace_diagnostics(
-                    k,
-                    self.dt,
-                    self.label,
-                    self._margin,
-                    self._cond,
-                    self._force,
-                    int(np.count_nonzero(self._saturated)),
-                )
-            )
-            self._window_reset()
-        if last:
+        if k == self.steps - 1:
             self.finish()
-
-    # Worst values since the last /diagnostics message (the core computes each step's).
-    def _window_reset(self) -> None:
-        self._margin, self._cond, self._force = np.inf, 0.0, 0.0
-        self._saturated = np.zeros(6, dtype=np.bool_)
-
-    def _window_add(self, margin: float, cond: float, force: np.ndarray, sat: np.ndarray) -> None:
-        self._margin = min(self._margin, margin)
-        self._cond = max(self._cond, cond)
-        self._force = max(self._force, float(np.max(np.abs(force))))
-        self._saturated |= sat
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,133 @@
+"""Nothing lost, nothing left behind: signals to the launcher, SIGKILL of each node and of the
+recorder (then ``scripts/coop recover``), and a second run right after a failed one.
+
+Every launcher carries the marker of ``test_run_cli`` (its children inherit it); after each test
+the process table must hold none of them.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from coop_tools import bag
+from coop_tools.workspace import ROOT
+
+from .test_run_cli import (
+    COOP,
+    NOT_PER_STEP,
+    RUN_DEADLINE_S,
+    STEPS,
+    _coop_run,
+    _marked,
+    _pid_of,
+    _start_long_run,
+    _wait_running,
+    marker,  # noqa: F401  (fixture)
+)
+
+LONG_STEPS = 20_000
+
+
+def _finish(proc: subprocess.Popen[str]) -> str:
+    try:
+        out, _ = proc.communicate(timeout=RUN_DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    return out
+
+
+def _check_prefix(bag_dir: Path) -> int:
+    """The bag reads, up to a last complete step; every per-step topic holds every step before
+    it (the step in flight at the stop may lack the outputs published after its critical one,
+    e.g. ``/<p>/legs`` after ``/<p>/contribution``)."""
+    series = bag.read_bag(bag_dir)
+    assert 0 < series.n_steps < LONG_STEPS
+    counts = bag.message_counts(bag_dir)
+    short = {t: n for t, n in counts.items() if t not in NOT_PER_STEP and n < series.n_steps - 1}
+    assert not short, (series.n_steps, short)
+    return series.n_steps
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_to_launcher_closes_the_bag(
+    tmp_path: Path, marker: str, sig: int, code: int
+) -> None:  # noqa: F811
+    proc = _start_long_run(tmp_path)
+    _wait_running(tmp_path, proc)
+    proc.send_signal(sig)
+    out = _finish(proc)
+    assert proc.returncode == code, out
+    assert f"interrupted by {signal.Signals(sig).name} to the launcher" in out, out
+    _check_prefix(tmp_path / "bag")
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize(
+    "node", ["object_world", "position_controller", "internal_force_controller", "coordinator"]
+)
+def test_sigkill_of_a_node_is_named_and_the_bag_reads(
+    tmp_path: Path,
+    marker: str,  # noqa: F811
+    node: str,
+) -> None:
+    # platform2: tests/e2e/test_run_cli.py::test_killed_node_is_reported_by_name_and_bag_still_reads
+    proc = _start_long_run(tmp_path)
+    _wait_running(tmp_path, proc)
+    pid = _pid_of(node)
+    assert pid is not None, _marked()
+    os.kill(pid, signal.SIGKILL)
+    out = _finish(proc)
+    assert proc.returncode == 1, out
+    assert f"{node} died: killed by SIGKILL" in out, out
+    _check_prefix(tmp_path / "bag")
+
+
+def _recover(bag_dir: Path, out: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, str(COOP), "recover", str(bag_dir), "--out", str(out)],
+        capture_output=True, text=True, timeout=RUN_DEADLINE_S, check=False, cwd=ROOT,
+    )  # fmt: skip
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_sigkill_of_recorder_is_recoverable_and_a_second_run_works(
+    tmp_path: Path,
+    marker: str,  # noqa: F811
+    storage: str,
+) -> None:
+    cmd = [sys.executable, str(COOP), "run", "--duration", "20", "--out", str(tmp_path),
+           "--no-report", "--step-timeout", "2", "--storage", storage]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT
+    )
+    _wait_running(tmp_path, proc)
+    import time
+
+    time.sleep(1.0)  # past at least one of the recorder's flushes (flush_period_s 0.5 s)
+    pid = _pid_of("recorder")
+    assert pid is not None, _marked()
+    os.kill(pid, signal.SIGKILL)
+    out = _finish(proc)
+    assert proc.returncode == 1, out
+    assert "recorder died: killed by SIGKILL" in out, out
+    assert f"scripts/coop recover {tmp_path / 'bag'}" in out, out
+    with pytest.raises(bag.BagError):
+        bag.read_bag(tmp_path / "bag")  # no metadata.yaml: what recover is for
+    rec = _recover(tmp_path / "bag", tmp_path / "recovered")
+    assert rec.returncode == 0, rec.stdout + rec.stderr
+    n = _check_prefix(tmp_path / "recovered")
+    assert bag.read_bag(tmp_path / "recovered").info.mode == "ros"
+    # A second run right away, into the same folder: no stale process, lock or bag in the way.
+    again = _coop_run(tmp_path, "--storage", storage)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert bag.read_bag(tmp_path / "bag").n_steps == STEPS
