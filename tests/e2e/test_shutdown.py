@@ -31,6 +31,7 @@ from .test_run_cli import (
 )
 
 LONG_STEPS = 20_000
+pytestmark = pytest.mark.usefixtures("marker")
 
 
 def _finish(proc: subprocess.Popen[str]) -> str:
@@ -57,9 +58,7 @@ def _check_prefix(bag_dir: Path) -> int:
 
 @pytest.mark.e2e
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_signal_to_launcher_closes_the_bag(
-    tmp_path: Path, marker: str, sig: int, code: int
-) -> None:  # noqa: F811
+def test_signal_to_launcher_closes_the_bag(tmp_path: Path, sig: int, code: int) -> None:
     proc = _start_long_run(tmp_path)
     _wait_running(tmp_path, proc)
     proc.send_signal(sig)
@@ -76,7 +75,6 @@ def test_signal_to_launcher_closes_the_bag(
 )
 def test_sigkill_of_a_node_is_named_and_the_bag_reads(
     tmp_path: Path,
-    marker: str,  # noqa: F811
     node: str,
 ) -> None:
     # platform2: tests/e2e/test_run_cli.py::test_killed_node_is_reported_by_name_and_bag_still_reads
@@ -102,7 +100,6 @@ def _recover(bag_dir: Path, out: Path) -> subprocess.CompletedProcess[str]:
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_sigkill_of_recorder_is_recoverable_and_a_second_run_works(
     tmp_path: Path,
-    marker: str,  # noqa: F811
     storage: str,
 ) -> None:
     cmd = [sys.executable, str(COOP), "run", "--duration", "20", "--out", str(tmp_path),
@@ -125,7 +122,7 @@ def test_sigkill_of_recorder_is_recoverable_and_a_second_run_works(
         bag.read_bag(tmp_path / "bag")  # no metadata.yaml: what recover is for
     rec = _recover(tmp_path / "bag", tmp_path / "recovered")
     assert rec.returncode == 0, rec.stdout + rec.stderr
-    n = _check_prefix(tmp_path / "recovered")
+    _check_prefix(tmp_path / "recovered")
     assert bag.read_bag(tmp_path / "recovered").info.mode == "ros"
     # A second run right away, into the same folder: no stale process, lock or bag in the way.
     again = _coop_run(tmp_path, "--storage", storage)

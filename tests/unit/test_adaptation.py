@@ -413,3 +413,39 @@ def test_adaptation_step_shares_one_array_only_where_the_law_allows(law: str) ->
         assert is_physically_consistent(new.theta_hat, eps=cfg.eps)
         state = new
     assert state.updates == (0 if law == "none" else 50)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("dead_zone", [0.0, 5.0])
+def test_scalar_gradient_step_equals_adaptation_step(dead_zone: float) -> None:
+    """The controllers' gradient step on the ideal regressor, written out without forming Y."""
+    from coop_stewart_control.core.adaptation import _gradient_step_ideal
+
+    cfg = AdaptationConfig(gains=(0.02, 3.0, 1.0, 1.0, 3.0, 1.0, 3.0), mass_min=10.0,
+                           dead_zone=dead_zone)  # fmt: skip
+    rng = np.random.default_rng(402)
+    state = AdaptationState.initial([150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81], cfg)
+    assert _gradient_step_ideal(state, cfg, cfg.gains, np.eye(3), *np.zeros((3, 3)), 0.0) is None
+    updated = skipped = 0
+    for _ in range(300):
+        R = Rotation.random(random_state=rng).as_matrix()
+        w = rng.normal(size=3)
+        xdd = rng.normal(size=6)
+        Y = regressor(R, w, xdd[:3], xdd[3:], GRAVITY_W)
+        F = Y @ THETA_TRUE + rng.normal(scale=rng.choice([0.1, 30.0]), size=6)
+        want, E_want = adaptation_step(state, cfg, Y, F, 2e-3)
+        if state.theta_raw is not state.theta_hat:  # first update: the general path
+            state = want
+            continue
+        done = _gradient_step_ideal(state, cfg, cfg.gains, R, w, xdd, GRAVITY_W, F, 2e-3)
+        assert done is not None
+        got, E = done
+        np.testing.assert_allclose(E, E_want, rtol=0, atol=1e-12 * np.abs(E_want).max())
+        np.testing.assert_allclose(got.theta_hat, want.theta_hat, rtol=1e-12, atol=1e-12)
+        assert got.theta_raw is got.theta_hat and not got.theta_hat.flags.writeable
+        assert got.updates == want.updates
+        updated += got is not state
+        skipped += got is state
+        state = got
+    assert updated > 50
+    assert skipped > 10 if dead_zone > 0 else skipped == 0

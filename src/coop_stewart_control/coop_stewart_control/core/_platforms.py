@@ -140,13 +140,17 @@ class PlatformBatch:
         )  # (N, 3, 3)
         radius_sq = np.einsum("nkj,nkj->nk", self.joints_P, self.joints_P)  # |rho_k|^2
         self.ones_rsq = np.stack((np.ones_like(radius_sq), radius_sq), axis=2)  # (N, 6, 2)
-        self.mass_0mm = np.concatenate((np.zeros((n, 1)), self.mass, self.mass), axis=1)
-        # per-step work arrays of wrenches() with -g_i in place: columns [w, alpha, v, acc, -g]
-        # and one row [v, acc, -g] per platform
-        self.columns = np.zeros((n, 3, 5))
-        self.columns[:, :, 4] = -gravity
-        self.row = np.zeros((n, 9))
-        self.row[:, 6:] = -gravity
+        self.radius_sq = radius_sq.reshape(6 * n)
+        # scalars of the per-platform sums: gravity, (mass, CoM, inertia about o) per platform
+        self.gravity_list = [tuple(float(x) for x in g) for g in gravity]
+        self.body_list = [
+            (
+                float(m.mass),
+                tuple(float(x) for x in m.com_P),
+                tuple(float(I[j, k]) for j, k in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))),
+            )
+            for m, I in zip(models, self.inertia_ref_P, strict=True)
+        ]
 
     # ---- grasp geometry (as coop_stewart_sim.model.grasp) ----
     def grasp_points(self, R: FloatArray) -> FloatArray:
@@ -162,7 +166,7 @@ class PlatformBatch:
 
     def weighted_pinv(self, G: FloatArray) -> FloatArray:
         """``G_W^+ = W^-1 G^T (G W^-1 G^T)^-1`` (6N, 6): one 6x6 LU solve."""
-        gw = G * self.w_inv  # G W^-1
+        gw = G if self.length_scale_m == 1.0 else G * self.w_inv  # G W^-1
         _, _, x, info = _dgesv(gw @ G.T, gw)
         if info != 0:  # pragma: no cover - G W^-1 G^T is SPD for every grasp map
             raise np.linalg.LinAlgError("Singular matrix")
@@ -198,80 +202,124 @@ class PlatformBatch:
         Grasp twists ``t_i = [v + w x r_i; w]``, grasp accelerations ``t_dot_i = G_i^T xdd +
         [w x (w x r_i); 0]``; ``kin`` is :meth:`kinematics` at ``state``. ``J t_dot + eta =
         H (a_s - (mu - m2) H^T t_dot) + body and point-mass terms``, the terms of
-        ``platform_dynamics`` (body plus six legs). Per-leg quantities are flat (6N,) arrays.
+        ``platform_dynamics`` (body plus six legs). The per-leg part is vectorised over all 6N
+        legs (flat arrays); the per-platform sums are scalar arithmetic.
         """
         n = self.n
         L = 6 * n
         R_WP, s_rho, lengths, H = kin
         s, rho = s_rho[0], s_rho[1]
-        w, alpha = state.w_W, xdd[3:]
-        wx, wy, wz = w.tolist()
-        ax, ay, az, bx, by, bz = xdd.tolist()
+        wx, wy, wz = state.w_W.tolist()
         vx, vy, vz = state.v_W.tolist()
+        ax, ay, az, bx, by, bz = xdd.tolist()
         ww = wx * wx + wy * wy + wz * wz
-        # u @ maps[:, :3] = w x u; r @ maps[:, 3:6] = alpha x r + w (w.r) - |w|^2 r;
-        # u @ maps[:, 6:] = alpha x u
-        maps = np.array(
-            [
-                [0.0, wz, -wy, wx * wx - ww, bz + wx * wy, wx * wz - by, 0.0, bz, -by],
-                [-wz, 0.0, wx, wy * wx - bz, wy * wy - ww, bx + wy * wz, -bz, 0.0, bx],
-                [wy, -wx, 0.0, by + wz * wx, wz * wy - bx, wz * wz - ww, by, -bx, 0.0],
-            ]
-        )
-        WT = maps[:, :3]
-        # vectors of each platform as columns [w, alpha, v_i, acc_i, -g_i] (N, 3, 5) and as one
-        # row [v_i, acc_i, -g_i] (N, 9); v_i, acc_i: velocity, acceleration of the grasp point
-        cols, row = self.columns, self.row
-        row[:, :6] = r_W @ maps[:, :6] + np.array([vx, vy, vz, ax, ay, az])
-        cols[:, :, 0] = w
-        cols[:, :, 1] = alpha
-        cols[:, :, 2:4] = row[:, :6].reshape(n, 2, 3).transpose(0, 2, 1)
-        v = row[:, :3]
+
+        # ---- grasp points: velocity v_i, acceleration acc_i, u_i = v_i x w (scalars) ----
+        twists: list[float] = []  # [v_i, w] for all i, then [acc_i, alpha] for all i
+        columns: list[float] = []  # per platform, rows x, y, z of [w, alpha, u_i, -g_i]
+        vel: list[tuple[float, ...]] = []
+        vv: list[float] = []
+        for i, (rx, ry, rz) in enumerate(r_W.tolist()):
+            px = vx + (wy * rz - wz * ry)
+            py = vy + (wz * rx - wx * rz)
+            pz = vz + (wx * ry - wy * rx)
+            wr = wx * rx + wy * ry + wz * rz
+            qx = ax + (by * rz - bz * ry) + wx * wr - ww * rx
+            qy = ay + (bz * rx - bx * rz) + wy * wr - ww * ry
+            qz = az + (bx * ry - by * rx) + wz * wr - ww * rz
+            gx, gy, gz = self.gravity_list[i]
+            twists += (px, py, pz, wx, wy, wz)
+            vel.append((px, py, pz, qx, qy, qz))
+            columns += (
+                wx, bx, py * wz - pz * wy, -gx,
+                wy, by, pz * wx - px * wz, -gy,
+                wz, bz, px * wy - py * wx, -gz,
+            )  # fmt: skip
+            vv.append(px * px + py * py + pz * pz)
+        for _, _, _, qx, qy, qz in vel:
+            twists += (qx, qy, qz, bx, by, bz)
+        packed = np.array(twists + columns + [x for x in vv for _ in range(6)])
+        t_rows = packed[: 12 * n].reshape(2, n, 1, 6)
+        cols = packed[12 * n : 24 * n].reshape(n, 3, 4)
+        vv_legs = packed[24 * n :]
 
         # ---- per leg, flat (6N,) ----
-        # s_k, rho_k . [w, alpha, v, acc, -g] as (5, 2, 6N): [column, s or rho, leg]
-        dots = np.matmul(s_rho, cols).transpose(3, 0, 1, 2).reshape(5, 2, L)
-        moment_rows = H[:, 3:]  # (rho_k x s_k) components
-        l_dot = dots[2, 0] + (w @ moment_rows).reshape(L)  # H^T t = s.v + (rho x s).w
-        ht = dots[3, 0] + (alpha @ moment_rows).reshape(L)  # H^T t_dot
+        lh = np.matmul(t_rows, H).reshape(2, L)  # H^T t, H^T t_dot
+        l_dot, ht = lh[0], lh[1]
+        # s_k, rho_k . [w, alpha, u, -g] as (4, 2, 6N): [column, s or rho, leg]
+        dots = np.matmul(s_rho, cols).transpose(3, 0, 1, 2).reshape(4, 2, L)
+        rw = dots[0, 1]
         inv_l = 1.0 / lengths.reshape(L)
         inv_l2 = inv_l * inv_l
-        v_a = rho @ WT + v[:, None, :]  # v + w x rho_k
-        perp_sq = ((v_a * v_a) @ _ONES3).reshape(L) - l_dot * l_dot  # l^2 |w_L|^2
-        rw = dots[0, 1]
+        # l^2 |w_L|^2 = |v + w x rho|^2 - l_dot^2, |w x rho|^2 = |w|^2 |rho|^2 - (w.rho)^2
+        perp_sq = vv_legs + 2.0 * dots[2, 1] + ww * self.radius_sq - rw * rw - l_dot * l_dot
         s_cen = dots[0, 0] * rw - ww * ((s * rho) @ _ONES3).reshape(L)  # s . (w x (w x rho))
         mu_m2 = (self.b1 + self.b2 * inv_l) * inv_l
         mu = mu_m2 + self.m2
         kappa_m2 = self.b3 * inv_l
         c_va = (self.neg_b1 + self.neg_2b2 * inv_l) * l_dot * inv_l2
-        a_s = self.m2e2 * perp_sq * inv_l2 - kappa_m2 * dots[4, 0] - mu_m2 * s_cen - c_va * l_dot
-        legs_sum = np.matmul(H, (a_s - mu_m2 * ht).reshape(n, 6, 1)).reshape(n, 6)
-        weights = (
-            np.concatenate((c_va, mu, kappa_m2 + self.m2, mu * rw, c_va * rw + mu * dots[1, 1]))
-            .reshape(5, n, 6)
-            .transpose(1, 0, 2)
-        )
-        # sum c rho, mu rho, kappa rho, S_mu w, S_c w + sum mu (rho.alpha) rho
-        h = np.matmul(weights, rho)
-        sums = np.matmul(weights[:, :3], self.ones_rsq)  # [sum c, mu, kappa] x [1, |rho|^2]
+        a_s = self.m2e2 * perp_sq * inv_l2 - kappa_m2 * dots[3, 0] - mu_m2 * s_cen - c_va * l_dot
+        legs_sum = np.matmul(H, (a_s - mu_m2 * ht).reshape(n, 6, 1))
+        weights = np.concatenate(
+            (c_va, mu, kappa_m2 + self.m2, mu * rw, c_va * rw + mu * dots[1, 1])
+        ).reshape(5, n, 6)
+        # per platform: sum c rho, mu rho, kappa rho, S_mu w, S_c w + sum mu (rho.alpha) rho;
+        # [sum c, mu, kappa] x [1, |rho|^2]
+        h_all = np.matmul(weights.transpose(1, 0, 2), rho).tolist()
+        sums_all = np.matmul(weights[:3].transpose(1, 0, 2), self.ones_rsq).tolist()
 
-        # ---- body and totals (N, 3) ----
-        c = np.matmul(R_WP, self.com_P)[:, :, 0]
-        i_ref = np.matmul(np.matmul(R_WP, self.inertia_ref_P), R_WP.transpose(0, 2, 1))
-        i_wa = np.matmul(i_ref, cols[:, :, :2])  # [I_ref w, I_ref alpha]
-        mc = self.mass * c
-        f = mc + h[:, 1]
-        # [w x (w x f + h_c), w x (I_ref w - S_mu w)]
-        q = np.concatenate((f @ WT + h[:, 0], i_wa[:, :, 0] - h[:, 3]), axis=1)
-        w_cross = (q.reshape(n, 2, 3) @ WT).reshape(n, 6)
-        # [hat(h_c) | hat(f) | hat(m c + h_kappa)] [v; acc; -g]
-        hats = (np.concatenate((h[:, 0], f, mc + h[:, 2]), axis=1) @ _HAT_TRIPLE).reshape(n, 3, 9)
-        # force: c v + (m + mu) acc - (m + kappa) g + alpha x f (+ w_cross, legs_sum)
-        force = np.matmul(cols[:, :, 2:], (sums[:, :, 0] + self.mass_0mm)[:, :, None])[:, :, 0]
-        force += f @ maps[:, 6:]
-        # torque: (sum c |rho|^2) w + (sum mu |rho|^2) alpha + h_c x v + f x acc
-        # - (m c + h_kappa) x g + I_ref alpha - S_c w - sum mu (rho.alpha) rho (+ w_cross, ...)
-        torque = np.matmul(cols[:, :, :2], sums[:, :2, 1:2])[:, :, 0]
-        torque += np.matmul(hats, row[:, :, None])[:, :, 0] + i_wa[:, :, 1] - h[:, 4]
-        out: FloatArray = w_cross + np.concatenate((force, torque), axis=1) + legs_sum
-        return out
+        # ---- per platform: body and totals (scalars) ----
+        out: list[float] = []
+        for i, (R, h, sums, (px, py, pz, qx, qy, qz)) in enumerate(
+            zip(R_WP.tolist(), h_all, sums_all, vel, strict=True)
+        ):
+            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+            (hcx, hcy, hcz), (hmx, hmy, hmz), (hkx, hky, hkz), (smx, smy, smz), (scx, scy, scz) = h
+            (c_sum, c_rsq), (mu_sum, mu_rsq), (kappa_sum, _) = sums
+            m, (cpx, cpy, cpz), I_P = self.body_list[i]
+            gx, gy, gz = self.gravity_list[i]
+            # body CoM offset c = R c_P; I_ref w and I_ref alpha via R I_P R^T
+            cx = r00 * cpx + r01 * cpy + r02 * cpz
+            cy = r10 * cpx + r11 * cpy + r12 * cpz
+            cz = r20 * cpx + r21 * cpy + r22 * cpz
+            iw = _rotated_inertia_times(R, I_P, wx, wy, wz)
+            ia = _rotated_inertia_times(R, I_P, bx, by, bz)
+            mcx, mcy, mcz = m * cx, m * cy, m * cz
+            fx, fy, fz = mcx + hmx, mcy + hmy, mcz + hmz
+            # q1 = w x f + h_c, q2 = I_ref w - S_mu w; the totals take w x q1, w x q2
+            ax1 = wy * fz - wz * fy + hcx
+            ay1 = wz * fx - wx * fz + hcy
+            az1 = wx * fy - wy * fx + hcz
+            ax2, ay2, az2 = iw[0] - smx, iw[1] - smy, iw[2] - smz
+            mt, mg = m + mu_sum, m + kappa_sum
+            # - (m c + h_kappa) x g
+            kx, ky, kz = mcx + hkx, mcy + hky, mcz + hkz
+            out += (
+                wy * az1 - wz * ay1 + c_sum * px + mt * qx - mg * gx + (by * fz - bz * fy),
+                wz * ax1 - wx * az1 + c_sum * py + mt * qy - mg * gy + (bz * fx - bx * fz),
+                wx * ay1 - wy * ax1 + c_sum * pz + mt * qz - mg * gz + (bx * fy - by * fx),
+                wy * az2 - wz * ay2 + c_rsq * wx + mu_rsq * bx + (hcy * pz - hcz * py)
+                + (fy * qz - fz * qy) - (ky * gz - kz * gy) + ia[0] - scx,
+                wz * ax2 - wx * az2 + c_rsq * wy + mu_rsq * by + (hcz * px - hcx * pz)
+                + (fz * qx - fx * qz) - (kz * gx - kx * gz) + ia[1] - scy,
+                wx * ay2 - wy * ax2 + c_rsq * wz + mu_rsq * bz + (hcx * py - hcy * px)
+                + (fx * qy - fy * qx) - (kx * gy - ky * gx) + ia[2] - scz,
+            )  # fmt: skip
+        result: FloatArray = np.array(out).reshape(n, 6) + legs_sum.reshape(n, 6)
+        return result
+
+
+def _rotated_inertia_times(
+    R: list[list[float]], I_P: tuple[float, ...], x: float, y: float, z: float
+) -> tuple[float, float, float]:
+    """``R I_P R^T (x, y, z)`` for a rotation ``R`` (rows) and a symmetric ``I_P`` (6 entries
+    xx, xy, xz, yy, yz, zz)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    ixx, ixy, ixz, iyy, iyz, izz = I_P
+    a = r00 * x + r10 * y + r20 * z  # R^T v
+    b = r01 * x + r11 * y + r21 * z
+    c = r02 * x + r12 * y + r22 * z
+    d = ixx * a + ixy * b + ixz * c  # I_P R^T v
+    e = ixy * a + iyy * b + iyz * c
+    f = ixz * a + iyz * b + izz * c
+    return r00 * d + r01 * e + r02 * f, r10 * d + r11 * e + r12 * f, r20 * d + r21 * e + r22 * f

@@ -619,6 +619,83 @@ def _adaptation_step_unchecked(
     return new_state, E
 
 
+def _gradient_step_ideal(
+    state: AdaptationState,
+    cfg: AdaptationConfig,
+    gains: Sequence[float],
+    R: NDArray[np.float64],
+    w: NDArray[np.float64],
+    xdd: NDArray[np.float64],
+    g: NDArray[np.float64],
+    F_star: NDArray[np.float64],
+    dt: float,
+) -> tuple[AdaptationState, NDArray[np.float64]] | None:
+    """:func:`adaptation_step` of the gradient law on the ideal regressor ``Y(R, w, xdd)``,
+    in scalars without forming ``Y``; checked inputs, ``gains`` = ``cfg.gains``.
+
+    ``Y theta = [m (a - g); R (B theta_I)]`` and ``Y^T E = [(a - g).E_f; B^T R^T E_tau]`` with
+    the (3, 6) bracket ``B = L(w_dot_B) + [w_B]x L(w_B)`` of the regressor. Returns None (use
+    the general path) unless ``theta_raw`` is ``theta_hat`` (one array, as the gradient law
+    keeps it after its first update).
+    """
+    if state.theta_raw is not state.theta_hat:
+        return None
+    m, t1, t2, t3, t4, t5, t6 = state.theta_hat.tolist()
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    wx, wy, wz = w.tolist()
+    ax, ay, az, dx, dy, dz = xdd.tolist()
+    gx, gy, gz = g.tolist()
+    fx, fy, fz, nx, ny, nz = F_star.tolist()
+    a1 = r00 * wx + r10 * wy + r20 * wz  # R^T w
+    a2 = r01 * wx + r11 * wy + r21 * wz
+    a3 = r02 * wx + r12 * wy + r22 * wz
+    d1 = r00 * dx + r10 * dy + r20 * dz  # R^T w_dot
+    d2 = r01 * dx + r11 * dy + r21 * dz
+    d3 = r02 * dx + r12 * dy + r22 * dz
+    B0 = (d1, d2 - a3 * a1, d3 + a2 * a1, -a3 * a2, a2 * a2 - a3 * a3, a2 * a3)
+    B1 = (a3 * a1, d1 + a3 * a2, a3 * a3 - a1 * a1, d2, d3 - a1 * a2, -a1 * a3)
+    B2 = (-a2 * a1, a1 * a1 - a2 * a2, d1 - a2 * a3, a1 * a2, d2 + a1 * a3, d3)
+    th = (t1, t2, t3, t4, t5, t6)
+    # B theta_I (body frame)
+    b0 = B0[0] * t1 + B0[1] * t2 + B0[2] * t3 + B0[3] * t4 + B0[4] * t5 + B0[5] * t6
+    b1 = B1[0] * t1 + B1[1] * t2 + B1[2] * t3 + B1[3] * t4 + B1[4] * t5 + B1[5] * t6
+    b2 = B2[0] * t1 + B2[1] * t2 + B2[2] * t3 + B2[3] * t4 + B2[4] * t5 + B2[5] * t6
+    ux, uy, uz = ax - gx, ay - gy, az - gz
+    E = [
+        m * ux - fx,
+        m * uy - fy,
+        m * uz - fz,
+        r00 * b0 + r01 * b1 + r02 * b2 - nx,
+        r10 * b0 + r11 * b1 + r12 * b2 - ny,
+        r20 * b0 + r21 * b1 + r22 * b2 - nz,
+    ]
+    E_arr = np.array(E)
+    e_x, e_y, e_z, e_a, e_b, e_c = E
+    norm_sq = e_x * e_x + e_y * e_y + e_z * e_z + e_a * e_a + e_b * e_b + e_c * e_c
+    if math.sqrt(norm_sq) <= cfg.dead_zone:
+        return state, E_arr
+    e0 = r00 * E[3] + r10 * E[4] + r20 * E[5]  # R^T E_tau
+    e1 = r01 * E[3] + r11 * E[4] + r21 * E[5]
+    e2 = r02 * E[3] + r12 * E[4] + r22 * E[5]
+    grad = [ux * E[0] + uy * E[1] + uz * E[2]]
+    grad += [x * e0 + y * e1 + z * e2 for x, y, z in zip(B0, B1, B2, strict=True)]
+    theta = [m, *th]
+    stepped = [t - (dt * k) * d for t, k, d in zip(theta, gains, grad, strict=True)]
+    theta_new = _project_theta_unchecked(np.array(stepped), cfg)
+    theta_new.flags.writeable = False
+    cov = state.cov
+    if not isinstance(cov, np.ndarray) or cov.flags.writeable:
+        cov = _readonly(np.asarray(cov, dtype=np.float64))
+    new_state = AdaptationState(
+        theta_hat=theta_new,
+        theta_raw=theta_new,
+        cov=cov,
+        filter=state.filter,
+        updates=state.updates + 1,
+    )
+    return new_state, E_arr
+
+
 def adaptation_step_filtered(
     state: AdaptationState,
     cfg: AdaptationConfig,

@@ -42,6 +42,7 @@ from .adaptation import (
     AdaptationState,
     _adaptation_step_filtered_unchecked,
     _adaptation_step_unchecked,
+    _gradient_step_ideal,
 )
 from .errors import ConfigError, ControlError, as_finite_array, as_finite_scalar
 from .internal_force import (
@@ -216,6 +217,13 @@ class PositionController:
             return E
         a = _finite_vector("xdd_prev", xdd_prev, 6)
         dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
+        if cfg.law == "gradient":
+            done = _gradient_step_ideal(
+                self.adapt, cfg, cfg.gains, prev.R_WO, prev.w_W, a, self.gravity_W, F_star, dt
+            )
+            if done is not None:
+                self.adapt, E = done
+                return E
         Y = _regressor_unchecked(prev.R_WO, prev.w_W, a[:3], a[3:], self.gravity_W)
         self.adapt, E = _adaptation_step_unchecked(self.adapt, cfg, Y, F_star, dt, gains)
         return E
@@ -286,24 +294,34 @@ class InternalForceController:
         self.length_scale_m = float(length_scale_m)
         self.state = InternalForceState.zeros(cfg.n_grasps)
         self._models = _Models(self.platforms, self.length_scale_m)
+        self._cfg_cached: InternalForceConfig | None = None
+        self._cfg_arrays = (np.zeros(0), np.zeros(0))
+
+    def _setpoint_and_gains(self, cfg: InternalForceConfig) -> tuple[FloatArray, FloatArray]:
+        if cfg is not self._cfg_cached:
+            self._cfg_cached, self._cfg_arrays = cfg, (cfg.setpoint_O, cfg.gains)
+        return self._cfg_arrays
 
     def step(self, state: ObjectState, F_e_prev: ArrayLike | None, dt: float) -> InternalOutput:
         b = self._models.get(self.platforms, self.length_scale_m)
         cfg = self.cfg
+        setpoint_O, gains = self._setpoint_and_gains(cfg)
         R = state.R_WO
         r_W = b.grasp_points(R)
         G = b.grasp_map(r_W)
         P = b.projector(G, b.weighted_pinv(G))
-        Fd_W = _rotate_unchecked(R, cfg.setpoint_O)
+        Fd_W = _rotate_unchecked(R, setpoint_O)
         ref = P @ Fd_W
         if F_e_prev is None:
             meas = np.zeros_like(ref)
-            out = P @ _rotate_unchecked(R, cfg.setpoint_O - cfg.gains * self.state.y_O)
+            out = P @ _rotate_unchecked(R, setpoint_O - gains * self.state.y_O)
         else:
             meas = P @ _finite_vector("F_e_prev", F_e_prev, 6 * b.n)
             dt = as_finite_scalar("dt", dt, minimum=0.0)
             y_O = np.asarray(self.state.y_O, dtype=np.float64)
-            self.state, out = _internal_force_step_unchecked(y_O, cfg, meas, R, P, Fd_W, dt)
+            self.state, out = _internal_force_step_unchecked(
+                y_O, setpoint_O, gains, meas, R, P, Fd_W, dt
+            )
         F = _solve_each(b.kinematics(state, r_W).H, out)  # H_i^-1 out_i
         return InternalOutput(F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=P)
 

@@ -142,12 +142,15 @@ def internal_force_step(
     dt = as_finite_scalar("dt", dt, minimum=0.0)
     y_O = as_finite_array("state.y_O", state.y_O, (n6,))
     Fd_W = rotate_grasp_wrenches(R_arr, cfg.setpoint_O)
-    return _internal_force_step_unchecked(y_O, cfg, F_meas, R_arr, P_arr, Fd_W, dt)
+    return _internal_force_step_unchecked(
+        y_O, cfg.setpoint_O, cfg.gains, F_meas, R_arr, P_arr, Fd_W, dt
+    )
 
 
 def _internal_force_step_unchecked(
     y_O: NDArray[np.float64],
-    cfg: InternalForceConfig,
+    setpoint_O: NDArray[np.float64],
+    gains: NDArray[np.float64],
     F_meas: NDArray[np.float64],
     R: NDArray[np.float64],
     P: NDArray[np.float64],
@@ -156,11 +159,12 @@ def _internal_force_step_unchecked(
 ) -> tuple[InternalForceState, NDArray[np.float64]]:
     """:func:`internal_force_step` from the state's ``y_O`` and checked inputs (hot path).
 
-    ``Fd_W`` is ``Rot(R) F_int_d_O`` (the caller usually has it already).
+    ``setpoint_O``, ``gains`` are the config's ``F_int_d_O`` and ``K_f``; ``Fd_W`` is
+    ``Rot(R) F_int_d_O`` (the caller has it already).
     """
     e_W = P @ (F_meas - Fd_W)
     y_O = y_O + dt * _rotate_unchecked(R.T, e_W)
-    out_W = P @ _rotate_unchecked(R, cfg.setpoint_O - cfg.gains * y_O)
+    out_W = P @ _rotate_unchecked(R, setpoint_O - gains * y_O)
     y_O.flags.writeable = False
     e_W.flags.writeable = False
     return InternalForceState(y_O=y_O, e_f_W=e_W), out_W

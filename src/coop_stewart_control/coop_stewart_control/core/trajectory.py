@@ -69,14 +69,15 @@ class PathSample:
         w: NDArray[np.float64],
         w_dot: NDArray[np.float64],
     ) -> PathSample:
-        """Wrap fresh, finite float64 arrays of the right shapes without copying (hot path).
-
-        The arrays become read-only; the caller must not keep writable references to them.
-        """
+        """Wrap read-only finite float64 arrays of the right shapes without copying (hot path)."""
         out = object.__new__(cls)
-        for name, arr in (("p", p), ("v", v), ("a", a), ("R", R), ("w", w), ("w_dot", w_dot)):
-            arr.flags.writeable = False
-            object.__setattr__(out, name, arr)
+        setattr_ = object.__setattr__
+        setattr_(out, "p", p)
+        setattr_(out, "v", v)
+        setattr_(out, "a", a)
+        setattr_(out, "R", R)
+        setattr_(out, "w", w)
+        setattr_(out, "w_dot", w_dot)
         return out
 
     @property
@@ -327,23 +328,33 @@ def _sample_trusted(q: list[float], qd: list[float], qdd: list[float]) -> PathSa
     ca, sa = math.cos(alpha), math.sin(alpha)
     cb, sb = math.cos(beta), math.sin(beta)
     cg, sg = math.cos(gamma), math.sin(gamma)
-    R = np.array(
+    # one read-only buffer [p, v, a, R (row-major), w, w_dot]; the sample holds views of it
+    buf = np.array(
         [
-            [ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg],
-            [sa * cb, sa * sb * sg + ca * cg, sa * sb * cg - ca * sg],
-            [-sb, cb * sg, cb * cg],
-        ]
-    )
-    # w = T [gd, bd, ad], T = [[ca cb, -sa, 0], [sa cb, ca, 0], [-sb, 0, 1]]
-    w = np.array([ca * cb * gd - sa * bd, sa * cb * gd + ca * bd, -sb * gd + ad])
-    # w_dot = T [gdd, bdd, add] + T_dot [gd, bd, ad]
-    w_dot = np.array(
-        [
+            *q[:3],
+            *qd[:3],
+            *qdd[:3],
+            ca * cb,
+            ca * sb * sg - sa * cg,
+            ca * sb * cg + sa * sg,
+            sa * cb,
+            sa * sb * sg + ca * cg,
+            sa * sb * cg - ca * sg,
+            -sb,
+            cb * sg,
+            cb * cg,
+            # w = T [gd, bd, ad], T = [[ca cb, -sa, 0], [sa cb, ca, 0], [-sb, 0, 1]]
+            ca * cb * gd - sa * bd,
+            sa * cb * gd + ca * bd,
+            -sb * gd + ad,
+            # w_dot = T [gdd, bdd, add] + T_dot [gd, bd, ad]
             ca * cb * gdd - sa * bdd + (-sa * cb * ad - ca * sb * bd) * gd - ca * ad * bd,
             sa * cb * gdd + ca * bdd + (ca * cb * ad - sa * sb * bd) * gd - sa * ad * bd,
             -sb * gdd + add - cb * bd * gd,
         ]
     )
+    buf.flags.writeable = False
     return PathSample._trusted(
-        p=np.array(q[:3]), v=np.array(qd[:3]), a=np.array(qdd[:3]), R=R, w=w, w_dot=w_dot
-    )
+        p=buf[0:3], v=buf[3:6], a=buf[6:9], R=buf[9:18].reshape(3, 3), w=buf[18:21],
+        w_dot=buf[21:24],
+    )  # fmt: skip

@@ -4,5 +4,6 @@
 * :mod:`.object_world_node` (``object_world``): the object, the grasp constraint and the clock.
 * :mod:`.convert`: messages <-> numpy, the only place that knows message layouts.
 * :mod:`.lockstep`: what every lockstep node shares (parameters, QoS, step gate, deadlines).
+* :mod:`.monitoring`: a node's share of the runtime monitors (/diagnostics) and of the faults.
 * :mod:`.graph`: the process graph as data (node names, parameter schemas, wiring), no rclpy.
 """
