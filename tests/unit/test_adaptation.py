@@ -425,14 +425,16 @@ def test_scalar_gradient_step_equals_adaptation_step(dead_zone: float) -> None:
                            dead_zone=dead_zone)  # fmt: skip
     rng = np.random.default_rng(402)
     state = AdaptationState.initial([150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81], cfg)
-    assert _gradient_step_ideal(state, cfg, cfg.gains, np.eye(3), *np.zeros((3, 3)), 0.0) is None
+    args = (np.eye(3), np.zeros(3), np.zeros(6), GRAVITY_W, np.zeros(6), 1e-3)
+    assert _gradient_step_ideal(state, cfg, cfg.gains, *args) is None  # two arrays: general path
     updated = skipped = 0
     for _ in range(300):
         R = Rotation.random(random_state=rng).as_matrix()
         w = rng.normal(size=3)
         xdd = rng.normal(size=6)
         Y = regressor(R, w, xdd[:3], xdd[3:], GRAVITY_W)
-        F = Y @ THETA_TRUE + rng.normal(scale=rng.choice([0.1, 30.0]), size=6)
+        truth = state.theta_hat if rng.random() < 0.3 else THETA_TRUE  # sometimes |E| small
+        F = Y @ truth + rng.normal(scale=0.1, size=6)
         want, E_want = adaptation_step(state, cfg, Y, F, 2e-3)
         if state.theta_raw is not state.theta_hat:  # first update: the general path
             state = want
