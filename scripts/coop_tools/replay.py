@@ -46,10 +46,11 @@ def replay(
     """Publish every message of ``bag``; returns how many were published."""
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.utilities import try_shutdown
 
     if not (bag / "metadata.yaml").exists() and not bag.is_dir():
         raise ReplayError(f"{bag}: not a rosbag2 folder")
-    qos = QoSProfile(
+    qos = QoSProfile(  # type: ignore[no-untyped-call]
         depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
     )
     rclpy.init()
@@ -95,9 +96,9 @@ def replay(
             end = time.monotonic() + 1.0
             while time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.05)
-        node.destroy_node()
+        node.destroy_node()  # type: ignore[no-untyped-call]
     finally:
-        rclpy.try_shutdown()
+        try_shutdown()
     return published
 
 

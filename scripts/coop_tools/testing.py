@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         checks = {
             "ruff check": [py, "-m", "ruff", "check", *LINT_PATHS],
             "ruff format": [py, "-m", "ruff", "format", "--check", *LINT_PATHS],
-            "mypy": [py, "-m", "mypy", *MYPY_PATHS],
+            "mypy": [py, "-m", "mypy", "--no-incremental", *MYPY_PATHS],
         }
         failed += [name for name, cmd in checks.items() if _step(name, cmd) != 0]
     rc = _step("pytest", [py, "-m", "pytest", *pytest_args])
