@@ -2,15 +2,16 @@
 
 Private to the control core. Same physics as the model's grasp map (``coop_stewart_sim.model.
 grasp``), ``inverse_kinematics`` and ``platform_dynamics`` (PHYSICS.md sections 2 and 5), with
-three differences that only change round-off:
+differences that only change round-off:
 
-* every quantity is computed for all N platforms (all 6N legs) with one numpy call, where the
-  model makes one call per platform: the per-step cost is a few dozen small numpy calls, not a
-  few dozen per platform;
+* the per-leg quantities of all N platforms (6N legs) are flat arrays, one numpy call each,
+  where the model makes a few dozen small numpy calls per platform; the per-platform sums
+  (body, totals) are scalar arithmetic;
 * the control laws need the platform wrench ``J_i t_dot_i + eta_i`` for one grasp acceleration,
   so :meth:`PlatformBatch.wrenches` applies ``J_i`` to ``t_dot_i`` without forming it;
 * terms that cancel exactly are left out (the body's ``m (w.c) (w x c)`` in ``w x I_c w``
-  against ``m (w.c) (c x w)``).
+  against ``m (w.c) (c x w)``), and ``|v + w x rho|^2 = |v|^2 + 2 rho.(v x w) + |w|^2 |rho|^2
+  - (w.rho)^2``.
 
 ``tests/unit/test_laws.py`` checks the results against the model's functions on random poses,
 twists and platforms, so a change of the model shows up there.
@@ -32,19 +33,6 @@ FloatArray = NDArray[np.float64]
 _I1 = np.array([1, 2, 0])
 _I2 = np.array([2, 0, 1])
 _ONES3 = np.ones(3)
-
-#: ``(x @ _HAT_MAP).reshape(..., 3, 3)`` is ``hat(x)`` for rows ``x`` (3,).
-_HAT_MAP = np.zeros((3, 9))
-for _j, _k, _i, _sign in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0), (1, 2, 0, -1.0),
-                          (2, 0, 1, -1.0), (2, 1, 0, 1.0)):  # fmt: skip
-    _HAT_MAP[_i, 3 * _j + _k] = _sign
-#: ``(concat(a, b, c) @ _HAT_TRIPLE).reshape(..., 3, 9)`` is ``[hat(a) | hat(b) | hat(c)]``.
-_HAT_TRIPLE = np.zeros((9, 27))
-for _r in range(3):
-    for _q in range(3):
-        _HAT_TRIPLE[3 * _q : 3 * _q + 3, 9 * _r + 3 * _q : 9 * _r + 3 * _q + 3] = _HAT_MAP[
-            :, 3 * _r : 3 * _r + 3
-        ]
 
 #: Positions in one grasp's (6, 6) block of G of the entries of [r]x (rows 3..5, columns
 #: 0..2), the component of r each one takes and its sign.
@@ -107,7 +95,6 @@ class PlatformBatch:
         self.joints_P = np.array([m.platform_joints_P for m in models])  # (N, 6, 3)
         self.base_W = np.array([m.base_joints_W for m in models])  # (N, 6, 3)
         gravity = np.array([m.gravity_W for m in models])  # (N, 3)
-        self.gravity = gravity
 
         def legs(values: list[float]) -> FloatArray:
             """One value per platform, repeated for its six legs: (6N,)."""
@@ -128,8 +115,7 @@ class PlatformBatch:
         self.b3 = legs([a - e for a, e in zip(m1e1, m2e2, strict=True)])
         self.neg_b1 = -self.b1
         self.neg_2b2 = -2.0 * self.b2
-        # body: mass, CoM, inertia about the reference point o (parallel axes)
-        self.mass = np.array([m.mass for m in models])[:, None]  # (N, 1)
+        # body: CoM and inertia about the reference point o (parallel axes)
         self.com_P = np.array([m.com_P for m in models])[:, :, None]  # (N, 3, 1)
         self.inertia_ref_P = np.array(
             [
@@ -141,16 +127,9 @@ class PlatformBatch:
         radius_sq = np.einsum("nkj,nkj->nk", self.joints_P, self.joints_P)  # |rho_k|^2
         self.ones_rsq = np.stack((np.ones_like(radius_sq), radius_sq), axis=2)  # (N, 6, 2)
         self.radius_sq = radius_sq.reshape(6 * n)
-        # scalars of the per-platform sums: gravity, (mass, CoM, inertia about o) per platform
+        # scalars of the per-platform sums
         self.gravity_list = [tuple(float(x) for x in g) for g in gravity]
-        self.body_list = [
-            (
-                float(m.mass),
-                tuple(float(x) for x in m.com_P),
-                tuple(float(I[j, k]) for j, k in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))),
-            )
-            for m, I in zip(models, self.inertia_ref_P, strict=True)
-        ]
+        self.mass_list = [float(m.mass) for m in models]
 
     # ---- grasp geometry (as coop_stewart_sim.model.grasp) ----
     def grasp_points(self, R: FloatArray) -> FloatArray:
@@ -268,22 +247,22 @@ class PlatformBatch:
         h_all = np.matmul(weights.transpose(1, 0, 2), rho).tolist()
         sums_all = np.matmul(weights[:3].transpose(1, 0, 2), self.ones_rsq).tolist()
 
-        # ---- per platform: body and totals (scalars) ----
+        # ---- body: CoM offset c = R c_P, [I_ref w, I_ref alpha] with I_ref = R I_P R^T ----
+        body = np.matmul(R_WP, self.com_P)  # (N, 3, 1)
+        i_ref = np.matmul(np.matmul(R_WP, self.inertia_ref_P), R_WP.transpose(0, 2, 1))
+        i_wa = np.matmul(i_ref, cols[:, :, :2])  # (N, 3, 2)
+
+        # ---- per platform: totals (scalars) ----
         out: list[float] = []
-        for i, (R, h, sums, (px, py, pz, qx, qy, qz)) in enumerate(
-            zip(R_WP.tolist(), h_all, sums_all, vel, strict=True)
+        for i, (h, sums, c, iwa, (px, py, pz, qx, qy, qz)) in enumerate(
+            zip(h_all, sums_all, body.tolist(), i_wa.tolist(), vel, strict=True)
         ):
-            (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
             (hcx, hcy, hcz), (hmx, hmy, hmz), (hkx, hky, hkz), (smx, smy, smz), (scx, scy, scz) = h
             (c_sum, c_rsq), (mu_sum, mu_rsq), (kappa_sum, _) = sums
-            m, (cpx, cpy, cpz), I_P = self.body_list[i]
+            m = self.mass_list[i]
             gx, gy, gz = self.gravity_list[i]
-            # body CoM offset c = R c_P; I_ref w and I_ref alpha via R I_P R^T
-            cx = r00 * cpx + r01 * cpy + r02 * cpz
-            cy = r10 * cpx + r11 * cpy + r12 * cpz
-            cz = r20 * cpx + r21 * cpy + r22 * cpz
-            iw = _rotated_inertia_times(R, I_P, wx, wy, wz)
-            ia = _rotated_inertia_times(R, I_P, bx, by, bz)
+            (cx,), (cy,), (cz,) = c
+            iw, ia = (iwa[0][0], iwa[1][0], iwa[2][0]), (iwa[0][1], iwa[1][1], iwa[2][1])
             mcx, mcy, mcz = m * cx, m * cy, m * cz
             fx, fy, fz = mcx + hmx, mcy + hmy, mcz + hmz
             # q1 = w x f + h_c, q2 = I_ref w - S_mu w; the totals take w x q1, w x q2
@@ -307,19 +286,3 @@ class PlatformBatch:
             )  # fmt: skip
         result: FloatArray = np.array(out).reshape(n, 6) + legs_sum.reshape(n, 6)
         return result
-
-
-def _rotated_inertia_times(
-    R: list[list[float]], I_P: tuple[float, ...], x: float, y: float, z: float
-) -> tuple[float, float, float]:
-    """``R I_P R^T (x, y, z)`` for a rotation ``R`` (rows) and a symmetric ``I_P`` (6 entries
-    xx, xy, xz, yy, yz, zz)."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    ixx, ixy, ixz, iyy, iyz, izz = I_P
-    a = r00 * x + r10 * y + r20 * z  # R^T v
-    b = r01 * x + r11 * y + r21 * z
-    c = r02 * x + r12 * y + r22 * z
-    d = ixx * a + ixy * b + ixz * c  # I_P R^T v
-    e = ixy * a + iyy * b + iyz * c
-    f = ixz * a + iyz * b + izz * c
-    return r00 * d + r01 * e + r02 * f, r10 * d + r11 * e + r12 * f, r20 * d + r21 * e + r22 * f
