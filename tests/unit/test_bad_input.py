@@ -6,10 +6,8 @@ keys, and geometry that cannot work. The oracle is the exception contract: a
 :class:`ScenarioError` / :class:`ModelError` / :class:`ConfigError` (all ``ValueError``) whose
 message names what was wrong, and never a bare numpy/scipy/pydantic/yaml exception.
 
-``test_known_escapes`` lists, as strict xfails, the places where a core function of another
-module still lets a bare exception out or accepts an impossible value silently; each turns into
-a failure (XPASS) once fixed, so the marker has to be removed then. ``test_former_escapes``
-holds the fixed ones (the plant model's), now ordinary tests of the exception contract.
+``test_former_escapes`` holds the places where a core function once let a bare exception out or
+accepted an impossible value silently, now ordinary tests of the exception contract.
 """
 
 from __future__ import annotations
@@ -503,8 +501,7 @@ def test_multisine_path(
 
 
 # --------------------------------------------------------------------------------------------
-# former escapes of the plant model (fixed), and known escapes in other modules (strict xfails:
-# move a case to FORMER_ESCAPES when it is fixed)
+# former escapes of the plant model and the control core (all fixed)
 # --------------------------------------------------------------------------------------------
 def _model() -> Any:
     return reference_hexapod("p", (0.0, -1.1, -1.39))
@@ -643,6 +640,27 @@ FORMER_ESCAPES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
         lambda: ObjectModel(mass="200", inertia_B=np.diag([1.0, 1.0, 1.0])),  # type: ignore[arg-type]
         ModelError, "mass",
     ),
+    # control core (fixed after the plant model)
+    (
+        "InternalForceConfig K_f str",
+        lambda: InternalForceConfig(n_grasps=2, K_f="20"),  # type: ignore[arg-type]
+        ConfigError, "K_f",
+    ),
+    (
+        "MultisineAxis amplitude as a scalar",
+        lambda: MultisinePath(x=MultisineAxis(amplitude=0.1, omega=0.5)),  # type: ignore[arg-type]
+        ConfigError, "x.amplitude",
+    ),
+    (
+        "MultisinePath amplitude 1e300 at omega 1e300 (overflow)",
+        lambda: MultisinePath(x=MultisineAxis(amplitude=(1e300,), omega=(1e300,))),
+        ConfigError, "x.",
+    ),
+    (
+        "MultisinePath.sample with a string time",
+        lambda: MultisinePath().sample("1"),  # type: ignore[arg-type]
+        ConfigError, "t",
+    ),
 ]  # fmt: skip
 
 
@@ -652,42 +670,7 @@ FORMER_ESCAPES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
     [pytest.param(c, e, n, id=i) for i, c, e, n in FORMER_ESCAPES],
 )
 def test_former_escapes(call: Callable[[], object], error: type[Exception], name: str) -> None:
-    """Once escapes of the plant model: now exactly ``error``, its message led by the argument."""
+    """Once escapes: now exactly ``error``, its message led by the argument."""
     with np.errstate(all="ignore"), pytest.raises(error, match=rf"^{re.escape(name)}\b") as info:
         call()
     assert info.type is error, info.value
-
-
-KNOWN_ESCAPES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
-    (
-        "InternalForceConfig K_f str: numpy ValueError",
-        lambda: InternalForceConfig(n_grasps=2, K_f="20"),  # type: ignore[arg-type]
-        ConfigError, "K_f",
-    ),
-    (
-        "MultisineAxis amplitude as a scalar: TypeError 'float' object is not iterable",
-        lambda: MultisinePath(x=MultisineAxis(amplitude=0.1, omega=0.5)),  # type: ignore[arg-type]
-        ConfigError, "x.amplitude",
-    ),
-    (
-        "MultisinePath amplitude 1e300 at omega 1e300: accepted, overflows to inf velocity",
-        lambda: MultisinePath(x=MultisineAxis(amplitude=(1e300,), omega=(1e300,))),
-        ConfigError, "x.",
-    ),
-    (
-        "MultisinePath.sample('1'): numpy ValueError",
-        lambda: MultisinePath().sample("1"),  # type: ignore[arg-type]
-        ConfigError, "t",
-    ),
-]  # fmt: skip
-
-
-@pytest.mark.unit
-@pytest.mark.xfail(strict=True, reason="bare exception or silent acceptance in another module")
-@pytest.mark.parametrize(
-    ("call", "error", "name"),
-    [pytest.param(c, e, n, id=i) for i, c, e, n in KNOWN_ESCAPES],
-)
-def test_known_escapes(call: Callable[[], object], error: type[Exception], name: str) -> None:
-    with np.errstate(all="ignore"), pytest.raises(error, match=name):
-        call()

@@ -77,7 +77,14 @@ class InternalForceConfig:
             raise ConfigError(f"n_grasps: {self.n_grasps} must be >= 2")
         n6 = 6 * int(self.n_grasps)
         object.__setattr__(self, "n_grasps", int(self.n_grasps))
-        K = np.asarray(self.K_f, dtype=np.float64)
+        if isinstance(self.K_f, (str, bytes)):
+            raise ConfigError(f"K_f: {self.K_f!r} must be a number or a ({n6},) array of numbers")
+        try:
+            K = np.asarray(self.K_f, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"K_f: {self.K_f!r} must be a number or a ({n6},) array of numbers"
+            ) from None
         if K.ndim == 0:
             k = as_finite_scalar("K_f", float(K), minimum=0.0, error=ConfigError)
             K = np.full(n6, k)

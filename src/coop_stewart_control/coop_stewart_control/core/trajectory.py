@@ -10,6 +10,7 @@ to describe the desired path (PHYSICS.md section 4): ``R = Rz(alpha) Ry(beta) Rx
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -118,7 +119,10 @@ class MultisineAxis:
         if not isinstance(self.offset, (int, float)) or not math.isfinite(self.offset):
             raise ConfigError(f"{key}.offset: {self.offset!r} must be a finite number")
         for name in ("amplitude", "omega", "phase"):
-            for j, x in enumerate(getattr(self, name)):
+            seq = getattr(self, name)
+            if not isinstance(seq, (tuple, list)):
+                raise ConfigError(f"{key}.{name}: {seq!r} must be a sequence of numbers")
+            for j, x in enumerate(seq):
                 if not isinstance(x, (int, float)) or not math.isfinite(x):
                     raise ConfigError(f"{key}.{name}[{j}]: {x!r} must be a finite number")
         n = len(self.amplitude)
@@ -134,6 +138,14 @@ class MultisineAxis:
         for j, om in enumerate(self.omega):
             if om < 0.0:
                 raise ConfigError(f"{key}.omega[{j}]: {om} rad/s must be >= 0")
+            a = self.amplitude[j]
+            # The path's second derivative is a omega^2: it must stay a finite number.
+            w = max(om, 1.0)
+            if not math.isfinite(abs(a) * w * w):
+                raise ConfigError(
+                    f"{key}.amplitude[{j}]: {a} at omega {om} rad/s makes the acceleration "
+                    "amplitude |a| omega^2 overflow (limit: a finite float)"
+                )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, key: str = "axis") -> MultisineAxis:
@@ -256,7 +268,13 @@ class MultisinePath:
         return q, qd, qdd
 
     def sample(self, t: float) -> PathSample:
-        """Desired object state at time ``t`` [s]."""
+        """Desired object state at time ``t`` [s].
+
+        Raises:
+            ConfigError: ``t`` is not a real number.
+        """
+        if isinstance(t, (str, bytes, bool)) or not isinstance(t, numbers.Real):
+            raise ConfigError(f"t: {t!r} must be a real number of seconds")
         t = float(t)
         if self._terms is None or not math.isfinite(t):
             q, qd, qdd = self.coordinates(t)
