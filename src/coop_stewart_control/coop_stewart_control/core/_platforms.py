@@ -271,8 +271,10 @@ class PlatformBatch:
             az1 = wx * fy - wy * fx + hcz
             ax2, ay2, az2 = iw[0] - smx, iw[1] - smy, iw[2] - smz
             mt, mg = m + mu_sum, m + kappa_sum
-            # - (m c + h_kappa) x g
-            kx, ky, kz = mcx + hkx, mcy + hky, mcz + hkz
+            kx, ky, kz = mcx + hkx, mcy + hky, mcz + hkz  # m c + h_kappa
+            # force  = w x q1 + (sum c) v + (m + sum mu) acc - (m + sum kappa) g + alpha x f
+            # torque = w x q2 + (sum c |rho|^2) w + (sum mu |rho|^2) alpha + h_c x v + f x acc
+            #          - (m c + h_kappa) x g + I_ref alpha - (S_c w + sum mu (rho.alpha) rho)
             out += (
                 wy * az1 - wz * ay1 + c_sum * px + mt * qx - mg * gx + (by * fz - bz * fy),
                 wz * ax1 - wx * az1 + c_sum * py + mt * qy - mg * gy + (bz * fx - bx * fz),
