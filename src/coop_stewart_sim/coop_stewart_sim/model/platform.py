@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ForwardKinematicsError, InfeasiblePoseError, ModelError
-from .so3 import exp_so3
+from .so3 import _rotated_inertia, exp_so3
 
 __all__ = [
     "GRAVITY_W",
@@ -995,24 +995,11 @@ def platform_dynamics(
     cx = r00 * cpx + r01 * cpy + r02 * cpz
     cy = r10 * cpx + r11 * cpy + r12 * cpz
     cz = r20 * cpx + r21 * cpy + r22 * cpz
-    t00 = r00 * a00 + r01 * a10 + r02 * a20  # T = R I_ref
-    t01 = r00 * a01 + r01 * a11 + r02 * a21
-    t02 = r00 * a02 + r01 * a12 + r02 * a22
-    t10 = r10 * a00 + r11 * a10 + r12 * a20
-    t11 = r10 * a01 + r11 * a11 + r12 * a21
-    t12 = r10 * a02 + r11 * a12 + r12 * a22
-    t20 = r20 * a00 + r21 * a10 + r22 * a20
-    t21 = r20 * a01 + r21 * a11 + r22 * a21
-    t22 = r20 * a02 + r21 * a12 + r22 * a22
-    i00 = t00 * r00 + t01 * r01 + t02 * r02  # i_ref = T R^T (symmetric)
-    i01 = t00 * r10 + t01 * r11 + t02 * r12
-    i02 = t00 * r20 + t01 * r21 + t02 * r22
-    i11 = t10 * r10 + t11 * r11 + t12 * r12
-    i12 = t10 * r20 + t11 * r21 + t12 * r22
-    i22 = t20 * r20 + t21 * r21 + t22 * r22
-    ix = i00 * wx + i01 * wy + i02 * wz
-    iy = i01 * wx + i11 * wy + i12 * wz
-    iz = i02 * wx + i12 * wy + i22 * wz
+    i00, i01, i02, i11, i12, i22, ix, iy, iz = _rotated_inertia(
+        r00, r01, r02, r10, r11, r12, r20, r21, r22,
+        a00, a01, a02, a10, a11, a12, a20, a21, a22,
+        wx, wy, wz,
+    )  # fmt: skip
     wc = wx * cx + wy * cy + wz * cz
     cc = cx * cx + cy * cy + cz * cz
     # I_c w = I_ref w - m (|c|^2 w - c (c.w)), minus S_mu w

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import ModelError
+from .so3 import _rotated_inertia
 
 __all__ = [
     "ObjectModel",
@@ -117,24 +118,11 @@ def _object_terms_scalars(
     gx, gy, gz = np.asarray(gravity_W, dtype=np.float64).tolist()
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = model.inertia_B.tolist()
     m = model.mass
-    t00 = r00 * a00 + r01 * a10 + r02 * a20  # T = R I_b
-    t01 = r00 * a01 + r01 * a11 + r02 * a21
-    t02 = r00 * a02 + r01 * a12 + r02 * a22
-    t10 = r10 * a00 + r11 * a10 + r12 * a20
-    t11 = r10 * a01 + r11 * a11 + r12 * a21
-    t12 = r10 * a02 + r11 * a12 + r12 * a22
-    t20 = r20 * a00 + r21 * a10 + r22 * a20
-    t21 = r20 * a01 + r21 * a11 + r22 * a21
-    t22 = r20 * a02 + r21 * a12 + r22 * a22
-    i00 = t00 * r00 + t01 * r01 + t02 * r02  # I_w = T R^T (symmetric)
-    i01 = t00 * r10 + t01 * r11 + t02 * r12
-    i02 = t00 * r20 + t01 * r21 + t02 * r22
-    i11 = t10 * r10 + t11 * r11 + t12 * r12
-    i12 = t10 * r20 + t11 * r21 + t12 * r22
-    i22 = t20 * r20 + t21 * r21 + t22 * r22
-    ix = i00 * wx + i01 * wy + i02 * wz
-    iy = i01 * wx + i11 * wy + i12 * wz
-    iz = i02 * wx + i12 * wy + i22 * wz
+    i00, i01, i02, i11, i12, i22, ix, iy, iz = _rotated_inertia(
+        r00, r01, r02, r10, r11, r12, r20, r21, r22,
+        a00, a01, a02, a10, a11, a12, a20, a21, a22,
+        wx, wy, wz,
+    )  # fmt: skip
     n = [-m * gx, -m * gy, -m * gz, wy * iz - wz * iy, wz * ix - wx * iz, wx * iy - wy * ix]
     return m, (i00, i01, i02, i11, i12, i22), n
 

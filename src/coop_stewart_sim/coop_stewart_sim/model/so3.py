@@ -165,3 +165,52 @@ def euler_rate_matrix_zyx_dot(
             [-cb * beta_dot, 0.0, 0.0],
         ]
     )
+
+
+def _rotated_inertia(
+    r00: float,
+    r01: float,
+    r02: float,
+    r10: float,
+    r11: float,
+    r12: float,
+    r20: float,
+    r21: float,
+    r22: float,
+    a00: float,
+    a01: float,
+    a02: float,
+    a10: float,
+    a11: float,
+    a12: float,
+    a20: float,
+    a21: float,
+    a22: float,
+    wx: float,
+    wy: float,
+    wz: float,
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """``I = R A R^T`` (upper triangle xx, xy, xz, yy, yz, zz) and ``I w``, in python floats.
+
+    Written out for the per-step paths (platform body, rigid object), where numpy's call
+    overhead on 3x3 arrays dominates. ``A`` must be symmetric; the result is then symmetric.
+    """  # fmt: skip
+    t00 = r00 * a00 + r01 * a10 + r02 * a20  # T = R A
+    t01 = r00 * a01 + r01 * a11 + r02 * a21
+    t02 = r00 * a02 + r01 * a12 + r02 * a22
+    t10 = r10 * a00 + r11 * a10 + r12 * a20
+    t11 = r10 * a01 + r11 * a11 + r12 * a21
+    t12 = r10 * a02 + r11 * a12 + r12 * a22
+    t20 = r20 * a00 + r21 * a10 + r22 * a20
+    t21 = r20 * a01 + r21 * a11 + r22 * a21
+    t22 = r20 * a02 + r21 * a12 + r22 * a22
+    i00 = t00 * r00 + t01 * r01 + t02 * r02  # I = T R^T (symmetric)
+    i01 = t00 * r10 + t01 * r11 + t02 * r12
+    i02 = t00 * r20 + t01 * r21 + t02 * r22
+    i11 = t10 * r10 + t11 * r11 + t12 * r12
+    i12 = t10 * r20 + t11 * r21 + t12 * r22
+    i22 = t20 * r20 + t21 * r21 + t22 * r22
+    ix = i00 * wx + i01 * wy + i02 * wz
+    iy = i01 * wx + i11 * wy + i12 * wz
+    iz = i02 * wx + i12 * wy + i22 * wz
+    return i00, i01, i02, i11, i12, i22, ix, iy, iz
