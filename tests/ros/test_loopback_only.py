@@ -32,6 +32,7 @@ def test_publisher_traffic_is_loopback_only(tmp_path: Path, ros_isolation: str) 
 
     sys.path.insert(0, str(HERE))
     from msg_samples import samples
+    from proc import stop
 
     log = tmp_path / "strace.log"
     prefix = f"/coop_loopback_{os.getpid()}"
@@ -58,12 +59,7 @@ def test_publisher_traffic_is_loopback_only(tmp_path: Path, ros_isolation: str) 
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
-        pub.terminate()
-        try:
-            pub.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            pub.kill()
-            pub.wait(timeout=10)
+        stop(pub, timeout_s=20)
     assert len(got) >= 20, "the traced publisher was not heard: the check would be vacuous"
     text = log.read_text()
     addrs = [a or b for a, b in ADDR.findall(text)]

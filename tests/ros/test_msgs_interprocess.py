@@ -23,6 +23,7 @@ def test_each_custom_message_between_two_processes(ros_isolation: str) -> None:
 
     sys.path.insert(0, str(HERE))
     from msg_samples import samples
+    from proc import stop
 
     expected = samples()
     prefix = f"/coop_test_{os.getpid()}"
@@ -51,12 +52,7 @@ def test_each_custom_message_between_two_processes(ros_isolation: str) -> None:
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
-        pub.terminate()
-        try:
-            pub.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            pub.kill()
-            pub.wait(timeout=10)
+        stop(pub)
     missing = sorted(set(expected) - set(got))
     assert not missing, f"not received within {DEADLINE_S} s: {missing}"
     for name, msg in expected.items():
