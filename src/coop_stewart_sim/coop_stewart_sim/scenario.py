@@ -29,6 +29,7 @@ __all__ = [
     "load_scenario",
     "load_scenario_data",
     "resolve_scenario_path",
+    "scenario_from_data",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parents[3] / "scenarios"
@@ -646,3 +647,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     path = resolve_scenario_path(name_or_path)
     return _validate(load_scenario_data(path), source=str(path))
+
+
+def scenario_from_data(data: Any, *, source: str) -> Scenario:
+    """Validate a scenario mapping (as :func:`load_scenario_data` returns it, lists and all).
+
+    ``source`` names the mapping in the error messages (a file, a sweep case).
+
+    Raises:
+        ScenarioError: naming the key, the value and the limit.
+    """
+    return _validate(data, source=source)
