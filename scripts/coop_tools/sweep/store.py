@@ -93,6 +93,7 @@ class CaseStore:
             "steps": result.get("steps"),
             "steps_done": result.get("steps_done", 0),
             "wall_s": result.get("wall_s"),
+            "pid": result.get("pid"),  # of the worker process that ran it
             "metrics": {k: flat.get(k) for k in metric_keys},
         }
         tmp = d / "result.json.tmp"
