@@ -157,8 +157,13 @@ def test_a_case_that_raises_is_recorded_and_the_sweep_goes_on(
 def test_rerun_skips_finished_cases_and_completes_the_rest(client: Client, tmp_path: Path) -> None:
     cases = expand(load_spec(_spec(tmp_path, FAILING)))
     store = CaseStore(tmp_path / "out")
-    run.run_cases(run.pending_cases(cases, store), client=client, store=store,
-                  metric_keys=METRICS, progress=False)  # fmt: skip
+    run.run_cases(
+        run.pending_cases(cases, store),
+        client=client,
+        store=store,
+        metric_keys=METRICS,
+        progress=False,
+    )
     assert run.pending_cases(cases, store) == []
     stamps = {c.case_id: (store.case_dir(c) / "result.json").stat().st_mtime_ns for c in cases}
     # One case lost its result (as if its worker died before recording): only it runs again.
@@ -241,8 +246,12 @@ def test_command_line_writes_table_figures_report_and_a_rerun_does_no_work(
     csv = pd.read_csv(out / "table.csv")
     assert len(df) == len(csv) == 4
     assert list(df.columns[:5]) == [
-        "case", "case_id", "law", "monitors.tracking.position_max_m", "outcome",
-    ]  # fmt: skip
+        "case",
+        "case_id",
+        "law",
+        "monitors.tracking.position_max_m",
+        "outcome",
+    ]
     for m in METRICS:
         assert df[m].notna().sum() >= 2
     assert sorted(df["outcome"]) == ["FINISHED", "FINISHED", "STOPPED", "STOPPED"]

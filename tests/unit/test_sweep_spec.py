@@ -58,7 +58,10 @@ def test_grid_expands_to_every_combination_with_its_values(tmp_path: Path) -> No
         assert d["duration_s"] == 0.5
         assert d["control"]["law"] == c.law
         lam, kf = d["control"]["lambda_rad_s"], d["control"]["internal_gain_K_f"]
-        assert (lam, kf) == (c.params["control.lambda_rad_s"], c.params["control.internal_gain_K_f"])
+        assert (lam, kf) == (
+            c.params["control.lambda_rad_s"],
+            c.params["control.internal_gain_K_f"],
+        )
         seen.add((c.law, lam, kf))
     assert seen == {
         (law, lam, kf)
@@ -125,7 +128,8 @@ def test_bad_key_or_value_names_the_case_and_the_key(
         ("name: x\nbase: paper\ngrid: {control.law: [paper]}\n", "set it with the spec's laws"),
         ("name: x\nbase: paper\nfrobnicate: 1\n", "frobnicate"),
         (
-            "name: x\nbase: paper\nmonte_carlo: {cases: 2, seed: 1, draws: {a: {uniform: [2, 1]}}}\n",
+            "name: x\nbase: paper\nmonte_carlo: {cases: 2, seed: 1, draws: "
+            "{a: {uniform: [2, 1]}}}\n",
             "needs low < high",
         ),
         (

@@ -85,7 +85,7 @@ def _walk(data: Any, key: str) -> tuple[Any, str | int]:
             raise KeyError(f"{path} is {node!r}, not a mapping or a list (no {part!r})")
         if last:
             return node, sel
-        node = node[sel]  # type: ignore[index]
+        node = node[sel]
         path = where
     raise KeyError("empty key")  # pragma: no cover - split never gives an empty list
 

@@ -127,12 +127,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"coop sweep: error: --workers must be 1..1024, got {args.workers}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if args.scheduler is not None and args.workers is not None:
-        print("coop sweep: error: --workers is for the local cluster, not with --scheduler",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "coop sweep: error: --workers is for the local cluster, not with --scheduler",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     if args.scheduler is not None and "://" not in args.scheduler:
-        print(f"coop sweep: error: --scheduler needs tcp://host:port, got {args.scheduler!r}",
-              file=sys.stderr)  # fmt: skip
+        print(
+            f"coop sweep: error: --scheduler needs tcp://host:port, got {args.scheduler!r}",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     stall = run.STALL_TIMEOUT_S if args.stall_timeout is None else args.stall_timeout
     if not stall > 0:

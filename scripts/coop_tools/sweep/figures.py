@@ -114,9 +114,13 @@ def _heat_figure(
     im = None
     for ax, law, grid in zip(axs[0], laws, grids, strict=True):
         im = ax.imshow(
-            np.ma.masked_invalid(grid), origin="lower", aspect="auto", cmap=cmap,
-            vmin=vmin, vmax=vmax,
-        )  # fmt: skip
+            np.ma.masked_invalid(grid),
+            origin="lower",
+            aspect="auto",
+            cmap=cmap,
+            vmin=vmin,
+            vmax=vmax,
+        )
         for i in range(grid.shape[0]):
             for j in range(grid.shape[1]):
                 v = grid[i, j]
@@ -138,8 +142,11 @@ def _heat_figure(
     fig.savefig(path, dpi=_DPI, bbox_inches="tight")
     plt.close(fig)
     if outcome:
-        return SweepFigure(path, "Outcome of each case (FINI = finished, STOP = stopped by a "
-                           "monitor, FAUL = fault, REFU = refused, ERRO = raised).")  # fmt: skip
+        return SweepFigure(
+            path,
+            "Outcome of each case (FINI = finished, STOP = stopped by a "
+            "monitor, FAUL = fault, REFU = refused, ERRO = raised).",
+        )
     return SweepFigure(
         path,
         f"{column} over {axes[0]} x {axes[1]}, one panel per law (mean over the draws); "
@@ -151,7 +158,7 @@ def _hist_figure(df: pd.DataFrame, metric: str, out: Path) -> SweepFigure:
     ok = df[(df["outcome"] == "FINISHED") & df[metric].notna()]
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     values = ok[metric].to_numpy(dtype=float)
-    edges = np.histogram_bin_edges(values, bins=_HIST_BINS) if values.size else _HIST_BINS
+    edges = list(np.histogram_bin_edges(values, bins=_HIST_BINS)) if values.size else _HIST_BINS
     for law in dict.fromkeys(df["law"]):
         sel = ok[ok["law"] == law][metric].to_numpy(dtype=float)
         ax.hist(sel, bins=edges, alpha=0.55, label=f"law {law} ({sel.size} cases)")
@@ -165,9 +172,10 @@ def _hist_figure(df: pd.DataFrame, metric: str, out: Path) -> SweepFigure:
     plt.close(fig)
     n_bad = int((df["outcome"] != "FINISHED").sum())
     return SweepFigure(
-        path, f"Distribution of {metric} over the Monte Carlo draws, one histogram per law "
-        f"({n_bad} case(s) not FINISHED are left out)."
-    )  # fmt: skip
+        path,
+        f"Distribution of {metric} over the Monte Carlo draws, one histogram per law "
+        f"({n_bad} case(s) not FINISHED are left out).",
+    )
 
 
 def make_sweep_figures(

@@ -78,9 +78,11 @@ def write_sweep_report(
         "<h2>Outcomes</h2>",
         _table(
             ["law", *outcomes],
-            [[law, *(int(((df.law == law) & (df.outcome == o)).sum()) for o in outcomes)]
-             for law in laws],
-        ),  # fmt: skip
+            [
+                [law, *(int(((df.law == law) & (df.outcome == o)).sum()) for o in outcomes)]
+                for law in laws
+            ],
+        ),
     ]
     bad = df[df["outcome"] != "FINISHED"]
     if len(bad):

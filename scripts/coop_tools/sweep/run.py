@@ -1,3 +1,5 @@
+# distributed leaves several client calls (LocalCluster, Client, wait, close) unannotated.
+# mypy: disable-error-code="no-untyped-call"
 """Running a sweep's cases on ``dask.distributed``.
 
 :func:`local_cluster` starts a LocalCluster on loopback only (scheduler, nannies and workers
@@ -141,9 +143,7 @@ def pending_cases(
     expanded scenario run once)."""
     todo: dict[str, Case] = {}
     for case in cases:
-        if case.case_id not in todo and store.needs_run(
-            case, bags=bags, rerun_failed=rerun_failed
-        ):
+        if case.case_id not in todo and store.needs_run(case, bags=bags, rerun_failed=rerun_failed):
             todo[case.case_id] = case
     return list(todo.values())
 
@@ -167,7 +167,7 @@ def run_cases(
     stats = RunStats()
     t0 = time.perf_counter()
     tag = uuid.uuid4().hex[:8]
-    pending: dict[Future, Case] = {}
+    pending: dict[Future[Any], Case] = {}
     for case in todo:
         store.prepare(case)
         bag = str(store.bag_dir(case)) if bags else None
@@ -180,7 +180,9 @@ def run_cases(
     try:
         while pending:
             try:
-                done, _ = wait(list(pending), timeout=stall_timeout_s, return_when="FIRST_COMPLETED")
+                done, _ = wait(
+                    list(pending), timeout=stall_timeout_s, return_when="FIRST_COMPLETED"
+                )
             except (DaskTimeoutError, TimeoutError):
                 stats.messages.append(
                     f"no case completed for {stall_timeout_s:g} s: gave up on {len(pending)} "
@@ -201,7 +203,7 @@ def run_cases(
 
 
 def _collect(
-    fut: Future, case: Case, store: CaseStore, metric_keys: tuple[str, ...], stats: RunStats
+    fut: Future[Any], case: Case, store: CaseStore, metric_keys: tuple[str, ...], stats: RunStats
 ) -> bool:
     """Record one completed future; returns True if the case did not finish cleanly."""
     if fut.status == "finished":

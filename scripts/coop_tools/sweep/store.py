@@ -25,7 +25,7 @@ from typing import Any
 from coop_tools.metrics import write_metrics
 from coop_tools.sweep.cases import Case
 
-__all__ = ["CaseStore", "RECORDED_FAILURES"]
+__all__ = ["RECORDED_FAILURES", "CaseStore"]
 
 #: Outcomes other than FINISHED that a case is recorded with (it is not rerun by default).
 RECORDED_FAILURES = ("STOPPED", "FAULT", "REFUSED", "ERROR")

@@ -46,7 +46,6 @@ def run_case(scenario_json: str, bag_dir: str | None = None) -> dict[str, Any]:
         as outcome ``ERROR`` with the exception's type and message.
     """
     from coop_stewart_control import build
-
     from coop_tools.metrics import _jsonable, compute_metrics
     from coop_tools.sim import simulate
 
