@@ -90,6 +90,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--ros-duration", type=float, default=5.0, help="simulated s of the ROS run (0: skip)"
     )
+    ap.add_argument(
+        "--sweep-cases", type=int, default=8, help="cases of the Dask sweep benchmark (0: skip)"
+    )
     args = ap.parse_args(argv)
     result: dict[str, Any] = {
         "machine": {
@@ -104,6 +107,10 @@ def main(argv: list[str] | None = None) -> int:
         from coop_tools.bench_ros import ros_benchmark
 
         result["ros"] = ros_benchmark(args.ros_duration)
+    if args.sweep_cases > 0:
+        from coop_tools.sweep.bench import sweep_benchmark
+
+        result["sweep"] = sweep_benchmark(cases=args.sweep_cases)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     e = result["embedded"]
@@ -117,6 +124,12 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"ros: real-time factor {r['real_time_factor']:.3f} at 1 kHz, "
             f"hop RTT median {r['hop_rtt_ms_median']:.3f} ms"
+        )
+    if "sweep" in result:
+        s = result["sweep"]
+        print(
+            f"sweep: {s['cases_per_s_1']:.2f} cases/s with 1 worker, {s['cases_per_s_2']:.2f} "
+            f"with 2 (scaling efficiency {s['scaling_efficiency']:.2f})"
         )
     print(f"written: {args.out}")
     return 0
