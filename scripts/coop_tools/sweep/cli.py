@@ -69,11 +69,13 @@ def summarize(
     from coop_tools.sweep.table import build_table, write_table
 
     df = build_table(cases, store, spec.metrics)
+    # The draws' scalar columns (a ball draw adds its components, name.x ...).
+    draws = [c for c in df.columns if c.split(".")[0] in spec.draw_names] if cases else []
     parquet, csv = write_table(df, store.root)
     figs = make_sweep_figures(
         df,
         axes=spec.axes,
-        monte_carlo=spec.monte_carlo is not None,
+        draws=draws,
         metrics=spec.metrics,
         out=store.root / "figures",
     )
@@ -84,6 +86,7 @@ def summarize(
         description=spec.description,
         spec_text=spec_text,
         param_columns=params,
+        draws=draws,
         metrics=spec.metrics,
         figures=figs,
         out=store.root,

@@ -4,7 +4,8 @@
   over the other axes and the draws; bars show the spread, min to max, when there is one);
 - two grid axes: each metric as a heat map over the two axes, one panel per law, and one map of
   the outcomes (which cases stopped, faulted, were refused or raised);
-- Monte Carlo draws: a histogram of each metric, one per law.
+- Monte Carlo draws: a histogram of each metric, one per law, and the metric against the draw
+  it correlates with most (:func:`draw_correlations`), a colour per law.
 
 Only FINISHED cases enter the metric figures; the others are counted in the captions.
 """
@@ -22,7 +23,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-__all__ = ["SweepFigure", "make_sweep_figures"]
+__all__ = ["SweepFigure", "draw_correlations", "make_sweep_figures"]
 
 _DPI = 110
 _OUTCOME_CODES = {"FINISHED": 0, "STOPPED": 1, "FAULT": 2, "REFUSED": 3, "ERROR": 4, "PENDING": 5}
@@ -129,7 +130,10 @@ def _heat_figure(
                     text = names[0][:4] if names else "?"
                 else:
                     text = "x" if not np.isfinite(v) else f"{v:.3g}"
-                ax.text(j, i, text, ha="center", va="center", fontsize=7, color="white")
+                # Dark text on the light end of the colour map, white on the dark end.
+                light = np.isfinite(v) and (v - vmin) > 0.6 * (vmax - vmin) and not outcome
+                color = "black" if light or not np.isfinite(v) else "white"
+                ax.text(j, i, text, ha="center", va="center", fontsize=7, color=color)
         ax.set_xticks(range(len(a_vals)), [f"{v:g}" if _numeric([v]) else str(v) for v in a_vals])
         ax.set_yticks(range(len(b_vals)), [f"{v:g}" if _numeric([v]) else str(v) for v in b_vals])
         ax.set_xlabel(axes[0])
@@ -178,11 +182,48 @@ def _hist_figure(df: pd.DataFrame, metric: str, out: Path) -> SweepFigure:
     )
 
 
+def draw_correlations(
+    df: pd.DataFrame, draws: Sequence[str], metrics: Sequence[str]
+) -> dict[str, dict[str, float]]:
+    """Pearson correlation of each metric with each draw column over the FINISHED cases
+    (``{metric: {draw: r}}``; NaN where a column is constant or has fewer than 3 cases)."""
+    ok = df[df["outcome"] == "FINISHED"]
+    out: dict[str, dict[str, float]] = {}
+    for m in metrics:
+        row: dict[str, float] = {}
+        for d in draws:
+            pair = ok[[m, d]].apply(pd.to_numeric, errors="coerce").dropna()
+            x, y = pair[d].to_numpy(dtype=float), pair[m].to_numpy(dtype=float)
+            ok_shape = len(pair) >= 3 and np.ptp(x) > 0 and np.ptp(y) > 0
+            row[d] = float(np.corrcoef(x, y)[0, 1]) if ok_shape else float("nan")
+        out[m] = row
+    return out
+
+
+def _scatter_figure(df: pd.DataFrame, metric: str, draw: str, r: float, out: Path) -> SweepFigure:
+    ok = df[(df["outcome"] == "FINISHED") & df[metric].notna()]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for law in dict.fromkeys(df["law"]):
+        sel = ok[ok["law"] == law]
+        ax.scatter(sel[draw].astype(float), sel[metric], s=12, alpha=0.7, label=f"law {law}")
+    ax.set_xlabel(draw)
+    ax.set_ylabel(metric)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = out / f"scatter_{_slug(metric)}_vs_{_slug(draw)}.png"
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
+    return SweepFigure(
+        path, f"{metric} against the draw it correlates with most, {draw} (Pearson r = {r:.2f})."
+    )
+
+
 def make_sweep_figures(
     df: pd.DataFrame,
     *,
     axes: Sequence[str],
-    monte_carlo: bool,
+    draws: Sequence[str],
     metrics: Sequence[str],
     out: Path,
 ) -> list[SweepFigure]:
@@ -197,6 +238,11 @@ def make_sweep_figures(
         figs += [_heat_figure(df, (a, b), m, out) for m in metrics]
     elif axes:
         figs += [_line_figure(df, axis, m, out) for m in metrics for axis in axes]
-    if monte_carlo:
+    if draws:
         figs += [_hist_figure(df, m, out) for m in metrics]
+        for m, row in draw_correlations(df, draws, metrics).items():
+            finite = {d: r for d, r in row.items() if np.isfinite(r)}
+            if finite:
+                best = max(finite, key=lambda d: abs(finite[d]))
+                figs.append(_scatter_figure(df, m, best, finite[best], out))
     return figs

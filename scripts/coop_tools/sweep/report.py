@@ -2,7 +2,8 @@
 
 It states the spec, the counts of outcomes per law, the cases that did not finish with their
 messages, per-law statistics (min, median, max over the finished cases) of every collected
-metric, and the summary figures with their captions.
+metric, for Monte Carlo the correlation of every metric with every draw, and the summary
+figures with their captions.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from coop_tools.sweep.figures import SweepFigure
+from coop_tools.sweep.figures import SweepFigure, draw_correlations
 
 __all__ = ["write_sweep_report"]
 
@@ -58,6 +59,7 @@ def write_sweep_report(
     description: str,
     spec_text: str,
     param_columns: Sequence[str],
+    draws: Sequence[str],
     metrics: Sequence[str],
     figures: Sequence[SweepFigure],
     out: Path,
@@ -107,6 +109,13 @@ def write_sweep_report(
             else:
                 stat_rows.append([m, law, 0, "n/a", "n/a", "n/a"])
     parts.append(_table(["metric", "law", "cases", "min", "median", "max"], stat_rows))
+    if draws:
+        corr = draw_correlations(df, draws, metrics)
+        parts.append(
+            "<h2>Correlation of each metric with each draw</h2><p>Pearson r over the finished "
+            "cases (n/a: constant column or fewer than 3 cases).</p>"
+        )
+        parts.append(_table(["metric", *draws], [[m, *corr[m].values()] for m in metrics]))
     if figures:
         parts.append("<h2>Figures</h2>")
     for fig in figures:
