@@ -110,8 +110,7 @@ def _heat_figure(
     if outcome:
         vmin, vmax = 0.0, float(max(_OUTCOME_CODES.values()))
     fig, axs = plt.subplots(1, len(laws), figsize=(4.6 * len(laws) + 1.0, 4.0), squeeze=False)
-    cmap = plt.get_cmap("tab10" if outcome else "viridis").copy()
-    cmap.set_bad("lightgray")
+    cmap = plt.get_cmap("tab10" if outcome else "viridis").with_extremes(bad="lightgray")
     im = None
     for ax, law, grid in zip(axs[0], laws, grids, strict=True):
         im = ax.imshow(
