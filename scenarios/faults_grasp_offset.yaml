@@ -8,6 +8,11 @@ name: faults_grasp_offset
 description: >-
   Distributed law, exact parameters, controllers' platform1 grasp off by 5 cm along x.
 duration_s: 2.0
+# No initial rotation offset: while the object turns, the one-sample delay of the F/T
+# measurement shows as an internal error of order 1e-6 N; without it the healthy run's internal
+# error is round-off (1e-13 N), which is what the fault is compared against.
+initial:
+  rotation_offset_W_rad: [0.0, 0.0, 0.0]
 control:
   law: distributed
   adaptation:

@@ -1,23 +1,28 @@
-# Reference scenario: the paper's section IV experiment (two 6-UPS platforms carrying 200 kg),
-# with the corrected physics and the reference geometry of PHYSICS.md (section 5).
+# Reference scenario: the paper's section IV experiment (Jafari & Alasty), value by value as listed
+# in shared/PHYSICS.md section 7, with the corrected physics and the reference geometry of
+# PHYSICS.md section 5 (the paper does not state a geometry).
 #
-# Values not in shared/ PHYSICS.md (the paper's own text is not part of this repository):
-# the desired path (paper eq. 38), the gains and the initial estimate's off-diagonal entries are
-# reconstructions that reproduce what PHYSICS.md states about the experiment (a path excited at
-# 0.5 and 1 rad/s, R_d = I, an initial inertia estimate with principal moments 14.79, 35.16 and
-# 56.05 kg m^2 that is not physically realizable). Change them here, not in code.
+# Each value is marked [paper] (stated in the paper, equation number given) or [ours] (the paper
+# does not state it; our choice, PHYSICS.md section 7 "not stated"). Change the [paper] values
+# only in another scenario that says so (`extends: paper`); tests/unit/test_scenario.py compares
+# this file with the paper item by item.
 name: paper
 description: >-
-  Two hexapods rigidly holding a 200 kg slab move it along a translational multisine path
-  (R_d = I) for 20 s at 1 kHz; adaptive feedback linearisation plus internal-force control.
-duration_s: 20.0
+  The paper's section IV experiment: two hexapods rigidly holding a 200 kg slab move it along
+  x = 0.5 sin t, y = 0.5 cos t, z = 1 + 0.5 sin(t/2) with R_d = I; adaptive feedback
+  linearisation (lambda 5, gamma 0.05, initial estimate 195 kg) plus internal-force control
+  (K_f 8) towards a zero internal wrench; 20 s at 1 kHz.
+duration_s: 20.0            # [ours] at least one period of z_d (4 pi s = 12.57 s)
 gravity_W_m_s2: [0.0, 0.0, -9.81]
 
 object:
+  # [paper, eq. 36] true object: 200 kg, diag(38, 17, 54) kg m^2 (body frame, about the CoM):
+  # a uniform slab 0.995 x 1.50 x 0.173 m, long along y (PHYSICS.md finding L).
   mass_kg: 200.0
-  # diag(38, 17, 54) kg m^2 (paper eq. 36): a uniform slab 0.995 x 1.50 x 0.173 m, long along y.
   inertia_O_kg_m2: [[38.0, 0.0, 0.0], [0.0, 17.0, 0.0], [0.0, 0.0, 54.0]]
 
+# [ours] geometry, masses and limits of PHYSICS.md section 5 (the paper states none; all platform
+# and leg parameters are known to the controllers, as in the paper).
 # Shared geometry of every platform (a platform may override it with its own `hexapod:`).
 hexapod: &hexapod
   base_radius_m: 0.90
@@ -50,32 +55,41 @@ platforms:
     base_center_W_m: [0.0, 1.10, -1.39]
     grasp_O_m: [0.0, 1.10, -0.10]
 
-# Desired object CoM path (world, m) and Z-Y-X Euler angles (rad): offset + sum a sin(w t + phi).
+# [paper, eq. 38] desired object CoM path (world, m, t in s); Euler angles zero (R_d = I).
+# Each axis is offset + sum amplitude sin(omega t + phase): y = 0.5 cos t = 0.5 sin(t + pi/2).
 path:
-  x: {offset: 0.0, terms: [{amplitude: 0.10, omega_rad_s: 0.5}]}
-  y: {offset: 0.0, terms: [{amplitude: 0.10, omega_rad_s: 1.0}]}
-  z: {offset: 1.0, terms: [{amplitude: 0.05, omega_rad_s: 1.0, phase_rad: 1.5707963267948966}]}
+  x: {offset: 0.0, terms: [{amplitude: 0.5, omega_rad_s: 1.0}]}
+  y: {offset: 0.0, terms: [{amplitude: 0.5, omega_rad_s: 1.0, phase_rad: 1.5707963267948966}]}
+  z: {offset: 1.0, terms: [{amplitude: 0.5, omega_rad_s: 0.5}]}
 
+# [ours] the paper does not state the initial state. The object starts on the path moving with
+# the path's velocity at t = 0 (velocity: path), offset by +10 mm in x, -20 mm in z and 1 deg
+# about x, so that the convergence is visible (paper Figs. 2-5). Starting at rest on a path whose
+# velocity at t = 0 is 0.5 m/s would ask one leg for about 2.9 kN at t = 0 (above the 2 kN rating).
 initial:
-  position_offset_W_m: [0.0, 0.0, -0.01]
+  velocity: path
+  position_offset_W_m: [0.01, 0.0, -0.02]
+  rotation_offset_W_rad: [0.017453292519943295, 0.0, 0.0]   # 1 deg about world x
 
 control:
-  law: paper
-  rate_hz: 1000.0
-  lambda_rad_s: 10.0                 # error dynamics (s + lambda)^2
-  internal_gain_K_f: 20.0            # 1/s, integral internal-force gain
-  # 200 N squeeze along the grasp line (y), no internal moments; object frame, per grasp.
+  law: paper                          # [paper] eq. 15 + 32 (the distributed law is ours)
+  rate_hz: 1000.0                     # [ours] the paper does not state the control rate
+  lambda_rad_s: 5.0                   # [paper, eq. 16] error dynamics (s + lambda)^2
+  internal_gain_K_f: 8.0              # [paper, eq. 32] 1/s, integral internal-force gain
+  # [paper] desired internal wrench: zero at each grasp (object frame, [f (N); tau (N m)]).
   internal_setpoint_O:
-    - [0.0, 200.0, 0.0, 0.0, 0.0, 0.0]
-    - [0.0, -200.0, 0.0, 0.0, 0.0, 0.0]
-  weighted_pinv_length_m: 1.0        # 1 m: Moore-Penrose in SI, as the paper
-  force_limit: peak
+    - [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    - [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+  weighted_pinv_length_m: 1.0         # [ours] 1 m: Moore-Penrose in SI, as the paper (finding F)
+  force_limit: peak                   # [ours] clip at the 3 kN peak rating
   adaptation:
-    law: gradient
-    regressor: ideal
-    gains: [0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01]
-    # Paper eq. 37: 150 kg and an inertia with principal moments 14.79, 35.16, 56.05 kg m^2
-    # (14.79 + 35.16 < 56.05: not realizable; it is projected before use).
-    theta_initial: [150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81]
-    mass_min_kg: 10.0
+    law: gradient                     # [paper, eq. 22]
+    regressor: ideal                  # [ours] the plant's acceleration (simulation)
+    # [paper, eq. 22] gamma = 0.05 for all 7 parameters [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz].
+    gains: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    # [paper, eq. 37] 195 kg and I = [[35, -2, 1], [-2, 15, 0.5], [1, 0.5, 56]] kg m^2
+    # (principal moments 14.79 + 35.16 < 56.05: not realizable, finding K; projected before use,
+    # raw and projected both reported).
+    theta_initial: [195.0, 35.0, -2.0, 1.0, 15.0, 0.5, 56.0]
+    mass_min_kg: 10.0                 # [ours] projection bounds
     mass_max_kg: 2000.0

@@ -273,16 +273,19 @@ def test_non_finite_and_out_of_range_numbers(key: tuple[str, ...], value: float)
             {
                 "hexapod.base_radius_m": 0.5,
                 "hexapod.base_angles_deg": list(REFERENCE_PLATFORM_ANGLES_DEG),
-                # the platform plane at t = 0: 1.05 m (path) - 0.01 (offset) - 0.10 (grasp)
+                # the platform plane at t = 0 (no initial offset): the path's (0, 0.5, 1.0) m
+                # plus the grasp offset (0, -+1.10, -0.10) m
+                "initial.position_offset_W_m": [0.0, 0.0, 0.0],
+                "initial.rotation_offset_W_rad": [0.0, 0.0, 0.0],
                 "platforms": [
                     {
                         "name": "platform1",
-                        "base_center_W_m": [0.0, -1.1, 0.94],
+                        "base_center_W_m": [0.0, -0.6, 0.9],
                         "grasp_O_m": [0.0, -1.1, -0.1],
                     },
                     {
                         "name": "platform2",
-                        "base_center_W_m": [0.0, 1.1, 0.94],
+                        "base_center_W_m": [0.0, 1.6, 0.9],
                         "grasp_O_m": [0.0, 1.1, -0.1],
                     },
                 ],

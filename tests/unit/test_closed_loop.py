@@ -37,10 +37,29 @@ def test_exact_parameters_track_the_path(law: str) -> None:
     series, out = simulate(scn, steps=2500)
     assert out.state == "FINISHED", out.message
     e = _pos_err(series)
-    assert e[0] == pytest.approx(0.01, abs=1e-9)  # the scenario's 1 cm initial offset
-    # (s + 10)^2 error dynamics: after 2.5 s the error is e^-25-small, bar discretisation.
-    assert e[-1] < 2e-5
-    assert np.all(np.diff(e[500:]) < 1e-6) or e[500:].max() < 1e-3
+    # the scenario's initial offset (+10 mm in x, -20 mm in z)
+    assert e[0] == pytest.approx(np.linalg.norm(scn.initial.position_offset_W_m), abs=1e-12)
+    # (s + 5)^2 error dynamics: after 2.5 s the transient is (1 + 12.5) e^-12.5 ~ 5e-5 of e[0]
+    # (1e-6 m); what is left is the first-order discretisation error of the 1 kHz loop,
+    # about 0.2 v dt (0.1 mm at 0.5 m/s): test_tracking_error_vanishes_with_the_step checks it.
+    assert e[-1] < 1.5e-4
+    assert e[-1] < 0.01 * e[0]
+
+
+@pytest.mark.unit
+@pytest.mark.slow
+def test_tracking_error_vanishes_with_the_step() -> None:
+    """Exact parameters give e -> 0 (PHYSICS.md 6.9): the residual is O(dt), halving with dt."""
+    residual = {}
+    for rate in (1000.0, 2000.0):
+        scn = _exact(load_scenario("paper"), "paper").with_overrides(
+            **{"control.rate_hz": rate, "duration_s": 2.5}
+        )
+        series, out = simulate(scn)
+        assert out.state == "FINISHED", out.message
+        residual[rate] = _pos_err(series)[-1]
+    ratio = residual[1000.0] / residual[2000.0]
+    assert ratio == pytest.approx(2.0, rel=0.05), residual
 
 
 @pytest.mark.unit

@@ -271,9 +271,9 @@ def test_defaults_keep_the_reference_run_quiet() -> None:
 
 @pytest.mark.unit
 def test_stop_reaction_ends_the_run_with_message_and_keeps_completed_steps() -> None:
-    # The shortest leg shrinks from 2.400 m at t = 0 along the paper's path: a retracted stroke
-    # end moved to 2.39 m is reached after a few tenths of a second.
-    scn = load_scenario("paper").with_overrides(**{"hexapod.leg_min_m": 2.39})
+    # The longest leg grows from 2.527 m at t = 0 along the paper's path: an extended stroke
+    # end moved to 2.57 m is reached after about two tenths of a second.
+    scn = load_scenario("paper").with_overrides(**{"hexapod.leg_max_m": 2.57})
     series, out = simulate(scn, steps=1000)
     assert out.state == "STOPPED"
     ev = out.stopped_by
@@ -285,7 +285,7 @@ def test_stop_reaction_ends_the_run_with_message_and_keeps_completed_steps() -> 
     assert out.message.endswith("m below limit 0 m (reaction stop)")
     assert ev.value < 0.0 and ev.limit == 0.0
     # The completed steps were all inside the (moved) stroke.
-    assert series.leg_length.min() >= 2.39
+    assert series.leg_length.max() <= 2.57
     # WARN from step 0 (within 5 cm of the end), then the ERROR: both transitions recorded.
     stroke = [r for r in out.events if r.event.key == ("stroke", ev.platform)]
     assert [(r.step, r.event.level) for r in stroke] == [(0, mon.Level.WARN), (k, mon.Level.ERROR)]
@@ -303,4 +303,5 @@ def test_main_exits_non_zero_on_a_stop(tmp_path: Path, capsys: pytest.CaptureFix
     assert rc == 1
     text = capsys.readouterr().out
     assert "STOPPED after 0 steps" in text
-    assert "monitor tracking: position tracking error 0.01 m above limit 0.005 m" in text
+    # the initial offset of the paper scenario: |(+10 mm, 0, -20 mm)| = 22.36 mm
+    assert "monitor tracking: position tracking error 0.02236 m above limit 0.005 m" in text

@@ -131,10 +131,16 @@ def path(scn: Scenario) -> MultisinePath:
 
 
 def initial_state(scn: Scenario) -> ObjectState:
-    """Object at rest at the desired pose of t = 0 plus the scenario's offsets."""
+    """The desired pose of t = 0 plus the scenario's offsets, moving as ``initial.velocity`` says.
+
+    ``path``: the desired path's CoM velocity and angular velocity at t = 0 (the offsets shift
+    the pose only); ``rest``: zero twist.
+    """
     s0 = path(scn).sample(0.0)
     p = s0.p + np.asarray(scn.initial.position_offset_W_m)
     R = exp_so3(np.asarray(scn.initial.rotation_offset_W_rad)) @ s0.R
+    if scn.initial.velocity == "path":
+        return ObjectState(p_W=p, R_WO=R, v_W=s0.v, w_W=s0.w)
     return ObjectState(p_W=p, R_WO=R, v_W=np.zeros(3), w_W=np.zeros(3))
 
 

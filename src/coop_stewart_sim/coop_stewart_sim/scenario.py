@@ -144,8 +144,17 @@ class ObjectConfig(_Strict):
 
 
 class InitialConfig(_Strict):
-    """Initial object state; offsets from the desired path at t = 0, object at rest."""
+    """Initial object state: the desired pose at t = 0 plus offsets, and how it moves.
 
+    ``velocity: path`` starts the object with the desired path's linear and angular velocity at
+    t = 0 (on a path that is already moving, a start at rest asks for a velocity step that the
+    legs may not be rated for); ``rest`` starts it at rest. The offsets are world-frame: a
+    position offset (m) and a rotation vector (rad) applied before the desired orientation.
+    """
+
+    velocity: Literal["path", "rest"] = Field(
+        default="path", description="initial twist: the path's at t = 0, or zero"
+    )
     position_offset_W_m: Vec3 = (0.0, 0.0, 0.0)
     rotation_offset_W_rad: Vec3 = (0.0, 0.0, 0.0)
 
