@@ -10,10 +10,10 @@
 name: robustness
 description: >-
   200 Monte Carlo cases: payload mass and inertia +-20 %, grasp offsets up to 2 cm on both
-  platforms, F/T noise up to 10 N / 1 N m (std), 5 s each, the paper's law.
+  platforms, F/T noise up to 10 N / 1 N m (std), 3 s each, the paper's law.
 base: paper
 laws: [paper]
-duration_s: 5.0
+duration_s: 3.0
 overrides:
   faults:
     - grasp_offset: {platform: platform1, offset_O_m: [0.0, 0.0, 0.0]}
@@ -29,8 +29,9 @@ monte_carlo:
     ft_noise: {keys: [faults.2.ft_sensor.noise_std], scale_uniform: [0.0, 1.0]}
     ft_seed: {keys: [faults.2.ft_sensor.seed], integers: [0, 1000000000]}
 metrics:
+  - tracking.pos_err_final_m
   - tracking.pos_err_rms_last5s_m
-  - tracking.ori_err_rms_last5s_rad
+  - tracking.ori_err_final_rad
   - internal_wrench.force_max_last5s_N
   - internal_wrench.error_force_max_last5s_N
   - estimate.mass_err_final_rel

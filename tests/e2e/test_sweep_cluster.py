@@ -274,3 +274,71 @@ def test_command_line_bad_case_is_exit_2_naming_case_and_key(tmp_path: Path) -> 
     bad_metric = _spec(tmp_path, FAILING.replace("pos_err_final_m", "pos_error_final_m"))
     res = _coop(str(bad_metric), "--out", str(tmp_path / "out"))
     assert res.returncode == 2 and "did you mean tracking.pos_err_final_m" in res.stderr
+
+
+def test_command_line_on_an_existing_scheduler(client: Client, tmp_path: Path) -> None:
+    address = client.scheduler.address
+    assert address.startswith(f"tcp://{run.LOOPBACK}:")
+    spec = _spec(tmp_path, FAILING.replace("laws: [paper, distributed]", "laws: [paper]"))
+    res = _coop(str(spec), "--out", str(tmp_path / "out"), "--scheduler", address, "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert f"({address})" in res.stdout and "1 FINISHED, 1 STOPPED" in res.stdout
+    # The scheduler's workers ran them (their pids), and the cluster is still there afterwards.
+    pids = set(client.run(os.getpid).values())
+    recorded = [json.loads(p.read_text()) for p in (tmp_path / "out").glob("cases/*/result.json")]
+    assert len(recorded) == 2 and {r["pid"] for r in recorded} <= pids
+    bad = _coop(str(spec), "--scheduler", "localhost:1")
+    assert bad.returncode == 2 and "tcp://host:port" in bad.stderr
+
+
+def test_ctrl_c_keeps_finished_cases_writes_the_table_and_leaves_no_worker(
+    tmp_path: Path,
+) -> None:
+    spec = _spec(tmp_path, LONGER)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "coop_tools.sweep",
+            str(spec),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+            "--quiet",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + DEADLINE_S
+        while not list(out.glob("cases/*/result.json")):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no case finished"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=DEADLINE_S)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    df = pd.read_csv(out / "table.csv")
+    recorded = [json.loads(p.read_text()) for p in out.glob("cases/*/result.json")]
+    assert 1 <= len(recorded) <= 6
+    assert (df["outcome"] == "FINISHED").sum() == len(recorded)
+    assert (df["outcome"] == "PENDING").sum() == 6 - len(recorded)
+    # The workers that ran them are gone.
+    for r in recorded:
+        assert not Path(f"/proc/{r['pid']}").exists() or _is_zombie(r["pid"]), r["pid"]
+
+
+def _is_zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+    except OSError:
+        return True
