@@ -21,6 +21,7 @@ import cloudpickle
 import pandas as pd
 import pytest
 from coop_stewart_sim.scenario import scenario_from_data
+from coop_tools import bag
 from coop_tools.metrics import compute_metrics
 from coop_tools.sim import simulate
 from coop_tools.sweep import run
@@ -133,6 +134,22 @@ def test_grid_sweep_records_every_case_and_the_stopped_ones(client: Client, tmp_
             assert got is not None
             for key in (*METRICS, "estimate.theta_final.0", "legs.force_abs_max_N"):
                 assert got[key] == pytest.approx(ref[key], rel=1e-12, abs=1e-15), key
+
+
+def test_bags_only_when_asked_and_readable(client: Client, tmp_path: Path) -> None:
+    cases = expand(load_spec(_spec(tmp_path, FAILING)))[:1]
+    store = CaseStore(tmp_path / "out")
+    run.run_cases(cases, client=client, store=store, metric_keys=METRICS, progress=False)
+    assert not store.bag_dir(cases[0]).exists()
+    # Asked for bags now: the finished case without one runs again, and writes it.
+    todo = run.pending_cases(cases, store, bags=True)
+    assert todo == cases
+    run.run_cases(todo, client=client, store=store, metric_keys=METRICS, bags=True, progress=False)
+    series = bag.read_bag(store.bag_dir(cases[0]))
+    assert series.n_steps == 50
+    res = store.result(cases[0])
+    assert res is not None and res["outcome"] == "FINISHED"
+    assert run.pending_cases(cases, store, bags=True) == []
 
 
 def test_a_case_that_raises_is_recorded_and_the_sweep_goes_on(

@@ -13,7 +13,6 @@ import copy
 import hashlib
 import itertools
 import json
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +26,7 @@ from coop_stewart_sim.scenario import (
 
 from coop_tools.sweep.spec import Distribution, SpecError, SweepSpec
 
-__all__ = ["Case", "apply_key", "case_id", "expand"]
+__all__ = ["Case", "apply_key", "case_id", "expand", "get_key"]
 
 #: Scenario fields left out of the case id (labels, not physics).
 _ID_EXCLUDED = ("name", "description")
@@ -75,7 +74,7 @@ def _walk(data: Any, key: str) -> tuple[Any, str | int]:
         where = f"{path}.{part}" if path else part
         if isinstance(node, dict):
             if part not in node:
-                raise KeyError(f"no key {part!r}" + (f" in {path}" if path else "") + "")
+                raise KeyError(f"no key {part!r}" + (f" in {path}" if path else ""))
             sel: str | int = part
         elif isinstance(node, list):
             if not part.isdigit() or int(part) >= len(node):
@@ -101,6 +100,7 @@ def apply_key(data: dict[str, Any], key: str, value: Any) -> None:
 
 
 def get_key(data: dict[str, Any], key: str) -> Any:
+    """The value at dotted ``key``. Raises: KeyError as :func:`apply_key`."""
     node, sel = _walk(data, key)
     return node[sel]
 
@@ -242,7 +242,3 @@ def _reject_kills(scn: Scenario) -> None:
     from coop_tools.sim import reject_node_kills
 
     reject_node_kills(scn)
-
-
-def is_missing(value: Any) -> bool:
-    return value is None or (isinstance(value, float) and math.isnan(value))

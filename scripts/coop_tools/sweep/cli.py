@@ -28,6 +28,8 @@ __all__ = ["SweepOutput", "main", "prepare", "summarize"]
 EXIT_BAD_INPUT = 2
 EXIT_INCOMPLETE = 1
 EXIT_INTERRUPTED = 130
+#: Cases tried (2 steps each, in this process) to learn the metric names.
+_METRIC_PROBES = 5
 
 
 class SweepOutput:
@@ -51,7 +53,19 @@ def prepare(spec_path: Path) -> tuple[SweepSpec, list[Case], tuple[str, ...]]:
 
     spec = load_spec(spec_path)
     cases = expand(spec)
-    known = metric_names(cases[0].scenario_json)
+    # The names come from a 2-step run; the first case that completes a step gives them.
+    known: list[str] = []
+    for case in cases[:_METRIC_PROBES]:
+        known = metric_names(case.scenario_json)
+        if known:
+            break
+    if not known:
+        print(
+            f"coop sweep: warning: none of the first {_METRIC_PROBES} cases completes a step; "
+            "metric names not checked",
+            file=sys.stderr,
+        )
+        return spec, cases, tuple(spec.metrics)
     for m in spec.metrics:
         if m not in known:
             close = difflib.get_close_matches(m, known, n=3)

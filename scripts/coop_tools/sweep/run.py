@@ -37,7 +37,15 @@ from coop_tools.sweep.cases import Case
 from coop_tools.sweep.store import CaseStore
 from coop_tools.sweep.worker import run_case
 
-__all__ = ["LOOPBACK", "RunStats", "connect", "local_cluster", "pending_cases", "run_cases"]
+__all__ = [
+    "LOOPBACK",
+    "RunStats",
+    "connect",
+    "default_workers",
+    "local_cluster",
+    "pending_cases",
+    "run_cases",
+]
 
 LOOPBACK = "127.0.0.1"
 #: Deadline for the cluster to start / the client to connect (s).
@@ -232,4 +240,5 @@ def _collect(
 
 
 def default_workers() -> int:
+    """One worker per core this process may run on."""
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
