@@ -2,8 +2,8 @@
 
 The same ``cases`` cases (the reference scenario, ``duration_s`` each, lambda varied so that
 every case is distinct) run through :func:`coop_tools.sweep.run.run_cases` on a fresh
-loopback LocalCluster of 1 worker, then of 2; each worker first runs one short warm-up case
-(imports, caches), which is not timed. ``scaling_efficiency = cases_per_s_2 / (2 *
+loopback LocalCluster of 1 worker, then of 2; every worker first runs a few untimed steps
+(imports, caches). ``scaling_efficiency = cases_per_s_2 / (2 *
 cases_per_s_1)`` (1.0: perfect). On a machine shared with other work the figures are noisy;
 the JSON records the load average before and after.
 """
@@ -37,7 +37,16 @@ grid:
   control.lambda_rad_s: [{values}]
 metrics: [tracking.pos_err_final_m]
 """
-_WARMUP_DURATION_S = 0.01
+_WARMUP_STEPS = 20
+
+
+def _warm_up() -> None:
+    """Import the core and run a few steps (what a worker's first case would pay once)."""
+    from coop_stewart_sim.scenario import load_scenario
+
+    from coop_tools.sim import simulate
+
+    simulate(load_scenario("paper"), steps=_WARMUP_STEPS)
 
 
 def _spec(folder: Path, name: str, n: int, duration: float) -> Path:
@@ -67,19 +76,12 @@ def sweep_benchmark(cases: int = 8, duration_s: float = 0.5) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="coop-sweep-bench-") as tmp:
         folder = Path(tmp)
         timed = expand(load_spec(_spec(folder, "bench", cases, duration_s)))
-        warm = expand(load_spec(_spec(folder, "warm", 2, _WARMUP_DURATION_S)))
         first = json.loads(timed[0].scenario_json)
         out["steps_per_case"] = round(first["duration_s"] * first["control"]["rate_hz"])
         for n in (1, 2):
             with run.local_cluster(n) as client:
                 store = CaseStore(folder / f"w{n}")
-                run.run_cases(
-                    warm[:n],
-                    client=client,
-                    store=CaseStore(folder / f"warm{n}"),
-                    metric_keys=(),
-                    progress=False,
-                )
+                client.run(_warm_up)  # on every worker: imports, caches
                 stats = run.run_cases(
                     timed, client=client, store=store, metric_keys=(), progress=False
                 )
