@@ -22,12 +22,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.colors import LogNorm, Normalize
 
 __all__ = ["SweepFigure", "draw_correlations", "make_sweep_figures"]
 
 _DPI = 110
 _OUTCOME_CODES = {"FINISHED": 0, "STOPPED": 1, "FAULT": 2, "REFUSED": 3, "ERROR": 4, "PENDING": 5}
 _HIST_BINS = 20
+_LOG_DECADES = 2
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,10 @@ def _heat_figure(
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     if outcome:
         vmin, vmax = 0.0, float(max(_OUTCOME_CODES.values()))
+    # Values over more than _LOG_DECADES decades (all > 0): a log colour scale, so that a law
+    # whose values are orders of magnitude smaller still shows its structure.
+    log = not outcome and vmin > 0.0 and vmax / vmin > 10.0**_LOG_DECADES
+    norm = LogNorm(vmin=vmin, vmax=vmax) if log else Normalize(vmin=vmin, vmax=vmax)
     fig, axs = plt.subplots(1, len(laws), figsize=(4.6 * len(laws) + 1.0, 4.0), squeeze=False)
     cmap = plt.get_cmap("tab10" if outcome else "viridis").with_extremes(bad="lightgray")
     im = None
@@ -118,8 +124,7 @@ def _heat_figure(
             origin="lower",
             aspect="auto",
             cmap=cmap,
-            vmin=vmin,
-            vmax=vmax,
+            norm=norm,
         )
         for i in range(grid.shape[0]):
             for j in range(grid.shape[1]):
@@ -130,7 +135,7 @@ def _heat_figure(
                 else:
                     text = "x" if not np.isfinite(v) else f"{v:.3g}"
                 # Dark text on the light end of the colour map, white on the dark end.
-                light = np.isfinite(v) and (v - vmin) > 0.6 * (vmax - vmin) and not outcome
+                light = np.isfinite(v) and float(norm(v)) > 0.6 and not outcome
                 color = "black" if light or not np.isfinite(v) else "white"
                 ax.text(j, i, text, ha="center", va="center", fontsize=7, color=color)
         ax.set_xticks(range(len(a_vals)), [f"{v:g}" if _numeric([v]) else str(v) for v in a_vals])
@@ -139,7 +144,7 @@ def _heat_figure(
         ax.set_ylabel(axes[1])
         ax.set_title(f"law {law}")
     if im is not None and not outcome:
-        fig.colorbar(im, ax=axs[0].tolist(), label=column)
+        fig.colorbar(im, ax=axs[0].tolist(), label=column + (" (log scale)" if log else ""))
     name = "outcome" if outcome else _slug(column)
     path = out / f"heat_{name}.png"
     fig.savefig(path, dpi=_DPI, bbox_inches="tight")
