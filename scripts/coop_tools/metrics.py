@@ -25,6 +25,7 @@ __all__ = [
     "compute_metrics",
     "euler_zyx_rad",
     "internal_physical",
+    "jsonable",
     "orientation_error_rad",
     "position_error_m",
     "stroke_margin_m",
@@ -246,13 +247,14 @@ def _inertia_matrix(theta: F64) -> F64:
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy arrays and scalars as plain lists and floats, NaN/inf as None."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return jsonable(value.tolist())
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
@@ -263,6 +265,6 @@ def _jsonable(value: Any) -> Any:
 def write_metrics(metrics: dict[str, Any], path: Path | str) -> Path:
     """Write ``metrics`` as JSON (nested objects, sorted keys, NaN/inf as null). Returns path."""
     path = Path(path)
-    text = json.dumps(_jsonable(metrics), sort_keys=True, indent=2, allow_nan=False)
+    text = json.dumps(jsonable(metrics), sort_keys=True, indent=2, allow_nan=False)
     path.write_text(text + "\n", encoding="utf-8")
     return path
