@@ -10,10 +10,10 @@
 name: robustness
 description: >-
   200 Monte Carlo cases: payload mass and inertia +-20 %, grasp offsets up to 2 cm on both
-  platforms, F/T noise up to 10 N / 1 N m (std), 3 s each, the paper's law.
+  platforms, F/T noise up to 10 N / 1 N m (std), 1.5 s each, the paper's law.
 base: paper
 laws: [paper]
-duration_s: 3.0
+duration_s: 1.5
 overrides:
   faults:
     - grasp_offset: {platform: platform1, offset_O_m: [0.0, 0.0, 0.0]}

@@ -195,6 +195,8 @@ def main(argv: list[str] | None = None) -> int:
                     progress=not args.quiet,
                 )
                 stats.skipped = n_ids - len(todo)
+        if stats.interrupted:
+            raise KeyboardInterrupt
     except KeyboardInterrupt:
         print("coop sweep: interrupted; finished cases are kept, rerun to go on", file=sys.stderr)
         code = EXIT_INTERRUPTED

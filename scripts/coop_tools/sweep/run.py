@@ -15,7 +15,8 @@ records each as it completes:
   (``distributed.scheduler.allowed-failures`` times); after that the future raises
   ``KilledWorker`` and the case is *lost*: not recorded, so the next run does it.
 
-Nothing stops the sweep but Ctrl-C or a stall (no case completing for ``stall_timeout_s``).
+Nothing stops the sweep but Ctrl-C (``RunStats.interrupted``; the cases not completed are lost,
+the finished ones kept) or a stall (no case completing for ``stall_timeout_s``).
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ class RunStats:
     lost: list[str] = field(default_factory=list)  # case ids not recorded (worker died, stall)
     wall_s: float = 0.0
     messages: list[str] = field(default_factory=list)
+    interrupted: bool = False  # Ctrl-C: the cases not completed are in ``lost``
 
 
 @contextlib.contextmanager
@@ -201,6 +203,8 @@ def run_cases(
                 case = pending.pop(fut)
                 failed = _collect(fut, case, store, metric_keys, stats)
                 bar.update(failed=failed)
+    except KeyboardInterrupt:
+        stats.interrupted = True
     finally:
         bar.close()
         for fut, case in pending.items():

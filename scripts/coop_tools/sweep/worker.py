@@ -46,7 +46,7 @@ def run_case(scenario_json: str, bag_dir: str | None = None) -> dict[str, Any]:
         as outcome ``ERROR`` with the exception's type and message.
     """
     from coop_stewart_control import build
-    from coop_tools.metrics import _jsonable, compute_metrics
+    from coop_tools.metrics import compute_metrics, jsonable
     from coop_tools.sim import simulate
 
     scn = scenario_from_data(json.loads(scenario_json), source="of this case")
@@ -66,7 +66,7 @@ def run_case(scenario_json: str, bag_dir: str | None = None) -> dict[str, Any]:
     series, outcome = simulate(scn, law=scn.control.law, record=True)
     metrics = None
     if series.n_steps > 0:
-        metrics = _jsonable(compute_metrics(series, wall_s=outcome.wall_s))
+        metrics = jsonable(compute_metrics(series, wall_s=outcome.wall_s))
     if bag_dir is not None:
         from coop_tools import bag
 
