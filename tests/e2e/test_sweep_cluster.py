@@ -1,7 +1,7 @@
 """Sweeps on a real 2-worker Dask LocalCluster (loopback only): a grid with a failing case, an
 exception recorded, resume, a worker process killed mid-sweep, and the command line.
 
-Cases are short (0.05-0.6 s of sim time). The cluster is closed in every path (fixture
+Cases are short (0.05-0.4 s of sim time). The cluster is closed in every path (fixture
 ``finally``); every wait has a deadline.
 """
 
@@ -51,7 +51,7 @@ LONGER = """\
 name: longer
 base: paper
 laws: [paper]
-duration_s: 0.6
+duration_s: 0.4
 grid:
   control.lambda_rad_s: [6.0, 7.0, 8.0, 9.0, 10.0, 11.0]
 metrics: [tracking.pos_err_final_m]
@@ -235,7 +235,7 @@ def test_worker_killed_mid_sweep_loses_only_that_case(client: Client, tmp_path: 
     for c in cases:
         res = store.result(c)
         assert res is not None and res["outcome"] == "FINISHED", c.label
-        assert res["steps_done"] == 600
+        assert res["steps_done"] == 400
     # The victim's recorded result comes from a process that was not killed.
     assert store.result(victim)["pid"] != pids[victim_addr]  # type: ignore[index]
 
