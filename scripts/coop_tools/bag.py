@@ -61,6 +61,7 @@ from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from coop_stewart_sim import topics as tp
+from coop_tools import scene, scene_stream
 from coop_tools.metrics import theta_true_series
 from coop_tools.series import RunInfo, RunSeries
 from coop_tools.workspace import ROOT
@@ -143,7 +144,7 @@ def _qos(durability: QosDurability, depth: int) -> Qos:
 #: Per-step topics: reliable, volatile. Run description and status: reliable, latched.
 QOS_STREAM = _qos(QosDurability.VOLATILE, QOS_DEPTH)
 QOS_LATCHED = _qos(QosDurability.TRANSIENT_LOCAL, 1)
-_LATCHED_TOPICS = {RUN_INFO, tp.RUN_STATUS}
+_LATCHED_TOPICS = {RUN_INFO, tp.RUN_STATUS, scene.TF_STATIC}
 
 
 @functools.cache
@@ -373,11 +374,15 @@ def write_bag(
         plan = _message_plan(series, store, final_state, final_message)
     else:
         plan = _empty_run_plan(series, store, final_state, final_message)
+    # the 3D scene (/scene, /tf, /tf_static at their own rate): coop_tools.scene_stream
+    all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
+    for k, entries in scene_stream.bag_scene_plan(series, store).items():
+        plan.last.setdefault(k, []).extend(entries)
+        all_topics.update({topic: msgtype for topic, msgtype, _ in entries})
     writer = Writer(path, version=ROSBAG2_VERSION, storage_plugin=STORAGE_PLUGINS[storage])
     writer.open()
     try:
         conns: dict[str, Connection] = {}
-        all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
         for topic, msgtype in all_topics.items():
             qos = QOS_LATCHED if topic in _LATCHED_TOPICS else QOS_STREAM
             conns[topic] = writer.add_connection(

@@ -58,7 +58,7 @@ from std_msgs.msg import String
 
 from coop_stewart_msgs.msg import RunStatus
 from coop_stewart_sim import topics as tp
-from coop_tools import bag
+from coop_tools import bag, scene_live
 from coop_tools.sim import run_info
 
 __all__ = ["Recorder", "main"]
@@ -128,7 +128,8 @@ class Recorder(Node):
         self._first_clock = False
         latched = (bag.RUN_INFO, tp.RUN_STATUS)
         conns: dict[str, Connection] = {}
-        for topic, msgtype in {bag.RUN_INFO: bag.RUN_INFO_TYPE, **tp.run_topics(platforms)}.items():
+        all_topics = {bag.RUN_INFO: bag.RUN_INFO_TYPE, **tp.run_topics(platforms)}
+        for topic, msgtype in all_topics.items():
             offered = bag.QOS_LATCHED if topic in latched else bag.QOS_STREAM
             conns[topic] = self.writer.add_connection(
                 topic, msgtype, typestore=store, offered_qos_profiles=[offered]
@@ -156,6 +157,7 @@ class Recorder(Node):
             self._subs[topic] = (sub, expected_publishers(graph, topic))
             self.counts[topic] = 0
         self.ready = False
+        self.scene = scene_live.LiveScene(self, info, store, self.writer)
 
     # ---------------------------------------------------------------------- callbacks
     def _write(self, conn: Connection, data: bytes) -> None:
@@ -165,6 +167,7 @@ class Recorder(Node):
 
     def _on_message(self, conn: Connection, data: bytes) -> None:
         self._write(conn, data)
+        self.scene.feed(conn.topic, data)  # /scene, /tf at scene steps (coop_tools.scene_live)
 
     def _on_clock(self, conn: Connection, data: bytes) -> None:
         self.now_ns = _clock_ns(data)

@@ -115,8 +115,15 @@ def run_info(scn: Scenario, law: str, mode: str, steps: int, scenario_yaml: str 
         scenario_yaml=scenario_yaml,
         # Grasp frame orientation in the object frame, per platform: the bag expresses the
         # grasp wrenches in these frames.
-        extra={"R_OG": [gp.R_OG.tolist() for gp in gps]},
+        # ... and the geometry of the 3D scene (/scene, /tf, the animation).
+        extra={"R_OG": [gp.R_OG.tolist() for gp in gps], "scene": _scene_dict(scn)},
     )
+
+
+def _scene_dict(scn: Scenario) -> dict[str, object]:
+    from coop_tools.scene_stream import scene_geometry
+
+    return scene_geometry(scn).as_dict()
 
 
 def reject_node_kills(scn: Scenario) -> None:

@@ -279,6 +279,14 @@ class MonitorsConfig(_Strict):
     non_finite: NonFiniteMonitorConfig = NonFiniteMonitorConfig()
 
 
+class VisualizationConfig(_Strict):
+    """What a run shows besides its data (``/scene``, ``/tf``: coop_tools.scene)."""
+
+    scene_rate_hz: Annotated[float, Field(ge=1.0, le=1e4)] = Field(
+        30.0, description="/scene and /tf messages per second of sim time (Hz)"
+    )
+
+
 # --------------------------------------------------------------------------------------------
 # fault injection (coop_stewart_sim.model.faults): one single-key mapping per fault
 # --------------------------------------------------------------------------------------------
@@ -405,6 +413,7 @@ class Scenario(_Strict):
     control: ControlConfig
     monitors: MonitorsConfig = MonitorsConfig()
     faults: tuple[FaultEntry, ...] = ()
+    visualization: VisualizationConfig = VisualizationConfig()
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
