@@ -29,18 +29,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from rosbags.typesys.store import Typestore
 from scipy.spatial.transform import Rotation
+
+from coop_tools.scene_geometry import SceneError, SceneGeometry, StepData
 
 __all__ = [
     "AXIS_LENGTH_M",
     "CYLINDER_FRACTION",
-    "DEFAULT_RATE_HZ",
     "FORCE_ARROW_M_PER_N",
     "MOMENT_ARROW_M_PER_NM",
     "SCENE",
@@ -48,12 +48,7 @@ __all__ = [
     "TF",
     "TF_STATIC",
     "TF_TYPE",
-    "SceneError",
-    "SceneGeometry",
-    "StepData",
-    "box_from_inertia",
     "leg_force_color",
-    "scene_every",
     "scene_messages",
     "static_transforms",
 ]
@@ -65,8 +60,6 @@ SCENE_TYPE = "visualization_msgs/msg/MarkerArray"
 TF = "/tf"
 TF_STATIC = "/tf_static"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
-#: Scene messages per second of sim time unless the scenario says otherwise (``visualization``).
-DEFAULT_RATE_HZ = 30.0
 #: Length of the frame arrows (m).
 AXIS_LENGTH_M = 0.3
 #: The cylinder part of a leg is this fraction of the retracted (minimum) leg length.
@@ -79,8 +72,6 @@ FORCE_ARROW_M_PER_N = 1.0 / 2000.0
 MOMENT_ARROW_M_PER_NM = 1.0 / 500.0
 #: Points of the desired path line at most (the path is resampled to this many).
 PATH_POINTS_MAX = 400
-#: Smallest box edge drawn (m), for an inertia whose equivalent box is degenerate.
-BOX_EDGE_MIN_M = 0.01
 
 _WORLD = "world"
 _OBJECT = "object"
@@ -90,174 +81,6 @@ _PULL = (0.1, 0.3, 0.9)
 _AXES_RGB = ((0.9, 0.1, 0.1), (0.1, 0.8, 0.1), (0.1, 0.2, 0.9))
 _NS_PER_S = 1_000_000_000
 _ARROW, _CUBE, _CYLINDER, _LINE_STRIP = 0, 1, 3, 4
-
-
-class SceneError(ValueError):
-    """Scene geometry or step data of the wrong shape, or not finite; the message names it."""
-
-
-@dataclass(frozen=True)
-class SceneGeometry:
-    """What the scene needs to know about a run (SI units, world axes unless named).
-
-    Attributes:
-        platforms: platform names, scenario order (N).
-        base_center_W: (N,3) origin of each ``<p>_base`` frame (axes = world).
-        base_joints_W: (N,6,3) U joint centres ``b_k``.
-        platform_joints_P: (N,6,3) S joint centres ``p_k`` in the platform (= grasp) frame.
-        grasp_O: (N,3) grasp points in the object frame.
-        R_OG: (N,3,3) grasp frames in the object frame.
-        leg_min_m: (N,) retracted pin-to-pin leg length.
-        force_peak_N: (N,) actuator peak rating: the colour scale of the legs.
-        box_size_O: (3,) edges of the object box along the box axes.
-        R_O_box: (3,3) box axes in the object frame (principal axes of the inertia).
-        desired_path_W: (M,3) desired CoM positions over the whole run.
-        rate_hz: scene messages per second of sim time.
-    """
-
-    platforms: tuple[str, ...]
-    base_center_W: F64
-    base_joints_W: F64
-    platform_joints_P: F64
-    grasp_O: F64
-    R_OG: F64
-    leg_min_m: F64
-    force_peak_N: F64
-    box_size_O: F64
-    R_O_box: F64
-    desired_path_W: F64
-    rate_hz: float
-
-    def __post_init__(self) -> None:
-        n = len(self.platforms)
-        shapes = {
-            "base_center_W": (n, 3),
-            "base_joints_W": (n, 6, 3),
-            "platform_joints_P": (n, 6, 3),
-            "grasp_O": (n, 3),
-            "R_OG": (n, 3, 3),
-            "leg_min_m": (n,),
-            "force_peak_N": (n,),
-            "box_size_O": (3,),
-            "R_O_box": (3, 3),
-        }
-        for name, shape in shapes.items():
-            try:
-                value = np.asarray(getattr(self, name), dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise SceneError(f"scene geometry {name}: not a float array ({exc})") from None
-            if value.shape != shape:
-                raise SceneError(f"scene geometry {name}: shape {value.shape}, expected {shape}")
-            if not np.all(np.isfinite(value)):
-                raise SceneError(f"scene geometry {name}: not finite")
-            object.__setattr__(self, name, value)
-        path = np.asarray(self.desired_path_W, dtype=np.float64).reshape(-1, 3)
-        object.__setattr__(self, "desired_path_W", path)
-        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
-            raise SceneError(f"scene geometry rate_hz: {self.rate_hz} is not a positive number")
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-able form (lists), the inverse of :meth:`from_dict`."""
-        out: dict[str, Any] = {"platforms": list(self.platforms), "rate_hz": self.rate_hz}
-        for name in (
-            "base_center_W",
-            "base_joints_W",
-            "platform_joints_P",
-            "grasp_O",
-            "R_OG",
-            "leg_min_m",
-            "force_peak_N",
-            "box_size_O",
-            "R_O_box",
-            "desired_path_W",
-        ):
-            out[name] = np.asarray(getattr(self, name)).tolist()
-        return out
-
-    @classmethod
-    def from_dict(cls, raw: Any) -> SceneGeometry:
-        """Geometry from :meth:`as_dict` output (e.g. ``RunInfo.extra["scene"]``).
-
-        Raises:
-            SceneError: not a mapping, a key is missing, or a value has the wrong shape.
-        """
-        if not isinstance(raw, dict):
-            raise SceneError(f"scene geometry: expected a mapping, got {type(raw).__name__}")
-        keys = [
-            "platforms",
-            "base_center_W",
-            "base_joints_W",
-            "platform_joints_P",
-            "grasp_O",
-            "R_OG",
-            "leg_min_m",
-            "force_peak_N",
-            "box_size_O",
-            "R_O_box",
-            "desired_path_W",
-            "rate_hz",
-        ]
-        if missing := [k for k in keys if k not in raw]:
-            raise SceneError(f"scene geometry: missing keys {missing}")
-        try:
-            rate = float(raw["rate_hz"])
-        except (TypeError, ValueError):
-            raise SceneError(f"scene geometry rate_hz: {raw['rate_hz']!r} is no number") from None
-        return cls(
-            platforms=tuple(str(p) for p in raw["platforms"]),
-            **{k: raw[k] for k in keys[1:-1]},
-            rate_hz=rate,
-        )
-
-
-@dataclass(frozen=True)
-class StepData:
-    """One step's data for the scene (world axes, SI).
-
-    Attributes:
-        t_s: sim time of the step.
-        p_W: (3,) object CoM position.
-        q_WO: (4,) object orientation [x, y, z, w].
-        leg_force_N: (N,6) applied leg forces (positive = push).
-        F_e_W: (N,6) wrench each platform applies on the object at its grasp [f; tau].
-        path_W: (M,3) object CoM positions so far (the ``object_path`` line; may be empty).
-    """
-
-    t_s: float
-    p_W: F64
-    q_WO: F64
-    leg_force_N: F64
-    F_e_W: F64
-    path_W: F64
-
-
-def box_from_inertia(mass_kg: float, inertia_O: Any) -> tuple[F64, F64]:
-    """Edges (3,) and axes (3,3, columns in the object frame) of the uniform box of that inertia.
-
-    For a uniform box ``I_xx = m (a_y^2 + a_z^2) / 12`` (and cyclic), so
-    ``a_x = sqrt(6 (I_yy + I_zz - I_xx) / m)``, with the principal moments on the principal axes.
-    An edge that comes out below :data:`BOX_EDGE_MIN_M` (an inertia no box has) is drawn at it.
-
-    Raises:
-        SceneError: mass not positive or inertia not a finite symmetric (3,3) matrix.
-    """
-    inertia = np.asarray(inertia_O, dtype=np.float64)
-    if not (math.isfinite(mass_kg) and mass_kg > 0.0):
-        raise SceneError(f"object mass {mass_kg} kg is not a positive number")
-    if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
-        raise SceneError(f"object inertia: expected a finite (3,3) matrix, got {inertia.shape}")
-    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
-    if np.linalg.det(axes) < 0.0:
-        axes[:, 2] *= -1.0
-    total = moments.sum()
-    sq = 6.0 * (total - 2.0 * moments) / mass_kg
-    edges = np.sqrt(np.maximum(sq, BOX_EDGE_MIN_M**2))
-    return edges, axes
-
-
-def scene_every(rate_hz: float, dt_s: float) -> int:
-    """Steps between scene messages: the largest whole number giving at least ``rate_hz``."""
-    return max(1, math.floor(1.0 / (rate_hz * dt_s) + 1e-9))
 
 
 def leg_force_color(force_N: float, scale_N: float) -> tuple[float, float, float]:
@@ -325,7 +148,7 @@ class _Builder:
         q: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
         scale: Sequence[float] = (1.0, 1.0, 1.0),
         rgba: Sequence[float] = (1.0, 1.0, 1.0, 1.0),
-        points: Sequence[Sequence[float]] = (),
+        points: ArrayLike = (),
         mid: int = 0,
     ) -> None:
         self.markers.append(
@@ -343,7 +166,7 @@ class _Builder:
                 color=self.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
                 lifetime=self.Duration(sec=0, nanosec=0),
                 frame_locked=False,
-                points=[self.Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points],
+                points=[self.Point(x=p[0], y=p[1], z=p[2]) for p in np.asarray(points).tolist()],
                 colors=[],
                 texture_resource="",
                 texture=self._no_image,
@@ -381,7 +204,8 @@ class _Builder:
             rgba=(*rgb, 1.0),
         )
 
-    def transform(self, parent: str, child: str, p: Sequence[float], q: Sequence[float]) -> Any:
+    def transform(self, parent: str, child: str, p: ArrayLike, q: ArrayLike) -> Any:
+        p, q = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
         return self.TStamped(
             header=self.header(parent),
             child_frame_id=child,
@@ -451,11 +275,23 @@ def scene_messages(geom: SceneGeometry, step: StepData, store: Typestore) -> tup
         base_r = float(np.linalg.norm(b_k - centre, axis=1).max())
         top_r = float(np.linalg.norm(geom.platform_joints_P[i], axis=1).max())
         up = np.array([0.0, 0.0, 1.0])
-        b.segment(f"{name}/base", centre - 0.5 * DISC_THICKNESS_M * up, up,
-                  DISC_THICKNESS_M, 2.0 * base_r, (0.35, 0.35, 0.4))  # fmt: skip
+        b.segment(
+            f"{name}/base",
+            centre - 0.5 * DISC_THICKNESS_M * up,
+            up,
+            DISC_THICKNESS_M,
+            2.0 * base_r,
+            (0.35, 0.35, 0.4),
+        )
         n_P = R_WP[:, 2]
-        b.segment(f"{name}/platform", p_G - 0.5 * DISC_THICKNESS_M * n_P, n_P,
-                  DISC_THICKNESS_M, 2.0 * top_r, (0.5, 0.5, 0.6))  # fmt: skip
+        b.segment(
+            f"{name}/platform",
+            p_G - 0.5 * DISC_THICKNESS_M * n_P,
+            n_P,
+            DISC_THICKNESS_M,
+            2.0 * top_r,
+            (0.5, 0.5, 0.6),
+        )
         b.axes(f"{name}/base_axes", centre, np.eye(3))
         b.axes(f"{name}/grasp_axes", p_G, R_WP)
         scale = float(geom.force_peak_N[i])
@@ -466,28 +302,60 @@ def scene_messages(geom: SceneGeometry, step: StepData, store: Typestore) -> tup
             length = float(np.linalg.norm(L))
             s = L / length
             rgb = leg_force_color(float(force[i, k]), scale)
-            b.segment(f"{name}/leg_cylinder [{tag}]", b_k[k], s, min(c_len, length),
-                      CYLINDER_DIAMETER_M, rgb)  # fmt: skip
+            b.segment(
+                f"{name}/leg_cylinder [{tag}]",
+                b_k[k],
+                s,
+                min(c_len, length),
+                CYLINDER_DIAMETER_M,
+                rgb,
+            )
             b.markers[-1].id = k
             rod = max(length - c_len, 0.0)
-            b.segment(f"{name}/leg_rod [{tag}]", a_k[k] - rod * s, s, rod, ROD_DIAMETER_M,
-                      tuple(0.5 * (c + 1.0) for c in rgb))  # fmt: skip
+            b.segment(
+                f"{name}/leg_rod [{tag}]",
+                a_k[k] - rod * s,
+                s,
+                rod,
+                ROD_DIAMETER_M,
+                tuple(0.5 * (c + 1.0) for c in rgb),
+            )
             b.markers[-1].id = k
         tip_f = p_G + FORCE_ARROW_M_PER_N * F_e[i, :3]
         tip_m = p_G + MOMENT_ARROW_M_PER_NM * F_e[i, 3:]
-        b.marker(f"{name}/contact_force [1 m = {1 / FORCE_ARROW_M_PER_N:g} N]", _ARROW,
-                 scale=(0.03, 0.06, 0.08), rgba=(1.0, 0.85, 0.0, 1.0), points=(p_G, tip_f))  # fmt: skip
-        b.marker(f"{name}/contact_moment [1 m = {1 / MOMENT_ARROW_M_PER_NM:g} N m]", _ARROW,
-                 scale=(0.02, 0.04, 0.06), rgba=(0.8, 0.0, 0.8, 1.0), points=(p_G, tip_m))  # fmt: skip
+        b.marker(
+            f"{name}/contact_force [1 m = {1 / FORCE_ARROW_M_PER_N:g} N]",
+            _ARROW,
+            scale=(0.03, 0.06, 0.08),
+            rgba=(1.0, 0.85, 0.0, 1.0),
+            points=(p_G, tip_f),
+        )
+        b.marker(
+            f"{name}/contact_moment [1 m = {1 / MOMENT_ARROW_M_PER_NM:g} N m]",
+            _ARROW,
+            scale=(0.02, 0.04, 0.06),
+            rgba=(0.8, 0.0, 0.8, 1.0),
+            points=(p_G, tip_m),
+        )
         q_WP = Rotation.from_matrix(R_WP).as_quat()
         transforms.append(b.transform(f"{name}_base", name, p_G - centre, q_WP))
     if geom.desired_path_W.shape[0] >= 2:
-        b.marker("desired_path", _LINE_STRIP, scale=(0.01, 0.0, 0.0), rgba=(0.1, 0.7, 0.2, 1.0),
-                 points=_resample(geom.desired_path_W, PATH_POINTS_MAX))  # fmt: skip
+        b.marker(
+            "desired_path",
+            _LINE_STRIP,
+            scale=(0.01, 0.0, 0.0),
+            rgba=(0.1, 0.7, 0.2, 1.0),
+            points=_resample(geom.desired_path_W, PATH_POINTS_MAX),
+        )
     trail = np.asarray(step.path_W, dtype=np.float64).reshape(-1, 3)
     if trail.shape[0] >= 2:
-        b.marker("object_path", _LINE_STRIP, scale=(0.01, 0.0, 0.0), rgba=(1.0, 0.5, 0.0, 1.0),
-                 points=_resample(trail, PATH_POINTS_MAX))  # fmt: skip
+        b.marker(
+            "object_path",
+            _LINE_STRIP,
+            scale=(0.01, 0.0, 0.0),
+            rgba=(1.0, 0.5, 0.0, 1.0),
+            points=_resample(trail, PATH_POINTS_MAX),
+        )
     MarkerArray = store.types[SCENE_TYPE]
     return MarkerArray(markers=b.markers), b.TFMessage(transforms=transforms)
 

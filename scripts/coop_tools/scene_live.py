@@ -14,13 +14,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Writer
 from rosbags.typesys.store import Typestore
-from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from coop_tools import bag
 from coop_tools.scene import SCENE, TF, TF_STATIC
 from coop_tools.scene_stream import SCENE_TOPICS, SceneStream
 from coop_tools.series import RunInfo
+from tf2_msgs.msg import TFMessage
 
 __all__ = ["LiveScene"]
 
@@ -44,13 +44,13 @@ class LiveScene:
             self.conns[topic] = writer.add_connection(
                 topic, msgtype, typestore=store, offered_qos_profiles=[qos]
             )
-        live = QoSProfile(
+        live = QoSProfile(  # type: ignore[no-untyped-call]
             history=HistoryPolicy.KEEP_LAST,
             depth=LIVE_DEPTH,
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE,
         )
-        latched = QoSProfile(
+        latched = QoSProfile(  # type: ignore[no-untyped-call]
             history=HistoryPolicy.KEEP_LAST,
             depth=1,
             reliability=ReliabilityPolicy.RELIABLE,

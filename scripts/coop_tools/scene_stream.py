@@ -20,25 +20,27 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from coop_stewart_control import build
-from coop_stewart_sim import topics as tp
 from coop_stewart_sim.scenario import Scenario
 from rosbags.typesys.store import Typestore
 
+from coop_stewart_control import build
+from coop_stewart_sim import topics as tp
 from coop_tools.scene import (
-    DEFAULT_RATE_HZ,
     SCENE,
     SCENE_TYPE,
     TF,
     TF_STATIC,
     TF_TYPE,
+    scene_messages,
+    static_transforms,
+)
+from coop_tools.scene_geometry import (
+    DEFAULT_RATE_HZ,
     SceneError,
     SceneGeometry,
     StepData,
     box_from_inertia,
     scene_every,
-    scene_messages,
-    static_transforms,
 )
 from coop_tools.series import RunInfo, RunSeries
 
@@ -173,7 +175,9 @@ class SceneStream:
         self.dt_ns = info.dt_s * _NS_PER_S
         self.every = scene_every(geom.rate_hz, info.dt_s)
         self.last_step = info.steps - 1
-        self._contrib = {tp.platform_topic(p, "contribution"): i for i, p in enumerate(info.platforms)}
+        self._contrib = {
+            tp.platform_topic(p, "contribution"): i for i, p in enumerate(info.platforms)
+        }
         self._wanted = {tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES, *self._contrib}
         self._pending: dict[int, dict[str, bytes]] = {}
         self._trail: list[list[float]] = []
@@ -203,7 +207,7 @@ class SceneStream:
         return self._build(k, parts)
 
     def _build(self, k: int, parts: dict[str, bytes]) -> list[tuple[str, int, bytes]]:
-        de = self.store.deserialize_cdr
+        de: Callable[[bytes, str], Any] = self.store.deserialize_cdr
         state = de(parts[tp.OBJECT_STATE], tp.run_topics([])[tp.OBJECT_STATE])
         cw = de(parts[tp.OBJECT_CONTACT_WRENCHES], tp.run_topics([])[tp.OBJECT_CONTACT_WRENCHES])
         n = len(self.geom.platforms)
@@ -213,7 +217,10 @@ class SceneStream:
             forces[i] = de(parts[topic], contrib_type).leg_force
         order = list(cw.frame_id)
         F_e = np.array(
-            [[w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z] for w in cw.wrench]
+            [
+                [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
+                for w in cw.wrench
+            ]
         )
         frames = [tp.grasp_frame(p) for p in self.geom.platforms]
         if sorted(order) == sorted(frames) and order != frames:

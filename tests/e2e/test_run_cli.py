@@ -26,7 +26,8 @@ COOP = ROOT / "scripts" / "coop"
 DURATION_S = 0.2
 STEPS = round(DURATION_S * 1000)
 RUN_DEADLINE_S = 120.0
-NOT_PER_STEP = ("/diagnostics", "/run_status", "/run_info")
+# /scene, /tf (scene rate) and /tf_static (once): coop_tools.scene
+NOT_PER_STEP = ("/diagnostics", "/run_status", "/run_info", "/scene", "/tf", "/tf_static")
 CUSTOM = (
     "/object/state",
     "/platform1/contribution",

@@ -37,7 +37,9 @@ def test_multi_process_run_matches_embedded_simulation(tmp_path: Path) -> None:
     steps = round(DURATION_S * 1000)
     counts = bag.message_counts(res.bag)  # type: ignore[arg-type]
     per_step = {
-        t: n for t, n in counts.items() if t not in ("/diagnostics", "/run_status", "/run_info")
+        t: n
+        for t, n in counts.items()
+        if t not in ("/diagnostics", "/run_status", "/run_info", "/scene", "/tf", "/tf_static")
     }
     assert set(per_step.values()) == {steps}, per_step  # nothing lost, nothing doubled
     got = bag.read_bag(res.bag)  # type: ignore[arg-type]

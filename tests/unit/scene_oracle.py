@@ -11,11 +11,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from coop_stewart_control import build
 from coop_stewart_sim.model.platform import inverse_kinematics
 from coop_stewart_sim.scenario import Scenario
 from coop_tools import bag
 from scipy.spatial.transform import Rotation
+
+from coop_stewart_control import build
 
 TOL_M = 1e-9
 

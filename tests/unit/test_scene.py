@@ -11,20 +11,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from coop_stewart_control import build
 from coop_stewart_sim.scenario import load_scenario
 from coop_tools import bag
-from coop_tools.scene import (
-    SceneError,
-    SceneGeometry,
-    box_from_inertia,
-    leg_force_color,
-    scene_every,
-)
+from coop_tools.scene import leg_force_color
+from coop_tools.scene_geometry import SceneError, SceneGeometry, box_from_inertia, scene_every
 from coop_tools.scene_stream import SceneStream, geometry_of
 from coop_tools.sim import simulate
 from rosbags.rosbag2 import Reader
 from scipy.spatial.transform import Rotation
+
+from coop_stewart_control import build
 
 from .scene_oracle import check_scene_legs
 
@@ -88,7 +84,10 @@ def test_tf_frames_place_every_named_frame(paper_bags: dict[str, Path]) -> None:
     assert dyn
     for _, msg in dyn:
         tfs = {(t.header.frame_id, t.child_frame_id): t for t in msg.transforms}
-        assert set(tfs) == {("world", "object"), *((f"{n}_base", n) for n in ("platform1", "platform2"))}
+        assert set(tfs) == {
+            ("world", "object"),
+            *((f"{n}_base", n) for n in ("platform1", "platform2")),
+        }
         st = tfs[("world", "object")].header.stamp
         k = round((st.sec * 1e9 + st.nanosec) / 1e6)
         pose = states[k]

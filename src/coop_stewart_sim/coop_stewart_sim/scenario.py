@@ -282,9 +282,8 @@ class MonitorsConfig(_Strict):
 class VisualizationConfig(_Strict):
     """What a run shows besides its data (``/scene``, ``/tf``: coop_tools.scene)."""
 
-    scene_rate_hz: Annotated[float, Field(ge=1.0, le=1e4)] = Field(
-        30.0, description="/scene and /tf messages per second of sim time (Hz)"
-    )
+    #: /scene and /tf messages per second of sim time (Hz)
+    scene_rate_hz: Annotated[float, Field(ge=1.0, le=1e4)] = 30.0
 
 
 # --------------------------------------------------------------------------------------------
