@@ -23,7 +23,6 @@ import numpy as np
 from coop_stewart_sim.scenario import Scenario
 from rosbags.typesys.store import Typestore
 
-from coop_stewart_control import build
 from coop_stewart_sim import topics as tp
 from coop_tools.scene import (
     SCENE,
@@ -72,6 +71,8 @@ def scene_geometry(scn: Scenario) -> SceneGeometry:
     Raises:
         SceneError: the object's inertia gives no box (see :func:`box_from_inertia`).
     """
+    from coop_stewart_control import build  # here: reading a bag needs no control package
+
     gps = build.grasped_platforms(scn)
     path = build.path(scn)
     n = max(2, math.ceil(scn.duration_s * PATH_SAMPLES_PER_S) + 1)

@@ -115,15 +115,17 @@ def run_info(scn: Scenario, law: str, mode: str, steps: int, scenario_yaml: str 
         scenario_yaml=scenario_yaml,
         # Grasp frame orientation in the object frame, per platform: the bag expresses the
         # grasp wrenches in these frames.
-        # ... and the geometry of the 3D scene (/scene, /tf, the animation).
-        extra={"R_OG": [gp.R_OG.tolist() for gp in gps], "scene": _scene_dict(scn)},
+        # ... the geometry of the 3D scene (/scene, /tf, the animation) and the limits the
+        # report's verdict judges the run by.
+        extra={"R_OG": [gp.R_OG.tolist() for gp in gps], **_view_extra(scn)},
     )
 
 
-def _scene_dict(scn: Scenario) -> dict[str, object]:
+def _view_extra(scn: Scenario) -> dict[str, object]:
     from coop_tools.scene_stream import scene_geometry
+    from coop_tools.verdict import scenario_limits
 
-    return scene_geometry(scn).as_dict()
+    return {"scene": scene_geometry(scn).as_dict(), "limits": scenario_limits(scn)}
 
 
 def reject_node_kills(scn: Scenario) -> None:

@@ -94,7 +94,9 @@ def test_analyze_two_bags(tmp_path: Path, bags: dict[str, Path]) -> None:
     html = (tmp_path / "report.html").read_text()
     for text in (md, html):
         assert "synthetic / paper" in text and "synthetic / distributed" in text
-    assert "| tracking.pos_err_final_m |" in md
+    # the full metric table comes grouped by topic, after the verdict
+    assert "### tracking" in md and "| pos_err_final_m |" in md
+    assert md.index("## Verdict") < md.index("## All metrics")
     assert "(fig2_object_x.png)" in md
     # self-contained: every figure embedded, nothing linked
     assert html.count('src="data:image/png;base64,') == len(CAPTIONS)
