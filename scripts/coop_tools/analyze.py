@@ -2,8 +2,9 @@
 
 Reads BAG (and BAG_B, the comparison) with :func:`coop_tools.bag.read_bag`, then writes into DIR
 (default: BAG's parent folder + ``/analysis``): ``metrics.json`` of BAG (``metrics_b.json`` of
-BAG_B), the figures of :mod:`coop_tools.figures` and ``report.md`` / ``report.html``. Progress bars
-appear on a terminal only. Bad input (a missing path, not a bag, a missing topic) is a one-line
+BAG_B), the figures of :mod:`coop_tools.figures`, ``animation.gif`` of BAG
+(:mod:`coop_tools.animation`; ``--no-animation`` skips it, a bag recorded before the scene
+existed has none) and ``report.md`` / ``report.html``. Progress bars appear on a terminal only. Bad input (a missing path, not a bag, a missing topic) is a one-line
 error naming it, exit code 2; an output folder that cannot be written is exit code 1.
 """
 
@@ -13,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from coop_tools.animation import DEFAULT_FPS, DEFAULT_SPEED, AnimationError, render_animation
 from coop_tools.bag import BagError, read_bag
 from coop_tools.figures import make_figures
 from coop_tools.metrics import compute_metrics, write_metrics
@@ -25,6 +27,7 @@ PROG = "scripts/coop analyze"
 EXIT_BAD_INPUT = 2
 EXIT_OUTPUT_ERROR = 1
 OUT_DIR_NAME = "analysis"
+ANIMATION_FILE = "animation.gif"
 
 
 def default_out_dir(bag: Path) -> Path:
@@ -55,10 +58,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: BAG's parent/analysis)"
     )
+    parser.add_argument(
+        "--no-animation", action="store_true", help="skip animation.gif (the slowest part)"
+    )
+    parser.add_argument(
+        "--animation-fps", type=float, default=DEFAULT_FPS, help="frames per second of the GIF"
+    )
+    parser.add_argument(
+        "--animation-speed",
+        type=float,
+        default=DEFAULT_SPEED,
+        help="seconds of sim time per second of the GIF",
+    )
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help or a usage error (argparse printed it)
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    for option in ("animation_fps", "animation_speed"):
+        value = getattr(args, option)
+        if not (value > 0.0 and value < float("inf")):
+            name = "--" + option.replace("_", "-")
+            return _error(f"{name} must be a positive number, got {value}", EXIT_BAD_INPUT)
     bags: list[Path] = [args.bag] if args.bag_b is None else [args.bag, args.bag_b]
     for bag in bags:
         if not bag.exists():
@@ -85,12 +105,26 @@ def main(argv: list[str] | None = None) -> int:
             metric_paths.append(write_metrics(metrics[1], out / "metrics_b.json"))
         compare = series[1] if len(series) == 2 else None
         figures = make_figures(series[0], out, compare, progress=progress)
-        md, html = write_report(series, metrics, figures, out)
+        anim = None
+        if not args.no_animation:
+            try:
+                anim = render_animation(
+                    series[0],
+                    out / ANIMATION_FILE,
+                    fps=args.animation_fps,
+                    speed=args.animation_speed,
+                    progress=progress,
+                )
+            except AnimationError as exc:
+                print(f"{PROG}: animation skipped: {exc}", file=sys.stderr)
+        md, html = write_report(series, metrics, figures, out, animation=anim)
     except OSError as exc:
         return _error(f"cannot write into {out}: {exc}", EXIT_OUTPUT_ERROR)
 
     print(f"{PROG}: metrics: {', '.join(str(p) for p in metric_paths)}")
     print(f"{PROG}: figures: {len(figures)} PNG files in {out}")
+    if anim is not None:
+        print(f"{PROG}: animation: {anim}")
     print(f"{PROG}: report: {md}, {html}")
     return 0
 

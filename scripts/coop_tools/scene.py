@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from rosbags.typesys.store import Typestore
 from scipy.spatial.transform import Rotation
 
-from coop_tools.scene_geometry import SceneError, SceneGeometry, StepData
+from coop_tools.scene_geometry import SceneError, SceneGeometry, StepData, platform_poses
 
 __all__ = [
     "AXIS_LENGTH_M",
@@ -266,11 +266,10 @@ def scene_messages(geom: SceneGeometry, step: StepData, store: Typestore) -> tup
     transforms = [b.transform(_WORLD, _OBJECT, p_W, q_WO)]
     force = np.asarray(step.leg_force_N, dtype=np.float64)
     F_e = np.asarray(step.F_e_W, dtype=np.float64)
+    p_Gs, R_WPs, a_all = platform_poses(geom, p_W, R_WO)
     for i, name in enumerate(geom.platforms):
-        p_G = p_W + R_WO @ geom.grasp_O[i]
-        R_WP = R_WO @ geom.R_OG[i]
+        p_G, R_WP, a_k = p_Gs[i], R_WPs[i], a_all[i]  # grasp, platform frame, S joints
         b_k = geom.base_joints_W[i]
-        a_k = p_G + geom.platform_joints_P[i] @ R_WP.T  # S joint centres, world
         centre = geom.base_center_W[i]
         base_r = float(np.linalg.norm(b_k - centre, axis=1).max())
         top_r = float(np.linalg.norm(geom.platform_joints_P[i], axis=1).max())

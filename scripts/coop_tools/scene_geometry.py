@@ -21,6 +21,7 @@ __all__ = [
     "SceneGeometry",
     "StepData",
     "box_from_inertia",
+    "platform_poses",
     "scene_every",
 ]
 
@@ -198,3 +199,15 @@ def box_from_inertia(mass_kg: float, inertia_O: Any) -> tuple[F64, F64]:
 def scene_every(rate_hz: float, dt_s: float) -> int:
     """Steps between scene messages: the largest whole number giving at least ``rate_hz``."""
     return max(1, math.floor(1.0 / (rate_hz * dt_s) + 1e-9))
+
+
+def platform_poses(geom: SceneGeometry, p_W: F64, R_WO: F64) -> tuple[F64, F64, F64]:
+    """``(p_G (N,3), R_WP (N,3,3), a (N,6,3))``: grasp points, platform frames, S joint centres.
+
+    The rigid grasp: ``p_G = p + R r_i_b``, ``R_WP = R R_OG``; the S joints
+    ``a_k = p_G + R_WP p_k`` (the plant's inverse kinematics puts them there too).
+    """
+    p_G = p_W + geom.grasp_O @ R_WO.T
+    R_WP = np.einsum("ab,nbc->nac", R_WO, geom.R_OG)
+    a = p_G[:, None, :] + np.einsum("nab,nkb->nka", R_WP, geom.platform_joints_P)
+    return p_G, R_WP, a
