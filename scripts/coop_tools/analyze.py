@@ -4,8 +4,9 @@ Reads BAG (and BAG_B, the comparison) with :func:`coop_tools.bag.read_bag`, then
 (default: BAG's parent folder + ``/analysis``): ``metrics.json`` of BAG (``metrics_b.json`` of
 BAG_B), the figures of :mod:`coop_tools.figures`, ``animation.gif`` of BAG
 (:mod:`coop_tools.animation`; ``--no-animation`` skips it, a bag recorded before the scene
-existed has none) and ``report.md`` / ``report.html``. Progress bars appear on a terminal only. Bad input (a missing path, not a bag, a missing topic) is a one-line
-error naming it, exit code 2; an output folder that cannot be written is exit code 1.
+existed has none) and ``report.md`` / ``report.html``. Progress bars appear on a terminal only.
+Bad input (a missing path, not a bag, a missing topic, a non-positive animation option) is a
+one-line error naming it, exit code 2; an output folder that cannot be written is exit code 1.
 """
 
 from __future__ import annotations

@@ -14,25 +14,27 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any, cast
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Line3D, Poly3DCollection  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
-from PIL import Image  # noqa: E402
-from scipy.spatial.transform import Rotation  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.ticker import MaxNLocator
+from mpl_toolkits.mplot3d import Axes3D
+from mpl_toolkits.mplot3d.art3d import Line3D, Poly3DCollection
+from numpy.typing import NDArray
+from PIL import Image
+from scipy.spatial.transform import Rotation
+from tqdm import tqdm
 
-from coop_tools.scene import CYLINDER_FRACTION, leg_force_color  # noqa: E402
-from coop_tools.scene_geometry import SceneError, platform_poses  # noqa: E402
-from coop_tools.scene_stream import geometry_of  # noqa: E402
-from coop_tools.series import RunSeries  # noqa: E402
+from coop_tools.scene import CYLINDER_FRACTION, leg_force_color
+from coop_tools.scene_geometry import SceneError, platform_poses
+from coop_tools.scene_stream import geometry_of
+from coop_tools.series import RunSeries
 
-__all__ = ["AnimationError", "DEFAULT_FPS", "DEFAULT_SPEED", "render_animation"]
+__all__ = ["DEFAULT_FPS", "DEFAULT_SPEED", "AnimationError", "render_animation"]
 
 F64 = NDArray[np.float64]
 
@@ -62,7 +64,7 @@ def _palette(frame: NDArray[np.uint8], scale_N: float) -> Image.Image:
     Thin lines cover few pixels and would lose their colour in a palette of the frame alone.
     """
     forces = np.linspace(-scale_N, scale_N, 41)
-    swatch = [leg_force_color(float(f), scale_N) for f in forces]
+    swatch: list[tuple[float, ...]] = [leg_force_color(float(f), scale_N) for f in forces]
     swatch += [tuple(0.5 * (c + 1.0) for c in rgb) for rgb in swatch]
     swatch += [matplotlib.colors.to_rgb(c) for c in ("tab:green", "tab:orange", "black")]
     strip = (np.array(swatch) * 255.0).round().astype(np.uint8)
@@ -116,7 +118,7 @@ def render_animation(
     N = len(geom.platforms)
 
     fig = plt.figure(figsize=size_in, dpi=dpi)
-    ax = fig.add_axes((0.0, 0.02, 0.6, 0.9), projection="3d")
+    ax = cast(Axes3D, fig.add_axes((0.0, 0.02, 0.6, 0.9), projection="3d"))
     top = fig.add_axes((0.68, 0.14, 0.3, 0.7))  # top view of the CoM paths, zoomed in
     d_mm = geom.desired_path_W[:, :2] * 1e3
     top.plot(d_mm[:, 0], d_mm[:, 1], color="tab:green", linestyle="--", lw=1.0)
@@ -168,7 +170,7 @@ def render_animation(
     show = sys.stderr.isatty() if progress is None else progress
     try:
         for k in tqdm(steps.tolist(), desc="animation", unit="frame", disable=not show):
-            p_G, R_WP, a = platform_poses(geom, p_W[k], R_WO[k])
+            _, _, a = platform_poses(geom, p_W[k], R_WO[k])
             corners = _box_corners(p_W[k], R_WO[k] @ geom.R_O_box, geom.box_size_O)
             box.set_verts([corners[list(f)] for f in _CUBE_FACES])
             trail = p_W[: k + 1 : max(1, (k + 1) // 400)]
@@ -193,10 +195,13 @@ def render_animation(
                 f"legs: red push, blue pull (full at {geom.force_peak_N.max():g} N)"
             )
             fig.canvas.draw()
-            rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]
+            canvas: Any = fig.canvas
+            pixels = np.asarray(canvas.buffer_rgba())[..., :3].copy()
             if palette is None:
-                palette = _palette(rgb, float(geom.force_peak_N.max()))
-            frames.append(Image.fromarray(rgb).quantize(palette=palette, dither=Image.Dither.NONE))
+                palette = _palette(pixels, float(geom.force_peak_N.max()))
+            frames.append(
+                Image.fromarray(pixels).quantize(palette=palette, dither=Image.Dither.NONE)
+            )
     finally:
         plt.close(fig)
     out = Path(path)
