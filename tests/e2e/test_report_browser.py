@@ -30,10 +30,12 @@ CHECKER = """<script>
 window.__coop = {errors: []};
 window.addEventListener('error', function (e) {
   var t = e.target;
-  window.__coop.errors.push(t && t.tagName ? 'resource ' + t.tagName + ' failed' : String(e.message));
+  window.__coop.errors.push(
+    t && t.tagName ? 'resource ' + t.tagName + ' failed' : String(e.message));
 }, true);
-var _ce = console.error;
-console.error = function () { window.__coop.errors.push('console.error: ' + [].join.call(arguments, ' ')); };
+console.error = function () {
+  window.__coop.errors.push('console.error: ' + [].join.call(arguments, ' '));
+};
 window.addEventListener('load', function () {
   var imgs = [].slice.call(document.images);
   var broken = imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); })
