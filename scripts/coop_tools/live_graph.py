@@ -9,6 +9,7 @@ are dotted paths with optional indices: ``pose.position.x``, ``markers[0].ns``, 
 from __future__ import annotations
 
 import importlib
+import math
 import re
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -196,11 +197,24 @@ def stamp_s(msg: Any) -> float | None:
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
+def _float(x: float) -> str:
+    """Shortest exact text of ``x`` that YAML reads as a float (``1.0e-17``, ``.inf``, ``.nan``)."""
+    if math.isnan(x):
+        return ".nan"
+    if math.isinf(x):
+        return ".inf" if x > 0 else "-.inf"
+    text = repr(x)
+    mantissa, e, exponent = text.partition("e")
+    if e and "." not in mantissa:
+        text = f"{mantissa}.0e{exponent}"
+    return text
+
+
 def _scalar(value: Any) -> str:
     if isinstance(value, str):
         return repr(value)
     if isinstance(value, float | np.floating):
-        return repr(float(value))
+        return _float(float(value))
     if isinstance(value, bool | np.bool_):
         return "true" if value else "false"
     return str(value)
