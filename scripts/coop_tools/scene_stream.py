@@ -109,10 +109,11 @@ def geometry_of(info: RunInfo) -> SceneGeometry | None:
 def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]]:
     """Scene messages of a recorded run, by step: ``{k: [(topic, type, build(k)), ...]}``.
 
-    Empty for a run without scene geometry (an old bag's RunInfo) or without steps.
+    Empty for a run without scene geometry (an old bag's RunInfo) or without steps; steps with
+    a non-finite value (the last steps of a run that ended in FAULT) are left out.
 
     Raises:
-        SceneError: the geometry is malformed or a step's data is not finite.
+        SceneError: the geometry is malformed.
     """
     geom = geometry_of(series.info)
     K = series.n_steps
@@ -121,6 +122,14 @@ def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]
     every = scene_every(geom.rate_hz, series.info.dt_s)
     steps = sorted({*range(0, K, every), K - 1})
     p_W = np.asarray(series.p_W, dtype=np.float64)
+    finite = (
+        np.isfinite(p_W).all(axis=1)
+        & np.isfinite(series.q_WO).all(axis=1)
+        & np.isfinite(series.leg_force).all(axis=(1, 2))
+        & np.isfinite(series.F_e).all(axis=(1, 2))
+    )
+    # a step with a non-finite value (a run that ended in FAULT) has no scene
+    steps = [k for k in steps if finite[k]]
     ks = np.asarray(steps)
     cache: dict[int, tuple[Any, Any]] = {}
 
@@ -147,7 +156,7 @@ def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]
             (TF, TF_TYPE, lambda k: messages(k)[1]),
         ]
     static = static_transforms(geom, store)
-    plan[0].insert(0, (TF_STATIC, TF_TYPE, lambda k: static))
+    plan.setdefault(0, []).insert(0, (TF_STATIC, TF_TYPE, lambda k: static))
     return plan
 
 
@@ -190,8 +199,7 @@ class SceneStream:
     def feed(self, topic: str, data: bytes) -> list[tuple[str, int, bytes]]:
         """Serialized scene messages completed by this message (usually none).
 
-        Raises:
-            SceneError: a step's data is not finite.
+        A step whose data is not finite gives none.
         """
         if topic not in self._wanted:
             return []
@@ -228,14 +236,17 @@ class SceneStream:
             F_e = F_e[[order.index(f) for f in frames]]
         pos, o = state.pose.position, state.pose.orientation
         p_W = [pos.x, pos.y, pos.z]
+        q_WO = [o.x, o.y, o.z, o.w]
+        if F_e.size != 6 * n or not np.isfinite([*p_W, *q_WO, *forces.ravel(), *F_e.ravel()]).all():
+            return []  # a non-finite value (the run is ending in FAULT): no scene for this step
         self._trail.append(p_W)
         del self._trail[:-TRAIL_MAX]
         step = StepData(
             t_s=k * self.dt_ns / _NS_PER_S,
             p_W=np.array(p_W),
-            q_WO=np.array([o.x, o.y, o.z, o.w]),
+            q_WO=np.array(q_WO),
             leg_force_N=forces,
-            F_e_W=F_e.reshape(n, 6) if F_e.size == 6 * n else np.full((n, 6), np.nan),
+            F_e_W=F_e.reshape(n, 6),
             path_W=np.array(self._trail),
         )
         markers, tf = scene_messages(self.geom, step, self.store)

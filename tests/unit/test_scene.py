@@ -163,3 +163,23 @@ def test_geometry_round_trips_and_rejects_bad_input(paper_bags: dict[str, Path])
         SceneGeometry.from_dict(raw)
     with pytest.raises(SceneError, match="missing keys"):
         SceneGeometry.from_dict({"platforms": []})
+
+
+def test_non_finite_steps_have_no_scene_and_the_bag_is_written(tmp_path: Path) -> None:
+    scn = load_scenario("paper").with_overrides(duration_s=0.1)
+    series, _ = simulate(scn)
+    series.F_e[-1, 0, 2] = np.nan  # as the last step of a run that ended in FAULT
+    bag.write_bag(series, tmp_path / "bag", final_state="FAULT", final_message="non-finite")
+    counts = bag.message_counts(tmp_path / "bag")
+    assert counts["/scene"] == counts["/tf"] == 3  # steps 0, 33, 66 (99 is left out)
+    assert counts["/tf_static"] == 1
+    stream = SceneStream(series.info, bag.make_typestore())
+    with Reader(tmp_path / "bag") as reader:
+        out = [
+            item
+            for conn, _, raw in reader.messages()
+            if conn.topic not in ("/scene", "/tf", "/tf_static")
+            for item in stream.feed(conn.topic, bytes(raw))
+        ]
+    assert sorted({t for t, _, _ in out}) == ["/scene", "/tf", "/tf_static"]
+    assert len([1 for t, _, _ in out if t == "/scene"]) == 3
