@@ -20,6 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from coop_stewart_sim.scenario import Scenario
 from rosbags.typesys.store import Typestore
 
@@ -122,7 +123,7 @@ def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]
     every = scene_every(geom.rate_hz, series.info.dt_s)
     steps = sorted({*range(0, K, every), K - 1})
     p_W = np.asarray(series.p_W, dtype=np.float64)
-    finite = (
+    finite: NDArray[np.bool_] = (
         np.isfinite(p_W).all(axis=1)
         & np.isfinite(series.q_WO).all(axis=1)
         & np.isfinite(series.leg_force).all(axis=(1, 2))
