@@ -20,7 +20,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from coop_stewart_sim.scenario import Scenario
 from rosbags.typesys.store import Typestore
 
@@ -123,11 +122,12 @@ def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]
     every = scene_every(geom.rate_hz, series.info.dt_s)
     steps = sorted({*range(0, K, every), K - 1})
     p_W = np.asarray(series.p_W, dtype=np.float64)
-    finite: NDArray[np.bool_] = (
+    finite = np.asarray(
         np.isfinite(p_W).all(axis=1)
         & np.isfinite(series.q_WO).all(axis=1)
         & np.isfinite(series.leg_force).all(axis=(1, 2))
-        & np.isfinite(series.F_e).all(axis=(1, 2))
+        & np.isfinite(series.F_e).all(axis=(1, 2)),
+        dtype=np.bool_,
     )
     # a step with a non-finite value (a run that ended in FAULT) has no scene
     steps = [k for k in steps if finite[k]]
