@@ -43,6 +43,12 @@ __all__ = ["EXIT_BAD_INPUT", "main"]
 EXIT_BAD_INPUT = 2
 DEFAULT_TIMEOUT_S = 10.0
 _REPORT_PERIOD_S = 1.0
+DESCRIPTIONS = {
+    "topics": "List the topics of the ROS graph with their types and publishing nodes.",
+    "echo": "Print a topic's messages as YAML-like text (as ros2 topic echo).",
+    "hz": "Message rate of a topic, per wall second and per second of sim time.",
+    "plot": "Plot numeric fields of a topic over time (a window, or a PNG with --out).",
+}
 
 
 def _topics(args: argparse.Namespace) -> int:
@@ -179,7 +185,7 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _parser(tool: str) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=f"scripts/coop {tool}", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog=f"scripts/coop {tool}", description=DESCRIPTIONS[tool])
     if tool == "topics":
         ap.add_argument("--wait", type=float, default=2.0, help="discovery time (s)")
         return ap
