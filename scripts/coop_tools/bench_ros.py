@@ -172,9 +172,12 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
     """Multi-process run of the paper scenario (``duration_s`` simulated) plus the hop floor.
 
     Keys: ``real_time_factor``, ``steps_per_s``, ``hop_rtt_ms_median``, ``hop_rtt_ms_p99``,
-    ``latency_ms`` (per-step breakdown), ``node_compute_ms``, ``duration_s``, ``steps``.
+    ``latency_ms`` (per-step breakdown), ``node_compute_ms``, ``duration_s``, ``steps``, and the
+    yardstick of the same graph without math (:mod:`coop_tools.skeleton`, raw recorder on):
+    ``skeleton_steps_per_s`` (one process per node), ``skeleton_steps_per_s_composed`` (all in
+    one process on one executor) and ``ratio_to_skeleton`` (this run's steps/s over the first).
     """
-    from coop_tools import launcher
+    from coop_tools import launcher, skeleton
     from coop_tools.workspace import coop_environment
 
     env = coop_environment()
@@ -194,6 +197,9 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
         steps = res.series.n_steps
         dt = res.series.info.dt_s
         br = latency_breakdown(out / "timing", list(res.series.info.platforms))
+    platforms = list(res.series.info.platforms)
+    bare = skeleton.run_processes(platforms, steps, record=True, env=env)
+    bare_composed = skeleton.run_composed(platforms, steps, record=True, env=env)
     return {
         "scenario": "paper",
         "duration_s": steps * dt,
@@ -206,6 +212,9 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
         "hop_rtt_ms_p99": hop["p99"],
         "latency_ms": br["median_ms"],
         "node_compute_ms": br["node_compute_median_ms"],
+        "skeleton_steps_per_s": bare["steps_per_s"],
+        "skeleton_steps_per_s_composed": bare_composed["steps_per_s"],
+        "ratio_to_skeleton": steps / res.loop_wall_s / bare["steps_per_s"],
     }
 
 

@@ -1,0 +1,302 @@
+"""The bare lockstep of a run's graph: the same nodes, topics and message types, no math.
+
+The yardstick of the multi-process speed (issue "Faster than real time at 1 kHz"): each node of
+:func:`coop_stewart_sim.nodes.graph.wiring` becomes a :class:`SkeletonNode` that subscribes to its
+per-step inputs and, once all of step k are in, publishes its per-step outputs of step k with the
+message types of :func:`coop_stewart_sim.topics.run_topics` and their sizes (6N leg forces, a
+36-entry apparent inertia, ...); ``object_world`` is the clock: it publishes ``/clock`` and its
+outputs of step k, and starts step k + 1 when every contribution of step k is in. Every node runs
+on sim time (subscribed to ``/clock``), as the real nodes do; ``/diagnostics`` goes out every
+100 steps, as the monitors send it. Optionally a raw recorder subscribes (serialized, no
+deserialisation) to every topic and drops what it gets (the bag's writing cost is not in it).
+
+Two deployments: one process per node (:func:`run_processes`) or all nodes in one process on
+one EventsExecutor (:func:`run_composed`). Because the skeleton is derived from the graph's
+wiring, a change of topology (fewer hops) changes the yardstick with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from typing import Any
+
+__all__ = ["main", "make_node", "run_composed", "run_processes"]
+
+#: Wall-clock deadline (s) for discovery: every expected publisher and subscription matched.
+DISCOVERY_S = 30.0
+#: Wall-clock deadline (s) for the whole loop, per step (generous: a 2-core machine under load).
+PER_STEP_S = 0.05
+DIAGNOSTICS_EVERY = 100
+CLOCK_NODE = "object_world"
+
+
+def get_message(msgtype: str) -> Any:
+    """The rclpy message class of ``pkg/msg/Type``."""
+    from coop_tools.replay import message_class
+
+    return message_class(msgtype)
+
+
+def _message(msgtype: str, n_platforms: int, topic: str) -> Any:
+    """A message of ``msgtype`` with the sizes the real nodes publish (values zero)."""
+    msg = get_message(msgtype)()
+    n_legs = 6 if topic.endswith("/command") else 6 * n_platforms
+    if msgtype.endswith("/LegForces"):
+        msg.force = [0.0] * n_legs
+        msg.saturated = [False] * n_legs
+    elif msgtype.endswith("/ContactWrenches"):
+        from geometry_msgs.msg import Wrench
+
+        msg.wrench = [Wrench() for _ in range(n_platforms)]
+        msg.frame_id = ["world"] * n_platforms
+    elif msgtype.endswith("/ControllerState"):
+        msg.names = [f"x{i}" for i in range(6)]
+        msg.reference = msg.feedback = msg.error = msg.output = [0.0] * 6
+    elif msgtype.endswith("/JointState"):
+        msg.name = [f"leg{k}" for k in range(1, 7)]
+        msg.position = msg.velocity = msg.effort = [0.0] * 6
+    return msg
+
+
+def _drop(_data: bytes) -> None:
+    """A raw subscription's callback that keeps nothing."""
+
+
+def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) -> Any:
+    """The rclpy node of role ``name`` (a lockstep node of the graph, or ``recorder``)."""
+    from coop_stewart_sim.nodes import graph
+    from coop_stewart_sim.nodes.lockstep import step_qos
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from coop_stewart_sim import topics as tp
+
+    wiring = graph.wiring(platforms)
+    types = tp.run_topics(platforms)
+    n = len(platforms)
+
+    class _Skeleton(Node):
+        def __init__(self) -> None:
+            sim_time = Parameter("use_sim_time", value=True)  # type: ignore[no-untyped-call]
+            super().__init__(name, parameter_overrides=[sim_time])
+            self.steps_done = 0
+            self.t_first = self.t_last = 0.0
+            self.done = False
+            mine = wiring[name] if name != graph.RECORDER else graph.Wiring((), ())
+            self.inputs = set(mine.subscribes)
+            self.got: dict[int, set[str]] = defaultdict(set)
+            self.out = {
+                t: (
+                    self.create_publisher(get_message(types[t]), t, step_qos()),
+                    _message(types[t], n, t),
+                )
+                for t in mine.publishes
+            }
+            for t in mine.subscribes:
+                self.create_subscription(get_message(types[t]), t, self._handler(t), step_qos())
+            if name == graph.RECORDER:  # raw: what rosbag2 does before it writes
+                for t, ty in types.items():
+                    cb = self._on_clock_raw if t == tp.CLOCK else _drop
+                    self.create_subscription(get_message(ty), t, cb, step_qos(), raw=True)
+
+        def _handler(self, topic: str) -> Callable[[Any], None]:
+            return lambda msg: self._on(topic, msg)
+
+        def _on_clock_raw(self, _data: bytes) -> None:
+            self.steps_done += 1
+            self.done = self.steps_done >= steps
+
+        def expected_matched(self) -> bool:
+            for t in types:
+                if t == tp.RUN_STATUS:
+                    continue
+                pubs = graph.expected_publishers(wiring, t)
+                subs = graph.expected_subscribers(wiring, t, record=record) if pubs else 0
+                if self.count_publishers(t) < pubs or self.count_subscribers(t) < subs:
+                    return False
+            return True
+
+        def publish_step(self, k: int) -> None:
+            stamp_ns = k * 1_000_000
+            for t, (pub, msg) in self.out.items():
+                if t == tp.DIAGNOSTICS and k % DIAGNOSTICS_EVERY:
+                    continue
+                if hasattr(msg, "step"):
+                    msg.step = k
+                if hasattr(msg, "header"):
+                    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+                if t == tp.CLOCK:
+                    msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
+                pub.publish(msg)
+
+        def _on(self, topic: str, msg: Any) -> None:
+            k = int(msg.step)
+            self.got[k].add(topic)
+            if self.got[k] != self.inputs:
+                return
+            del self.got[k]
+            self.steps_done = k + 1
+            if name == CLOCK_NODE:
+                self.t_last = time.perf_counter()
+                if k + 1 >= steps:
+                    self.done = True
+                else:
+                    self.publish_step(k + 1)
+                return
+            self.publish_step(k)
+            self.done = k + 1 >= steps
+
+        def start(self) -> None:
+            self.t_first = time.perf_counter()
+            self.publish_step(0)
+
+    return _Skeleton()
+
+
+def _spin(nodes: list[Any], steps: int) -> dict[str, Any]:
+    from coop_stewart_sim.nodes.lockstep import make_executor
+
+    ex = make_executor()
+    for node in nodes:
+        ex.add_node(node)
+    clock = next((nd for nd in nodes if nd.get_name() == CLOCK_NODE), None)
+    deadline = time.monotonic() + DISCOVERY_S
+    if clock is not None:
+        while not clock.expected_matched():
+            ex.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise TimeoutError("skeleton: the graph did not match within the deadline")
+        settle = time.monotonic() + 1.0  # let every reader match its writers too
+        while time.monotonic() < settle:
+            ex.spin_once(timeout_sec=0.05)
+        clock.start()
+    deadline = time.monotonic() + DISCOVERY_S + PER_STEP_S * steps
+    while not all(nd.done for nd in nodes):
+        ex.spin_once(timeout_sec=0.1)
+        if time.monotonic() > deadline:
+            break
+    out: dict[str, Any] = {"steps": {nd.get_name(): nd.steps_done for nd in nodes}}
+    if clock is not None and clock.steps_done:
+        wall = clock.t_last - clock.t_first
+        out.update(wall_s=wall, steps_per_s=clock.steps_done / wall if wall > 0 else None)
+    return out
+
+
+def _run_in_process(names: list[str], platforms: list[str], steps: int, record: bool) -> int:
+    import rclpy
+    from rclpy.utilities import try_shutdown
+
+    rclpy.init()
+    nodes: list[Any] = []
+    try:
+        nodes = [make_node(nm, platforms, steps, record=record) for nm in names]
+        result = _spin(nodes, steps)
+        print(json.dumps(result), flush=True)
+        return 0 if all(v >= steps for v in result["steps"].values()) else 1
+    finally:
+        for nd in nodes:
+            nd.destroy_node()
+        try_shutdown()
+
+
+def _names(platforms: Sequence[str], record: bool) -> list[str]:
+    from coop_stewart_sim.nodes import graph
+
+    return [*graph.lockstep_nodes(platforms), *(["recorder"] if record else [])]
+
+
+def _cmd(names: list[str], platforms: Sequence[str], steps: int, record: bool) -> list[str]:
+    return [
+        sys.executable, "-m", "coop_tools.skeleton", "--node", ",".join(names),
+        "--platforms", ",".join(platforms), "--steps", str(steps),
+        *(["--record"] if record else []),
+    ]  # fmt: skip
+
+
+def _check_env(env: dict[str, str]) -> None:
+    if not env.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        raise RuntimeError("skeleton: ROS_AUTOMATIC_DISCOVERY_RANGE must be set (LOCALHOST)")
+
+
+def run_composed(
+    platforms: Sequence[str], steps: int, *, record: bool, env: dict[str, str]
+) -> dict[str, Any]:
+    """Every node (and the raw recorder) in one process on one EventsExecutor."""
+    _check_env(env)
+    names = _names(platforms, record)
+    timeout = DISCOVERY_S * 2 + PER_STEP_S * steps + 30
+    done = subprocess.run(
+        _cmd(names, platforms, steps, record),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+    if done.returncode != 0:
+        raise RuntimeError(f"skeleton (composed) failed: {done.stdout[-500:]}{done.stderr[-1500:]}")
+    return dict(json.loads(done.stdout.strip().splitlines()[-1]))
+
+
+def run_processes(
+    platforms: Sequence[str], steps: int, *, record: bool, env: dict[str, str]
+) -> dict[str, Any]:
+    """One process per node, as the launcher starts them; the clock node reports."""
+    _check_env(env)
+    names = _names(platforms, record)
+    others = [
+        subprocess.Popen(
+            _cmd([nm], platforms, steps, record),
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
+        for nm in names
+        if nm != CLOCK_NODE
+    ]
+    timeout = DISCOVERY_S * 2 + PER_STEP_S * steps + 30
+    try:
+        clock = subprocess.run(
+            _cmd([CLOCK_NODE], platforms, steps, record),
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
+    finally:
+        for p in others:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+    if clock.returncode != 0:
+        raise RuntimeError(f"skeleton (processes) failed: {clock.stderr[-1500:]}")
+    result = dict(json.loads(clock.stdout.strip().splitlines()[-1]))
+    result["exit_codes"] = {nm: p.returncode for nm, p in zip(names[1:], others, strict=True)}
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="coop_tools.skeleton", description=__doc__)
+    ap.add_argument("--node", required=True, help="comma-separated node names for this process")
+    ap.add_argument("--platforms", default="platform1,platform2")
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--record", action="store_true")
+    args = ap.parse_args(argv)
+    if not os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        print("skeleton: ROS_AUTOMATIC_DISCOVERY_RANGE is not set", file=sys.stderr)
+        return 2
+    return _run_in_process(args.node.split(","), args.platforms.split(","), args.steps, args.record)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
