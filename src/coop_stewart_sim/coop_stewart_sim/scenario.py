@@ -289,6 +289,13 @@ class MonitorsConfig(_Strict):
     non_finite: NonFiniteMonitorConfig = NonFiniteMonitorConfig()
 
 
+class VisualizationConfig(_Strict):
+    """What a run shows besides its data (``/scene``, ``/tf``: coop_tools.scene)."""
+
+    #: /scene and /tf messages per second of sim time (Hz)
+    scene_rate_hz: Annotated[float, Field(ge=1.0, le=1e4)] = 30.0
+
+
 # --------------------------------------------------------------------------------------------
 # fault injection (coop_stewart_sim.model.faults): one single-key mapping per fault
 # --------------------------------------------------------------------------------------------
@@ -415,6 +422,7 @@ class Scenario(_Strict):
     control: ControlConfig
     monitors: MonitorsConfig = MonitorsConfig()
     faults: tuple[FaultEntry, ...] = ()
+    visualization: VisualizationConfig = VisualizationConfig()
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
