@@ -4,7 +4,9 @@ Reads BAG (and BAG_B, the comparison) with :func:`coop_tools.bag.read_bag`, then
 (default: BAG's parent folder + ``/analysis``): ``metrics.json`` of BAG (``metrics_b.json`` of
 BAG_B), the figures of :mod:`coop_tools.figures` and ``report.md`` / ``report.html``. Progress bars
 appear on a terminal only. Bad input (a missing path, not a bag, a missing topic) is a one-line
-error naming it, exit code 2; an output folder that cannot be written is exit code 1.
+error naming it, exit code 2; so is an output folder that is a file, cannot be created, is in
+use, or exists with files not made by ``scripts/coop`` (``--force`` writes into it anyway;
+see :mod:`coop_tools.outdir`). A write that fails midway (disk full) is exit code 1.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from coop_tools import outdir
 from coop_tools.bag import BagError, read_bag
 from coop_tools.figures import make_figures
 from coop_tools.metrics import compute_metrics, write_metrics
@@ -55,6 +58,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: BAG's parent/analysis)"
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an existing folder not made by scripts/coop (files of the same names "
+        "are overwritten)",
+    )
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help or a usage error (argparse printed it)
@@ -73,13 +82,28 @@ def main(argv: list[str] | None = None) -> int:
             run = read_bag(bag, progress=progress)
             metrics.append(compute_metrics(run, wall_s=_wall_s(run)))
         except BagError as exc:
-            return _error(str(exc), EXIT_BAD_INPUT)
+            hint = ""
+            if str(exc).startswith("not a readable"):
+                hint = (
+                    f"; a bag whose recorder was killed (no metadata.yaml, or a cut mcap) is "
+                    f"rewritten as a complete one by scripts/coop recover {bag}"
+                )
+            return _error(f"{exc}{hint}", EXIT_BAD_INPUT)
         except ValueError as exc:  # data a bag can hold but no metric can use (zero quaternion)
             return _error(f"{bag}: {exc}", EXIT_BAD_INPUT)
         series.append(run)
 
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        claimed = outdir.claim(
+            out,
+            command="scripts/coop analyze",
+            run_id=outdir.new_run_id(),
+            force=args.force,
+            protect=bags,
+        )
+    except outdir.OutputError as exc:
+        return _error(str(exc), EXIT_BAD_INPUT)
+    try:
         metric_paths = [write_metrics(metrics[0], out / "metrics.json")]
         if len(metrics) == 2:
             metric_paths.append(write_metrics(metrics[1], out / "metrics_b.json"))
@@ -87,7 +111,11 @@ def main(argv: list[str] | None = None) -> int:
         figures = make_figures(series[0], out, compare, progress=progress)
         md, html = write_report(series, metrics, figures, out)
     except OSError as exc:
-        return _error(f"cannot write into {out}: {exc}", EXIT_OUTPUT_ERROR)
+        return _error(
+            f"cannot write into {out}: {outdir.describe_os_error(exc)}", EXIT_OUTPUT_ERROR
+        )
+    finally:
+        claimed.release()
 
     print(f"{PROG}: metrics: {', '.join(str(p) for p in metric_paths)}")
     print(f"{PROG}: figures: {len(figures)} PNG files in {out}")

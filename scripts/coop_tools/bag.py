@@ -32,7 +32,9 @@ data for people and tools that echo or plot them; :func:`read_bag` does not need
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import errno
 import functools
 import json
 import math
@@ -53,7 +55,14 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
+from rosbags.rosbag2 import (
+    CompressionFormat,
+    CompressionMode,
+    Reader,
+    ReaderError,
+    StoragePlugin,
+    Writer,
+)
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -78,10 +87,12 @@ __all__ = [
     "STORAGE_PLUGINS",
     "STROKE_MARGIN_WARN_M",
     "BagError",
+    "BagWriteError",
     "grasp_rotations",
     "iter_topic",
     "make_typestore",
     "message_counts",
+    "open_writer",
     "read_bag",
     "run_info_from_json",
     "run_info_json",
@@ -124,6 +135,35 @@ class BagError(ValueError):
 
     The message names the path or the topic (and the step) that is wrong.
     """
+
+
+class BagWriteError(OSError):
+    """Writing a bag failed (disk full, I/O error); the message names the folder and what was
+    saved (steps written and whether the file on disk is recoverable with ``scripts/coop
+    recover``). ``steps_written`` is the number of steps handed to the writer before it failed.
+    """
+
+    def __init__(self, message: str, *, steps_written: int = 0) -> None:
+        super().__init__(message)
+        self.steps_written = steps_written
+
+
+def open_writer(path: Path, storage: str) -> Writer:
+    """An open rosbags Writer at the new directory ``path``: mcap with zstd chunk compression
+    (what rosbag2's ``zstd_fast`` mcap preset writes; rosbags, mcap and ``ros2 bag`` read it),
+    sqlite3 uncompressed (rosbags has no storage-side compression for it).
+
+    Raises:
+        ValueError: unknown ``storage``.
+        OSError: ``path`` cannot be created (it exists, no space, no permission).
+    """
+    if storage not in STORAGE_PLUGINS:
+        raise ValueError(f"storage {storage!r} is not one of {sorted(STORAGE_PLUGINS)}")
+    writer = Writer(path, version=ROSBAG2_VERSION, storage_plugin=STORAGE_PLUGINS[storage])
+    if storage == "mcap":
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    writer.open()
+    return writer
 
 
 def _qos(durability: QosDurability, depth: int) -> Qos:
@@ -356,6 +396,8 @@ def write_bag(
 
     Raises:
         FileExistsError: ``path`` exists.
+        BagWriteError: the disk is full or another I/O error while writing; what reached the
+            disk is left in place for ``scripts/coop recover``.
         ValueError: unknown ``storage`` or ``final_state``; an array of ``series`` has the
             wrong shape, a quaternion is zero, ``RunInfo.extra['R_OG']`` is not a rotation.
     """
@@ -373,8 +415,13 @@ def write_bag(
         plan = _message_plan(series, store, final_state, final_message)
     else:
         plan = _empty_run_plan(series, store, final_state, final_message)
-    writer = Writer(path, version=ROSBAG2_VERSION, storage_plugin=STORAGE_PLUGINS[storage])
-    writer.open()
+    try:
+        writer = open_writer(path, storage)
+    except OSError as exc:
+        raise BagWriteError(
+            f"cannot create the bag {path}: {_os_reason(exc)}; nothing was saved"
+        ) from None
+    steps_done = 0
     try:
         conns: dict[str, Connection] = {}
         all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
@@ -396,12 +443,29 @@ def write_bag(
                 write(conn, stamp_ns, serialize(build(k), msgtype))
             for topic, msgtype, build in plan.after(k):
                 write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+            steps_done = k + 1
+        writer.close()
+    except OSError as exc:
+        # Disk full or an I/O error: keep what reached the disk (recoverable), say so.
+        with contextlib.suppress(OSError):
+            writer.abort()
+        raise BagWriteError(
+            f"cannot write the bag {path}: {_os_reason(exc)}; {steps_done} of {series.n_steps} "
+            f"steps were handed to the writer, what reached the disk is recoverable with "
+            f"scripts/coop recover {path}",
+            steps_written=steps_done,
+        ) from None
     except BaseException:
         writer.abort()
         shutil.rmtree(path, ignore_errors=True)  # a bag without metadata is no bag
         raise
-    writer.close()
     return path
+
+
+def _os_reason(exc: OSError) -> str:
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "disk full (no space left on the device)"
+    return exc.strerror or str(exc)
 
 
 Builder = Callable[[int], object]

@@ -23,7 +23,6 @@ import importlib.util
 import math
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -41,11 +40,12 @@ from coop_stewart_sim.nodes.graph import (
     lockstep_nodes,
     role_of,
 )
-from coop_stewart_sim.scenario import ScenarioError, load_scenario, resolve_scenario_path
+from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
 
 from coop_tools.workspace import ROOT, coop_environment, venv_python
 
 __all__ = [
+    "DomainBusyError",
     "LaunchError",
     "NodeCommand",
     "RunOptions",
@@ -105,6 +105,32 @@ class LaunchError(ValueError):
     """The run cannot start: an unknown node name or parameter, a value out of its range."""
 
 
+class DomainBusyError(RuntimeError):
+    """Another run (or any ROS 2 node) already uses the run's ROS_DOMAIN_ID."""
+
+
+#: Outputs of a run folder that a new run into the same folder replaces.
+RUN_OUTPUTS = ("bag", "logs", "figures", "metrics.json", "report.md", "report.html")
+#: The parent-death signal every child gets (prctl PR_SET_PDEATHSIG): SIGTERM stops a node as
+#: SIGTERM to it does (the recorder drains and closes the bag), whatever killed the launcher.
+PARENT_DEATH_SIGNAL = signal.SIGTERM
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int) -> Callable[[], None]:
+    """``preexec_fn`` of every child: the kernel sends it SIGTERM when the launcher dies."""
+
+    def set_pdeathsig() -> None:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(PARENT_DEATH_SIGNAL), 0, 0, 0)
+        if os.getppid() != parent:  # the launcher died before prctl took effect
+            os._exit(EXIT_FAILED)
+
+    return set_pdeathsig
+
+
 @dataclass(frozen=True)
 class RunOptions:
     scenario: str = "paper"
@@ -120,6 +146,12 @@ class RunOptions:
     wait_for: tuple[str, ...] = ()
     timing_dir: Path | None = None
     report: bool = True
+    #: write into an existing folder not made by scripts/coop (only our entries are replaced)
+    force: bool = False
+    #: start even when the estimated bag or memory exceeds what is free
+    ignore_limits: bool = False
+    #: look at the graph before starting: refuse when another run uses the domain
+    check_domain: bool = True
 
 
 @dataclass(frozen=True)
@@ -351,35 +383,74 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     """
     import coop_stewart_control.build as build
 
+    from coop_tools import outdir, preflight
+
     scenario_file = resolve_scenario_path(opts.scenario).resolve()
     scn = load_scenario(scenario_file)
     if opts.duration_s is not None:
         scn = scn.with_overrides(duration_s=opts.duration_s)
+    preflight.check_steps(scn)
     law = opts.law or scn.control.law
     build.check_scenario(scn)
     platforms = [p.name for p in scn.platforms]
     if opts.only is not None:
         parse_only(",".join(opts.only), platforms)
     kills = kill_steps(scn, platforms)
-    out = opts.out or Path("runs") / f"run-{scn.name}-{law}"
+    run_id = outdir.new_run_id()
+    out = opts.out or outdir.default_out("run", scn.name, law, run_id)
     bag_path = out / "bag"
     commands = build_commands(
         opts, scenario_file, platforms, bag_path, str(venv_python()), kills=kills
     )
     if not commands:
         raise LaunchError("--only: nothing to start")
-    out.mkdir(parents=True, exist_ok=True)
+    started_recorder = any(c.role == RECORDER for c in commands)
+    outdir.check_target(out)
+    est = preflight.estimate(scn, storage=opts.storage, record=started_recorder)
+    preflight.check_resources(
+        est, out, ignore_limits=opts.ignore_limits, echo=echo, prog="coop run"
+    )
+    env = coop_environment()
+    if opts.check_domain and opts.only is None:
+        _check_domain_free(int(env["ROS_DOMAIN_ID"]), env)
+    claimed = outdir.claim(
+        out,
+        command="scripts/coop run",
+        run_id=run_id,
+        replace=RUN_OUTPUTS,
+        force=opts.force,
+        protect=(scenario_file,),
+    )
+    try:
+        if opts.out is None:
+            outdir.update_latest(out, out.with_name(f"run-{scn.name}-{law}-latest"))
+        return _run_claimed(opts, scn, law, out, bag_path, commands, kills, env, run_id, echo)
+    finally:
+        claimed.release()
+
+
+def _run_claimed(
+    opts: RunOptions,
+    scn: Any,
+    law: str,
+    out: Path,
+    bag_path: Path,
+    commands: Sequence[NodeCommand],
+    kills: Mapping[str, int],
+    env: dict[str, str],
+    run_id: str,
+    echo: Callable[[str], None],
+) -> RunResult:
+    platforms = [p.name for p in scn.platforms]
+    started_recorder = any(c.role == RECORDER for c in commands)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
-    started_recorder = any(c.role == RECORDER for c in commands)
-    if started_recorder and bag_path.exists():
-        shutil.rmtree(bag_path)
-    env = coop_environment()
     env["ROS_LOG_DIR"] = str(logs / "ros")
+    env["COOP_RUN_ID"] = run_id
     echo(
         f"coop run: {scn.name} / {law}: {scn.steps} steps of {scn.dt_s * 1e3:g} ms, "
         f"{len(platforms)} platforms; ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
-        f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+        f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; run {run_id} in {out}"
     )
     if opts.only is not None:
         others = [n for n in [RECORDER, *lockstep_nodes(platforms)] if n not in opts.only]
@@ -405,6 +476,7 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
                 env=env,
                 cwd=ROOT,
                 start_new_session=True,
+                preexec_fn=_die_with_parent(os.getpid()),
             )
             children.append(_Child(cmd, proc, log, fh))
         limit = (
@@ -447,6 +519,60 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
         }.get(interrupted, EXIT_MONITOR_STOP if stopped else EXIT_FAILED)
     _finish(result, opts, scn.name, law, wall, echo)
     return result
+
+
+#: How long the launcher looks at the graph of its domain before the run starts (s).
+DOMAIN_LOOK_S = 1.5
+
+
+def domain_nodes(domain_id: int, *, look_s: float = DOMAIN_LOOK_S) -> list[str]:
+    """Names of the ROS 2 nodes (other than this look-up's own) seen in ``domain_id`` within
+    ``look_s`` seconds, with the process's discovery range (loopback only by default)."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.utilities import try_shutdown
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    try:
+        node = rclpy.create_node(f"coop_domain_look_{os.getpid()}", context=ctx)
+        try:
+            deadline = time.monotonic() + look_s
+            own = node.get_name()
+            seen: list[str] = []
+            while time.monotonic() < deadline:
+                seen = [n for n, _ns in node.get_node_names_and_namespaces() if n != own]
+                if seen:
+                    break
+                time.sleep(0.05)
+            return sorted(set(seen))
+        finally:
+            node.destroy_node()  # type: ignore[no-untyped-call]
+    finally:
+        try_shutdown(context=ctx)
+
+
+def _check_domain_free(domain_id: int, env: Mapping[str, str]) -> None:
+    """Raise DomainBusyError naming a node already in the domain (another run, or a run whose
+    launcher was killed); nothing has been started yet."""
+    rng = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = rng
+    try:
+        nodes = domain_nodes(domain_id)
+    finally:
+        if old is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
+    if nodes:
+        raise DomainBusyError(
+            f"another run is using ROS_DOMAIN_ID {domain_id} (node {nodes[0]}"
+            + (f" and {len(nodes) - 1} more" if len(nodes) > 1 else "")
+            + "); nothing was started. Give this run another domain "
+            "(unset ROS_DOMAIN_ID to let scripts/coop choose a free one), or stop the other run"
+        )
 
 
 def _watch(
@@ -610,7 +736,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--scenario", default="paper", help="built-in name or path to a YAML file")
     ap.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: runs/run-<scenario>-<law>)"
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: a new runs/run-<scenario>-<law>-<run id>, linked from "
+        "runs/run-<scenario>-<law>-latest)",
     )
     ap.add_argument("--duration", type=float, default=None, help="simulated s (default: scenario)")
     ap.add_argument("--law", choices=["paper", "distributed"], default=None)
@@ -647,6 +777,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--no-record", action="store_true", help="run without the recorder")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report")
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an existing folder not made by scripts/coop (its bag, logs, figures, "
+        "metrics and report are replaced; nothing else is touched)",
+    )
+    ap.add_argument(
+        "--ignore-limits",
+        action="store_true",
+        help="start even when the estimated bag or memory exceeds what is free",
+    )
     args = ap.parse_args(argv)
     try:
         scn = load_scenario(args.scenario)
@@ -663,10 +804,18 @@ def main(argv: list[str] | None = None) -> int:
             discovery_timeout_s=args.discovery_timeout,
             record=not args.no_record,
             report=not args.no_report,
+            force=args.force,
+            ignore_limits=args.ignore_limits,
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
         )
         result = run(opts)
-    except (ScenarioError, LaunchError) as exc:
+    except DomainBusyError as exc:
+        print(f"coop run: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except ValueError as exc:  # ScenarioError, LaunchError, OutputError, StepsError, ...
+        print(f"coop run: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
         print(f"coop run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     return result.exit_code

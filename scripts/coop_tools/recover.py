@@ -9,7 +9,13 @@ sqlite3: the committed rows) and writes a complete bag with ``metadata.yaml`` th
 ``rosbags.rosbag2.Writer`` with the definitions of :func:`coop_tools.bag.make_typestore`.
 :func:`coop_tools.bag.read_bag` then reads it up to the last step every per-step topic holds.
 
-Exit codes: 0 recovered, 1 nothing recoverable, 2 bad arguments.
+The target is checked against the source by resolved path, both ways (the same path, a
+folder holding the source, a folder inside it): such a target is refused, ``--force``
+included. An existing target is replaced only if it is a bag this command wrote (its metadata
+carries :data:`RECOVERED_KEY`) or, with ``--force``, if it holds nothing but a bag's files.
+
+Exit codes: 0 recovered, 1 nothing recoverable or the target could not be written, 2 bad
+arguments (a missing source, a target that is or holds the source, a target that is not ours).
 """
 
 from __future__ import annotations
@@ -23,15 +29,26 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from rosbags.rosbag2 import Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
 
 from coop_tools import bag
+from coop_tools.outdir import OutputError, check_not_related, describe_os_error
 
-__all__ = ["RecoverError", "Recovered", "main", "recover"]
+__all__ = ["RECOVERED_KEY", "RecoverError", "RecoverTargetError", "Recovered", "main", "recover"]
+
+#: custom_data key in the metadata of every bag ``recover`` writes (value: the source file).
+RECOVERED_KEY = "coop_recovered_from"
+#: What a bag folder may hold for ``--force`` to replace it.
+_BAG_FILES = (".mcap", ".db3", ".db3-shm", ".db3-wal", ".yaml")
 
 
 class RecoverError(ValueError):
     """Nothing in ``BAG_DIR`` can be recovered (no storage file, or no message in it)."""
+
+
+class RecoverTargetError(ValueError):
+    """``--out`` cannot be used: it is, holds or lies in the source, or it exists and is not a
+    bag written by ``recover`` (the message names it and what is in it)."""
 
 
 @dataclass(frozen=True)
@@ -96,27 +113,67 @@ def _source(bag_dir: Path) -> Path:
     return files[0]
 
 
-def recover(bag_dir: Path | str, out: Path | str | None = None) -> Recovered:
+def _check_replaceable(out: Path, *, force: bool) -> None:
+    """An existing ``out`` may go only if ``recover`` wrote it, or (``force``) it is a bag."""
+    if out.is_symlink() or not out.is_dir():
+        raise RecoverTargetError(
+            f"--out {out}: exists and is not a bag folder; nothing was changed"
+        )
+    meta = out / "metadata.yaml"
+    if meta.is_file() and RECOVERED_KEY in meta.read_text(errors="replace"):
+        return
+    entries = sorted(p.name for p in out.iterdir())
+    foreign = [n for n in entries if _is_foreign(out / n)]
+    if force and not foreign:
+        return
+    shown = ", ".join(entries[:5]) + (", ..." if len(entries) > 5 else "")
+    why = (
+        f"holds more than a bag ({', '.join(foreign[:5])})"
+        if foreign
+        else "is a bag not written by scripts/coop recover (add --force to replace it)"
+    )
+    raise RecoverTargetError(
+        f"--out {out}: exists ({shown or 'empty'}) and {why}; nothing was changed"
+    )
+
+
+def _is_foreign(p: Path) -> bool:
+    return p.is_dir() or p.is_symlink() or not p.name.endswith(_BAG_FILES)
+
+
+def recover(
+    bag_dir: Path | str, out: Path | str | None = None, *, force: bool = False
+) -> Recovered:
     """Rewrite the storage file in ``bag_dir`` as a complete bag at ``out``.
 
-    ``out`` defaults to ``<bag_dir>-recovered``; it is replaced if it exists. The storage of
-    the new bag is the source's (mcap or sqlite3).
+    ``out`` defaults to ``<bag folder>-recovered``. An existing ``out`` is replaced only if
+    ``recover`` wrote it, or with ``force`` if it holds nothing but a bag's files; ``out`` may
+    never be, hold or lie inside the source. The storage of the new bag is the source's.
 
     Raises:
         RecoverError: no storage file, or not a single message could be read.
+        RecoverTargetError: ``out`` is related to the source or is not ours to replace.
     """
     bag_dir = Path(bag_dir)
     src = _source(bag_dir)
     storage = "mcap" if src.suffix == ".mcap" else "sqlite3"
-    out = Path(out) if out is not None else bag_dir.with_name(bag_dir.name + "-recovered")
-    if out.resolve() == bag_dir.resolve():
-        raise RecoverError(f"--out {out}: must differ from the bag being recovered")
-    if out.exists():
+    source_dir = src.parent
+    out = Path(out) if out is not None else source_dir.with_name(source_dir.name + "-recovered")
+    try:
+        check_not_related(source_dir, out)
+        check_not_related(src, out)
+    except OutputError as exc:
+        raise RecoverTargetError(f"{exc}; nothing was changed") from None
+    if out.exists() or out.is_symlink():
+        _check_replaceable(out, force=force)
         shutil.rmtree(out)
     note: list[bool] = []
     rows = _mcap_rows(src, note) if storage == "mcap" else _sqlite_rows(src, note)
     store = bag.make_typestore()
     writer = Writer(out, version=bag.ROSBAG2_VERSION, storage_plugin=bag.STORAGE_PLUGINS[storage])
+    if storage == "mcap":
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    writer.set_custom_data(RECOVERED_KEY, str(src.resolve()))
     writer.open()
     conns: dict[str, object] = {}
     n = 0
@@ -150,14 +207,28 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("bag", type=Path, help="the bag directory (or its .mcap / .db3 file)")
     ap.add_argument("--out", type=Path, default=None, help="new bag (default: BAG-recovered)")
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --out that holds only a bag's files (never the source)",
+    )
     args = ap.parse_args(argv)
     if not args.bag.exists():
         print(f"coop recover: error: {args.bag} does not exist", file=sys.stderr)
         return 2
     try:
-        r = recover(args.bag, args.out)
+        r = recover(args.bag, args.out, force=args.force)
+    except RecoverTargetError as exc:
+        print(f"coop recover: error: {exc}", file=sys.stderr)
+        return 2
     except RecoverError as exc:
         print(f"coop recover: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(
+            f"coop recover: error: cannot write {args.out}: {describe_os_error(exc)}",
+            file=sys.stderr,
+        )
         return 1
     tail = "; the source was cut inside a record (its unflushed tail is lost)" * r.truncated
     print(

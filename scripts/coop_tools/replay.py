@@ -35,6 +35,36 @@ def message_class(msgtype: str) -> Any:
         raise ReplayError(f"message type {msgtype!r} is not available here: {exc}") from None
 
 
+#: What rosbags raises on a bag that is cut short, empty or not a bag at all.
+_UNREADABLE = (ReaderError, OSError, KeyError, TypeError, ValueError, EOFError, IndexError)
+
+
+def _unreadable(bag: Path, exc: BaseException) -> ReplayError:
+    return ReplayError(
+        f"{bag}: not a readable bag ({type(exc).__name__}: {exc}); a bag whose recorder was "
+        f"killed is rewritten as a complete one by scripts/coop recover {bag}"
+    )
+
+
+def _open(bag: Path) -> Any:
+    """An open rosbags Reader, or ReplayError naming the bag and suggesting recover."""
+    if not bag.is_dir() and bag.suffix not in (".mcap", ".db3"):
+        raise ReplayError(f"{bag}: not a rosbag2 folder")
+    try:
+        reader = Reader(bag if bag.is_dir() else bag.parent)
+        reader.open()
+    except _UNREADABLE as exc:
+        raise _unreadable(bag, exc) from None
+    return reader
+
+
+def _messages(reader: Any, bag: Path, conns: list[Any]) -> Any:
+    try:
+        yield from reader.messages(connections=conns)
+    except _UNREADABLE as exc:
+        raise _unreadable(bag, exc) from None
+
+
 def replay(
     bag: Path,
     *,
@@ -48,8 +78,7 @@ def replay(
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.utilities import try_shutdown
 
-    if not (bag / "metadata.yaml").exists() and not bag.is_dir():
-        raise ReplayError(f"{bag}: not a rosbag2 folder")
+    reader = _open(bag)
     qos = QoSProfile(  # type: ignore[no-untyped-call]
         depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
     )
@@ -58,10 +87,6 @@ def replay(
     try:
         node = rclpy.create_node("coop_replay")
         try:
-            reader = Reader(bag)
-        except (ReaderError, OSError) as exc:
-            raise ReplayError(f"{bag}: cannot open bag: {exc}") from None
-        with reader:
             conns = [c for c in reader.connections if topics is None or c.topic in topics]
             pubs = {
                 c.id: node.create_publisher(message_class(c.msgtype), c.topic, qos) for c in conns
@@ -82,7 +107,7 @@ def replay(
                     )
             t_bag0: int | None = None
             t_wall0 = time.monotonic()
-            for conn, stamp, raw in reader.messages(connections=conns):
+            for conn, stamp, raw in _messages(reader, bag, conns):
                 if t_bag0 is None:
                     t_bag0 = stamp
                 if rate > 0:
@@ -96,6 +121,8 @@ def replay(
             end = time.monotonic() + 1.0
             while time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.05)
+        finally:
+            reader.close()
         node.destroy_node()  # type: ignore[no-untyped-call]
     finally:
         try_shutdown()

@@ -379,13 +379,19 @@ def _record(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``scripts/coop sim``: 0 finished, 1 stopped/fault or an output that could not be written,
+    2 bad scenario or option (nothing was run or changed)."""
     ap = argparse.ArgumentParser(
         prog="scripts/coop sim",
         description="Whole closed loop in one process; writes a bag, metrics.json, a report.",
     )
     ap.add_argument("--scenario", default="paper", help="built-in name or path to a YAML file")
     ap.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: runs/sim-<scenario>-<law>)"
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: a new runs/sim-<scenario>-<law>-<run id>, linked from "
+        "runs/sim-<scenario>-<law>-latest)",
     )
     ap.add_argument("--law", choices=["paper", "distributed"], default=None)
     ap.add_argument(
@@ -393,40 +399,88 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report")
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an existing folder not made by scripts/coop (its bag, figures, "
+        "metrics and report are replaced; nothing else is touched)",
+    )
+    ap.add_argument(
+        "--ignore-limits",
+        action="store_true",
+        help="start even when the estimated bag or memory exceeds what is free",
+    )
     args = ap.parse_args(argv)
+    from coop_stewart_sim.scenario import resolve_scenario_path
+
+    from coop_tools import outdir, preflight
+
     try:
         scn = load_scenario(args.scenario)
         if args.duration is not None:
             scn = scn.with_overrides(duration_s=args.duration)
+        preflight.check_steps(scn)
         law = args.law or scn.control.law
         build.check_scenario(scn)
         reject_node_kills(scn)
-    except ScenarioError as exc:
+        scenario_file = resolve_scenario_path(args.scenario).resolve()
+        yaml_text = scenario_file.read_text()
+        run_id = outdir.new_run_id()
+        out = args.out or outdir.default_out("sim", scn.name, law, run_id)
+        outdir.check_target(out)
+        est = preflight.estimate(scn, storage=args.storage)
+        preflight.check_resources(
+            est, out, ignore_limits=args.ignore_limits, prog="coop sim", echo=_warn
+        )
+        claimed = outdir.claim(
+            out,
+            command="scripts/coop sim",
+            run_id=run_id,
+            replace=SIM_OUTPUTS,
+            force=args.force,
+            protect=(scenario_file,),
+        )
+    except (ScenarioError, preflight.StepsError, preflight.ResourceError, OSError) as exc:
         print(f"coop sim: error: {exc}", file=sys.stderr)
         return 2
-    from coop_stewart_sim.scenario import resolve_scenario_path
+    except ValueError as exc:  # outdir.OutputError and the core's config errors
+        print(f"coop sim: error: {exc}", file=sys.stderr)
+        return 2
+    with claimed:
+        if args.out is None:
+            outdir.update_latest(out, out.with_name(f"sim-{scn.name}-{law}-latest"))
+        return _run_and_write(scn, law, out, args.storage, yaml_text, not args.no_report)
 
+
+#: What ``scripts/coop sim`` writes into its folder (replaced on a rerun into the same folder).
+SIM_OUTPUTS = ("bag", "figures", "metrics.json", "report.md", "report.html")
+
+
+def _warn(text: str) -> None:
+    print(text, file=sys.stderr)
+
+
+def _run_and_write(
+    scn: Scenario, law: str, out: Path, storage: str, yaml_text: str, report: bool
+) -> int:
     from coop_tools import bag, metrics
     from coop_tools.progress import progress_bar
 
-    out = args.out or Path("runs") / f"sim-{scn.name}-{law}"
-    out.mkdir(parents=True, exist_ok=True)
     bag_path = out / "bag"
-    if bag_path.exists():
-        import shutil
-
-        shutil.rmtree(bag_path)
-    yaml_text = resolve_scenario_path(args.scenario).read_text()
     with progress_bar(scn.steps, "simulating") as tick:
         series, outcome = simulate(scn, law=law, progress=tick, scenario_yaml=yaml_text)
     series.info.extra["wall_s"] = outcome.wall_s  # so that analyze can report the speed
-    bag.write_bag(
-        series,
-        bag_path,
-        storage=args.storage,
-        final_state=outcome.state,
-        final_message=outcome.message,
-    )
+    try:
+        bag.write_bag(
+            series,
+            bag_path,
+            storage=storage,
+            final_state=outcome.state,
+            final_message=outcome.message,
+        )
+    except bag.BagWriteError as exc:
+        print(f"coop sim: error: {exc}", file=sys.stderr)
+        return 1
     if series.n_steps == 0:  # stopped before the first step completed: nothing to measure
         print(
             f"coop sim: {scn.name} / {law}: {outcome.state} after 0 steps\n"
@@ -434,12 +488,23 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 1
     m = metrics.compute_metrics(series, wall_s=outcome.wall_s)
-    metrics.write_metrics(m, out / "metrics.json")
-    if not args.no_report and series.n_steps > 1:
-        from coop_tools import figures, report
+    try:
+        metrics.write_metrics(m, out / "metrics.json")
+        if report and series.n_steps > 1:
+            from coop_tools import figures
+            from coop_tools import report as report_mod
 
-        figs = figures.make_figures(series, out / "figures")
-        report.write_report([series], [m], figs, out)
+            figs = figures.make_figures(series, out / "figures")
+            report_mod.write_report([series], [m], figs, out)
+    except OSError as exc:
+        from coop_tools.outdir import describe_os_error
+
+        print(
+            f"coop sim: error: cannot write into {out}: {describe_os_error(exc)}; the bag "
+            f"{bag_path} is complete ({series.n_steps} steps)",
+            file=sys.stderr,
+        )
+        return 1
     _print_summary(m, outcome, out)
     return 0 if outcome.state == "FINISHED" else 1
 
