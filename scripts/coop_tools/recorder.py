@@ -12,7 +12,11 @@ The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is clos
 sqlite3: the transaction is committed), so a SIGKILL loses at most the last period. The bag is
 closed on SIGINT/SIGTERM (after draining what already arrived), once the run ended (FINISHED,
 STOPPED or FAULT on ``/run_status``) and every per-step topic is complete or nothing came for
-``quiet_s``, and when the run stalls past its deadlines.
+``quiet_s``, and when the run stalls past its deadlines. mcap chunks are zstd-compressed
+(:func:`coop_tools.bag.open_writer`). A write that fails (disk full) ends the recording at once:
+``FAULT`` on ``/run_status`` naming the bag and the steps recorded (the nodes stop), the storage
+is closed without index (what reached the disk stays recoverable), exit code 1. The launcher
+gives each recorder and node the parent-death signal, so a killed launcher still closes the bag.
 """
 
 from __future__ import annotations
@@ -113,12 +117,7 @@ class Recorder(Node):
         graph = wiring(platforms)
         self.path = Path(self.p["bag_path"])
         store = bag.make_typestore()
-        self.writer = Writer(
-            self.path,
-            version=bag.ROSBAG2_VERSION,
-            storage_plugin=bag.STORAGE_PLUGINS[self.p["storage"]],
-        )
-        self.writer.open()
+        self.writer: Writer = bag.open_writer(self.path, self.p["storage"])
         self.now_ns = 0
         self.counts: dict[str, int] = {}
         self.ended = False
@@ -156,12 +155,30 @@ class Recorder(Node):
             self._subs[topic] = (sub, expected_publishers(graph, topic))
             self.counts[topic] = 0
         self.ready = False
+        self.write_error = ""
 
     # ---------------------------------------------------------------------- callbacks
     def _write(self, conn: Connection, data: bytes) -> None:
-        self.writer.write(conn, self.now_ns, data)
+        if self.write_error:
+            return
+        try:
+            self.writer.write(conn, self.now_ns, data)
+        except OSError as exc:  # disk full: stop writing, tell the run, keep what is on disk
+            self._write_failed(exc)
+            return
         self.counts[conn.topic] += 1
         self._last_msg = time.monotonic()
+
+    def _write_failed(self, exc: OSError) -> None:
+        from coop_tools.outdir import describe_os_error
+
+        steps = min((n for t, n in self.counts.items() if t not in NOT_PER_STEP), default=0)
+        self.write_error = (
+            f"FAULT: cannot write the bag {self.path}: {describe_os_error(exc)}; {steps} steps "
+            f"were recorded before, what reached the disk is recoverable with scripts/coop "
+            f"recover {self.path}"
+        )
+        self._status(RunStatus.FAULT, self.write_error[len("FAULT: ") :])
 
     def _on_message(self, conn: Connection, data: bytes) -> None:
         self._write(conn, data)
@@ -189,8 +206,14 @@ class Recorder(Node):
     def poll(self) -> str | None:
         """Flush, readiness and the reasons to close; returns the reason or None."""
         now = time.monotonic()
+        if self.write_error:
+            return self.write_error
         if now - self._last_flush > self.p["flush_period_s"]:
-            flush_storage(self.writer)
+            try:
+                flush_storage(self.writer)
+            except OSError as exc:
+                self._write_failed(exc)
+                return self.write_error
             self._last_flush = now
         if not self.ready:
             if all(sub.get_publisher_count() >= need for sub, need in self._subs.values()):
@@ -215,6 +238,13 @@ class Recorder(Node):
 
     def close(self) -> None:
         self.writer.close()
+
+    def abort(self) -> None:
+        """Close the storage without index or metadata (what is on disk stays recoverable)."""
+        try:
+            self.writer.abort()
+        except OSError:
+            pass
 
 
 def main(args: list[str] | None = None) -> int:
@@ -247,8 +277,18 @@ def main(args: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=DRAIN_QUIET_S / 4)
                 if rec._last_msg != before:
                     quiet_since = time.monotonic()
+        if rec.write_error:
+            rec.abort()
+            print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+            return EXIT_FAULT
         rec._status(RunStatus.FINISHED, f"bag closed: {reason}")
-        rec.close()
+        try:
+            rec.close()
+        except OSError as exc:
+            rec._write_failed(exc)
+            rec.abort()
+            print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+            return EXIT_FAULT
         total = sum(rec.counts.values())
         ru = resource.getrusage(resource.RUSAGE_SELF)
         print(
@@ -261,7 +301,10 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if rec is not None:
             if rec.writer.storage is not None:
-                rec.close()
+                try:
+                    rec.close()
+                except OSError:
+                    rec.abort()
             rec.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()
 

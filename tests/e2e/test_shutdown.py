@@ -128,3 +128,32 @@ def test_sigkill_of_recorder_is_recoverable_and_a_second_run_works(
     again = _coop_run(tmp_path, "--storage", storage)
     assert again.returncode == 0, again.stdout + again.stderr
     assert bag.read_bag(tmp_path / "bag").n_steps == STEPS
+
+
+#: After the launcher's SIGKILL, every node and the recorder must be gone within this (s).
+ORPHAN_DEADLINE_S = 3.0
+
+
+@pytest.mark.e2e
+def test_sigkill_of_the_launcher_leaves_no_process_and_a_closed_bag(tmp_path: Path) -> None:
+    import time
+
+    proc = _start_long_run(tmp_path)
+    _wait_running(tmp_path, proc)
+    children = [pid for pid, _ in _marked() if pid != proc.pid]
+    assert len(children) >= 7, _marked()  # recorder + 6 nodes
+    proc.kill()  # SIGKILL: the launcher cannot stop anyone itself
+    proc.wait(timeout=10)
+    t_kill = time.monotonic()
+    while _marked() and time.monotonic() - t_kill < ORPHAN_DEADLINE_S:
+        time.sleep(0.05)
+    left = _marked()
+    assert not left, f"still running {time.monotonic() - t_kill:.1f} s after the kill: {left}"
+    # The recorder got the parent-death signal and closed the bag (metadata written).
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+    n = _check_prefix(tmp_path / "bag")
+    assert n > 10
+    # The folder's lock died with the launcher: a new run into it starts at once.
+    again = _coop_run(tmp_path)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert bag.read_bag(tmp_path / "bag").n_steps == STEPS
