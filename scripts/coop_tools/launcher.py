@@ -23,6 +23,7 @@ import importlib.util
 import math
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -510,6 +511,17 @@ def _run_claimed(
                 result.exit_codes[ch.cmd.name] = ch.proc.returncode
     wall = time.monotonic() - t0
     result.loop_wall_s = _loop_wall(logs / f"{OBJECT_WORLD}.log")
+    if result.failure and (full := _disk_full(out)):
+        # The nodes' logs are on the same disk: their own words are lost; say what happened.
+        what = (
+            f"what reached the disk of the bag is recoverable with scripts/coop recover {bag_path}"
+            if started_recorder
+            else "no bag was recorded here"
+        )
+        result.failure = (
+            f"disk full under {out} ({full}): the recorder and the nodes' logs could not be "
+            f"written; {what}"
+        )
     if result.failure:
         stopped = result.failure.startswith("controlled stop")
         echo(f"coop run: {'STOPPED' if stopped else 'FAILED'}: {result.failure}")
@@ -573,6 +585,21 @@ def _check_domain_free(domain_id: int, env: Mapping[str, str]) -> None:
             + "); nothing was started. Give this run another domain "
             "(unset ROS_DOMAIN_ID to let scripts/coop choose a free one), or stop the other run"
         )
+
+
+#: A file system with less than this free is full for the run (bytes).
+DISK_FULL_BYTES = 256 * 1024
+
+
+def _disk_full(out: Path) -> str:
+    """``'12.0 kB free'`` if the file system under ``out`` is (nearly) full, else ``''``."""
+    from coop_tools.preflight import format_bytes
+
+    try:
+        free = shutil.disk_usage(out).free
+    except OSError:
+        return ""
+    return f"{format_bytes(free)} free" if free < DISK_FULL_BYTES else ""
 
 
 def _watch(

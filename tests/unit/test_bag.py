@@ -8,6 +8,7 @@ definition) for sqlite3 bags.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import sqlite3
 from collections import Counter
 from collections.abc import Callable
@@ -20,6 +21,7 @@ from coop_tools.bag import (
     DIAGNOSTICS_PERIOD_STEPS,
     RUN_INFO,
     BagError,
+    BagWriteError,
     iter_topic,
     make_typestore,
     message_counts,
@@ -419,7 +421,7 @@ def test_run_without_a_step_keeps_its_status(tmp_path: Path, series2: RunSeries)
         read_bag(bag)
 
 
-def test_failed_write_leaves_no_partial_bag(
+def test_disk_full_while_writing_keeps_the_part_on_disk_and_names_it(
     tmp_path: Path, series2: RunSeries, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     calls = 0
@@ -429,13 +431,36 @@ def test_failed_write_leaves_no_partial_bag(
         nonlocal calls
         calls += 1
         if calls == 500:
-            raise OSError("disk full")
+            raise OSError(errno.ENOSPC, "No space left on device")
         original(self, *args)
 
     monkeypatch.setattr(Writer, "write", failing_write)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(BagWriteError) as info:
         write_bag(series2, tmp_path / "bag")
     assert calls == 500
+    text = str(info.value)
+    assert "disk full" in text and str(tmp_path / "bag") in text, text
+    assert "scripts/coop recover" in text and f"of {series2.n_steps} steps" in text, text
+    assert 0 < info.value.steps_written < series2.n_steps
+    assert (tmp_path / "bag").is_dir()  # what reached the disk is kept, not deleted
+
+
+def test_interrupted_write_leaves_no_partial_bag(
+    tmp_path: Path, series2: RunSeries, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls = 0
+    original = Writer.write
+
+    def failing_write(self: Writer, *args: Any) -> None:
+        nonlocal calls
+        calls += 1
+        if calls == 500:
+            raise KeyboardInterrupt
+        original(self, *args)
+
+    monkeypatch.setattr(Writer, "write", failing_write)
+    with pytest.raises(KeyboardInterrupt):
+        write_bag(series2, tmp_path / "bag")
     assert not (tmp_path / "bag").exists()
 
 
@@ -445,3 +470,20 @@ def test_bad_grasp_rotation_is_rejected_before_writing(tmp_path: Path, series2: 
     with pytest.raises(ValueError, match="R_OG"):
         write_bag(bad, tmp_path / "bag")
     assert not (tmp_path / "bag").exists()
+
+
+def test_mcap_chunks_are_zstd_compressed_and_read_by_every_reader(
+    bags: dict[str, Path], series2: RunSeries
+) -> None:
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    (mcap_file,) = bags["mcap"].glob("*.mcap")
+    with mcap_file.open("rb") as fh:
+        chunks = [r for r in StreamReader(fh, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert chunks and {c.compression for c in chunks} == {"zstd"}
+    assert sum(len(c.data) for c in chunks) < 0.6 * sum(c.uncompressed_size for c in chunks)
+    # rosbags reads it back exactly (mcap's own reader: test_mcap_bag_with_the_independent_reader)
+    back = read_bag(bags["mcap"])
+    assert back.n_steps == series2.n_steps
+    np.testing.assert_array_equal(back.leg_force, series2.leg_force)
