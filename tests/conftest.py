@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import os
-import random
 
 import pytest
-
-DOMAIN_ID_MAX = 101
+from coop_tools.workspace import DOMAIN_ID_MAX, free_domain_id
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -15,7 +13,7 @@ def pytest_configure(config: pytest.Config) -> None:
     if not os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if not os.environ.get("COOP_TEST_DOMAIN_FIXED"):
-        os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, DOMAIN_ID_MAX))
+        os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())  # one no participant here uses
         os.environ["COOP_TEST_DOMAIN_FIXED"] = "1"
 
 

@@ -43,7 +43,13 @@ from coop_stewart_sim.nodes.graph import (
 )
 from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
 
-from coop_tools.workspace import ROOT, coop_environment, venv_python
+from coop_tools.workspace import (
+    DOMAIN_CHOSEN,
+    ROOT,
+    coop_environment,
+    free_domain_id,
+    venv_python,
+)
 
 __all__ = [
     "DomainBusyError",
@@ -413,7 +419,7 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     )
     env = coop_environment()
     if opts.check_domain and opts.only is None:
-        _check_domain_free(int(env["ROS_DOMAIN_ID"]), env)
+        env = _free_domain_env(env)
     claimed = outdir.claim(
         out,
         command="scripts/coop run",
@@ -563,6 +569,26 @@ def domain_nodes(domain_id: int, *, look_s: float = DOMAIN_LOOK_S) -> list[str]:
             node.destroy_node()  # type: ignore[no-untyped-call]
     finally:
         try_shutdown(context=ctx)
+
+
+#: How often the launcher chooses again when the domain it chose itself was taken meanwhile.
+DOMAIN_RETRIES = 3
+
+
+def _free_domain_env(env: dict[str, str]) -> dict[str, str]:
+    """``env`` with a domain no other run uses; DomainBusyError when the user gave the domain
+    and it is taken (a domain scripts/coop chose itself is chosen again)."""
+    tried: list[int] = []
+    while True:
+        domain = int(env["ROS_DOMAIN_ID"])
+        try:
+            _check_domain_free(domain, env)
+            return env
+        except DomainBusyError:
+            tried.append(domain)
+            if env.get(DOMAIN_CHOSEN) != "1" or len(tried) > DOMAIN_RETRIES:
+                raise
+        env = dict(env, ROS_DOMAIN_ID=str(free_domain_id(exclude=tried)))
 
 
 def _check_domain_free(domain_id: int, env: Mapping[str, str]) -> None:

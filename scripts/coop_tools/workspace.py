@@ -18,6 +18,7 @@ import hashlib
 import os
 import random
 import shutil
+import socket
 import subprocess
 import sys
 from collections.abc import Mapping, Sequence
@@ -25,11 +26,15 @@ from pathlib import Path
 
 __all__ = [
     "DISCOVERY_RANGE_DEFAULT",
+    "DOMAIN_CHOSEN",
+    "DOMAIN_IDS",
     "DOMAIN_ID_MAX",
     "ROOT",
     "SetupError",
     "coop_environment",
+    "domain_in_use",
     "ensure_setup",
+    "free_domain_id",
     "venv_python",
 ]
 
@@ -40,8 +45,17 @@ BUILD = ROOT / "build"
 REQUIREMENTS = ROOT / "requirements.txt"
 PY_VERSION = (3, 11)
 DISCOVERY_RANGE_DEFAULT = "LOCALHOST"
-# Fast DDS maps a domain id to UDP ports; ids 0-101 are safe on Linux with many participants.
-DOMAIN_ID_MAX = 101
+# Fast DDS maps a domain id to UDP ports (7400 + 250 * id + ...). The valid ids on Linux are
+# 0-232; 102-214 map into the kernel's ephemeral port range (32768-60999), where a port the OS
+# hands out can collide (ROS 2 docs, "The ROS_DOMAIN_ID"). 0 is every ROS tool's default.
+DOMAIN_ID_MAX = 232
+#: The ids a domain is chosen from: the whole valid range without 0 and the ephemeral span.
+DOMAIN_IDS = (*range(1, 102), *range(215, DOMAIN_ID_MAX + 1))
+#: Set in the environment when coop_environment chose the domain itself (not the user).
+DOMAIN_CHOSEN = "COOP_DOMAIN_CHOSEN"
+_PORT_BASE, _DOMAIN_GAIN, _PARTICIPANT_GAIN, _UNICAST_OFFSET = 7400, 250, 2, 10
+#: Participant ids probed per domain (each DDS participant of a domain on this host binds one).
+_PARTICIPANTS_PROBED = 32
 
 _BUILT_AT = "/opt/python/cp311-cp311"
 
@@ -261,6 +275,45 @@ def _prepend(env: dict[str, str], key: str, *parts: Path | str) -> None:
     env[key] = os.pathsep.join(new + [p for p in old if p not in new])
 
 
+def _port_taken(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("0.0.0.0", port))
+        except OSError:
+            return True
+    return False
+
+
+def domain_in_use(domain_id: int) -> bool:
+    """True if a DDS participant on this host uses ``domain_id``.
+
+    Every Fast DDS participant binds its discovery unicast port ``7400 + 250 d + 10 + 2 p``
+    (``p``: its participant id, the lowest free one) and, with multicast discovery, the
+    domain's port ``7400 + 250 d``; a port that cannot be bound here is taken. This looks at
+    the host's graph without joining it (a run left behind by a killed launcher counts).
+    """
+    base = _PORT_BASE + _DOMAIN_GAIN * domain_id
+    ports = [base] + [
+        base + _UNICAST_OFFSET + _PARTICIPANT_GAIN * p for p in range(_PARTICIPANTS_PROBED)
+    ]
+    return any(_port_taken(port) for port in ports)
+
+
+def free_domain_id(exclude: Sequence[int] = ()) -> int:
+    """A ROS_DOMAIN_ID from :data:`DOMAIN_IDS` that no participant on this host uses, tried
+    in random order (so that two launchers choosing at once rarely pick the same).
+
+    Raises:
+        SetupError: every id is in use.
+    """
+    ids = [d for d in DOMAIN_IDS if d not in exclude]
+    random.SystemRandom().shuffle(ids)
+    for d in ids:
+        if not domain_in_use(d):
+            return d
+    raise SetupError(f"every ROS_DOMAIN_ID of {DOMAIN_IDS[0]}..{DOMAIN_ID_MAX} is in use here")
+
+
 def coop_environment(
     base: Mapping[str, str] | None = None, *, domain_id: int | None = None
 ) -> dict[str, str]:
@@ -268,7 +321,8 @@ def coop_environment(
 
     venv + workspace overlay (``install/``) + ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless
     the caller's environment explicitly sets another range, and a ``ROS_DOMAIN_ID``: the given
-    one, else the caller's, else one drawn at random so that parallel runs never hear each other.
+    one, else the caller's, else a free one (:func:`free_domain_id`, marked with
+    :data:`DOMAIN_CHOSEN` so the launcher may choose again if it finds it taken after all).
     """
     env = dict(os.environ if base is None else base)
     site = INSTALL / "lib" / f"python{PY_VERSION[0]}.{PY_VERSION[1]}" / "site-packages"
@@ -284,8 +338,10 @@ def coop_environment(
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE_DEFAULT
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
+        env.pop(DOMAIN_CHOSEN, None)
     elif not env.get("ROS_DOMAIN_ID"):
-        env["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, DOMAIN_ID_MAX))
+        env["ROS_DOMAIN_ID"] = str(free_domain_id())
+        env[DOMAIN_CHOSEN] = "1"
     # Let the ROS wheels' bootstrapper re-exec once with its library path.
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     env.setdefault("PYTHONUNBUFFERED", "1")

@@ -7,7 +7,16 @@ import sys
 from pathlib import Path
 
 import pytest
-from coop_tools.workspace import DOMAIN_ID_MAX, ROOT, coop_environment
+from coop_tools.workspace import (
+    DOMAIN_CHOSEN,
+    DOMAIN_ID_MAX,
+    DOMAIN_IDS,
+    ROOT,
+    SetupError,
+    coop_environment,
+    domain_in_use,
+    free_domain_id,
+)
 
 
 @pytest.mark.unit
@@ -27,8 +36,29 @@ def test_domain_id_given_kept_or_drawn() -> None:
     assert coop_environment({}, domain_id=7)["ROS_DOMAIN_ID"] == "7"
     assert coop_environment({"ROS_DOMAIN_ID": "42"})["ROS_DOMAIN_ID"] == "42"
     drawn = {int(coop_environment({})["ROS_DOMAIN_ID"]) for _ in range(50)}
-    assert all(1 <= d <= DOMAIN_ID_MAX for d in drawn)
+    assert all(d in DOMAIN_IDS for d in drawn)
     assert len(drawn) > 1
+    assert coop_environment({})[DOMAIN_CHOSEN] == "1"
+    assert DOMAIN_CHOSEN not in coop_environment({}, domain_id=7)
+    # the whole valid range (0..232) without 0 and the ephemeral-port span 102..214
+    assert DOMAIN_IDS[0] == 1 and DOMAIN_IDS[-1] == DOMAIN_ID_MAX == 232
+    assert 101 in DOMAIN_IDS and 215 in DOMAIN_IDS and 150 not in DOMAIN_IDS
+
+
+@pytest.mark.unit
+def test_a_domain_with_a_participant_is_seen_and_not_chosen() -> None:
+    import socket
+
+    # Hold the discovery unicast port of participant 3 of some free domain, as Fast DDS would.
+    d = free_domain_id()
+    port = 7400 + 250 * d + 10 + 2 * 3
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("0.0.0.0", port))
+        assert domain_in_use(d)
+        others = [x for x in DOMAIN_IDS if x != d]
+        with pytest.raises(SetupError, match="in use"):  # d is the only one left: taken
+            free_domain_id(exclude=others)
+    assert not domain_in_use(d)
 
 
 @pytest.mark.unit
