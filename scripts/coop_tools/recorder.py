@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import os
 import resource
 import signal
 import struct
@@ -75,6 +76,8 @@ DRAIN_MAX_S = 3.0
 _NS_PER_S = 1_000_000_000
 #: The recorder gives up after this many step deadlines without any message.
 IDLE_STEPS = 3
+#: How often the recorder looks for publishers of another run on its topics (s).
+FOREIGN_CHECK_S = 0.5
 #: Topics that do not carry one message per step.
 NOT_PER_STEP = (tp.DIAGNOSTICS, tp.RUN_STATUS)
 
@@ -156,6 +159,7 @@ class Recorder(Node):
             self.counts[topic] = 0
         self.ready = False
         self.write_error = ""
+        self._foreign_checked = 0.0
 
     # ---------------------------------------------------------------------- callbacks
     def _write(self, conn: Connection, data: bytes) -> None:
@@ -221,6 +225,16 @@ class Recorder(Node):
                 self._status(RunStatus.RUNNING, "ready")
         if self.stop_signal:
             return "stop signal"
+        if now - self._foreign_checked > FOREIGN_CHECK_S:
+            self._foreign_checked = now
+            for topic, (sub, need) in self._subs.items():
+                if topic != tp.RUN_STATUS and sub.get_publisher_count() > need:
+                    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                    return (
+                        f"FAULT: another run is using ROS_DOMAIN_ID {domain}: {topic} has "
+                        f"{sub.get_publisher_count()} publishers, this run has {need}; the bag "
+                        "was closed before more of it came in"
+                    )
         if self.ended and (self.complete() or now - self._last_msg > self.p["quiet_s"]):
             return f"run ended ({self.outcome})"
         if not self._first_clock:

@@ -11,6 +11,7 @@ Units are SI, angles in radians unless the key says ``_deg``. Frames: ``_W`` wor
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -423,6 +424,16 @@ class Scenario(_Strict):
         names = [p.name for p in self.platforms]
         if len(set(names)) != n:
             raise ValueError(f"platforms: names must be unique, got {names}")
+        for key in ("base_center_W_m", "grasp_O_m"):  # two in one place: not a physical setup
+            seen: dict[tuple[float, ...], str] = {}
+            for p in self.platforms:
+                at = tuple(getattr(p, key))
+                if at in seen:
+                    raise ValueError(
+                        f"platforms: {seen[at]} and {p.name} have the same {key} {list(at)}; "
+                        "two platforms cannot stand or grasp at one point"
+                    )
+                seen[at] = p.name
         if self.control.internal_setpoint_O and len(self.control.internal_setpoint_O) != n:
             raise ValueError(
                 f"control.internal_setpoint_O needs one 6-vector per platform ({n}), "
@@ -592,6 +603,12 @@ _UniqueKeyLoader.add_constructor(
     yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
     _construct_mapping,
 )
+# YAML 1.2 floats that YAML 1.1 (PyYAML) reads as strings: 1e3, -2E-4, 5.e2 (no dot needed).
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)?(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 
 
 def _read_yaml(path: Path) -> Any:
@@ -610,6 +627,9 @@ def _read_yaml(path: Path) -> Any:
         ) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"scenario {path}: cannot read: {exc}") from None
+    except ValueError as exc:  # int('5000 digits'): Python's integer string conversion limit
+        why = str(exc).split(":")[0]
+        raise ScenarioError(f"scenario {path}: a number that cannot be read ({why})") from None
 
 
 def _merge(base: Any, over: Any) -> Any:

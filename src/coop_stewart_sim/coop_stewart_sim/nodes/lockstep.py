@@ -86,6 +86,8 @@ EXIT_INTERRUPTED = 130
 POLL_S = 0.05
 #: Deadline for the peers to acknowledge everything published, before a node exits (s).
 FLUSH_TIMEOUT_S = 5.0
+#: How often a running node looks at the graph for publishers of another run (s).
+FOREIGN_CHECK_S = 1.0
 #: History of the per-step topics: in lockstep a writer is at most a step or two ahead of the
 #: loop's readers; the depth leaves a slow recorder or observer about a second of slack.
 STEP_QOS_DEPTH = 1000
@@ -241,6 +243,7 @@ class LockstepNode(Node):
         self._pubs: dict[str, Publisher] = {}
         self._inputs: dict[str, Any] = {}
         self._t_start = time.monotonic()
+        self._foreign_checked = self._t_start
         self._waiting_since = self._t_start
         self._t_in = 0
         self._timing: list[tuple[int, int, int]] | None = [] if self.p["timing_log"] else None
@@ -319,11 +322,31 @@ class LockstepNode(Node):
                 out.append(f"{topic} has {n} of {need} publishers")
         return out
 
+    def foreign(self) -> str:
+        """'' or why the graph holds another run: an input with more publishers than the run
+        has (a second ``object_world`` on ``/object/state``, ...)."""
+        for topic, sub in self._inputs.items():
+            n, need = sub.get_publisher_count(), expected_publishers(self.graph, topic)
+            if n > need:
+                names = [i.node_name for i in self.get_publishers_info_by_topic(topic)]
+                twice = sorted({x for x in names if names.count(x) > 1}) or sorted(set(names))
+                domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                return (
+                    f"another run is using ROS_DOMAIN_ID {domain} (node {', '.join(twice)}): "
+                    f"{topic} has {n} publishers, this run has {need}"
+                )
+        return ""
+
     def poll(self) -> None:
         """Discovery and deadlines, checked between executor events (wall clock)."""
         if self.outcome is not None:
             return
         now = time.monotonic()
+        if now - self._foreign_checked > FOREIGN_CHECK_S or not self.started:
+            self._foreign_checked = now
+            if why := self.foreign():
+                self.fault(why)
+                return
         if not self.started:
             missing = self.unmatched() if not self.ready else []
             if not self.ready and not missing:
@@ -362,6 +385,10 @@ class LockstepNode(Node):
         return min(POLL_S, max(0.0, left) + 1e-3)
 
     # ------------------------------------------------------------------------- status
+    def stepped(self) -> bool:
+        """True once this node completed at least one step."""
+        return self.gate is not None and self.gate.k > 0
+
     def last_step(self) -> int:
         return max(0, (self.gate.k - 1) if self.gate is not None else 0)
 
@@ -378,6 +405,12 @@ class LockstepNode(Node):
             self.stop(f"stopped: {msg.node} reported FAULT: {msg.message}")
         elif msg.state == RunStatus.STOPPED and msg.node != OBJECT_WORLD:
             self.stop(f"stopped: {msg.node} reported STOPPED: {msg.message}")
+        elif msg.node == OBJECT_WORLD and msg.state == RunStatus.FINISHED and not self.stepped():
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            self.fault(
+                f"{msg.node} reported FINISHED before this node ran a single step: it is another "
+                f"run's (ROS_DOMAIN_ID {domain} is shared) or this node never got its inputs"
+            )
         elif msg.node == OBJECT_WORLD and msg.state in (RunStatus.FINISHED, RunStatus.STOPPED):
             self.finish()
 
@@ -424,7 +457,11 @@ class LockstepNode(Node):
         self.status(RunStatus.STOPPED, message)
 
     def finish(self) -> None:
+        """FINISHED; a node that ran no step reports FAULT instead (nothing was done)."""
         if self.outcome is not None:
+            return
+        if not self.stepped():
+            self.fault("the run ended before this node ran a single step")
             return
         self.outcome, self.exit_code = "FINISHED", EXIT_FINISHED
         self.status(RunStatus.FINISHED, "")
