@@ -116,6 +116,9 @@ STATUS_NODE = "embedded"
 FINAL_STATES = ("FINISHED", "STOPPED", "FAULT")
 STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 ROSBAG2_VERSION: Literal[9] = 9
+#: write_bag builds the messages of this many steps at a time (a multiple of the diagnostics
+#: period), so that its memory does not grow with the run.
+WRITE_CHUNK_STEPS = 10 * DIAGNOSTICS_PERIOD_STEPS
 #: Depth of the offered KEEP_LAST QoS of the per-step topics.
 QOS_DEPTH = 10
 #: Tolerance, as a fraction of dt, on a header stamp being a whole number of steps.
@@ -411,10 +414,10 @@ def write_bag(
     _check_shapes(series)
     store = make_typestore()
     info = series.info
-    if series.n_steps:
-        plan = _message_plan(series, store, final_state, final_message)
-    else:
-        plan = _empty_run_plan(series, store, final_state, final_message)
+    n_all = series.n_steps
+    chunks = [(k0, min(k0 + WRITE_CHUNK_STEPS, n_all)) for k0 in range(0, n_all, WRITE_CHUNK_STEPS)]
+    if not n_all:
+        chunks = [(0, 0)]
     try:
         writer = open_writer(path, storage)
     except OSError as exc:
@@ -430,20 +433,26 @@ def write_bag(
             conns[topic] = writer.add_connection(
                 topic, msgtype, typestore=store, offered_qos_profiles=[qos]
             )
-        t_ns = np.rint(np.asarray(series.t, dtype=np.float64) * _NS_PER_S).astype(np.int64)
-        if not series.n_steps:
-            t_ns = np.zeros(1, dtype=np.int64)  # step 0 of the run that never completed it
+        t_all = np.rint(np.asarray(series.t, dtype=np.float64) * _NS_PER_S).astype(np.int64)
         serialize = store.serialize_cdr
         write = writer.write
-        every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
-        for k, stamp_ns in enumerate(t_ns.tolist()):
-            for topic, msgtype, build in plan.before(k):
-                write(conns[topic], stamp_ns, serialize(build(k), msgtype))
-            for conn, msgtype, build in every:
-                write(conn, stamp_ns, serialize(build(k), msgtype))
-            for topic, msgtype, build in plan.after(k):
-                write(conns[topic], stamp_ns, serialize(build(k), msgtype))
-            steps_done = k + 1
+        # Chunk by chunk: the messages' derived arrays exist for one chunk at a time.
+        for k0, k1 in chunks:
+            if n_all:
+                plan = _message_plan(series, store, final_state, final_message, k0=k0, k1=k1)
+                t_ns = t_all[k0:k1]
+            else:
+                plan = _empty_run_plan(series, store, final_state, final_message)
+                t_ns = np.zeros(1, dtype=np.int64)  # step 0 of the run that never completed it
+            every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
+            for k, stamp_ns in enumerate(t_ns.tolist()):
+                for topic, msgtype, build in plan.before(k):
+                    write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+                for conn, msgtype, build in every:
+                    write(conn, stamp_ns, serialize(build(k), msgtype))
+                for topic, msgtype, build in plan.after(k):
+                    write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+                steps_done = k0 + k + 1
         writer.close()
     except OSError as exc:
         # Disk full or an I/O error: keep what reached the disk (recoverable), say so.
@@ -511,10 +520,30 @@ def _empty_run_plan(
     )
 
 
+def _steps(series: RunSeries, k0: int, k1: int) -> RunSeries:
+    """Steps ``k0..k1-1`` of ``series`` as views (no copy)."""
+    parts = {n: v if n == "info" else v[k0:k1] for n, v in vars(series).items()}
+    return RunSeries(**parts)
+
+
 def _message_plan(
-    series: RunSeries, store: Typestore, final_state: str, final_message: str
+    full: RunSeries,
+    store: Typestore,
+    final_state: str,
+    final_message: str,
+    *,
+    k0: int = 0,
+    k1: int | None = None,
 ) -> _Plan:
-    """Precompute every derived array once; return per-topic builders of step-k messages."""
+    """Precompute the derived arrays of steps ``k0..k1-1`` of ``full``; return per-topic
+    builders of their messages, indexed from 0 at step ``k0`` (the messages carry step k0 + k).
+
+    The run's first chunk (``k0 == 0``) adds ``/run_info`` and RUNNING, its last the final
+    status; ``k0`` must be a multiple of :data:`DIAGNOSTICS_PERIOD_STEPS`.
+    """
+    k1 = full.n_steps if k1 is None else k1
+    last_chunk = k1 == full.n_steps
+    series = _steps(full, k0, k1)
     T: dict[str, Any] = dict(store.types)  # message classes
     Time = T["builtin_interfaces/msg/Time"]
     Header = T["std_msgs/msg/Header"]
@@ -568,12 +597,13 @@ def _message_plan(
     pos_fb = np.hstack([p, rv])
     pos_err = np.hstack([p - p_d, rv_err])
     v_cmd = f64(series.v_cmd)
-    acc_prev = np.vstack([np.zeros((1, 6)), f64(series.acc_W)[:-1]]).tolist()
+    acc_before = np.zeros((1, 6)) if k0 == 0 else f64(full.acc_W[k0 - 1 : k0])
+    acc_prev = np.vstack([acc_before, f64(series.acc_W)[:-1]]).tolist()
     p_l, q_l = p.tolist(), f64(series.q_WO).tolist()
     pd_l, qd_l = p_d.tolist(), f64(series.q_d_WO).tolist()
     v_l, w_l = f64(series.v_W).tolist(), f64(series.w_W).tolist()
     theta_hat = f64(series.theta_hat).tolist()
-    theta_true = theta_true_series(info, K).tolist()
+    theta_true = theta_true_series(info, k1)[k0:k1].tolist()
     motion = f64(series.leg_motion).reshape(K, 6 * N)
     internal = f64(series.leg_internal).reshape(K, 6 * N)
     command = f64(series.leg_force).reshape(K, 6 * N)
@@ -618,7 +648,7 @@ def _message_plan(
         tp.OBJECT_STATE,
         lambda k: ObjectState(
             Header(stamps[k], W),
-            k,
+            k0 + k,
             pose(p_l[k], q_l[k]),
             Twist(V3(*v_l[k]), V3(*w_l[k])),
             Accel(V3(*acc_prev[k][:3]), V3(*acc_prev[k][3:])),
@@ -632,7 +662,7 @@ def _message_plan(
     add(
         tp.OBJECT_CONTACT_WRENCHES,
         lambda k: ContactWrenches(
-            Header(stamps[k], W), k, [wrench(w) for w in F_e_W[k]], grasp_frames
+            Header(stamps[k], W), k0 + k, [wrench(w) for w in F_e_W[k]], grasp_frames
         ),
     )
 
@@ -648,7 +678,7 @@ def _message_plan(
 
         def platform_command(k: int) -> object:
             return LegForces(
-                Header(stamps[k], bf), k, "command", command[k, legs_i], saturated[k, legs_i]
+                Header(stamps[k], bf), k0 + k, "command", command[k, legs_i], saturated[k, legs_i]
             )
 
         def joint_state(k: int) -> object:
@@ -659,7 +689,7 @@ def _message_plan(
         def contribution(k: int) -> object:
             return Contribution(
                 Header(stamps[k], gf),
-                k,
+                k0 + k,
                 i + 1,
                 inertia[k, i],
                 bias[k, i],
@@ -686,35 +716,36 @@ def _message_plan(
     add(
         tp.POSITION_STATE,
         lambda k: ControllerState(
-            Header(stamps[k], W), k, pos_names, pos_ref[k], pos_fb[k], pos_err[k], v_cmd[k]
+            Header(stamps[k], W), k0 + k, pos_names, pos_ref[k], pos_fb[k], pos_err[k], v_cmd[k]
         ),
     )
     add(
         tp.MOTION_FORCES,
-        lambda k: LegForces(Header(stamps[k], W), k, "motion", motion[k], no_bools),
+        lambda k: LegForces(Header(stamps[k], W), k0 + k, "motion", motion[k], no_bools),
     )
     add(
         tp.INTERNAL_STATE,
         lambda k: ControllerState(
-            Header(stamps[k], W), k, int_names, int_ref[k], int_meas[k], int_err[k], int_out[k]
+            Header(stamps[k], W), k0 + k, int_names, int_ref[k], int_meas[k], int_err[k], int_out[k]
         ),
     )
     add(
         tp.INTERNAL_FORCES,
-        lambda k: LegForces(Header(stamps[k], W), k, "internal", internal[k], no_bools),
+        lambda k: LegForces(Header(stamps[k], W), k0 + k, "internal", internal[k], no_bools),
     )
     add(
         tp.COMMAND_FORCES,
-        lambda k: LegForces(Header(stamps[k], W), k, "command", command[k], saturated[k]),
+        lambda k: LegForces(Header(stamps[k], W), k0 + k, "command", command[k], saturated[k]),
     )
 
     first: dict[int, list[tuple[str, str, Builder]]] = {}
     last: dict[int, list[tuple[str, str, Builder]]] = {}
     info_text = run_info_json(info)
-    first[0] = [(RUN_INFO, RUN_INFO_TYPE, lambda k: String(info_text))]
+    if k0 == 0:
+        first[0] = [(RUN_INFO, RUN_INFO_TYPE, lambda k: String(info_text))]
 
     def status(state: int, message: str) -> Builder:
-        return lambda k: RunStatus(Header(stamps[k], W), k, state, STATUS_NODE, message)
+        return lambda k: RunStatus(Header(stamps[k], W), k0 + k, state, STATUS_NODE, message)
 
     def diagnostics(k_from: int) -> Builder:
         def build(k: int) -> object:
@@ -727,28 +758,34 @@ def _message_plan(
                     [KeyValue(key, value) for key, value in values.items()],
                 )
                 for pn, (level, message, values) in zip(
-                    platforms, _workspace_status(series, k_from, k), strict=True
+                    platforms, _workspace_status(full, k_from, k0 + k), strict=True
                 )
             ]
             return DiagArray(Header(stamps[k], W), statuses)
 
         return build
 
-    diag_steps = sorted({*range(0, K, DIAGNOSTICS_PERIOD_STEPS), K - 1})
+    # Every DIAGNOSTICS_PERIOD_STEPS steps and at the run's last one, each over the steps since
+    # the one before (absolute steps of the whole run).
+    n_all = full.n_steps
+    diag_steps = sorted({*range(0, n_all, DIAGNOSTICS_PERIOD_STEPS), n_all - 1})
     for k_prev, k in zip([-1, *diag_steps[:-1]], diag_steps, strict=True):
-        last.setdefault(k, []).append(
-            (tp.DIAGNOSTICS, topics[tp.DIAGNOSTICS], diagnostics(k_prev + 1))
+        if k0 <= k < k1:
+            last.setdefault(k - k0, []).append(
+                (tp.DIAGNOSTICS, topics[tp.DIAGNOSTICS], diagnostics(k_prev + 1))
+            )
+    if k0 == 0:
+        last.setdefault(0, []).append(
+            (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
         )
-    last.setdefault(0, []).append(
-        (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
-    )
-    last.setdefault(K - 1, []).append(
-        (
-            tp.RUN_STATUS,
-            topics[tp.RUN_STATUS],
-            status(getattr(RunStatus, final_state), final_message),
+    if last_chunk:
+        last.setdefault(K - 1, []).append(
+            (
+                tp.RUN_STATUS,
+                topics[tp.RUN_STATUS],
+                status(getattr(RunStatus, final_state), final_message),
+            )
         )
-    )
     return _Plan(every=every, first=first, last=last)
 
 

@@ -487,3 +487,30 @@ def test_mcap_chunks_are_zstd_compressed_and_read_by_every_reader(
     back = read_bag(bags["mcap"])
     assert back.n_steps == series2.n_steps
     np.testing.assert_array_equal(back.leg_force, series2.leg_force)
+
+
+def test_chunked_writing_gives_the_same_messages_as_one_piece(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import coop_tools.bag as bag_mod
+
+    long = make_series(2345, 2, seed=3)  # several chunks, the last one partial
+    assert bag_mod.WRITE_CHUNK_STEPS < 2345 / 2
+    chunked = write_bag(long, tmp_path / "chunked", storage="sqlite3", final_state="STOPPED")
+    monkeypatch.setattr(bag_mod, "WRITE_CHUNK_STEPS", 10**9)
+    whole = write_bag(long, tmp_path / "whole", storage="sqlite3", final_state="STOPPED")
+
+    def rows(path: Path) -> list[tuple[str, int, bytes]]:
+        (db,) = path.glob("*.db3")
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            return con.execute(
+                "SELECT t.name, m.timestamp, m.data FROM messages m JOIN topics t "
+                "ON m.topic_id = t.id ORDER BY m.id"
+            ).fetchall()
+        finally:
+            con.close()
+
+    a, b = rows(chunked), rows(whole)
+    assert len(a) == len(b) > 2345 * 20
+    assert a == b  # same messages, same order, same bytes
