@@ -62,6 +62,7 @@ __all__ = [
     "main",
     "parse_only",
     "run",
+    "stall_root",
     "stop_processes",
 ]
 
@@ -673,6 +674,9 @@ def _root_cause(children: Sequence[_Child], kills: Mapping[str, int]) -> str:
         msgs = [f"{ch.cmd.name}: {_stop_message(ch.log)}" for ch in stops]
         return "controlled stop by a monitor: " + "; ".join(msgs)
     lines = []
+    stall = _stall_message(children)
+    if stall:
+        lines.append(stall)
     for ch, code in primary:
         injected = ""
         if code == -signal.SIGKILL and ch.cmd.name in kills:
@@ -690,6 +694,71 @@ def _root_cause(children: Sequence[_Child], kills: Mapping[str, int]) -> str:
 
 
 _STOP_LINE = re.compile(r"STOPPED by monitor: (.*)")
+_WAITED = re.compile(r"waited for (/\S+) from ([\w?]+(?:, [\w?]+)*)")
+
+
+def stall_root(waits: Mapping[str, Sequence[str]]) -> tuple[str, list[str]] | None:
+    """Follow "A waited for B" from every waiting node to a node that was not waiting itself.
+
+    ``waits`` maps a node whose step deadline fired to the nodes it waited for. Returns the
+    root (the node that stopped answering first) and the longest chain of waiting nodes that
+    leads to it (nearest first), or None when every wait leads back into a cycle.
+    """
+    best: tuple[str, list[str]] | None = None
+
+    def follow(node: str, chain: list[str]) -> None:
+        nonlocal best
+        for peer in waits.get(node, ()):
+            if peer in chain:
+                continue
+            if peer not in waits:
+                if best is None or len(chain) > len(best[1]):
+                    best = (peer, list(reversed(chain)))
+            else:
+                follow(peer, [*chain, peer])
+
+    for start in sorted(waits):
+        follow(start, [start])
+    return best
+
+
+def _stall_message(children: Sequence[_Child]) -> str:
+    """'' or the node that stopped answering first, from the waits the nodes' FAULTs name."""
+    waits: dict[str, list[str]] = {}
+    topic_of: dict[tuple[str, str], str] = {}
+    for ch in children:
+        try:
+            text = ch.log.read_text(errors="replace")
+        except OSError:
+            continue
+        for line in text.splitlines():
+            if "without its inputs:" in line:  # stopped by a peer while stalled itself
+                own = line.rsplit("without its inputs:", 1)[1]
+            elif re.match(r"coop \w+: FAULT: no ", line):  # its own step deadline
+                own = line
+            else:
+                continue
+            for topic, pubs in _WAITED.findall(own):
+                for pub in pubs.split(", "):
+                    waits.setdefault(ch.cmd.name, []).append(pub)
+                    topic_of[(ch.cmd.name, pub)] = topic
+    found = stall_root(waits)
+    if found is None:
+        return ""
+    root, chain = found
+    procs = {c.cmd.name: c.proc for c in children}
+    if root not in procs:
+        state = "not started here: its host, process or link is gone"
+    elif procs[root].returncode is None or procs[root].poll() is None:
+        state = "it was still running but silent (frozen or stopped)"
+    else:
+        state = describe_exit(procs[root].returncode)
+    waited = "; ".join(
+        f"{w} waited for {topic_of[(w, p)]} from {p}"
+        for w, p in zip(chain, [root, *chain[:-1]], strict=True)
+        if (w, p) in topic_of
+    )
+    return f"{root} stopped answering first ({state}): {waited}"
 
 
 def _stop_message(log: Path) -> str:

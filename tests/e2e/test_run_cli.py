@@ -230,4 +230,7 @@ def test_hung_node_is_a_named_step_timeout(tmp_path: Path, marker: str) -> None:
     )
     assert m, out
     assert m.group(1) == m.group(2) and m.group(3).startswith("/platform"), out
+    # ... and the launcher follows who waited for whom to the node that froze.
+    assert "coordinator stopped answering first (it was still running but silent" in out, out
+    assert re.search(r"platform\d waited for /platform\d/command from coordinator", out), out
     assert bag.read_bag(tmp_path / "bag").n_steps > 0

@@ -165,3 +165,27 @@ def test_describe_exit() -> None:
     assert describe_exit(-9) == "killed by SIGKILL"
     assert "FAULT" in describe_exit(1)
     assert "finished" in describe_exit(0)
+
+
+@pytest.mark.unit
+def test_stall_root_follows_the_waits_to_the_node_that_stopped_first() -> None:
+    from coop_tools.launcher import stall_root
+
+    # coordinator froze: the platforms wait for it, object_world for the platforms, the
+    # controllers for object_world (the first deadline to fire may be any of them).
+    waits = {
+        "platform1": ["coordinator"],
+        "platform2": ["coordinator"],
+        "object_world": ["platform1", "platform2"],
+        "position_controller": ["object_world"],
+    }
+    root, chain = stall_root(waits)  # type: ignore[misc]
+    assert root == "coordinator"
+    assert chain == ["platform1", "object_world", "position_controller"]
+    # Only the farthest waiter has fired yet: the root is still named from its wait.
+    assert stall_root({"internal_force_controller": ["object_world"]}) == (
+        "object_world",
+        ["internal_force_controller"],
+    )
+    assert stall_root({"a": ["b"], "b": ["a"]}) is None  # a cycle names nobody
+    assert stall_root({}) is None

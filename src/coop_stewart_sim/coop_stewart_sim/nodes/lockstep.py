@@ -86,6 +86,8 @@ EXIT_INTERRUPTED = 130
 POLL_S = 0.05
 #: Deadline for the peers to acknowledge everything published, before a node exits (s).
 FLUSH_TIMEOUT_S = 5.0
+#: A node stopped by a peer while it has waited this fraction of its step deadline was stalled.
+STALLED_FRACTION = 0.5
 #: How often a running node looks at the graph for publishers of another run (s).
 FOREIGN_CHECK_S = 1.0
 #: History of the per-step topics: in lockstep a writer is at most a step or two ahead of the
@@ -369,8 +371,19 @@ class LockstepNode(Node):
         if now - self._waiting_since > limit:
             self.fault(
                 f"no {', '.join(self.gate.missing())} within {limit:g} s "
-                f"(last completed step: {self.gate.k - 1})"
+                f"(last completed step: {self.gate.k - 1}); {self.waiting_for()}"
             )
+
+    def waiting_for(self) -> str:
+        """``waited for /topic from node, ...`` for every input step k still lacks: what this
+        node waits for and from whom (the launcher follows these to the node that stopped)."""
+        if self.gate is None:
+            return ""
+        whom = []
+        for topic in dict.fromkeys(m.split(" step ")[0] for m in self.gate.missing()):
+            pubs = sorted(n for n, w in self.graph.items() if topic in w.publishes)
+            whom.append(f"waited for {topic} from {', '.join(pubs) or '?'}")
+        return "; ".join(whom)
 
     def _step_limit(self) -> float:
         first = self.gate is not None and self.gate.k == 0
@@ -424,6 +437,10 @@ class LockstepNode(Node):
     def stop(self, message: str) -> None:
         if self.outcome is not None:
             return
+        waited = time.monotonic() - self._waiting_since
+        if self.started and waited > STALLED_FRACTION * self._step_limit():
+            # Stopped while stalled itself: say on whom, so that the chain can be followed.
+            message = f"{message}; after {waited:.1f} s without its inputs: {self.waiting_for()}"
         print(f"coop {self.label}: {message}", file=sys.stderr, flush=True)
         self.outcome, self.exit_code = "STOPPED", EXIT_STOPPED
         self.status(RunStatus.STOPPED, message)
