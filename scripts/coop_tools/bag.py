@@ -513,7 +513,7 @@ def _empty_run_plan(
                 (
                     tp.RUN_STATUS,
                     status_type,
-                    lambda k: RunStatus(header, 0, state, STATUS_NODE, final_message),
+                    lambda k: RunStatus(header, 0, state, STATUS_NODE, final_message, ""),
                 )
             ]
         },
@@ -745,7 +745,7 @@ def _message_plan(
         first[0] = [(RUN_INFO, RUN_INFO_TYPE, lambda k: String(info_text))]
 
     def status(state: int, message: str) -> Builder:
-        return lambda k: RunStatus(Header(stamps[k], W), k0 + k, state, STATUS_NODE, message)
+        return lambda k: RunStatus(Header(stamps[k], W), k0 + k, state, STATUS_NODE, message, "")
 
     def diagnostics(k_from: int) -> Builder:
         def build(k: int) -> object:

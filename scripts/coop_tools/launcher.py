@@ -160,6 +160,9 @@ class RunOptions:
     ignore_limits: bool = False
     #: look at the graph before starting: refuse when another run uses the domain
     check_domain: bool = True
+    #: the run id (default: a new one; with --only, give the same one on every host to have
+    #: the nodes check it, else none is checked)
+    run_id: str | None = None
 
 
 @dataclass(frozen=True)
@@ -404,7 +407,9 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     if opts.only is not None:
         parse_only(",".join(opts.only), platforms)
     kills = kill_steps(scn, platforms)
-    run_id = outdir.new_run_id()
+    if opts.run_id is not None and not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}", opts.run_id):
+        raise LaunchError(f"--run-id {opts.run_id!r}: use 1 to 64 letters, digits, '_', '.' or '-'")
+    run_id = opts.run_id or outdir.new_run_id()
     out = opts.out or outdir.default_out("run", scn.name, law, run_id)
     bag_path = out / "bag"
     commands = build_commands(
@@ -454,7 +459,8 @@ def _run_claimed(
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     env["ROS_LOG_DIR"] = str(logs / "ros")
-    env["COOP_RUN_ID"] = run_id
+    # Across hosts (--only) the halves share an id only when the user gives one.
+    env["COOP_RUN_ID"] = run_id if opts.only is None or opts.run_id else ""
     echo(
         f"coop run: {scn.name} / {law}: {scn.steps} steps of {scn.dt_s * 1e3:g} ms, "
         f"{len(platforms)} platforms; ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
@@ -910,6 +916,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="start even when the estimated bag or memory exceeds what is free",
     )
+    ap.add_argument(
+        "--run-id",
+        default=None,
+        metavar="ID",
+        help="the run's id (default: a new one); with --only give the same on every host",
+    )
     args = ap.parse_args(argv)
     try:
         scn = load_scenario(args.scenario)
@@ -928,6 +940,7 @@ def main(argv: list[str] | None = None) -> int:
             report=not args.no_report,
             force=args.force,
             ignore_limits=args.ignore_limits,
+            run_id=args.run_id,
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
         )
         result = run(opts)

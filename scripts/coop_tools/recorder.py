@@ -110,11 +110,14 @@ def flush_storage(writer: Writer) -> None:
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__(RECORDER)
+        #: The launcher's run id; statuses of another run id are not recorded.
+        self.run_id = os.environ.get("COOP_RUN_ID", "")
         self.p = declare_parameters(self, PARAMETERS[RECORDER])
         scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
         law = self.p["law"] or scn.control.law
         yaml_text = resolve_scenario_path(self.p["scenario_file"]).read_text()
         info = run_info(scn, law, "ros", scn.steps, scenario_yaml=yaml_text)
+        info.extra["run_id"] = self.run_id
         self.dt, self.steps = scn.dt_s, scn.steps
         platforms = [pc.name for pc in scn.platforms]
         graph = wiring(platforms)
@@ -160,6 +163,7 @@ class Recorder(Node):
         self.ready = False
         self.write_error = ""
         self._foreign_checked = 0.0
+        self.foreign = ""
 
     # ---------------------------------------------------------------------- callbacks
     def _write(self, conn: Connection, data: bytes) -> None:
@@ -193,8 +197,16 @@ class Recorder(Node):
         self._write(conn, data)
 
     def _on_status(self, conn: Connection, data: bytes) -> None:
-        self._write(conn, data)
         msg = deserialize_message(data, RunStatus)
+        if msg.run_id and self.run_id and msg.run_id != self.run_id:
+            # Another run's status: not ours to record; the run ends at the next poll.
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            self.foreign = self.foreign or (
+                f"FAULT: another run is using ROS_DOMAIN_ID {domain} (node {msg.node}, run "
+                f"{msg.run_id}); its messages were not recorded"
+            )
+            return
+        self._write(conn, data)
         if msg.node == RECORDER:
             return
         if msg.state in (RunStatus.FAULT, RunStatus.STOPPED) or (
@@ -225,6 +237,8 @@ class Recorder(Node):
                 self._status(RunStatus.RUNNING, "ready")
         if self.stop_signal:
             return "stop signal"
+        if self.foreign:
+            return self.foreign
         if now - self._foreign_checked > FOREIGN_CHECK_S:
             self._foreign_checked = now
             for topic, (sub, need) in self._subs.items():
@@ -248,7 +262,7 @@ class Recorder(Node):
 
     def _status(self, state: int, message: str) -> None:
         k = max(0, round(self.now_ns / (self.dt * _NS_PER_S)))
-        self._status_pub.publish(cv.run_status(k, self.dt, state, RECORDER, message))
+        self._status_pub.publish(cv.run_status(k, self.dt, state, RECORDER, message, self.run_id))
 
     def close(self) -> None:
         self.writer.close()

@@ -157,3 +157,37 @@ def test_sigkill_of_the_launcher_leaves_no_process_and_a_closed_bag(tmp_path: Pa
     again = _coop_run(tmp_path)
     assert again.returncode == 0, again.stdout + again.stderr
     assert bag.read_bag(tmp_path / "bag").n_steps == STEPS
+
+
+@pytest.mark.e2e
+def test_a_second_run_in_the_same_domain_is_named_and_kept_out_of_the_bag(
+    tmp_path: Path,
+) -> None:
+    """Run A runs; run B starts in A's domain without the launcher's look at the graph
+    (``--only`` every node but the recorder, as a second host would). B must stop before its
+    first step naming A; A must name B; A's bag must hold only A's statuses."""
+    a_out, b_out = tmp_path / "A", tmp_path / "B"
+    a = _start_long_run(a_out)
+    _wait_running(a_out, a)
+    nodes = "platform1,platform2,position_controller,internal_force_controller,coordinator,"
+    b = subprocess.Popen(
+        [sys.executable, str(COOP), "run", "--duration", "20", "--out", str(b_out),
+         "--no-report", "--step-timeout", "2", "--only", nodes + "object_world",
+         "--run-id", "intruder"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
+    )  # fmt: skip
+    out_b = _finish(b)
+    out_a = _finish(a)
+    domain = os.environ["ROS_DOMAIN_ID"]
+    assert b.returncode == 1, out_b
+    assert f"another run is using ROS_DOMAIN_ID {domain}" in out_b, out_b
+    assert "peers ready" not in (b_out / "logs" / "object_world.log").read_text()  # no step
+    assert a.returncode == 1, out_a
+    assert f"another run is using ROS_DOMAIN_ID {domain}" in out_a, out_a
+    assert "intruder" in out_a, out_a
+    run_id = bag.read_bag(a_out / "bag").info.extra["run_id"]
+    statuses = list(bag.iter_topic(a_out / "bag", "/run_status"))
+    assert statuses and {m.run_id for _, m in statuses} == {run_id}, {
+        (m.node, m.run_id) for _, m in statuses
+    }
+    _check_prefix(a_out / "bag")

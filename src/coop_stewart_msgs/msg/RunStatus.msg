@@ -13,3 +13,6 @@ uint8 state
 string node
 # Human-readable reason, empty while RUNNING.
 string message
+# Id of the run the node belongs to (scripts/coop run prints it and writes it to run.json);
+# empty from an observer or a tool outside a run. Nodes refuse a status of another run id.
+string run_id

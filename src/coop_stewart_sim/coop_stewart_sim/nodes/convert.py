@@ -448,7 +448,14 @@ def internal_state(
 # ---------------------------------------------------------------------------------- status
 
 
-def run_status(k: int, dt: float, state: int, node: str, message: str = "") -> RunStatus:
+def run_status(
+    k: int, dt: float, state: int, node: str, message: str = "", run_id: str = ""
+) -> RunStatus:
     return RunStatus(
-        header=_header(k, dt, tp.FRAME_WORLD), step=k, state=state, node=node, message=message
+        header=_header(k, dt, tp.FRAME_WORLD),
+        step=k,
+        state=state,
+        node=node,
+        message=message,
+        run_id=run_id,
     )

@@ -86,6 +86,8 @@ EXIT_INTERRUPTED = 130
 POLL_S = 0.05
 #: Deadline for the peers to acknowledge everything published, before a node exits (s).
 FLUSH_TIMEOUT_S = 5.0
+#: Environment variable holding the run id the launcher gives its nodes.
+RUN_ID_ENV = "COOP_RUN_ID"
 #: A node stopped by a peer while it has waited this fraction of its step deadline was stalled.
 STALLED_FRACTION = 0.5
 #: How often a running node looks at the graph for publishers of another run (s).
@@ -236,6 +238,8 @@ class LockstepNode(Node):
         self.label = default_name  # name in RunStatus and messages (the platform's name)
         self.graph = wiring(self.platforms)
         self.record = bool(self.p["record"])
+        #: The launcher's run id (``COOP_RUN_ID``); '' accepts any (a run split over hosts).
+        self.run_id = os.environ.get(RUN_ID_ENV, "")
         self.outcome: str | None = None
         self.exit_code = EXIT_FINISHED
         self.ready = False
@@ -407,10 +411,19 @@ class LockstepNode(Node):
 
     def status(self, state: int, message: str = "") -> None:
         k = self.last_step()
-        self._status_pub.publish(cv.run_status(k, self.dt, state, self.label, message))
+        self._status_pub.publish(cv.run_status(k, self.dt, state, self.label, message, self.run_id))
 
     def _on_status(self, msg: RunStatus) -> None:
-        if msg.node == self.label or self.outcome is not None:
+        if self.outcome is not None:
+            return
+        if msg.run_id and self.run_id and msg.run_id != self.run_id:
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            self.fault(
+                f"another run is using ROS_DOMAIN_ID {domain} (node {msg.node}, run "
+                f"{msg.run_id}; this is run {self.run_id})"
+            )
+            return
+        if msg.node == self.label:
             return
         if msg.state == RunStatus.RUNNING:
             self.peers_ready.add(msg.node)
