@@ -12,6 +12,14 @@ process groups) and still closes a readable bag. At the end it reads the bag bac
 and prints a summary. ``--only`` starts a subset; the other nodes then run elsewhere (same
 ``ROS_DOMAIN_ID``, a discovery range that reaches them).
 
+Before anything starts: a duration below one step, a bag or memory estimate beyond what is free
+(:mod:`coop_tools.preflight`), an output folder that is not ours or is locked
+(:mod:`coop_tools.outdir`) and a domain in which the graph already holds nodes (another run, or
+one left behind) are refused. Every child gets the parent-death signal (``PR_SET_PDEATHSIG``,
+SIGTERM), so nodes and recorder end and the bag is closed whatever kills the launcher, SIGKILL
+included. A stall is traced to its root: every step-deadline FAULT names what the node waited
+for and from whom, and :func:`stall_root` follows those waits to the node that stopped first.
+
 :func:`build_commands` (pure) builds every command line and is what the unit tests check;
 :func:`run` is the library entry point; :func:`main` the command line.
 """
@@ -23,7 +31,6 @@ import importlib.util
 import math
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -43,13 +50,9 @@ from coop_stewart_sim.nodes.graph import (
 )
 from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
 
-from coop_tools.workspace import (
-    DOMAIN_CHOSEN,
-    ROOT,
-    coop_environment,
-    free_domain_id,
-    venv_python,
-)
+from coop_tools.isolation import DomainBusyError, die_with_parent, disk_full, free_domain_env
+from coop_tools.stall import stall_message, stall_root
+from coop_tools.workspace import ROOT, coop_environment, venv_python
 
 __all__ = [
     "DomainBusyError",
@@ -113,30 +116,8 @@ class LaunchError(ValueError):
     """The run cannot start: an unknown node name or parameter, a value out of its range."""
 
 
-class DomainBusyError(RuntimeError):
-    """Another run (or any ROS 2 node) already uses the run's ROS_DOMAIN_ID."""
-
-
 #: Outputs of a run folder that a new run into the same folder replaces.
 RUN_OUTPUTS = ("bag", "logs", "figures", "metrics.json", "report.md", "report.html")
-#: The parent-death signal every child gets (prctl PR_SET_PDEATHSIG): SIGTERM stops a node as
-#: SIGTERM to it does (the recorder drains and closes the bag), whatever killed the launcher.
-PARENT_DEATH_SIGNAL = signal.SIGTERM
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent(parent: int) -> Callable[[], None]:
-    """``preexec_fn`` of every child: the kernel sends it SIGTERM when the launcher dies."""
-
-    def set_pdeathsig() -> None:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, int(PARENT_DEATH_SIGNAL), 0, 0, 0)
-        if os.getppid() != parent:  # the launcher died before prctl took effect
-            os._exit(EXIT_FAILED)
-
-    return set_pdeathsig
 
 
 @dataclass(frozen=True)
@@ -425,7 +406,7 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     )
     env = coop_environment()
     if opts.check_domain and opts.only is None:
-        env = _free_domain_env(env)
+        env = free_domain_env(env)
     claimed = outdir.claim(
         out,
         command="scripts/coop run",
@@ -490,7 +471,7 @@ def _run_claimed(
                 env=env,
                 cwd=ROOT,
                 start_new_session=True,
-                preexec_fn=_die_with_parent(os.getpid()),
+                preexec_fn=die_with_parent(os.getpid()),
             )
             children.append(_Child(cmd, proc, log, fh))
         limit = (
@@ -524,7 +505,7 @@ def _run_claimed(
                 result.exit_codes[ch.cmd.name] = ch.proc.returncode
     wall = time.monotonic() - t0
     result.loop_wall_s = _loop_wall(logs / f"{OBJECT_WORLD}.log")
-    if result.failure and (full := _disk_full(out)):
+    if result.failure and (full := disk_full(out)):
         # The nodes' logs are on the same disk: their own words are lost; say what happened.
         what = (
             f"what reached the disk of the bag is recoverable with scripts/coop recover {bag_path}"
@@ -544,95 +525,6 @@ def _run_claimed(
         }.get(interrupted, EXIT_MONITOR_STOP if stopped else EXIT_FAILED)
     _finish(result, opts, scn.name, law, wall, echo)
     return result
-
-
-#: How long the launcher looks at the graph of its domain before the run starts (s).
-DOMAIN_LOOK_S = 1.5
-
-
-def domain_nodes(domain_id: int, *, look_s: float = DOMAIN_LOOK_S) -> list[str]:
-    """Names of the ROS 2 nodes (other than this look-up's own) seen in ``domain_id`` within
-    ``look_s`` seconds, with the process's discovery range (loopback only by default)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.utilities import try_shutdown
-
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    try:
-        node = rclpy.create_node(f"coop_domain_look_{os.getpid()}", context=ctx)
-        try:
-            deadline = time.monotonic() + look_s
-            own = node.get_name()
-            seen: list[str] = []
-            while time.monotonic() < deadline:
-                seen = [n for n, _ns in node.get_node_names_and_namespaces() if n != own]
-                if seen:
-                    break
-                time.sleep(0.05)
-            return sorted(set(seen))
-        finally:
-            node.destroy_node()  # type: ignore[no-untyped-call]
-    finally:
-        try_shutdown(context=ctx)
-
-
-#: How often the launcher chooses again when the domain it chose itself was taken meanwhile.
-DOMAIN_RETRIES = 3
-
-
-def _free_domain_env(env: dict[str, str]) -> dict[str, str]:
-    """``env`` with a domain no other run uses; DomainBusyError when the user gave the domain
-    and it is taken (a domain scripts/coop chose itself is chosen again)."""
-    tried: list[int] = []
-    while True:
-        domain = int(env["ROS_DOMAIN_ID"])
-        try:
-            _check_domain_free(domain, env)
-            return env
-        except DomainBusyError:
-            tried.append(domain)
-            if env.get(DOMAIN_CHOSEN) != "1" or len(tried) > DOMAIN_RETRIES:
-                raise
-        env = dict(env, ROS_DOMAIN_ID=str(free_domain_id(exclude=tried)))
-
-
-def _check_domain_free(domain_id: int, env: Mapping[str, str]) -> None:
-    """Raise DomainBusyError naming a node already in the domain (another run, or a run whose
-    launcher was killed); nothing has been started yet."""
-    rng = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = rng
-    try:
-        nodes = domain_nodes(domain_id)
-    finally:
-        if old is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
-    if nodes:
-        raise DomainBusyError(
-            f"another run is using ROS_DOMAIN_ID {domain_id} (node {nodes[0]}"
-            + (f" and {len(nodes) - 1} more" if len(nodes) > 1 else "")
-            + "); nothing was started. Give this run another domain "
-            "(unset ROS_DOMAIN_ID to let scripts/coop choose a free one), or stop the other run"
-        )
-
-
-#: A file system with less than this free is full for the run (bytes).
-DISK_FULL_BYTES = 256 * 1024
-
-
-def _disk_full(out: Path) -> str:
-    """``'12.0 kB free'`` if the file system under ``out`` is (nearly) full, else ``''``."""
-    from coop_tools.preflight import format_bytes
-
-    try:
-        free = shutil.disk_usage(out).free
-    except OSError:
-        return ""
-    return f"{format_bytes(free)} free" if free < DISK_FULL_BYTES else ""
 
 
 def _watch(
@@ -680,7 +572,11 @@ def _root_cause(children: Sequence[_Child], kills: Mapping[str, int]) -> str:
         msgs = [f"{ch.cmd.name}: {_stop_message(ch.log)}" for ch in stops]
         return "controlled stop by a monitor: " + "; ".join(msgs)
     lines = []
-    stall = _stall_message(children)
+    stall = stall_message(
+        {c.cmd.name: c.log for c in children},
+        {c.cmd.name: c.proc.poll() for c in children},
+        describe_exit,
+    )
     if stall:
         lines.append(stall)
     for ch, code in primary:
@@ -700,71 +596,6 @@ def _root_cause(children: Sequence[_Child], kills: Mapping[str, int]) -> str:
 
 
 _STOP_LINE = re.compile(r"STOPPED by monitor: (.*)")
-_WAITED = re.compile(r"waited for (/\S+) from ([\w?]+(?:, [\w?]+)*)")
-
-
-def stall_root(waits: Mapping[str, Sequence[str]]) -> tuple[str, list[str]] | None:
-    """Follow "A waited for B" from every waiting node to a node that was not waiting itself.
-
-    ``waits`` maps a node whose step deadline fired to the nodes it waited for. Returns the
-    root (the node that stopped answering first) and the longest chain of waiting nodes that
-    leads to it (nearest first), or None when every wait leads back into a cycle.
-    """
-    best: tuple[str, list[str]] | None = None
-
-    def follow(node: str, chain: list[str]) -> None:
-        nonlocal best
-        for peer in waits.get(node, ()):
-            if peer in chain:
-                continue
-            if peer not in waits:
-                if best is None or len(chain) > len(best[1]):
-                    best = (peer, list(reversed(chain)))
-            else:
-                follow(peer, [*chain, peer])
-
-    for start in sorted(waits):
-        follow(start, [start])
-    return best
-
-
-def _stall_message(children: Sequence[_Child]) -> str:
-    """'' or the node that stopped answering first, from the waits the nodes' FAULTs name."""
-    waits: dict[str, list[str]] = {}
-    topic_of: dict[tuple[str, str], str] = {}
-    for ch in children:
-        try:
-            text = ch.log.read_text(errors="replace")
-        except OSError:
-            continue
-        for line in text.splitlines():
-            if "without its inputs:" in line:  # stopped by a peer while stalled itself
-                own = line.rsplit("without its inputs:", 1)[1]
-            elif re.match(r"coop \w+: FAULT: no ", line):  # its own step deadline
-                own = line
-            else:
-                continue
-            for topic, pubs in _WAITED.findall(own):
-                for pub in pubs.split(", "):
-                    waits.setdefault(ch.cmd.name, []).append(pub)
-                    topic_of[(ch.cmd.name, pub)] = topic
-    found = stall_root(waits)
-    if found is None:
-        return ""
-    root, chain = found
-    procs = {c.cmd.name: c.proc for c in children}
-    if root not in procs:
-        state = "not started here: its host, process or link is gone"
-    elif procs[root].returncode is None or procs[root].poll() is None:
-        state = "it was still running but silent (frozen or stopped)"
-    else:
-        state = describe_exit(procs[root].returncode)
-    waited = "; ".join(
-        f"{w} waited for {topic_of[(w, p)]} from {p}"
-        for w, p in zip(chain, [root, *chain[:-1]], strict=True)
-        if (w, p) in topic_of
-    )
-    return f"{root} stopped answering first ({state}): {waited}"
 
 
 def _stop_message(log: Path) -> str:

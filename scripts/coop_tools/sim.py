@@ -2,7 +2,10 @@
 
 ``simulate(scenario)`` calls the numeric core exactly as the ROS system does (DESIGN.md
 "Lockstep on sim time") and returns the run as a :class:`~coop_tools.series.RunSeries`;
-``main()`` (``scripts/coop sim``) adds the bag, ``metrics.json``, the report and a summary.
+``main()`` (``scripts/coop sim``) adds the bag, ``metrics.json``, the report and a summary; it
+refuses a duration below one step, a run beyond the free disk or memory and an output folder
+that is not ours before it simulates, and a full disk while writing is one line naming the bag
+and what reached the disk (recoverable with ``scripts/coop recover``).
 
 Step k, with the scenario's faults and monitors (``coop_stewart_sim.model.faults`` /
 ``.monitors``):

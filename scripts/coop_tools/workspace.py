@@ -50,7 +50,7 @@ DISCOVERY_RANGE_DEFAULT = "LOCALHOST"
 # hands out can collide (ROS 2 docs, "The ROS_DOMAIN_ID"). 0 is every ROS tool's default.
 DOMAIN_ID_MAX = 232
 #: The ids a domain is chosen from: the whole valid range without 0 and the ephemeral span.
-DOMAIN_IDS = (*range(1, 102), *range(215, DOMAIN_ID_MAX + 1))
+DOMAIN_IDS: tuple[int, ...] = (*range(1, 102), *range(215, DOMAIN_ID_MAX + 1))
 #: Set in the environment when coop_environment chose the domain itself (not the user).
 DOMAIN_CHOSEN = "COOP_DOMAIN_CHOSEN"
 _PORT_BASE, _DOMAIN_GAIN, _PARTICIPANT_GAIN, _UNICAST_OFFSET = 7400, 250, 2, 10
@@ -310,7 +310,7 @@ def free_domain_id(exclude: Sequence[int] = ()) -> int:
     random.SystemRandom().shuffle(ids)
     for d in ids:
         if not domain_in_use(d):
-            return d
+            return int(d)
     raise SetupError(f"every ROS_DOMAIN_ID of {DOMAIN_IDS[0]}..{DOMAIN_ID_MAX} is in use here")
 
 
