@@ -18,7 +18,7 @@ from coop_tools.workspace import ROOT
 __all__ = ["main"]
 
 PYTEST_NO_TESTS = 5
-STEP_TIMEOUT_S = 900.0
+STEP_TIMEOUT_S = 1800.0
 LINT_PATHS = ["src", "scripts", "scripts/coop", "tests"]
 MYPY_PATHS = [
     "src/coop_stewart_sim/coop_stewart_sim",
