@@ -70,6 +70,7 @@ from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from coop_stewart_sim import topics as tp
+from coop_tools import scene, scene_stream
 from coop_tools.metrics import theta_true_series
 from coop_tools.series import RunInfo, RunSeries
 from coop_tools.workspace import ROOT
@@ -186,7 +187,7 @@ def _qos(durability: QosDurability, depth: int) -> Qos:
 #: Per-step topics: reliable, volatile. Run description and status: reliable, latched.
 QOS_STREAM = _qos(QosDurability.VOLATILE, QOS_DEPTH)
 QOS_LATCHED = _qos(QosDurability.TRANSIENT_LOCAL, 1)
-_LATCHED_TOPICS = {RUN_INFO, tp.RUN_STATUS}
+_LATCHED_TOPICS = {RUN_INFO, tp.RUN_STATUS, scene.TF_STATIC}
 
 
 @functools.cache
@@ -418,6 +419,12 @@ def write_bag(
     chunks = [(k0, min(k0 + WRITE_CHUNK_STEPS, n_all)) for k0 in range(0, n_all, WRITE_CHUNK_STEPS)]
     if not n_all:
         chunks = [(0, 0)]
+    # the 3D scene (/scene, /tf, /tf_static at their own rate): coop_tools.scene_stream; its
+    # builders take the run's step (not the chunk's)
+    all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
+    scene = scene_stream.bag_scene_plan(series, store)
+    for entries in scene.values():
+        all_topics.update({topic: msgtype for topic, msgtype, _ in entries})
     try:
         writer = open_writer(path, storage)
     except OSError as exc:
@@ -427,7 +434,6 @@ def write_bag(
     steps_done = 0
     try:
         conns: dict[str, Connection] = {}
-        all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
         for topic, msgtype in all_topics.items():
             qos = QOS_LATCHED if topic in _LATCHED_TOPICS else QOS_STREAM
             conns[topic] = writer.add_connection(
@@ -452,6 +458,8 @@ def write_bag(
                     write(conn, stamp_ns, serialize(build(k), msgtype))
                 for topic, msgtype, build in plan.after(k):
                     write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+                for topic, msgtype, build in scene.get(k0 + k, ()):
+                    write(conns[topic], stamp_ns, serialize(build(k0 + k), msgtype))
                 steps_done = k0 + k + 1
         writer.close()
     except OSError as exc:

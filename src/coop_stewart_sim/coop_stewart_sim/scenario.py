@@ -30,6 +30,7 @@ __all__ = [
     "load_scenario",
     "load_scenario_data",
     "resolve_scenario_path",
+    "scenario_from_data",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parents[3] / "scenarios"
@@ -289,6 +290,13 @@ class MonitorsConfig(_Strict):
     non_finite: NonFiniteMonitorConfig = NonFiniteMonitorConfig()
 
 
+class VisualizationConfig(_Strict):
+    """What a run shows besides its data (``/scene``, ``/tf``: coop_tools.scene)."""
+
+    #: /scene and /tf messages per second of sim time (Hz)
+    scene_rate_hz: Annotated[float, Field(ge=1.0, le=1e4)] = 30.0
+
+
 # --------------------------------------------------------------------------------------------
 # fault injection (coop_stewart_sim.model.faults): one single-key mapping per fault
 # --------------------------------------------------------------------------------------------
@@ -415,6 +423,7 @@ class Scenario(_Strict):
     control: ControlConfig
     monitors: MonitorsConfig = MonitorsConfig()
     faults: tuple[FaultEntry, ...] = ()
+    visualization: VisualizationConfig = VisualizationConfig()
 
     @model_validator(mode="after")
     def _check(self) -> Scenario:
@@ -675,3 +684,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     path = resolve_scenario_path(name_or_path)
     return _validate(load_scenario_data(path), source=str(path))
+
+
+def scenario_from_data(data: Any, *, source: str) -> Scenario:
+    """Validate a scenario mapping (as :func:`load_scenario_data` returns it, lists and all).
+
+    ``source`` names the mapping in the error messages (a file, a sweep case).
+
+    Raises:
+        ScenarioError: naming the key, the value and the limit.
+    """
+    return _validate(data, source=source)
