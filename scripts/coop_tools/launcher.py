@@ -12,6 +12,14 @@ process groups) and still closes a readable bag. At the end it reads the bag bac
 and prints a summary. ``--only`` starts a subset; the other nodes then run elsewhere (same
 ``ROS_DOMAIN_ID``, a discovery range that reaches them).
 
+Before anything starts: a duration below one step, a bag or memory estimate beyond what is free
+(:mod:`coop_tools.preflight`), an output folder that is not ours or is locked
+(:mod:`coop_tools.outdir`) and a domain in which the graph already holds nodes (another run, or
+one left behind) are refused. Every child gets the parent-death signal (``PR_SET_PDEATHSIG``,
+SIGTERM), so nodes and recorder end and the bag is closed whatever kills the launcher, SIGKILL
+included. A stall is traced to its root: every step-deadline FAULT names what the node waited
+for and from whom, and :func:`stall_root` follows those waits to the node that stopped first.
+
 :func:`build_commands` (pure) builds every command line and is what the unit tests check;
 :func:`run` is the library entry point; :func:`main` the command line.
 """
@@ -23,7 +31,6 @@ import importlib.util
 import math
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -41,11 +48,14 @@ from coop_stewart_sim.nodes.graph import (
     lockstep_nodes,
     role_of,
 )
-from coop_stewart_sim.scenario import ScenarioError, load_scenario, resolve_scenario_path
+from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
 
+from coop_tools.isolation import DomainBusyError, die_with_parent, disk_full, free_domain_env
+from coop_tools.stall import stall_message, stall_root
 from coop_tools.workspace import ROOT, coop_environment, venv_python
 
 __all__ = [
+    "DomainBusyError",
     "LaunchError",
     "NodeCommand",
     "RunOptions",
@@ -55,6 +65,7 @@ __all__ = [
     "main",
     "parse_only",
     "run",
+    "stall_root",
     "stop_processes",
 ]
 
@@ -105,6 +116,10 @@ class LaunchError(ValueError):
     """The run cannot start: an unknown node name or parameter, a value out of its range."""
 
 
+#: Outputs of a run folder that a new run into the same folder replaces.
+RUN_OUTPUTS = ("bag", "logs", "figures", "metrics.json", "report.md", "report.html")
+
+
 @dataclass(frozen=True)
 class RunOptions:
     scenario: str = "paper"
@@ -120,6 +135,15 @@ class RunOptions:
     wait_for: tuple[str, ...] = ()
     timing_dir: Path | None = None
     report: bool = True
+    #: write into an existing folder not made by scripts/coop (only our entries are replaced)
+    force: bool = False
+    #: start even when the estimated bag or memory exceeds what is free
+    ignore_limits: bool = False
+    #: look at the graph before starting: refuse when another run uses the domain
+    check_domain: bool = True
+    #: the run id (default: a new one; with --only, give the same one on every host to have
+    #: the nodes check it, else none is checked)
+    run_id: str | None = None
 
 
 @dataclass(frozen=True)
@@ -351,35 +375,77 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     """
     import coop_stewart_control.build as build
 
+    from coop_tools import outdir, preflight
+
     scenario_file = resolve_scenario_path(opts.scenario).resolve()
     scn = load_scenario(scenario_file)
     if opts.duration_s is not None:
         scn = scn.with_overrides(duration_s=opts.duration_s)
+    preflight.check_steps(scn)
     law = opts.law or scn.control.law
     build.check_scenario(scn)
     platforms = [p.name for p in scn.platforms]
     if opts.only is not None:
         parse_only(",".join(opts.only), platforms)
     kills = kill_steps(scn, platforms)
-    out = opts.out or Path("runs") / f"run-{scn.name}-{law}"
+    if opts.run_id is not None and not re.fullmatch(r"[A-Za-z0-9_.-]{1,64}", opts.run_id):
+        raise LaunchError(f"--run-id {opts.run_id!r}: use 1 to 64 letters, digits, '_', '.' or '-'")
+    run_id = opts.run_id or outdir.new_run_id()
+    out = opts.out or outdir.default_out("run", scn.name, law, run_id)
     bag_path = out / "bag"
     commands = build_commands(
         opts, scenario_file, platforms, bag_path, str(venv_python()), kills=kills
     )
     if not commands:
         raise LaunchError("--only: nothing to start")
-    out.mkdir(parents=True, exist_ok=True)
+    started_recorder = any(c.role == RECORDER for c in commands)
+    outdir.check_target(out)
+    est = preflight.estimate(scn, storage=opts.storage, record=started_recorder)
+    preflight.check_resources(
+        est, out, ignore_limits=opts.ignore_limits, echo=echo, prog="coop run"
+    )
+    env = coop_environment()
+    if opts.check_domain and opts.only is None:
+        env = free_domain_env(env)
+    claimed = outdir.claim(
+        out,
+        command="scripts/coop run",
+        run_id=run_id,
+        replace=RUN_OUTPUTS,
+        force=opts.force,
+        protect=(scenario_file,),
+    )
+    try:
+        if opts.out is None:
+            outdir.update_latest(out, out.with_name(f"run-{scn.name}-{law}-latest"))
+        return _run_claimed(opts, scn, law, out, bag_path, commands, kills, env, run_id, echo)
+    finally:
+        claimed.release()
+
+
+def _run_claimed(
+    opts: RunOptions,
+    scn: Any,
+    law: str,
+    out: Path,
+    bag_path: Path,
+    commands: Sequence[NodeCommand],
+    kills: Mapping[str, int],
+    env: dict[str, str],
+    run_id: str,
+    echo: Callable[[str], None],
+) -> RunResult:
+    platforms = [p.name for p in scn.platforms]
+    started_recorder = any(c.role == RECORDER for c in commands)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
-    started_recorder = any(c.role == RECORDER for c in commands)
-    if started_recorder and bag_path.exists():
-        shutil.rmtree(bag_path)
-    env = coop_environment()
     env["ROS_LOG_DIR"] = str(logs / "ros")
+    # Across hosts (--only) the halves share an id only when the user gives one.
+    env["COOP_RUN_ID"] = run_id if opts.only is None or opts.run_id else ""
     echo(
         f"coop run: {scn.name} / {law}: {scn.steps} steps of {scn.dt_s * 1e3:g} ms, "
         f"{len(platforms)} platforms; ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, "
-        f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+        f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; run {run_id} in {out}"
     )
     if opts.only is not None:
         others = [n for n in [RECORDER, *lockstep_nodes(platforms)] if n not in opts.only]
@@ -405,6 +471,7 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
                 env=env,
                 cwd=ROOT,
                 start_new_session=True,
+                preexec_fn=die_with_parent(os.getpid()),
             )
             children.append(_Child(cmd, proc, log, fh))
         limit = (
@@ -438,6 +505,17 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
                 result.exit_codes[ch.cmd.name] = ch.proc.returncode
     wall = time.monotonic() - t0
     result.loop_wall_s = _loop_wall(logs / f"{OBJECT_WORLD}.log")
+    if result.failure and (full := disk_full(out)):
+        # The nodes' logs are on the same disk: their own words are lost; say what happened.
+        what = (
+            f"what reached the disk of the bag is recoverable with scripts/coop recover {bag_path}"
+            if started_recorder
+            else "no bag was recorded here"
+        )
+        result.failure = (
+            f"disk full under {out} ({full}): the recorder and the nodes' logs could not be "
+            f"written; {what}"
+        )
     if result.failure:
         stopped = result.failure.startswith("controlled stop")
         echo(f"coop run: {'STOPPED' if stopped else 'FAILED'}: {result.failure}")
@@ -494,6 +572,13 @@ def _root_cause(children: Sequence[_Child], kills: Mapping[str, int]) -> str:
         msgs = [f"{ch.cmd.name}: {_stop_message(ch.log)}" for ch in stops]
         return "controlled stop by a monitor: " + "; ".join(msgs)
     lines = []
+    stall = stall_message(
+        {c.cmd.name: c.log for c in children},
+        {c.cmd.name: c.proc.poll() for c in children},
+        describe_exit,
+    )
+    if stall:
+        lines.append(stall)
     for ch, code in primary:
         injected = ""
         if code == -signal.SIGKILL and ch.cmd.name in kills:
@@ -610,7 +695,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--scenario", default="paper", help="built-in name or path to a YAML file")
     ap.add_argument(
-        "--out", type=Path, default=None, help="output folder (default: runs/run-<scenario>-<law>)"
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: a new runs/run-<scenario>-<law>-<run id>, linked from "
+        "runs/run-<scenario>-<law>-latest)",
     )
     ap.add_argument("--duration", type=float, default=None, help="simulated s (default: scenario)")
     ap.add_argument("--law", choices=["paper", "distributed"], default=None)
@@ -647,6 +736,23 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--no-record", action="store_true", help="run without the recorder")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report")
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an existing folder not made by scripts/coop (its bag, logs, figures, "
+        "metrics and report are replaced; nothing else is touched)",
+    )
+    ap.add_argument(
+        "--ignore-limits",
+        action="store_true",
+        help="start even when the estimated bag or memory exceeds what is free",
+    )
+    ap.add_argument(
+        "--run-id",
+        default=None,
+        metavar="ID",
+        help="the run's id (default: a new one); with --only give the same on every host",
+    )
     args = ap.parse_args(argv)
     try:
         scn = load_scenario(args.scenario)
@@ -663,10 +769,19 @@ def main(argv: list[str] | None = None) -> int:
             discovery_timeout_s=args.discovery_timeout,
             record=not args.no_record,
             report=not args.no_report,
+            force=args.force,
+            ignore_limits=args.ignore_limits,
+            run_id=args.run_id,
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
         )
         result = run(opts)
-    except (ScenarioError, LaunchError) as exc:
+    except DomainBusyError as exc:
+        print(f"coop run: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except ValueError as exc:  # ScenarioError, LaunchError, OutputError, StepsError, ...
+        print(f"coop run: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
         print(f"coop run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     return result.exit_code

@@ -12,13 +12,18 @@ The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is clos
 sqlite3: the transaction is committed), so a SIGKILL loses at most the last period. The bag is
 closed on SIGINT/SIGTERM (after draining what already arrived), once the run ended (FINISHED,
 STOPPED or FAULT on ``/run_status``) and every per-step topic is complete or nothing came for
-``quiet_s``, and when the run stalls past its deadlines.
+``quiet_s``, and when the run stalls past its deadlines. mcap chunks are zstd-compressed
+(:func:`coop_tools.bag.open_writer`). A write that fails (disk full) ends the recording at once:
+``FAULT`` on ``/run_status`` naming the bag and the steps recorded (the nodes stop), the storage
+is closed without index (what reached the disk stays recoverable), exit code 1. The launcher
+gives each recorder and node the parent-death signal, so a killed launcher still closes the bag.
 """
 
 from __future__ import annotations
 
 import functools
 import importlib
+import os
 import resource
 import signal
 import struct
@@ -71,6 +76,8 @@ DRAIN_MAX_S = 3.0
 _NS_PER_S = 1_000_000_000
 #: The recorder gives up after this many step deadlines without any message.
 IDLE_STEPS = 3
+#: How often the recorder looks for publishers of another run on its topics (s).
+FOREIGN_CHECK_S = 0.5
 #: Topics that do not carry one message per step.
 NOT_PER_STEP = (tp.DIAGNOSTICS, tp.RUN_STATUS)
 
@@ -103,22 +110,20 @@ def flush_storage(writer: Writer) -> None:
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__(RECORDER)
+        #: The launcher's run id; statuses of another run id are not recorded.
+        self.run_id = os.environ.get("COOP_RUN_ID", "")
         self.p = declare_parameters(self, PARAMETERS[RECORDER])
         scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
         law = self.p["law"] or scn.control.law
         yaml_text = resolve_scenario_path(self.p["scenario_file"]).read_text()
         info = run_info(scn, law, "ros", scn.steps, scenario_yaml=yaml_text)
+        info.extra["run_id"] = self.run_id
         self.dt, self.steps = scn.dt_s, scn.steps
         platforms = [pc.name for pc in scn.platforms]
         graph = wiring(platforms)
         self.path = Path(self.p["bag_path"])
         store = bag.make_typestore()
-        self.writer = Writer(
-            self.path,
-            version=bag.ROSBAG2_VERSION,
-            storage_plugin=bag.STORAGE_PLUGINS[self.p["storage"]],
-        )
-        self.writer.open()
+        self.writer: Writer = bag.open_writer(self.path, self.p["storage"])
         self.now_ns = 0
         self.counts: dict[str, int] = {}
         self.ended = False
@@ -157,17 +162,42 @@ class Recorder(Node):
             self._subs[topic] = (sub, expected_publishers(graph, topic))
             self.counts[topic] = 0
         self.ready = False
+        self.write_error = ""
+        self._foreign_checked = 0.0
+        self.foreign = ""
         self.scene = scene_live.LiveScene(self, info, store, self.writer)
 
     # ---------------------------------------------------------------------- callbacks
     def _write(self, conn: Connection, data: bytes) -> None:
-        self.writer.write(conn, self.now_ns, data)
+        if self.write_error:
+            return
+        try:
+            self.writer.write(conn, self.now_ns, data)
+        except OSError as exc:  # disk full: stop writing, tell the run, keep what is on disk
+            self._write_failed(exc)
+            return
         self.counts[conn.topic] += 1
         self._last_msg = time.monotonic()
 
+    def _write_failed(self, exc: OSError) -> None:
+        from coop_tools.outdir import describe_os_error
+
+        steps = min((n for t, n in self.counts.items() if t not in NOT_PER_STEP), default=0)
+        self.write_error = (
+            f"FAULT: cannot write the bag {self.path}: {describe_os_error(exc)}; {steps} steps "
+            f"were recorded before, what reached the disk is recoverable with scripts/coop "
+            f"recover {self.path}"
+        )
+        self._status(RunStatus.FAULT, self.write_error[len("FAULT: ") :])
+
     def _on_message(self, conn: Connection, data: bytes) -> None:
         self._write(conn, data)
-        self.scene.feed(conn.topic, data)  # /scene, /tf at scene steps (coop_tools.scene_live)
+        if self.write_error:
+            return
+        try:
+            self.scene.feed(conn.topic, data)  # /scene, /tf at scene steps (coop_tools.scene_live)
+        except OSError as exc:  # disk full while writing a scene step
+            self._write_failed(exc)
 
     def _on_clock(self, conn: Connection, data: bytes) -> None:
         self.now_ns = _clock_ns(data)
@@ -175,8 +205,16 @@ class Recorder(Node):
         self._write(conn, data)
 
     def _on_status(self, conn: Connection, data: bytes) -> None:
-        self._write(conn, data)
         msg = deserialize_message(data, RunStatus)
+        if msg.run_id and self.run_id and msg.run_id != self.run_id:
+            # Another run's status: not ours to record; the run ends at the next poll.
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            self.foreign = self.foreign or (
+                f"FAULT: another run is using ROS_DOMAIN_ID {domain} (node {msg.node}, run "
+                f"{msg.run_id}); its messages were not recorded"
+            )
+            return
+        self._write(conn, data)
         if msg.node == RECORDER:
             return
         if msg.state in (RunStatus.FAULT, RunStatus.STOPPED) or (
@@ -192,8 +230,14 @@ class Recorder(Node):
     def poll(self) -> str | None:
         """Flush, readiness and the reasons to close; returns the reason or None."""
         now = time.monotonic()
+        if self.write_error:
+            return self.write_error
         if now - self._last_flush > self.p["flush_period_s"]:
-            flush_storage(self.writer)
+            try:
+                flush_storage(self.writer)
+            except OSError as exc:
+                self._write_failed(exc)
+                return self.write_error
             self._last_flush = now
         if not self.ready:
             if all(sub.get_publisher_count() >= need for sub, need in self._subs.values()):
@@ -201,6 +245,18 @@ class Recorder(Node):
                 self._status(RunStatus.RUNNING, "ready")
         if self.stop_signal:
             return "stop signal"
+        if self.foreign:
+            return self.foreign
+        if now - self._foreign_checked > FOREIGN_CHECK_S:
+            self._foreign_checked = now
+            for topic, (sub, need) in self._subs.items():
+                if topic != tp.RUN_STATUS and sub.get_publisher_count() > need:
+                    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                    return (
+                        f"FAULT: another run is using ROS_DOMAIN_ID {domain}: {topic} has "
+                        f"{sub.get_publisher_count()} publishers, this run has {need}; the bag "
+                        "was closed before more of it came in"
+                    )
         if self.ended and (self.complete() or now - self._last_msg > self.p["quiet_s"]):
             return f"run ended ({self.outcome})"
         if not self._first_clock:
@@ -214,10 +270,17 @@ class Recorder(Node):
 
     def _status(self, state: int, message: str) -> None:
         k = max(0, round(self.now_ns / (self.dt * _NS_PER_S)))
-        self._status_pub.publish(cv.run_status(k, self.dt, state, RECORDER, message))
+        self._status_pub.publish(cv.run_status(k, self.dt, state, RECORDER, message, self.run_id))
 
     def close(self) -> None:
         self.writer.close()
+
+    def abort(self) -> None:
+        """Close the storage without index or metadata (what is on disk stays recoverable)."""
+        try:
+            self.writer.abort()
+        except OSError:
+            pass
 
 
 def main(args: list[str] | None = None) -> int:
@@ -250,8 +313,18 @@ def main(args: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=DRAIN_QUIET_S / 4)
                 if rec._last_msg != before:
                     quiet_since = time.monotonic()
+        if rec.write_error:
+            rec.abort()
+            print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+            return EXIT_FAULT
         rec._status(RunStatus.FINISHED, f"bag closed: {reason}")
-        rec.close()
+        try:
+            rec.close()
+        except OSError as exc:
+            rec._write_failed(exc)
+            rec.abort()
+            print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+            return EXIT_FAULT
         total = sum(rec.counts.values())
         ru = resource.getrusage(resource.RUSAGE_SELF)
         print(
@@ -264,7 +337,10 @@ def main(args: list[str] | None = None) -> int:
     finally:
         if rec is not None:
             if rec.writer.storage is not None:
-                rec.close()
+                try:
+                    rec.close()
+                except OSError:
+                    rec.abort()
             rec.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()
 
