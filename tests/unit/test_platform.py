@@ -357,40 +357,35 @@ def test_dynamics_of_a_hand_built_kinematics_equal_the_inverse_kinematics_ones()
     np.testing.assert_array_equal(J, J.T)
 
 
-def test_memo_returns_identical_results_only_for_identical_arguments() -> None:
-    """Equal models built apart share the memo; any change of an argument recomputes."""
+def test_equal_models_give_equal_results_and_every_bit_of_input_counts() -> None:
+    """Equal models built apart (or pickled) give bit-identical results; a change in the last
+    bit of an argument, or another model, gives a fresh evaluation (no memo, no identity
+    cache)."""
     model = _ref()
     twin = _ref()  # another object with the same values (one per component in the sim)
     rng = np.random.default_rng(SEED + 9)
     p, R = _pose_near_reference(rng)
     twist = rng.normal(size=6)
     kin = inverse_kinematics(model, p, R)
-    assert inverse_kinematics(twin, p.copy(), R.copy()) is kin
-    assert inverse_kinematics(pickle.loads(pickle.dumps(model)), p, R) is kin
+    for other_model in (twin, pickle.loads(pickle.dumps(model))):
+        np.testing.assert_array_equal(inverse_kinematics(other_model, p.copy(), R.copy()).H, kin.H)
     J, eta = platform_dynamics(model, kin, R, twist)
     J_twin, eta_twin = platform_dynamics(twin, kin, R.copy(), twist.copy())
-    assert J_twin is J and eta_twin is eta
+    np.testing.assert_array_equal(J_twin, J)
+    np.testing.assert_array_equal(eta_twin, eta)
     assert not (J.flags.writeable or eta.flags.writeable)
-    # a change in the last bit of any argument, or another model, gives a fresh evaluation
     p_next = p.copy()
     p_next[2] = np.nextafter(p_next[2], np.inf)
     kin_next = inverse_kinematics(model, p_next, R)
-    assert kin_next is not kin
     np.testing.assert_allclose(
         kin_next.lengths, _numpy_kinematics(model, p_next, R)["lengths"], rtol=1e-14
     )
     twist_next = twist.copy()
     twist_next[4] = np.nextafter(twist_next[4], np.inf)
     J_next, _ = platform_dynamics(model, kin_next, R, twist_next)
-    assert J_next is not J
     other = massless_legs(model)
     J_other, _ = platform_dynamics(other, inverse_kinematics(other, p_next, R), R, twist_next)
     assert not np.allclose(J_other, J_next)
-    # the memo never changes a result: fresh evaluations equal remembered ones
-    fresh = PlatformKinematics(
-        lengths=kin_next.lengths, unit_W=kin_next.unit_W, rho_W=kin_next.rho_W, H=kin_next.H
-    )
-    np.testing.assert_array_equal(platform_dynamics(model, fresh, R, twist_next)[0], J_next)
 
 
 def test_zero_length_leg_gives_nan_like_numpy() -> None:
@@ -441,7 +436,7 @@ def test_hexapod_accepts_integer_like_leg_pairs_and_checks_inputs_once() -> None
         cylinder_mass=30.0, cylinder_com_offset=0.6, cylinder_inertia=7.2, rod_mass=10.0,
         rod_com_offset=0.75, rod_inertia=2.1, cond_max=10.0,
     )  # fmt: skip
-    assert model._values() == ref._values()
+    np.testing.assert_array_equal(model.params, ref.params)
     p, R = np.array([0.0, -1.1, 0.9]), np.eye(3)
     np.testing.assert_array_equal(
         inverse_kinematics(model, p, R).H, inverse_kinematics(ref, p.copy(), R.copy()).H

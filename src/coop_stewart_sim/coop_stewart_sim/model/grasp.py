@@ -9,13 +9,12 @@ the CoM, and ``G^T xd`` stacks the grasp twists ``t_i = [p_dot + w x r_i; w]``.
 
 from __future__ import annotations
 
-import functools
-import math
-from typing import NamedTuple, cast
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as kn
 from .errors import ModelError
 
 __all__ = [
@@ -30,23 +29,19 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 
-def _grasp_points(r_W: ArrayLike) -> list[list[float]]:
-    """``r_W`` as nested python float lists, checked to be a finite (N >= 2, 3) array."""
+def _grasp_points(r_W: ArrayLike) -> FloatArray:
+    """``r_W`` as a float64 array, checked to be a finite (N >= 2, 3) array."""
     try:
-        r = np.asarray(r_W, dtype=np.float64)
+        r = kn.arg(r_W)
     except (TypeError, ValueError) as exc:
         raise ModelError(
             f"r_W: value {r_W!r} is not convertible to a float array ({exc})"
         ) from None
     if r.ndim != 2 or r.shape[1] != 3 or r.shape[0] < 2:
         raise ModelError(f"r_W: shape {r.shape} does not match required shape (N >= 2, 3)")
-    rows: list[list[float]] = r.tolist()
-    # one sum on the fast path; an overflowing sum of finite entries is not an error
-    if not math.isfinite(sum(map(sum, rows))) and not all(
-        math.isfinite(v) for row in rows for v in row
-    ):
-        raise ModelError(f"r_W: value {rows} is not finite (limit: all entries finite)")
-    return rows
+    if not np.all(np.isfinite(r)):
+        raise ModelError(f"r_W: value {r.tolist()} is not finite (limit: all entries finite)")
+    return r
 
 
 def grasp_map(r_W: ArrayLike) -> FloatArray:
@@ -55,41 +50,25 @@ def grasp_map(r_W: ArrayLike) -> FloatArray:
     Raises:
         ModelError: if ``r_W`` is not a finite array of shape (N, 3) with N >= 2.
     """
-    rows = _grasp_points(r_W)
-    g0: list[float] = []
-    g1: list[float] = []
-    g2: list[float] = []
-    g3: list[float] = []
-    g4: list[float] = []
-    g5: list[float] = []
-    for x, y, z in rows:
-        g0 += (1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        g1 += (0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
-        g2 += (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-        g3 += (0.0, -z, y, 1.0, 0.0, 0.0)
-        g4 += (z, 0.0, -x, 0.0, 1.0, 0.0)
-        g5 += (-y, x, 0.0, 0.0, 0.0, 1.0)
-    return np.array(g0 + g1 + g2 + g3 + g4 + g5).reshape(6, -1)
+    r = _grasp_points(r_W)
+    G = np.empty((6, 6 * r.shape[0]))
+    kn.grasp_map(r, G)
+    return G
 
 
 def grasp_velocity_bias(r_W: ArrayLike, w_W: ArrayLike) -> FloatArray:
-    """``d/dt(G^T) xd`` (6N,): stacked ``[w x (w x r_i); 0]``, so ``t_dot = G^T xdd + this``."""
-    rows = _grasp_points(r_W)
-    wx, wy, wz = np.asarray(w_W, dtype=np.float64).reshape(3).tolist()
-    ww = wx * wx + wy * wy + wz * wz
-    out: list[float] = []
-    for x, y, z in rows:
-        rw = x * wx + y * wy + z * wz
-        out += (wx * rw - ww * x, wy * rw - ww * y, wz * rw - ww * z, 0.0, 0.0, 0.0)
-    return np.array(out)  # w x (w x r) = w (w.r) - |w|^2 r
+    """``d/dt(G^T) xd`` (6N,): stacked ``[w x (w x r_i); 0]``, so ``t_dot = G^T xdd + this``.
 
-
-@functools.lru_cache(maxsize=16)
-def _inverse_weights(n: int, length_scale_m: float) -> FloatArray:
-    """Diagonal of ``W^-1`` for n grasps (read-only)."""
-    w_inv = np.tile(np.repeat([1.0, length_scale_m**2], 3), n)
-    w_inv.setflags(write=False)
-    return w_inv
+    Raises:
+        ModelError: if ``r_W`` is not a finite (N >= 2, 3) array or ``w_W`` not (3,).
+    """
+    r = _grasp_points(r_W)
+    w = kn.arg(w_W).reshape(-1)
+    if w.shape != (3,):
+        raise ModelError(f"w_W: shape {w.shape} does not match required shape (3,)")
+    out = np.empty(6 * r.shape[0])
+    kn.velocity_bias(r, w, out)
+    return out
 
 
 def weighted_pinv(G: ArrayLike, length_scale_m: float = 1.0) -> FloatArray:
@@ -102,21 +81,25 @@ def weighted_pinv(G: ArrayLike, length_scale_m: float = 1.0) -> FloatArray:
     Raises:
         ModelError: on a wrong shape of ``G`` or a non-positive length scale.
     """
-    g = np.asarray(G, dtype=np.float64)
+    g = kn.arg(G)
     if g.ndim != 2 or g.shape[0] != 6 or g.shape[1] % 6 or g.shape[1] < 12:
         raise ModelError(f"G: shape {g.shape} does not match required shape (6, 6N), N >= 2")
     if not length_scale_m > 0.0:
         raise ModelError(f"length_scale_m: value {length_scale_m} violates limit > 0")
-    gw: FloatArray = g * _inverse_weights(g.shape[1] // 6, float(length_scale_m))  # G W^-1
-    return cast(FloatArray, np.linalg.solve(gw @ g.T, gw).T)
+    out = np.empty((g.shape[1], 6))
+    kn.weighted_pinv(g, float(length_scale_m), out)
+    return out
 
 
 def internal_projector(G: ArrayLike, G_pinv: ArrayLike) -> FloatArray:
     """Projector ``P = I - G_pinv G`` (6N x 6N) onto the internal wrenches (``G P = 0``)."""
-    g = np.asarray(G, dtype=np.float64)
-    gp = np.asarray(G_pinv, dtype=np.float64)
-    result: FloatArray = np.eye(g.shape[1]) - gp @ g
-    return result
+    g = kn.arg(G)
+    gp = kn.arg(G_pinv)
+    if g.ndim != 2 or gp.shape != (g.shape[1], g.shape[0]):
+        raise ModelError(f"G_pinv: shape {gp.shape} does not match G's transpose {g.shape[::-1]}")
+    out = np.empty((g.shape[1], g.shape[1]))
+    kn.internal_projector(g, gp, out)
+    return out
 
 
 class InternalWrenchComponents(NamedTuple):

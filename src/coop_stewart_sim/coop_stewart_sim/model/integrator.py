@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as kn
 from .errors import ModelError
-from .so3 import _exp_rows
 
 __all__ = ["ObjectState", "integrate_step"]
 
@@ -61,8 +61,8 @@ class ObjectState:
     R_WO: FloatArray
     v_W: FloatArray
     w_W: FloatArray
-    #: ``as_vector()`` as python floats, kept by the unchecked constructor of integrate_step
-    _x: tuple[float, ...] | None = field(default=None, init=False, repr=False)
+    #: ``as_vector()`` (18,), read-only; the arrays above are views of it
+    x: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "p_W", _vector("p_W", self.p_W, (3,)))
@@ -88,22 +88,22 @@ class ObjectState:
                 f"{ROTATION_TOL:.1e}"
             )
         object.__setattr__(self, "R_WO", R)
-        object.__setattr__(self, "v_W", _vector("v_W", self.v_W, (3,)))
-        object.__setattr__(self, "w_W", _vector("w_W", self.w_W, (3,)))
+        x = np.concatenate(
+            (self.p_W, R.reshape(9), _vector("v_W", self.v_W, (3,)), _vector("w_W", self.w_W, (3,)))
+        )
+        _share(self, x)
 
     @classmethod
-    def _unchecked(cls, x: tuple[float, ...]) -> ObjectState:
-        """State from ``x = [p, R row-major, v, w]`` (18 python floats) without validation.
-
-        For results that are valid by construction (:func:`integrate_step`).
-        """
-        buf = np.array(x)
-        buf.flags.writeable = False
+    def trusted(cls, x: FloatArray) -> ObjectState:
+        """State from ``x = [p, R row-major, v, w]`` (18,) that is valid by construction (the
+        integrator's result: ``R`` is an exact rotation times a rotation); not validated. ``x``
+        becomes the state's (read-only) buffer: the caller must not keep writing to it."""
         state = object.__new__(cls)
-        state.__dict__.update(
-            p_W=buf[:3], R_WO=buf[3:12].reshape(3, 3), v_W=buf[12:15], w_W=buf[15:], _x=x
-        )
+        _share(state, x)
         return state
+
+    def __reduce__(self) -> tuple[object, tuple[FloatArray]]:
+        return (ObjectState.from_vector, (self.x.copy(),))
 
     @property
     def xd(self) -> FloatArray:
@@ -112,7 +112,7 @@ class ObjectState:
 
     def as_vector(self) -> FloatArray:
         """``x = [p (3), R row-major (9), v (3), w (3)]`` as used by ``cooperative_rhs``."""
-        return np.concatenate((self.p_W, self.R_WO.reshape(9), self.v_W, self.w_W))
+        return self.x.copy()
 
     @classmethod
     def from_vector(cls, x: ArrayLike) -> ObjectState:
@@ -132,41 +132,17 @@ def integrate_step(state: ObjectState, xdd: ArrayLike, dt: float) -> ObjectState
     """
     if not (math.isfinite(dt) and dt > 0.0):
         raise ModelError(f"dt: value {dt} violates limit > 0 (finite)")
-    a = np.asarray(xdd, dtype=np.float64)
-    acc: list[float] = a.tolist()
-    if a.shape != (6,) or not all(map(math.isfinite, acc)):
-        raise ModelError(f"xdd: shape {a.shape} / value {acc} is not a finite (6,) array")
-    x = state._x
-    if x is None:
-        x = tuple(state.as_vector().tolist())
-    p0, p1, p2, r00, r01, r02, r10, r11, r12, r20, r21, r22, v0, v1, v2, w0, w1, w2 = x
-    ax, ay, az, bx, by, bz = acc
-    v0 += dt * ax
-    v1 += dt * ay
-    v2 += dt * az
-    w0 += dt * bx
-    w1 += dt * by
-    w2 += dt * bz
-    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = _exp_rows(dt * w0, dt * w1, dt * w2)
-    return ObjectState._unchecked(
-        (
-            p0 + dt * v0,
-            p1 + dt * v1,
-            p2 + dt * v2,
-            e00 * r00 + e01 * r10 + e02 * r20,  # exp(dt [w]x) R
-            e00 * r01 + e01 * r11 + e02 * r21,
-            e00 * r02 + e01 * r12 + e02 * r22,
-            e10 * r00 + e11 * r10 + e12 * r20,
-            e10 * r01 + e11 * r11 + e12 * r21,
-            e10 * r02 + e11 * r12 + e12 * r22,
-            e20 * r00 + e21 * r10 + e22 * r20,
-            e20 * r01 + e21 * r11 + e22 * r21,
-            e20 * r02 + e21 * r12 + e22 * r22,
-            v0,
-            v1,
-            v2,
-            w0,
-            w1,
-            w2,
-        )
+    a = kn.arg(xdd)
+    if a.shape != (6,) or not np.all(np.isfinite(a)):
+        raise ModelError(f"xdd: shape {a.shape} / value {a.tolist()} is not a finite (6,) array")
+    x_next = np.empty(kn.X_SIZE)
+    kn.integrate(kn.arg(state.x), a, float(dt), x_next)
+    return ObjectState.trusted(x_next)
+
+
+def _share(state: ObjectState, x: FloatArray) -> None:
+    """Make ``x`` (18,) the read-only buffer of ``state`` and its four arrays views of it."""
+    x.flags.writeable = False
+    state.__dict__.update(
+        p_W=x[:3], R_WO=x[3:12].reshape(3, 3), v_W=x[12:15], w_W=x[15:], x=x
     )

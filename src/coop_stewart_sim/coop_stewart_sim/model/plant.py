@@ -8,6 +8,9 @@ Step k (DESIGN.md "Lockstep on sim time"):
 2. :class:`ObjectWorld` gathers the N contributions, solves the constrained object acceleration,
    recovers the contact wrenches and integrates to state k+1.
 
+:class:`Plant` is both in one process (the embedded simulation): one call of the kernel that
+runs exactly the two kernels beneath :meth:`PlatformPlant.step` and :meth:`ObjectWorld.step`.
+
 Fault hooks (see :mod:`.faults`): :meth:`PlatformPlant.set_actuator_fault` makes one leg's
 actuator stuck or weakened (the applied force then differs from the command, and
 :class:`PlantOutput` reports both); :meth:`ObjectWorld.set_object` changes the true payload.
@@ -19,27 +22,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .coupled import (
-    PlatformContribution,
-    contact_wrenches,
-    platform_contribution,
-    solve_object_acceleration,
-)
+from . import _kernels as kn
+from .coupled import PlatformContribution, not_positive_definite
 from .errors import ModelError
 from .faults import ActuatorFault
-from .integrator import ObjectState, integrate_step
+from .integrator import ObjectState
 from .platform import (
     PlatformKinematics,
     PlatformModel,
     WorkspaceReport,
-    inverse_kinematics,
-    platform_dynamics,
-    workspace_report,
+    _degenerate_leg,
+    report_from,
 )
 from .rigid_object import ObjectModel
 
@@ -47,6 +45,7 @@ __all__ = [
     "GraspedPlatform",
     "ObjectStepResult",
     "ObjectWorld",
+    "Plant",
     "PlantOutput",
     "PlatformPlant",
     "platform_state_at_grasp",
@@ -72,6 +71,12 @@ class GraspedPlatform:
             raise ModelError("R_OG: must be a (3,3) rotation matrix")
         object.__setattr__(self, "grasp_O", g)
         object.__setattr__(self, "R_OG", R)
+        params = np.concatenate((g, R.reshape(9)))
+        params.setflags(write=False)
+        object.__setattr__(self, "params", params)
+
+    #: ``[grasp_O, R_OG row-major]`` (``_kernels.GR_*`` layout), read-only
+    params: FloatArray = field(init=False, repr=False)
 
 
 def platform_state_at_grasp(
@@ -82,16 +87,8 @@ def platform_state_at_grasp(
     Returns ``(p_i, R_WP, r_i, t_i)``: ``p_i = p + R r_i_b``, ``R_WP = R R_OG``, ``r_i = R r_i_b``
     (world, m) and ``t_i = [v + w x r_i; w]`` (world).
     """
-    r_i = state.R_WO @ gp.grasp_O
-    p_i = state.p_W + r_i
-    R_WP = state.R_WO @ gp.R_OG
-    # v + w x r, written out (np.cross costs ~10 us on 3-vectors; same arithmetic).
-    ax, ay, az = state.w_W.tolist()
-    bx, by, bz = r_i.tolist()
-    vx, vy, vz = state.v_W.tolist()
-    t_i = np.array(
-        [vx + (ay * bz - az * by), vy + (az * bx - ax * bz), vz + (ax * by - ay * bx), ax, ay, az]
-    )
+    p_i, R_WP, r_i, t_i = np.empty(3), np.empty((3, 3)), np.empty(3), np.empty(6)
+    kn.grasp_state(kn.arg(gp.params), kn.arg(state.x), p_i, R_WP, r_i, t_i)
     return p_i, R_WP, r_i, t_i
 
 
@@ -117,6 +114,9 @@ class PlatformPlant:
         self.actuator_faults: dict[int, ActuatorFault] = {}
         self._stuck_N: dict[int, float] = {}
         self._last_applied: FloatArray | None = None
+        #: kernel parameters (writable copies of the model's and the grasp's)
+        self.params = kn.arg(gp.model.params.copy())
+        self.grasp_params = kn.arg(gp.params.copy())
 
     def set_actuator_fault(self, fault: ActuatorFault) -> None:
         """From the next :meth:`step` on, leg ``fault.leg`` is stuck or weakened.
@@ -148,39 +148,70 @@ class PlatformPlant:
                 F[j] = self._stuck_N.setdefault(j, float(command[j]))
         return F
 
+    def actuate(self, leg_forces: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """``(applied, command)`` (6,) [N] for the command ``leg_forces`` of this step.
+
+        Raises:
+            ModelError: unless ``leg_forces`` are 6 finite values.
+        """
+        F_cmd = np.asarray(leg_forces, dtype=np.float64)
+        if F_cmd.shape != (6,) or not math.isfinite(float(F_cmd.dot(F_cmd))):
+            if F_cmd.shape != (6,) or not np.all(np.isfinite(F_cmd)):
+                raise ModelError(
+                    f"{self.gp.model.name}: leg_forces must be 6 finite values, got {F_cmd!r}"
+                )
+        F = self.applied_forces(F_cmd)
+        self._last_applied = F
+        return F, F_cmd
+
     def step(self, state: ObjectState, leg_forces: ArrayLike) -> PlantOutput:
         """Contribution at the grasp for the object state of step k and the step's leg forces.
 
         ``leg_forces`` (6,) [N] is the command; the actuators apply :meth:`applied_forces` of it.
+
+        Raises:
+            ModelError: unless ``leg_forces`` are 6 finite values; for a degenerate leg.
         """
-        F_cmd = np.asarray(leg_forces, dtype=np.float64)
-        if F_cmd.shape != (6,) or not all(map(math.isfinite, F_cmd.tolist())):
-            raise ModelError(
-                f"{self.gp.model.name}: leg_forces must be 6 finite values, got {F_cmd!r}"
-            )
-        F = self.applied_forces(F_cmd)
-        self._last_applied = F
-        p_i, R_WP, r_i, t_i = platform_state_at_grasp(self.gp, state)
-        kin = inverse_kinematics(self.gp.model, p_i, R_WP)
-        J, eta = platform_dynamics(self.gp.model, kin, R_WP, t_i)
-        # d/dt(G_i^T) xd = [w x (w x r_i); 0] = [w (w.r) - |w|^2 r; 0], written out.
-        wx, wy, wz = state.w_W.tolist()
-        x, y, z = r_i.tolist()
-        rw = x * wx + y * wy + z * wz
-        ww = wx * wx + wy * wy + wz * wz
-        gdot_i = np.array([wx * rw - ww * x, wy * rw - ww * y, wz * rw - ww * z, 0.0, 0.0, 0.0])
-        contrib = platform_contribution(J, eta, kin.H, F, gdot_i)
-        rep = workspace_report(self.gp.model, kin, R_WP)
-        return PlantOutput(
-            contribution=contrib,
-            kinematics=kin,
-            leg_velocity=kin.H.T @ t_i,
-            leg_force=F,
-            cond_H=rep.cond_H,
-            stroke_margin_min_m=rep.stroke_margin_min_m,
-            workspace=rep,
-            leg_force_command=F_cmd,
-        )
+        F, F_cmd = self.actuate(leg_forces)
+        work = np.empty(kn.PW_SIZE)
+        kn.platform_step(self.params, self.grasp_params, kn.arg(state.x), kn.arg(F), work)
+        return output_from(work, F, F_cmd, self.gp.model)
+
+
+def output_from(
+    work: FloatArray, applied: FloatArray, command: FloatArray, model: PlatformModel
+) -> PlantOutput:
+    """:class:`PlantOutput` from one platform's work buffer of the ``platform_step`` kernel
+    (``work`` becomes the read-only storage of its arrays).
+
+    Raises:
+        ModelError: if a leg is degenerate (zero or non-finite length or direction).
+    """
+    work.flags.writeable = False
+    H = work[kn.PW_H : kn.PW_H + 36].reshape(6, 6)
+    kin = PlatformKinematics(
+        lengths=work[kn.PW_LEN : kn.PW_LEN + 6],
+        unit_W=H[:3].T,
+        rho_W=work[kn.PW_RHO : kn.PW_RHO + 18].reshape(6, 3),
+        H=H,
+    )
+    cond = float(work[kn.PW_COND])
+    if cond != cond:
+        _degenerate_leg(kin)
+    rep = report_from(work[kn.PW_WS : kn.PW_WS + 18], cond)
+    return PlantOutput(
+        contribution=PlatformContribution(
+            inertia=work[kn.PW_J : kn.PW_J + 36].reshape(6, 6),
+            bias=work[kn.PW_BIAS : kn.PW_BIAS + 6],
+        ),
+        kinematics=kin,
+        leg_velocity=work[kn.PW_LDOT : kn.PW_LDOT + 6],
+        leg_force=applied,
+        cond_H=cond,
+        stroke_margin_min_m=rep.stroke_margin_min_m,
+        workspace=rep,
+        leg_force_command=command,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,16 +240,22 @@ class ObjectWorld:
         self.grasps_O = np.asarray(grasps_O, dtype=np.float64).reshape(-1, 3)
         if self.grasps_O.shape[0] < 2:
             raise ModelError(f"grasps_O: {self.grasps_O.shape[0]} grasps, required >= 2")
-        self.gravity_W = np.asarray(gravity_W, dtype=np.float64)
+        self.gravity_W = kn.arg(gravity_W)
         self.dt = float(dt)
         self.state = initial
         self.step_index = 0
+        self.object_params = kn.arg(obj.params.copy())
+        # the object needs only the grasp offsets (rotation entries unused: identity)
+        self.grasp_params = np.hstack(
+            (self.grasps_O, np.tile(np.eye(3).reshape(9), (self.grasps_O.shape[0], 1)))
+        )
 
     def set_object(self, obj: ObjectModel) -> None:
         """Change the true object from the next :meth:`step` on (payload change fault)."""
         if not isinstance(obj, ObjectModel):
             raise ModelError(f"obj: {type(obj).__name__} given, required ObjectModel")
         self.obj = obj
+        self.object_params = kn.arg(obj.params.copy())
 
     def grasp_positions(self, state: ObjectState | None = None) -> FloatArray:
         """``r_i = R r_i_b`` (N, 3), world, m."""
@@ -227,12 +264,98 @@ class ObjectWorld:
         return out
 
     def step(self, contributions: Sequence[PlatformContribution]) -> ObjectStepResult:
-        """Solve step k from the N contributions and advance to k+1."""
-        s = self.state
-        r_W = self.grasp_positions(s)
-        xdd = solve_object_acceleration(self.obj, s.R_WO, s.w_W, r_W, contributions, self.gravity_W)
-        F_e = contact_wrenches(r_W, contributions, xdd)
-        nxt = integrate_step(s, xdd, self.dt)
+        """Solve step k from the N contributions and advance to k+1.
+
+        Raises:
+            ModelError: if the number of contributions differs from the number of grasps.
+            numpy.linalg.LinAlgError: if the combined inertia is not positive definite.
+        """
+        n = self.grasps_O.shape[0]
+        if len(contributions) != n:
+            raise ModelError(f"contributions: {len(contributions)} entries, required {n}")
+        lam = np.array([c.inertia for c in contributions], dtype=np.float64)
+        bias = np.array([c.bias for c in contributions], dtype=np.float64)
+        xdd, F_e, x_next = np.empty(6), np.empty(6 * n), np.empty(kn.X_SIZE)
+        if not kn.object_step(
+            self.object_params,
+            self.grasp_params,
+            self.gravity_W,
+            kn.arg(self.state.x),
+            lam,
+            bias,
+            self.dt,
+            xdd,
+            F_e,
+            x_next,
+        ):
+            raise not_positive_definite()
+        return self._advance(xdd, F_e, x_next)
+
+    def _advance(self, xdd: FloatArray, F_e: FloatArray, x_next: FloatArray) -> ObjectStepResult:
+        nxt = ObjectState.trusted(x_next)
         self.state = nxt
         self.step_index += 1
         return ObjectStepResult(xdd=xdd, F_e=F_e, next_state=nxt)
+
+
+@dataclass(frozen=True, eq=False)
+class PlantStepResult:
+    """One step of the whole plant: every platform's output, then the object's result."""
+
+    outputs: list[PlantOutput]
+    object: ObjectStepResult
+
+
+class Plant:
+    """Every :class:`PlatformPlant` and the :class:`ObjectWorld` of one process, stepped by one
+    kernel call (the embedded simulation). The platforms keep their own actuator faults."""
+
+    def __init__(self, platforms: Sequence[PlatformPlant], world: ObjectWorld) -> None:
+        if len(platforms) != world.grasps_O.shape[0]:
+            raise ModelError(
+                f"platforms: {len(platforms)} given, required one per grasp "
+                f"({world.grasps_O.shape[0]})"
+            )
+        self.platforms = list(platforms)
+        self.world = world
+        self.params = np.array([p.params for p in self.platforms])
+        self.grasp_params = np.array([p.grasp_params for p in self.platforms])
+        self._forces = np.empty((len(self.platforms), 6))
+
+    def step(self, commands: Sequence[ArrayLike]) -> PlantStepResult:
+        """Every platform's :meth:`PlatformPlant.step` with its command (6,) [N], then
+        :meth:`ObjectWorld.step` on their contributions: the world advances to k+1.
+
+        Raises:
+            ModelError: on a command that is not 6 finite values or a degenerate leg.
+            numpy.linalg.LinAlgError: if the combined inertia is not positive definite.
+        """
+        n = len(self.platforms)
+        if len(commands) != n:
+            raise ModelError(f"commands: {len(commands)} given, required {n}")
+        applied = [pl.actuate(cmd) for pl, cmd in zip(self.platforms, commands, strict=True)]
+        for i, (F, _) in enumerate(applied):
+            self._forces[i] = F
+        w = self.world
+        work = np.empty((n, kn.PW_SIZE))
+        xdd, F_e, x_next = np.empty(6), np.empty(6 * n), np.empty(kn.X_SIZE)
+        ok = kn.plant_step(
+            self.params,
+            self.grasp_params,
+            w.object_params,
+            w.gravity_W,
+            kn.arg(w.state.x),
+            self._forces,
+            w.dt,
+            work,
+            xdd,
+            F_e,
+            x_next,
+        )
+        outputs = [
+            output_from(work[i], F, F_cmd, pl.gp.model)
+            for i, (pl, (F, F_cmd)) in enumerate(zip(self.platforms, applied, strict=True))
+        ]
+        if not ok:
+            raise not_positive_definite()
+        return PlantStepResult(outputs=outputs, object=w._advance(xdd, F_e, x_next))

@@ -16,20 +16,13 @@ Frames and names (PHYSICS.md sections 1 and 5):
   the platform S joint, transverse inertias ``It1``, ``It2`` about each part's CoM, zero axial
   inertia).
 
-All quantities are SI (m, rad, kg, N, s). The hot-path functions (:func:`inverse_kinematics`,
-:func:`platform_dynamics`, :func:`workspace_report`) trust their inputs (validated once in the
-frozen models and at process boundaries) except for cheap checks (the pose's shape and
-finiteness in :func:`inverse_kinematics` on a miss of its memo, one nan test of cond(H) in
-:func:`workspace_report` for a degenerate leg) and loop over the six legs in python
-floats, which beats numpy's per-call overhead on arrays this small. :func:`inverse_kinematics` and
-:func:`platform_dynamics` return read-only arrays and remember their last result per model
-values: a repeated call with bit-identical arguments (as the controllers and the plant make
-within one step) returns the same result objects.
+All quantities are SI (m, rad, kg, N, s). Each function checks its inputs once and calls one
+compiled kernel of :mod:`._kernels` (the same kernels the plant's step and the controllers'
+platform model run); :attr:`PlatformModel.params` is the model as the kernels' flat array.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import operator
 from collections.abc import Sequence
@@ -39,8 +32,9 @@ from typing import NoReturn
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as kn
 from .errors import ForwardKinematicsError, InfeasiblePoseError, ModelError
-from .so3 import _rotated_inertia, exp_so3
+from .so3 import exp_so3
 
 __all__ = [
     "GRAVITY_W",
@@ -65,28 +59,6 @@ GRAVITY_W: FloatArray = np.array([0.0, 0.0, -9.81])
 GRAVITY_W.setflags(write=False)
 
 _N_LEGS = 6
-
-# Memo of inverse_kinematics and platform_dynamics. In the embedded loop the position
-# controller, the internal-force controller and the plant evaluate them at bit-identical
-# inputs, each with its own (equal) model, so a model is keyed by an id of its values. One
-# entry per model: the arguments as python floats and the (immutable) result.
-_VALUE_IDS: dict[tuple[float, ...], int] = {}
-_NEXT_VALUE_ID = itertools.count()
-_IK_MEMO: dict[int, tuple[tuple[float, ...], PlatformKinematics]] = {}
-_DYN_MEMO: dict[int, tuple[PlatformKinematics, tuple[float, ...], FloatArray, FloatArray]] = {}
-#: Entries kept per table before it is emptied (bounds memory for many short-lived models).
-_MEMO_MAX = 1024
-
-
-def _value_id(values: tuple[float, ...]) -> int:
-    """Id shared by all models with these values (ids are never reused)."""
-    vid = _VALUE_IDS.get(values)
-    if vid is None:
-        if len(_VALUE_IDS) >= _MEMO_MAX:
-            _VALUE_IDS.clear()
-        vid = _VALUE_IDS[values] = next(_NEXT_VALUE_ID)
-    return vid
-
 
 #: The leg mass fields of :class:`PlatformModel`.
 _LEG_FIELDS = (
@@ -219,21 +191,8 @@ class PlatformModel:
     rod_inertia: float
     gravity_W: FloatArray = field(default_factory=lambda: GRAVITY_W.copy())
     base_normal_W: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
-    # derived constants of the hot path as python floats, computed in __post_init__
-    #: per leg ``(p_k (3), b_k (3), |p_k|^2)``
-    _legs: tuple[tuple[float, float, float, float, float, float, float], ...] = field(
-        init=False, repr=False
-    )
-    #: leg mass constants ``(m2, m2 e2, b1, b2, b3)``, see :func:`platform_dynamics`
-    _leg_consts: tuple[float, float, float, float, float] = field(init=False, repr=False)
-    #: platform body ``(m, com_P (3), inertia about o in platform axes, row-major (9))``
-    _body: tuple[float, ...] = field(init=False, repr=False)
-    _gravity: tuple[float, float, float] = field(init=False, repr=False)
-    _normal: tuple[float, float, float] = field(init=False, repr=False)
-    #: (6, 1) divisors of the rows of H for cond(H): 1 (force rows), radius_m (moment rows)
-    _row_scale: FloatArray = field(init=False, repr=False)
-    #: equal for models with equal values (key of the memo of the hot-path functions)
-    _value_id: int = field(init=False, repr=False)
+    #: the model as the kernels' flat parameter array (``_kernels.PP_*`` layout), read-only
+    params: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         def put(attr: str, value: object) -> None:
@@ -282,17 +241,12 @@ class PlatformModel:
                 f"com_P: value {c.tolist()} with mass {self.mass:.6g} kg overflows the body "
                 f"inertia about the platform reference point (limit: mass |com_P|^2 finite)"
             )
-        legs = []
-        for (x, y, z), (bx, by, bz) in zip(
-            self.platform_joints_P.tolist(), self.base_joints_W.tolist(), strict=True
-        ):
-            legs.append((x, y, z, bx, by, bz, x * x + y * y + z * z))  # |rho_k|^2 = |p_k|^2
-        put("_legs", tuple(legs))
         m2 = self.rod_mass
         m1e1 = self.cylinder_mass * self.cylinder_com_offset
         m2e2 = m2 * self.rod_com_offset
         b2 = m1e1 * self.cylinder_com_offset + self.cylinder_inertia + self.rod_inertia
         b2 += m2e2 * self.rod_com_offset
+        # mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l (see _kernels.platform_dynamics)
         leg_consts = (m2, m2e2, -2.0 * m2e2, b2, m1e1 - m2e2)
         if not math.isfinite(sum(leg_consts)):
             # a product m e^2 overflowed: blame the largest of the leg's numbers
@@ -301,49 +255,23 @@ class PlatformModel:
                 f"{attr}: value {getattr(self, attr):.6g} overflows the leg mass constants "
                 f"m1 e1^2 + m2 e2^2 + It1 + It2 (limit: finite)"
             )
-        put("_leg_consts", leg_consts)
-        put("_body", (self.mass, *self.com_P.tolist(), *ref.reshape(9).tolist()))
-        gx, gy, gz = self.gravity_W.tolist()
-        put("_gravity", (gx, gy, gz))
-        nx, ny, nz = normal.tolist()
-        put("_normal", (nx, ny, nz))
-        put("_value_id", _value_id(self._values()))
-        row_scale = np.array(
-            [[1.0], [1.0], [1.0], [self.radius_m], [self.radius_m], [self.radius_m]]
+        params = np.concatenate(
+            (
+                self.platform_joints_P.reshape(-1),
+                self.base_joints_W.reshape(-1),
+                leg_consts,
+                (self.mass,),
+                self.com_P,
+                ref.reshape(-1),
+                self.gravity_W,
+                normal,
+                (self.leg_length_min, self.leg_length_max, self.radius_m),
+                np.einsum("kj,kj->k", self.platform_joints_P, self.platform_joints_P),
+            )
         )
-        row_scale.setflags(write=False)
-        put("_row_scale", row_scale)
-
-    def _values(self) -> tuple[float, ...]:
-        """Every number of the model (equal tuples: interchangeable models)."""
-        return (
-            *self.base_joints_W.reshape(-1).tolist(),
-            *self.platform_joints_P.reshape(-1).tolist(),
-            self.leg_length_min,
-            self.leg_length_max,
-            self.base_cone_max_rad,
-            self.top_cone_max_rad,
-            self.force_continuous_N,
-            self.force_peak_N,
-            self.radius_m,
-            self.cond_max,
-            self.mass,
-            *self.com_P.tolist(),
-            *self.inertia_com_P.reshape(-1).tolist(),
-            self.cylinder_mass,
-            self.cylinder_com_offset,
-            self.cylinder_inertia,
-            self.rod_mass,
-            self.rod_com_offset,
-            self.rod_inertia,
-            *self.gravity_W.tolist(),
-            *self.base_normal_W.tolist(),
-        )
-
-    def __setstate__(self, state: dict[str, object]) -> None:
-        # unpickled in another process: the memo id is only meaningful in this one
-        self.__dict__.update(state)
-        object.__setattr__(self, "_value_id", _value_id(self._values()))
+        assert params.shape == (kn.PP_SIZE,)
+        params.setflags(write=False)
+        put("params", params)
 
     @property
     def leg_mass(self) -> float:
@@ -361,16 +289,13 @@ class PlatformKinematics:
         rho_W: (6, 3) ``rho_k = R_WP p_k``, reference point to platform joint k [m].
         H: (6, 6) force map, column k = ``[s_k; rho_k x s_k]``; ``l_dot = H^T t``.
 
-    :func:`inverse_kinematics` returns read-only arrays (views of one buffer) and keeps the same
-    numbers per leg as python floats for :func:`platform_dynamics` and :func:`workspace_report`.
+    :func:`inverse_kinematics` returns read-only arrays.
     """
 
     lengths: FloatArray
     unit_W: FloatArray
     rho_W: FloatArray
     H: FloatArray
-    #: per leg ``(l, s (3), rho x s (3), rho (3))``; None unless made by inverse_kinematics
-    _legs: tuple[tuple[float, ...], ...] | None = field(default=None, init=False, repr=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -579,29 +504,19 @@ def massless_legs(model: PlatformModel) -> PlatformModel:
 # --------------------------------------------------------------------------------------------
 # kinematics
 # --------------------------------------------------------------------------------------------
-def _rows(R: ArrayLike) -> list[list[float]]:
-    """A (3, 3) matrix as nested python float lists."""
-    rows: list[list[float]] = np.asarray(R, dtype=np.float64).tolist()
-    return rows
-
-
-def _kin_legs(kin: PlatformKinematics) -> tuple[tuple[float, ...], ...]:
-    """Per leg ``(l, s (3), rho x s (3), rho (3))`` of ``kin`` (cached by inverse_kinematics)."""
-    legs = kin._legs
-    if legs is None:
-        lengths: list[float] = kin.lengths.tolist()
-        h_t: list[list[float]] = np.asarray(kin.H).T.tolist()
-        rho: list[list[float]] = kin.rho_W.tolist()
-        legs = tuple((l, *h, *r) for l, h, r in zip(lengths, h_t, rho, strict=True))
-    return legs
-
-
-def _check_pose(p_W: object, R_WP: object) -> NoReturn:
-    """Raise the ModelError naming ``p_W`` or ``R_WP`` (slow path of inverse_kinematics).
-
-    Values whose sum overflows (all entries finite but huge) are rejected too: no pose of a
-    platform is that far away.
-    """
+def _check_pose(p_W: object, R_WP: object) -> tuple[FloatArray, FloatArray]:
+    """``(p_W, R_WP)`` as float64 arrays; ModelError unless finite (3,) and (3, 3) with a finite
+    sum (no pose of a platform is so far away that its coordinates overflow)."""
+    try:
+        p = np.asarray(p_W, dtype=np.float64)
+        R = np.asarray(R_WP, dtype=np.float64)
+        ok = p.shape == (3,) and R.shape == (3, 3)
+    except (TypeError, ValueError):
+        ok = False
+    if ok:
+        with np.errstate(over="ignore", invalid="ignore"):
+            if math.isfinite(float(p.sum() + R.sum())):
+                return p, R
     p = _float_array("p_W", p_W, (3,))
     R = _float_array("R_WP", R_WP, (3, 3))
     raise ModelError(
@@ -610,77 +525,28 @@ def _check_pose(p_W: object, R_WP: object) -> NoReturn:
     )
 
 
+def _kinematics_from(H: FloatArray, lengths: FloatArray, rho: FloatArray) -> PlatformKinematics:
+    for arr in (H, lengths, rho):
+        arr.flags.writeable = False
+    return PlatformKinematics(lengths=lengths, unit_W=H[:3].T, rho_W=rho, H=H)
+
+
 def inverse_kinematics(model: PlatformModel, p_W: ArrayLike, R_WP: ArrayLike) -> PlatformKinematics:
     """Leg lengths, directions and force map at platform pose ``(p_W, R_WP)``.
 
     ``p_W`` is the platform reference point (grasp point) in world [m], ``R_WP`` the platform
-    rotation (platform to world). Only their shapes and finiteness are checked (hot path: the
-    rotation is not checked to be one). The returned arrays are read-only; a call with the same
-    model values and bit-identical arguments as the previous one for that model returns the
-    same object.
+    rotation (platform to world). Only their shapes and finiteness are checked (the rotation is
+    not checked to be one). The returned arrays are read-only.
 
     Raises:
         ModelError: if ``p_W`` is not a finite (3,) array or ``R_WP`` not a finite (3, 3) one.
     """
-    try:
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
-        px, py, pz = np.asarray(p_W, dtype=np.float64).tolist()
-    except (TypeError, ValueError):  # wrong shape or not numbers
-        unpacked = False
-    else:
-        unpacked = True
-    if not unpacked:
-        _check_pose(p_W, R_WP)
-    key = (px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22)
-    memo = _IK_MEMO.get(model._value_id)
-    if memo is not None and memo[0] == key:
-        return memo[1]
-    try:  # a list entry (a wrong shape) raises, a nan or inf gives False
-        finite = math.isfinite(px + py + pz + r00 + r01 + r02 + r10 + r11 + r12 + r20 + r21 + r22)
-    except TypeError:
-        finite = False
-    if not finite:
-        _check_pose(p_W, R_WP)
-    h_t: list[float] = []  # H^T row-major: one row [s; rho x s] per leg
-    rho: list[float] = []
-    lengths: list[float] = []
-    legs = []
-    for x, y, z, bx, by, bz, _ in model._legs:
-        rx = r00 * x + r01 * y + r02 * z
-        ry = r10 * x + r11 * y + r12 * z
-        rz = r20 * x + r21 * y + r22 * z
-        lx = rx + (px - bx)
-        ly = ry + (py - by)
-        lz = rz + (pz - bz)
-        length = math.sqrt(lx * lx + ly * ly + lz * lz)
-        try:
-            sx = lx / length
-            sy = ly / length
-            sz = lz / length
-        except ZeroDivisionError:  # coincident joints: nan/inf (and numpy's warning) as before
-            sx, sy, sz = (np.array([lx, ly, lz]) / length).tolist()
-        mx = ry * sz - rz * sy
-        my = rz * sx - rx * sz
-        mz = rx * sy - ry * sx
-        h_t += (sx, sy, sz, mx, my, mz)
-        rho += (rx, ry, rz)
-        lengths.append(length)
-        legs.append((length, sx, sy, sz, mx, my, mz, rx, ry, rz))
-    buf = np.array(h_t + rho + lengths)
-    buf.flags.writeable = False
-    ht = buf[:36].reshape(6, 6)
-    kin = object.__new__(PlatformKinematics)
-    kin.__dict__.update(
-        lengths=buf[54:],
-        unit_W=ht[:, :3],
-        rho_W=buf[36:54].reshape(6, 3),
-        H=ht.T,
-        _legs=tuple(legs),
-    )
-    if len(_IK_MEMO) >= _MEMO_MAX:
-        _IK_MEMO.clear()
-    _IK_MEMO[model._value_id] = (key, kin)
-    return kin
+    p, R = _check_pose(p_W, R_WP)
+    H = np.empty((6, 6))
+    lengths = np.empty(6)
+    rho = np.empty((6, 3))
+    kn.inverse_kinematics(kn.arg(model.params), kn.arg(p), kn.arg(R), H, lengths, rho)
+    return _kinematics_from(H, lengths, rho)
 
 
 def leg_velocities(kin: PlatformKinematics, twist: ArrayLike) -> FloatArray:
@@ -740,8 +606,10 @@ def forward_kinematics(
 
 def _degenerate_leg(kin: PlatformKinematics) -> NoReturn:
     """Raise the ModelError naming the first leg of ``kin`` with a zero or non-finite length
-    or a non-finite direction (slow path of :func:`workspace_report`)."""
-    for k, (length, *h, _, _, _) in enumerate(_kin_legs(kin)):
+    or a non-finite direction."""
+    for k in range(_N_LEGS):
+        length = float(kin.lengths[k])
+        h = kin.H[:, k].tolist()
         if not math.isfinite(length):
             raise ModelError(f"leg {k}: length {length} m is not finite (limit: finite)")
         if not length > 0.0:
@@ -754,51 +622,40 @@ def _degenerate_leg(kin: PlatformKinematics) -> NoReturn:
     raise ModelError("kin: H is not finite (limit: all entries finite)")
 
 
+def report_from(values: FloatArray, cond_H: float) -> WorkspaceReport:
+    """:class:`WorkspaceReport` from the workspace kernel's 18 values (margins, base cones, top
+    cones) and cond(H); ``values`` is made read-only and shared."""
+    values.flags.writeable = False
+    return WorkspaceReport(
+        stroke_margin_min_m=float(values[:6].min()),
+        base_cone_max_rad=float(values[6:12].max()),
+        top_cone_max_rad=float(values[12:].max()),
+        cond_H=cond_H,
+        stroke_margin_m=values[:6],
+        base_cone_rad=values[6:12],
+        top_cone_rad=values[12:],
+    )
+
+
 def workspace_report(
     model: PlatformModel, kin: PlatformKinematics, R_WP: ArrayLike
 ) -> WorkspaceReport:
     """Stroke margins, joint cone angles and scaled cond(H) of one pose.
 
+    cond(H) is the 2-norm condition number of H with its moment rows divided by ``radius_m``
+    (from the eigenvalues of ``Hs Hs^T``).
+
     Raises:
         ModelError: if a leg of ``kin`` has zero length (a platform joint on its base joint) or
-            a non-finite length or direction; a pose outside the limits raises nothing.
+            a non-finite length or direction, or ``R_WP`` is not a finite (3, 3) array; a pose
+            outside the limits raises nothing.
     """
-    _, _, (zx, zy, zz) = np.asarray(R_WP, dtype=np.float64).T.tolist()  # platform normal R e_z
-    nx, ny, nz = model._normal
-    l_min, l_max = model.leg_length_min, model.leg_length_max
-    acos = math.acos
-    margin: list[float] = []
-    base: list[float] = []
-    top: list[float] = []
-    for length, sx, sy, sz, _, _, _, _, _, _ in _kin_legs(kin):
-        retracted = length - l_min
-        extended = l_max - length
-        margin.append(retracted if retracted < extended else extended)
-        # cosines clipped to [-1, 1] (a nan stays nan)
-        cb = sx * nx + sy * ny + sz * nz
-        ct = sx * zx + sy * zy + sz * zz
-        base.append(acos(1.0 if cb > 1.0 else -1.0 if cb < -1.0 else cb))
-        top.append(acos(1.0 if ct > 1.0 else -1.0 if ct < -1.0 else ct))
-    # cond = s_max / s_min of H with the moment rows divided by radius_m, as np.linalg.cond
-    # gives it, without its stack handling
-    try:
-        sv = np.linalg.svd(kin.H / model._row_scale, compute_uv=False).tolist()
-    except np.linalg.LinAlgError:  # H not finite
-        sv = [math.nan]
-    s_max, s_min = sv[0], sv[-1]
-    if s_max != s_max:  # nan: a degenerate leg
+    R = _float_array("R_WP", R_WP, (3, 3))
+    values = np.empty(18)
+    cond = kn.workspace(kn.arg(model.params), kn.arg(kin.lengths), kn.arg(kin.H), R, values)
+    if cond != cond:  # nan: a degenerate leg
         _degenerate_leg(kin)
-    buf = np.array(margin + base + top)
-    buf.flags.writeable = False
-    return WorkspaceReport(
-        stroke_margin_min_m=min(margin),
-        base_cone_max_rad=max(base),
-        top_cone_max_rad=max(top),
-        cond_H=s_max / s_min if s_min != 0.0 else math.inf,
-        stroke_margin_m=buf[:6],
-        base_cone_rad=buf[6:12],
-        top_cone_rad=buf[12:],
-    )
+    return report_from(values, cond)
 
 
 def check_workspace(
@@ -872,197 +729,20 @@ def platform_dynamics(
       ``sum J_ak^T z_k = H a`` plus weighted moments ``sum (mu, c, kappa)_k rho_k`` and
       ``sum (mu, c)_k rho_k rho_k^T w``.
 
-    ``kin`` must be :func:`inverse_kinematics` at the same pose. Inputs are not validated.
-    ``J`` and ``eta`` are read-only; a call with the same ``kin`` object, model values and
-    bit-identical ``R_WP`` and ``twist`` as the previous one for that model returns the same
-    arrays. The closed-chain test holds this to a Pinocchio multibody model of platform and legs.
+    ``kin`` must be :func:`inverse_kinematics` at the same pose. ``J`` and ``eta`` are
+    read-only. The closed-chain test holds this to a Pinocchio multibody model of platform and
+    legs.
+
+    Raises:
+        ModelError: if ``R_WP`` is not a finite (3, 3) array or ``twist`` not a finite (6,) one.
     """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _rows(R_WP)
-    vx, vy, vz, wx, wy, wz = np.asarray(twist, dtype=np.float64).tolist()
-    key = (r00, r01, r02, r10, r11, r12, r20, r21, r22, vx, vy, vz, wx, wy, wz)
-    memo = _DYN_MEMO.get(model._value_id)
-    if memo is not None and memo[0] is kin and memo[1] == key:
-        return memo[2], memo[3]
-    ww = wx * wx + wy * wy + wz * wz
-    gx, gy, gz = model._gravity
-    # leg constants: mu - m2 = (b1 + b2/l)/l, kappa - m2 = b3/l, gam = -(b1 + 2 b2/l) l_dot/l
-    m2, m2e2, b1, b2, b3 = model._leg_consts
-
-    # ---- per-leg scalars and their sums over the legs k (python floats: 6 legs are too few
-    # for numpy's per-call overhead) ----
-    # weighted moments: h_mu = sum mu rho, h_c = sum c rho, h_k = sum kappa rho,
-    # S_mu w = sum mu (rho.w) rho, S_c w = sum c (rho.w) rho
-    hmx = hmy = hmz = hcx = hcy = hcz = hkx = hky = hkz = 0.0
-    smx = smy = smz = scx = scy = scz = 0.0
-    mu_sum = mu_rsq = c_sum = c_rsq = kappa_sum = 0.0
-    e0 = e1 = e2 = e3 = e4 = e5 = 0.0  # H a
-    # sum mu_m2 h h^T (h = column k of H, upper triangle) and sum mu rho rho^T
-    j00 = j01 = j02 = j03 = j04 = j05 = j11 = j12 = j13 = j14 = j15 = 0.0
-    j22 = j23 = j24 = j25 = j33 = j34 = j35 = j44 = j45 = j55 = 0.0
-    q00 = q01 = q02 = q11 = q12 = q22 = 0.0
-    for (length, sx, sy, sz, mx, my, mz, rx, ry, rz), joint in zip(
-        _kin_legs(kin), model._legs, strict=True
-    ):
-        rsq = joint[6]
-        try:
-            inv_l = 1.0 / length
-        except ZeroDivisionError:  # coincident joints: inf (and numpy's warning) as before
-            inv_l = float(np.divide(1.0, length))
-        inv_l2 = inv_l * inv_l
-        l_dot = sx * vx + sy * vy + sz * vz + mx * wx + my * wy + mz * wz  # H^T t
-        vax = vx + (wy * rz - wz * ry)  # v_a = v + w x rho
-        vay = vy + (wz * rx - wx * rz)
-        vaz = vz + (wx * ry - wy * rx)
-        perp_sq = vax * vax + vay * vay + vaz * vaz - l_dot * l_dot  # l^2 |w_L|^2
-        sw = sx * wx + sy * wy + sz * wz
-        sg = sx * gx + sy * gy + sz * gz
-        rw = rx * wx + ry * wy + rz * wz
-        s_cen = sw * rw - ww * (sx * rx + sy * ry + sz * rz)  # s . (w x (w x rho))
-        mu_m2 = (b1 + b2 * inv_l) * inv_l
-        mu = mu_m2 + m2
-        kappa_m2 = b3 * inv_l
-        kappa = kappa_m2 + m2
-        c_va = -(b1 + 2.0 * b2 * inv_l) * l_dot * inv_l2  # gam / l
-        # z_k = M_ak (w x (w x rho_k)) + q_k = mu cen_k + a_k s_k + c_k v_a,k - kappa_k g
-        a_s = m2e2 * perp_sq * inv_l2 + kappa_m2 * sg - mu_m2 * s_cen - c_va * l_dot
-        e0 += a_s * sx
-        e1 += a_s * sy
-        e2 += a_s * sz
-        e3 += a_s * mx
-        e4 += a_s * my
-        e5 += a_s * mz
-        tx = mu * rx
-        ty = mu * ry
-        tz = mu * rz
-        hmx += tx
-        hmy += ty
-        hmz += tz
-        q00 += tx * rx
-        q01 += tx * ry
-        q02 += tx * rz
-        q11 += ty * ry
-        q12 += ty * rz
-        q22 += tz * rz
-        hcx += c_va * rx
-        hcy += c_va * ry
-        hcz += c_va * rz
-        hkx += kappa * rx
-        hky += kappa * ry
-        hkz += kappa * rz
-        mrw = mu * rw
-        smx += mrw * rx
-        smy += mrw * ry
-        smz += mrw * rz
-        crw = c_va * rw
-        scx += crw * rx
-        scy += crw * ry
-        scz += crw * rz
-        mu_sum += mu
-        mu_rsq += mu * rsq
-        c_sum += c_va
-        c_rsq += c_va * rsq
-        kappa_sum += kappa
-        ux = mu_m2 * sx
-        uy = mu_m2 * sy
-        uz = mu_m2 * sz
-        ox = mu_m2 * mx
-        oy = mu_m2 * my
-        oz = mu_m2 * mz
-        j00 += ux * sx
-        j01 += ux * sy
-        j02 += ux * sz
-        j03 += ux * mx
-        j04 += ux * my
-        j05 += ux * mz
-        j11 += uy * sy
-        j12 += uy * sz
-        j13 += uy * mx
-        j14 += uy * my
-        j15 += uy * mz
-        j22 += uz * sz
-        j23 += uz * mx
-        j24 += uz * my
-        j25 += uz * mz
-        j33 += ox * mx
-        j34 += ox * my
-        j35 += ox * mz
-        j44 += oy * my
-        j45 += oy * mz
-        j55 += oz * mz
-
-    # ---- platform body: CoM offset c = R com_P, inertia about o i_ref = R I_ref R^T ----
-    m, cpx, cpy, cpz, a00, a01, a02, a10, a11, a12, a20, a21, a22 = model._body
-    cx = r00 * cpx + r01 * cpy + r02 * cpz
-    cy = r10 * cpx + r11 * cpy + r12 * cpz
-    cz = r20 * cpx + r21 * cpy + r22 * cpz
-    i00, i01, i02, i11, i12, i22, ix, iy, iz = _rotated_inertia(
-        r00, r01, r02, r10, r11, r12, r20, r21, r22,
-        a00, a01, a02, a10, a11, a12, a20, a21, a22,
-        wx, wy, wz,
-    )  # fmt: skip
-    wc = wx * cx + wy * cy + wz * cz
-    cc = cx * cx + cy * cy + cz * cz
-    # I_c w = I_ref w - m (|c|^2 w - c (c.w)), minus S_mu w
-    ix -= m * (cc * wx - cx * wc) + smx
-    iy -= m * (cc * wy - cy * wc) + smy
-    iz -= m * (cc * wz - cz * wc) + smz
-
-    # ---- eta = H a + moment terms + platform body ----
-    # force : w x (w x (m c + h_mu)) + w x h_c + (sum c) v - (m + sum kappa) g
-    # torque: w x (I_c w - S_mu w) + (sum c |rho|^2) w - S_c w + h_c x v - h_k x g
-    #         + m c x (w x (w x c) - g),  c x (w x (w x c)) = (w.c) c x w
-    fx, fy, fz = m * cx + hmx, m * cy + hmy, m * cz + hmz
-    wf = wx * fx + wy * fy + wz * fz
-    mg = m + kappa_sum
-    # w x (I_c w - S_mu w) + (sum c |rho|^2) w - S_c w
-    tx = wy * iz - wz * iy + c_rsq * wx - scx
-    ty = wz * ix - wx * iz + c_rsq * wy - scy
-    tz = wx * iy - wy * ix + c_rsq * wz - scz
-    # + h_c x v - h_k x g
-    tx += hcy * vz - hcz * vy - (hky * gz - hkz * gy)
-    ty += hcz * vx - hcx * vz - (hkz * gx - hkx * gz)
-    tz += hcx * vy - hcy * vx - (hkx * gy - hky * gx)
-    # + m ((w.c) c x w - c x g)
-    tx += m * (wc * (cy * wz - cz * wy) - (cy * gz - cz * gy))
-    ty += m * (wc * (cz * wx - cx * wz) - (cz * gx - cx * gz))
-    tz += m * (wc * (cx * wy - cy * wx) - (cx * gy - cy * gx))
-    eta = np.array(
-        [
-            e0 + (wx * wf - ww * fx + wy * hcz - wz * hcy + c_sum * vx - mg * gx),
-            e1 + (wy * wf - ww * fy + wz * hcx - wx * hcz + c_sum * vy - mg * gy),
-            e2 + (wz * wf - ww * fz + wx * hcy - wy * hcx + c_sum * vz - mg * gz),
-            e3 + tx,
-            e4 + ty,
-            e5 + tz,
-        ]
+    R = _float_array("R_WP", R_WP, (3, 3))
+    t = _float_array("twist", twist, (6,))
+    J = np.empty((6, 6))
+    eta = np.empty(6)
+    kn.platform_dynamics(
+        kn.arg(model.params), kn.arg(kin.lengths), kn.arg(kin.H), kn.arg(kin.rho_W), R, t, J, eta
     )
-
-    # ---- J = H diag(nu) H^T + point masses mu_k at rho_k + platform body, nu = -mu_m2 ----
-    mt = m + mu_sum
-    d0 = mt - j00
-    d1 = mt - j11
-    d2 = mt - j22
-    d3 = i00 - q00 + mu_rsq - j33
-    d4 = i11 - q11 + mu_rsq - j44
-    d5 = i22 - q22 + mu_rsq - j55
-    k01, k02, k03, k04, k05 = -j01, -j02, -j03, fz - j04, -fy - j05
-    k12, k13, k14, k15 = -j12, -fz - j13, -j14, fx - j15
-    k23, k24, k25 = fy - j23, -fx - j24, -j25
-    k34, k35, k45 = i01 - q01 - j34, i02 - q02 - j35, i12 - q12 - j45
-    # fmt: off
-    J = np.array([
-        d0, k01, k02, k03, k04, k05,
-        k01, d1, k12, k13, k14, k15,
-        k02, k12, d2, k23, k24, k25,
-        k03, k13, k23, d3, k34, k35,
-        k04, k14, k24, k34, d4, k45,
-        k05, k15, k25, k35, k45, d5,
-    ]).reshape(6, 6)
-    # fmt: on
     J.flags.writeable = False
     eta.flags.writeable = False
-    if kin._legs is not None:  # made by inverse_kinematics: immutable, so `is` identifies it
-        if len(_DYN_MEMO) >= _MEMO_MAX:
-            _DYN_MEMO.clear()
-        _DYN_MEMO[model._value_id] = (kin, key, J, eta)
     return J, eta

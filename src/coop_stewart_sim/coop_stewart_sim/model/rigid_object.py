@@ -9,13 +9,13 @@ Object state: CoM position ``p`` and rotation ``R`` (body to world), ``xd = [p_d
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as kn
 from .errors import ModelError
-from .so3 import _rotated_inertia
 
 __all__ = [
     "ObjectModel",
@@ -46,6 +46,8 @@ class ObjectModel:
 
     mass: float
     inertia_B: FloatArray
+    #: ``[mass, inertia_B row-major]`` (``_kernels.OP_*`` layout), the kernels' parameters
+    params: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         try:
@@ -87,6 +89,9 @@ class ObjectModel:
         inertia.setflags(write=False)
         object.__setattr__(self, "mass", mass)
         object.__setattr__(self, "inertia_B", inertia)
+        params = np.concatenate(((mass,), inertia.reshape(9)))
+        params.setflags(write=False)
+        object.__setattr__(self, "params", params)
 
 
 def theta_from_object(model: ObjectModel) -> FloatArray:
@@ -109,43 +114,28 @@ def object_from_theta(theta: ArrayLike) -> ObjectModel:
     return ObjectModel(mass=m, inertia_B=inertia)
 
 
-def _object_terms_scalars(
-    model: ObjectModel, R_WO: ArrayLike, w_W: ArrayLike, gravity_W: ArrayLike
-) -> tuple[float, tuple[float, float, float, float, float, float], list[float]]:
-    """:func:`object_terms` as python floats: ``m``, ``I_w`` as (xx, xy, xz, yy, yz, zz), ``n``."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R_WO, dtype=np.float64).tolist()
-    wx, wy, wz = np.asarray(w_W, dtype=np.float64).tolist()
-    gx, gy, gz = np.asarray(gravity_W, dtype=np.float64).tolist()
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = model.inertia_B.tolist()
-    m = model.mass
-    i00, i01, i02, i11, i12, i22, ix, iy, iz = _rotated_inertia(
-        r00, r01, r02, r10, r11, r12, r20, r21, r22,
-        a00, a01, a02, a10, a11, a12, a20, a21, a22,
-        wx, wy, wz,
-    )  # fmt: skip
-    n = [-m * gx, -m * gy, -m * gz, wy * iz - wz * iy, wz * ix - wx * iz, wx * iy - wy * ix]
-    return m, (i00, i01, i02, i11, i12, i22), n
-
-
 def object_terms(
     model: ObjectModel, R_WO: ArrayLike, w_W: ArrayLike, gravity_W: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
     """Object inertia ``M`` (6x6) and bias ``n = [-m g; w x (I_w w)]`` (6,), world, about the CoM.
 
     ``M xdd + n = G F_e``.
+
+    Raises:
+        ModelError: if ``R_WO`` is not (3, 3) or ``w_W``, ``gravity_W`` not (3,).
     """
-    m, (i00, i01, i02, i11, i12, i22), n = _object_terms_scalars(model, R_WO, w_W, gravity_W)
-    # fmt: off
-    M = np.array([
-        m, 0.0, 0.0, 0.0, 0.0, 0.0,
-        0.0, m, 0.0, 0.0, 0.0, 0.0,
-        0.0, 0.0, m, 0.0, 0.0, 0.0,
-        0.0, 0.0, 0.0, i00, i01, i02,
-        0.0, 0.0, 0.0, i01, i11, i12,
-        0.0, 0.0, 0.0, i02, i12, i22,
-    ]).reshape(6, 6)
-    # fmt: on
-    return M, np.array(n)
+    R = kn.arg(R_WO)
+    w = kn.arg(w_W)
+    g = kn.arg(gravity_W)
+    if R.shape != (3, 3) or w.shape != (3,) or g.shape != (3,):
+        raise ModelError(
+            f"object_terms: shapes R_WO {R.shape}, w_W {w.shape}, gravity_W {g.shape} do not "
+            "match required (3, 3), (3,), (3,)"
+        )
+    M = np.empty((6, 6))
+    n = np.empty(6)
+    kn.object_terms(kn.arg(model.params), R, w, g, M, n)
+    return M, n
 
 
 def newton_euler_wrench(

@@ -16,6 +16,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as kn
+
 __all__ = [
     "euler_rate_matrix_zyx",
     "euler_rate_matrix_zyx_dot",
@@ -29,10 +31,6 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Below this rotation angle [rad] the exponential map uses its Taylor series.
-_SMALL_ANGLE_RAD = 1e-6
-#: Below this quaternion vector norm the logarithm uses its first-order series.
-_SMALL_QUAT_VEC = 1e-9
 #: |cos(beta)| below which Z-Y-X angles are at gimbal lock (gamma is then set to zero).
 _GIMBAL_COS = 1e-12
 
@@ -49,31 +47,12 @@ def vee(S: ArrayLike) -> FloatArray:
     return 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
 
 
-def _exp_rows(
-    x: float, y: float, z: float
-) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
-    """Rows of ``exp([phi]x)`` for ``phi = (x, y, z)`` as python floats (see :func:`exp_so3`)."""
-    t2 = x * x + y * y + z * z
-    if t2 < _SMALL_ANGLE_RAD * _SMALL_ANGLE_RAD:
-        a = 1.0 - t2 / 6.0
-        b = 0.5 - t2 / 24.0
-    else:
-        t = math.sqrt(t2)
-        a = math.sin(t) / t
-        h = math.sin(0.5 * t)
-        b = 2.0 * h * h / t2
-    # R = I + a K + b K^2 with K = hat(phi), K^2 = phi phi^T - t2 I
-    return (
-        (1.0 + b * (x * x - t2), b * x * y - a * z, b * x * z + a * y),
-        (b * x * y + a * z, 1.0 + b * (y * y - t2), b * y * z - a * x),
-        (b * x * z - a * y, b * y * z + a * x, 1.0 + b * (z * z - t2)),
-    )
-
-
 def exp_so3(phi: ArrayLike) -> FloatArray:
     """Rotation matrix ``exp([phi]x)`` of a rotation vector ``phi`` [rad] (Rodrigues' formula)."""
     x, y, z = np.asarray(phi, dtype=np.float64).reshape(3).tolist()
-    return np.array(_exp_rows(x, y, z))
+    out = np.empty((3, 3))
+    kn.exp_so3(x, y, z, out)
+    return out
 
 
 def log_so3(R: ArrayLike) -> FloatArray:
@@ -82,35 +61,9 @@ def log_so3(R: ArrayLike) -> FloatArray:
     Goes through the unit quaternion (Shepperd's method), which is accurate near the identity
     and near a half turn alike. At exactly pi the sign of ``phi`` is arbitrary.
     """
-    m = np.asarray(R, dtype=np.float64).reshape(3, 3).tolist()
-    r00, r01, r02 = m[0]
-    r10, r11, r12 = m[1]
-    r20, r21, r22 = m[2]
-    tr = r00 + r11 + r22
-    if tr >= r00 and tr >= r11 and tr >= r22:
-        qw = 0.5 * math.sqrt(max(1.0 + tr, 0.0))
-        f = 0.25 / qw
-        qx, qy, qz = (r21 - r12) * f, (r02 - r20) * f, (r10 - r01) * f
-    elif r00 >= r11 and r00 >= r22:
-        qx = 0.5 * math.sqrt(max(1.0 + r00 - r11 - r22, 0.0))
-        f = 0.25 / qx
-        qw, qy, qz = (r21 - r12) * f, (r01 + r10) * f, (r02 + r20) * f
-    elif r11 >= r22:
-        qy = 0.5 * math.sqrt(max(1.0 - r00 + r11 - r22, 0.0))
-        f = 0.25 / qy
-        qw, qx, qz = (r02 - r20) * f, (r01 + r10) * f, (r12 + r21) * f
-    else:
-        qz = 0.5 * math.sqrt(max(1.0 - r00 - r11 + r22, 0.0))
-        f = 0.25 / qz
-        qw, qx, qy = (r10 - r01) * f, (r02 + r20) * f, (r12 + r21) * f
-    if qw < 0.0:
-        qw, qx, qy, qz = -qw, -qx, -qy, -qz
-    n = math.sqrt(qx * qx + qy * qy + qz * qz)
-    if n < _SMALL_QUAT_VEC:
-        k = 2.0 / qw
-    else:
-        k = 2.0 * math.atan2(n, qw) / n
-    return np.array([k * qx, k * qy, k * qz])
+    out = np.empty(3)
+    kn.log_so3(kn.arg(R).reshape(3, 3), out)
+    return out
 
 
 def rot_zyx(alpha: float, beta: float, gamma: float) -> FloatArray:
@@ -165,52 +118,3 @@ def euler_rate_matrix_zyx_dot(
             [-cb * beta_dot, 0.0, 0.0],
         ]
     )
-
-
-def _rotated_inertia(
-    r00: float,
-    r01: float,
-    r02: float,
-    r10: float,
-    r11: float,
-    r12: float,
-    r20: float,
-    r21: float,
-    r22: float,
-    a00: float,
-    a01: float,
-    a02: float,
-    a10: float,
-    a11: float,
-    a12: float,
-    a20: float,
-    a21: float,
-    a22: float,
-    wx: float,
-    wy: float,
-    wz: float,
-) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """``I = R A R^T`` (upper triangle xx, xy, xz, yy, yz, zz) and ``I w``, in python floats.
-
-    Written out for the per-step paths (platform body, rigid object), where numpy's call
-    overhead on 3x3 arrays dominates. ``A`` must be symmetric; the result is then symmetric.
-    """  # fmt: skip
-    t00 = r00 * a00 + r01 * a10 + r02 * a20  # T = R A
-    t01 = r00 * a01 + r01 * a11 + r02 * a21
-    t02 = r00 * a02 + r01 * a12 + r02 * a22
-    t10 = r10 * a00 + r11 * a10 + r12 * a20
-    t11 = r10 * a01 + r11 * a11 + r12 * a21
-    t12 = r10 * a02 + r11 * a12 + r12 * a22
-    t20 = r20 * a00 + r21 * a10 + r22 * a20
-    t21 = r20 * a01 + r21 * a11 + r22 * a21
-    t22 = r20 * a02 + r21 * a12 + r22 * a22
-    i00 = t00 * r00 + t01 * r01 + t02 * r02  # I = T R^T (symmetric)
-    i01 = t00 * r10 + t01 * r11 + t02 * r12
-    i02 = t00 * r20 + t01 * r21 + t02 * r22
-    i11 = t10 * r10 + t11 * r11 + t12 * r12
-    i12 = t10 * r20 + t11 * r21 + t12 * r22
-    i22 = t20 * r20 + t21 * r21 + t22 * r22
-    ix = i00 * wx + i01 * wy + i02 * wz
-    iy = i01 * wx + i11 * wy + i12 * wz
-    iz = i02 * wx + i12 * wy + i22 * wz
-    return i00, i01, i02, i11, i12, i22, ix, iy, iz
