@@ -50,6 +50,7 @@ from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import (
     ObjectStepResult,
     ObjectWorld,
+    Plant,
     PlantOutput,
     PlatformPlant,
 )
@@ -158,6 +159,7 @@ def simulate(
     monitor_cfg = build.monitor_config(scn)
     world = build.object_world(scn)
     plants = build.plants(scn)
+    plant = Plant(plants, world)
     pos = build.position_controller(scn, law)
     ifc = build.internal_force_controller(scn)
     coord = build.coordinator(scn)
@@ -193,7 +195,9 @@ def simulate(
             po = pos.step(t, state, previous=previous, dt=dt)
             io = ifc.step(state, F_recv, dt)
             co = coord.step(po.F_motion, io.F_internal)
-            outs = [pl.step(state, co.per_platform[i]) for i, pl in enumerate(plants)]
+            # the plant: every platform, then the object (one compiled call)
+            step = plant.step(co.per_platform)
+            outs = step.outputs
             report = _monitor_step(monitor_cfg, plants, names, state, po, io, co, outs, F_recv)
             log.update(k, t, report)
             stop = report.stop
@@ -205,7 +209,7 @@ def simulate(
                     f"(reaction stop)"
                 )
                 break
-            res = world.step([o.contribution for o in outs])
+            res = step.object
             finite = mon.check_finite({"object.xdd": res.xdd, "object.F_e": res.F_e})
             if finite.level is not mon.Level.OK:
                 log.update(k, t, mon.MonitorReport((finite,)))

@@ -358,10 +358,11 @@ def _projection_reference(theta: np.ndarray, cfg: AdaptationConfig) -> np.ndarra
 
 
 @pytest.mark.unit
-def test_fast_projection_is_exactly_project_theta() -> None:
-    """The eigenvalue-free consistency test only skips work: results are bit for bit equal,
-    also right at the boundary of the consistent set and far outside it."""
-    from coop_stewart_control.core.adaptation import _project_theta_unchecked, _surely_consistent
+def test_compiled_consistency_test_only_skips_the_projection_where_it_changes_nothing() -> None:
+    """project_theta equals the eigen-decomposition reference bit for bit, also at the boundary
+    of the consistent set and far outside it; where the compiled test (the gradient update's)
+    says consistent, the projection leaves the inertia unchanged."""
+    from coop_stewart_control.core import _kernels as ck
 
     rng = np.random.default_rng(400)
     skipped = 0
@@ -385,14 +386,11 @@ def test_fast_projection_is_exactly_project_theta() -> None:
         theta = _theta(float(rng.uniform(-10.0, 600.0)), 0.5 * (inertia + inertia.T))
         expected = project_theta(theta, cfg)
         np.testing.assert_array_equal(expected, _projection_reference(theta, cfg))
-        np.testing.assert_array_equal(_project_theta_unchecked(theta.copy(), cfg), expected)
-        if _surely_consistent(*theta[1:].tolist(), eps):
+        if ck.theta_consistent(theta.copy(), eps):
             skipped += 1
             assert is_physically_consistent(expected, eps=eps)
             np.testing.assert_array_equal(expected[1:], theta[1:])
-    assert skipped > 500  # the cheap test does decide most consistent cases
-    with pytest.raises(ValueError, match="theta"):
-        _project_theta_unchecked(np.array([np.nan, 1.0, 0, 0, 1.0, 0, 1.0]), AdaptationConfig())
+    assert skipped > 500  # the test does decide most consistent cases
 
 
 @pytest.mark.unit
@@ -417,16 +415,14 @@ def test_adaptation_step_shares_one_array_only_where_the_law_allows(law: str) ->
 
 @pytest.mark.unit
 @pytest.mark.parametrize("dead_zone", [0.0, 5.0])
-def test_scalar_gradient_step_equals_adaptation_step(dead_zone: float) -> None:
-    """The controllers' gradient step on the ideal regressor, written out without forming Y."""
-    from coop_stewart_control.core.adaptation import _gradient_step_ideal
-
+def test_gradient_step_equals_the_formula(dead_zone: float) -> None:
+    """adaptation_step's gradient law against (22) written in numpy: E = Y theta - F*,
+    theta - dt Gamma Y^T E, then project_theta; no update while |E| <= dead_zone."""
     cfg = AdaptationConfig(gains=(0.02, 3.0, 1.0, 1.0, 3.0, 1.0, 3.0), mass_min=10.0,
                            dead_zone=dead_zone)  # fmt: skip
     rng = np.random.default_rng(402)
     state = AdaptationState.initial([150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81], cfg)
-    args = (np.eye(3), np.zeros(3), np.zeros(6), GRAVITY_W, np.zeros(6), 1e-3)
-    assert _gradient_step_ideal(state, cfg, cfg.gains, *args) is None  # two arrays: general path
+    gains = np.array(cfg.gains)
     updated = skipped = 0
     for _ in range(300):
         R = Rotation.random(random_state=rng).as_matrix()
@@ -435,19 +431,18 @@ def test_scalar_gradient_step_equals_adaptation_step(dead_zone: float) -> None:
         Y = regressor(R, w, xdd[:3], xdd[3:], GRAVITY_W)
         truth = state.theta_hat if rng.random() < 0.3 else THETA_TRUE  # sometimes |E| small
         F = Y @ truth + rng.normal(scale=0.1, size=6)
-        want, E_want = adaptation_step(state, cfg, Y, F, 2e-3)
-        if state.theta_raw is not state.theta_hat:  # first update: the general path
-            state = want
-            continue
-        done = _gradient_step_ideal(state, cfg, cfg.gains, R, w, xdd, GRAVITY_W, F, 2e-3)
-        assert done is not None
-        got, E = done
+        E_want = Y @ state.theta_hat - F
+        got, E = adaptation_step(state, cfg, Y, F, 2e-3)
         np.testing.assert_allclose(E, E_want, rtol=0, atol=1e-12 * np.abs(E_want).max())
-        np.testing.assert_allclose(got.theta_hat, want.theta_hat, rtol=1e-12, atol=1e-12)
+        if np.linalg.norm(E_want) <= dead_zone:
+            assert got is state
+            skipped += 1
+            continue
+        want = project_theta(state.theta_hat - 2e-3 * gains * (Y.T @ E_want), cfg)
+        np.testing.assert_allclose(got.theta_hat, want, rtol=1e-12, atol=1e-12)
         assert got.theta_raw is got.theta_hat and not got.theta_hat.flags.writeable
-        assert got.updates == want.updates
-        updated += got is not state
-        skipped += got is state
+        assert got.updates == state.updates + 1
+        updated += 1
         state = got
     assert updated > 50
     assert skipped > 10 if dead_zone > 0 else skipped == 0

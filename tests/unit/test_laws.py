@@ -449,61 +449,47 @@ def _grasped_platforms(rng: np.random.Generator, n: int) -> list[object]:
 
 @pytest.mark.unit
 @pytest.mark.parametrize("n", [2, 3, 4])
-def test_platform_batch_equals_the_platform_model(n: int) -> None:
-    """The controllers' vectorised platform model against the model's own functions."""
-    from coop_stewart_control.core._platforms import PlatformBatch
-    from coop_stewart_sim.model.grasp import (
-        grasp_map as model_grasp_map,
-    )
-    from coop_stewart_sim.model.grasp import (
-        internal_projector,
-    )
-    from coop_stewart_sim.model.grasp import (
-        weighted_pinv as model_weighted_pinv,
-    )
+def test_controllers_platform_model_is_the_plant_model(n: int) -> None:
+    """The controllers' per-step platform terms (one compiled call for all platforms) against
+    the model's public functions, with t_dot = G^T xdd + Gdot^T xd by numpy cross products."""
+    from coop_stewart_control.core import _kernels as ck
+    from coop_stewart_sim.model import _kernels as pk
     from coop_stewart_sim.model.integrator import ObjectState
     from coop_stewart_sim.model.plant import platform_state_at_grasp
     from coop_stewart_sim.model.platform import inverse_kinematics, platform_dynamics
 
     rng = np.random.default_rng(120 + n)
     gps = _grasped_platforms(rng, n)
-    for length in (1.0, 0.4):
-        batch = PlatformBatch(gps, length)  # type: ignore[arg-type]
-        for _ in range(10):
-            R = Rotation.from_rotvec(rng.normal(scale=0.15, size=3)).as_matrix()
-            state = ObjectState(
-                p_W=np.array([0.0, 0.0, 1.0]) + rng.normal(scale=0.05, size=3),
-                R_WO=R,
-                v_W=rng.normal(size=3),
-                w_W=rng.normal(size=3),
+    pp = np.array([gp.model.params for gp in gps])  # type: ignore[attr-defined]
+    gr = np.array([gp.params for gp in gps])  # type: ignore[attr-defined]
+    for _ in range(10):
+        R = Rotation.from_rotvec(rng.normal(scale=0.15, size=3)).as_matrix()
+        state = ObjectState(
+            p_W=np.array([0.0, 0.0, 1.0]) + rng.normal(scale=0.05, size=3),
+            R_WO=R,
+            v_W=rng.normal(size=3),
+            w_W=rng.normal(size=3),
+        )
+        xdd = rng.normal(size=6)
+        r_W, H, J_all, eta_all = np.empty((n, 3)), np.empty((n, 6, 6)), np.empty((n, 6, 6)), np.empty((n, 6))
+        ck.platform_models(pp, gr, state.x.copy(), r_W, H, J_all, eta_all)
+        gdot = np.empty(6 * n)
+        pk.velocity_bias(r_W, state.w_W.copy(), gdot)
+        wrench = np.empty(6 * n)
+        ck.platform_wrenches(J_all, eta_all, r_W, xdd, gdot, wrench)
+        w = state.w_W
+        for i, gp in enumerate(gps):
+            p_i, R_WP, r_i, t_i = platform_state_at_grasp(gp, state)  # type: ignore[arg-type]
+            np.testing.assert_allclose(r_W[i], R @ gp.grasp_O, rtol=0, atol=1e-15)  # type: ignore[attr-defined]
+            ref = inverse_kinematics(gp.model, p_i, R_WP)  # type: ignore[attr-defined]
+            np.testing.assert_allclose(H[i], ref.H, rtol=0, atol=1e-14)
+            J, eta = platform_dynamics(gp.model, ref, R_WP, t_i)  # type: ignore[attr-defined]
+            t_dot = np.concatenate(
+                [xdd[:3] + np.cross(xdd[3:], r_i) + np.cross(w, np.cross(w, r_i)), xdd[3:]]
             )
-            xdd = rng.normal(size=6)
-            r_W = batch.grasp_points(R)
-            G = batch.grasp_map(r_W)
-            Gp = batch.weighted_pinv(G)
-            np.testing.assert_allclose(G, model_grasp_map(r_W), rtol=0, atol=1e-15)
-            np.testing.assert_allclose(Gp, model_weighted_pinv(G, length), rtol=0, atol=1e-13)
-            np.testing.assert_allclose(
-                batch.projector(G, Gp), internal_projector(G, Gp), rtol=0, atol=1e-15
-            )
-            kin = batch.kinematics(state, r_W)
-            wrench = batch.wrenches(state, r_W, kin, xdd)
-            w = state.w_W
-            for i, gp in enumerate(gps):
-                p_i, R_WP, r_i, t_i = platform_state_at_grasp(gp, state)  # type: ignore[arg-type]
-                np.testing.assert_allclose(r_W[i], r_i, rtol=0, atol=1e-15)
-                ref = inverse_kinematics(gp.model, p_i, R_WP)  # type: ignore[attr-defined]
-                np.testing.assert_allclose(kin.H[i], ref.H, rtol=0, atol=1e-14)
-                np.testing.assert_allclose(kin.lengths[i], ref.lengths, rtol=0, atol=1e-14)
-                np.testing.assert_allclose(kin.unit[i], ref.unit_W, rtol=0, atol=1e-15)
-                np.testing.assert_allclose(kin.rho[i], ref.rho_W, rtol=0, atol=1e-15)
-                J, eta = platform_dynamics(gp.model, ref, R_WP, t_i)  # type: ignore[attr-defined]
-                t_dot = np.concatenate(
-                    [xdd[:3] + np.cross(xdd[3:], r_i) + np.cross(w, np.cross(w, r_i)), xdd[3:]]
-                )
-                expected = J @ t_dot + eta
-                scale = np.max(np.abs(expected))
-                np.testing.assert_allclose(wrench[i], expected, rtol=0, atol=1e-13 * scale)
+            expected = J @ t_dot + eta
+            scale = np.max(np.abs(expected))
+            np.testing.assert_allclose(wrench[6 * i : 6 * i + 6], expected, rtol=0, atol=1e-13 * scale)
 
 
 def _reference_position_step(  # type: ignore[no-untyped-def]

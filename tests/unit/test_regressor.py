@@ -124,32 +124,3 @@ def test_bad_inputs_raise_control_error_naming_argument() -> None:
         regressor(np.eye(3), np.zeros(3), [np.nan, 0, 0], np.zeros(3), GRAVITY_W)
     with pytest.raises(ControlError, match="theta"):
         inertia_from_theta(np.zeros(6))
-
-
-@pytest.mark.unit
-def test_hot_path_kernels_equal_the_regressor() -> None:
-    """The controllers' written-out kernels against ``regressor`` / ``regressor @ theta``."""
-    from coop_stewart_control.core.regressor import (
-        _object_wrench_theta,
-        _regressor_momentum_unchecked,
-        _regressor_unchecked,
-    )
-
-    rng = np.random.default_rng(13)
-    for _ in range(200):
-        _, _, theta = _random_body(rng)
-        theta = theta + rng.normal(size=7)  # any theta: the identity is linear
-        R = Rotation.random(random_state=rng).as_matrix()
-        w, p_dd, w_dot = rng.normal(scale=2.0, size=(3, 3))
-        Y = regressor(R, w, p_dd, w_dot, GRAVITY_W)
-        np.testing.assert_allclose(
-            _regressor_unchecked(R, w, p_dd, w_dot, GRAVITY_W),
-            Y,
-            rtol=0,
-            atol=1e-14 * np.abs(Y).max(),
-        )
-        F = _object_wrench_theta(theta, R, w, np.concatenate([p_dd, w_dot]), GRAVITY_W)
-        np.testing.assert_allclose(F, Y @ theta, rtol=0, atol=1e-13 * np.abs(Y @ theta).max())
-        np.testing.assert_array_equal(
-            _regressor_momentum_unchecked(R, w, p_dd), regressor_momentum(R, w, p_dd)
-        )

@@ -30,6 +30,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as ck
 from .errors import ConfigError, ControlError, as_finite_array, as_finite_scalar
 from .regressor import N_PARAMS, inertia_from_theta
 
@@ -39,6 +40,7 @@ __all__ = [
     "FilteredRegressor",
     "adaptation_step",
     "adaptation_step_filtered",
+    "finish_gradient_update",
     "is_physically_consistent",
     "project_inertia",
     "project_theta",
@@ -102,6 +104,8 @@ class AdaptationConfig:
     rls_cov_max_trace: float = math.inf
     regressor: RegressorMode = "ideal"
     filter_bandwidth: float = 10.0
+    #: ``gains`` as a float64 array (what the compiled update takes; do not modify)
+    gain_array: NDArray[np.float64] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.law not in _LAWS:
@@ -109,6 +113,7 @@ class AdaptationConfig:
         if self.regressor not in _MODES:
             raise ConfigError(f"regressor: {self.regressor!r} given, expected one of {_MODES}")
         object.__setattr__(self, "gains", _per_param("gains", self.gains))
+        object.__setattr__(self, "gain_array", np.array(self.gains, dtype=np.float64))
         cov = _per_param("rls_initial_cov", self.rls_initial_cov)
         for j, x in enumerate(cov):
             if x <= 0.0:
@@ -160,7 +165,7 @@ class AdaptationConfig:
         """Build from a mapping of the attribute names; unknown keys raise ConfigError."""
         if not isinstance(data, Mapping):
             raise ConfigError(f"{key}: {data!r} given, expected a mapping")
-        names = [f.name for f in fields(cls)]
+        names = [f.name for f in fields(cls) if f.init]
         for k in data:
             if k not in names:
                 raise ConfigError(f"{key}.{k}: unknown key (allowed: {', '.join(names)})")
@@ -181,20 +186,9 @@ def _tolerance(moments: NDArray[np.float64], eps: float) -> float:
 
 
 def _moments_consistent(moments: NDArray[np.float64], eps: float) -> bool:
-    """Floors ``l_i >= eps`` and triangle inequalities ``2 l_i <= sum l``, both to ``tol``
-    (scalar arithmetic: the same decisions as the vectorised test, at a fraction of the cost)."""
+    """Floors ``l_i >= eps`` and triangle inequalities ``2 l_i <= sum l``, both to ``tol``."""
     l0, l1, l2 = moments.tolist()
-    tol = CONSISTENCY_RTOL * max(abs(l0), abs(l1), abs(l2), eps, _TINY)
-    floor = eps - tol
-    top = (l0 + l1) + l2 + tol
-    return bool(
-        l0 >= floor
-        and l1 >= floor
-        and l2 >= floor
-        and 2.0 * l0 <= top
-        and 2.0 * l1 <= top
-        and 2.0 * l2 <= top
-    )
+    return bool(ck.moments_consistent(l0, l1, l2, float(eps)))
 
 
 def is_physically_consistent(
@@ -298,10 +292,10 @@ def project_inertia(inertia_b: ArrayLike, eps: float = 0.0) -> NDArray[np.float6
     """
     i_b = as_finite_array("inertia_b", inertia_b, (3, 3))
     eps = as_finite_scalar("eps", eps, minimum=0.0)
-    return _project_inertia_unchecked(i_b, eps)
+    return _project_inertia_checked_input(i_b, eps)
 
 
-def _project_inertia_unchecked(i_b: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
+def _project_inertia_checked_input(i_b: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
     """:func:`project_inertia` of a finite float64 (3, 3) with ``eps >= 0``."""
     sym = 0.5 * (i_b + i_b.T)
     moments, axes = np.linalg.eigh(sym)
@@ -329,77 +323,9 @@ def _project_theta_exact(th: NDArray[np.float64], cfg: AdaptationConfig) -> NDAr
     inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     moments = np.asarray(np.linalg.eigvalsh(inertia), dtype=np.float64)
     if not _moments_consistent(moments, cfg.eps):
-        p = _project_inertia_unchecked(inertia, cfg.eps)
+        p = _project_inertia_checked_input(inertia, cfg.eps)
         th[1:] = [p[0, 0], p[0, 1], p[0, 2], p[1, 1], p[1, 2], p[2, 2]]
     return th
-
-
-#: Safety margin of :func:`_surely_consistent`, relative to the Frobenius norm of the inertia.
-#: It covers the round-off of ``eigvalsh`` (a few ulps of the norm) with a wide margin.
-_FAST_TEST_MARGIN = 1e-13
-
-
-def _positive_definite_3(
-    m00: float, m01: float, m02: float, m11: float, m12: float, m22: float
-) -> bool:
-    """True if the symmetric 3x3 matrix is positive definite by an ``LDL^T`` without pivoting.
-
-    Backward stable: success means ``M + dM`` is positive definite for a ``dM`` of a few ulps of
-    ``|M|``, so ``lambda_min(M) > -(a few ulps)``. NaN entries give False.
-    """
-    d0 = m00
-    if not d0 > 0.0:
-        return False
-    l10 = m01 / d0
-    l20 = m02 / d0
-    d1 = m11 - l10 * m01
-    if not d1 > 0.0:
-        return False
-    t = m12 - l20 * m01
-    d2 = m22 - l20 * m02 - (t / d1) * t
-    return d2 > 0.0
-
-
-def _surely_consistent(
-    ixx: float, ixy: float, ixz: float, iyy: float, iyz: float, izz: float, eps: float
-) -> bool:
-    """Cheap SUFFICIENT test that :func:`_moments_consistent` holds for these inertia entries.
-
-    No eigenvalues: with the tolerance ``tol_lo <= tol`` (from the largest column norm, a lower
-    bound of the spectral radius) and a margin ``delta`` well above the round-off of
-    ``eigvalsh``, it checks ``I - (eps - tol_lo + delta) 1`` (floor) and ``(tr/2 + tol_lo/2 -
-    delta) 1 - I`` (triangle inequality ``2 l_max <= sum l + tol``) for positive definiteness.
-    True implies that the exact test on ``eigvalsh`` moments is True; False means "run it".
-    Entries must be finite.
-    """
-    c0 = ixx * ixx + ixy * ixy + ixz * ixz
-    c1 = ixy * ixy + iyy * iyy + iyz * iyz
-    c2 = ixz * ixz + iyz * iyz + izz * izz
-    rho_lo = math.sqrt(max(c0, c1, c2))  # max column norm <= spectral radius
-    tol_lo = CONSISTENCY_RTOL * max(rho_lo, eps, _TINY)
-    delta = _FAST_TEST_MARGIN * max(math.sqrt(c0 + c1 + c2), eps)  # Frobenius >= radius
-    lo = eps - tol_lo + delta
-    if not _positive_definite_3(ixx - lo, ixy, ixz, iyy - lo, iyz, izz - lo):
-        return False
-    hi = 0.5 * (ixx + iyy + izz) + 0.5 * tol_lo - delta
-    return _positive_definite_3(hi - ixx, -ixy, -ixz, hi - iyy, -iyz, hi - izz)
-
-
-def _project_theta_unchecked(th: NDArray[np.float64], cfg: AdaptationConfig) -> NDArray[np.float64]:
-    """:func:`project_theta` of a fresh float64 (7,) array, modified in place if possible.
-
-    Consistent inertia (the usual case) is recognised by :func:`_surely_consistent` without an
-    eigen-decomposition; anything else (including non-finite entries, which then raise) goes
-    through :func:`project_theta` itself, so the result is the same in every case.
-    """
-    m, ixx, ixy, ixz, iyy, iyz, izz = th.tolist()
-    finite = math.isfinite(m + ixx + ixy + ixz + iyy + iyz + izz)
-    if not finite:
-        return project_theta(th, cfg)  # raises, naming the entry
-    if _surely_consistent(ixx, ixy, ixz, iyy, iyz, izz, cfg.eps):
-        th[0] = min(max(th[0], cfg.mass_min), cfg.mass_max)
-        return th
-    return _project_theta_exact(th, cfg)
 
 
 # --------------------------------------------------------------------------------------------
@@ -467,9 +393,9 @@ class FilteredRegressor:
         Y1_new = as_finite_array("Y1", Y1, (6, N_PARAMS))
         Yg_new = as_finite_array("Yg", Yg, (6, N_PARAMS))
         F_new = as_finite_array("F_star", F_star, (6,))
-        return self._step_unchecked(_readonly(Y1_new), _readonly(Yg_new), _readonly(F_new), dt)
+        return self._advance(_readonly(Y1_new), _readonly(Yg_new), _readonly(F_new), dt)
 
-    def _step_unchecked(
+    def _advance(
         self,
         Y1: NDArray[np.float64],
         Yg: NDArray[np.float64],
@@ -566,122 +492,39 @@ def adaptation_step(
     Y_arr = as_finite_array("Y", Y, (6, N_PARAMS))
     F_arr = as_finite_array("F_star", F_star, (6,))
     dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
-    return _adaptation_step_unchecked(state, cfg, Y_arr, F_arr, dt, np.asarray(cfg.gains))
+    return _update(state, cfg, Y_arr, F_arr, dt)
 
 
-def _adaptation_step_unchecked(
+def finish_gradient_update(
     state: AdaptationState,
     cfg: AdaptationConfig,
-    Y_arr: NDArray[np.float64],
-    F_arr: NDArray[np.float64],
-    dt: float,
-    gains: NDArray[np.float64],
-) -> tuple[AdaptationState, NDArray[np.float64]]:
-    """:func:`adaptation_step` on checked inputs; ``gains`` = ``np.asarray(cfg.gains)``.
-
-    The gradient law keeps ``theta_hat`` and ``theta_raw`` as one (read-only) array, so the
-    second prediction error is not recomputed while they are the same object.
-    """
-    theta_hat = np.asarray(state.theta_hat, dtype=np.float64)
-    theta = np.asarray(state.theta_raw, dtype=np.float64)
-    E = Y_arr @ theta_hat - F_arr
-    E_raw = E if theta is theta_hat else Y_arr @ theta - F_arr
-    if cfg.law == "none" or math.sqrt(float(E_raw.dot(E_raw))) <= cfg.dead_zone:
-        return state, E
-    cov = np.asarray(state.cov, dtype=np.float64)
-    if cfg.law == "gradient":
-        theta_raw = _project_theta_unchecked(theta - dt * gains * (Y_arr.T @ E_raw), cfg)
-        theta_raw.flags.writeable = False
-        theta_hat = theta_raw
-        if cov.flags.writeable or cov is not state.cov:
-            cov = _readonly(cov)
-    else:  # rls
-        lam = cfg.rls_forgetting
-        S = lam * np.eye(6) + Y_arr @ cov @ Y_arr.T
-        K = np.linalg.solve(S, Y_arr @ cov).T  # P Y^T S^-1 (S and P symmetric)
-        theta_raw = theta - K @ E_raw
-        cov = (cov - K @ Y_arr @ cov) / lam
-        cov = 0.5 * (cov + cov.T)
-        trace = float(np.trace(cov))
-        if trace > cfg.rls_cov_max_trace:
-            cov = cov * (cfg.rls_cov_max_trace / trace)
-        theta_hat = _project_theta_unchecked(theta_raw.copy(), cfg)
-        theta_hat.flags.writeable = False
-        theta_raw.flags.writeable = False
-        cov.flags.writeable = False
-    new_state = AdaptationState(
-        theta_hat=theta_hat,
-        theta_raw=theta_raw,
-        cov=cov,
-        filter=state.filter,
-        updates=state.updates + 1,
-    )
-    return new_state, E
-
-
-def _gradient_step_ideal(
-    state: AdaptationState,
-    cfg: AdaptationConfig,
-    gains: Sequence[float],
-    R: NDArray[np.float64],
-    w: NDArray[np.float64],
-    xdd: NDArray[np.float64],
-    g: NDArray[np.float64],
+    Y: NDArray[np.float64],
     F_star: NDArray[np.float64],
     dt: float,
-) -> tuple[AdaptationState, NDArray[np.float64]] | None:
-    """:func:`adaptation_step` of the gradient law on the ideal regressor ``Y(R, w, xdd)``,
-    in scalars without forming ``Y``; checked inputs, ``gains`` = ``cfg.gains``.
-
-    ``Y theta = [m (a - g); R (B theta_I)]`` and ``Y^T E = [(a - g).E_f; B^T R^T E_tau]`` with
-    the (3, 6) bracket ``B = L(w_dot_B) + [w_B]x L(w_B)`` of the regressor. Returns None (use
-    the general path) unless ``theta_raw`` is ``theta_hat`` (one array, as the gradient law
-    keeps it after its first update).
-    """
-    if state.theta_raw is not state.theta_hat:
-        return None
-    m, t1, t2, t3, t4, t5, t6 = state.theta_hat.tolist()
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-    wx, wy, wz = w.tolist()
-    ax, ay, az, dx, dy, dz = xdd.tolist()
-    gx, gy, gz = g.tolist()
-    fx, fy, fz, nx, ny, nz = F_star.tolist()
-    a1 = r00 * wx + r10 * wy + r20 * wz  # R^T w
-    a2 = r01 * wx + r11 * wy + r21 * wz
-    a3 = r02 * wx + r12 * wy + r22 * wz
-    d1 = r00 * dx + r10 * dy + r20 * dz  # R^T w_dot
-    d2 = r01 * dx + r11 * dy + r21 * dz
-    d3 = r02 * dx + r12 * dy + r22 * dz
-    B0 = (d1, d2 - a3 * a1, d3 + a2 * a1, -a3 * a2, a2 * a2 - a3 * a3, a2 * a3)
-    B1 = (a3 * a1, d1 + a3 * a2, a3 * a3 - a1 * a1, d2, d3 - a1 * a2, -a1 * a3)
-    B2 = (-a2 * a1, a1 * a1 - a2 * a2, d1 - a2 * a3, a1 * a2, d2 + a1 * a3, d3)
-    th = (t1, t2, t3, t4, t5, t6)
-    # B theta_I (body frame)
-    b0 = B0[0] * t1 + B0[1] * t2 + B0[2] * t3 + B0[3] * t4 + B0[4] * t5 + B0[5] * t6
-    b1 = B1[0] * t1 + B1[1] * t2 + B1[2] * t3 + B1[3] * t4 + B1[4] * t5 + B1[5] * t6
-    b2 = B2[0] * t1 + B2[1] * t2 + B2[2] * t3 + B2[3] * t4 + B2[4] * t5 + B2[5] * t6
-    ux, uy, uz = ax - gx, ay - gy, az - gz
-    E = [
-        m * ux - fx,
-        m * uy - fy,
-        m * uz - fz,
-        r00 * b0 + r01 * b1 + r02 * b2 - nx,
-        r10 * b0 + r11 * b1 + r12 * b2 - ny,
-        r20 * b0 + r21 * b1 + r22 * b2 - nz,
-    ]
-    E_arr = np.array(E)
-    e_x, e_y, e_z, e_a, e_b, e_c = E
-    norm_sq = e_x * e_x + e_y * e_y + e_z * e_z + e_a * e_a + e_b * e_b + e_c * e_c
-    if math.sqrt(norm_sq) <= cfg.dead_zone:
-        return state, E_arr
-    e0 = r00 * E[3] + r10 * E[4] + r20 * E[5]  # R^T E_tau
-    e1 = r01 * E[3] + r11 * E[4] + r21 * E[5]
-    e2 = r02 * E[3] + r12 * E[4] + r22 * E[5]
-    grad = [ux * E[0] + uy * E[1] + uz * E[2]]
-    grad += [x * e0 + y * e1 + z * e2 for x, y, z in zip(B0, B1, B2, strict=True)]
-    theta = [m, *th]
-    stepped = [t - (dt * k) * d for t, k, d in zip(theta, gains, grad, strict=True)]
-    theta_new = _project_theta_unchecked(np.array(stepped), cfg)
+) -> tuple[AdaptationState, NDArray[np.float64]]:
+    """The gradient law's update (paper (22), explicit Euler, then :func:`project_theta`) on
+    checked float64 ``Y`` (6, 7), ``F*`` (6,) and ``dt > 0``: the compiled
+    ``gradient_update``; the exact projection only when its consistency test fails."""
+    theta = np.array(state.theta_hat, dtype=np.float64)
+    theta_new = np.empty(N_PARAMS)
+    E = np.empty(6)
+    code = ck.gradient_update(
+        ck.pk.arg(Y),
+        ck.pk.arg(F_star),
+        theta,
+        cfg.gain_array,
+        float(dt),
+        cfg.dead_zone,
+        cfg.mass_min,
+        cfg.mass_max,
+        cfg.eps,
+        theta_new,
+        E,
+    )
+    if code == 0:
+        return state, E
+    if code == 2:
+        theta_new = project_theta(theta_new, cfg)
     theta_new.flags.writeable = False
     cov = state.cov
     if not isinstance(cov, np.ndarray) or cov.flags.writeable:
@@ -693,7 +536,48 @@ def _gradient_step_ideal(
         filter=state.filter,
         updates=state.updates + 1,
     )
-    return new_state, E_arr
+    return new_state, E
+
+
+def _update(
+    state: AdaptationState,
+    cfg: AdaptationConfig,
+    Y_arr: NDArray[np.float64],
+    F_arr: NDArray[np.float64],
+    dt: float,
+) -> tuple[AdaptationState, NDArray[np.float64]]:
+    """:func:`adaptation_step` on checked inputs."""
+    if cfg.law == "gradient":
+        return finish_gradient_update(state, cfg, Y_arr, F_arr, dt)
+    theta_hat = np.asarray(state.theta_hat, dtype=np.float64)
+    theta = np.asarray(state.theta_raw, dtype=np.float64)
+    E = Y_arr @ theta_hat - F_arr
+    E_raw = Y_arr @ theta - F_arr
+    if cfg.law == "none" or math.sqrt(float(E_raw.dot(E_raw))) <= cfg.dead_zone:
+        return state, E
+    cov = np.asarray(state.cov, dtype=np.float64)
+    # rls
+    lam = cfg.rls_forgetting
+    S = lam * np.eye(6) + Y_arr @ cov @ Y_arr.T
+    K = np.linalg.solve(S, Y_arr @ cov).T  # P Y^T S^-1 (S and P symmetric)
+    theta_raw = theta - K @ E_raw
+    cov = (cov - K @ Y_arr @ cov) / lam
+    cov = 0.5 * (cov + cov.T)
+    trace = float(np.trace(cov))
+    if trace > cfg.rls_cov_max_trace:
+        cov = cov * (cfg.rls_cov_max_trace / trace)
+    theta_hat = project_theta(theta_raw, cfg)
+    theta_hat.flags.writeable = False
+    theta_raw.flags.writeable = False
+    cov.flags.writeable = False
+    new_state = AdaptationState(
+        theta_hat=theta_hat,
+        theta_raw=theta_raw,
+        cov=cov,
+        filter=state.filter,
+        updates=state.updates + 1,
+    )
+    return new_state, E
 
 
 def adaptation_step_filtered(
@@ -721,33 +605,3 @@ def adaptation_step_filtered(
     Y_f, F_f = flt.pair()
     new_state, E = adaptation_step(replace(state, filter=flt), cfg, Y_f, F_f, dt)
     return new_state, E
-
-
-def _adaptation_step_filtered_unchecked(
-    state: AdaptationState,
-    cfg: AdaptationConfig,
-    Y1: NDArray[np.float64],
-    Yg: NDArray[np.float64],
-    F_star: NDArray[np.float64],
-    dt: float,
-    gains: NDArray[np.float64],
-) -> tuple[AdaptationState, NDArray[np.float64]]:
-    """:func:`adaptation_step_filtered` on checked inputs (``cfg.regressor == "filtered"``).
-
-    ``dt`` is checked here (as by the public path) only once the filter is running.
-    """
-    if state.filter is None:
-        flt = FilteredRegressor.start(cfg.filter_bandwidth, Y1, Yg, F_star)
-        return replace(state, filter=flt), np.zeros(6)
-    dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
-    flt = state.filter._step_unchecked(Y1, Yg, F_star, dt)
-    with_filter = AdaptationState(
-        theta_hat=state.theta_hat,
-        theta_raw=state.theta_raw,
-        cov=state.cov,
-        filter=flt,
-        updates=state.updates,
-    )
-    Y_f = flt.dY1_f + flt.Yg_f
-    F_f = np.array(flt.F_f, dtype=np.float64)
-    return _adaptation_step_unchecked(with_filter, cfg, Y_f, F_f, dt, gains)

@@ -14,13 +14,11 @@ Step k, after the object state k is known (DESIGN.md "Lockstep on sim time"):
 Each controller holds its own model of the (known) platforms and of the grasps; the object's
 inertial parameters are what the position controller estimates.
 
-Per-step cost: the inputs that come from outside (the previous step's measurements, ``t``,
-``dt``) are checked once at the top of each step; everything below runs on trusted arrays
-(``_..._unchecked`` kernels of the core modules and :class:`._platforms.PlatformBatch`, which
-evaluates the grasp geometry, kinematics and dynamics of all platforms at once). The
-controllers read the constants of their grasps and platform models when they are built and
-again whenever ``platforms`` (or ``length_scale_m``) is reassigned, as a ``grasp_offset`` fault
-does; replace those objects rather than modifying their arrays in place.
+Each controller holds its platform and grasp models as the kernels' parameter arrays (rebuilt
+when ``platforms`` is reassigned, as a ``grasp_offset`` fault does) and makes one compiled call
+per step (:func:`._kernels.position_step`, :func:`._kernels.internal_step`), which runs the
+plant's platform kernels with these parameters; what enters from outside (the previous step's
+measurements, ``t``, ``dt``) is checked once at the top of each step.
 """
 
 from __future__ import annotations
@@ -31,39 +29,19 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from coop_stewart_sim.model import _kernels as pk
 from coop_stewart_sim.model.grasp import grasp_map, internal_projector, weighted_pinv
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import GraspedPlatform
 from numpy.typing import ArrayLike, NDArray
 
-from ._platforms import PlatformBatch
-from .adaptation import (
-    AdaptationConfig,
-    AdaptationState,
-    _adaptation_step_filtered_unchecked,
-    _adaptation_step_unchecked,
-    _gradient_step_ideal,
-)
+from . import _kernels as ck
+from .adaptation import AdaptationConfig, AdaptationState, adaptation_step, adaptation_step_filtered
+from .adaptation import finish_gradient_update as _finish_gradient
 from .errors import ConfigError, ControlError, as_finite_array, as_finite_scalar
-from .internal_force import (
-    InternalForceConfig,
-    InternalForceState,
-    _internal_force_step_unchecked,
-    _rotate_unchecked,
-)
-from .laws import (
-    _paper_law_unchecked,
-    _solve_blocks,
-    _solve_each,
-    _tracking_acceleration_unchecked,
-)
+from .internal_force import InternalForceConfig, InternalForceState
 from .limits import saturate_leg_forces
-from .regressor import (
-    _object_wrench_theta,
-    _regressor_gravity_unchecked,
-    _regressor_momentum_unchecked,
-    _regressor_unchecked,
-)
+from .regressor import regressor_gravity, regressor_momentum
 from .trajectory import MultisinePath, PathSample
 
 __all__ = [
@@ -101,28 +79,14 @@ def grasp_geometry(
     return GraspGeometry(r_W=r_W, G=G, G_pinv=Gp, P=internal_projector(G, Gp))
 
 
-# --------------------------------------------------------------------------------------------
-# Per-step path. What enters from outside (previous measurements, t, dt) is checked once at
-# the top of each step; the object state is an ObjectState (validated when it was built) and
-# the models were validated when the controllers were built. Below that, the kernels of the
-# core modules (``_..._unchecked``, ``PlatformBatch``) trust their inputs.
-# --------------------------------------------------------------------------------------------
-
-
 class _Models:
-    """A controller's :class:`PlatformBatch`, rebuilt if ``platforms``/``length_scale_m`` are
-    reassigned on the controller."""
+    """The kernels' parameters of a list of grasped platforms: ``pp`` (N, PP_SIZE) platform
+    models and ``gr`` (N, GR_SIZE) grasps."""
 
-    def __init__(self, platforms: list[GraspedPlatform], length_scale_m: float) -> None:
-        self.platforms = platforms
-        self.length_scale_m = length_scale_m
-        self.batch = PlatformBatch(platforms, length_scale_m)
-
-    def get(self, platforms: list[GraspedPlatform], length_scale_m: float) -> PlatformBatch:
-        if platforms is not self.platforms or length_scale_m != self.length_scale_m:
-            self.platforms, self.length_scale_m = platforms, length_scale_m
-            self.batch = PlatformBatch(platforms, length_scale_m)
-        return self.batch
+    def __init__(self, platforms: Sequence[GraspedPlatform]) -> None:
+        self.pp = np.array([gp.model.params for gp in platforms], dtype=np.float64)
+        self.gr = np.array([gp.params for gp in platforms], dtype=np.float64)
+        self.n = len(platforms)
 
 
 def _finite_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
@@ -180,52 +144,54 @@ class PositionController:
         self.cfg = adaptation
         self.length_scale_m = float(length_scale_m)
         self.adapt = AdaptationState.initial(theta_initial, adaptation)
-        self._models = _Models(self.platforms, self.length_scale_m)
-        self._gains_cfg: AdaptationConfig | None = None
-        self._gains = np.zeros(0)
-        # grasp map at the last state seen by step(): adapt_from at the next step reuses it
-        self._last_state: ObjectState | None = None
-        self._last_batch: PlatformBatch | None = None
-        self._last_G = np.zeros((6, 0))
+        self._law_code = {
+            "paper": ck.LAW_PAPER,
+            "distributed": ck.LAW_DISTRIBUTED,
+            "paper_literal": ck.LAW_PAPER_LITERAL,
+        }[law]
 
-    def _gains_of(self, cfg: AdaptationConfig) -> FloatArray:
-        if cfg is not self._gains_cfg:
-            self._gains = np.asarray(cfg.gains, dtype=np.float64)
-            self._gains_cfg = cfg
-        return self._gains
+    @property
+    def platforms(self) -> list[GraspedPlatform]:
+        """The controller's model of the grasped platforms (assign a new list to change it)."""
+        return self._platforms
 
-    def _grasp_map_at(self, state: ObjectState) -> FloatArray:
-        b = self._models.get(self.platforms, self.length_scale_m)
-        if state is self._last_state and b is self._last_batch:
-            return self._last_G
-        return b.grasp_map(b.grasp_points(state.R_WO))
+    @platforms.setter
+    def platforms(self, platforms: Sequence[GraspedPlatform]) -> None:
+        self._platforms = list(platforms)
+        self._models = _Models(self._platforms)
 
     def adapt_from(
         self, prev: ObjectState, xdd_prev: ArrayLike, F_e_prev: ArrayLike, dt: float
     ) -> FloatArray:
-        """Update ``theta_hat`` from step k-1's regressor and measured object wrench; returns E."""
-        G = self._grasp_map_at(prev)
-        F_star = G @ _finite_vector("F_e_prev", F_e_prev, G.shape[1])
+        """Update ``theta_hat`` from step k-1's regressor and measured object wrench; returns E.
+
+        ``F* = G F_e`` with the grasp map at state k-1 (the paper's (22) with the measured
+        wrench); the regressor at the measured acceleration ("ideal") or the filtered pair.
+
+        Raises:
+            ControlError: on a non-finite or wrongly shaped input.
+        """
+        m = self._models
+        F_e = _finite_vector("F_e_prev", F_e_prev, 6 * m.n)
+        r = np.empty((m.n, 3))
+        pk.grasp_points(m.gr, pk.arg(prev.R_WO), r)
+        G = np.empty((6, 6 * m.n))
+        pk.grasp_map(r, G)
+        F_star = G @ F_e
         cfg = self.cfg
-        gains = self._gains_of(cfg)
         if cfg.regressor == "filtered":
-            Y1 = _regressor_momentum_unchecked(prev.R_WO, prev.w_W, prev.v_W)
-            Yg = _regressor_gravity_unchecked(self.gravity_W)
-            self.adapt, E = _adaptation_step_filtered_unchecked(
-                self.adapt, cfg, Y1, Yg, F_star, dt, gains
-            )
+            Y1 = regressor_momentum(prev.R_WO, prev.w_W, prev.v_W)
+            Yg = regressor_gravity(self.gravity_W)
+            self.adapt, E = adaptation_step_filtered(self.adapt, cfg, Y1, Yg, F_star, dt)
             return E
         a = _finite_vector("xdd_prev", xdd_prev, 6)
         dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
-        if cfg.law == "gradient":
-            done = _gradient_step_ideal(
-                self.adapt, cfg, cfg.gains, prev.R_WO, prev.w_W, a, self.gravity_W, F_star, dt
-            )
-            if done is not None:
-                self.adapt, E = done
-                return E
-        Y = _regressor_unchecked(prev.R_WO, prev.w_W, a[:3], a[3:], self.gravity_W)
-        self.adapt, E = _adaptation_step_unchecked(self.adapt, cfg, Y, F_star, dt, gains)
+        Y = np.empty((6, 7))
+        ck.regressor(pk.arg(prev.R_WO), pk.arg(prev.w_W), a, self.gravity_W, Y)
+        if cfg.law == "gradient" and self.adapt.theta_raw is self.adapt.theta_hat:
+            self.adapt, E = _finish_gradient(self.adapt, cfg, Y, F_star, dt)
+            return E
+        self.adapt, E = adaptation_step(self.adapt, cfg, Y, F_star, dt)
         return E
 
     def step(
@@ -236,35 +202,44 @@ class PositionController:
         previous: tuple[ObjectState, ArrayLike, ArrayLike] | None,
         dt: float,
     ) -> PositionOutput:
-        """Motion leg forces for state k; ``previous`` = (state k-1, xdd k-1, F_e k-1) or None."""
+        """Motion leg forces for state k; ``previous`` = (state k-1, xdd k-1, F_e k-1) or None.
+
+        Raises:
+            ControlError: on a non-finite ``t`` or input, or a singular platform force map.
+        """
         if not math.isfinite(t):
             raise ControlError(f"t: {t} must be finite")
         if previous is None:
             E = np.zeros(6)
         else:
             E = self.adapt_from(previous[0], previous[1], previous[2], dt)
-        theta = np.asarray(self.adapt.theta_hat, dtype=np.float64)
+        theta = np.array(self.adapt.theta_hat, dtype=np.float64)
         des = self.path.sample(t)
-        R, w = state.R_WO, state.w_W
-        v_cmd = _tracking_acceleration_unchecked(des, state.p_W, R, state.v_W, w, self.lam)
-        b = self._models.get(self.platforms, self.length_scale_m)
-        r_W = b.grasp_points(R)
-        G = b.grasp_map(r_W)
-        kin = b.kinematics(state, r_W)
-        H_b = kin.H
-        # J t_dot_d + eta of every platform, t_dot_d = G^T v_cmd + Gdot^T xd
-        platform_wrench = b.wrenches(state, r_W, kin, v_cmd).reshape(-1)
-        wrench = _object_wrench_theta(theta, R, w, v_cmd, self.gravity_W)  # Y(v_cmd) theta
-        if self.law == "paper":
-            F = _paper_law_unchecked(wrench, G, H_b, platform_wrench)
-        elif self.law == "distributed":
-            F = _solve_blocks(H_b, platform_wrench + b.weighted_pinv(G) @ wrench)
-        else:
-            F = _paper_law_unchecked(-wrench, G, H_b, platform_wrench)
-        self._last_state, self._last_batch, self._last_G = state, b, G
+        m = self._models
+        F, v_cmd, wrench = np.empty(6 * m.n), np.empty(6), np.empty(6)
+        if not ck.position_step(
+            m.pp,
+            m.gr,
+            pk.arg(state.x),
+            _packed(des),
+            theta,
+            self.gravity_W,
+            self.lam,
+            self._law_code,
+            self.length_scale_m,
+            F,
+            v_cmd,
+            wrench,
+        ):
+            raise ControlError("H: a platform force map is singular")
         return PositionOutput(
-            F_motion=F, theta_hat=theta.copy(), v_cmd=v_cmd, wrench_cmd=wrench, desired=des, E=E
+            F_motion=F, theta_hat=theta, v_cmd=v_cmd, wrench_cmd=wrench, desired=des, E=E
         )
+
+
+def _packed(des: PathSample) -> FloatArray:
+    """The sample as the kernels take it: ``[p, v, a, R row-major, w, w_dot]`` (24,)."""
+    return np.concatenate((des.p, des.v, des.a, des.R.reshape(9), des.w, des.w_dot))
 
 
 @dataclass(frozen=True, eq=False)
@@ -293,36 +268,58 @@ class InternalForceController:
         self.cfg = cfg
         self.length_scale_m = float(length_scale_m)
         self.state = InternalForceState.zeros(cfg.n_grasps)
-        self._models = _Models(self.platforms, self.length_scale_m)
-        self._cfg_cached: InternalForceConfig | None = None
-        self._cfg_arrays = (np.zeros(0), np.zeros(0))
 
-    def _setpoint_and_gains(self, cfg: InternalForceConfig) -> tuple[FloatArray, FloatArray]:
-        if cfg is not self._cfg_cached:
-            self._cfg_cached, self._cfg_arrays = cfg, (cfg.setpoint_O, cfg.gains)
-        return self._cfg_arrays
+    @property
+    def platforms(self) -> list[GraspedPlatform]:
+        """The controller's model of the grasped platforms (assign a new list to change it)."""
+        return self._platforms
+
+    @platforms.setter
+    def platforms(self, platforms: Sequence[GraspedPlatform]) -> None:
+        self._platforms = list(platforms)
+        self._models = _Models(self._platforms)
 
     def step(self, state: ObjectState, F_e_prev: ArrayLike | None, dt: float) -> InternalOutput:
-        b = self._models.get(self.platforms, self.length_scale_m)
+        """Internal part of the leg forces for state k from the wrenches measured at k-1.
+
+        Raises:
+            ControlError: on a non-finite ``F_e_prev`` or ``dt``, or a singular force map.
+        """
+        m = self._models
+        n6 = 6 * m.n
         cfg = self.cfg
-        setpoint_O, gains = self._setpoint_and_gains(cfg)
-        R = state.R_WO
-        r_W = b.grasp_points(R)
-        G = b.grasp_map(r_W)
-        P = b.projector(G, b.weighted_pinv(G))
-        Fd_W = _rotate_unchecked(R, setpoint_O)
-        ref = P @ Fd_W
-        if F_e_prev is None:
-            meas = np.zeros_like(ref)
-            out = P @ _rotate_unchecked(R, setpoint_O - gains * self.state.y_O)
-        else:
-            meas = P @ _finite_vector("F_e_prev", F_e_prev, 6 * b.n)
+        measured = F_e_prev is not None
+        if measured:
+            F_e = _finite_vector("F_e_prev", F_e_prev, n6)
             dt = as_finite_scalar("dt", dt, minimum=0.0)
-            y_O = np.asarray(self.state.y_O, dtype=np.float64)
-            self.state, out = _internal_force_step_unchecked(
-                y_O, setpoint_O, gains, meas, R, P, Fd_W, dt
-            )
-        F = _solve_each(b.kinematics(state, r_W).H, out)  # H_i^-1 out_i
+        else:
+            F_e = np.zeros(n6)
+        P = np.empty((n6, n6))
+        y_next, e_W, ref, meas, out, F = (np.empty(n6) for _ in range(6))
+        if not ck.internal_step(
+            m.pp,
+            m.gr,
+            pk.arg(state.x),
+            self.length_scale_m,
+            pk.arg(cfg.setpoint_O),
+            pk.arg(cfg.gains),
+            pk.arg(self.state.y_O),
+            F_e,
+            measured,
+            float(dt),
+            P,
+            y_next,
+            e_W,
+            ref,
+            meas,
+            out,
+            F,
+        ):
+            raise ControlError("H: a platform force map is singular")
+        if measured:
+            y_next.flags.writeable = False
+            e_W.flags.writeable = False
+            self.state = InternalForceState(y_O=y_next, e_f_W=e_W)
         return InternalOutput(F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=P)
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as ck
 from .errors import ConfigError, ControlError, as_finite_array, as_finite_scalar
 
 __all__ = [
@@ -46,12 +47,8 @@ def rotate_grasp_wrenches(R: ArrayLike, X: ArrayLike) -> NDArray[np.float64]:
     if x.ndim != 1 or x.shape[0] % 6 != 0:
         raise ControlError(f"X: shape {x.shape} given, expected (6N,)")
     x = as_finite_array("X", x, (x.shape[0],))
-    return _rotate_unchecked(R_arr, x)
-
-
-def _rotate_unchecked(R: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:func:`rotate_grasp_wrenches` on a float64 (3, 3) and a float64 (6N,) (hot path)."""
-    out: NDArray[np.float64] = (x.reshape(-1, 3) @ R.T).reshape(-1)
+    out = np.empty(x.shape[0])
+    ck.rotate_grasp_wrenches(ck.pk.arg(R_arr), ck.pk.arg(x), out)
     return out
 
 
@@ -148,30 +145,19 @@ def internal_force_step(
     R_arr = as_finite_array("R", R, (3, 3))
     dt = as_finite_scalar("dt", dt, minimum=0.0)
     y_O = as_finite_array("state.y_O", state.y_O, (n6,))
-    Fd_W = rotate_grasp_wrenches(R_arr, cfg.setpoint_O)
-    return _internal_force_step_unchecked(
-        y_O, cfg.setpoint_O, cfg.gains, F_meas, R_arr, P_arr, Fd_W, dt
+    y_next, e_W, out_W = np.empty(n6), np.empty(n6), np.empty(n6)
+    ck.internal_update(
+        ck.pk.arg(P_arr),
+        ck.pk.arg(R_arr),
+        ck.pk.arg(y_O),
+        ck.pk.arg(cfg.setpoint_O),
+        ck.pk.arg(cfg.gains),
+        ck.pk.arg(F_meas),
+        float(dt),
+        y_next,
+        e_W,
+        out_W,
     )
-
-
-def _internal_force_step_unchecked(
-    y_O: NDArray[np.float64],
-    setpoint_O: NDArray[np.float64],
-    gains: NDArray[np.float64],
-    F_meas: NDArray[np.float64],
-    R: NDArray[np.float64],
-    P: NDArray[np.float64],
-    Fd_W: NDArray[np.float64],
-    dt: float,
-) -> tuple[InternalForceState, NDArray[np.float64]]:
-    """:func:`internal_force_step` from the state's ``y_O`` and checked inputs (hot path).
-
-    ``setpoint_O``, ``gains`` are the config's ``F_int_d_O`` and ``K_f``; ``Fd_W`` is
-    ``Rot(R) F_int_d_O`` (the caller has it already).
-    """
-    e_W = P @ (F_meas - Fd_W)
-    y_O = y_O + dt * _rotate_unchecked(R.T, e_W)
-    out_W = P @ _rotate_unchecked(R, setpoint_O - gains * y_O)
-    y_O.flags.writeable = False
+    y_next.flags.writeable = False
     e_W.flags.writeable = False
-    return InternalForceState(y_O=y_O, e_f_W=e_W), out_W
+    return InternalForceState(y_O=y_next, e_f_W=e_W), out_W

@@ -21,11 +21,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from coop_stewart_sim.model.so3 import log_so3
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg.lapack import dgesv as _dgesv
-from scipy.linalg.lapack import dposv as _dposv
 
+from . import _kernels as ck
 from .errors import ControlError, as_finite_array, as_finite_scalar
 from .regressor import N_PARAMS, regressor
 from .trajectory import PathSample
@@ -74,25 +72,12 @@ def _apply_blocks(blocks: NDArray[np.float64], x: NDArray[np.float64]) -> NDArra
     return out
 
 
-def _solve_each(blocks: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``blkdiag(blocks)^-1 x`` for (N, 6, 6) blocks and x (6N,), one LU solve per block.
-
-    Raises ``np.linalg.LinAlgError`` (as ``np.linalg.solve``) if a block is singular.
-    """
-    xs = x.reshape(-1, 6)
-    out = np.empty(xs.shape)
-    for i in range(xs.shape[0]):
-        _, _, out[i], info = _dgesv(blocks[i], xs[i])
-        if info != 0:
-            raise np.linalg.LinAlgError("Singular matrix")
-    return out.reshape(-1)
-
-
 def _solve_blocks(blocks: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    try:
-        return _solve_each(blocks, x)
-    except np.linalg.LinAlgError as exc:
-        raise ControlError(f"H: a platform force map is singular ({exc})") from exc
+    """``blkdiag(blocks)^-1 x`` for (N, 6, 6) blocks and x (6N,); ControlError if singular."""
+    out = np.empty(x.shape[0])
+    if not ck.solve_blocks(ck.pk.arg(blocks), ck.pk.arg(x), out):
+        raise ControlError("H: a platform force map is singular")
+    return out
 
 
 def tracking_acceleration(
@@ -115,42 +100,13 @@ def tracking_acceleration(
     v_W = as_finite_array("v", v, (3,))
     w_W = as_finite_array("w", w, (3,))
     lam = as_finite_scalar("lam", lam, minimum=0.0)
-    return _tracking_acceleration_unchecked(sample, p_W, R_WB, v_W, w_W, lam)
-
-
-def _tracking_acceleration_unchecked(
-    sample: PathSample,
-    p_W: NDArray[np.float64],
-    R_WB: NDArray[np.float64],
-    v_W: NDArray[np.float64],
-    w_W: NDArray[np.float64],
-    lam: float,
-) -> NDArray[np.float64]:
-    """:func:`tracking_acceleration` on checked inputs (float64, right shapes, finite).
-
-    Scalar arithmetic in the same order as the vectorised formula, so the result is identical.
-    """
-    ex, ey, ez = np.asarray(log_so3(R_WB @ sample.R.T), dtype=np.float64).reshape(3).tolist()
-    k1 = 2.0 * lam
-    k2 = lam**2
-    px, py, pz = p_W.tolist()
-    vx, vy, vz = v_W.tolist()
-    wx, wy, wz = w_W.tolist()
-    pdx, pdy, pdz = sample.p.tolist()
-    vdx, vdy, vdz = sample.v.tolist()
-    adx, ady, adz = sample.a.tolist()
-    wdx, wdy, wdz = sample.w.tolist()
-    bx, by, bz = sample.w_dot.tolist()
-    return np.array(
-        [
-            adx - k1 * (vx - vdx) - k2 * (px - pdx),
-            ady - k1 * (vy - vdy) - k2 * (py - pdy),
-            adz - k1 * (vz - vdz) - k2 * (pz - pdz),
-            bx - k1 * (wx - wdx) - k2 * ex,
-            by - k1 * (wy - wdy) - k2 * ey,
-            bz - k1 * (wz - wdz) - k2 * ez,
-        ]
+    x = np.concatenate((p_W, R_WB.reshape(9), v_W, w_W))
+    ds = np.concatenate(
+        (sample.p, sample.v, sample.a, sample.R.reshape(9), sample.w, sample.w_dot)
     )
+    v_cmd = np.empty(6)
+    ck.tracking_acceleration(ds, x, float(lam), v_cmd)
+    return v_cmd
 
 
 def object_wrench_demand(
@@ -193,21 +149,12 @@ def _platform_terms(
 def _min_norm_leg_forces(
     G: NDArray[np.float64], H_b: NDArray[np.float64], rhs: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Minimum-norm ``F`` with ``G H F = rhs`` (``pinv(G H) rhs``).
-
-    ``B = G blkdiag(H)`` (6, 6N) is built block by block (``B_i = G_i H_i``). It has full row
-    rank whenever one ``H_i`` is regular (every ``G_i`` is), and then ``pinv(B) = B^T (B
-    B^T)^-1`` with ``B B^T`` (6, 6) SPD: one Cholesky solve. A rank-deficient ``B`` (Cholesky
-    fails) falls back to the least-squares solution.
-    """
-    n = H_b.shape[0]
-    B = np.matmul(G.reshape(6, n, 6).transpose(1, 0, 2), H_b).transpose(1, 0, 2).reshape(6, 6 * n)
-    _, y, info = _dposv(B @ B.T, rhs)
-    if info != 0:
-        sol, *_ = np.linalg.lstsq(B, rhs, rcond=None)
-        return np.asarray(sol, dtype=np.float64)
-    out: NDArray[np.float64] = B.T @ y
-    return out
+    """Minimum-norm ``F`` with ``G H F = rhs`` (``pinv(G H) rhs``, ``B = G blkdiag(H)``): one
+    Cholesky solve of ``B B^T`` (SPD when one ``H_i`` is regular), least squares otherwise."""
+    F = np.empty(6 * H_b.shape[0])
+    if not ck.min_norm_leg_forces(ck.pk.arg(G), ck.pk.arg(H_b), ck.pk.arg(rhs), F):
+        raise ControlError("G H: the minimum-norm leg forces are not finite")
+    return F
 
 
 def paper_law(
@@ -231,21 +178,7 @@ def paper_law(
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
     G_arr, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    return _paper_law_unchecked(F_o_d, G_arr, H_b, _apply_blocks(J_b, t_dot_d) + eta_arr)
-
-
-def _paper_law_unchecked(
-    F_o_d: NDArray[np.float64],
-    G: NDArray[np.float64],
-    H_b: NDArray[np.float64],
-    platform_wrench: NDArray[np.float64],
-) -> NDArray[np.float64]:
-    """:func:`paper_law` from checked terms: the object wrench demand ``F_o_d`` (6,), ``G``,
-    the force maps (N, 6, 6) and the platform wrenches ``J t_dot_d + eta`` (6N,).
-
-    Pass ``-F_o_d`` for :func:`paper_law_literal_uncorrected`.
-    """
-    return _min_norm_leg_forces(G, H_b, F_o_d + G @ platform_wrench)
+    return _min_norm_leg_forces(G_arr, H_b, F_o_d + G_arr @ (_apply_blocks(J_b, t_dot_d) + eta_arr))
 
 
 def paper_law_literal_uncorrected(
@@ -271,7 +204,9 @@ def paper_law_literal_uncorrected(
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
     G_arr, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    return _paper_law_unchecked(-F_o_d, G_arr, H_b, _apply_blocks(J_b, t_dot_d) + eta_arr)
+    return _min_norm_leg_forces(
+        G_arr, H_b, -F_o_d + G_arr @ (_apply_blocks(J_b, t_dot_d) + eta_arr)
+    )
 
 
 def grasp_wrench_demand(

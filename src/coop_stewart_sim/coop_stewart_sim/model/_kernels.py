@@ -359,9 +359,11 @@ def workspace(pp: np.ndarray, lengths: np.ndarray, H: np.ndarray, R: np.ndarray,
         for k in range(6):
             hs[j, k] = H[j, k] * f
     eig = np.linalg.eigvalsh(hs @ hs.T)
-    if eig[0] <= 0.0:
-        return math.inf
-    return math.sqrt(eig[5] / eig[0])
+    if eig[0] > 1e-20 * eig[5]:
+        return math.sqrt(eig[5] / eig[0])
+    # (nearly) singular: squaring lost s_min, take the singular values themselves
+    sv = np.linalg.svd(hs)[1]
+    return sv[0] / sv[5] if sv[5] > 0.0 else math.inf
 
 
 @njit(**_OPTS)
