@@ -10,11 +10,15 @@ fingerprint is unchanged:
 3. The CMake export fix: the ROS wheels' exported CMake files name the include folders of the
    machine that built them; they are rewritten to this interpreter's (in ``.venv`` only).
 4. ``colcon build`` of ``src/`` into ``install/`` (merged, symlinked Python sources).
+5. The compiled kernels of the numeric core: :mod:`coop_tools.warmup` compiles every kernel once
+   into numba's on-disk cache (beside the sources) and the time is reported; skipped while the
+   kernel sources, the warm-up and the pins are unchanged and the cache is there.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import random
 import shutil
@@ -247,12 +251,52 @@ def _ensure_build() -> None:
     stamp.write_text(fp + "\n")
 
 
+#: Sources of the compiled kernels (relative to ROOT) and the warm-up that exercises them.
+KERNEL_SOURCES = (
+    "src/coop_stewart_sim/coop_stewart_sim/model/_kernels.py",
+    "src/coop_stewart_control/coop_stewart_control/core/_kernels.py",
+    "scripts/coop_tools/warmup.py",
+)
+
+
+def _kernel_cache_present() -> bool:
+    return all(
+        any((ROOT / src).parent.glob(f"__pycache__/{Path(src).stem}.*.nbi"))
+        for src in KERNEL_SOURCES
+        if src.endswith("_kernels.py")
+    )
+
+
+def _ensure_kernels() -> None:
+    stamp = INSTALL / ".coop-kernels.sha256"
+    fp = _fingerprint([ROOT / s for s in KERNEL_SOURCES] + [REQUIREMENTS])
+    if _stamp_ok(stamp, fp) and _kernel_cache_present():
+        return
+    _log("compiling the core's kernels (numba, once per machine; cached beside the sources)")
+    log = ROOT / "log" / "kernel-warmup.log"
+    _run(
+        [str(venv_python()), "-m", "coop_tools.warmup"],
+        env=coop_environment(domain_id=0),
+        log=log,
+        what="kernel warm-up",
+        timeout_s=1800,
+    )
+    lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.startswith("{")]
+    result = json.loads(lines[-1]) if lines else {}
+    _log(
+        f"kernels ready in {float(result.get('seconds', float('nan'))):.1f} s "
+        f"({result.get('kernels', '?')} kernels; log: {log.relative_to(ROOT)})"
+    )
+    stamp.write_text(fp + "\n")
+
+
 def ensure_setup() -> None:
-    """Create or update the venv and the build; fast when nothing changed."""
+    """Create or update the venv, the build and the kernel cache; fast when nothing changed."""
     _check_tools()
     _ensure_venv()
     _ensure_cmake_fix()
     _ensure_build()
+    _ensure_kernels()
 
 
 def _prepend(env: dict[str, str], key: str, *parts: Path | str) -> None:

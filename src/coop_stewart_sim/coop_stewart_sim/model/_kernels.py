@@ -358,7 +358,15 @@ def workspace(pp: np.ndarray, lengths: np.ndarray, H: np.ndarray, R: np.ndarray,
         f = 1.0 if j < 3 else inv_r
         for k in range(6):
             hs[j, k] = H[j, k] * f
-    eig = np.linalg.eigvalsh(hs @ hs.T)
+    gram = np.empty((6, 6))  # Hs Hs^T (loops: BLAS costs more than the product at 6x6)
+    for i in range(6):
+        for j in range(i, 6):
+            acc = 0.0
+            for k in range(6):
+                acc += hs[i, k] * hs[j, k]
+            gram[i, j] = acc
+            gram[j, i] = acc
+    eig = np.linalg.eigvalsh(gram)
     if eig[0] > 1e-20 * eig[5]:
         return math.sqrt(eig[5] / eig[0])
     # (nearly) singular: squaring lost s_min, take the singular values themselves
@@ -514,6 +522,7 @@ def grasp_block_sum(r: np.ndarray, Lam: np.ndarray, bias: np.ndarray, A: np.ndar
     """``A += sum G_i Lambda_i G_i^T`` (6, 6) and ``c += sum G_i b_i`` (6,),
     ``G_i = [[I3, 0], [[r_i]x, I3]]``."""
     Gi = np.zeros((6, 6))
+    T = np.empty((6, 6))
     for j in range(6):
         Gi[j, j] = 1.0
     for i in range(r.shape[0]):
@@ -524,8 +533,23 @@ def grasp_block_sum(r: np.ndarray, Lam: np.ndarray, bias: np.ndarray, A: np.ndar
         Gi[4, 2] = -x
         Gi[5, 0] = -y
         Gi[5, 1] = x
-        A += Gi @ Lam[i] @ Gi.T
-        c += Gi @ bias[i]
+        # T = G_i Lambda_i, A += T G_i^T, c += G_i b_i (loops: cheaper than BLAS at 6x6)
+        for j in range(6):
+            for k in range(6):
+                acc = 0.0
+                for a in range(6):
+                    acc += Gi[j, a] * Lam[i, a, k]
+                T[j, k] = acc
+        for j in range(6):
+            for k in range(6):
+                acc = 0.0
+                for a in range(6):
+                    acc += T[j, a] * Gi[k, a]
+                A[j, k] += acc
+            acc = 0.0
+            for a in range(6):
+                acc += Gi[j, a] * bias[i, a]
+            c[j] += acc
 
 
 @njit(**_OPTS)

@@ -321,6 +321,8 @@ class Plant:
         self.params = np.array([p.params for p in self.platforms])
         self.grasp_params = np.array([p.grasp_params for p in self.platforms])
         self._forces = np.empty((len(self.platforms), 6))
+        self.work = np.empty((len(self.platforms), kn.PW_SIZE))
+        self._object = (np.empty(6), np.empty(6 * len(self.platforms)), np.empty(kn.X_SIZE))
 
     def step(self, commands: Sequence[ArrayLike]) -> PlantStepResult:
         """Every platform's :meth:`PlatformPlant.step` with its command (6,) [N], then
@@ -336,26 +338,49 @@ class Plant:
         applied = [pl.actuate(cmd) for pl, cmd in zip(self.platforms, commands, strict=True)]
         for i, (F, _) in enumerate(applied):
             self._forces[i] = F
-        w = self.world
-        work = np.empty((n, kn.PW_SIZE))
-        xdd, F_e, x_next = np.empty(6), np.empty(6 * n), np.empty(kn.X_SIZE)
-        ok = kn.plant_step(
-            self.params,
-            self.grasp_params,
-            w.object_params,
-            w.gravity_W,
-            kn.arg(w.state.x),
-            self._forces,
-            w.dt,
-            work,
-            xdd,
-            F_e,
-            x_next,
-        )
+        ok = self._run(self._forces)
         outputs = [
-            output_from(work[i], F, F_cmd, pl.gp.model)
+            output_from(self.work[i], F, F_cmd, pl.gp.model)
             for i, (pl, (F, F_cmd)) in enumerate(zip(self.platforms, applied, strict=True))
         ]
         if not ok:
             raise not_positive_definite()
-        return PlantStepResult(outputs=outputs, object=w._advance(xdd, F_e, x_next))
+        return PlantStepResult(outputs=outputs, object=self.world._advance(*self._object))
+
+    def advance(self, forces: FloatArray) -> ObjectStepResult:
+        """The plant step for APPLIED leg forces ``forces`` (N, 6) [N] without per-platform
+        output objects (faults are the caller's): one kernel call; every platform's kernel
+        results stay in :attr:`work` (N, ``_kernels.PW_SIZE``) until the next call.
+
+        Raises:
+            ModelError: unless ``forces`` is a finite (N, 6) array.
+            numpy.linalg.LinAlgError: if the combined inertia is not positive definite.
+        """
+        F = kn.arg(forces)
+        if F.shape != self._forces.shape or not math.isfinite(float(F.sum())):
+            raise ModelError(f"forces: {F!r} must be a finite {self._forces.shape} array")
+        if not self._run(F):
+            raise not_positive_definite()
+        return self.world._advance(*self._object)
+
+    def _run(self, forces: FloatArray) -> bool:
+        w = self.world
+        n = len(self.platforms)
+        self.work = np.empty((n, kn.PW_SIZE))
+        xdd, F_e, x_next = np.empty(6), np.empty(6 * n), np.empty(kn.X_SIZE)
+        self._object = (xdd, F_e, x_next)
+        return bool(
+            kn.plant_step(
+                self.params,
+                self.grasp_params,
+                w.object_params,
+                w.gravity_W,
+                kn.arg(w.state.x),
+                forces,
+                w.dt,
+                self.work,
+                xdd,
+                F_e,
+                x_next,
+            )
+        )
