@@ -5,8 +5,14 @@ latency breakdown and the bare rclpy hop round trip measured in the same run (it
 :mod:`coop_tools.bench_ros`. ``--ros-duration 0`` skips it.
 
 Embedded: control steps per second of the whole loop (every plant, the object, both controllers
-and the coordinator, series recording included, no bag) for 2, 3 and 4 platforms, median of
-``--repeat`` runs of ``--steps`` steps, plus a cProfile of where the time goes (2 platforms).
+and the coordinator, monitors on, series recording in memory, no bag) for 2, 3, 4 and 8
+platforms (``steps_per_s_by_platforms``; ``steps_per_s`` is the paper scenario's), median of
+``--repeat`` runs of ``--steps`` steps; ``plant_steps_per_s``: the plant side alone
+(:meth:`~coop_stewart_sim.model.plant.Plant.advance`: every platform's contribution with its
+workspace values, the object solve and the integration) for the paper scenario;
+``first_compile_s``: the kernels compiled from nothing (a fresh process with an empty numba
+cache), ``warm_start_s``: the same process with the project's cache (what a node pays at
+start); plus a cProfile of where the time goes (2 platforms).
 The figures depend on the machine; the JSON records which one, and the inputs are fixed, so a
 rerun on the same machine reproduces them within noise.
 """
@@ -21,18 +27,54 @@ import os
 import platform
 import pstats
 import statistics
+import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from coop_stewart_sim.scenario import load_scenario
+from coop_stewart_sim.model.plant import Plant
+from coop_stewart_sim.scenario import Scenario, load_scenario
 
+from coop_stewart_control import build
 from coop_tools.sim import simulate
 
 __all__ = ["embedded_benchmark", "main"]
 
-SCENARIOS = {2: "paper", 3: "tri", 4: "quad"}
+SCENARIOS = {2: "paper", 3: "tri", 4: "quad", 8: "octa (bench only)"}
+
+#: Eight hexapods 2 m apart under a 14.5 m, 800 kg slab (the quad scenario's layout, longer):
+#: a bench-only scenario for the cost per platform.
+_OCTA_YAML = """
+extends: paper
+name: octa
+description: Eight platforms 2 m apart carry an 800 kg, 14.5 m slab (benchmark only).
+object:
+  mass_kg: 800.0
+  inertia_O_kg_m2: [[14018.7, 0.0, 0.0], [0.0, 68.0, 0.0], [0.0, 0.0, 14082.7]]
+platforms:
+{platforms}
+control:
+  internal_setpoint_O: {setpoints}
+  adaptation:
+    theta_initial: [780.0, 14000.0, 0.0, 0.0, 70.0, 0.0, 14000.0]
+"""
+
+
+def _scenario(n: int) -> Scenario:
+    if n != 8:
+        return load_scenario(SCENARIOS[n])
+    rows = "\n".join(
+        f"  - {{name: platform{i + 1}, base_center_W_m: [0.0, {y:.1f}, -1.39], "
+        f"grasp_O_m: [0.0, {y:.1f}, -0.10]}}"
+        for i, y in enumerate(range(-7, 8, 2))
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "octa.yaml"
+        path.write_text(_OCTA_YAML.format(platforms=rows, setpoints=[[0.0] * 6] * 8))
+        return load_scenario(str(path))
 
 
 def _profile(steps: int) -> list[dict[str, Any]]:
@@ -61,14 +103,54 @@ def _profile(steps: int) -> list[dict[str, Any]]:
     return rows
 
 
-def embedded_benchmark(steps: int, repeat: int) -> dict[str, Any]:
+def plant_benchmark(steps: int, repeat: int) -> dict[str, Any]:
+    """Plant steps per second (paper scenario): :meth:`Plant.advance` with the leg forces that
+    hold the object still at its initial state, median of ``repeat`` runs of ``steps``."""
+    scn = load_scenario("paper")
+    world = build.object_world(scn)
+    plant = Plant(build.plants(scn), world)
+    initial = world.state
+    forces = np.zeros((len(scn.platforms), 6))
+    plant.advance(forces)
+    rates = []
+    for _ in range(repeat):
+        world.state = initial
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            plant.advance(forces)
+        rates.append(steps / (time.perf_counter() - t0))
+    return {"plant_steps_per_s": statistics.median(rates), "plant_steps_per_s_all": rates}
+
+
+def compile_benchmark() -> dict[str, float]:
+    """Seconds of :mod:`coop_tools.warmup` in a fresh process, with an empty numba cache
+    (``first_compile_s``) and with the project's cache (``warm_start_s``)."""
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for key, extra in (("first_compile_s", {"NUMBA_CACHE_DIR": tmp}), ("warm_start_s", {})):
+            env = dict(os.environ, **extra)
+            t0 = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "coop_tools.warmup"],
+                env=env,
+                check=True,
+                capture_output=True,
+                timeout=1800,
+            )
+            out[key] = time.perf_counter() - t0
+    return out
+
+
+def embedded_benchmark(steps: int, repeat: int, *, compile_times: bool = True) -> dict[str, Any]:
     out: dict[str, Any] = {"steps": steps, "repeat": repeat, "by_platforms": {}}
     for n, name in SCENARIOS.items():
-        scn = load_scenario(name)
-        simulate(scn, steps=50)  # warm-up (imports, caches)
+        scn = _scenario(n)
+        simulate(scn, steps=50)  # warm-up (imports, kernel cache)
         rates = []
         for _ in range(repeat):
             _, oc = simulate(scn, steps=steps)
+            if oc.state != "FINISHED":
+                raise RuntimeError(f"bench scenario {name}: {oc.state}: {oc.message}")
             rates.append(steps / oc.wall_s)
         out["by_platforms"][str(n)] = {
             "scenario": name,
@@ -77,7 +159,13 @@ def embedded_benchmark(steps: int, repeat: int) -> dict[str, Any]:
             "us_per_step": 1e6 / statistics.median(rates),
         }
     out["steps_per_s"] = out["by_platforms"]["2"]["steps_per_s_median"]
+    out["steps_per_s_by_platforms"] = {
+        k: v["steps_per_s_median"] for k, v in out["by_platforms"].items()
+    }
     out["real_time_factor_at_1kHz"] = out["steps_per_s"] / 1000.0
+    out.update(plant_benchmark(10 * steps, repeat))
+    if compile_times:
+        out.update(compile_benchmark())
     out["profile_2_platforms"] = _profile(min(steps, 1000))
     return out
 
@@ -90,6 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--ros-duration", type=float, default=5.0, help="simulated s of the ROS run (0: skip)"
     )
+    ap.add_argument(
+        "--no-compile-times",
+        action="store_true",
+        help="skip first_compile_s / warm_start_s (each a fresh process, up to minutes)",
+    )
     args = ap.parse_args(argv)
     result: dict[str, Any] = {
         "machine": {
@@ -98,7 +191,9 @@ def main(argv: list[str] | None = None) -> int:
             "processor": platform.processor() or platform.machine(),
             "cpu_count": os.cpu_count(),
         },
-        "embedded": embedded_benchmark(args.steps, args.repeat),
+        "embedded": embedded_benchmark(
+            args.steps, args.repeat, compile_times=not args.no_compile_times
+        ),
     }
     if args.ros_duration > 0:
         from coop_tools.bench_ros import ros_benchmark
@@ -111,6 +206,12 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"embedded, {n} platforms ({r['scenario']}): {r['steps_per_s_median']:.0f} steps/s "
             f"({r['us_per_step']:.0f} us/step)"
+        )
+    print(f"embedded plant only (paper): {e['plant_steps_per_s']:.0f} plant steps/s")
+    if "first_compile_s" in e:
+        print(
+            f"kernels: first compile {e['first_compile_s']:.1f} s, "
+            f"warm start {e['warm_start_s']:.1f} s"
         )
     if "ros" in result:
         r = result["ros"]

@@ -13,11 +13,12 @@ from __future__ import annotations
 import json
 import sys
 import time
+from typing import Any, Literal
 
 __all__ = ["main", "warm_kernels"]
 
 
-def _dispatchers() -> list[object]:
+def _dispatchers() -> list[Any]:
     from coop_stewart_control.core import _kernels as ck
     from coop_stewart_sim.model import _kernels as pk
 
@@ -34,14 +35,14 @@ def warm_kernels() -> dict[str, float | int]:
     """Run every kernel path once; returns ``{"seconds", "kernels", "cache_misses"}``."""
     t0 = time.perf_counter()
     import numpy as np
-    from coop_stewart_control import build
     from coop_stewart_control.core import laws
+    from coop_stewart_control.core.adaptation import AdaptationConfig
     from coop_stewart_control.core.regressor import regressor as regressor_Y
     from coop_stewart_control.core.regressor import regressor_momentum
-    from coop_stewart_control.core.adaptation import AdaptationConfig
     from coop_stewart_sim.model import coupled, grasp, platform, so3
     from coop_stewart_sim.scenario import load_scenario
 
+    from coop_stewart_control import build
     from coop_tools.sim import simulate
 
     for name in ("paper", "tri"):
@@ -52,9 +53,10 @@ def warm_kernels() -> dict[str, float | int]:
         world = build.object_world(scn)
         outs = [pl.step(world.state, np.zeros(6)) for pl in build.plants(scn)]
         world.step([o.contribution for o in outs])
-        for mode in ("ideal", "filtered"):
+        modes: tuple[Literal["ideal", "filtered"], ...] = ("ideal", "filtered")
+        for mode in modes:
             pc = build.position_controller(scn)
-            pc.cfg = AdaptationConfig(regressor=mode)  # type: ignore[arg-type]
+            pc.cfg = AdaptationConfig(regressor=mode)
             st = world.state
             for _ in range(2):
                 pc.step(0.0, st, previous=(st, np.zeros(6), np.zeros(6 * len(outs))), dt=1e-3)
@@ -73,9 +75,11 @@ def warm_kernels() -> dict[str, float | int]:
         coupled.reduced_dynamics(world.obj, R, np.zeros(3), r_W, Js, [eta] * n, np.zeros(3))
         coupled.object_force_map(r_W, Hs)
         theta = np.array([200.0, 38.0, 0.0, 0.0, 17.0, 0.0, 54.0])
-        kw = {"G": G, "H": Hs, "J": Js, "eta": np.tile(eta, n), "gdot": gdot}
+        kw: dict[str, Any] = {"G": G, "H": Hs, "J": Js, "eta": np.tile(eta, n), "gdot": gdot}
         laws.paper_law(theta, R, np.zeros(3), np.zeros(6), np.zeros(3), **kw)
-        laws.distributed_law(theta, R, np.zeros(3), np.zeros(6), np.zeros(3), G_W_pinv=Gp, P=P, **kw)
+        laws.distributed_law(
+            theta, R, np.zeros(3), np.zeros(6), np.zeros(3), G_W_pinv=Gp, P=P, **kw
+        )
         laws.internal_force_command(Hs, P, np.zeros(6 * n), 1.0, np.zeros(6 * n))
         regressor_Y(R, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
         regressor_momentum(R, np.zeros(3), np.zeros(3))
@@ -86,7 +90,9 @@ def warm_kernels() -> dict[str, float | int]:
         )  # fmt: skip
         coupled.cooperative_rhs(0.0, world.state.as_vector(), np.zeros(6 * n), sys_)
     kernels = _dispatchers()
-    misses = sum(sum(d.stats.cache_misses.values()) for d in kernels)  # type: ignore[attr-defined]
+    misses = 0
+    for d in kernels:
+        misses += int(sum(d.stats.cache_misses.values()))
     return {
         "seconds": time.perf_counter() - t0,
         "kernels": len(kernels),

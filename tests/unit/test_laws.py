@@ -471,7 +471,12 @@ def test_controllers_platform_model_is_the_plant_model(n: int) -> None:
             w_W=rng.normal(size=3),
         )
         xdd = rng.normal(size=6)
-        r_W, H, J_all, eta_all = np.empty((n, 3)), np.empty((n, 6, 6)), np.empty((n, 6, 6)), np.empty((n, 6))
+        r_W, H, J_all, eta_all = (
+            np.empty((n, 3)),
+            np.empty((n, 6, 6)),
+            np.empty((n, 6, 6)),
+            np.empty((n, 6)),
+        )
         ck.platform_models(pp, gr, state.x.copy(), r_W, H, J_all, eta_all)
         gdot = np.empty(6 * n)
         pk.velocity_bias(r_W, state.w_W.copy(), gdot)
@@ -489,7 +494,9 @@ def test_controllers_platform_model_is_the_plant_model(n: int) -> None:
             )
             expected = J @ t_dot + eta
             scale = np.max(np.abs(expected))
-            np.testing.assert_allclose(wrench[6 * i : 6 * i + 6], expected, rtol=0, atol=1e-13 * scale)
+            np.testing.assert_allclose(
+                wrench[6 * i : 6 * i + 6], expected, rtol=0, atol=1e-13 * scale
+            )
 
 
 def _reference_position_step(  # type: ignore[no-untyped-def]

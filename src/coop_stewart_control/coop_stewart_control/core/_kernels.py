@@ -15,15 +15,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from coop_stewart_sim import kernel_cache
 from coop_stewart_sim.model import _kernels as pk
 from numba import njit
+
+from coop_stewart_sim import kernel_cache
 
 __all__: list[str] = []
 
 kernel_cache.drop_stale(__file__, [pk.__file__, __file__])
 
-_OPTS = {"cache": True, "error_model": "numpy", "nogil": True}
+#: The one way kernels are compiled: cached on disk, IEEE results for x/0 (no exception), and
+#: no GIL while they run.
+kernel = njit(cache=True, error_model="numpy", nogil=True)
 
 #: law codes of :func:`position_step`
 LAW_PAPER = 0
@@ -39,7 +42,7 @@ _TINY = float(np.finfo(np.float64).tiny)
 # --------------------------------------------------------------------------------------------
 # regressor (PHYSICS.md section 3)
 # --------------------------------------------------------------------------------------------
-@njit(**_OPTS)
+@kernel
 def inertia_L(a0: float, a1: float, a2: float, out: np.ndarray) -> None:
     """``out`` (3, 6) = ``L(a)`` with ``I_b a = L(a) [Ixx, Ixy, Ixz, Iyy, Iyz, Izz]``."""
     out[:, :] = 0.0
@@ -54,10 +57,11 @@ def inertia_L(a0: float, a1: float, a2: float, out: np.ndarray) -> None:
     out[2, 5] = a2
 
 
-@njit(**_OPTS)
+@kernel
 def regressor(R: np.ndarray, w: np.ndarray, xdd: np.ndarray, g: np.ndarray, Y: np.ndarray) -> None:
     """``Y`` (6, 7) with ``M xdd + N xd + G_l = Y theta``:
-    ``Y = [[p_dd - g, 0], [0, R (L(a_b) + [w_b]x L(w_b))]]``, ``w_b = R^T w``, ``a_b = R^T w_dot``."""
+    ``Y = [[p_dd - g, 0], [0, R (L(a_b) + [w_b]x L(w_b))]]``, ``w_b = R^T w``,
+    ``a_b = R^T w_dot``."""
     wb = R.T @ w
     ab = R.T @ xdd[3:6]
     La = np.empty((3, 6))
@@ -75,7 +79,7 @@ def regressor(R: np.ndarray, w: np.ndarray, xdd: np.ndarray, g: np.ndarray, Y: n
     Y[3:6, 1:7] = R @ bracket
 
 
-@njit(**_OPTS)
+@kernel
 def regressor_momentum(R: np.ndarray, w: np.ndarray, v: np.ndarray, Y1: np.ndarray) -> None:
     """``Y1`` (6, 7): ``Y1 theta = [m p_dot; I_w w]``, ``Y1 = [[p_dot, 0], [0, R L(R^T w)]]``."""
     wb = R.T @ w
@@ -90,7 +94,7 @@ def regressor_momentum(R: np.ndarray, w: np.ndarray, v: np.ndarray, Y1: np.ndarr
 # --------------------------------------------------------------------------------------------
 # adaptation (PHYSICS.md section 3)
 # --------------------------------------------------------------------------------------------
-@njit(**_OPTS)
+@kernel
 def moments_consistent(l0: float, l1: float, l2: float, eps: float) -> bool:
     """Principal moments ``>= eps`` and ``2 l_i <= sum l`` (triangle), to a relative tolerance."""
     tol = CONSISTENCY_RTOL * max(abs(l0), abs(l1), abs(l2), eps, _TINY)
@@ -106,7 +110,7 @@ def moments_consistent(l0: float, l1: float, l2: float, eps: float) -> bool:
     )
 
 
-@njit(**_OPTS)
+@kernel
 def theta_consistent(theta: np.ndarray, eps: float) -> bool:
     """True if the inertia entries of ``theta`` (7,) are physically consistent under ``eps``."""
     inertia = np.empty((3, 3))
@@ -120,7 +124,7 @@ def theta_consistent(theta: np.ndarray, eps: float) -> bool:
     return moments_consistent(m[0], m[1], m[2], eps)
 
 
-@njit(**_OPTS)
+@kernel
 def gradient_update(
     Y: np.ndarray,
     F_star: np.ndarray,
@@ -153,7 +157,7 @@ def gradient_update(
 # --------------------------------------------------------------------------------------------
 # tracking, laws (PHYSICS.md sections 2.4, 4)
 # --------------------------------------------------------------------------------------------
-@njit(**_OPTS)
+@kernel
 def tracking_acceleration(ds: np.ndarray, x: np.ndarray, lam: float, v_cmd: np.ndarray) -> None:
     """``v = [a_d - 2 lam (v - v_d) - lam^2 (p - p_d); w_dot_d - 2 lam (w - w_d) - lam^2 e_o]``
     with ``e_o = log(R R_d^T)^v``; ``ds`` the desired sample (DS_SIZE,), ``x`` the state."""
@@ -168,7 +172,7 @@ def tracking_acceleration(ds: np.ndarray, x: np.ndarray, lam: float, v_cmd: np.n
         v_cmd[3 + j] = ds[21 + j] - k1 * (x[15 + j] - ds[18 + j]) - k2 * e_o[j]
 
 
-@njit(**_OPTS)
+@kernel
 def min_norm_leg_forces(G: np.ndarray, H: np.ndarray, rhs: np.ndarray, F: np.ndarray) -> bool:
     """Minimum-norm ``F`` (6N,) with ``G blkdiag(H) F = rhs`` (``pinv(G H) rhs``): one Cholesky
     solve of ``B B^T`` (6, 6), least squares if it is singular; False if that fails too."""
@@ -181,7 +185,7 @@ def min_norm_leg_forces(G: np.ndarray, H: np.ndarray, rhs: np.ndarray, F: np.nda
                     B[j, 6 * i + k] += G[j, 6 * i + a] * H[i, a, k]
     try:
         L = np.linalg.cholesky(B @ B.T)
-    except Exception:  # noqa: BLE001 - numba raises a plain LinAlgError; fall back
+    except Exception:
         sol = np.linalg.lstsq(B, rhs)[0]
         F[:] = sol
         return bool(np.all(np.isfinite(sol)))
@@ -201,20 +205,25 @@ def min_norm_leg_forces(G: np.ndarray, H: np.ndarray, rhs: np.ndarray, F: np.nda
     return True
 
 
-@njit(**_OPTS)
+@kernel
 def solve_blocks(H: np.ndarray, x: np.ndarray, F: np.ndarray) -> bool:
     """``F_i = H_i^-1 x_i`` for the blocks H (N, 6, 6) and x (6N,); False if a block is singular."""
     for i in range(H.shape[0]):
         try:
             F[6 * i : 6 * i + 6] = np.linalg.solve(H[i], x[6 * i : 6 * i + 6])
-        except Exception:  # noqa: BLE001 - numba raises a plain LinAlgError
+        except Exception:
             return False
     return True
 
 
-@njit(**_OPTS)
+@kernel
 def platform_wrenches(
-    J: np.ndarray, eta: np.ndarray, r: np.ndarray, xdd: np.ndarray, gdot: np.ndarray, out: np.ndarray
+    J: np.ndarray,
+    eta: np.ndarray,
+    r: np.ndarray,
+    xdd: np.ndarray,
+    gdot: np.ndarray,
+    out: np.ndarray,
 ) -> None:
     """``J_i t_dot_i + eta_i`` (6N,) with ``t_dot = G^T xdd + gdot``: the platforms' share of
     ``M_c v + h_c = Y(v) theta + G (J (G^T v + gdot) + eta)``."""
@@ -230,9 +239,15 @@ def platform_wrenches(
         out[6 * i : 6 * i + 6] = J[i] @ td + eta[i]
 
 
-@njit(**_OPTS)
+@kernel
 def platform_models(
-    pp: np.ndarray, gr: np.ndarray, x: np.ndarray, r: np.ndarray, H: np.ndarray, J: np.ndarray, eta: np.ndarray
+    pp: np.ndarray,
+    gr: np.ndarray,
+    x: np.ndarray,
+    r: np.ndarray,
+    H: np.ndarray,
+    J: np.ndarray,
+    eta: np.ndarray,
 ) -> None:
     """The controllers' model of every platform at state ``x``: grasp offsets ``r`` (N, 3),
     force maps ``H`` (N, 6, 6), ``J`` (N, 6, 6), ``eta`` (N, 6) (the plant's kernels)."""
@@ -247,7 +262,7 @@ def platform_models(
         pk.platform_dynamics(pp[i], lengths, H[i], rho, R_WP, t_i, J[i], eta[i])
 
 
-@njit(**_OPTS)
+@kernel
 def position_step(
     pp: np.ndarray,
     gr: np.ndarray,
@@ -291,7 +306,7 @@ def position_step(
     return min_norm_leg_forces(G, H, sign * wrench + G @ pw, F)
 
 
-@njit(**_OPTS)
+@kernel
 def rotate_grasp_wrenches(R: np.ndarray, X: np.ndarray, out: np.ndarray) -> None:
     """``out = blkdiag(R, R, ...) X`` for a stack of grasp wrenches X (6N,)."""
     for b in range(X.shape[0] // 3):
@@ -299,7 +314,7 @@ def rotate_grasp_wrenches(R: np.ndarray, X: np.ndarray, out: np.ndarray) -> None
             out[3 * b + j] = R[j, 0] * X[3 * b] + R[j, 1] * X[3 * b + 1] + R[j, 2] * X[3 * b + 2]
 
 
-@njit(**_OPTS)
+@kernel
 def internal_update(
     P: np.ndarray,
     R: np.ndarray,
@@ -325,7 +340,7 @@ def internal_update(
     out_W[:] = P @ fd
 
 
-@njit(**_OPTS)
+@kernel
 def internal_step(
     pp: np.ndarray,
     gr: np.ndarray,

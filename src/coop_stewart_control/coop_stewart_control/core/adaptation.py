@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Literal
 
 import numpy as np
+from coop_stewart_sim.model import _kernels as pk
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as ck
@@ -509,8 +510,8 @@ def finish_gradient_update(
     theta_new = np.empty(N_PARAMS)
     E = np.empty(6)
     code = ck.gradient_update(
-        ck.pk.arg(Y),
-        ck.pk.arg(F_star),
+        pk.arg(Y),
+        pk.arg(F_star),
         theta,
         cfg.gain_array,
         float(dt),

@@ -289,7 +289,7 @@ class InternalForceController:
         n6 = 6 * m.n
         cfg = self.cfg
         measured = F_e_prev is not None
-        if measured:
+        if F_e_prev is not None:
             F_e = _finite_vector("F_e_prev", F_e_prev, n6)
             dt = as_finite_scalar("dt", dt, minimum=0.0)
         else:

@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from coop_stewart_sim.model import _kernels as pk
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as ck
@@ -48,7 +49,7 @@ def rotate_grasp_wrenches(R: ArrayLike, X: ArrayLike) -> NDArray[np.float64]:
         raise ControlError(f"X: shape {x.shape} given, expected (6N,)")
     x = as_finite_array("X", x, (x.shape[0],))
     out = np.empty(x.shape[0])
-    ck.rotate_grasp_wrenches(ck.pk.arg(R_arr), ck.pk.arg(x), out)
+    ck.rotate_grasp_wrenches(pk.arg(R_arr), pk.arg(x), out)
     return out
 
 
@@ -147,12 +148,12 @@ def internal_force_step(
     y_O = as_finite_array("state.y_O", state.y_O, (n6,))
     y_next, e_W, out_W = np.empty(n6), np.empty(n6), np.empty(n6)
     ck.internal_update(
-        ck.pk.arg(P_arr),
-        ck.pk.arg(R_arr),
-        ck.pk.arg(y_O),
-        ck.pk.arg(cfg.setpoint_O),
-        ck.pk.arg(cfg.gains),
-        ck.pk.arg(F_meas),
+        pk.arg(P_arr),
+        pk.arg(R_arr),
+        pk.arg(y_O),
+        pk.arg(cfg.setpoint_O),
+        pk.arg(cfg.gains),
+        pk.arg(F_meas),
         float(dt),
         y_next,
         e_W,

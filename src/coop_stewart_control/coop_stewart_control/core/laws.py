@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from coop_stewart_sim.model import _kernels as pk
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as ck
@@ -75,7 +76,7 @@ def _apply_blocks(blocks: NDArray[np.float64], x: NDArray[np.float64]) -> NDArra
 def _solve_blocks(blocks: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
     """``blkdiag(blocks)^-1 x`` for (N, 6, 6) blocks and x (6N,); ControlError if singular."""
     out = np.empty(x.shape[0])
-    if not ck.solve_blocks(ck.pk.arg(blocks), ck.pk.arg(x), out):
+    if not ck.solve_blocks(pk.arg(blocks), pk.arg(x), out):
         raise ControlError("H: a platform force map is singular")
     return out
 
@@ -101,9 +102,7 @@ def tracking_acceleration(
     w_W = as_finite_array("w", w, (3,))
     lam = as_finite_scalar("lam", lam, minimum=0.0)
     x = np.concatenate((p_W, R_WB.reshape(9), v_W, w_W))
-    ds = np.concatenate(
-        (sample.p, sample.v, sample.a, sample.R.reshape(9), sample.w, sample.w_dot)
-    )
+    ds = np.concatenate((sample.p, sample.v, sample.a, sample.R.reshape(9), sample.w, sample.w_dot))
     v_cmd = np.empty(6)
     ck.tracking_acceleration(ds, x, float(lam), v_cmd)
     return v_cmd
@@ -152,7 +151,7 @@ def _min_norm_leg_forces(
     """Minimum-norm ``F`` with ``G H F = rhs`` (``pinv(G H) rhs``, ``B = G blkdiag(H)``): one
     Cholesky solve of ``B B^T`` (SPD when one ``H_i`` is regular), least squares otherwise."""
     F = np.empty(6 * H_b.shape[0])
-    if not ck.min_norm_leg_forces(ck.pk.arg(G), ck.pk.arg(H_b), ck.pk.arg(rhs), F):
+    if not ck.min_norm_leg_forces(pk.arg(G), pk.arg(H_b), pk.arg(rhs), F):
         raise ControlError("G H: the minimum-norm leg forces are not finite")
     return F
 

@@ -12,6 +12,7 @@ and in momentum form ``F_o = d/dt(Y1 theta) + Yg theta`` with ``Y1 theta = [m p_
 from __future__ import annotations
 
 import numpy as np
+from coop_stewart_sim.model import _kernels as pk
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as ck
@@ -73,7 +74,7 @@ def regressor(
     wd_W = as_finite_array("w_dot", w_dot, (3,))
     g_W = as_finite_array("gravity_W", gravity_W, (3,))
     Y = np.empty((6, N_PARAMS))
-    ck.regressor(ck.pk.arg(R_WB), ck.pk.arg(w_W), np.concatenate((a_W, wd_W)), ck.pk.arg(g_W), Y)
+    ck.regressor(pk.arg(R_WB), pk.arg(w_W), np.concatenate((a_W, wd_W)), pk.arg(g_W), Y)
     return Y
 
 
@@ -87,7 +88,7 @@ def regressor_momentum(R: ArrayLike, w: ArrayLike, p_dot: ArrayLike) -> NDArray[
     w_W = as_finite_array("w", w, (3,))
     v_W = as_finite_array("p_dot", p_dot, (3,))
     Y1 = np.empty((6, N_PARAMS))
-    ck.regressor_momentum(ck.pk.arg(R_WB), ck.pk.arg(w_W), ck.pk.arg(v_W), Y1)
+    ck.regressor_momentum(pk.arg(R_WB), pk.arg(w_W), pk.arg(v_W), Y1)
     return Y1
 
 

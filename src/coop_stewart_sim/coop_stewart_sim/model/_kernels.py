@@ -27,7 +27,12 @@ import math
 import numpy as np
 from numba import njit
 
+from .. import kernel_cache
+
 __all__: list[str] = []
+
+# numba names cache files by function and line: drop this module's old files when it changed
+kernel_cache.drop_stale(__file__, [__file__])
 
 # ---- platform parameter layout ----
 PP_JOINTS = 0
@@ -58,7 +63,9 @@ SMALL_ANGLE_RAD = 1e-6
 #: Below this quaternion vector norm the logarithm uses its first-order series.
 SMALL_QUAT_VEC = 1e-9
 
-_OPTS = {"cache": True, "error_model": "numpy", "nogil": True}
+#: The one way kernels are compiled: cached on disk, IEEE results for x/0 (no exception), and
+#: no GIL while they run.
+kernel = njit(cache=True, error_model="numpy", nogil=True)
 
 
 def arg(x: object) -> np.ndarray:
@@ -67,7 +74,12 @@ def arg(x: object) -> np.ndarray:
     Each distinct array type (read-only, strided, other dtype) would compile a kernel of its
     own; passing only this type keeps one compiled signature per kernel.
     """
-    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous and x.flags.writeable:
+    if (
+        type(x) is np.ndarray
+        and x.dtype == np.float64
+        and x.flags.c_contiguous
+        and x.flags.writeable
+    ):
         return x
     return np.array(x, dtype=np.float64, order="C")
 
@@ -75,7 +87,7 @@ def arg(x: object) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 # SO(3)
 # --------------------------------------------------------------------------------------------
-@njit(**_OPTS)
+@kernel
 def exp_so3(x: float, y: float, z: float, out: np.ndarray) -> None:
     """``out`` (3, 3) = ``exp([phi]x)``, Rodrigues: ``I + a K + b K^2``."""
     t2 = x * x + y * y + z * z
@@ -98,7 +110,7 @@ def exp_so3(x: float, y: float, z: float, out: np.ndarray) -> None:
     out[2, 2] = 1.0 + b * (z * z - t2)
 
 
-@njit(**_OPTS)
+@kernel
 def log_so3(R: np.ndarray, out: np.ndarray) -> None:
     """``out`` (3,) = rotation vector of ``R`` (``|phi| <= pi``), via the unit quaternion
     (Shepperd's method), accurate near the identity and near a half turn."""
@@ -134,7 +146,7 @@ def log_so3(R: np.ndarray, out: np.ndarray) -> None:
     out[2] = k * qz
 
 
-@njit(**_OPTS)
+@kernel
 def rotated_inertia(R: np.ndarray, A: np.ndarray, out: np.ndarray) -> None:
     """``out`` (3, 3) = ``R A R^T`` for a symmetric ``A`` (symmetric result)."""
     for i in range(3):
@@ -150,9 +162,14 @@ def rotated_inertia(R: np.ndarray, A: np.ndarray, out: np.ndarray) -> None:
 # --------------------------------------------------------------------------------------------
 # Stewart platform (PHYSICS.md section 5)
 # --------------------------------------------------------------------------------------------
-@njit(**_OPTS)
+@kernel
 def inverse_kinematics(
-    pp: np.ndarray, p: np.ndarray, R: np.ndarray, H: np.ndarray, lengths: np.ndarray, rho: np.ndarray
+    pp: np.ndarray,
+    p: np.ndarray,
+    R: np.ndarray,
+    H: np.ndarray,
+    lengths: np.ndarray,
+    rho: np.ndarray,
 ) -> None:
     """Leg lengths ``l_k``, ``rho_k = R p_k`` and ``H = [s_k; rho_k x s_k]`` at pose (p, R)."""
     for k in range(6):
@@ -181,7 +198,7 @@ def inverse_kinematics(
         rho[k, 2] = rz
 
 
-@njit(**_OPTS)
+@kernel
 def platform_dynamics(
     pp: np.ndarray,
     lengths: np.ndarray,
@@ -205,7 +222,13 @@ def platform_dynamics(
     vx, vy, vz, wx, wy, wz = t[0], t[1], t[2], t[3], t[4], t[5]
     ww = wx * wx + wy * wy + wz * wz
     gx, gy, gz = pp[PP_GRAVITY], pp[PP_GRAVITY + 1], pp[PP_GRAVITY + 2]
-    m2, m2e2, b1, b2, b3 = pp[PP_LEG], pp[PP_LEG + 1], pp[PP_LEG + 2], pp[PP_LEG + 3], pp[PP_LEG + 4]
+    m2, m2e2, b1, b2, b3 = (
+        pp[PP_LEG],
+        pp[PP_LEG + 1],
+        pp[PP_LEG + 2],
+        pp[PP_LEG + 3],
+        pp[PP_LEG + 4],
+    )
     # weighted moments h_mu = sum mu rho, h_c = sum c rho, h_k = sum kappa rho; S_mu w, S_c w
     hm = np.zeros(3)
     hc = np.zeros(3)
@@ -330,8 +353,10 @@ def platform_dynamics(
             J[j, i] = J[i, j]
 
 
-@njit(**_OPTS)
-def workspace(pp: np.ndarray, lengths: np.ndarray, H: np.ndarray, R: np.ndarray, out: np.ndarray) -> float:
+@kernel
+def workspace(
+    pp: np.ndarray, lengths: np.ndarray, H: np.ndarray, R: np.ndarray, out: np.ndarray
+) -> float:
     """Stroke margins ``out[0:6]``, base cone angles ``out[6:12]``, top cone angles
     ``out[12:18]`` [m, rad]; returns cond(H) with the moment rows divided by ``radius_m``
     (``sqrt`` of the eigenvalue ratio of ``Hs Hs^T``), nan if H is not finite."""
@@ -374,7 +399,7 @@ def workspace(pp: np.ndarray, lengths: np.ndarray, H: np.ndarray, R: np.ndarray,
     return sv[0] / sv[5] if sv[5] > 0.0 else math.inf
 
 
-@njit(**_OPTS)
+@kernel
 def leg_velocities(H: np.ndarray, t: np.ndarray, out: np.ndarray) -> None:
     """``out`` (6,) = ``H^T t`` [m/s]."""
     for k in range(6):
@@ -387,7 +412,7 @@ def leg_velocities(H: np.ndarray, t: np.ndarray, out: np.ndarray) -> None:
 # --------------------------------------------------------------------------------------------
 # Grasps (PHYSICS.md sections 1-2)
 # --------------------------------------------------------------------------------------------
-@njit(**_OPTS)
+@kernel
 def grasp_points(gr: np.ndarray, R: np.ndarray, r: np.ndarray) -> None:
     """``r[i] = R r_i_b`` (N, 3) for the grasps ``gr`` (N, GR_SIZE)."""
     for i in range(gr.shape[0]):
@@ -395,9 +420,14 @@ def grasp_points(gr: np.ndarray, R: np.ndarray, r: np.ndarray) -> None:
             r[i, j] = R[j, 0] * gr[i, 0] + R[j, 1] * gr[i, 1] + R[j, 2] * gr[i, 2]
 
 
-@njit(**_OPTS)
+@kernel
 def grasp_state(
-    gr: np.ndarray, x: np.ndarray, p_i: np.ndarray, R_WP: np.ndarray, r_i: np.ndarray, t_i: np.ndarray
+    gr: np.ndarray,
+    x: np.ndarray,
+    p_i: np.ndarray,
+    R_WP: np.ndarray,
+    r_i: np.ndarray,
+    t_i: np.ndarray,
 ) -> None:
     """Pose and twist of one grasp frame: ``r_i = R r_i_b``, ``p_i = p + r_i``,
     ``R_WP = R R_OG``, ``t_i = [v + w x r_i; w]`` (world)."""
@@ -421,7 +451,7 @@ def grasp_state(
     t_i[5] = wz
 
 
-@njit(**_OPTS)
+@kernel
 def grasp_map(r: np.ndarray, G: np.ndarray) -> None:
     """``G = [[I3, 0, ...], [[r_1]x, I3, ...]]`` (6, 6N) for grasp offsets ``r`` (N, 3)."""
     G[:, :] = 0.0
@@ -438,7 +468,7 @@ def grasp_map(r: np.ndarray, G: np.ndarray) -> None:
         G[5, c + 1] = x
 
 
-@njit(**_OPTS)
+@kernel
 def velocity_bias(r: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
     """``d/dt(G^T) xd`` (6N,): stacked ``[w x (w x r_i); 0] = [w (w.r) - |w|^2 r; 0]``."""
     wx, wy, wz = w[0], w[1], w[2]
@@ -454,7 +484,7 @@ def velocity_bias(r: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
         out[6 * i + 5] = 0.0
 
 
-@njit(**_OPTS)
+@kernel
 def weighted_pinv(G: np.ndarray, length_scale_m: float, out: np.ndarray) -> None:
     """``out`` (6N, 6) = ``W^-1 G^T (G W^-1 G^T)^-1``, ``W = blkdiag(I3, I3 / l^2, ...)``."""
     n6 = G.shape[1]
@@ -468,7 +498,7 @@ def weighted_pinv(G: np.ndarray, length_scale_m: float, out: np.ndarray) -> None
     out[:, :] = sol.T
 
 
-@njit(**_OPTS)
+@kernel
 def internal_projector(G: np.ndarray, G_pinv: np.ndarray, out: np.ndarray) -> None:
     """``out`` (6N, 6N) = ``I - G_pinv G``."""
     out[:, :] = -(G_pinv @ G)
@@ -479,8 +509,10 @@ def internal_projector(G: np.ndarray, G_pinv: np.ndarray, out: np.ndarray) -> No
 # --------------------------------------------------------------------------------------------
 # Object, coupling, integration (PHYSICS.md section 1)
 # --------------------------------------------------------------------------------------------
-@njit(**_OPTS)
-def object_terms(op: np.ndarray, R: np.ndarray, w: np.ndarray, g: np.ndarray, M: np.ndarray, n: np.ndarray) -> None:
+@kernel
+def object_terms(
+    op: np.ndarray, R: np.ndarray, w: np.ndarray, g: np.ndarray, M: np.ndarray, n: np.ndarray
+) -> None:
     """``M = blkdiag(m I3, R I_b R^T)`` (6, 6) and ``n = [-m g; w x (I_w w)]`` (6,)."""
     m = op[OP_MASS]
     M[:, :] = 0.0
@@ -501,7 +533,7 @@ def object_terms(op: np.ndarray, R: np.ndarray, w: np.ndarray, g: np.ndarray, M:
     n[5] = w[0] * iy - w[1] * ix
 
 
-@njit(**_OPTS)
+@kernel
 def platform_contribution(
     J: np.ndarray, eta: np.ndarray, H: np.ndarray, F: np.ndarray, gdot: np.ndarray, bias: np.ndarray
 ) -> None:
@@ -517,8 +549,10 @@ def platform_contribution(
         bias[j] = s - eta[j] - jg
 
 
-@njit(**_OPTS)
-def grasp_block_sum(r: np.ndarray, Lam: np.ndarray, bias: np.ndarray, A: np.ndarray, c: np.ndarray) -> None:
+@kernel
+def grasp_block_sum(
+    r: np.ndarray, Lam: np.ndarray, bias: np.ndarray, A: np.ndarray, c: np.ndarray
+) -> None:
     """``A += sum G_i Lambda_i G_i^T`` (6, 6) and ``c += sum G_i b_i`` (6,),
     ``G_i = [[I3, 0], [[r_i]x, I3]]``."""
     Gi = np.zeros((6, 6))
@@ -552,7 +586,7 @@ def grasp_block_sum(r: np.ndarray, Lam: np.ndarray, bias: np.ndarray, A: np.ndar
             c[j] += acc
 
 
-@njit(**_OPTS)
+@kernel
 def solve_object_acceleration(
     op: np.ndarray,
     g: np.ndarray,
@@ -598,8 +632,10 @@ def solve_object_acceleration(
     return True
 
 
-@njit(**_OPTS)
-def contact_wrenches(r: np.ndarray, Lam: np.ndarray, bias: np.ndarray, xdd: np.ndarray, F_e: np.ndarray) -> None:
+@kernel
+def contact_wrenches(
+    r: np.ndarray, Lam: np.ndarray, bias: np.ndarray, xdd: np.ndarray, F_e: np.ndarray
+) -> None:
     """``F_e,i = b_i - Lambda_i G_i^T xdd`` (6N,), ``G_i^T xdd = [a + alpha x r_i; alpha]``."""
     a0, a1, a2, b0, b1, b2 = xdd[0], xdd[1], xdd[2], xdd[3], xdd[4], xdd[5]
     td = np.empty(6)
@@ -618,7 +654,7 @@ def contact_wrenches(r: np.ndarray, Lam: np.ndarray, bias: np.ndarray, xdd: np.n
             F_e[6 * i + j] = bias[i, j] - s
 
 
-@njit(**_OPTS)
+@kernel
 def integrate(x: np.ndarray, xdd: np.ndarray, dt: float, out: np.ndarray) -> None:
     """Semi-implicit Euler on SO(3): ``v += dt a``, ``p += dt v``, ``w += dt w_dot``,
     ``R = exp(dt [w]x) R`` (``out`` may not alias ``x``)."""
@@ -653,8 +689,10 @@ PW_T = 148  # (6,) twist t_i
 PW_SIZE = 154
 
 
-@njit(**_OPTS)
-def platform_step(pp: np.ndarray, gr: np.ndarray, x: np.ndarray, F: np.ndarray, work: np.ndarray) -> None:
+@kernel
+def platform_step(
+    pp: np.ndarray, gr: np.ndarray, x: np.ndarray, F: np.ndarray, work: np.ndarray
+) -> None:
     """One platform for object state ``x`` and applied leg forces ``F`` (6,): grasp pose and
     twist, IK, dynamics, contribution, leg velocities and workspace into ``work`` (PW_SIZE,)."""
     H = work[PW_H : PW_H + 36].reshape(6, 6)
@@ -675,7 +713,7 @@ def platform_step(pp: np.ndarray, gr: np.ndarray, x: np.ndarray, F: np.ndarray, 
     work[PW_COND] = workspace(pp, lengths, H, R_WP, work[PW_WS : PW_WS + 18])
 
 
-@njit(**_OPTS)
+@kernel
 def object_step(
     op: np.ndarray,
     gr: np.ndarray,
@@ -702,7 +740,7 @@ def object_step(
     return True
 
 
-@njit(**_OPTS)
+@kernel
 def plant_step(
     pp: np.ndarray,
     gr: np.ndarray,
@@ -729,7 +767,7 @@ def plant_step(
     return object_step(op, gr, g, x, Lam, bias, dt, xdd, F_e, x_next)
 
 
-@njit(**_OPTS)
+@kernel
 def object_force_map(r: np.ndarray, H: np.ndarray, B: np.ndarray) -> None:
     """``B = G blkdiag(H_1, ..., H_N)`` (6, 6N): ``B_i = [[H_f], [[r_i]x H_f + H_t]]``."""
     for i in range(r.shape[0]):

@@ -143,6 +143,4 @@ def integrate_step(state: ObjectState, xdd: ArrayLike, dt: float) -> ObjectState
 def _share(state: ObjectState, x: FloatArray) -> None:
     """Make ``x`` (18,) the read-only buffer of ``state`` and its four arrays views of it."""
     x.flags.writeable = False
-    state.__dict__.update(
-        p_W=x[:3], R_WO=x[3:12].reshape(3, 3), v_W=x[12:15], w_W=x[15:], x=x
-    )
+    state.__dict__.update(p_W=x[:3], R_WO=x[3:12].reshape(3, 3), v_W=x[12:15], w_W=x[15:], x=x)
