@@ -33,6 +33,50 @@ def test_a_fresh_process_loads_every_kernel_from_the_cache() -> None:
     assert result["cache_misses"] == 0, result
 
 
+NODE_LIKE_CALLS = """
+import json
+import numpy as np
+from coop_stewart_control import build
+from coop_stewart_sim.scenario import load_scenario
+from coop_tools.warmup import _dispatchers
+
+def ro(a):
+    a = np.array(a, dtype=np.float64)
+    a.flags.writeable = False
+    return a
+
+scn = load_scenario("paper")
+world = build.object_world(scn)
+plants = build.plants(scn)
+pos = build.position_controller(scn)
+ifc = build.internal_force_controller(scn)
+st = world.state
+F_e = ro(np.zeros(12))
+pos.step(0.0, st, previous=(st, ro(np.zeros(6)), F_e), dt=1e-3)
+ifc.step(st, F_e, 1e-3)
+outs = [pl.step(st, ro(np.zeros(12))[6 * i : 6 * i + 6]) for i, pl in enumerate(plants)]
+world.step([o.contribution for o in outs])
+misses = sum(int(sum(d.stats.cache_misses.values())) for d in _dispatchers())
+print(json.dumps({"cache_misses": misses}))
+"""
+
+
+@pytest.mark.unit
+def test_the_nodes_calls_with_read_only_messages_compile_nothing() -> None:
+    """What a node does with arrays decoded from messages (read-only, views) reaches the
+    kernels as the cached signature: no compilation on the first step of a run."""
+    proc = subprocess.run(
+        [sys.executable, "-c", NODE_LIKE_CALLS],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+        env=dict(os.environ),
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == {"cache_misses": 0}
+
+
 @pytest.mark.unit
 def test_drop_stale_deletes_a_modules_cache_only_when_a_source_changed(tmp_path: Path) -> None:
     module = tmp_path / "_kernels.py"

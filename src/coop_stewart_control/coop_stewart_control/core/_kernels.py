@@ -189,18 +189,8 @@ def min_norm_leg_forces(G: np.ndarray, H: np.ndarray, rhs: np.ndarray, F: np.nda
         sol = np.linalg.lstsq(B, rhs)[0]
         F[:] = sol
         return bool(np.all(np.isfinite(sol)))
-    y = np.empty(6)
-    for i in range(6):
-        s = rhs[i]
-        for k in range(i):
-            s -= L[i, k] * y[k]
-        y[i] = s / L[i, i]
     z = np.empty(6)
-    for i in range(5, -1, -1):
-        s = y[i]
-        for k in range(i + 1, 6):
-            s -= L[k, i] * z[k]
-        z[i] = s / L[i, i]
+    pk.cholesky_solve(L, rhs, z)
     F[:] = B.T @ z
     return True
 

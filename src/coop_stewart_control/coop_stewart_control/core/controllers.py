@@ -96,7 +96,7 @@ def _finite_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
         raise ControlError(f"{name}: shape {arr.shape} given, expected ({n},)")
     if not math.isfinite(float(arr.dot(arr))):  # NaN or inf (or a harmless overflow)
         arr = as_finite_array(name, arr, (n,))  # raises naming the entry (or passes)
-    return arr
+    return pk.arg(arr)  # the kernels' one array type (a read-only one would compile anew)
 
 
 def _check_construction(n_platforms: int, length_scale_m: float) -> None:
@@ -116,7 +116,24 @@ class PositionOutput:
     E: FloatArray  # (6,) prediction error of the adaptation update (zeros when none)
 
 
-class PositionController:
+class _PlatformModels:
+    """A controller's model of the grasped platforms and their kernel parameters."""
+
+    _platforms: list[GraspedPlatform]
+    _models: _Models
+
+    @property
+    def platforms(self) -> list[GraspedPlatform]:
+        """The controller's model of the grasped platforms (assign a new list to change it)."""
+        return self._platforms
+
+    @platforms.setter
+    def platforms(self, platforms: Sequence[GraspedPlatform]) -> None:
+        self._platforms = list(platforms)
+        self._models = _Models(self._platforms)
+
+
+class PositionController(_PlatformModels):
     """Adaptive feedback-linearising object controller (paper eq. 15-16, 22; PHYSICS 2.4, 3)."""
 
     def __init__(
@@ -140,7 +157,7 @@ class PositionController:
         self.path = path
         self.law: Law = law
         self.lam = float(lam)
-        self.gravity_W = as_finite_array("gravity_W", gravity_W, (3,), error=ConfigError)
+        self.gravity_W = pk.arg(as_finite_array("gravity_W", gravity_W, (3,), error=ConfigError))
         self.cfg = adaptation
         self.length_scale_m = float(length_scale_m)
         self.adapt = AdaptationState.initial(theta_initial, adaptation)
@@ -149,16 +166,15 @@ class PositionController:
             "distributed": ck.LAW_DISTRIBUTED,
             "paper_literal": ck.LAW_PAPER_LITERAL,
         }[law]
-
-    @property
-    def platforms(self) -> list[GraspedPlatform]:
-        """The controller's model of the grasped platforms (assign a new list to change it)."""
-        return self._platforms
-
-    @platforms.setter
-    def platforms(self, platforms: Sequence[GraspedPlatform]) -> None:
-        self._platforms = list(platforms)
-        self._models = _Models(self._platforms)
+        # load the compiled step now (from the cache), not at the first step of a run
+        des = path.sample(0.0)
+        x0 = np.concatenate((des.p, des.R.reshape(9), des.v, des.w))
+        m = self._models
+        n6 = 6 * m.n
+        ck.position_step(
+            m.pp, m.gr, x0, _packed(des), np.array(self.adapt.theta_hat), self.gravity_W,
+            self.lam, self._law_code, self.length_scale_m, np.empty(n6), np.empty(6), np.empty(6),
+        )  # fmt: skip
 
     def adapt_from(
         self, prev: ObjectState, xdd_prev: ArrayLike, F_e_prev: ArrayLike, dt: float
@@ -251,7 +267,7 @@ class InternalOutput:
     P: FloatArray  # (6N,6N) internal projector at state k
 
 
-class InternalForceController:
+class InternalForceController(_PlatformModels):
     """Integral internal-force control in null(G) (paper eq. 32, corrected: finding H)."""
 
     def __init__(
@@ -268,16 +284,15 @@ class InternalForceController:
         self.cfg = cfg
         self.length_scale_m = float(length_scale_m)
         self.state = InternalForceState.zeros(cfg.n_grasps)
-
-    @property
-    def platforms(self) -> list[GraspedPlatform]:
-        """The controller's model of the grasped platforms (assign a new list to change it)."""
-        return self._platforms
-
-    @platforms.setter
-    def platforms(self, platforms: Sequence[GraspedPlatform]) -> None:
-        self._platforms = list(platforms)
-        self._models = _Models(self._platforms)
+        # load the compiled step now (from the cache), not at the first step of a run
+        m = self._models
+        n6 = 6 * m.n
+        x0 = np.concatenate((np.zeros(3), np.eye(3).reshape(9), np.zeros(6)))
+        ck.internal_step(
+            m.pp, m.gr, x0, self.length_scale_m, pk.arg(cfg.setpoint_O), pk.arg(cfg.gains),
+            np.zeros(n6), np.zeros(n6), True, 1e-3, np.empty((n6, n6)),
+            *(np.empty(n6) for _ in range(6)),
+        )  # fmt: skip
 
     def step(self, state: ObjectState, F_e_prev: ArrayLike | None, dt: float) -> InternalOutput:
         """Internal part of the leg forces for state k from the wrenches measured at k-1.

@@ -604,32 +604,30 @@ def solve_object_acceleration(
     object_terms(op, R, w, g, A, n)
     c = -n
     grasp_block_sum(r, Lam, bias, A, c)
-    # Cholesky A = L L^T, then L y = c, L^T xdd = y (a nan pivot passes, giving nan)
-    L = np.zeros((6, 6))
-    for j in range(6):
-        d = A[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if d <= 0.0:
-            return False
-        L[j, j] = math.sqrt(d)
-        for i in range(j + 1, 6):
-            s = A[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
-    y = np.empty(6)
-    for i in range(6):
+    try:
+        L = np.linalg.cholesky(A)
+    except Exception:
+        return False
+    cholesky_solve(L, c, xdd)
+    return True
+
+
+@kernel
+def cholesky_solve(L: np.ndarray, c: np.ndarray, out: np.ndarray) -> None:
+    """``out`` with ``L L^T out = c`` for the lower-triangular Cholesky factor ``L``: forward,
+    then back substitution (numba has no triangular solve)."""
+    n = L.shape[0]
+    y = np.empty(n)
+    for i in range(n):
         s = c[i]
         for k in range(i):
             s -= L[i, k] * y[k]
         y[i] = s / L[i, i]
-    for i in range(5, -1, -1):
+    for i in range(n - 1, -1, -1):
         s = y[i]
-        for k in range(i + 1, 6):
-            s -= L[k, i] * xdd[k]
-        xdd[i] = s / L[i, i]
-    return True
+        for k in range(i + 1, n):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
 
 
 @kernel

@@ -53,6 +53,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
+#: Object at the origin, axes aligned, at rest: the state the kernels are loaded with.
+_IDENTITY_STATE = np.concatenate((np.zeros(3), np.eye(3).reshape(9), np.zeros(6)))
+
 
 @dataclass(frozen=True, eq=False)
 class GraspedPlatform:
@@ -117,6 +120,9 @@ class PlatformPlant:
         #: kernel parameters (writable copies of the model's and the grasp's)
         self.params = kn.arg(gp.model.params.copy())
         self.grasp_params = kn.arg(gp.params.copy())
+        # load the compiled step now (from the cache), not at the first step of a run
+        kn.platform_step(self.params, self.grasp_params, _IDENTITY_STATE.copy(), np.zeros(6),
+                         np.empty(kn.PW_SIZE))  # fmt: skip
 
     def set_actuator_fault(self, fault: ActuatorFault) -> None:
         """From the next :meth:`step` on, leg ``fault.leg`` is stuck or weakened.
@@ -249,6 +255,13 @@ class ObjectWorld:
         self.grasp_params = np.hstack(
             (self.grasps_O, np.tile(np.eye(3).reshape(9), (self.grasps_O.shape[0], 1)))
         )
+        # load the compiled step now (from the cache), not at the first step of a run
+        n = self.grasps_O.shape[0]
+        kn.object_step(
+            self.object_params, self.grasp_params, self.gravity_W, _IDENTITY_STATE.copy(),
+            np.tile(np.eye(6), (n, 1, 1)), np.zeros((n, 6)), self.dt, np.empty(6),
+            np.empty(6 * n), np.empty(kn.X_SIZE),
+        )  # fmt: skip
 
     def set_object(self, obj: ObjectModel) -> None:
         """Change the true object from the next :meth:`step` on (payload change fault)."""
