@@ -15,12 +15,10 @@ import pytest
 from coop_stewart_sim import kernel_cache
 
 
-@pytest.mark.unit
-def test_a_fresh_process_loads_every_kernel_from_the_cache() -> None:
-    """scripts/coop setup (run before the tests) warmed the cache: a new process running every
-    kernel path compiles none of them."""
+def _fresh_process(*args: str) -> dict[str, int]:
+    """The JSON line a new python process with ``args`` prints last."""
     proc = subprocess.run(
-        [sys.executable, "-m", "coop_tools.warmup"],
+        [sys.executable, *args],
         capture_output=True,
         text=True,
         timeout=600,
@@ -28,7 +26,15 @@ def test_a_fresh_process_loads_every_kernel_from_the_cache() -> None:
         env=dict(os.environ),
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result: dict[str, int] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return result
+
+
+@pytest.mark.unit
+def test_a_fresh_process_loads_every_kernel_from_the_cache() -> None:
+    """scripts/coop setup (run before the tests) warmed the cache: a new process running every
+    kernel path compiles none of them."""
+    result = _fresh_process("-m", "coop_tools.warmup")
     assert result["kernels"] >= 30
     assert result["cache_misses"] == 0, result
 
@@ -65,16 +71,7 @@ print(json.dumps({"cache_misses": misses}))
 def test_the_nodes_calls_with_read_only_messages_compile_nothing() -> None:
     """What a node does with arrays decoded from messages (read-only, views) reaches the
     kernels as the cached signature: no compilation on the first step of a run."""
-    proc = subprocess.run(
-        [sys.executable, "-c", NODE_LIKE_CALLS],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-        env=dict(os.environ),
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert json.loads(proc.stdout.strip().splitlines()[-1]) == {"cache_misses": 0}
+    assert _fresh_process("-c", NODE_LIKE_CALLS) == {"cache_misses": 0}
 
 
 @pytest.mark.unit

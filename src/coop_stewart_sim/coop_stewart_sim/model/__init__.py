@@ -1,6 +1,6 @@
 """Plant-side numeric core: Stewart platforms, rigid object, grasp map, exact coupling.
 
-Pure numpy (no rclpy). Units SI; world frame z up; wrenches ``[f; tau]`` about a named point in
+numpy plus the compiled kernels of :mod:`._kernels` (numba; no rclpy). Units SI; world frame z up; wrenches ``[f; tau]`` about a named point in
 world coordinates; ``F_e`` is the wrench each platform applies ON the object (PHYSICS.md).
 """
 
