@@ -1,7 +1,8 @@
 """Plant-side numeric core: Stewart platforms, rigid object, grasp map, exact coupling.
 
-numpy plus the compiled kernels of :mod:`._kernels` (numba; no rclpy). Units SI; world frame z up; wrenches ``[f; tau]`` about a named point in
-world coordinates; ``F_e`` is the wrench each platform applies ON the object (PHYSICS.md).
+numpy plus the compiled kernels of :mod:`._kernels` (numba; no rclpy). Units SI; world frame
+z up; wrenches ``[f; tau]`` about a named point in world coordinates; ``F_e`` is the wrench
+each platform applies ON the object (PHYSICS.md).
 """
 
 from __future__ import annotations
