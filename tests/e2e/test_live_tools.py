@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -99,14 +100,18 @@ def test_live_tools_against_a_run(live_run: Path, tmp_path: Path) -> None:
     scene = _tool("echo", "/scene", "--once", "--field", "markers[0].header.frame_id")
     assert scene.returncode == 0 and scene.stdout.startswith("'world'"), scene.stdout
 
-    for args, name in (
+    bad = [
         (("echo", "/no_such_topic", "--timeout", "2"), "/no_such_topic"),
         (("hz", "/no_such_topic", "--timeout", "2"), "/no_such_topic"),
         (("plot", "/no_such_topic", "x", "--timeout", "2", "--out", "x.png"), "/no_such_topic"),
         (("echo", "/object/pose", "--field", "pose.nope"), "pose.nope"),
         (("plot", "/object/pose", "pose.nope", "--out", str(tmp_path / "x.png")), "pose.nope"),
-    ):
-        _one_line_error(_tool(*args), name)
+    ]
+    with ThreadPoolExecutor(max_workers=len(bad)) as pool:  # independent: at once
+        results = list(pool.map(lambda item: _tool(*item[0]), bad))
+    for (_, name), result in zip(bad, results, strict=True):
+        _one_line_error(result, name)
+    assert not (tmp_path / "x.png").exists()
 
     # after the run: its bag is the oracle
     live_run_bag = live_run / "bag"

@@ -44,13 +44,13 @@ def _check(path: Path) -> None:
 
 
 @pytest.mark.e2e
-@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
-def test_run_bag_holds_the_scene(tmp_path: Path, marker: str, storage: str) -> None:  # noqa: F811
-    _coop("run", tmp_path, "--storage", storage)
+def test_run_bag_holds_the_scene(tmp_path: Path, marker: str) -> None:  # noqa: F811
+    _coop("run", tmp_path, "--storage", "mcap")
     _check(tmp_path / "bag")
 
 
 @pytest.mark.e2e
 def test_sim_bag_holds_the_scene(tmp_path: Path) -> None:
-    _coop("sim", tmp_path)
+    # the other storage (tests/unit/test_scene.py writes both from the same series)
+    _coop("sim", tmp_path, "--storage", "sqlite3")
     _check(tmp_path / "bag")
