@@ -32,7 +32,9 @@ data for people and tools that echo or plot them; :func:`read_bag` does not need
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import errno
 import functools
 import json
 import math
@@ -53,7 +55,14 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
+from rosbags.rosbag2 import (
+    CompressionFormat,
+    CompressionMode,
+    Reader,
+    ReaderError,
+    StoragePlugin,
+    Writer,
+)
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
@@ -79,10 +88,12 @@ __all__ = [
     "STORAGE_PLUGINS",
     "STROKE_MARGIN_WARN_M",
     "BagError",
+    "BagWriteError",
     "grasp_rotations",
     "iter_topic",
     "make_typestore",
     "message_counts",
+    "open_writer",
     "read_bag",
     "run_info_from_json",
     "run_info_json",
@@ -106,6 +117,9 @@ STATUS_NODE = "embedded"
 FINAL_STATES = ("FINISHED", "STOPPED", "FAULT")
 STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 ROSBAG2_VERSION: Literal[9] = 9
+#: write_bag builds the messages of this many steps at a time (a multiple of the diagnostics
+#: period), so that its memory does not grow with the run.
+WRITE_CHUNK_STEPS = 10 * DIAGNOSTICS_PERIOD_STEPS
 #: Depth of the offered KEEP_LAST QoS of the per-step topics.
 QOS_DEPTH = 10
 #: Tolerance, as a fraction of dt, on a header stamp being a whole number of steps.
@@ -125,6 +139,35 @@ class BagError(ValueError):
 
     The message names the path or the topic (and the step) that is wrong.
     """
+
+
+class BagWriteError(OSError):
+    """Writing a bag failed (disk full, I/O error); the message names the folder and what was
+    saved (steps written and whether the file on disk is recoverable with ``scripts/coop
+    recover``). ``steps_written`` is the number of steps handed to the writer before it failed.
+    """
+
+    def __init__(self, message: str, *, steps_written: int = 0) -> None:
+        super().__init__(message)
+        self.steps_written = steps_written
+
+
+def open_writer(path: Path, storage: str) -> Writer:
+    """An open rosbags Writer at the new directory ``path``: mcap with zstd chunk compression
+    (what rosbag2's ``zstd_fast`` mcap preset writes; rosbags, mcap and ``ros2 bag`` read it),
+    sqlite3 uncompressed (rosbags has no storage-side compression for it).
+
+    Raises:
+        ValueError: unknown ``storage``.
+        OSError: ``path`` cannot be created (it exists, no space, no permission).
+    """
+    if storage not in STORAGE_PLUGINS:
+        raise ValueError(f"storage {storage!r} is not one of {sorted(STORAGE_PLUGINS)}")
+    writer = Writer(path, version=ROSBAG2_VERSION, storage_plugin=STORAGE_PLUGINS[storage])
+    if storage == "mcap":
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    writer.open()
+    return writer
 
 
 def _qos(durability: QosDurability, depth: int) -> Qos:
@@ -357,6 +400,8 @@ def write_bag(
 
     Raises:
         FileExistsError: ``path`` exists.
+        BagWriteError: the disk is full or another I/O error while writing; what reached the
+            disk is left in place for ``scripts/coop recover``.
         ValueError: unknown ``storage`` or ``final_state``; an array of ``series`` has the
             wrong shape, a quaternion is zero, ``RunInfo.extra['R_OG']`` is not a rotation.
     """
@@ -370,17 +415,23 @@ def write_bag(
     _check_shapes(series)
     store = make_typestore()
     info = series.info
-    if series.n_steps:
-        plan = _message_plan(series, store, final_state, final_message)
-    else:
-        plan = _empty_run_plan(series, store, final_state, final_message)
-    # the 3D scene (/scene, /tf, /tf_static at their own rate): coop_tools.scene_stream
+    n_all = series.n_steps
+    chunks = [(k0, min(k0 + WRITE_CHUNK_STEPS, n_all)) for k0 in range(0, n_all, WRITE_CHUNK_STEPS)]
+    if not n_all:
+        chunks = [(0, 0)]
+    # the 3D scene (/scene, /tf, /tf_static at their own rate): coop_tools.scene_stream; its
+    # builders take the run's step (not the chunk's)
     all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
-    for k, entries in scene_stream.bag_scene_plan(series, store).items():
-        plan.last.setdefault(k, []).extend(entries)
+    scene = scene_stream.bag_scene_plan(series, store)
+    for entries in scene.values():
         all_topics.update({topic: msgtype for topic, msgtype, _ in entries})
-    writer = Writer(path, version=ROSBAG2_VERSION, storage_plugin=STORAGE_PLUGINS[storage])
-    writer.open()
+    try:
+        writer = open_writer(path, storage)
+    except OSError as exc:
+        raise BagWriteError(
+            f"cannot create the bag {path}: {_os_reason(exc)}; nothing was saved"
+        ) from None
+    steps_done = 0
     try:
         conns: dict[str, Connection] = {}
         for topic, msgtype in all_topics.items():
@@ -388,25 +439,50 @@ def write_bag(
             conns[topic] = writer.add_connection(
                 topic, msgtype, typestore=store, offered_qos_profiles=[qos]
             )
-        t_ns = np.rint(np.asarray(series.t, dtype=np.float64) * _NS_PER_S).astype(np.int64)
-        if not series.n_steps:
-            t_ns = np.zeros(1, dtype=np.int64)  # step 0 of the run that never completed it
+        t_all = np.rint(np.asarray(series.t, dtype=np.float64) * _NS_PER_S).astype(np.int64)
         serialize = store.serialize_cdr
         write = writer.write
-        every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
-        for k, stamp_ns in enumerate(t_ns.tolist()):
-            for topic, msgtype, build in plan.before(k):
-                write(conns[topic], stamp_ns, serialize(build(k), msgtype))
-            for conn, msgtype, build in every:
-                write(conn, stamp_ns, serialize(build(k), msgtype))
-            for topic, msgtype, build in plan.after(k):
-                write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+        # Chunk by chunk: the messages' derived arrays exist for one chunk at a time.
+        for k0, k1 in chunks:
+            if n_all:
+                plan = _message_plan(series, store, final_state, final_message, k0=k0, k1=k1)
+                t_ns = t_all[k0:k1]
+            else:
+                plan = _empty_run_plan(series, store, final_state, final_message)
+                t_ns = np.zeros(1, dtype=np.int64)  # step 0 of the run that never completed it
+            every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
+            for k, stamp_ns in enumerate(t_ns.tolist()):
+                for topic, msgtype, build in plan.before(k):
+                    write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+                for conn, msgtype, build in every:
+                    write(conn, stamp_ns, serialize(build(k), msgtype))
+                for topic, msgtype, build in plan.after(k):
+                    write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+                for topic, msgtype, build in scene.get(k0 + k, ()):
+                    write(conns[topic], stamp_ns, serialize(build(k0 + k), msgtype))
+                steps_done = k0 + k + 1
+        writer.close()
+    except OSError as exc:
+        # Disk full or an I/O error: keep what reached the disk (recoverable), say so.
+        with contextlib.suppress(OSError):
+            writer.abort()
+        raise BagWriteError(
+            f"cannot write the bag {path}: {_os_reason(exc)}; {steps_done} of {series.n_steps} "
+            f"steps were handed to the writer, what reached the disk is recoverable with "
+            f"scripts/coop recover {path}",
+            steps_written=steps_done,
+        ) from None
     except BaseException:
         writer.abort()
         shutil.rmtree(path, ignore_errors=True)  # a bag without metadata is no bag
         raise
-    writer.close()
     return path
+
+
+def _os_reason(exc: OSError) -> str:
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "disk full (no space left on the device)"
+    return exc.strerror or str(exc)
 
 
 Builder = Callable[[int], object]
@@ -445,17 +521,37 @@ def _empty_run_plan(
                 (
                     tp.RUN_STATUS,
                     status_type,
-                    lambda k: RunStatus(header, 0, state, STATUS_NODE, final_message),
+                    lambda k: RunStatus(header, 0, state, STATUS_NODE, final_message, ""),
                 )
             ]
         },
     )
 
 
+def _steps(series: RunSeries, k0: int, k1: int) -> RunSeries:
+    """Steps ``k0..k1-1`` of ``series`` as views (no copy)."""
+    parts = {n: v if n == "info" else v[k0:k1] for n, v in vars(series).items()}
+    return RunSeries(**parts)
+
+
 def _message_plan(
-    series: RunSeries, store: Typestore, final_state: str, final_message: str
+    full: RunSeries,
+    store: Typestore,
+    final_state: str,
+    final_message: str,
+    *,
+    k0: int = 0,
+    k1: int | None = None,
 ) -> _Plan:
-    """Precompute every derived array once; return per-topic builders of step-k messages."""
+    """Precompute the derived arrays of steps ``k0..k1-1`` of ``full``; return per-topic
+    builders of their messages, indexed from 0 at step ``k0`` (the messages carry step k0 + k).
+
+    The run's first chunk (``k0 == 0``) adds ``/run_info`` and RUNNING, its last the final
+    status; ``k0`` must be a multiple of :data:`DIAGNOSTICS_PERIOD_STEPS`.
+    """
+    k1 = full.n_steps if k1 is None else k1
+    last_chunk = k1 == full.n_steps
+    series = _steps(full, k0, k1)
     T: dict[str, Any] = dict(store.types)  # message classes
     Time = T["builtin_interfaces/msg/Time"]
     Header = T["std_msgs/msg/Header"]
@@ -509,12 +605,13 @@ def _message_plan(
     pos_fb = np.hstack([p, rv])
     pos_err = np.hstack([p - p_d, rv_err])
     v_cmd = f64(series.v_cmd)
-    acc_prev = np.vstack([np.zeros((1, 6)), f64(series.acc_W)[:-1]]).tolist()
+    acc_before = np.zeros((1, 6)) if k0 == 0 else f64(full.acc_W[k0 - 1 : k0])
+    acc_prev = np.vstack([acc_before, f64(series.acc_W)[:-1]]).tolist()
     p_l, q_l = p.tolist(), f64(series.q_WO).tolist()
     pd_l, qd_l = p_d.tolist(), f64(series.q_d_WO).tolist()
     v_l, w_l = f64(series.v_W).tolist(), f64(series.w_W).tolist()
     theta_hat = f64(series.theta_hat).tolist()
-    theta_true = theta_true_series(info, K).tolist()
+    theta_true = theta_true_series(info, k1)[k0:k1].tolist()
     motion = f64(series.leg_motion).reshape(K, 6 * N)
     internal = f64(series.leg_internal).reshape(K, 6 * N)
     command = f64(series.leg_force).reshape(K, 6 * N)
@@ -559,7 +656,7 @@ def _message_plan(
         tp.OBJECT_STATE,
         lambda k: ObjectState(
             Header(stamps[k], W),
-            k,
+            k0 + k,
             pose(p_l[k], q_l[k]),
             Twist(V3(*v_l[k]), V3(*w_l[k])),
             Accel(V3(*acc_prev[k][:3]), V3(*acc_prev[k][3:])),
@@ -573,7 +670,7 @@ def _message_plan(
     add(
         tp.OBJECT_CONTACT_WRENCHES,
         lambda k: ContactWrenches(
-            Header(stamps[k], W), k, [wrench(w) for w in F_e_W[k]], grasp_frames
+            Header(stamps[k], W), k0 + k, [wrench(w) for w in F_e_W[k]], grasp_frames
         ),
     )
 
@@ -589,7 +686,7 @@ def _message_plan(
 
         def platform_command(k: int) -> object:
             return LegForces(
-                Header(stamps[k], bf), k, "command", command[k, legs_i], saturated[k, legs_i]
+                Header(stamps[k], bf), k0 + k, "command", command[k, legs_i], saturated[k, legs_i]
             )
 
         def joint_state(k: int) -> object:
@@ -600,7 +697,7 @@ def _message_plan(
         def contribution(k: int) -> object:
             return Contribution(
                 Header(stamps[k], gf),
-                k,
+                k0 + k,
                 i + 1,
                 inertia[k, i],
                 bias[k, i],
@@ -627,35 +724,36 @@ def _message_plan(
     add(
         tp.POSITION_STATE,
         lambda k: ControllerState(
-            Header(stamps[k], W), k, pos_names, pos_ref[k], pos_fb[k], pos_err[k], v_cmd[k]
+            Header(stamps[k], W), k0 + k, pos_names, pos_ref[k], pos_fb[k], pos_err[k], v_cmd[k]
         ),
     )
     add(
         tp.MOTION_FORCES,
-        lambda k: LegForces(Header(stamps[k], W), k, "motion", motion[k], no_bools),
+        lambda k: LegForces(Header(stamps[k], W), k0 + k, "motion", motion[k], no_bools),
     )
     add(
         tp.INTERNAL_STATE,
         lambda k: ControllerState(
-            Header(stamps[k], W), k, int_names, int_ref[k], int_meas[k], int_err[k], int_out[k]
+            Header(stamps[k], W), k0 + k, int_names, int_ref[k], int_meas[k], int_err[k], int_out[k]
         ),
     )
     add(
         tp.INTERNAL_FORCES,
-        lambda k: LegForces(Header(stamps[k], W), k, "internal", internal[k], no_bools),
+        lambda k: LegForces(Header(stamps[k], W), k0 + k, "internal", internal[k], no_bools),
     )
     add(
         tp.COMMAND_FORCES,
-        lambda k: LegForces(Header(stamps[k], W), k, "command", command[k], saturated[k]),
+        lambda k: LegForces(Header(stamps[k], W), k0 + k, "command", command[k], saturated[k]),
     )
 
     first: dict[int, list[tuple[str, str, Builder]]] = {}
     last: dict[int, list[tuple[str, str, Builder]]] = {}
     info_text = run_info_json(info)
-    first[0] = [(RUN_INFO, RUN_INFO_TYPE, lambda k: String(info_text))]
+    if k0 == 0:
+        first[0] = [(RUN_INFO, RUN_INFO_TYPE, lambda k: String(info_text))]
 
     def status(state: int, message: str) -> Builder:
-        return lambda k: RunStatus(Header(stamps[k], W), k, state, STATUS_NODE, message)
+        return lambda k: RunStatus(Header(stamps[k], W), k0 + k, state, STATUS_NODE, message, "")
 
     def diagnostics(k_from: int) -> Builder:
         def build(k: int) -> object:
@@ -668,28 +766,34 @@ def _message_plan(
                     [KeyValue(key, value) for key, value in values.items()],
                 )
                 for pn, (level, message, values) in zip(
-                    platforms, _workspace_status(series, k_from, k), strict=True
+                    platforms, _workspace_status(full, k_from, k0 + k), strict=True
                 )
             ]
             return DiagArray(Header(stamps[k], W), statuses)
 
         return build
 
-    diag_steps = sorted({*range(0, K, DIAGNOSTICS_PERIOD_STEPS), K - 1})
+    # Every DIAGNOSTICS_PERIOD_STEPS steps and at the run's last one, each over the steps since
+    # the one before (absolute steps of the whole run).
+    n_all = full.n_steps
+    diag_steps = sorted({*range(0, n_all, DIAGNOSTICS_PERIOD_STEPS), n_all - 1})
     for k_prev, k in zip([-1, *diag_steps[:-1]], diag_steps, strict=True):
-        last.setdefault(k, []).append(
-            (tp.DIAGNOSTICS, topics[tp.DIAGNOSTICS], diagnostics(k_prev + 1))
+        if k0 <= k < k1:
+            last.setdefault(k - k0, []).append(
+                (tp.DIAGNOSTICS, topics[tp.DIAGNOSTICS], diagnostics(k_prev + 1))
+            )
+    if k0 == 0:
+        last.setdefault(0, []).append(
+            (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
         )
-    last.setdefault(0, []).append(
-        (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
-    )
-    last.setdefault(K - 1, []).append(
-        (
-            tp.RUN_STATUS,
-            topics[tp.RUN_STATUS],
-            status(getattr(RunStatus, final_state), final_message),
+    if last_chunk:
+        last.setdefault(K - 1, []).append(
+            (
+                tp.RUN_STATUS,
+                topics[tp.RUN_STATUS],
+                status(getattr(RunStatus, final_state), final_message),
+            )
         )
-    )
     return _Plan(every=every, first=first, last=last)
 
 

@@ -86,6 +86,12 @@ EXIT_INTERRUPTED = 130
 POLL_S = 0.05
 #: Deadline for the peers to acknowledge everything published, before a node exits (s).
 FLUSH_TIMEOUT_S = 5.0
+#: Environment variable holding the run id the launcher gives its nodes.
+RUN_ID_ENV = "COOP_RUN_ID"
+#: A node stopped by a peer while it has waited this fraction of its step deadline was stalled.
+STALLED_FRACTION = 0.5
+#: How often a running node looks at the graph for publishers of another run (s).
+FOREIGN_CHECK_S = 1.0
 #: History of the per-step topics: in lockstep a writer is at most a step or two ahead of the
 #: loop's readers; the depth leaves a slow recorder or observer about a second of slack.
 STEP_QOS_DEPTH = 1000
@@ -232,6 +238,8 @@ class LockstepNode(Node):
         self.label = default_name  # name in RunStatus and messages (the platform's name)
         self.graph = wiring(self.platforms)
         self.record = bool(self.p["record"])
+        #: The launcher's run id (``COOP_RUN_ID``); '' accepts any (a run split over hosts).
+        self.run_id = os.environ.get(RUN_ID_ENV, "")
         self.outcome: str | None = None
         self.exit_code = EXIT_FINISHED
         self.ready = False
@@ -241,6 +249,7 @@ class LockstepNode(Node):
         self._pubs: dict[str, Publisher] = {}
         self._inputs: dict[str, Any] = {}
         self._t_start = time.monotonic()
+        self._foreign_checked = self._t_start
         self._waiting_since = self._t_start
         self._t_in = 0
         self._timing: list[tuple[int, int, int]] | None = [] if self.p["timing_log"] else None
@@ -319,11 +328,31 @@ class LockstepNode(Node):
                 out.append(f"{topic} has {n} of {need} publishers")
         return out
 
+    def foreign(self) -> str:
+        """'' or why the graph holds another run: an input with more publishers than the run
+        has (a second ``object_world`` on ``/object/state``, ...)."""
+        for topic, sub in self._inputs.items():
+            n, need = sub.get_publisher_count(), expected_publishers(self.graph, topic)
+            if n > need:
+                names = [i.node_name for i in self.get_publishers_info_by_topic(topic)]
+                twice = sorted({x for x in names if names.count(x) > 1}) or sorted(set(names))
+                domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                return (
+                    f"another run is using ROS_DOMAIN_ID {domain} (node {', '.join(twice)}): "
+                    f"{topic} has {n} publishers, this run has {need}"
+                )
+        return ""
+
     def poll(self) -> None:
         """Discovery and deadlines, checked between executor events (wall clock)."""
         if self.outcome is not None:
             return
         now = time.monotonic()
+        if now - self._foreign_checked > FOREIGN_CHECK_S or not self.started:
+            self._foreign_checked = now
+            if why := self.foreign():
+                self.fault(why)
+                return
         if not self.started:
             missing = self.unmatched() if not self.ready else []
             if not self.ready and not missing:
@@ -346,8 +375,19 @@ class LockstepNode(Node):
         if now - self._waiting_since > limit:
             self.fault(
                 f"no {', '.join(self.gate.missing())} within {limit:g} s "
-                f"(last completed step: {self.gate.k - 1})"
+                f"(last completed step: {self.gate.k - 1}); {self.waiting_for()}"
             )
+
+    def waiting_for(self) -> str:
+        """``waited for /topic from node, ...`` for every input step k still lacks: what this
+        node waits for and from whom (the launcher follows these to the node that stopped)."""
+        if self.gate is None:
+            return ""
+        whom = []
+        for topic in dict.fromkeys(m.split(" step ")[0] for m in self.gate.missing()):
+            pubs = sorted(n for n, w in self.graph.items() if topic in w.publishes)
+            whom.append(f"waited for {topic} from {', '.join(pubs) or '?'}")
+        return "; ".join(whom)
 
     def _step_limit(self) -> float:
         first = self.gate is not None and self.gate.k == 0
@@ -362,15 +402,28 @@ class LockstepNode(Node):
         return min(POLL_S, max(0.0, left) + 1e-3)
 
     # ------------------------------------------------------------------------- status
+    def stepped(self) -> bool:
+        """True once this node completed at least one step."""
+        return self.gate is not None and self.gate.k > 0
+
     def last_step(self) -> int:
         return max(0, (self.gate.k - 1) if self.gate is not None else 0)
 
     def status(self, state: int, message: str = "") -> None:
         k = self.last_step()
-        self._status_pub.publish(cv.run_status(k, self.dt, state, self.label, message))
+        self._status_pub.publish(cv.run_status(k, self.dt, state, self.label, message, self.run_id))
 
     def _on_status(self, msg: RunStatus) -> None:
-        if msg.node == self.label or self.outcome is not None:
+        if self.outcome is not None:
+            return
+        if msg.run_id and self.run_id and msg.run_id != self.run_id:
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            self.fault(
+                f"another run is using ROS_DOMAIN_ID {domain} (node {msg.node}, run "
+                f"{msg.run_id}; this is run {self.run_id})"
+            )
+            return
+        if msg.node == self.label:
             return
         if msg.state == RunStatus.RUNNING:
             self.peers_ready.add(msg.node)
@@ -378,6 +431,12 @@ class LockstepNode(Node):
             self.stop(f"stopped: {msg.node} reported FAULT: {msg.message}")
         elif msg.state == RunStatus.STOPPED and msg.node != OBJECT_WORLD:
             self.stop(f"stopped: {msg.node} reported STOPPED: {msg.message}")
+        elif msg.node == OBJECT_WORLD and msg.state == RunStatus.FINISHED and not self.stepped():
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            self.fault(
+                f"{msg.node} reported FINISHED before this node ran a single step: it is another "
+                f"run's (ROS_DOMAIN_ID {domain} is shared) or this node never got its inputs"
+            )
         elif msg.node == OBJECT_WORLD and msg.state in (RunStatus.FINISHED, RunStatus.STOPPED):
             self.finish()
 
@@ -391,6 +450,10 @@ class LockstepNode(Node):
     def stop(self, message: str) -> None:
         if self.outcome is not None:
             return
+        waited = time.monotonic() - self._waiting_since
+        if self.started and waited > STALLED_FRACTION * self._step_limit():
+            # Stopped while stalled itself: say on whom, so that the chain can be followed.
+            message = f"{message}; after {waited:.1f} s without its inputs: {self.waiting_for()}"
         print(f"coop {self.label}: {message}", file=sys.stderr, flush=True)
         self.outcome, self.exit_code = "STOPPED", EXIT_STOPPED
         self.status(RunStatus.STOPPED, message)
@@ -424,7 +487,11 @@ class LockstepNode(Node):
         self.status(RunStatus.STOPPED, message)
 
     def finish(self) -> None:
+        """FINISHED; a node that ran no step reports FAULT instead (nothing was done)."""
         if self.outcome is not None:
+            return
+        if not self.stepped():
+            self.fault("the run ended before this node ran a single step")
             return
         self.outcome, self.exit_code = "FINISHED", EXIT_FINISHED
         self.status(RunStatus.FINISHED, "")
