@@ -59,6 +59,10 @@ def die_with_parent(parent: int) -> Callable[[], None]:
     return set_pdeathsig
 
 
+#: Nodes of our own observers (live tools, other domain look-ups): they publish nothing a run
+#: reads, so they do not make a domain busy (a user may start `scripts/coop echo` first).
+OBSERVER_PREFIXES = ("coop_live_", "coop_domain_look_")
+
 #: How long the launcher looks at the graph of its domain before the run starts (s).
 DOMAIN_LOOK_S = 1.5
 
@@ -80,7 +84,11 @@ def domain_nodes(domain_id: int, *, look_s: float = DOMAIN_LOOK_S) -> list[str]:
             own = node.get_name()
             seen: list[str] = []
             while time.monotonic() < deadline:
-                seen = [n for n, _ns in node.get_node_names_and_namespaces() if n != own]
+                seen = [
+                    n
+                    for n, _ns in node.get_node_names_and_namespaces()
+                    if n != own and not n.startswith(OBSERVER_PREFIXES)
+                ]
                 if seen:
                     break
                 time.sleep(0.05)

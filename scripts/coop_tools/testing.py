@@ -18,7 +18,9 @@ from coop_tools.workspace import ROOT
 __all__ = ["main"]
 
 PYTEST_NO_TESTS = 5
-STEP_TIMEOUT_S = 1800.0
+#: Deadline of each step (s). It catches hangs; the whole suite took about 30 min on the
+#: 2-core machine after the e2e tests of issues 10, 11 and 14 (over the 15-minute goal).
+STEP_TIMEOUT_S = 3600.0
 LINT_PATHS = ["src", "scripts", "scripts/coop", "tests"]
 MYPY_PATHS = [
     "src/coop_stewart_sim/coop_stewart_sim",
