@@ -12,11 +12,13 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from coop_tools import bag, outdir
+from coop_tools.isolation import domain_nodes
 from coop_tools.workspace import ROOT, coop_environment
 
 COOP = ROOT / "scripts" / "coop"
@@ -304,6 +306,11 @@ def test_a_domain_in_use_is_named_before_anything_starts(tmp_path: Path) -> None
         stderr=subprocess.DEVNULL,
     )
     try:
+        # the observer must be in the graph before the run looks (its start-up takes a while)
+        deadline = time.monotonic() + 60.0
+        while "observer" not in domain_nodes(int(env["ROS_DOMAIN_ID"]), look_s=2.0):
+            assert probe.poll() is None, "the observer process ended"
+            assert time.monotonic() < deadline, "the observer never joined the graph"
         r = _coop("run", "--duration", SIM_S, "--out", str(tmp_path / "x"), "--no-report")
         _one_line_error(
             r,
