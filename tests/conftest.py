@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 
 import pytest
-from coop_tools.workspace import DOMAIN_ID_MAX, free_domain_id
+from coop_tools.workspace import DOMAIN_CHOSEN, DOMAIN_ID_MAX, free_domain_id
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -15,6 +15,9 @@ def pytest_configure(config: pytest.Config) -> None:
     if not os.environ.get("COOP_TEST_DOMAIN_FIXED"):
         os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())  # one no participant here uses
         os.environ["COOP_TEST_DOMAIN_FIXED"] = "1"
+    # The tests' domain is theirs, not one scripts/coop chose: a launcher started by a test must
+    # refuse it when busy (and never move to another domain away from the test's tools).
+    os.environ.pop(DOMAIN_CHOSEN, None)
 
 
 @pytest.fixture(scope="session", autouse=True)
