@@ -13,7 +13,7 @@ import os
 import shutil
 import signal
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from coop_tools.workspace import DOMAIN_CHOSEN, free_domain_id
@@ -103,14 +103,15 @@ def domain_nodes(domain_id: int, *, look_s: float = DOMAIN_LOOK_S) -> list[str]:
 DOMAIN_RETRIES = 3
 
 
-def free_domain_env(env: dict[str, str]) -> dict[str, str]:
+def free_domain_env(env: dict[str, str], *, expected: Sequence[str] = ()) -> dict[str, str]:
     """``env`` with a domain no other run uses; DomainBusyError when the user gave the domain
-    and it is taken (a domain scripts/coop chose itself is chosen again)."""
+    and it is taken (a domain scripts/coop chose itself is chosen again). Nodes named in
+    ``expected`` (the observers a run waits for, ``--wait-for``) do not make it busy."""
     tried: list[int] = []
     while True:
         domain = int(env["ROS_DOMAIN_ID"])
         try:
-            check_domain_free(domain, env)
+            check_domain_free(domain, env, expected=expected)
             return env
         except DomainBusyError:
             tried.append(domain)
@@ -119,14 +120,16 @@ def free_domain_env(env: dict[str, str]) -> dict[str, str]:
         env = dict(env, ROS_DOMAIN_ID=str(free_domain_id(exclude=tried)))
 
 
-def check_domain_free(domain_id: int, env: Mapping[str, str]) -> None:
+def check_domain_free(
+    domain_id: int, env: Mapping[str, str], *, expected: Sequence[str] = ()
+) -> None:
     """Raise DomainBusyError naming a node already in the domain (another run, or a run whose
     launcher was killed); nothing has been started yet."""
     rng = env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = rng
     try:
-        nodes = domain_nodes(domain_id)
+        nodes = [n for n in domain_nodes(domain_id) if n not in expected]
     finally:
         if old is None:
             os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)

@@ -406,7 +406,7 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     )
     env = coop_environment()
     if opts.check_domain and opts.only is None:
-        env = free_domain_env(env)
+        env = free_domain_env(env, expected=opts.wait_for)
     claimed = outdir.claim(
         out,
         command="scripts/coop run",
