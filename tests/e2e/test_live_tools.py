@@ -15,6 +15,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -85,10 +86,16 @@ def test_live_tools_against_a_run(live_run: Callable[[], Path], tmp_path: Path) 
     fields = dict(re.findall(r"^\s*(\w+): (\S+)$", echo.stdout.split("---")[0], re.M))
     sec, nsec = int(fields["sec"]), int(fields["nanosec"])
     assert fields["frame_id"] == "'world'"
-    topics = _tool("topics")
-    assert topics.returncode == 0
-    for name in ("/scene", "/tf", "/tf_static", "/object/pose", "/clock"):
-        assert re.search(rf"^{re.escape(name)}\s", topics.stdout, re.M), topics.stdout
+    # every node may not be discovered yet when the first message arrived: look again, bounded
+    names = ("/scene", "/tf", "/tf_static", "/object/pose", "/clock")
+    deadline = time.monotonic() + TOOL_DEADLINE_S
+    while True:
+        topics = _tool("topics")
+        assert topics.returncode == 0
+        missing = [n for n in names if not re.search(rf"^{re.escape(n)}\s", topics.stdout, re.M)]
+        if not missing or time.monotonic() > deadline:
+            break
+    assert not missing, topics.stdout
     field = _tool("echo", "/object/pose", "--once", "--field", "pose.position.z")
     assert field.returncode == 0, field.stderr
     z_once = float(field.stdout.split("---")[0])
