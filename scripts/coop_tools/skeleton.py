@@ -33,6 +33,8 @@ __all__ = ["main", "make_node", "run_composed", "run_processes"]
 DISCOVERY_S = 30.0
 #: Wall-clock deadline (s) for the whole loop, per step (generous: a 2-core machine under load).
 PER_STEP_S = 0.05
+#: Wall-clock deadline (s) for the subscribers to acknowledge a node's last messages.
+ACK_S = 5.0
 DIAGNOSTICS_EVERY = 100
 CLOCK_NODE = "object_world"
 
@@ -72,7 +74,7 @@ def _drop(_data: bytes) -> None:
 def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) -> Any:
     """The rclpy node of role ``name`` (a lockstep node of the graph, or ``recorder``)."""
     from coop_stewart_sim.nodes import graph
-    from coop_stewart_sim.nodes.lockstep import step_qos
+    from coop_stewart_sim.nodes.lockstep import status_qos, step_qos
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
@@ -99,12 +101,28 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
                 )
                 for t in mine.publishes
             }
-            for t in mine.subscribes:
-                self.create_subscription(get_message(types[t]), t, self._handler(t), step_qos())
+            self.subs = {
+                t: self.create_subscription(get_message(types[t]), t, self._handler(t), step_qos())
+                for t in mine.subscribes
+            }
+            self.raw: dict[str, Any] = {}
             if name == graph.RECORDER:  # raw: what rosbag2 does before it writes
                 for t, ty in types.items():
                     cb = self._on_clock_raw if t == tp.CLOCK else _drop
-                    self.create_subscription(get_message(ty), t, cb, step_qos(), raw=True)
+                    self.raw[t] = self.create_subscription(
+                        get_message(ty), t, cb, step_qos(), raw=True
+                    )
+            # the start handshake of the real nodes: each node announces on /run_status once
+            # its own endpoints have matched every peer; the clock starts when all have
+            self.ready = False
+            self.peers_ready: set[str] = set()
+            self.status_pub = self.create_publisher(
+                get_message(types[tp.RUN_STATUS]), tp.RUN_STATUS, status_qos()
+            )
+            if name == CLOCK_NODE:
+                self.create_subscription(
+                    get_message(types[tp.RUN_STATUS]), tp.RUN_STATUS, self._on_status, status_qos()
+                )
 
         def _handler(self, topic: str) -> Callable[[Any], None]:
             return lambda msg: self._on(topic, msg)
@@ -113,15 +131,30 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
             self.steps_done += 1
             self.done = self.steps_done >= steps
 
-        def expected_matched(self) -> bool:
-            for t in types:
-                if t == tp.RUN_STATUS:
-                    continue
-                pubs = graph.expected_publishers(wiring, t)
-                subs = graph.expected_subscribers(wiring, t, record=record) if pubs else 0
-                if self.count_publishers(t) < pubs or self.count_subscribers(t) < subs:
+        def _on_status(self, msg: Any) -> None:
+            if msg.message == "ready":
+                self.peers_ready.add(msg.node)
+
+        def own_matched(self) -> bool:
+            """Every publisher and subscription of this node has matched all its peers."""
+            for t, (pub, _) in self.out.items():
+                if pub.get_subscription_count() < graph.expected_subscribers(
+                    wiring, t, record=record
+                ):
+                    return False
+            for t, sub in [*self.subs.items(), *self.raw.items()]:
+                if t != tp.RUN_STATUS and sub.get_publisher_count() < graph.expected_publishers(
+                    wiring, t
+                ):
                     return False
             return True
+
+        def poll_ready(self) -> None:
+            if not self.ready and self.own_matched():
+                self.ready = True
+                msg = get_message(types[tp.RUN_STATUS])()
+                msg.node, msg.message = name, "ready"
+                self.status_pub.publish(msg)
 
         def publish_step(self, k: int) -> None:
             stamp_ns = k * 1_000_000
@@ -160,28 +193,41 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
     return _Skeleton()
 
 
-def _spin(nodes: list[Any], steps: int) -> dict[str, Any]:
+def _spin(nodes: list[Any], platforms: Sequence[str], steps: int, record: bool) -> dict[str, Any]:
+    from coop_stewart_sim.nodes import graph
     from coop_stewart_sim.nodes.lockstep import make_executor
 
     ex = make_executor()
     for node in nodes:
         ex.add_node(node)
     clock = next((nd for nd in nodes if nd.get_name() == CLOCK_NODE), None)
+    others = set(graph.lockstep_nodes(platforms)) - {CLOCK_NODE}
+    if record:
+        others.add(graph.RECORDER)
     deadline = time.monotonic() + DISCOVERY_S
+    while not all(nd.ready for nd in nodes) or (
+        clock is not None and not others <= clock.peers_ready | {nd.get_name() for nd in nodes}
+    ):
+        for nd in nodes:
+            nd.poll_ready()
+        ex.spin_once(timeout_sec=0.02)
+        if time.monotonic() > deadline:
+            waiting = sorted(nd.get_name() for nd in nodes if not nd.ready)
+            if clock is not None:
+                waiting += sorted(others - clock.peers_ready - {nd.get_name() for nd in nodes})
+            raise TimeoutError(f"skeleton: not ready within {DISCOVERY_S:g} s: {waiting}")
     if clock is not None:
-        while not clock.expected_matched():
-            ex.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise TimeoutError("skeleton: the graph did not match within the deadline")
-        settle = time.monotonic() + 1.0  # let every reader match its writers too
-        while time.monotonic() < settle:
-            ex.spin_once(timeout_sec=0.05)
         clock.start()
     deadline = time.monotonic() + DISCOVERY_S + PER_STEP_S * steps
     while not all(nd.done for nd in nodes):
         ex.spin_once(timeout_sec=0.1)
         if time.monotonic() > deadline:
             break
+    from rclpy.duration import Duration
+
+    for nd in nodes:  # a process that exits before its last step is acknowledged loses it
+        for pub, _ in nd.out.values():
+            pub.wait_for_all_acked(Duration(seconds=ACK_S))  # type: ignore[no-untyped-call]
     out: dict[str, Any] = {"steps": {nd.get_name(): nd.steps_done for nd in nodes}}
     if clock is not None and clock.steps_done:
         wall = clock.t_last - clock.t_first
@@ -197,7 +243,7 @@ def _run_in_process(names: list[str], platforms: list[str], steps: int, record: 
     nodes: list[Any] = []
     try:
         nodes = [make_node(nm, platforms, steps, record=record) for nm in names]
-        result = _spin(nodes, steps)
+        result = _spin(nodes, platforms, steps, record)
         print(json.dumps(result), flush=True)
         return 0 if all(v >= steps for v in result["steps"].values()) else 1
     finally:
@@ -251,16 +297,16 @@ def run_processes(
     """One process per node, as the launcher starts them; the clock node reports."""
     _check_env(env)
     names = _names(platforms, record)
-    others = [
-        subprocess.Popen(
+    others = {
+        nm: subprocess.Popen(
             _cmd([nm], platforms, steps, record),
             env=env,
             stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
         )
         for nm in names
         if nm != CLOCK_NODE
-    ]
+    }
     timeout = DISCOVERY_S * 2 + PER_STEP_S * steps + 30
     try:
         clock = subprocess.run(
@@ -272,16 +318,19 @@ def run_processes(
             check=False,
         )
     finally:
-        for p in others:
+        for p in others.values():
             try:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(timeout=10)
     if clock.returncode != 0:
-        raise RuntimeError(f"skeleton (processes) failed: {clock.stderr[-1500:]}")
+        raise RuntimeError(
+            f"skeleton (processes) failed (exit {clock.returncode}): "
+            f"{clock.stdout[-500:]}{clock.stderr[-1500:]}"
+        )
     result = dict(json.loads(clock.stdout.strip().splitlines()[-1]))
-    result["exit_codes"] = {nm: p.returncode for nm, p in zip(names[1:], others, strict=True)}
+    result["exit_codes"] = {nm: p.returncode for nm, p in others.items()}
     return result
 
 
