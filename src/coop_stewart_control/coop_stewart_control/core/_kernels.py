@@ -383,3 +383,136 @@ def internal_step(
         rotate_grasp_wrenches(R, setpoint_O - gains * y_O, fd)
         out_W[:] = P @ fd
     return solve_blocks(H, out_W, F)
+
+
+# --------------------------------------------------------------------------------------------
+# desired path (PHYSICS.md section 4)
+# --------------------------------------------------------------------------------------------
+@kernel
+def path_sample(
+    offset: np.ndarray,
+    amp: np.ndarray,
+    omega: np.ndarray,
+    phase: np.ndarray,
+    amp_omega: np.ndarray,
+    amp_omega2: np.ndarray,
+    t: float,
+    out: np.ndarray,
+) -> None:
+    """The multisine path at ``t`` as ``[p, v, a, R row-major, w, w_dot]`` (DS_SIZE,).
+
+    Axis ``i`` (x, y, z, alpha, beta, gamma) is ``offset_i + sum_j amp_ij sin(omega_ij t +
+    phase_ij)`` with exact derivatives (``amp_omega = amp omega``, ``amp_omega2 = amp
+    omega^2``); ``R = Rz(alpha) Ry(beta) Rx(gamma)``,
+    ``w = T [gamma_dot, beta_dot, alpha_dot]``, ``w_dot = T [gamma_ddot, ...] + T_dot [...]``
+    with ``T = [[ca cb, -sa, 0], [sa cb, ca, 0], [-sb, 0, 1]]``.
+    """
+    q = np.empty(6)
+    qd = np.empty(6)
+    qdd = np.empty(6)
+    for i in range(6):
+        x = 0.0
+        dx = 0.0
+        ddx = 0.0
+        for j in range(amp.shape[1]):
+            a = omega[i, j] * t + phase[i, j]
+            s = math.sin(a)
+            x += amp[i, j] * s
+            dx += amp_omega[i, j] * math.cos(a)
+            ddx += amp_omega2[i, j] * s
+        q[i] = offset[i] + x
+        qd[i] = dx
+        qdd[i] = -ddx
+    for j in range(3):
+        out[j] = q[j]
+        out[3 + j] = qd[j]
+        out[6 + j] = qdd[j]
+    alpha, beta, gamma = q[3], q[4], q[5]
+    ad, bd, gd = qd[3], qd[4], qd[5]
+    add, bdd, gdd = qdd[3], qdd[4], qdd[5]
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    cb, sb = math.cos(beta), math.sin(beta)
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    out[9] = ca * cb
+    out[10] = ca * sb * sg - sa * cg
+    out[11] = ca * sb * cg + sa * sg
+    out[12] = sa * cb
+    out[13] = sa * sb * sg + ca * cg
+    out[14] = sa * sb * cg - ca * sg
+    out[15] = -sb
+    out[16] = cb * sg
+    out[17] = cb * cg
+    out[18] = ca * cb * gd - sa * bd
+    out[19] = sa * cb * gd + ca * bd
+    out[20] = -sb * gd + ad
+    out[21] = ca * cb * gdd - sa * bdd + (-sa * cb * ad - ca * sb * bd) * gd - ca * ad * bd
+    out[22] = sa * cb * gdd + ca * bdd + (ca * cb * ad - sa * sb * bd) * gd - sa * ad * bd
+    out[23] = -sb * gdd + add - cb * bd * gd
+
+
+# --------------------------------------------------------------------------------------------
+# the position controller's adaptation from the previous step (paper (22), PHYSICS.md 3)
+# --------------------------------------------------------------------------------------------
+@kernel
+def object_wrench_measured(gr: np.ndarray, R: np.ndarray, F_e: np.ndarray, out: np.ndarray) -> None:
+    """``F* = G F_e`` (6,): the object wrench of the measured contact wrenches (6N,) with the
+    grasp map at orientation ``R`` (about the CoM, world)."""
+    n = gr.shape[0]
+    r = np.empty((n, 3))
+    pk.grasp_points(gr, R, r)
+    G = np.empty((6, 6 * n))
+    pk.grasp_map(r, G)
+    for j in range(6):
+        acc = 0.0
+        for c in range(6 * n):
+            acc += G[j, c] * F_e[c]
+        out[j] = acc
+
+
+@kernel
+def adapt_gradient(
+    gr: np.ndarray,
+    x_prev: np.ndarray,
+    xdd_prev: np.ndarray,
+    F_e_prev: np.ndarray,
+    g: np.ndarray,
+    theta: np.ndarray,
+    gains: np.ndarray,
+    dt: float,
+    dead_zone: float,
+    mass_min: float,
+    mass_max: float,
+    eps: float,
+    theta_out: np.ndarray,
+    E: np.ndarray,
+) -> int:
+    """The gradient law's step from step k-1 (state ``x_prev``, measured acceleration and
+    contact wrenches): ``F* = G F_e``, ``Y`` at the measured acceleration, then
+    :func:`gradient_update` (its return code)."""
+    R = x_prev[3:12].reshape(3, 3)
+    F_star = np.empty(6)
+    object_wrench_measured(gr, R, F_e_prev, F_star)
+    Y = np.empty((6, 7))
+    regressor(R, x_prev[15:18], xdd_prev, g, Y)
+    return gradient_update(
+        Y, F_star, theta, gains, dt, dead_zone, mass_min, mass_max, eps, theta_out, E
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# coordinator: sum and actuator limits
+# --------------------------------------------------------------------------------------------
+@kernel
+def coordinate(
+    F_motion: np.ndarray, F_internal: np.ndarray, limits: np.ndarray, F: np.ndarray, sat: np.ndarray
+) -> None:
+    """``F = clip(F_motion + F_internal, -limits, limits)`` (6N,), ``sat`` where it clipped;
+    no limits if ``limits`` is empty."""
+    for j in range(F.shape[0]):
+        f = F_motion[j] + F_internal[j]
+        if limits.shape[0] and abs(f) > limits[j]:
+            sat[j] = True
+            f = limits[j] if f > 0.0 else -limits[j]
+        else:
+            sat[j] = False
+        F[j] = f

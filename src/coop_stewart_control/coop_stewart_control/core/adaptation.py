@@ -522,22 +522,29 @@ def finish_gradient_update(
         theta_new,
         E,
     )
+    return gradient_result(state, cfg, code, theta_new), E
+
+
+def gradient_result(
+    state: AdaptationState, cfg: AdaptationConfig, code: int, theta_new: NDArray[np.float64]
+) -> AdaptationState:
+    """The state after the compiled ``gradient_update`` returned ``code`` and ``theta_new``:
+    unchanged (0), updated (1), updated with the exact projection of the inertia (2)."""
     if code == 0:
-        return state, E
+        return state
     if code == 2:
         theta_new = project_theta(theta_new, cfg)
     theta_new.flags.writeable = False
     cov = state.cov
     if not isinstance(cov, np.ndarray) or cov.flags.writeable:
         cov = _readonly(np.asarray(cov, dtype=np.float64))
-    new_state = AdaptationState(
+    return AdaptationState(
         theta_hat=theta_new,
         theta_raw=theta_new,
         cov=cov,
         filter=state.filter,
         updates=state.updates + 1,
     )
-    return new_state, E
 
 
 def _update(

@@ -36,8 +36,13 @@ from coop_stewart_sim.model.plant import GraspedPlatform
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as ck
-from .adaptation import AdaptationConfig, AdaptationState, adaptation_step, adaptation_step_filtered
-from .adaptation import finish_gradient_update as _finish_gradient
+from .adaptation import (
+    AdaptationConfig,
+    AdaptationState,
+    adaptation_step,
+    adaptation_step_filtered,
+    gradient_result,
+)
 from .errors import ConfigError, ControlError, as_finite_array, as_finite_scalar
 from .internal_force import InternalForceConfig, InternalForceState
 from .limits import saturate_leg_forces
@@ -189,26 +194,43 @@ class PositionController(_PlatformModels):
         """
         m = self._models
         F_e = _finite_vector("F_e_prev", F_e_prev, 6 * m.n)
-        r = np.empty((m.n, 3))
-        pk.grasp_points(m.gr, pk.arg(prev.R_WO), r)
-        G = np.empty((6, 6 * m.n))
-        pk.grasp_map(r, G)
-        F_star = G @ F_e
         cfg = self.cfg
         if cfg.regressor == "filtered":
+            F_star = np.empty(6)
+            ck.object_wrench_measured(m.gr, pk.arg(prev.R_WO), F_e, F_star)
             Y1 = regressor_momentum(prev.R_WO, prev.w_W, prev.v_W)
             Yg = regressor_gravity(self.gravity_W)
             self.adapt, E = adaptation_step_filtered(self.adapt, cfg, Y1, Yg, F_star, dt)
             return E
         a = _finite_vector("xdd_prev", xdd_prev, 6)
         dt = as_finite_scalar("dt", dt, minimum=0.0, strict_minimum=True)
+        if self.fast_gradient:
+            theta = np.array(self.adapt.theta_hat, dtype=np.float64)
+            theta_new, E = np.empty(7), np.empty(6)
+            code = ck.adapt_gradient(
+                m.gr, pk.arg(prev.x), a, F_e, self.gravity_W, theta, cfg.gain_array, dt,
+                cfg.dead_zone, cfg.mass_min, cfg.mass_max, cfg.eps, theta_new, E,
+            )  # fmt: skip
+            self.adapt = gradient_result(self.adapt, cfg, code, theta_new)
+            return E
+        F_star = np.empty(6)
+        ck.object_wrench_measured(m.gr, pk.arg(prev.R_WO), F_e, F_star)
         Y = np.empty((6, 7))
         ck.regressor(pk.arg(prev.R_WO), pk.arg(prev.w_W), a, self.gravity_W, Y)
-        if cfg.law == "gradient" and self.adapt.theta_raw is self.adapt.theta_hat:
-            self.adapt, E = _finish_gradient(self.adapt, cfg, Y, F_star, dt)
-            return E
         self.adapt, E = adaptation_step(self.adapt, cfg, Y, F_star, dt)
         return E
+
+    @property
+    def fast_gradient(self) -> bool:
+        """True if the next update is the compiled gradient law alone (:func:`._kernels.
+        adapt_gradient`): gradient law, regressor at the measured acceleration, and an
+        estimate that is its own unprojected value."""
+        cfg = self.cfg
+        return (
+            cfg.law == "gradient"
+            and cfg.regressor != "filtered"
+            and self.adapt.theta_raw is self.adapt.theta_hat
+        )
 
     def step(
         self,
@@ -338,6 +360,9 @@ class InternalForceController(_PlatformModels):
         return InternalOutput(F_internal=F, reference_W=ref, measured_W=meas, output_W=out, P=P)
 
 
+_NO_LIMITS = np.zeros(0)
+
+
 @dataclass(frozen=True, eq=False)
 class CoordinatorOutput:
     F_command: FloatArray  # (6N,) applied leg forces after limits, N
@@ -356,29 +381,48 @@ class Coordinator:
         if self.limits is not None:
             self.limits.flags.writeable = False  # replace it to change it (checked once each)
         self._checked_limits: FloatArray | None = None
-        self._neg_limits = np.zeros(0)
+        self._kernel_limits = _NO_LIMITS
 
     def _valid_limits(self, lim: FloatArray) -> bool:
         """True if ``lim`` (the current ``self.limits``) is a finite (6N,) > 0 (cached)."""
         if lim is self._checked_limits:
             return True
         if lim.shape == (6 * self.n,) and bool(np.all(np.isfinite(lim)) and np.all(lim > 0.0)):
-            self._checked_limits, self._neg_limits = lim, -lim
+            self._checked_limits, self._kernel_limits = lim, pk.arg(lim)
             return True
         return False
 
-    def step(self, F_motion: ArrayLike, F_internal: ArrayLike) -> CoordinatorOutput:
-        F = np.asarray(F_motion, dtype=np.float64) + np.asarray(F_internal, dtype=np.float64)
-        if F.shape != (6 * self.n,):
-            raise ConfigError(f"leg forces: shape {F.shape}, required ({6 * self.n},)")
+    @property
+    def kernel_limits(self) -> FloatArray:
+        """The limits as :func:`._kernels.coordinate` takes them ((6N,), empty for none);
+        ControlError unless they are finite and > 0."""
         lim = self.limits
         if lim is None:
-            sat = np.zeros(F.shape, dtype=np.bool_)
-        elif self._valid_limits(lim) and math.isfinite(float(F.dot(F))):
-            sat = np.abs(F) > lim
-            F = np.minimum(np.maximum(F, self._neg_limits), lim)
-        else:  # invalid limits or non-finite forces: the checked path raises
-            F, sat = saturate_leg_forces(F, lim)
+            return _NO_LIMITS
+        if not self._valid_limits(lim):
+            saturate_leg_forces(np.zeros(lim.shape), lim)  # raises naming the entry
+            raise ConfigError(f"limits_N: shape {lim.shape}, required ({6 * self.n},)")
+        return self._kernel_limits
+
+    def step(self, F_motion: ArrayLike, F_internal: ArrayLike) -> CoordinatorOutput:
+        """Leg force command ``clip(F_motion + F_internal)`` (6N,) and what was clipped.
+
+        Raises:
+            ConfigError: on wrongly shaped forces; ControlError: on non-finite forces when
+                there are limits, or invalid limits.
+        """
+        F_m = pk.arg(F_motion)
+        F_i = pk.arg(F_internal)
+        if F_m.shape != (6 * self.n,) or F_i.shape != F_m.shape:
+            raise ConfigError(
+                f"leg forces: shapes {F_m.shape}, {F_i.shape}, required ({6 * self.n},)"
+            )
+        lim = self.kernel_limits
+        if lim.shape[0] and not math.isfinite(float(F_m.dot(F_m) + F_i.dot(F_i))):
+            saturate_leg_forces(F_m + F_i, self.limits)  # raises naming the entry
+        F = np.empty(6 * self.n)
+        sat = np.empty(6 * self.n, dtype=np.bool_)
+        ck.coordinate(F_m, F_i, lim, F, sat)
         return CoordinatorOutput(
             F_command=F, saturated=sat, per_platform=[F[6 * i : 6 * i + 6] for i in range(self.n)]
         )

@@ -23,6 +23,7 @@ from coop_stewart_sim.model.so3 import (
 )
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as ck
 from .errors import ConfigError, as_finite_array
 
 __all__ = ["AXIS_NAMES", "MultisineAxis", "MultisinePath", "PathSample"]
@@ -194,11 +195,6 @@ class MultisinePath:
     beta: MultisineAxis = field(default_factory=MultisineAxis)
     gamma: MultisineAxis = field(default_factory=MultisineAxis)
     _arrays: _AxisArrays = field(init=False, repr=False, compare=False)
-    # per axis (offset, [(amplitude, omega, phase, amplitude omega, amplitude omega^2), ...]),
-    # for the scalar evaluation of short paths (None: evaluate with arrays)
-    _terms: tuple[tuple[float, tuple[tuple[float, ...], ...]], ...] | None = field(
-        init=False, repr=False, compare=False
-    )
 
     def __post_init__(self) -> None:
         axes = [getattr(self, name) for name in AXIS_NAMES]
@@ -219,22 +215,6 @@ class MultisinePath:
         offset = np.array([a.offset for a in axes], dtype=np.float64)
         arrays = _AxisArrays(offset, amp, om, ph, amp * om, amp * om**2)
         object.__setattr__(self, "_arrays", arrays)
-        terms = None
-        if sum(len(a.amplitude) for a in axes) <= _SCALAR_TERMS_MAX:
-            terms = tuple(
-                (
-                    float(offset[i]),
-                    tuple(
-                        tuple(
-                            float(x[i, j])
-                            for x in (amp, om, ph, arrays.amp_omega, arrays.amp_omega2)
-                        )
-                        for j in range(len(axis.amplitude))
-                    ),
-                )
-                for i, axis in enumerate(axes)
-            )
-        object.__setattr__(self, "_terms", terms)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, key: str = "trajectory") -> MultisinePath:
@@ -276,41 +256,29 @@ class MultisinePath:
         if isinstance(t, (str, bytes, bool)) or not isinstance(t, numbers.Real):
             raise ConfigError(f"t: {t!r} must be a real number of seconds")
         t = float(t)
-        if self._terms is None or not math.isfinite(t):
-            q, qd, qdd = self.coordinates(t)
-            ql, qdl, qddl = q.tolist(), qd.tolist(), qdd.tolist()
-        else:
-            ql, qdl, qddl = _scalar_coordinates(self._terms, t)
-        if not math.isfinite(sum(ql) + sum(qdl) + sum(qddl)):
+        buf = np.empty(ck.DS_SIZE)
+        self.sample_into(t, buf)
+        if not math.isfinite(float(buf.sum())):
             # a non-finite t (or an overflow): PathSample's own checks name the entry
             return _sample_checked(*self.coordinates(t))
-        return _sample_trusted(ql, qdl, qddl)
+        buf.flags.writeable = False
+        return PathSample._trusted(
+            p=buf[0:3], v=buf[3:6], a=buf[6:9], R=buf[9:18].reshape(3, 3), w=buf[18:21],
+            w_dot=buf[21:24],
+        )  # fmt: skip
 
+    def sample_into(self, t: float, out: NDArray[np.float64]) -> None:
+        """The sample at ``t`` (a float) as the kernels take it, ``[p, v, a, R row-major, w,
+        w_dot]`` (24,), written into ``out`` (unchecked: NaN for a non-finite ``t``)."""
+        a = self._arrays
+        ck.path_sample(a.offset, a.amplitude, a.omega, a.phase, a.amp_omega, a.amp_omega2, t, out)
 
-#: Paths with at most this many sine terms in all are sampled with scalar arithmetic.
-_SCALAR_TERMS_MAX = 24
-
-
-def _scalar_coordinates(
-    terms: tuple[tuple[float, tuple[tuple[float, ...], ...]], ...], t: float
-) -> tuple[list[float], list[float], list[float]]:
-    """:meth:`MultisinePath.coordinates` in scalars (same formulas and order of the sums)."""
-    q: list[float] = []
-    qd: list[float] = []
-    qdd: list[float] = []
-    sin, cos = math.sin, math.cos
-    for offset, axis_terms in terms:
-        x = dx = ddx = 0.0
-        for amp, om, ph, amp_om, amp_om2 in axis_terms:
-            arg = om * t + ph
-            s = sin(arg)
-            x += amp * s
-            dx += amp_om * cos(arg)
-            ddx += amp_om2 * s
-        q.append(offset + x)
-        qd.append(dx)
-        qdd.append(-ddx)
-    return q, qd, qdd
+    @property
+    def kernel_arrays(self) -> tuple[NDArray[np.float64], ...]:
+        """``(offset, amplitude, omega, phase, amp_omega, amp_omega2)``: the path as
+        :func:`._kernels.path_sample` takes it."""
+        a = self._arrays
+        return a.offset, a.amplitude, a.omega, a.phase, a.amp_omega, a.amp_omega2
 
 
 def _row_sum(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -335,44 +303,3 @@ def _sample_checked(
         w=T @ rate,
         w_dot=T @ rate_dot + T_dot @ rate,
     )
-
-
-def _sample_trusted(q: list[float], qd: list[float], qdd: list[float]) -> PathSample:
-    """The sample from finite coordinates, written out in scalars (same formulas as
-    ``rot_zyx``, ``euler_rate_matrix_zyx`` and ``euler_rate_matrix_zyx_dot``)."""
-    alpha, beta, gamma = q[3], q[4], q[5]
-    ad, bd, gd = qd[3], qd[4], qd[5]
-    add, bdd, gdd = qdd[3], qdd[4], qdd[5]
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    cb, sb = math.cos(beta), math.sin(beta)
-    cg, sg = math.cos(gamma), math.sin(gamma)
-    # one read-only buffer [p, v, a, R (row-major), w, w_dot]; the sample holds views of it
-    buf = np.array(
-        [
-            *q[:3],
-            *qd[:3],
-            *qdd[:3],
-            ca * cb,
-            ca * sb * sg - sa * cg,
-            ca * sb * cg + sa * sg,
-            sa * cb,
-            sa * sb * sg + ca * cg,
-            sa * sb * cg - ca * sg,
-            -sb,
-            cb * sg,
-            cb * cg,
-            # w = T [gd, bd, ad], T = [[ca cb, -sa, 0], [sa cb, ca, 0], [-sb, 0, 1]]
-            ca * cb * gd - sa * bd,
-            sa * cb * gd + ca * bd,
-            -sb * gd + ad,
-            # w_dot = T [gdd, bdd, add] + T_dot [gd, bd, ad]
-            ca * cb * gdd - sa * bdd + (-sa * cb * ad - ca * sb * bd) * gd - ca * ad * bd,
-            sa * cb * gdd + ca * bdd + (ca * cb * ad - sa * sb * bd) * gd - sa * ad * bd,
-            -sb * gdd + add - cb * bd * gd,
-        ]
-    )
-    buf.flags.writeable = False
-    return PathSample._trusted(
-        p=buf[0:3], v=buf[3:6], a=buf[6:9], R=buf[9:18].reshape(3, 3), w=buf[18:21],
-        w_dot=buf[21:24],
-    )  # fmt: skip
