@@ -40,18 +40,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from coop_stewart_control.core import _loop as lp
 from coop_stewart_control.core.controllers import (
+    Coordinator,
     CoordinatorOutput,
     InternalForceController,
     InternalOutput,
     PositionController,
     PositionOutput,
+    _packed,
 )
+from coop_stewart_control.core.internal_force import InternalForceState
+from coop_stewart_sim.model import _kernels as pk
 from coop_stewart_sim.model import faults as fl
 from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import (
-    ObjectStepResult,
     ObjectWorld,
     Plant,
     PlantOutput,
@@ -176,8 +180,9 @@ def simulate(
     ifc = build.internal_force_controller(scn)
     coord = build.coordinator(scn)
     R_OG = [gp.R_OG for gp in build.grasped_platforms(scn)]
-    channel = fl.WrenchChannel(schedule.drops, schedule.delays, dt=dt)
     sensors = schedule.sensors
+    held, dropped = _delivery_plan(schedule, dt, K)
+    meas = np.zeros((K, 6 * n))  # the F/T sensors' reading sent after each step
     log = mon.EventLog()
     applied: list[AppliedFault] = []
     series = RunSeries.allocate(
@@ -185,22 +190,44 @@ def simulate(
     )
     R_hist = np.zeros((K if record else 1, 3, 3))
     Rd_hist = np.zeros_like(R_hist)
+    rec = tuple(
+        R_hist if f == "R" else Rd_hist if f == "Rd" else getattr(series, f) for f in RECORDED
+    )
     payload_changes = any(isinstance(f, fl.PayloadChange) for f in schedule.faults)
     theta_true = np.tile(theta_from_object(world.obj), (K if record and payload_changes else 0, 1))
+    fast = _FastLoop(scn, monitor_cfg, plants, names, K, R_OG, sensors, held, meas)
+    starts = sorted({fl.first_step(f.at_s, dt) for f in schedule.faults})
     prev_state: ObjectState | None = None
     prev_xdd = np.zeros(6)
     state_msg, message = "FINISHED", ""
     stopped_by: mon.MonitorEvent | None = None
     done = 0
     t0 = time.perf_counter()
-    for k in range(K):
+    k = 0
+    python_next = False  # the compiled loop stopped before step k: it needs Python
+    while k < K:
+        if not python_next and prev_state is not None and k not in starts and pos.fast_gradient:
+            # the uneventful steps up to the next fault or the end, in compiled chunks
+            end = min([K, *(s for s in starts if s > k)])
+            k_stop = fast.run(k, end, world, plant, pos, ifc, coord, prev_state, prev_xdd,
+                              log, record, rec)  # fmt: skip
+            python_next = k_stop < end
+            if k_stop > k:
+                prev_state, prev_xdd = fast.prev_state, fast.prev_xdd
+                if record and payload_changes:
+                    theta_true[k:k_stop] = theta_from_object(world.obj)
+                k = done = k_stop
+                if progress is not None:
+                    progress(k - 1)
+                continue
+        # one step in Python: a fault starts, a monitor changes level, an error, step 0
+        python_next = False
         state = world.state
         t = k * dt
         try:
             for f in schedule.starting(k):
                 applied.append(_apply_fault(f, k, t, scn, world, plants, pos, ifc))
-            delivery = channel.receive(k) if k > 0 else fl.Delivery(None, -1, False)
-            F_recv = delivery.wrenches
+            F_recv = meas[held[k]].copy() if held[k] >= 0 else None
             previous = None
             if prev_state is not None and F_recv is not None:
                 previous = (prev_state, prev_xdd, F_recv)
@@ -232,15 +259,21 @@ def simulate(
             state_msg, message = "FAULT", f"step {k} (t = {t:.3f} s): {exc}"
             break
         if record:
-            _record(series, k, t, state, po, io, co, outs, res, R_hist, Rd_hist, n)
+            lp.record_step(
+                rec, k, t, pk.arg(state.x), _packed(po.desired), res.xdd, res.F_e,
+                pk.arg(po.wrench_cmd), pk.arg(po.theta_hat), pk.arg(po.v_cmd),
+                np.stack([o.leg_force for o in outs]), np.ascontiguousarray(co.saturated),
+                pk.arg(po.F_motion), pk.arg(io.F_internal), pk.arg(io.reference_W),
+                pk.arg(io.measured_W), pk.arg(io.output_W), plant.work, pk.arg(io.P),
+            )  # fmt: skip
             if payload_changes:
                 theta_true[k] = theta_from_object(world.obj)
         R_WG = [state.R_WO @ R for R in R_OG]
-        channel.send(k, fl.measure_wrenches(res.F_e, R_WG, sensors, k, dt))
+        meas[k] = fl.measure_wrenches(res.F_e, R_WG, sensors, k, dt)
         prev_state, prev_xdd = state, res.xdd
-        done = k + 1
+        k = done = k + 1
         if progress is not None:
-            progress(k)
+            progress(k - 1)
     wall = time.perf_counter() - t0
     if record:
         series = series.truncated(done)
@@ -256,7 +289,7 @@ def simulate(
         events=tuple(log.records),
         faults=tuple(applied),
         monitor_summary=tuple(log.summary()),
-        messages_dropped=channel.dropped,
+        messages_dropped=int(dropped[:done].sum()),
     )
     extra = dict(series.info.extra)
     extra["monitor_events"] = [r.as_dict() for r in log.records]
@@ -266,6 +299,174 @@ def simulate(
         extra["theta_true_series"] = theta_true[:done].tolist()
     series.info = dataclasses.replace(series.info, extra=extra)
     return series, outcome
+
+
+#: The series arrays :func:`coop_stewart_control.core._loop.record_step` writes, in its order
+#: (``R`` and ``Rd``: the orientations, turned into quaternions at the end).
+RECORDED = (
+    "t", "p_W", "v_W", "w_W", "R", "Rd", "acc_W", "p_d_W", "F_e", "wrench_cmd", "theta_hat",
+    "v_cmd", "leg_force", "saturated", "leg_motion", "leg_internal", "int_ref", "int_meas",
+    "int_out", "leg_length", "leg_velocity", "cond_H", "contrib_inertia", "contrib_bias",
+    "F_int",
+)  # fmt: skip
+#: Steps per compiled call (the progress bar moves between calls).
+CHUNK_STEPS = 2000
+
+
+def _delivery_plan(schedule: fl.FaultSchedule, dt: float, K: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per step k: the step whose F/T reading the controllers hold (-1: none yet), from the
+    :class:`~coop_stewart_sim.model.faults.WrenchChannel` of the run's drops and delays; and
+    per step j whether the reading sent after it was dropped."""
+    channel = fl.WrenchChannel(schedule.drops, schedule.delays, dt=dt)
+    held = np.full(K, -1, dtype=np.int64)
+    dropped = np.zeros(K, dtype=np.int64)
+    tag = np.zeros(1)
+    for k in range(K):
+        if k > 0:
+            held[k] = channel.receive(k).measured_step
+        before = channel.dropped
+        channel.send(k, tag)
+        dropped[k] = channel.dropped - before
+    return held, dropped
+
+
+class _FastLoop:
+    """The compiled loop's arrays for one run, and the state handed over to and from it."""
+
+    def __init__(
+        self,
+        scn: Scenario,
+        cfg: mon.MonitorConfig,
+        plants: list[PlatformPlant],
+        names: list[str],
+        K: int,
+        R_OG: list[np.ndarray],
+        sensors: tuple[fl.SensorFault, ...],
+        held: np.ndarray,
+        meas: np.ndarray,
+    ) -> None:
+        n = len(plants)
+        self.keys = [("non_finite", "")]
+        for name in names:
+            self.keys += [(m, name) for m in lp.PLATFORM_MONITORS]
+        self.keys.append(("tracking", ""))
+        iw, ie, tr = cfg.internal_wrench, cfg.internal_error, cfg.tracking
+        self.mc = np.array(
+            [
+                cfg.stroke.enabled, cfg.stroke.warn_margin_m,
+                cfg.joint_cones.enabled, cfg.joint_cones.warn_margin_rad,
+                cfg.cond_H.enabled, cfg.cond_H.warn_fraction,
+                cfg.actuator_force.enabled,
+                cfg.actuator_tracking.enabled, cfg.actuator_tracking.tolerance_N,
+                iw.enabled, iw.force_max_N, iw.moment_max_Nm, iw.warn_fraction,
+                ie.enabled, ie.force_max_N, ie.moment_max_Nm, ie.warn_fraction,
+                tr.enabled, tr.position_max_m, tr.orientation_max_rad, tr.warn_fraction,
+            ],
+            dtype=np.float64,
+        )  # fmt: skip
+        assert self.mc.shape == (lp.MC_SIZE,)
+        self.ml = np.array(
+            [
+                [m.base_cone_max_rad, m.top_cone_max_rad, m.cond_max, m.force_peak_N,
+                 m.force_continuous_N]
+                for m in (pl.gp.model for pl in plants)
+            ]
+        )  # fmt: skip
+        sens = np.zeros((K if sensors else 0, n, 6))
+        for k in range(sens.shape[0]):
+            err = fl.sensor_errors(sensors, n, k, scn.dt_s)
+            if err is not None:
+                sens[k] = err
+        self.io = (held, meas, np.array(R_OG, dtype=np.float64), sens)
+        self.dt = scn.dt_s
+        self.n = n
+        self.prev_state: ObjectState | None = None
+        self.prev_xdd = np.zeros(6)
+
+    def run(
+        self,
+        k0: int,
+        k1: int,
+        world: ObjectWorld,
+        plant: Plant,
+        pos: PositionController,
+        ifc: InternalForceController,
+        coord: Coordinator,
+        prev_state: ObjectState,
+        prev_xdd: np.ndarray,
+        log: mon.EventLog,
+        record: bool,
+        rec: tuple[np.ndarray, ...],
+    ) -> int:
+        """Steps ``k0 ..`` up to ``k1`` (exclusive) or the first one that needs Python; the
+        objects' state is brought up to date; returns the first step not done."""
+        n = self.n
+        cfg = pos.cfg
+        path = pos.path.kernel_arrays
+        ctl = (
+            pos._models.pp, pos._models.gr, pos.gravity_W, pos.lam, pos._law_code,
+            pos.length_scale_m, path, pk.arg(cfg.gain_array), cfg.dead_zone, cfg.mass_min,
+            cfg.mass_max, cfg.eps, ifc._models.pp, ifc._models.gr, ifc.length_scale_m,
+            pk.arg(ifc.cfg.setpoint_O), pk.arg(ifc.cfg.gains), coord.kernel_limits,
+        )  # fmt: skip
+        mode = np.zeros((n, 6), dtype=np.int64)
+        factor = np.ones((n, 6))
+        stuck = np.full((n, 6), np.nan)
+        for i, pl in enumerate(plant.platforms):
+            for j, f in pl.actuator_faults.items():
+                mode[i, j] = lp.ACT_WEAKENED if f.mode == "weakened" else lp.ACT_STUCK
+                factor[i, j] = f.factor
+                if j in pl._stuck_N:
+                    stuck[i, j] = pl._stuck_N[j]
+        pl_args = (plant.params, plant.grasp_params, world.object_params, world.gravity_W,
+                   mode, factor, stuck)  # fmt: skip
+        levels = np.array([int(log._levels.get(key, mon.Level.OK)) for key in self.keys])
+        counts = np.zeros((len(self.keys), 2), dtype=np.int64)
+        last = [pl._last_applied for pl in plant.platforms]
+        applied = np.array([np.zeros(6) if a is None else a for a in last], dtype=np.float64)
+        st = (
+            np.array(world.state.x), np.array(pos.adapt.theta_hat, dtype=np.float64),
+            np.array(ifc.state.y_O, dtype=np.float64), np.array(ifc.state.e_f_W, dtype=np.float64),
+            np.array(prev_state.x), np.array(prev_xdd, dtype=np.float64), applied,
+            np.zeros(1, dtype=np.int64),
+        )  # fmt: skip
+        k = k0
+        while k < k1:
+            end = min(k1, k + CHUNK_STEPS)
+            k_stop = int(
+                lp.run_steps(k, end, self.dt, ctl, pl_args, self.io,
+                             (self.mc, self.ml, levels, counts), st, record, rec)
+            )  # fmt: skip
+            k = k_stop
+            if k_stop < end:
+                break
+        if k == k0:
+            return k0
+        x, theta, y_O, e_W, x_prev, xdd_prev, applied, updates = st
+        world.state = ObjectState.trusted(x)
+        world.step_index += k - k0
+        if updates[0]:
+            theta.flags.writeable = False
+            pos.adapt = dataclasses.replace(
+                pos.adapt, theta_hat=theta, theta_raw=theta,
+                updates=pos.adapt.updates + int(updates[0]),
+            )  # fmt: skip
+        y_O.flags.writeable = False
+        e_W.flags.writeable = False
+        ifc.state = InternalForceState(y_O=y_O, e_f_W=e_W)
+        self.prev_state = ObjectState.trusted(x_prev)
+        self.prev_xdd = xdd_prev
+        for i, pl in enumerate(plant.platforms):
+            pl._last_applied = applied[i].copy()
+            for j in pl.actuator_faults:
+                if mode[i, j] == lp.ACT_STUCK:
+                    pl._stuck_N[j] = float(stuck[i, j])
+        for key, (warn, error) in zip(self.keys, counts.tolist(), strict=True):
+            if warn or error:
+                at = log.steps_at.setdefault(key, [0, 0])
+                at[0] += warn
+                at[1] += error
+        return k
 
 
 def _apply_fault(
@@ -347,51 +548,6 @@ def _monitor_step(
         tracking=(state.p_W, state.R_WO, po.desired.p, po.desired.R),
         finite=finite,
     )
-
-
-def _record(
-    s: RunSeries,
-    k: int,
-    t: float,
-    state: ObjectState,
-    po: PositionOutput,
-    io: InternalOutput,
-    co: CoordinatorOutput,
-    outs: list[PlantOutput],
-    res: ObjectStepResult,
-    R_hist: np.ndarray,
-    Rd_hist: np.ndarray,
-    n: int,
-) -> None:
-    s.t[k] = t
-    s.p_W[k] = state.p_W
-    s.v_W[k] = state.v_W
-    s.w_W[k] = state.w_W
-    R_hist[k] = state.R_WO
-    Rd_hist[k] = po.desired.R
-    s.acc_W[k] = res.xdd
-    s.p_d_W[k] = po.desired.p
-    F_e = res.F_e.reshape(n, 6)
-    s.F_e[k] = F_e
-    s.wrench_cmd[k] = po.wrench_cmd
-    s.theta_hat[k] = po.theta_hat
-    s.v_cmd[k] = po.v_cmd
-    # Applied by the actuators (the coordinator's command unless a leg is stuck or weakened).
-    s.leg_force[k] = np.stack([o.leg_force for o in outs])
-    s.saturated[k] = co.saturated.reshape(n, 6)
-    s.leg_motion[k] = po.F_motion.reshape(n, 6)
-    s.leg_internal[k] = io.F_internal.reshape(n, 6)
-    s.int_ref[k] = io.reference_W.reshape(n, 6)
-    s.int_meas[k] = io.measured_W.reshape(n, 6)
-    s.int_out[k] = io.output_W.reshape(n, 6)
-    for i, o in enumerate(outs):
-        s.leg_length[k, i] = o.kinematics.lengths
-        s.leg_velocity[k, i] = o.leg_velocity
-        s.cond_H[k, i] = o.cond_H
-        s.contrib_inertia[k, i] = o.contribution.inertia
-        s.contrib_bias[k, i] = o.contribution.bias
-    # Internal part of the measured contact wrenches at state k: P F_e (P at state k).
-    s.F_int[k] = (io.P @ res.F_e).reshape(n, 6)
 
 
 def main(argv: list[str] | None = None) -> int:

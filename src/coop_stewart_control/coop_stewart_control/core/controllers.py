@@ -419,7 +419,7 @@ class Coordinator:
             )
         lim = self.kernel_limits
         if lim.shape[0] and not math.isfinite(float(F_m.dot(F_m) + F_i.dot(F_i))):
-            saturate_leg_forces(F_m + F_i, self.limits)  # raises naming the entry
+            saturate_leg_forces(F_m + F_i, lim)  # raises naming the entry
         F = np.empty(6 * self.n)
         sat = np.empty(6 * self.n, dtype=np.bool_)
         ck.coordinate(F_m, F_i, lim, F, sat)

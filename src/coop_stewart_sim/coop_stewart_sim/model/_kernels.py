@@ -779,3 +779,17 @@ def object_force_map(r: np.ndarray, H: np.ndarray, B: np.ndarray) -> None:
             B[3, c] = H[i, 3, k] + (y * f2 - z * f1)
             B[4, c] = H[i, 4, k] + (z * f0 - x * f2)
             B[5, c] = H[i, 5, k] + (x * f1 - y * f0)
+
+
+@kernel
+def add_grasp_wrenches(F: np.ndarray, R_WG: np.ndarray, e_G: np.ndarray, out: np.ndarray) -> None:
+    """``out = F + blkdiag(R_WG_1, R_WG_1, ..., R_WG_N, R_WG_N) e_G``: wrenches ``e_G`` (N, 6)
+    given in the grasp frames (``[f; tau]``), added to the world wrenches ``F`` (6N,)."""
+    for i in range(R_WG.shape[0]):
+        for b in range(2):
+            for j in range(3):
+                out[6 * i + 3 * b + j] = F[6 * i + 3 * b + j] + (
+                    R_WG[i, j, 0] * e_G[i, 3 * b]
+                    + R_WG[i, j, 1] * e_G[i, 3 * b + 1]
+                    + R_WG[i, j, 2] * e_G[i, 3 * b + 2]
+                )

@@ -39,6 +39,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _kernels as kn
 from .errors import ModelError
 from .rigid_object import ObjectModel
 
@@ -56,6 +57,7 @@ __all__ = [
     "WrenchChannel",
     "first_step",
     "measure_wrenches",
+    "sensor_errors",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -341,6 +343,29 @@ class FaultSchedule:
         return tuple(f for f in self.faults if isinstance(f, NodeKill))
 
 
+def sensor_errors(
+    sensors: Sequence[SensorFault], n: int, step: int, dt: float
+) -> FloatArray | None:
+    """What the active sensor faults add at ``step``, per grasp in its sensor frame (N, 6):
+    ``bias + std * n`` summed over the faults, ``n`` from ``default_rng([seed, i, step])``;
+    None when no fault is active."""
+    err: FloatArray | None = None
+    for s in sensors:
+        if not s.active(step, dt):
+            continue
+        if err is None:
+            err = np.zeros((n, 6))
+        grasps = range(n) if s.platform_index is None else (s.platform_index,)
+        for i in grasps:
+            if i >= n:
+                raise ModelError(f"ft_sensor.platform_index: value {i} violates limit < {n}")
+            e = s.bias.copy()
+            if np.any(s.noise_std > 0.0):
+                e = e + s.noise_std * np.random.default_rng([s.seed, i, step]).standard_normal(6)
+            err[i] += e
+    return err
+
+
 def measure_wrenches(
     F_e: ArrayLike,
     R_WG: Sequence[ArrayLike],
@@ -350,27 +375,18 @@ def measure_wrenches(
 ) -> FloatArray:
     """What the F/T sensors report at ``step``: ``F_e`` (6N,) plus the active sensor faults.
 
-    ``R_WG[i]`` is grasp i's frame in world at that step (``R_WO R_OG``). Each active fault adds
-    ``blkdiag(R, R) (bias + std * n)`` at its grasp(s), ``n`` from
-    ``default_rng([seed, i, step])``. Returns a new array; ``F_e`` is not changed.
+    ``R_WG[i]`` is grasp i's frame in world at that step (``R_WO R_OG``). The active faults add
+    ``blkdiag(R, R) e_i`` at grasp i, ``e`` from :func:`sensor_errors`. Returns a new array;
+    ``F_e`` is not changed.
     """
     out = np.array(F_e, dtype=np.float64)
     n = len(R_WG)
     if out.shape != (6 * n,):
         raise ModelError(f"F_e: shape {out.shape} does not match required shape ({6 * n},)")
-    for s in sensors:
-        if not s.active(step, dt):
-            continue
-        grasps = range(n) if s.platform_index is None else (s.platform_index,)
-        for i in grasps:
-            if i >= n:
-                raise ModelError(f"ft_sensor.platform_index: value {i} violates limit < {n}")
-            e = s.bias.copy()
-            if np.any(s.noise_std > 0.0):
-                e = e + s.noise_std * np.random.default_rng([s.seed, i, step]).standard_normal(6)
-            R = np.asarray(R_WG[i], dtype=np.float64)
-            out[6 * i : 6 * i + 3] += R @ e[:3]
-            out[6 * i + 3 : 6 * i + 6] += R @ e[3:]
+    err = sensor_errors(sensors, n, step, dt)
+    if err is not None:
+        R = np.array(R_WG, dtype=np.float64).reshape(n, 3, 3)
+        kn.add_grasp_wrenches(out.copy(), R, err, out)
     return out
 
 

@@ -1,0 +1,414 @@
+"""The embedded closed loop, many steps per compiled call (private; driven by ``coop sim``).
+
+:func:`run_steps` runs steps ``k0 .. k1-1`` of the lockstep order of DESIGN.md in one call,
+with exactly the kernels beneath the public functions the nodes call: the position
+controller's :func:`._kernels.adapt_gradient` and :func:`._kernels.position_step` (with
+:func:`._kernels.path_sample`), the internal-force controller's :func:`._kernels.
+internal_step`, the coordinator's :func:`._kernels.coordinate`, the plant's ``plant_step``,
+the F/T sensors' ``add_grasp_wrenches`` and :func:`record_step`. It handles only the
+uneventful steps: it stops BEFORE a step that needs the Python loop and returns that step's
+index, having changed nothing for it. A step needs Python when
+
+* a monitor's level would change (:func:`monitor_levels` against the levels held): the Python
+  monitors then build the event with its message, decide a stop and log the transition;
+* a value is non-finite, a force map singular, a leg degenerate or the inertia not positive
+  definite (the Python step raises or reports the error with its wording);
+* the estimate needs the exact inertia projection (``adapt_gradient`` returned 2).
+
+The steps at WARN / ERROR of a monitor whose level does not change are counted in ``counts``.
+Monitor keys (``levels``, ``counts``): 0 ``non_finite``; ``1 + 8 i + m`` for platform i and
+m = stroke, base_cone, top_cone, cond_H, actuator_force, actuator_tracking, internal_wrench,
+internal_error; ``1 + 8 N`` tracking.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from coop_stewart_sim.model import _kernels as pk
+
+from coop_stewart_sim import kernel_cache
+
+from . import _kernels as ck
+
+__all__: list[str] = []
+
+kernel_cache.drop_stale(__file__, [pk.__file__, ck.__file__, __file__])
+kernel = ck.kernel
+
+#: per-platform monitor keys, in key order
+PLATFORM_MONITORS = (
+    "stroke",
+    "base_cone",
+    "top_cone",
+    "cond_H",
+    "actuator_force",
+    "actuator_tracking",
+    "internal_wrench",
+    "internal_error",
+)
+# ---- monitor configuration array ``mc`` ----
+MC_STROKE_ON = 0
+MC_STROKE_WARN_M = 1
+MC_CONE_ON = 2
+MC_CONE_WARN_RAD = 3
+MC_COND_ON = 4
+MC_COND_FRAC = 5
+MC_FORCE_ON = 6
+MC_TRACK_ACT_ON = 7
+MC_TRACK_ACT_TOL = 8
+MC_IW = 9  # on, force max, moment max, warn fraction
+MC_IE = 13  # the same for internal_error
+MC_TRACKING = 17  # on, position max, orientation max, warn fraction
+MC_SIZE = 21
+# ---- per-platform limits ``ml`` (N, ML_SIZE) ----
+ML_BASE_CONE = 0
+ML_TOP_CONE = 1
+ML_COND = 2
+ML_PEAK = 3
+ML_CONT = 4
+ML_SIZE = 5
+# ---- return codes in ``status[1]`` ----
+DONE = 0
+NEEDS_PYTHON = 1
+# ---- actuator modes ----
+ACT_OK = 0
+ACT_WEAKENED = 1
+ACT_STUCK = 2
+
+
+@kernel
+def level_below(value: float, error: float, warn: float) -> int:
+    """The level of a value that must stay below ``error`` (WARN above ``warn``; NaN ERROR)."""
+    if not value <= error:
+        return 2
+    if value > warn:
+        return 1
+    return 0
+
+
+@kernel
+def _norm3(a: np.ndarray, i0: int, b: np.ndarray, sign: float) -> float:
+    x = a[i0] + sign * b[i0]
+    y = a[i0 + 1] + sign * b[i0 + 1]
+    z = a[i0 + 2] + sign * b[i0 + 2]
+    return math.sqrt(x * x + y * y + z * z)
+
+
+@kernel
+def _wrench_level(
+    mc: np.ndarray, at: int, w: np.ndarray, ref: np.ndarray, sign: float, i: int
+) -> int:
+    """Worst level of ``|f|`` and ``|tau|`` of grasp i of ``w + sign ref`` (a WrenchBound)."""
+    if mc[at] == 0.0:
+        return 0
+    fmax, tmax, frac = mc[at + 1], mc[at + 2], mc[at + 3]
+    lf = level_below(_norm3(w, 6 * i, ref, sign), fmax, frac * fmax)
+    lt = level_below(_norm3(w, 6 * i + 3, ref, sign), tmax, frac * tmax)
+    return max(lf, lt)
+
+
+@kernel
+def monitor_levels(
+    mc: np.ndarray,
+    ml: np.ndarray,
+    work: np.ndarray,
+    demand: np.ndarray,
+    command: np.ndarray,
+    applied: np.ndarray,
+    meas: np.ndarray,
+    ref: np.ndarray,
+    x: np.ndarray,
+    ds: np.ndarray,
+    levels: np.ndarray,
+) -> None:
+    """The level of every monitor key (see the module docstring) at one step, as
+    ``coop_stewart_sim.model.monitors.evaluate`` grades the same signals (``non_finite`` is
+    left to the caller: 0 here)."""
+    n = ml.shape[0]
+    levels[0] = 0
+    for i in range(n):
+        b = 1 + 8 * i
+        ws = work[i, pk.PW_WS : pk.PW_WS + 18]
+        for m in range(8):
+            levels[b + m] = 0
+        if mc[MC_STROKE_ON] != 0.0:
+            margin = ws[0]
+            for k in range(1, 6):
+                margin = min(margin, ws[k])
+            if not margin >= 0.0:
+                levels[b] = 2
+            elif margin < mc[MC_STROKE_WARN_M]:
+                levels[b] = 1
+        if mc[MC_CONE_ON] != 0.0:
+            for c in range(2):
+                a = ws[6 + 6 * c]
+                for k in range(1, 6):
+                    a = max(a, ws[6 + 6 * c + k])
+                lim = ml[i, ML_BASE_CONE + c]
+                warn = max(lim - mc[MC_CONE_WARN_RAD], 0.0)
+                levels[b + 1 + c] = level_below(
+                    math.degrees(a), math.degrees(lim), math.degrees(warn)
+                )
+        if mc[MC_COND_ON] != 0.0:
+            cmax = ml[i, ML_COND]
+            levels[b + 3] = level_below(work[i, pk.PW_COND], cmax, mc[MC_COND_FRAC] * cmax)
+        if mc[MC_FORCE_ON] != 0.0:
+            dmax = 0.0
+            amax = 0.0
+            for k in range(6):
+                dmax = max(dmax, abs(demand[6 * i + k]))
+                amax = max(amax, abs(applied[i, k]))
+            if not dmax <= ml[i, ML_PEAK]:
+                levels[b + 4] = 2
+            elif not amax <= ml[i, ML_CONT]:
+                levels[b + 4] = 1
+        if mc[MC_TRACK_ACT_ON] != 0.0:
+            diff = 0.0
+            for k in range(6):
+                diff = max(diff, abs(applied[i, k] - command[6 * i + k]))
+            tol = mc[MC_TRACK_ACT_TOL]
+            levels[b + 5] = level_below(diff, tol, tol)
+        levels[b + 6] = _wrench_level(mc, MC_IW, meas, ref, 0.0, i)
+        levels[b + 7] = _wrench_level(mc, MC_IE, meas, ref, -1.0, i)
+    t = 1 + 8 * n
+    levels[t] = 0
+    if mc[MC_TRACKING] != 0.0:
+        pmax, omax, frac = mc[MC_TRACKING + 1], mc[MC_TRACKING + 2], mc[MC_TRACKING + 3]
+        e_p = math.sqrt((x[0] - ds[0]) ** 2 + (x[1] - ds[1]) ** 2 + (x[2] - ds[2]) ** 2)
+        R = x[3:12].reshape(3, 3)
+        Rd = ds[9:18].reshape(3, 3)
+        M = np.empty((3, 3))
+        for r in range(3):
+            for c in range(3):
+                M[r, c] = R[r, 0] * Rd[c, 0] + R[r, 1] * Rd[c, 1] + R[r, 2] * Rd[c, 2]
+        s = 0.5 * math.sqrt(
+            (M[2, 1] - M[1, 2]) ** 2 + (M[0, 2] - M[2, 0]) ** 2 + (M[1, 0] - M[0, 1]) ** 2
+        )
+        e_o = math.atan2(s, 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0))
+        levels[t] = max(level_below(e_p, pmax, frac * pmax), level_below(e_o, omax, frac * omax))
+
+
+@kernel
+def actuate(
+    command: np.ndarray, mode: np.ndarray, factor: np.ndarray, stuck: np.ndarray, out: np.ndarray
+) -> None:
+    """Applied leg forces (N, 6) for the command (6N,): healthy legs apply it, a weakened one
+    ``factor`` x it, a stuck one ``stuck`` (its command at its first step if ``stuck`` is NaN,
+    which is then stored)."""
+    for i in range(mode.shape[0]):
+        for k in range(6):
+            c = command[6 * i + k]
+            if mode[i, k] == ACT_WEAKENED:
+                out[i, k] = factor[i, k] * c
+            elif mode[i, k] == ACT_STUCK:
+                if stuck[i, k] != stuck[i, k]:
+                    stuck[i, k] = c
+                out[i, k] = stuck[i, k]
+            else:
+                out[i, k] = c
+
+
+@kernel
+def record_step(
+    rec: tuple,  # type: ignore[type-arg]
+    k: int,
+    t: float,
+    x: np.ndarray,
+    ds: np.ndarray,
+    xdd: np.ndarray,
+    F_e: np.ndarray,
+    wrench: np.ndarray,
+    theta: np.ndarray,
+    v_cmd: np.ndarray,
+    applied: np.ndarray,
+    sat: np.ndarray,
+    F_motion: np.ndarray,
+    F_internal: np.ndarray,
+    ref: np.ndarray,
+    meas: np.ndarray,
+    out: np.ndarray,
+    work: np.ndarray,
+    P: np.ndarray,
+) -> None:
+    """Step k of the run into the series arrays ``rec`` (``coop_tools.sim.RECORDED``)."""
+    n = applied.shape[0]
+    rec[0][k] = t
+    for j in range(3):
+        rec[1][k, j] = x[j]
+        rec[2][k, j] = x[12 + j]
+        rec[3][k, j] = x[15 + j]
+        rec[7][k, j] = ds[j]
+        for c in range(3):
+            rec[4][k, j, c] = x[3 + 3 * j + c]
+            rec[5][k, j, c] = ds[9 + 3 * j + c]
+    for j in range(6):
+        rec[6][k, j] = xdd[j]
+        rec[9][k, j] = wrench[j]
+        rec[11][k, j] = v_cmd[j]
+    for j in range(7):
+        rec[10][k, j] = theta[j]
+    for i in range(n):
+        w = work[i]
+        rec[21][k, i] = w[pk.PW_COND]
+        for j in range(6):
+            c = 6 * i + j
+            rec[8][k, i, j] = F_e[c]
+            rec[12][k, i, j] = applied[i, j]
+            rec[13][k, i, j] = sat[c]
+            rec[14][k, i, j] = F_motion[c]
+            rec[15][k, i, j] = F_internal[c]
+            rec[16][k, i, j] = ref[c]
+            rec[17][k, i, j] = meas[c]
+            rec[18][k, i, j] = out[c]
+            rec[19][k, i, j] = w[pk.PW_LEN + j]
+            rec[20][k, i, j] = w[pk.PW_LDOT + j]
+            rec[23][k, i, j] = w[pk.PW_BIAS + j]
+            acc = 0.0
+            for q in range(P.shape[1]):
+                acc += P[c, q] * F_e[q]
+            rec[24][k, i, j] = acc
+            for q in range(6):
+                rec[22][k, i, j, q] = w[pk.PW_J + 6 * j + q]
+
+
+@kernel
+def _finite(a: np.ndarray) -> bool:
+    s = 0.0
+    for v in a.ravel():
+        s += v * 0.0
+    return s == 0.0
+
+
+@kernel
+def run_steps(
+    k0: int,
+    k1: int,
+    dt: float,
+    ctl: tuple,  # type: ignore[type-arg]
+    plant: tuple,  # type: ignore[type-arg]
+    io: tuple,  # type: ignore[type-arg]
+    mon: tuple,  # type: ignore[type-arg]
+    st: tuple,  # type: ignore[type-arg]
+    record: bool,
+    rec: tuple,  # type: ignore[type-arg]
+) -> int:
+    """Steps ``k0 .. k1-1``; returns the first step not done (``k1`` when all are).
+
+    ``ctl`` = (pp, gr, g, lam, law, length_scale_pos, path (6 arrays), gains, dead_zone,
+    mass_min, mass_max, eps, pp_int, gr_int, length_scale_int, setpoint_O, gains_f, limits)
+    (the position controller's models and parameters, then the internal-force controller's,
+    then the coordinator's limits); ``plant`` = (pp, gr, op, g, act_mode, act_factor,
+    act_stuck); ``io`` = (held (K,), meas (K, 6N), R_OG (N, 3, 3), sens_err (K or 0, N, 6));
+    ``mon`` = (mc, ml, levels, counts); ``st`` = (x, theta, y_O, e_W, x_prev, xdd_prev,
+    applied (N, 6), updates (1,)) is updated in place.
+    """
+    (pp_c, gr_c, g_c, lam, law, ls_pos, path, gains, dz, mmin, mmax, eps,
+     pp_i, gr_i, ls_int, sp, kf, lim) = ctl  # fmt: skip
+    off, amp, om, ph, ao, ao2 = path
+    pp_p, gr_p, op, g_p, act_mode, act_factor, act_stuck = plant
+    held, meas, R_OG, sens_err = io
+    mc, ml, levels, counts = mon
+    x, theta, y_O, e_last, x_prev, xdd_prev, applied, updates = st
+    n = pp_c.shape[0]
+    n6 = 6 * n
+    theta_new = np.empty(7)
+    E = np.empty(6)
+    ds = np.empty(ck.DS_SIZE)
+    F_m = np.empty(n6)
+    v_cmd = np.empty(6)
+    wrench = np.empty(6)
+    P = np.empty((n6, n6))
+    y_next = np.empty(n6)
+    e_W = np.empty(n6)
+    ref = np.empty(n6)
+    meas_W = np.empty(n6)
+    out_W = np.empty(n6)
+    F_i = np.empty(n6)
+    F_c = np.empty(n6)
+    demand = np.empty(n6)
+    sat = np.empty(n6, dtype=np.bool_)
+    F_a = np.empty((n, 6))
+    stuck = act_stuck.copy()
+    work = np.empty((n, pk.PW_SIZE))
+    xdd = np.empty(6)
+    F_e = np.empty(n6)
+    x_next = np.empty(pk.X_SIZE)
+    lv = np.empty(levels.shape[0], dtype=np.int64)
+    R_WG = np.empty((n, 3, 3))
+    for k in range(k0, k1):
+        t = k * dt
+        h = held[k]
+        if h < 0:
+            return k
+        F_recv = meas[h]
+        if not (_finite(x) and _finite(theta) and _finite(F_recv)):
+            return k
+        # position controller: the update from step k-1, then the motion part
+        code = ck.adapt_gradient(
+            gr_c, x_prev, xdd_prev, F_recv, g_c, theta, gains, dt, dz, mmin, mmax, eps,
+            theta_new, E,
+        )  # fmt: skip
+        if code == 2:
+            return k
+        th = theta_new if code == 1 else theta
+        ck.path_sample(off, amp, om, ph, ao, ao2, t, ds)
+        if not ck.position_step(pp_c, gr_c, x, ds, th, g_c, lam, law, ls_pos, F_m, v_cmd, wrench):
+            return k
+        # internal-force controller, coordinator
+        if not ck.internal_step(
+            pp_i, gr_i, x, ls_int, sp, kf, y_O, F_recv, True, dt, P, y_next, e_W, ref, meas_W,
+            out_W, F_i,
+        ):  # fmt: skip
+            return k
+        if not (_finite(F_m) and _finite(F_i)):
+            return k
+        ck.coordinate(F_m, F_i, lim, F_c, sat)
+        for j in range(n6):
+            demand[j] = F_m[j] + F_i[j]
+        actuate(F_c, act_mode, act_factor, stuck, F_a)
+        # plant: every platform, then the object
+        if not pk.plant_step(pp_p, gr_p, op, g_p, x, F_a, dt, work, xdd, F_e, x_next):
+            return k
+        for i in range(n):
+            if work[i, pk.PW_COND] != work[i, pk.PW_COND]:
+                return k
+        monitor_levels(mc, ml, work, demand, F_c, F_a, meas_W, ref, x, ds, lv)
+        for j in range(lv.shape[0]):
+            if lv[j] != levels[j]:
+                return k
+        if not (_finite(xdd) and _finite(F_e)):
+            return k
+        # ---- step k is uneventful: commit it ----
+        for j in range(lv.shape[0]):
+            if lv[j] > 0:
+                counts[j, lv[j] - 1] += 1
+        if code == 1:
+            theta[:] = theta_new
+            updates[0] += 1
+        if record:
+            record_step(
+                rec, k, t, x, ds, xdd, F_e, wrench, theta, v_cmd, F_a, sat, F_m, F_i, ref,
+                meas_W, out_W, work, P,
+            )  # fmt: skip
+        # the F/T sensors' reading of step k, delivered to the controllers later
+        R = x[3:12].reshape(3, 3)
+        for i in range(n):
+            for r in range(3):
+                for c in range(3):
+                    R_WG[i, r, c] = (
+                        R[r, 0] * R_OG[i, 0, c] + R[r, 1] * R_OG[i, 1, c] + R[r, 2] * R_OG[i, 2, c]
+                    )
+        if sens_err.shape[0]:
+            pk.add_grasp_wrenches(F_e, R_WG, sens_err[k], meas[k])
+        else:
+            meas[k] = F_e
+        y_O[:] = y_next
+        e_last[:] = e_W
+        x_prev[:] = x
+        xdd_prev[:] = xdd
+        x[:] = x_next
+        applied[:, :] = F_a
+        act_stuck[:, :] = stuck
+    return k1
