@@ -155,8 +155,13 @@ def simulate(
     record: bool = True,
     progress: Callable[[int], None] | None = None,
     scenario_yaml: str = "",
+    compiled: bool = True,
 ) -> tuple[RunSeries, SimOutcome]:
     """Run the closed loop for ``steps`` steps (default: the scenario's duration).
+
+    ``compiled``: run the uneventful steps in :func:`coop_stewart_control.core._loop.
+    run_steps` (False: every step in Python through the public functions, as the nodes do;
+    the two give the same run, a test holds them together).
 
     Never raises for a fault inside the loop (non-finite value, infeasible pose, a monitor's
     stop): the run ends, the outcome says why, and the series holds every completed step.
@@ -206,7 +211,13 @@ def simulate(
     k = 0
     python_next = False  # the compiled loop stopped before step k: it needs Python
     while k < K:
-        if not python_next and prev_state is not None and k not in starts and pos.fast_gradient:
+        if (
+            compiled
+            and not python_next
+            and prev_state is not None
+            and k not in starts
+            and (pos.fast_gradient or pos.cfg.law == "none")
+        ):
             # the uneventful steps up to the next fault or the end, in compiled chunks
             end = min([K, *(s for s in starts if s > k)])
             k_stop = fast.run(k, end, world, plant, pos, ifc, coord, prev_state, prev_xdd,
@@ -405,8 +416,8 @@ class _FastLoop:
         path = pos.path.kernel_arrays
         ctl = (
             pos._models.pp, pos._models.gr, pos.gravity_W, pos.lam, pos._law_code,
-            pos.length_scale_m, path, pk.arg(cfg.gain_array), cfg.dead_zone, cfg.mass_min,
-            cfg.mass_max, cfg.eps, ifc._models.pp, ifc._models.gr, ifc.length_scale_m,
+            pos.length_scale_m, path, pos.fast_gradient, pk.arg(cfg.gain_array), cfg.dead_zone,
+            cfg.mass_min, cfg.mass_max, cfg.eps, ifc._models.pp, ifc._models.gr, ifc.length_scale_m,
             pk.arg(ifc.cfg.setpoint_O), pk.arg(ifc.cfg.gains), coord.kernel_limits,
         )  # fmt: skip
         mode = np.zeros((n, 6), dtype=np.int64)

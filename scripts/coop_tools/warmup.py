@@ -20,10 +20,11 @@ __all__ = ["main", "warm_kernels"]
 
 def _dispatchers() -> list[Any]:
     from coop_stewart_control.core import _kernels as ck
+    from coop_stewart_control.core import _loop as lp
     from coop_stewart_sim.model import _kernels as pk
 
     out = []
-    for mod in (pk, ck):
+    for mod in (pk, ck, lp):
         for name in dir(mod):
             obj = getattr(mod, name)
             if hasattr(obj, "stats") and hasattr(obj, "py_func") and obj.__module__ == mod.__name__:
@@ -49,6 +50,7 @@ def warm_kernels() -> dict[str, float | int]:
         scn = load_scenario(name)
         for law in ("paper", "distributed", "paper_literal"):
             simulate(scn, law=law, steps=3, record=True)
+        simulate(scn, steps=3, record=False)  # the compiled loop without recording
         # the nodes' per-platform and object steps, both regressor modes
         world = build.object_world(scn)
         outs = [pl.step(world.state, np.zeros(6)) for pl in build.plants(scn)]

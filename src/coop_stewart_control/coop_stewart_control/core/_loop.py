@@ -296,15 +296,15 @@ def run_steps(
 ) -> int:
     """Steps ``k0 .. k1-1``; returns the first step not done (``k1`` when all are).
 
-    ``ctl`` = (pp, gr, g, lam, law, length_scale_pos, path (6 arrays), gains, dead_zone,
-    mass_min, mass_max, eps, pp_int, gr_int, length_scale_int, setpoint_O, gains_f, limits)
-    (the position controller's models and parameters, then the internal-force controller's,
-    then the coordinator's limits); ``plant`` = (pp, gr, op, g, act_mode, act_factor,
-    act_stuck); ``io`` = (held (K,), meas (K, 6N), R_OG (N, 3, 3), sens_err (K or 0, N, 6));
+    ``ctl`` = (pp, gr, g, lam, law, length_scale_pos, path (6 arrays), adapt (False: the
+    estimate is held, adaptation law ``none``), gains, dead_zone, mass_min, mass_max, eps,
+    pp_int, gr_int, length_scale_int, setpoint_O, gains_f, limits) (the position
+    controller's models and parameters, then the internal-force controller's, then the
+    coordinator's limits); ``plant`` = (pp, gr, op, g, act_mode, act_factor, act_stuck); ``io`` = (held (K,), meas (K, 6N), R_OG (N, 3, 3), sens_err (K or 0, N, 6));
     ``mon`` = (mc, ml, levels, counts); ``st`` = (x, theta, y_O, e_W, x_prev, xdd_prev,
     applied (N, 6), updates (1,)) is updated in place.
     """
-    (pp_c, gr_c, g_c, lam, law, ls_pos, path, gains, dz, mmin, mmax, eps,
+    (pp_c, gr_c, g_c, lam, law, ls_pos, path, adapt, gains, dz, mmin, mmax, eps,
      pp_i, gr_i, ls_int, sp, kf, lim) = ctl  # fmt: skip
     off, amp, om, ph, ao, ao2 = path
     pp_p, gr_p, op, g_p, act_mode, act_factor, act_stuck = plant
@@ -346,10 +346,12 @@ def run_steps(
         if not (_finite(x) and _finite(theta) and _finite(F_recv)):
             return k
         # position controller: the update from step k-1, then the motion part
-        code = ck.adapt_gradient(
-            gr_c, x_prev, xdd_prev, F_recv, g_c, theta, gains, dt, dz, mmin, mmax, eps,
-            theta_new, E,
-        )  # fmt: skip
+        code = 0
+        if adapt:
+            code = ck.adapt_gradient(
+                gr_c, x_prev, xdd_prev, F_recv, g_c, theta, gains, dt, dz, mmin, mmax, eps,
+                theta_new, E,
+            )  # fmt: skip
         if code == 2:
             return k
         th = theta_new if code == 1 else theta
