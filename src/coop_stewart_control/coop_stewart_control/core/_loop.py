@@ -296,13 +296,18 @@ def run_steps(
 ) -> int:
     """Steps ``k0 .. k1-1``; returns the first step not done (``k1`` when all are).
 
-    ``ctl`` = (pp, gr, g, lam, law, length_scale_pos, path (6 arrays), adapt (False: the
-    estimate is held, adaptation law ``none``), gains, dead_zone, mass_min, mass_max, eps,
-    pp_int, gr_int, length_scale_int, setpoint_O, gains_f, limits) (the position
-    controller's models and parameters, then the internal-force controller's, then the
-    coordinator's limits); ``plant`` = (pp, gr, op, g, act_mode, act_factor, act_stuck); ``io`` = (held (K,), meas (K, 6N), R_OG (N, 3, 3), sens_err (K or 0, N, 6));
-    ``mon`` = (mc, ml, levels, counts); ``st`` = (x, theta, y_O, e_W, x_prev, xdd_prev,
-    applied (N, 6), updates (1,)) is updated in place.
+    The arguments are tuples of the kernels' arrays:
+
+    * ``ctl``: (pp, gr, g, lam, law, length_scale_pos, path (6 arrays), adapt (False: the
+      estimate is held, adaptation law ``none``), gains, dead_zone, mass_min, mass_max, eps,
+      pp_int, gr_int, length_scale_int, setpoint_O, gains_f, limits): the position
+      controller's models and parameters, the internal-force controller's, the
+      coordinator's limits;
+    * ``plant``: (pp, gr, op, g, act_mode, act_factor, act_stuck);
+    * ``io``: (held (K,), meas (K, 6N), R_OG (N, 3, 3), sens_err (K or 0, N, 6));
+    * ``mon``: (mc, ml, levels, counts);
+    * ``st``: (x, theta, y_O, e_W, x_prev, xdd_prev, applied (N, 6), updates (1,)), updated
+      in place.
     """
     (pp_c, gr_c, g_c, lam, law, ls_pos, path, adapt, gains, dz, mmin, mmax, eps,
      pp_i, gr_i, ls_int, sp, kf, lim) = ctl  # fmt: skip
