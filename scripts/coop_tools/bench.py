@@ -7,9 +7,10 @@ latency breakdown and the bare rclpy hop round trip measured in the same run (it
 Embedded: control steps per second of the whole loop (every plant, the object, both controllers
 and the coordinator, monitors on, series recording in memory, no bag) for 2, 3, 4 and 8
 platforms (``steps_per_s_by_platforms``; ``steps_per_s`` is the paper scenario's), median of
-``--repeat`` runs of ``--steps`` steps; ``plant_steps_per_s``: the plant side alone
-(:meth:`~coop_stewart_sim.model.plant.Plant.advance`: every platform's contribution with its
-workspace values, the object solve and the integration) for the paper scenario;
+``--repeat`` runs of ``--steps`` steps; ``plant_steps_per_s``: the plant side alone (every platform's contribution with its workspace
+values, the object solve and the integration) for the paper scenario, as the compiled loop
+runs it, and ``plant_steps_per_s_python`` called from Python per step
+(:meth:`~coop_stewart_sim.model.plant.Plant.advance`);
 ``first_compile_s``: the kernels compiled from nothing (a fresh process with an empty numba
 cache), ``warm_start_s``: the same process with the project's cache (what a node pays at
 start); plus a cProfile of where the time goes (2 platforms).
@@ -35,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from coop_stewart_sim.model import _kernels as pk
 from coop_stewart_sim.model.plant import Plant
 from coop_stewart_sim.scenario import Scenario, load_scenario
 
@@ -104,22 +106,45 @@ def _profile(steps: int) -> list[dict[str, Any]]:
 
 
 def plant_benchmark(steps: int, repeat: int) -> dict[str, Any]:
-    """Plant steps per second (paper scenario): :meth:`Plant.advance` with the leg forces that
-    hold the object still at its initial state, median of ``repeat`` runs of ``steps``."""
+    """Plant steps per second (paper scenario, 2 platforms: every platform's contribution with
+    its workspace values and cond(H), the object solve and the integration), median of
+    ``repeat`` runs of ``steps``:
+
+    * ``plant_steps_per_s``: the plant's kernel as the compiled embedded loop calls it
+      (``steps`` steps in one compiled call, :func:`coop_tools._bench_kernels.plant_steps`);
+    * ``plant_steps_per_s_python``: :meth:`Plant.advance` called from Python once per step
+      (what a plant node pays per step: the checks and the call's overhead on top).
+    """
+    from coop_tools._bench_kernels import plant_steps
+
     scn = load_scenario("paper")
     world = build.object_world(scn)
     plant = Plant(build.plants(scn), world)
     initial = world.state
     forces = np.zeros((len(scn.platforms), 6))
     plant.advance(forces)
-    rates = []
+    n = len(scn.platforms)
+    bufs = (np.empty((n, pk.PW_SIZE)), np.empty(6), np.empty(6 * n), np.empty(pk.X_SIZE))
+    args = (plant.params, plant.grasp_params, world.object_params, world.gravity_W,
+            np.array(initial.x), forces, world.dt, *bufs)  # fmt: skip
+    if not plant_steps(10, *args):
+        raise RuntimeError("bench: the plant step failed at the paper scenario's initial state")
+    compiled, python = [], []
     for _ in range(repeat):
+        t0 = time.perf_counter()
+        plant_steps(steps, *args)
+        compiled.append(steps / (time.perf_counter() - t0))
         world.state = initial
         t0 = time.perf_counter()
         for _ in range(steps):
             plant.advance(forces)
-        rates.append(steps / (time.perf_counter() - t0))
-    return {"plant_steps_per_s": statistics.median(rates), "plant_steps_per_s_all": rates}
+        python.append(steps / (time.perf_counter() - t0))
+    return {
+        "plant_steps_per_s": statistics.median(compiled),
+        "plant_steps_per_s_all": compiled,
+        "plant_steps_per_s_python": statistics.median(python),
+        "plant_steps_per_s_python_all": python,
+    }
 
 
 def compile_benchmark() -> dict[str, float]:
@@ -173,7 +198,7 @@ def embedded_benchmark(steps: int, repeat: int, *, compile_times: bool = True) -
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/coop bench", description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=Path("runs/bench.json"))
-    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--steps", type=int, default=10000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument(
         "--ros-duration", type=float, default=5.0, help="simulated s of the ROS run (0: skip)"

@@ -62,8 +62,10 @@ def regressor(R: np.ndarray, w: np.ndarray, xdd: np.ndarray, g: np.ndarray, Y: n
     """``Y`` (6, 7) with ``M xdd + N xd + G_l = Y theta``:
     ``Y = [[p_dd - g, 0], [0, R (L(a_b) + [w_b]x L(w_b))]]``, ``w_b = R^T w``,
     ``a_b = R^T w_dot``."""
-    wb = R.T @ w
-    ab = R.T @ xdd[3:6]
+    wb = np.empty(3)
+    ab = np.empty(3)
+    pk.matvec_t(R, w, wb)
+    pk.matvec_t(R, xdd[3:6], ab)
     La = np.empty((3, 6))
     Lw = np.empty((3, 6))
     inertia_L(ab[0], ab[1], ab[2], La)
@@ -76,19 +78,20 @@ def regressor(R: np.ndarray, w: np.ndarray, xdd: np.ndarray, g: np.ndarray, Y: n
     Y[:, :] = 0.0
     for j in range(3):
         Y[j, 0] = xdd[j] - g[j]
-    Y[3:6, 1:7] = R @ bracket
+    pk.matmul(R, bracket, Y[3:6, 1:7])
 
 
 @kernel
 def regressor_momentum(R: np.ndarray, w: np.ndarray, v: np.ndarray, Y1: np.ndarray) -> None:
     """``Y1`` (6, 7): ``Y1 theta = [m p_dot; I_w w]``, ``Y1 = [[p_dot, 0], [0, R L(R^T w)]]``."""
-    wb = R.T @ w
+    wb = np.empty(3)
+    pk.matvec_t(R, w, wb)
     L = np.empty((3, 6))
     inertia_L(wb[0], wb[1], wb[2], L)
     Y1[:, :] = 0.0
     for j in range(3):
         Y1[j, 0] = v[j]
-    Y1[3:6, 1:7] = R @ L
+    pk.matmul(R, L, Y1[3:6, 1:7])
 
 
 # --------------------------------------------------------------------------------------------
@@ -143,11 +146,18 @@ def gradient_update(
     Returns 0 (no update: ``|E| <= dead_zone``; ``theta_out`` = theta), 1 (updated, inertia
     consistent) or 2 (updated, inertia needs the exact projection of :mod:`.adaptation`).
     """
-    E[:] = Y @ theta - F_star
+    pk.matvec(Y, theta, E)
+    ee = 0.0
+    for j in range(6):
+        E[j] -= F_star[j]
+        ee += E[j] * E[j]
     theta_out[:] = theta
-    if math.sqrt(E @ E) <= dead_zone:
+    if math.sqrt(ee) <= dead_zone:
         return 0
-    theta_out[:] = theta - dt * gains * (Y.T @ E)
+    YtE = np.empty(theta.shape[0])
+    pk.matvec_t(Y, E, YtE)
+    for j in range(theta.shape[0]):
+        theta_out[j] = theta[j] - dt * gains[j] * YtE[j]
     theta_out[0] = min(max(theta_out[0], mass_min), mass_max)
     if not np.all(np.isfinite(theta_out)):
         return 2
@@ -164,7 +174,9 @@ def tracking_acceleration(ds: np.ndarray, x: np.ndarray, lam: float, v_cmd: np.n
     R = x[3:12].reshape(3, 3)
     Rd = ds[9:18].reshape(3, 3)
     e_o = np.empty(3)
-    pk.log_so3(R @ Rd.T, e_o)
+    RRd = np.empty((3, 3))
+    pk.matmul_nt(R, Rd, RRd)
+    pk.log_so3(RRd, e_o)
     k1 = 2.0 * lam
     k2 = lam * lam
     for j in range(3):
@@ -184,14 +196,16 @@ def min_norm_leg_forces(G: np.ndarray, H: np.ndarray, rhs: np.ndarray, F: np.nda
                 for a in range(6):
                     B[j, 6 * i + k] += G[j, 6 * i + a] * H[i, a, k]
     try:
-        L = np.linalg.cholesky(B @ B.T)
+        BBt = np.empty((6, 6))
+        pk.matmul_nt(B, B, BBt)
+        L = np.linalg.cholesky(BBt)
     except Exception:
         sol = np.linalg.lstsq(B, rhs)[0]
         F[:] = sol
         return bool(np.all(np.isfinite(sol)))
     z = np.empty(6)
     pk.cholesky_solve(L, rhs, z)
-    F[:] = B.T @ z
+    pk.matvec_t(B, z, F)
     return True
 
 
@@ -226,7 +240,9 @@ def platform_wrenches(
         td[3] = xdd[3] + gdot[6 * i + 3]
         td[4] = xdd[4] + gdot[6 * i + 4]
         td[5] = xdd[5] + gdot[6 * i + 5]
-        out[6 * i : 6 * i + 6] = J[i] @ td + eta[i]
+        pk.matvec(J[i], td, out[6 * i : 6 * i + 6])
+        for j in range(6):
+            out[6 * i + j] += eta[i, j]
 
 
 @kernel
@@ -281,7 +297,7 @@ def position_step(
     R = x[3:12].reshape(3, 3)
     Y = np.empty((6, 7))
     regressor(R, x[15:18], v_cmd, g, Y)
-    wrench[:] = Y @ theta
+    pk.matvec(Y, theta, wrench)
     gdot = np.empty(6 * n)
     pk.velocity_bias(r, x[15:18], gdot)
     pw = np.empty(6 * n)
@@ -291,9 +307,13 @@ def position_step(
     if law == LAW_DISTRIBUTED:
         Gp = np.empty((6 * n, 6))
         pk.weighted_pinv(G, length_scale_m, Gp)
-        return solve_blocks(H, pw + Gp @ wrench, F)
+        rhs = np.empty(6 * n)
+        pk.matvec(Gp, wrench, rhs)
+        return solve_blocks(H, pw + rhs, F)
     sign = -1.0 if law == LAW_PAPER_LITERAL else 1.0
-    return min_norm_leg_forces(G, H, sign * wrench + G @ pw, F)
+    Gpw = np.empty(6)
+    pk.matvec(G, pw, Gpw)
+    return min_norm_leg_forces(G, H, sign * wrench + Gpw, F)
 
 
 @kernel
@@ -322,12 +342,12 @@ def internal_update(
     n6 = y_O.shape[0]
     fd = np.empty(n6)
     rotate_grasp_wrenches(R, setpoint_O, fd)
-    e_W[:] = P @ (F_meas - fd)
+    pk.matvec(P, F_meas - fd, e_W)
     back = np.empty(n6)
     rotate_grasp_wrenches(R.T.copy(), e_W, back)
     y_next[:] = y_O + dt * back
     rotate_grasp_wrenches(R, setpoint_O - gains * y_next, fd)
-    out_W[:] = P @ fd
+    pk.matvec(P, fd, out_W)
 
 
 @kernel
@@ -372,16 +392,16 @@ def internal_step(
     R = x[3:12].reshape(3, 3)
     fd = np.empty(6 * n)
     rotate_grasp_wrenches(R, setpoint_O, fd)
-    ref_W[:] = P @ fd
+    pk.matvec(P, fd, ref_W)
     if measured:
-        meas_W[:] = P @ F_e
+        pk.matvec(P, F_e, meas_W)
         internal_update(P, R, y_O, setpoint_O, gains, meas_W, dt, y_next, e_W, out_W)
     else:
         meas_W[:] = 0.0
         e_W[:] = 0.0
         y_next[:] = y_O
         rotate_grasp_wrenches(R, setpoint_O - gains * y_O, fd)
-        out_W[:] = P @ fd
+        pk.matvec(P, fd, out_W)
     return solve_blocks(H, out_W, F)
 
 

@@ -85,6 +85,52 @@ def arg(x: object) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------
+# small products (loops: at these sizes a BLAS call costs more than the arithmetic)
+# --------------------------------------------------------------------------------------------
+@kernel
+def matvec(A: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out = A x``."""
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for j in range(A.shape[1]):
+            acc += A[i, j] * x[j]
+        out[i] = acc
+
+
+@kernel
+def matvec_t(A: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out = A^T x``."""
+    for j in range(A.shape[1]):
+        out[j] = 0.0
+    for i in range(A.shape[0]):
+        xi = x[i]
+        for j in range(A.shape[1]):
+            out[j] += A[i, j] * xi
+
+
+@kernel
+def matmul(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """``out = A B``."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[i, k] * B[k, j]
+            out[i, j] = acc
+
+
+@kernel
+def matmul_nt(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """``out = A B^T``."""
+    for i in range(A.shape[0]):
+        for j in range(B.shape[0]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[i, k] * B[j, k]
+            out[i, j] = acc
+
+
+# --------------------------------------------------------------------------------------------
 # SO(3)
 # --------------------------------------------------------------------------------------------
 @kernel
@@ -494,15 +540,19 @@ def weighted_pinv(G: np.ndarray, length_scale_m: float, out: np.ndarray) -> None
         f = 1.0 if (c % 6) < 3 else l2
         for j in range(6):
             gw[j, c] = G[j, c] * f
-    sol = np.linalg.solve(gw @ G.T, gw)
+    A = np.empty((6, 6))
+    matmul_nt(gw, G, A)
+    sol = np.linalg.solve(A, gw)
     out[:, :] = sol.T
 
 
 @kernel
 def internal_projector(G: np.ndarray, G_pinv: np.ndarray, out: np.ndarray) -> None:
     """``out`` (6N, 6N) = ``I - G_pinv G``."""
-    out[:, :] = -(G_pinv @ G)
+    matmul(G_pinv, G, out)
     for i in range(G.shape[1]):
+        for j in range(G.shape[1]):
+            out[i, j] = -out[i, j]
         out[i, i] += 1.0
 
 
