@@ -7,10 +7,10 @@ latency breakdown and the bare rclpy hop round trip measured in the same run (it
 Embedded: control steps per second of the whole loop (every plant, the object, both controllers
 and the coordinator, monitors on, series recording in memory, no bag) for 2, 3, 4 and 8
 platforms (``steps_per_s_by_platforms``; ``steps_per_s`` is the paper scenario's), median of
-``--repeat`` runs of ``--steps`` steps; ``plant_steps_per_s``: the plant side alone (every platform's contribution with its workspace
-values, the object solve and the integration) for the paper scenario, as the compiled loop
-runs it, and ``plant_steps_per_s_python`` called from Python per step
-(:meth:`~coop_stewart_sim.model.plant.Plant.advance`);
+``--repeat`` runs of ``--steps`` steps; ``plant_steps_per_s``: the plant side alone (every
+platform's contribution with its workspace values, the object solve and the integration) for
+the paper scenario, as the compiled loop runs it, and ``plant_steps_per_s_python`` called
+from Python per step (:meth:`~coop_stewart_sim.model.plant.Plant.advance`);
 ``first_compile_s``: the kernels compiled from nothing (a fresh process with an empty numba
 cache), ``warm_start_s``: the same process with the project's cache (what a node pays at
 start); plus a cProfile of where the time goes (2 platforms).
