@@ -156,12 +156,19 @@ def simulate(
     progress: Callable[[int], None] | None = None,
     scenario_yaml: str = "",
     compiled: bool = True,
+    on_block: Callable[[RunSeries, int], None] | None = None,
+    block_steps: int = 10000,
 ) -> tuple[RunSeries, SimOutcome]:
     """Run the closed loop for ``steps`` steps (default: the scenario's duration).
 
     ``compiled``: run the uneventful steps in :func:`coop_stewart_control.core._loop.
     run_steps` (False: every step in Python through the public functions, as the nodes do;
     the two give the same run, a test holds them together).
+
+    ``on_block``: stream the run instead of holding it: ``on_block(block, k0)`` receives every
+    ``block_steps`` completed steps (the last block may be shorter) as a series whose row 0 is
+    step ``k0``, and the returned series has no step (its ``info`` is the run's). Memory then
+    stays flat in the duration.
 
     Never raises for a fault inside the loop (non-finite value, infeasible pose, a monitor's
     stop): the run ends, the outcome says why, and the series holds every completed step.
@@ -187,20 +194,40 @@ def simulate(
     R_OG = [gp.R_OG for gp in build.grasped_platforms(scn)]
     sensors = schedule.sensors
     held, dropped = _delivery_plan(schedule, dt, K)
-    meas = np.zeros((K, 6 * n))  # the F/T sensors' reading sent after each step
+    # the F/T readings sent after each step, step j in row j % M (M > the oldest one held)
+    lag = int(np.max(np.arange(K) - held, initial=0)) if K else 0
+    meas = np.zeros((lag + 2, 6 * n))
+    M = meas.shape[0]
     log = mon.EventLog()
     applied: list[AppliedFault] = []
-    series = RunSeries.allocate(
-        run_info(scn, law, "embedded", K, scenario_yaml), K if record else 1
-    )
-    R_hist = np.zeros((K if record else 1, 3, 3))
+    stream = on_block is not None and record
+    rows = (min(block_steps, K) if stream else K) if record else 1
+    series = RunSeries.allocate(run_info(scn, law, "embedded", K, scenario_yaml), max(rows, 1))
+    base = 0  # the step of the series' row 0
+    R_hist = np.zeros((max(rows, 1), 3, 3))
     Rd_hist = np.zeros_like(R_hist)
     rec = tuple(
         R_hist if f == "R" else Rd_hist if f == "Rd" else getattr(series, f) for f in RECORDED
     )
     payload_changes = any(isinstance(f, fl.PayloadChange) for f in schedule.faults)
     theta_true = np.tile(theta_from_object(world.obj), (K if record and payload_changes else 0, 1))
-    fast = _FastLoop(scn, monitor_cfg, plants, names, K, R_OG, sensors, held, meas)
+    fast = _FastLoop(scn, monitor_cfg, plants, names, R_OG, sensors, held, meas)
+
+    def emit(upto: int) -> None:
+        """Hand steps ``base .. upto-1`` to ``on_block`` and start the next block."""
+        nonlocal base
+        m = upto - base
+        if m <= 0 or on_block is None:
+            return
+        block = dataclasses.replace(series.truncated(m))
+        for f in RECORDED:
+            if f not in ("R", "Rd"):
+                setattr(block, f, getattr(block, f).copy())
+        block.q_WO = Rotation.from_matrix(R_hist[:m]).as_quat()
+        block.q_d_WO = Rotation.from_matrix(Rd_hist[:m]).as_quat()
+        on_block(block, base)
+        base = upto
+
     starts = sorted({fl.first_step(f.at_s, dt) for f in schedule.faults})
     prev_state: ObjectState | None = None
     prev_xdd = np.zeros(6)
@@ -218,16 +245,20 @@ def simulate(
             and k not in starts
             and (pos.fast_gradient or pos.cfg.law == "none")
         ):
-            # the uneventful steps up to the next fault or the end, in compiled chunks
+            # the uneventful steps up to the next fault, block or the end, in compiled chunks
             end = min([K, *(s for s in starts if s > k)])
+            if stream:
+                end = min(end, base + rows)
             k_stop = fast.run(k, end, world, plant, pos, ifc, coord, prev_state, prev_xdd,
-                              log, record, rec)  # fmt: skip
+                              log, record, rec, base)  # fmt: skip
             python_next = k_stop < end
             if k_stop > k:
                 prev_state, prev_xdd = fast.prev_state, fast.prev_xdd
                 if record and payload_changes:
                     theta_true[k:k_stop] = theta_from_object(world.obj)
                 k = done = k_stop
+                if stream and k - base == rows:
+                    emit(k)
                 if progress is not None:
                     progress(k - 1)
                 continue
@@ -238,7 +269,7 @@ def simulate(
         try:
             for f in schedule.starting(k):
                 applied.append(_apply_fault(f, k, t, scn, world, plants, pos, ifc))
-            F_recv = meas[held[k]].copy() if held[k] >= 0 else None
+            F_recv = meas[held[k] % M].copy() if held[k] >= 0 else None
             previous = None
             if prev_state is not None and F_recv is not None:
                 previous = (prev_state, prev_xdd, F_recv)
@@ -271,7 +302,7 @@ def simulate(
             break
         if record:
             lp.record_step(
-                rec, k, t, pk.arg(state.x), _packed(po.desired), res.xdd, res.F_e,
+                rec, k - base, t, pk.arg(state.x), _packed(po.desired), res.xdd, res.F_e,
                 pk.arg(po.wrench_cmd), pk.arg(po.theta_hat), pk.arg(po.v_cmd),
                 np.stack([o.leg_force for o in outs]), np.ascontiguousarray(co.saturated),
                 pk.arg(po.F_motion), pk.arg(io.F_internal), pk.arg(io.reference_W),
@@ -280,13 +311,18 @@ def simulate(
             if payload_changes:
                 theta_true[k] = theta_from_object(world.obj)
         R_WG = [state.R_WO @ R for R in R_OG]
-        meas[k] = fl.measure_wrenches(res.F_e, R_WG, sensors, k, dt)
+        meas[k % M] = fl.measure_wrenches(res.F_e, R_WG, sensors, k, dt)
         prev_state, prev_xdd = state, res.xdd
         k = done = k + 1
+        if stream and k - base == rows:
+            emit(k)
         if progress is not None:
             progress(k - 1)
     wall = time.perf_counter() - t0
-    if record:
+    if stream:
+        emit(done)
+        series = series.truncated(0)
+    elif record:
         series = series.truncated(done)
         if done:
             series.q_WO[:] = Rotation.from_matrix(R_hist[:done]).as_quat()
@@ -350,7 +386,6 @@ class _FastLoop:
         cfg: mon.MonitorConfig,
         plants: list[PlatformPlant],
         names: list[str],
-        K: int,
         R_OG: list[np.ndarray],
         sensors: tuple[fl.SensorFault, ...],
         held: np.ndarray,
@@ -383,12 +418,8 @@ class _FastLoop:
                 for m in (pl.gp.model for pl in plants)
             ]
         )  # fmt: skip
-        sens = np.zeros((K if sensors else 0, n, 6))
-        for k in range(sens.shape[0]):
-            err = fl.sensor_errors(sensors, n, k, scn.dt_s)
-            if err is not None:
-                sens[k] = err
-        self.io = (held, meas, np.array(R_OG, dtype=np.float64), sens)
+        self.sensors = sensors
+        self.held, self.meas, self.R_OG = held, meas, np.array(R_OG, dtype=np.float64)
         self.dt = scn.dt_s
         self.n = n
         self.prev_state: ObjectState | None = None
@@ -408,6 +439,7 @@ class _FastLoop:
         log: mon.EventLog,
         record: bool,
         rec: tuple[np.ndarray, ...],
+        rec_base: int,
     ) -> int:
         """Steps ``k0 ..`` up to ``k1`` (exclusive) or the first one that needs Python; the
         objects' state is brought up to date; returns the first step not done."""
@@ -444,9 +476,15 @@ class _FastLoop:
         k = k0
         while k < k1:
             end = min(k1, k + CHUNK_STEPS)
+            sens = np.zeros((end - k if self.sensors else 0, n, 6))
+            for j in range(sens.shape[0]):
+                err = fl.sensor_errors(self.sensors, n, k + j, self.dt)
+                if err is not None:
+                    sens[j] = err
+            io = (self.held, self.meas, self.R_OG, sens)
             k_stop = int(
-                lp.run_steps(k, end, self.dt, ctl, pl_args, self.io,
-                             (self.mc, self.ml, levels, counts), st, record, rec)
+                lp.run_steps(k, end, self.dt, ctl, pl_args, io,
+                             (self.mc, self.ml, levels, counts), st, record, rec, rec_base)
             )  # fmt: skip
             k = k_stop
             if k_stop < end:

@@ -96,3 +96,24 @@ def test_a_run_that_changes_monitor_levels_often_still_runs_compiled() -> None:
     scn = load_scenario("paper").with_overrides(**CASES[-1][2])  # type: ignore[arg-type]
     _, out = sim.simulate(scn, steps=CASES[-1][3])
     assert len(out.events) >= 3, [r.as_dict() for r in out.events]
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("name", ["paper", "faults_sensor"])
+def test_a_streamed_run_is_the_held_run_in_blocks(name: str) -> None:
+    """``on_block`` hands over every step once, in order, equal to the run held in memory."""
+    scn = load_scenario(name)
+    whole, out = sim.simulate(scn, steps=1100)
+    blocks: list[tuple[int, RunSeries]] = []
+    empty, out2 = sim.simulate(
+        scn, steps=1100, on_block=lambda b, k0: blocks.append((k0, b)), block_steps=400
+    )
+    assert empty.n_steps == 0
+    assert [(k0, b.n_steps) for k0, b in blocks] == [(0, 400), (400, 400), (800, 300)]
+    assert (out2.state, out2.steps_done, len(out2.events)) == (out.state, out.steps_done,
+                                                               len(out.events))  # fmt: skip
+    for f in dataclasses.fields(RunSeries):
+        if f.name == "info":
+            continue
+        joined = np.concatenate([getattr(b, f.name) for _, b in blocks])
+        np.testing.assert_array_equal(joined, getattr(whole, f.name), err_msg=f.name)

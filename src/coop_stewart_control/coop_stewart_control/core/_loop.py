@@ -293,6 +293,7 @@ def run_steps(
     st: tuple,  # type: ignore[type-arg]
     record: bool,
     rec: tuple,  # type: ignore[type-arg]
+    rec_base: int,
 ) -> int:
     """Steps ``k0 .. k1-1``; returns the first step not done (``k1`` when all are).
 
@@ -304,10 +305,13 @@ def run_steps(
       controller's models and parameters, the internal-force controller's, the
       coordinator's limits;
     * ``plant``: (pp, gr, op, g, act_mode, act_factor, act_stuck);
-    * ``io``: (held (K,), meas (K, 6N), R_OG (N, 3, 3), sens_err (K or 0, N, 6));
+    * ``io``: (held (K,), meas (M, 6N): the readings of step j in row ``j % M`` (M larger
+      than the oldest reading held), R_OG (N, 3, 3), sens_err (k1 - k0 or 0, N, 6): the
+      sensor errors of steps k0..k1-1);
     * ``mon``: (mc, ml, levels, counts);
     * ``st``: (x, theta, y_O, e_W, x_prev, xdd_prev, applied (N, 6), updates (1,)), updated
-      in place.
+      in place;
+    * step k is recorded in row ``k - rec_base`` of the arrays of ``rec``.
     """
     (pp_c, gr_c, g_c, lam, law, ls_pos, path, adapt, gains, dz, mmin, mmax, eps,
      pp_i, gr_i, ls_int, sp, kf, lim) = ctl  # fmt: skip
@@ -347,7 +351,7 @@ def run_steps(
         h = held[k]
         if h < 0:
             return k
-        F_recv = meas[h]
+        F_recv = meas[h % meas.shape[0]]
         if not (_finite(x) and _finite(theta) and _finite(F_recv)):
             return k
         # position controller: the update from step k-1, then the motion part
@@ -396,8 +400,8 @@ def run_steps(
             updates[0] += 1
         if record:
             record_step(
-                rec, k, t, x, ds, xdd, F_e, wrench, theta, v_cmd, F_a, sat, F_m, F_i, ref,
-                meas_W, out_W, work, P,
+                rec, k - rec_base, t, x, ds, xdd, F_e, wrench, theta, v_cmd, F_a, sat, F_m, F_i,
+                ref, meas_W, out_W, work, P,
             )  # fmt: skip
         # the F/T sensors' reading of step k, delivered to the controllers later
         R = x[3:12].reshape(3, 3)
@@ -408,9 +412,9 @@ def run_steps(
                         R[r, 0] * R_OG[i, 0, c] + R[r, 1] * R_OG[i, 1, c] + R[r, 2] * R_OG[i, 2, c]
                     )
         if sens_err.shape[0]:
-            pk.add_grasp_wrenches(F_e, R_WG, sens_err[k], meas[k])
+            pk.add_grasp_wrenches(F_e, R_WG, sens_err[k - k0], meas[k % meas.shape[0]])
         else:
-            meas[k] = F_e
+            meas[k % meas.shape[0]] = F_e
         y_O[:] = y_next
         e_last[:] = e_W
         x_prev[:] = x
