@@ -3,7 +3,7 @@
 :func:`run_steps` runs steps ``k0 .. k1-1`` of the lockstep order of DESIGN.md in one call,
 with exactly the kernels beneath the public functions the nodes call: the position
 controller's :func:`._kernels.adapt_gradient` and :func:`._kernels.position_step` (with
-:func:`._kernels.path_sample`), the internal-force controller's :func:`._kernels.
+``model._kernels.path_sample``), the internal-force controller's :func:`._kernels.
 internal_step`, the coordinator's :func:`._kernels.coordinate`, the plant's ``plant_step``,
 the F/T sensors' ``add_grasp_wrenches`` and :func:`record_step`. It handles only the
 uneventful steps: it stops BEFORE a step that needs the Python loop and returns that step's
@@ -364,7 +364,7 @@ def run_steps(
         if code == 2:
             return k
         th = theta_new if code == 1 else theta
-        ck.path_sample(off, amp, om, ph, ao, ao2, t, ds)
+        pk.path_sample(off, amp, om, ph, ao, ao2, t, ds)
         if not ck.position_step(pp_c, gr_c, x, ds, th, g_c, lam, law, ls_pos, F_m, v_cmd, wrench):
             return k
         # internal-force controller, coordinator

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from coop_stewart_sim.model import _kernels as pk
 from coop_stewart_sim.model.so3 import (
     euler_rate_matrix_zyx,
     euler_rate_matrix_zyx_dot,
@@ -23,7 +24,6 @@ from coop_stewart_sim.model.so3 import (
 )
 from numpy.typing import ArrayLike, NDArray
 
-from . import _kernels as ck
 from .errors import ConfigError, as_finite_array
 
 __all__ = ["AXIS_NAMES", "MultisineAxis", "MultisinePath", "PathSample"]
@@ -256,7 +256,7 @@ class MultisinePath:
         if isinstance(t, (str, bytes, bool)) or not isinstance(t, numbers.Real):
             raise ConfigError(f"t: {t!r} must be a real number of seconds")
         t = float(t)
-        buf = np.empty(ck.DS_SIZE)
+        buf = np.empty(pk.DS_SIZE)
         self.sample_into(t, buf)
         if not math.isfinite(float(buf.sum())):
             # a non-finite t (or an overflow): PathSample's own checks name the entry
@@ -271,12 +271,12 @@ class MultisinePath:
         """The sample at ``t`` (a float) as the kernels take it, ``[p, v, a, R row-major, w,
         w_dot]`` (24,), written into ``out`` (unchecked: NaN for a non-finite ``t``)."""
         a = self._arrays
-        ck.path_sample(a.offset, a.amplitude, a.omega, a.phase, a.amp_omega, a.amp_omega2, t, out)
+        pk.path_sample(a.offset, a.amplitude, a.omega, a.phase, a.amp_omega, a.amp_omega2, t, out)
 
     @property
     def kernel_arrays(self) -> tuple[NDArray[np.float64], ...]:
         """``(offset, amplitude, omega, phase, amp_omega, amp_omega2)``: the path as
-        :func:`._kernels.path_sample` takes it."""
+        :func:`coop_stewart_sim.model._kernels.path_sample` takes it."""
         a = self._arrays
         return a.offset, a.amplitude, a.omega, a.phase, a.amp_omega, a.amp_omega2
 

@@ -58,6 +58,8 @@ OP_INERTIA = 1
 OP_SIZE = 10
 #: Size of the object state vector.
 X_SIZE = 18
+#: Size of a desired path sample (:func:`path_sample`): p, v, a, R row-major, w, w_dot.
+DS_SIZE = 24
 #: Below this rotation angle [rad] the exponential map uses its Taylor series.
 SMALL_ANGLE_RAD = 1e-6
 #: Below this quaternion vector norm the logarithm uses its first-order series.
@@ -843,3 +845,68 @@ def add_grasp_wrenches(F: np.ndarray, R_WG: np.ndarray, e_G: np.ndarray, out: np
                     + R_WG[i, j, 1] * e_G[i, 3 * b + 1]
                     + R_WG[i, j, 2] * e_G[i, 3 * b + 2]
                 )
+
+
+# --------------------------------------------------------------------------------------------
+# desired path (PHYSICS.md section 4)
+# --------------------------------------------------------------------------------------------
+@kernel
+def path_sample(
+    offset: np.ndarray,
+    amp: np.ndarray,
+    omega: np.ndarray,
+    phase: np.ndarray,
+    amp_omega: np.ndarray,
+    amp_omega2: np.ndarray,
+    t: float,
+    out: np.ndarray,
+) -> None:
+    """The multisine path at ``t`` as ``[p, v, a, R row-major, w, w_dot]`` (DS_SIZE,).
+
+    Axis ``i`` (x, y, z, alpha, beta, gamma) is ``offset_i + sum_j amp_ij sin(omega_ij t +
+    phase_ij)`` with exact derivatives (``amp_omega = amp omega``, ``amp_omega2 = amp
+    omega^2``); ``R = Rz(alpha) Ry(beta) Rx(gamma)``,
+    ``w = T [gamma_dot, beta_dot, alpha_dot]``, ``w_dot = T [gamma_ddot, ...] + T_dot [...]``
+    with ``T = [[ca cb, -sa, 0], [sa cb, ca, 0], [-sb, 0, 1]]``.
+    """
+    q = np.empty(6)
+    qd = np.empty(6)
+    qdd = np.empty(6)
+    for i in range(6):
+        x = 0.0
+        dx = 0.0
+        ddx = 0.0
+        for j in range(amp.shape[1]):
+            a = omega[i, j] * t + phase[i, j]
+            s = math.sin(a)
+            x += amp[i, j] * s
+            dx += amp_omega[i, j] * math.cos(a)
+            ddx += amp_omega2[i, j] * s
+        q[i] = offset[i] + x
+        qd[i] = dx
+        qdd[i] = -ddx
+    for j in range(3):
+        out[j] = q[j]
+        out[3 + j] = qd[j]
+        out[6 + j] = qdd[j]
+    alpha, beta, gamma = q[3], q[4], q[5]
+    ad, bd, gd = qd[3], qd[4], qd[5]
+    add, bdd, gdd = qdd[3], qdd[4], qdd[5]
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    cb, sb = math.cos(beta), math.sin(beta)
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    out[9] = ca * cb
+    out[10] = ca * sb * sg - sa * cg
+    out[11] = ca * sb * cg + sa * sg
+    out[12] = sa * cb
+    out[13] = sa * sb * sg + ca * cg
+    out[14] = sa * sb * cg - ca * sg
+    out[15] = -sb
+    out[16] = cb * sg
+    out[17] = cb * cg
+    out[18] = ca * cb * gd - sa * bd
+    out[19] = sa * cb * gd + ca * bd
+    out[20] = -sb * gd + ad
+    out[21] = ca * cb * gdd - sa * bdd + (-sa * cb * ad - ca * sb * bd) * gd - ca * ad * bd
+    out[22] = sa * cb * gdd + ca * bdd + (ca * cb * ad - sa * sb * bd) * gd - sa * ad * bd
+    out[23] = -sb * gdd + add - cb * bd * gd
