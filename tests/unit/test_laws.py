@@ -413,7 +413,12 @@ def test_min_norm_leg_forces_is_the_pseudo_inverse(n: int) -> None:
 
 @pytest.mark.unit
 def test_min_norm_leg_forces_falls_back_to_least_squares_when_rank_deficient() -> None:
-    from coop_stewart_control.core.laws import _min_norm_leg_forces
+    from coop_stewart_control.core import _kernels as ck
+
+    def _min_norm_leg_forces(G: np.ndarray, H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        F = np.empty(6 * H.shape[0])
+        assert ck.min_norm_leg_forces(G.copy(), H.copy(), rhs.copy(), F)
+        return F
 
     rng = np.random.default_rng(110)
     sc = make_scene(rng, 2)
@@ -481,7 +486,9 @@ def test_controllers_platform_model_is_the_plant_model(n: int) -> None:
         gdot = np.empty(6 * n)
         pk.velocity_bias(r_W, state.w_W.copy(), gdot)
         wrench = np.empty(6 * n)
-        ck.platform_wrenches(J_all, eta_all, r_W, xdd, gdot, wrench)
+        G_all = np.empty((6, 6 * n))
+        pk.grasp_map(r_W, G_all)
+        ck.platform_wrenches(J_all, eta_all, G_all, xdd, gdot, wrench)
         w = state.w_W
         for i, gp in enumerate(gps):
             p_i, R_WP, r_i, t_i = platform_state_at_grasp(gp, state)  # type: ignore[arg-type]

@@ -225,25 +225,61 @@ def solve_blocks(H: np.ndarray, x: np.ndarray, F: np.ndarray) -> bool:
 def platform_wrenches(
     J: np.ndarray,
     eta: np.ndarray,
-    r: np.ndarray,
+    G: np.ndarray,
     xdd: np.ndarray,
     gdot: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """``J_i t_dot_i + eta_i`` (6N,) with ``t_dot = G^T xdd + gdot``: the platforms' share of
     ``M_c v + h_c = Y(v) theta + G (J (G^T v + gdot) + eta)``."""
-    td = np.empty(6)
+    td = np.empty(G.shape[1])
+    pk.matvec_t(G, xdd, td)
+    for c in range(td.shape[0]):
+        td[c] += gdot[c]
     for i in range(J.shape[0]):
-        x, y, z = r[i, 0], r[i, 1], r[i, 2]
-        td[0] = xdd[0] + (xdd[4] * z - xdd[5] * y) + gdot[6 * i]
-        td[1] = xdd[1] + (xdd[5] * x - xdd[3] * z) + gdot[6 * i + 1]
-        td[2] = xdd[2] + (xdd[3] * y - xdd[4] * x) + gdot[6 * i + 2]
-        td[3] = xdd[3] + gdot[6 * i + 3]
-        td[4] = xdd[4] + gdot[6 * i + 4]
-        td[5] = xdd[5] + gdot[6 * i + 5]
-        pk.matvec(J[i], td, out[6 * i : 6 * i + 6])
+        pk.matvec(J[i], td[6 * i : 6 * i + 6], out[6 * i : 6 * i + 6])
         for j in range(6):
             out[6 * i + j] += eta[i, j]
+
+
+@kernel
+def motion_law(
+    law: int,
+    G: np.ndarray,
+    G_pinv: np.ndarray,
+    H: np.ndarray,
+    J: np.ndarray,
+    eta: np.ndarray,
+    gdot: np.ndarray,
+    v_cmd: np.ndarray,
+    wrench: np.ndarray,
+    extra: np.ndarray,
+    F: np.ndarray,
+) -> bool:
+    """Motion leg forces ``F`` (6N,) for the object wrench ``wrench = Y(v_cmd) theta_hat``:
+
+    * paper (15), sign-corrected: ``F = pinv(G H) (wrench + G (J t_dot_d + eta))``;
+    * paper_literal: the same with ``-wrench`` (the paper's sign error, finding B);
+    * distributed: ``F_i = H_i^-1 (J_i t_dot_d_i + eta_i + (G_W^+ wrench + extra)_i)``
+      (``G_pinv`` = ``G_W^+``; ``extra``: an internal term already projected, or zeros);
+
+    with ``t_dot_d = G^T v_cmd + gdot``. False if a force map is singular (or, for the paper
+    law, the minimum-norm forces are not finite)."""
+    n6 = G.shape[1]
+    pw = np.empty(n6)
+    platform_wrenches(J, eta, G, v_cmd, gdot, pw)
+    if law == LAW_DISTRIBUTED:
+        rhs = np.empty(n6)
+        pk.matvec(G_pinv, wrench, rhs)
+        for c in range(n6):
+            rhs[c] += pw[c] + extra[c]
+        return solve_blocks(H, rhs, F)
+    sign = -1.0 if law == LAW_PAPER_LITERAL else 1.0
+    rhs6 = np.empty(6)
+    pk.matvec(G, pw, rhs6)
+    for j in range(6):
+        rhs6[j] += sign * wrench[j]
+    return min_norm_leg_forces(G, H, rhs6, F)
 
 
 @kernel
@@ -301,20 +337,12 @@ def position_step(
     pk.matvec(Y, theta, wrench)
     gdot = np.empty(6 * n)
     pk.velocity_bias(r, x[15:18], gdot)
-    pw = np.empty(6 * n)
-    platform_wrenches(J, eta, r, v_cmd, gdot, pw)
     G = np.empty((6, 6 * n))
     pk.grasp_map(r, G)
+    Gp = np.empty((6 * n, 6))
     if law == LAW_DISTRIBUTED:
-        Gp = np.empty((6 * n, 6))
         pk.weighted_pinv(G, length_scale_m, Gp)
-        rhs = np.empty(6 * n)
-        pk.matvec(Gp, wrench, rhs)
-        return solve_blocks(H, pw + rhs, F)
-    sign = -1.0 if law == LAW_PAPER_LITERAL else 1.0
-    Gpw = np.empty(6)
-    pk.matvec(G, pw, Gpw)
-    return min_norm_leg_forces(G, H, sign * wrench + Gpw, F)
+    return motion_law(law, G, Gp, H, J, eta, gdot, v_cmd, wrench, np.zeros(6 * n), F)
 
 
 @kernel

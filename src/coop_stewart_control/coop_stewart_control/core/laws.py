@@ -124,16 +124,19 @@ def object_wrench_demand(
     return regressor(R, w, vc[:3], vc[3:], gravity_W) @ th
 
 
-def _platform_terms(
-    G: ArrayLike, H: BlockStack, J: BlockStack, eta: ArrayLike, gdot: ArrayLike, v_cmd: ArrayLike
-) -> tuple[
-    NDArray[np.float64],
-    NDArray[np.float64],
-    NDArray[np.float64],
-    NDArray[np.float64],
-    NDArray[np.float64],
-]:
-    """Validate the platform data; return ``(G, H_blocks, J_blocks, eta, t_dot_d)``."""
+def _motion_law(
+    law: int,
+    F_o_d: NDArray[np.float64],
+    G: ArrayLike,
+    G_W_pinv: NDArray[np.float64] | None,
+    H: BlockStack,
+    J: BlockStack,
+    eta: ArrayLike,
+    gdot: ArrayLike,
+    v_cmd: ArrayLike,
+    extra: NDArray[np.float64] | None,
+) -> NDArray[np.float64]:
+    """Check the platform data, then :func:`._kernels.motion_law` (the controllers' kernel)."""
     G_arr = as_finite_array("G", G, (6, None))
     n = _n_grasps(G_arr)
     H_b = _blocks("H", H, n)
@@ -141,17 +144,15 @@ def _platform_terms(
     eta_arr = as_finite_array("eta", np.asarray(eta, dtype=np.float64).reshape(-1), (6 * n,))
     gdot_arr = as_finite_array("gdot", gdot, (6 * n,))
     vc = as_finite_array("v_cmd", v_cmd, (6,))
-    t_dot_d = G_arr.T @ vc + gdot_arr
-    return G_arr, H_b, J_b, eta_arr, t_dot_d
-
-
-def _min_norm_leg_forces(
-    G: NDArray[np.float64], H_b: NDArray[np.float64], rhs: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Minimum-norm ``F`` with ``G H F = rhs`` (``pinv(G H) rhs``, ``B = G blkdiag(H)``): one
-    Cholesky solve of ``B B^T`` (SPD when one ``H_i`` is regular), least squares otherwise."""
-    F = np.empty(6 * H_b.shape[0])
-    if not ck.min_norm_leg_forces(pk.arg(G), pk.arg(H_b), pk.arg(rhs), F):
+    Gp = np.zeros((6 * n, 6)) if G_W_pinv is None else G_W_pinv
+    ex = np.zeros(6 * n) if extra is None else extra
+    F = np.empty(6 * n)
+    if not ck.motion_law(
+        law, pk.arg(G_arr), pk.arg(Gp), pk.arg(H_b), pk.arg(J_b), pk.arg(eta_arr.reshape(n, 6)),
+        pk.arg(gdot_arr), pk.arg(vc), pk.arg(F_o_d), pk.arg(ex), F,
+    ):  # fmt: skip
+        if law == ck.LAW_DISTRIBUTED:
+            raise ControlError("H: a platform force map is singular")
         raise ControlError("G H: the minimum-norm leg forces are not finite")
     return F
 
@@ -176,8 +177,7 @@ def paper_law(
     :func:`internal_force_command` for the internal loop.
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
-    G_arr, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    return _min_norm_leg_forces(G_arr, H_b, F_o_d + G_arr @ (_apply_blocks(J_b, t_dot_d) + eta_arr))
+    return _motion_law(ck.LAW_PAPER, F_o_d, G, None, H, J, eta, gdot, v_cmd, None)
 
 
 def paper_law_literal_uncorrected(
@@ -202,10 +202,7 @@ def paper_law_literal_uncorrected(
     use it to control anything.
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
-    G_arr, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    return _min_norm_leg_forces(
-        G_arr, H_b, -F_o_d + G_arr @ (_apply_blocks(J_b, t_dot_d) + eta_arr)
-    )
+    return _motion_law(ck.LAW_PAPER_LITERAL, F_o_d, G, None, H, J, eta, gdot, v_cmd, None)
 
 
 def grasp_wrench_demand(
@@ -266,11 +263,15 @@ def distributed_law(
     grasp wrenches ``F_e = F_e_d``: no internal error by construction.
     """
     F_o_d = object_wrench_demand(theta_hat, R, w, v_cmd, gravity_W)
-    _, H_b, J_b, eta_arr, t_dot_d = _platform_terms(G, H, J, eta, gdot, v_cmd)
-    F_e_d = grasp_wrench_demand(F_o_d, G_W_pinv, P, internal_W)
-    if F_e_d.shape != eta_arr.shape:
-        raise ControlError(f"G_W_pinv: {F_e_d.shape[0]} rows given, expected {eta_arr.shape[0]}")
-    return _solve_blocks(H_b, _apply_blocks(J_b, t_dot_d) + eta_arr + F_e_d)
+    n6 = as_finite_array("G", G, (6, None)).shape[1]
+    Gp = as_finite_array("G_W_pinv", G_W_pinv, (None, 6))
+    if Gp.shape[0] != n6:
+        raise ControlError(f"G_W_pinv: {Gp.shape[0]} rows given, expected {n6}")
+    P_arr = as_finite_array("P", P, (n6, n6))
+    extra = np.zeros(n6)
+    if internal_W is not None:
+        extra = P_arr @ as_finite_array("internal_W", internal_W, (n6,))
+    return _motion_law(ck.LAW_DISTRIBUTED, F_o_d, G, Gp, H, J, eta, gdot, v_cmd, extra)
 
 
 def internal_force_command(
