@@ -7,13 +7,13 @@ refuses a duration below one step, a run beyond the free disk or memory and an o
 that is not ours before it simulates, and a full disk while writing is one line naming the bag
 and what reached the disk (recoverable with ``scripts/coop recover``).
 
-Step k, with the scenario's faults and monitors (``coop_stewart_sim.model.faults`` /
+Step k, with the scenario's faults and monitors (``coop_stewart_sim.runtime.faults`` /
 ``.monitors``):
 
 1. faults whose time has come are applied: a payload change to the true object, a grasp offset
    error to the controllers' grasp model, a stuck or weakened leg to its platform's actuators;
 2. the controllers receive the contact wrenches measured at an earlier step through a
-   :class:`~coop_stewart_sim.model.faults.WrenchChannel` (F/T noise and bias are added when they
+   :class:`~coop_stewart_sim.runtime.faults.WrenchChannel` (F/T noise and bias are added when they
    are measured; a dropped or delayed message leaves the controllers with the last one received,
    which they reuse: the embedded stand-in for a missing DDS sample);
 3. position controller, internal-force controller, coordinator, platforms, as before;
@@ -47,8 +47,6 @@ from coop_stewart_control.core.controllers import (
     PositionController,
     PositionOutput,
 )
-from coop_stewart_sim.model import faults as fl
-from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import (
     ObjectStepResult,
@@ -58,6 +56,8 @@ from coop_stewart_sim.model.plant import (
     PlatformPlant,
 )
 from coop_stewart_sim.model.rigid_object import theta_from_object
+from coop_stewart_sim.runtime import faults as fl
+from coop_stewart_sim.runtime import monitors as mon
 from coop_stewart_sim.scenario import Scenario, ScenarioError, load_scenario
 from scipy.spatial.transform import Rotation
 

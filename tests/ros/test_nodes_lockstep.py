@@ -76,7 +76,7 @@ def test_missing_node_is_a_named_discovery_fault(tmp_path: Path) -> None:
 
 @pytest.mark.ros
 def test_step_gate_order_lag_and_missing() -> None:
-    from coop_stewart_sim.nodes.lockstep import LockstepError, StepGate
+    from coop_stewart_sim.runtime.gate import LockstepError, StepGate
 
     g = StepGate("position_controller", {"/object/state": 0, "/object/contact_wrenches": 1})
     assert g.pop() is None

@@ -26,8 +26,7 @@ import yaml
 from coop_stewart_control.core.adaptation import AdaptationConfig
 from coop_stewart_control.core.errors import ConfigError
 from coop_stewart_control.core.internal_force import InternalForceConfig
-from coop_stewart_control.core.trajectory import MultisineAxis, MultisinePath
-from coop_stewart_sim.model.errors import ForwardKinematicsError, ModelError
+from coop_stewart_sim.model.errors import ForwardKinematicsError, ModelError, PathError
 from coop_stewart_sim.model.grasp import grasp_map
 from coop_stewart_sim.model.platform import (
     REFERENCE_BASE_ANGLES_DEG,
@@ -40,6 +39,7 @@ from coop_stewart_sim.model.platform import (
     workspace_report,
 )
 from coop_stewart_sim.model.rigid_object import ObjectModel
+from coop_stewart_sim.model.trajectory import MultisineAxis, MultisinePath
 from coop_stewart_sim.scenario import ScenarioError, load_scenario, load_scenario_data
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -497,7 +497,7 @@ def test_multisine_path(
         path = MultisinePath(
             **{axis: MultisineAxis(offset=offset, amplitude=tuple(amplitude), omega=tuple(omega))}
         )
-    except ConfigError as exc:
+    except PathError as exc:
         assert str(exc).startswith(f"{axis}."), exc
         return
     assert all(np.isfinite(path.coordinates(1.0)[0]))
@@ -652,17 +652,17 @@ FORMER_ESCAPES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
     (
         "MultisineAxis amplitude as a scalar",
         lambda: MultisinePath(x=MultisineAxis(amplitude=0.1, omega=0.5)),  # type: ignore[arg-type]
-        ConfigError, "x.amplitude",
+        PathError, "x.amplitude",
     ),
     (
         "MultisinePath amplitude 1e300 at omega 1e300 (overflow)",
         lambda: MultisinePath(x=MultisineAxis(amplitude=(1e300,), omega=(1e300,))),
-        ConfigError, "x.",
+        PathError, "x.",
     ),
     (
         "MultisinePath.sample with a string time",
         lambda: MultisinePath().sample("1"),  # type: ignore[arg-type]
-        ConfigError, "t",
+        PathError, "t",
     ),
 ]  # fmt: skip
 

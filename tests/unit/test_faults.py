@@ -12,14 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from coop_stewart_control.core.controllers import grasp_geometry
-from coop_stewart_sim.model import faults as fl
-from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.model.errors import ModelError
+from coop_stewart_sim.model.grasp import grasp_geometry
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import GraspedPlatform, PlatformPlant
 from coop_stewart_sim.model.platform import reference_hexapod
 from coop_stewart_sim.model.rigid_object import ObjectModel
+from coop_stewart_sim.runtime import faults as fl
+from coop_stewart_sim.runtime import monitors as mon
 from coop_stewart_sim.scenario import ScenarioError, load_scenario
 from coop_tools import sim
 from coop_tools.sim import simulate

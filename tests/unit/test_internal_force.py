@@ -140,7 +140,8 @@ def test_internal_force_controller_equals_the_public_functions(n: int) -> None:
     """The controller's per-step fast path against its step composed of the public functions."""
     import dataclasses
 
-    from coop_stewart_control.core.controllers import InternalForceController, grasp_geometry
+    from coop_stewart_control.core.controllers import InternalForceController
+    from coop_stewart_sim.model.grasp import grasp_geometry
     from coop_stewart_sim.model.integrator import ObjectState
     from coop_stewart_sim.model.plant import GraspedPlatform, platform_state_at_grasp
     from coop_stewart_sim.model.platform import inverse_kinematics, reference_hexapod

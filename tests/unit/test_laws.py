@@ -510,8 +510,7 @@ def _reference_position_step(  # type: ignore[no-untyped-def]
         regressor_gravity,
         regressor_momentum,
     )
-    from coop_stewart_control.core.controllers import grasp_geometry
-    from coop_stewart_sim.model.grasp import grasp_velocity_bias
+    from coop_stewart_sim.model.grasp import grasp_geometry, grasp_velocity_bias
     from coop_stewart_sim.model.plant import platform_state_at_grasp
     from coop_stewart_sim.model.platform import inverse_kinematics, platform_dynamics
 

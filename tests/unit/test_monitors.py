@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.platform import (
     WorkspaceReport,
@@ -19,6 +18,7 @@ from coop_stewart_sim.model.platform import (
     reference_hexapod,
     workspace_report,
 )
+from coop_stewart_sim.runtime import monitors as mon
 from coop_stewart_sim.scenario import load_scenario
 from coop_tools import sim
 from coop_tools.sim import simulate

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from coop_stewart_control.core import (
+from coop_stewart_sim.model import (
     AXIS_NAMES,
-    ConfigError,
     MultisineAxis,
     MultisinePath,
+    PathError,
     PathSample,
 )
 from scipy.spatial.transform import Rotation
@@ -128,13 +128,13 @@ def test_from_mapping_equals_direct_construction() -> None:
     ],
 )
 def test_invalid_mapping_names_the_key(data: dict[str, object], needle: str) -> None:
-    with pytest.raises(ConfigError, match=needle.replace("[", r"\[").replace("]", r"\]")):
+    with pytest.raises(PathError, match=needle.replace("[", r"\[").replace("]", r"\]")):
         MultisinePath.from_mapping(data)
 
 
 @pytest.mark.unit
 def test_invalid_axis_in_constructor_names_the_axis() -> None:
-    with pytest.raises(ConfigError, match=r"alpha\.omega\[1\]"):
+    with pytest.raises(PathError, match=r"alpha\.omega\[1\]"):
         MultisinePath(alpha=MultisineAxis(amplitude=(0.1, 0.1), omega=(1.0, -2.0)))
 
 
@@ -152,7 +152,7 @@ def test_sample_equals_the_checked_construction() -> None:
     """``sample`` builds the PathSample from scalars without re-validation; compare with the
     validated construction from ``coordinates`` and the Euler-rate matrices."""
     from coop_stewart_control.core import ControlError
-    from coop_stewart_control.core.trajectory import _sample_checked
+    from coop_stewart_sim.model.trajectory import _sample_checked
 
     rng = np.random.default_rng(14)
     for _ in range(100):

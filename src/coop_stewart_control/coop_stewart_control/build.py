@@ -1,43 +1,46 @@
-"""Scenario -> numeric-core objects: models, plants and controllers, the same for every process.
+"""Scenario -> controllers: the same controllers in every process.
 
-The embedded simulation and each ROS node build what they need from the scenario through these
-functions, so that all of them hold identical models. The plant side (:func:`plants`,
-:func:`object_world`, :func:`grasped_platforms`) always holds the TRUE grasps and object; the
-controllers (:func:`position_controller`, :func:`internal_force_controller`) hold
-:func:`controller_grasped_platforms`, which differ from the true grasps by any ``grasp_offset``
-fault. :func:`check_scenario` is what must pass before a run starts.
+The embedded simulation and each controller node build their controllers from the scenario
+through these functions. The controllers (:func:`position_controller`,
+:func:`internal_force_controller`) hold :func:`controller_grasped_platforms`, which differ from
+the plant's true grasps (:func:`coop_stewart_sim.build.grasped_platforms`) by any
+``grasp_offset`` fault. :func:`check_scenario` is what must pass before a run starts.
+
+The plant side (models, world, plants, faults, monitors, desired path) is built by
+:mod:`coop_stewart_sim.build`; its functions are re-exported here so that a tool that builds a
+whole run (``scripts/``) needs one import. They are the same objects, not copies.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
-from coop_stewart_sim.model import faults as fl
-from coop_stewart_sim.model import monitors as mon
-from coop_stewart_sim.model.errors import ModelError
-from coop_stewart_sim.model.integrator import ObjectState
-from coop_stewart_sim.model.plant import GraspedPlatform, ObjectWorld, PlatformPlant
-from coop_stewart_sim.model.platform import (
-    PlatformKinematics,
-    PlatformModel,
-    check_workspace,
-    hexapod,
-    inverse_kinematics,
-    workspace_report,
+from coop_stewart_sim.build import (
+    check_path_feasible,
+    check_plant,
+    faults,
+    grasped_platforms,
+    initial_state,
+    monitor_config,
+    object_model,
+    object_world,
+    path,
+    plants,
+    platform_model,
 )
-from coop_stewart_sim.model.rigid_object import ObjectModel
-from coop_stewart_sim.model.so3 import exp_so3, rot_zyx
-from coop_stewart_sim.scenario import HexapodConfig, PlatformConfig, Scenario, ScenarioError
+from coop_stewart_sim.model.plant import GraspedPlatform
+from coop_stewart_sim.runtime import faults as fl
+from coop_stewart_sim.scenario import Scenario, ScenarioError
 
 from .core.adaptation import AdaptationConfig
 from .core.controllers import Coordinator, InternalForceController, PositionController
 from .core.internal_force import InternalForceConfig
-from .core.trajectory import MultisineAxis, MultisinePath
 
 __all__ = [
+    "adaptation_config",
     "check_path_feasible",
+    "check_plant",
     "check_scenario",
     "controller_grasped_platforms",
     "coordinator",
@@ -55,193 +58,6 @@ __all__ = [
 ]
 
 
-def platform_model(scn: Scenario, i: int) -> PlatformModel:
-    pc: PlatformConfig = scn.platforms[i]
-    hx: HexapodConfig = scn.hexapod_of(i)
-    legs = hx.legs
-    return hexapod(
-        pc.name,
-        pc.base_center_W_m,
-        hx.base_radius_m,
-        hx.base_angles_deg,
-        hx.platform_radius_m,
-        hx.platform_angles_deg,
-        hx.leg_pairs,
-        leg_length_min=hx.leg_min_m,
-        leg_length_max=hx.leg_max_m,
-        base_cone_max_rad=math.radians(hx.base_cone_max_deg),
-        top_cone_max_rad=math.radians(hx.top_cone_max_deg),
-        force_continuous_N=hx.force_continuous_N,
-        force_peak_N=hx.force_peak_N,
-        mass=hx.body_mass_kg,
-        com_P=hx.body_com_P_m,
-        inertia_com_P=np.asarray(hx.body_inertia_com_kg_m2),
-        cylinder_mass=legs.cylinder_mass_kg,
-        cylinder_com_offset=legs.cylinder_com_from_base_m,
-        cylinder_inertia=legs.cylinder_inertia_kg_m2,
-        rod_mass=legs.rod_mass_kg,
-        rod_com_offset=legs.rod_com_from_top_m,
-        rod_inertia=legs.rod_inertia_kg_m2,
-        cond_max=hx.cond_max,
-        gravity_W=scn.gravity_W_m_s2,
-    )
-
-
-def grasped_platforms(scn: Scenario) -> list[GraspedPlatform]:
-    out = []
-    for i, pc in enumerate(scn.platforms):
-        out.append(
-            GraspedPlatform(
-                model=platform_model(scn, i),
-                grasp_O=np.asarray(pc.grasp_O_m, dtype=np.float64),
-                R_OG=rot_zyx(*pc.grasp_euler_zyx_rad),
-            )
-        )
-    return out
-
-
-def object_model(scn: Scenario) -> ObjectModel:
-    return ObjectModel(
-        mass=scn.object.mass_kg, inertia_B=np.asarray(scn.object.inertia_O_kg_m2, np.float64)
-    )
-
-
-def _axis(a: object) -> MultisineAxis:
-    from coop_stewart_sim.scenario import AxisPath
-
-    assert isinstance(a, AxisPath)
-    return MultisineAxis(
-        offset=a.offset,
-        amplitude=tuple(t.amplitude for t in a.terms),
-        omega=tuple(t.omega_rad_s for t in a.terms),
-        phase=tuple(t.phase_rad for t in a.terms),
-    )
-
-
-def path(scn: Scenario) -> MultisinePath:
-    pc = scn.path
-    return MultisinePath(
-        x=_axis(pc.x),
-        y=_axis(pc.y),
-        z=_axis(pc.z),
-        alpha=_axis(pc.yaw),
-        beta=_axis(pc.pitch),
-        gamma=_axis(pc.roll),
-    )
-
-
-def initial_state(scn: Scenario) -> ObjectState:
-    """The desired pose of t = 0 plus the scenario's offsets, moving as ``initial.velocity`` says.
-
-    ``path``: the desired path's CoM velocity and angular velocity at t = 0 (the offsets shift
-    the pose only); ``rest``: zero twist.
-    """
-    s0 = path(scn).sample(0.0)
-    p = s0.p + np.asarray(scn.initial.position_offset_W_m)
-    R = exp_so3(np.asarray(scn.initial.rotation_offset_W_rad)) @ s0.R
-    if scn.initial.velocity == "path":
-        return ObjectState(p_W=p, R_WO=R, v_W=s0.v, w_W=s0.w)
-    return ObjectState(p_W=p, R_WO=R, v_W=np.zeros(3), w_W=np.zeros(3))
-
-
-def check_path_feasible(scn: Scenario, *, samples_per_s: float = 50.0) -> None:
-    """Every platform inside stroke, joint cones and cond(H) along the whole desired path.
-
-    Checked at the initial pose and at ``samples_per_s`` samples of the desired path, in the
-    order leg stroke (a zero-length or non-finite leg is a stroke violation: coincident joints),
-    cond(H) (singular geometry), joint cones.
-
-    Raises:
-        ScenarioError: naming the platform, the time, the limit and the value.
-    """
-    gps = grasped_platforms(scn)
-    pth = path(scn)
-    n = max(2, int(scn.duration_s * samples_per_s) + 1)
-    states = [initial_state(scn)]
-    for t in np.linspace(0.0, scn.duration_s, n):
-        d = pth.sample(float(t))
-        states.append(ObjectState(p_W=d.p, R_WO=d.R, v_W=d.v, w_W=d.w))
-    for k, st in enumerate(states):
-        when = (
-            "initial pose"
-            if k == 0
-            else f"desired path at t = {(k - 1) * scn.duration_s / (n - 1):.2f} s"
-        )
-        for i, gp in enumerate(gps):
-            R_WP = st.R_WO @ gp.R_OG
-            p_i = st.p_W + st.R_WO @ gp.grasp_O
-            with np.errstate(all="ignore"):
-                kin = inverse_kinematics(gp.model, p_i, R_WP)
-            _check_pose(scn, i, gp.model, kin, R_WP, when)
-
-
-def _check_pose(
-    scn: Scenario,
-    i: int,
-    model: PlatformModel,
-    kin: PlatformKinematics,
-    R_WP: np.ndarray,
-    when: str,
-) -> None:
-    key = f"platforms.{i}.hexapod" if scn.platforms[i].hexapod is not None else "hexapod"
-    where = f"scenario {scn.name}: {when}: platform {model.name!r}"
-    lengths = kin.lengths
-    for j, length in enumerate(lengths.tolist()):
-        if not (math.isfinite(length) and model.leg_length_min <= length <= model.leg_length_max):
-            raise ScenarioError(
-                f"{where}: leg {j + 1} length {length:.6g} m outside the stroke "
-                f"[{key}.leg_min_m = {model.leg_length_min:g}, "
-                f"{key}.leg_max_m = {model.leg_length_max:g}] m"
-                + (" (a platform joint coincides with its base joint)" if length < 1e-9 else "")
-            )
-    rep = workspace_report(model, kin, R_WP)
-    if not rep.cond_H <= model.cond_max:
-        raise ScenarioError(
-            f"{where}: cond(H) = {rep.cond_H:.6g} violates limit {key}.cond_max = "
-            f"{model.cond_max:g} (singular geometry: check {key}.base_angles_deg, "
-            f"platform_angles_deg, leg_pairs and the radii)"
-        )
-    try:
-        check_workspace(model, kin, R_WP)
-    except ValueError as exc:
-        raise ScenarioError(f"scenario {scn.name}: {when}: {exc}") from None
-
-
-def check_scenario(scn: Scenario) -> None:
-    """Everything that must hold before a run starts; nothing is started.
-
-    Builds every model (platform geometry, inertias, object, controllers' configurations,
-    monitors, faults), then checks the initial pose and the desired path against stroke, cond(H)
-    and joint cones (:func:`check_path_feasible`).
-
-    Raises:
-        ScenarioError: naming the key, the value and the limit.
-    """
-    for i in range(len(scn.platforms)):
-        key = f"platforms.{i}.hexapod" if scn.platforms[i].hexapod is not None else "hexapod"
-        try:
-            platform_model(scn, i)
-        except ValueError as exc:
-            raise ScenarioError(f"scenario {scn.name}: {key}: {exc}") from None
-    for what, fn in (
-        ("object", object_model),
-        ("control.adaptation", adaptation_config),
-        ("path", path),
-        ("monitors", monitor_config),
-        ("faults", faults),
-        ("control", position_controller),
-        ("control", internal_force_controller),
-        ("control", coordinator),
-    ):
-        try:
-            fn(scn)
-        except ScenarioError:
-            raise
-        except ValueError as exc:
-            raise ScenarioError(f"scenario {scn.name}: {what}: {exc}") from None
-    check_path_feasible(scn)
-
-
 def controller_grasped_platforms(scn: Scenario, t_s: float = 0.0) -> list[GraspedPlatform]:
     """The controllers' model of the grasps at time ``t_s`` [s]: the true grasps of
     :func:`grasped_platforms`, each moved by the ``grasp_offset`` faults with ``at_s <= t_s``."""
@@ -253,132 +69,29 @@ def controller_grasped_platforms(scn: Scenario, t_s: float = 0.0) -> list[Graspe
     return gps
 
 
-def faults(scn: Scenario) -> list[fl.Fault]:
-    """The scenario's ``faults:`` as core objects, in file order (platform names -> indices).
+def check_scenario(scn: Scenario) -> None:
+    """Everything that must hold before a run starts; nothing is started.
+
+    The plant's share (:func:`coop_stewart_sim.build.check_plant`: platform geometry,
+    inertias, object, path, monitors, faults, the initial pose and the desired path inside the
+    workspace), then the controllers' configurations.
 
     Raises:
-        ScenarioError: a fault value the core rejects (e.g. an unphysical new inertia), naming
-            ``faults.<j>.<kind>`` and the value.
+        ScenarioError: naming the key, the value and the limit.
     """
-    names = [p.name for p in scn.platforms]
-    out: list[fl.Fault] = []
-    for j, entry in enumerate(scn.faults):
-        kind, c = entry.kind, entry.spec
+    check_plant(scn)
+    for what, fn in (
+        ("control.adaptation", adaptation_config),
+        ("control", position_controller),
+        ("control", internal_force_controller),
+        ("control", coordinator),
+    ):
         try:
-            out.append(_fault(kind, c, names))
-        except ModelError as exc:
-            raise ScenarioError(f"scenario {scn.name}: faults.{j}.{kind}: {exc}") from None
-    return out
-
-
-def _fault(kind: str, c: object, names: list[str]) -> fl.Fault:
-    from coop_stewart_sim import scenario as sc
-
-    if isinstance(c, sc.PayloadFaultConfig):
-        inertia = None if c.inertia_O_kg_m2 is None else np.asarray(c.inertia_O_kg_m2, np.float64)
-        return fl.PayloadChange(at_s=c.at_s, mass=c.mass_kg, inertia_B=inertia)
-    if isinstance(c, sc.GraspOffsetFaultConfig):
-        return fl.GraspOffsetError(
-            at_s=c.at_s,
-            platform_index=names.index(c.platform),
-            platform=c.platform,
-            offset_O=np.asarray(c.offset_O_m, np.float64),
-        )
-    if isinstance(c, sc.FTSensorFaultConfig):
-        return fl.SensorFault(
-            at_s=c.at_s,
-            until_s=math.inf if c.duration_s is None else c.at_s + c.duration_s,
-            noise_std=np.asarray(c.noise_std, np.float64),
-            bias=np.asarray(c.bias, np.float64),
-            seed=c.seed,
-            platform_index=None if c.platform is None else names.index(c.platform),
-            platform=c.platform or "",
-        )
-    if isinstance(c, sc.DropFaultConfig):
-        return fl.MessageDrop(at_s=c.at_s, steps=c.steps, topic=c.topic)
-    if isinstance(c, sc.DelayFaultConfig):
-        until = math.inf if c.duration_s is None else c.at_s + c.duration_s
-        return fl.MessageDelay(at_s=c.at_s, steps=c.steps, until_s=until, topic=c.topic)
-    if isinstance(c, sc.ActuatorFaultConfig):
-        return fl.ActuatorFault(
-            at_s=c.at_s,
-            platform_index=names.index(c.platform),
-            platform=c.platform,
-            leg=c.leg,
-            mode=c.mode,
-            factor=c.factor,
-        )
-    if isinstance(c, sc.KillFaultConfig):
-        return fl.NodeKill(at_s=c.at_s, node=c.node)
-    raise ModelError(f"unknown fault kind {kind!r}")
-
-
-def monitor_config(scn: Scenario) -> mon.MonitorConfig:
-    """The scenario's ``monitors:`` as the core's :class:`~coop_stewart_sim.model.monitors.
-    MonitorConfig` (the ERROR limits of stroke, cones, cond(H) and forces are the hexapods')."""
-    m = scn.monitors
-
-    def bound(c: object, name: str) -> mon.WrenchBound:
-        from coop_stewart_sim.scenario import WrenchBoundConfig
-
-        assert isinstance(c, WrenchBoundConfig)
-        return mon.WrenchBound(
-            enabled=c.enabled,
-            reaction=c.reaction,
-            force_max_N=c.force_max_N,
-            moment_max_Nm=c.moment_max_Nm,
-            warn_fraction=c.warn_fraction,
-            name=name,
-        )
-
-    return mon.MonitorConfig(
-        stroke=mon.StrokeMonitor(
-            enabled=m.stroke.enabled,
-            reaction=m.stroke.reaction,
-            warn_margin_m=m.stroke.warn_margin_m,
-        ),
-        joint_cones=mon.ConeMonitor(
-            enabled=m.joint_cones.enabled,
-            reaction=m.joint_cones.reaction,
-            warn_margin_rad=math.radians(m.joint_cones.warn_margin_deg),
-        ),
-        cond_H=mon.CondMonitor(
-            enabled=m.cond_H.enabled,
-            reaction=m.cond_H.reaction,
-            warn_fraction=m.cond_H.warn_fraction,
-        ),
-        actuator_force=mon.ActuatorForceMonitor(
-            enabled=m.actuator_force.enabled, reaction=m.actuator_force.reaction
-        ),
-        actuator_tracking=mon.ActuatorTrackingMonitor(
-            enabled=m.actuator_tracking.enabled,
-            reaction=m.actuator_tracking.reaction,
-            tolerance_N=m.actuator_tracking.tolerance_N,
-        ),
-        internal_wrench=bound(m.internal_wrench, "internal_wrench"),
-        internal_error=bound(m.internal_error, "internal_error"),
-        tracking=mon.TrackingMonitor(
-            enabled=m.tracking.enabled,
-            reaction=m.tracking.reaction,
-            position_max_m=m.tracking.position_max_m,
-            orientation_max_rad=m.tracking.orientation_max_rad,
-            warn_fraction=m.tracking.warn_fraction,
-        ),
-    )
-
-
-def object_world(scn: Scenario) -> ObjectWorld:
-    return ObjectWorld(
-        object_model(scn),
-        [pc.grasp_O_m for pc in scn.platforms],
-        scn.gravity_W_m_s2,
-        scn.dt_s,
-        initial_state(scn),
-    )
-
-
-def plants(scn: Scenario) -> list[PlatformPlant]:
-    return [PlatformPlant(gp) for gp in grasped_platforms(scn)]
+            fn(scn)
+        except ScenarioError:
+            raise
+        except ValueError as exc:
+            raise ScenarioError(f"scenario {scn.name}: {what}: {exc}") from None
 
 
 def adaptation_config(scn: Scenario) -> AdaptationConfig:

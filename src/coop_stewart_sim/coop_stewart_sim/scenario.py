@@ -207,7 +207,7 @@ class ControlConfig(_Strict):
 
 
 # --------------------------------------------------------------------------------------------
-# runtime monitors (coop_stewart_sim.model.monitors): thresholds and reactions
+# runtime monitors (coop_stewart_sim.runtime.monitors): thresholds and reactions
 # --------------------------------------------------------------------------------------------
 Reaction = Literal["flag", "stop"]
 Positive = Annotated[float, Field(gt=0.0, le=1e7)]
@@ -298,7 +298,7 @@ class VisualizationConfig(_Strict):
 
 
 # --------------------------------------------------------------------------------------------
-# fault injection (coop_stewart_sim.model.faults): one single-key mapping per fault
+# fault injection (coop_stewart_sim.runtime.faults): one single-key mapping per fault
 # --------------------------------------------------------------------------------------------
 AtTime = Annotated[float, Field(ge=0.0, le=3600.0, description="s from the start of the run")]
 NonNeg = Annotated[float, Field(ge=0.0, le=1e7)]

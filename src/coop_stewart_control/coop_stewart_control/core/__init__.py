@@ -1,8 +1,10 @@
 """Numeric core of the cooperative controller: pure numpy/scipy, no rclpy.
 
-Trajectory (:mod:`.trajectory`), object regressor (:mod:`.regressor`), adaptation
-(:mod:`.adaptation`), control laws (:mod:`.laws`), internal-force loop (:mod:`.internal_force`)
-and actuator limits (:mod:`.limits`). Time enters as floats ``t`` and ``dt`` [s].
+Object regressor (:mod:`.regressor`), adaptation (:mod:`.adaptation`), control laws
+(:mod:`.laws`), internal-force loop (:mod:`.internal_force`) and actuator limits
+(:mod:`.limits`). Time enters as floats ``t`` and ``dt`` [s]. The desired path the controllers
+track is :mod:`coop_stewart_sim.model.trajectory` (the plant starts on it, and its feasibility
+is checked against the plant's workspace).
 """
 
 from .adaptation import (
@@ -43,10 +45,8 @@ from .regressor import (
     regressor_momentum,
     theta_from_inertia,
 )
-from .trajectory import AXIS_NAMES, MultisineAxis, MultisinePath, PathSample
 
 __all__ = [
-    "AXIS_NAMES",
     "N_PARAMS",
     "AdaptationConfig",
     "AdaptationState",
@@ -55,9 +55,6 @@ __all__ = [
     "FilteredRegressor",
     "InternalForceConfig",
     "InternalForceState",
-    "MultisineAxis",
-    "MultisinePath",
-    "PathSample",
     "adaptation_step",
     "adaptation_step_filtered",
     "block_diag_6",

@@ -30,9 +30,9 @@ from typing import Literal
 
 import numpy as np
 from coop_stewart_sim.model import _kernels as pk
-from coop_stewart_sim.model.grasp import grasp_map, internal_projector, weighted_pinv
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import GraspedPlatform
+from coop_stewart_sim.model.trajectory import MultisinePath, PathSample
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as ck
@@ -42,41 +42,19 @@ from .errors import ConfigError, ControlError, as_finite_array, as_finite_scalar
 from .internal_force import InternalForceConfig, InternalForceState
 from .limits import saturate_leg_forces
 from .regressor import regressor_gravity, regressor_momentum
-from .trajectory import MultisinePath, PathSample
 
 __all__ = [
     "Coordinator",
     "CoordinatorOutput",
-    "GraspGeometry",
     "InternalForceController",
     "InternalOutput",
     "Law",
     "PositionController",
     "PositionOutput",
-    "grasp_geometry",
 ]
 
 FloatArray = NDArray[np.float64]
 Law = Literal["paper", "distributed", "paper_literal"]
-
-
-@dataclass(frozen=True, eq=False)
-class GraspGeometry:
-    """Grasp map and its internal projector at one object pose (world)."""
-
-    r_W: FloatArray  # (N,3)
-    G: FloatArray  # (6,6N)
-    G_pinv: FloatArray  # (6N,6) weighted inverse G_W^+
-    P: FloatArray  # (6N,6N) internal projector I - G_W^+ G
-
-
-def grasp_geometry(
-    platforms: Sequence[GraspedPlatform], R_WO: FloatArray, length_scale_m: float
-) -> GraspGeometry:
-    r_W = np.stack([R_WO @ gp.grasp_O for gp in platforms])
-    G = grasp_map(r_W)
-    Gp = weighted_pinv(G, length_scale_m)
-    return GraspGeometry(r_W=r_W, G=G, G_pinv=Gp, P=internal_projector(G, Gp))
 
 
 class _Models:

@@ -22,12 +22,12 @@ from collections.abc import Sequence
 
 import numpy as np
 from coop_stewart_sim.model import _kernels as pk
+from coop_stewart_sim.model.trajectory import PathSample
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as ck
 from .errors import ControlError, as_finite_array, as_finite_scalar
 from .regressor import N_PARAMS, regressor
-from .trajectory import PathSample
 
 __all__ = [
     "block_diag_6",

@@ -9,7 +9,7 @@ wait for, base frame), then the stacked applied forces ``/coordinator/leg_forces
 Its share of the runtime monitors is ``actuator_force`` (the demand ``F_motion + F_internal``
 against the peak rating, the command against the continuous one), one ``/diagnostics`` status
 per platform. A stop (its own monitor's) goes through
-:class:`~coop_stewart_sim.model.monitors.SafeHold`: the command of step k is not sent, the last
+:class:`~coop_stewart_sim.runtime.monitors.SafeHold`: the command of step k is not sent, the last
 safe one (step k-1, which the platforms applied) stays the last command of the run, and the run
 ends with ``RunStatus STOPPED`` and the monitor's message.
 """
@@ -19,11 +19,11 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import COORDINATOR
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
 from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
+from coop_stewart_sim.runtime import monitors as mon
 from diagnostic_msgs.msg import DiagnosticArray
 
 from coop_stewart_control import build

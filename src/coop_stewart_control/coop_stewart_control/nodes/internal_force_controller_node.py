@@ -8,7 +8,7 @@ output, world).
 
 Faults and monitors as the embedded loop (``coop_tools.sim``): a ``grasp_offset`` fault that
 starts at step k replaces the controller's grasp model; the contact wrenches it uses are the
-measured ones (:class:`~coop_stewart_sim.nodes.monitoring.MeasuredWrenches`), so the state's
+measured ones (:class:`~coop_stewart_sim.runtime.faults.MeasuredWrenches`), so the state's
 ``feedback`` is ``P`` times the measured, not the true, wrenches. Its share of the monitors:
 ``internal_wrench`` and ``internal_error`` per grasp and ``non_finite`` of its output (one
 ``/diagnostics`` status per platform); a stop ends the run before step k's internal part is
@@ -20,12 +20,13 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from coop_stewart_sim.model import faults as fl
-from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import INTERNAL_FORCE_CONTROLLER
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
-from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput, MeasuredWrenches
+from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
+from coop_stewart_sim.runtime import faults as fl
+from coop_stewart_sim.runtime import monitors as mon
+from coop_stewart_sim.runtime.faults import MeasuredWrenches
 from diagnostic_msgs.msg import DiagnosticArray
 
 from coop_stewart_control import build

@@ -9,7 +9,7 @@ controller state, the desired pose and the object wrench it asks for.
 
 Faults and monitors as the embedded loop (``coop_tools.sim``): a ``grasp_offset`` fault that
 starts at step k replaces the controller's grasp model; the contact wrenches it uses are the
-measured ones (:class:`~coop_stewart_sim.nodes.monitoring.MeasuredWrenches`: F/T noise and bias,
+measured ones (:class:`~coop_stewart_sim.runtime.faults.MeasuredWrenches`: F/T noise and bias,
 dropped and delayed messages). Its share of the monitors: ``tracking`` and ``non_finite`` of the
 object state, the estimate, the motion part and the wrenches received (``/diagnostics`` status
 ``position_controller/object``); a stop ends the run before step k's motion part is published.
@@ -22,13 +22,14 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from coop_stewart_sim.model import faults as fl
-from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import POSITION_CONTROLLER
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
-from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput, MeasuredWrenches
+from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
+from coop_stewart_sim.runtime import faults as fl
+from coop_stewart_sim.runtime import monitors as mon
+from coop_stewart_sim.runtime.faults import MeasuredWrenches
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
 from numpy.typing import NDArray

@@ -1,4 +1,5 @@
-"""Plant-side numeric core: Stewart platforms, rigid object, grasp map, exact coupling.
+"""Plant-side numeric core: Stewart platforms, rigid object, grasp map, exact coupling,
+and the desired object path (:mod:`.trajectory`).
 
 numpy plus the compiled kernels of :mod:`._kernels` (numba; no rclpy). Units SI; world frame
 z up; wrenches ``[f; tau]`` about a named point in world coordinates; ``F_e`` is the wrench
@@ -20,9 +21,11 @@ from .coupled import (
     reduced_dynamics,
     solve_object_acceleration,
 )
-from .errors import ForwardKinematicsError, InfeasiblePoseError, ModelError
+from .errors import ForwardKinematicsError, InfeasiblePoseError, ModelError, PathError
 from .grasp import (
+    GraspGeometry,
     InternalWrenchComponents,
+    grasp_geometry,
     grasp_map,
     grasp_velocity_bias,
     internal_projector,
@@ -62,17 +65,24 @@ from .so3 import (
     vee,
     zyx_from_rot,
 )
+from .trajectory import AXIS_NAMES, MultisineAxis, MultisinePath, PathSample
 
 __all__ = [
+    "AXIS_NAMES",
     "GRAVITY_W",
     "STATE_SIZE",
     "CooperativeSystem",
     "ForwardKinematicsError",
+    "GraspGeometry",
     "InfeasiblePoseError",
     "InternalWrenchComponents",
     "ModelError",
+    "MultisineAxis",
+    "MultisinePath",
     "ObjectModel",
     "ObjectState",
+    "PathError",
+    "PathSample",
     "PlatformContribution",
     "PlatformKinematics",
     "PlatformModel",
@@ -85,6 +95,7 @@ __all__ = [
     "euler_rate_matrix_zyx_dot",
     "exp_so3",
     "forward_kinematics",
+    "grasp_geometry",
     "grasp_map",
     "grasp_velocity_bias",
     "hat",

@@ -7,11 +7,15 @@ value and the limit it broke.
 
 from __future__ import annotations
 
-__all__ = ["ForwardKinematicsError", "InfeasiblePoseError", "ModelError"]
+__all__ = ["ForwardKinematicsError", "InfeasiblePoseError", "ModelError", "PathError"]
 
 
 class ModelError(ValueError):
     """A model, state or input is invalid (wrong shape, not finite, out of its physical range)."""
+
+
+class PathError(ModelError):
+    """A desired path (:mod:`.trajectory`) is invalid; the message names the key and the value."""
 
 
 class InfeasiblePoseError(ModelError):

@@ -9,7 +9,9 @@ the CoM, and ``G^T xd`` stacks the grasp twists ``t_i = [p_dot + w x r_i; w]``.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -17,8 +19,13 @@ from numpy.typing import ArrayLike, NDArray
 from . import _kernels as kn
 from .errors import ModelError
 
+if TYPE_CHECKING:
+    from .plant import GraspedPlatform
+
 __all__ = [
+    "GraspGeometry",
     "InternalWrenchComponents",
+    "grasp_geometry",
     "grasp_map",
     "grasp_velocity_bias",
     "internal_projector",
@@ -100,6 +107,33 @@ def internal_projector(G: ArrayLike, G_pinv: ArrayLike) -> FloatArray:
     out = np.empty((g.shape[1], g.shape[1]))
     kn.internal_projector(g, gp, out)
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class GraspGeometry:
+    """Grasp map and its internal projector at one object pose (world)."""
+
+    r_W: FloatArray  # (N,3)
+    G: FloatArray  # (6,6N)
+    G_pinv: FloatArray  # (6N,6) weighted inverse G_W^+
+    P: FloatArray  # (6N,6N) internal projector I - G_W^+ G
+
+
+def grasp_geometry(
+    platforms: Sequence[GraspedPlatform], R_WO: FloatArray, length_scale_m: float
+) -> GraspGeometry:
+    """``r_W``, ``G``, ``G_W^+`` and ``P`` of the grasps of ``platforms`` at orientation ``R_WO``.
+
+    The plant (the internal wrench it reports) and the controllers (their own grasp models)
+    both use this one function.
+
+    Raises:
+        ModelError: as :func:`grasp_map` and :func:`weighted_pinv`.
+    """
+    r_W = np.stack([R_WO @ gp.grasp_O for gp in platforms])
+    G = grasp_map(r_W)
+    Gp = weighted_pinv(G, length_scale_m)
+    return GraspGeometry(r_W=r_W, G=G, G_pinv=Gp, P=internal_projector(G, Gp))
 
 
 class InternalWrenchComponents(NamedTuple):

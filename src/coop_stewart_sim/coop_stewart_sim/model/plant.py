@@ -11,9 +11,10 @@ Step k (DESIGN.md "Lockstep on sim time"):
 :class:`Plant` is both in one process (the embedded simulation): one call of the kernel that
 runs exactly the two kernels beneath :meth:`PlatformPlant.step` and :meth:`ObjectWorld.step`.
 
-Fault hooks (see :mod:`.faults`): :meth:`PlatformPlant.set_actuator_fault` makes one leg's
-actuator stuck or weakened (the applied force then differs from the command, and
-:class:`PlantOutput` reports both); :meth:`ObjectWorld.set_object` changes the true payload.
+Fault hooks (see :mod:`coop_stewart_sim.runtime.faults`):
+:meth:`PlatformPlant.set_actuator_fault` makes one leg's actuator stuck or weakened (the
+applied force then differs from the command, and :class:`PlantOutput` reports both);
+:meth:`ObjectWorld.set_object` changes the true payload.
 
 The embedded simulation and the ROS nodes call these same methods in the same order.
 """
@@ -23,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,7 +32,6 @@ from numpy.typing import ArrayLike, NDArray
 from . import _kernels as kn
 from .coupled import PlatformContribution, not_positive_definite
 from .errors import ModelError
-from .faults import ActuatorFault
 from .integrator import ObjectState
 from .platform import (
     PlatformKinematics,
@@ -40,6 +41,9 @@ from .platform import (
     report_from,
 )
 from .rigid_object import ObjectModel
+
+if TYPE_CHECKING:  # the fault hook's argument type; model/ imports no runtime module
+    from ..runtime.faults import ActuatorFault
 
 __all__ = [
     "GraspedPlatform",

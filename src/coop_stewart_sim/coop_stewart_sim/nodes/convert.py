@@ -45,8 +45,8 @@ from coop_stewart_msgs.msg import (
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
 from coop_stewart_sim.model.integrator import ObjectState as State
-from coop_stewart_sim.model.monitors import Level, MonitorEvent
 from coop_stewart_sim.model.so3 import log_so3
+from coop_stewart_sim.runtime.monitors import Level, MonitorEvent
 
 __all__ = [
     "ConversionError",
@@ -370,7 +370,7 @@ def monitor_diagnostics(
 
     Events are grouped by platform (``object`` for object-level ones such as ``tracking``);
     a status is named ``<node>/<platform>``, its level is the worst event's (the core's
-    :class:`~coop_stewart_sim.model.monitors.Level` values are DiagnosticStatus' OK / WARN /
+    :class:`~coop_stewart_sim.runtime.monitors.Level` values are DiagnosticStatus' OK / WARN /
     ERROR), its message lists the events above OK (else ``ok``), and ``values`` hold every
     event: ``<monitor>.<item>`` -> ``value unit (level, limit L unit, reaction R)``.
     """

@@ -57,6 +57,7 @@ from coop_stewart_sim.nodes.graph import (
     expected_subscribers,
     wiring,
 )
+from coop_stewart_sim.runtime.gate import LockstepError, StepGate
 from coop_stewart_sim.scenario import Scenario, load_scenario
 
 __all__ = [
@@ -96,10 +97,6 @@ FOREIGN_CHECK_S = 1.0
 #: loop's readers; the depth leaves a slow recorder or observer about a second of slack.
 STEP_QOS_DEPTH = 1000
 STATUS_QOS_DEPTH = 100
-
-
-class LockstepError(RuntimeError):
-    """The lockstep protocol was broken: a step out of order, or an input past its deadline."""
 
 
 def step_qos() -> QoSProfile:
@@ -179,45 +176,6 @@ def load_run_scenario(scenario_file: str, duration_s: float) -> Scenario:
     """The scenario, with ``duration_s`` overriding its duration when > 0."""
     scn = load_scenario(scenario_file)
     return scn.with_overrides(duration_s=duration_s) if duration_s > 0.0 else scn
-
-
-class StepGate:
-    """The inputs of one node, collected per step.
-
-    ``lags[topic] = 0`` means step k needs that topic's message of step k, ``1`` its message of
-    step k-1 (none at step 0). Every topic must deliver steps 0, 1, 2, ... in order.
-    """
-
-    def __init__(self, owner: str, lags: Mapping[str, int]) -> None:
-        self.owner = owner
-        self.lags = dict(lags)
-        self.k = 0  # next step to complete
-        self._buffers: dict[str, dict[int, Any]] = {t: {} for t in self.lags}
-        self._next: dict[str, int] = dict.fromkeys(self.lags, 0)
-
-    def put(self, topic: str, step: int, value: Any) -> None:
-        expected = self._next[topic]
-        if step != expected:
-            raise LockstepError(
-                f"{topic} delivered step {step}, expected step {expected} (lost or out of order)"
-            )
-        self._buffers[topic][step] = value
-        self._next[topic] = expected + 1
-
-    def pop(self) -> dict[str, Any] | None:
-        """The inputs of step :attr:`k` if all are in (then :attr:`k` advances), else None."""
-        need = {t: self.k - lag for t, lag in self.lags.items() if self.k - lag >= 0}
-        if any(s not in self._buffers[t] for t, s in need.items()):
-            return None
-        self.k += 1
-        return {t: self._buffers[t].pop(s) for t, s in need.items()}
-
-    def missing(self) -> list[str]:
-        return [
-            f"{t} step {self.k - lag}"
-            for t, lag in self.lags.items()
-            if self.k - lag >= 0 and (self.k - lag) not in self._buffers[t]
-        ]
 
 
 class LockstepNode(Node):

@@ -14,7 +14,7 @@ A ``payload`` fault of the scenario that starts at step k changes the true objec
 (:meth:`ObjectWorld.set_object`) before step k is solved, as in the embedded loop;
 ``/object/inertia_true`` then carries the new parameters. The contact wrenches it publishes are
 the true ones; F/T noise, bias, drops and delays are applied where they are measured and
-received, in the controllers (:class:`~coop_stewart_sim.nodes.monitoring.MeasuredWrenches`).
+received, in the controllers (:class:`~coop_stewart_sim.runtime.faults.MeasuredWrenches`).
 
 Parameters (besides the common ones): ``real_time_factor`` (0 = as fast as possible),
 ``wait_for`` (observers to wait for before step 0).
@@ -27,21 +27,21 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import coop_stewart_control.build as build
 import numpy as np
-from coop_stewart_control.core.controllers import grasp_geometry
 from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 
+import coop_stewart_sim.build as build
 from coop_stewart_msgs.msg import ContactWrenches, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
-from coop_stewart_sim.model import faults as fl
 from coop_stewart_sim.model.errors import ModelError
+from coop_stewart_sim.model.grasp import grasp_geometry
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.rigid_object import theta_from_object
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import OBJECT_WORLD, RECORDER, lockstep_nodes
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.runtime import faults as fl
 
 __all__ = ["ObjectWorldNode", "main"]
 

@@ -19,18 +19,18 @@ import dataclasses
 import sys
 from typing import Any
 
-import coop_stewart_control.build as build
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
+import coop_stewart_sim.build as build
 from coop_stewart_msgs.msg import LegForces, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
-from coop_stewart_sim.model import faults as fl
-from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import PLATFORM_ROLE
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
 from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
+from coop_stewart_sim.runtime import faults as fl
+from coop_stewart_sim.runtime import monitors as mon
 
 __all__ = ["PlatformNode", "main"]
 

@@ -16,14 +16,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from coop_stewart_sim.model.so3 import (
-    euler_rate_matrix_zyx,
-    euler_rate_matrix_zyx_dot,
-    rot_zyx,
-)
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import ConfigError, as_finite_array
+from .errors import PathError
+from .so3 import euler_rate_matrix_zyx, euler_rate_matrix_zyx_dot, rot_zyx
 
 __all__ = ["AXIS_NAMES", "MultisineAxis", "MultisinePath", "PathSample"]
 
@@ -33,8 +29,28 @@ AXIS_NAMES: tuple[str, ...] = ("x", "y", "z", "alpha", "beta", "gamma")
 _AXIS_KEYS = ("offset", "amplitude", "omega", "phase")
 
 
+def _finite_array(
+    name: str, value: ArrayLike, shape: tuple[int | None, ...]
+) -> NDArray[np.float64]:
+    """``value`` as a float64 array of ``shape`` (None: any length); PathError naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PathError(f"{name}: cannot convert {value!r} to a float array ({exc})") from exc
+    fits = arr.ndim == len(shape) and all(
+        e is None or e == n for e, n in zip(shape, arr.shape, strict=True)
+    )
+    if not fits:
+        shown = tuple("n" if e is None else e for e in shape)
+        raise PathError(f"{name}: shape {arr.shape} given, expected {shown}")
+    if not np.all(np.isfinite(arr)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+        raise PathError(f"{name}: entry {bad} is {arr[bad]}, must be finite")
+    return arr
+
+
 def _frozen(name: str, value: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.float64]:
-    arr = as_finite_array(name, value, shape).copy()
+    arr = _finite_array(name, value, shape).copy()
     arr.flags.writeable = False
     return arr
 
@@ -96,8 +112,8 @@ def _as_float_tuple(key: str, value: Any) -> tuple[float, ...]:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         value = (value,)
     if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ConfigError(f"{key}: {value!r} given, expected a number or a list of numbers")
-    arr = as_finite_array(key, value, (None,), error=ConfigError)
+        raise PathError(f"{key}: {value!r} given, expected a number or a list of numbers")
+    arr = _finite_array(key, value, (None,))
     return tuple(float(x) for x in arr)
 
 
@@ -115,49 +131,49 @@ class MultisineAxis:
     phase: tuple[float, ...] = ()
 
     def validate(self, key: str = "axis") -> None:
-        """Raise ConfigError naming ``key`` if the axis is not a valid multisine."""
+        """Raise PathError naming ``key`` if the axis is not a valid multisine."""
         if not isinstance(self.offset, (int, float)) or not math.isfinite(self.offset):
-            raise ConfigError(f"{key}.offset: {self.offset!r} must be a finite number")
+            raise PathError(f"{key}.offset: {self.offset!r} must be a finite number")
         for name in ("amplitude", "omega", "phase"):
             seq = getattr(self, name)
             if not isinstance(seq, (tuple, list)):
-                raise ConfigError(f"{key}.{name}: {seq!r} must be a sequence of numbers")
+                raise PathError(f"{key}.{name}: {seq!r} must be a sequence of numbers")
             for j, x in enumerate(seq):
                 if not isinstance(x, (int, float)) or not math.isfinite(x):
-                    raise ConfigError(f"{key}.{name}[{j}]: {x!r} must be a finite number")
+                    raise PathError(f"{key}.{name}[{j}]: {x!r} must be a finite number")
         n = len(self.amplitude)
         if len(self.omega) != n:
-            raise ConfigError(
+            raise PathError(
                 f"{key}.omega: {len(self.omega)} entries given, expected {n} (one per amplitude)"
             )
         if self.phase and len(self.phase) != n:
-            raise ConfigError(
+            raise PathError(
                 f"{key}.phase: {len(self.phase)} entries given, expected {n} (one per amplitude)"
                 " or none"
             )
         for j, om in enumerate(self.omega):
             if om < 0.0:
-                raise ConfigError(f"{key}.omega[{j}]: {om} rad/s must be >= 0")
+                raise PathError(f"{key}.omega[{j}]: {om} rad/s must be >= 0")
             a = self.amplitude[j]
             # The path's second derivative is a omega^2: it must stay a finite number.
             w = max(om, 1.0)
             if not math.isfinite(abs(a) * w * w):
-                raise ConfigError(
+                raise PathError(
                     f"{key}.amplitude[{j}]: {a} at omega {om} rad/s makes the acceleration "
                     "amplitude |a| omega^2 overflow (limit: a finite float)"
                 )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, key: str = "axis") -> MultisineAxis:
-        """Build from ``{offset, amplitude, omega, phase}``; unknown keys are a ConfigError."""
+        """Build from ``{offset, amplitude, omega, phase}``; unknown keys are a PathError."""
         if not isinstance(data, Mapping):
-            raise ConfigError(f"{key}: {data!r} given, expected a mapping with keys {_AXIS_KEYS}")
+            raise PathError(f"{key}: {data!r} given, expected a mapping with keys {_AXIS_KEYS}")
         for k in data:
             if k not in _AXIS_KEYS:
-                raise ConfigError(f"{key}.{k}: unknown key (allowed: {', '.join(_AXIS_KEYS)})")
+                raise PathError(f"{key}.{k}: unknown key (allowed: {', '.join(_AXIS_KEYS)})")
         offset = data.get("offset", 0.0)
         if isinstance(offset, bool) or not isinstance(offset, (int, float)):
-            raise ConfigError(f"{key}.offset: {offset!r} must be a finite number")
+            raise PathError(f"{key}.offset: {offset!r} must be a finite number")
         axis = cls(
             offset=float(offset),
             amplitude=_as_float_tuple(f"{key}.amplitude", data.get("amplitude", ())),
@@ -184,7 +200,7 @@ class MultisinePath:
 
     ``x, y, z`` give the CoM position in the world [m]; ``alpha`` (yaw about z), ``beta`` (pitch
     about y), ``gamma`` (roll about x) give ``R = Rz(alpha) Ry(beta) Rx(gamma)`` [rad].
-    Derivatives are exact (analytic). Invalid axes raise ConfigError naming the axis key.
+    Derivatives are exact (analytic). Invalid axes raise PathError naming the axis key.
     """
 
     x: MultisineAxis = field(default_factory=MultisineAxis)
@@ -204,7 +220,7 @@ class MultisinePath:
         axes = [getattr(self, name) for name in AXIS_NAMES]
         for name, axis in zip(AXIS_NAMES, axes, strict=True):
             if not isinstance(axis, MultisineAxis):
-                raise ConfigError(f"{name}: {axis!r} given, expected a MultisineAxis")
+                raise PathError(f"{name}: {axis!r} given, expected a MultisineAxis")
             axis.validate(name)
         k = max([1, *(len(a.amplitude) for a in axes)])
         amp = np.zeros((6, k))
@@ -240,13 +256,13 @@ class MultisinePath:
     def from_mapping(cls, data: Mapping[str, Any], *, key: str = "trajectory") -> MultisinePath:
         """Build from ``{x: {...}, ..., gamma: {...}}`` (missing axes are constant zero).
 
-        Unknown keys and invalid values raise ConfigError naming ``key.axis.entry``.
+        Unknown keys and invalid values raise PathError naming ``key.axis.entry``.
         """
         if not isinstance(data, Mapping):
-            raise ConfigError(f"{key}: {data!r} given, expected a mapping with keys {AXIS_NAMES}")
+            raise PathError(f"{key}: {data!r} given, expected a mapping with keys {AXIS_NAMES}")
         for k in data:
             if k not in AXIS_NAMES:
-                raise ConfigError(f"{key}.{k}: unknown key (allowed: {', '.join(AXIS_NAMES)})")
+                raise PathError(f"{key}.{k}: unknown key (allowed: {', '.join(AXIS_NAMES)})")
         axes = {
             name: MultisineAxis.from_mapping(data[name], key=f"{key}.{name}")
             for name in AXIS_NAMES
@@ -271,10 +287,10 @@ class MultisinePath:
         """Desired object state at time ``t`` [s].
 
         Raises:
-            ConfigError: ``t`` is not a real number.
+            PathError: ``t`` is not a real number.
         """
         if isinstance(t, (str, bytes, bool)) or not isinstance(t, numbers.Real):
-            raise ConfigError(f"t: {t!r} must be a real number of seconds")
+            raise PathError(f"t: {t!r} must be a real number of seconds")
         t = float(t)
         if self._terms is None or not math.isfinite(t):
             q, qd, qdd = self.coordinates(t)

@@ -1,5 +1,8 @@
 """Fault injection: each scenario fault as frozen data, plus the helpers that apply it (no rclpy).
 
+Part of the runtime layer (faults, monitors, message channels): it uses the physics of
+:mod:`coop_stewart_sim.model` and is used by the embedded simulation and the nodes.
+
 Time enters as floats: a fault with ``at_s`` acts from the first step ``k`` with
 ``k dt >= at_s`` (:func:`first_step`). Defined behaviour of each fault, the same in the embedded
 simulation and in the multi-process run:
@@ -34,13 +37,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import ModelError
-from .rigid_object import ObjectModel
+from ..model.errors import ModelError
+from ..model.rigid_object import ObjectModel
 
 __all__ = [
     "ActuatorFault",
@@ -48,6 +51,7 @@ __all__ = [
     "Fault",
     "FaultSchedule",
     "GraspOffsetError",
+    "MeasuredWrenches",
     "MessageDelay",
     "MessageDrop",
     "NodeKill",
@@ -419,3 +423,30 @@ class WrenchChannel:
             if measured > self._last_step:  # an older message arriving late is discarded
                 self._last, self._last_step, fresh = F, measured, True
         return Delivery(wrenches=self._last, measured_step=self._last_step, fresh=fresh)
+
+
+class MeasuredWrenches:
+    """What a controller node makes of the true contact wrenches it receives: the F/T sensor
+    faults and the dropped or delayed messages of the scenario, exactly as the embedded loop.
+
+    ``/object/contact_wrenches`` carries the true wrenches of step k-1 (they are what the bag
+    records, as the embedded bag's ``F_e``); at step k, :meth:`receive` passes them through
+    :func:`measure_wrenches` (noise and bias, grasp frames of state k-1) and a
+    :class:`WrenchChannel` (drops, delays), and returns what the controller holds (None before
+    the first delivery). Both controllers hold the same wrenches: the noise is a stateless
+    function of (seed, grasp, step).
+    """
+
+    def __init__(self, schedule: FaultSchedule, R_OG: Sequence[Any], dt: float) -> None:
+        self.channel = WrenchChannel(schedule.drops, schedule.delays, dt=dt)
+        self.sensors = schedule.sensors
+        self.R_OG = list(R_OG)
+        self.dt = dt
+
+    def receive(self, k: int, F_true_prev: Any, state_prev: Any) -> Any:
+        if k == 0:
+            return None
+        R_WG = [state_prev.R_WO @ R for R in self.R_OG]
+        measured = measure_wrenches(F_true_prev, R_WG, self.sensors, k - 1, self.dt)
+        self.channel.send(k - 1, measured)
+        return self.channel.receive(k).wrenches

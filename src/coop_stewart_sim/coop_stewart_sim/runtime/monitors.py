@@ -43,8 +43,8 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import ModelError
-from .platform import PlatformModel, WorkspaceReport
+from ..model.errors import ModelError
+from ..model.platform import PlatformModel, WorkspaceReport
 
 __all__ = [
     "MONITOR_NAMES",
