@@ -7,14 +7,14 @@
   <maintainer email="maintainers@coop-stewart.org">coop_stewart maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <!-- Exactly what the package's modules import (tests/unit/test_architecture.py checks it).
+       Imports run one way: coop_stewart_control -> coop_stewart_sim -> coop_stewart_msgs. -->
   <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>coop_stewart_msgs</exec_depend>
   <exec_depend>coop_stewart_sim</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

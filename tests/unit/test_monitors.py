@@ -7,6 +7,7 @@ the reference hexapod, and for the closed loop the scenario's own thresholds.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,12 @@ from coop_stewart_sim.model.platform import (
     workspace_report,
 )
 from coop_stewart_sim.runtime import monitors as mon
-from coop_stewart_sim.scenario import load_scenario
+from coop_stewart_sim.scenario import (
+    ScenarioError,
+    load_scenario,
+    load_scenario_data,
+    scenario_from_data,
+)
 from coop_tools import sim
 from coop_tools.sim import simulate
 
@@ -213,18 +219,63 @@ def test_flag_reaction_never_stops() -> None:
 @pytest.mark.parametrize(
     ("make", "match"),
     [
-        (lambda: mon.StrokeMonitor(reaction="panic"), r"stroke\.reaction: 'panic'"),  # type: ignore[arg-type]
-        (lambda: mon.StrokeMonitor(warn_margin_m=-1.0), r"stroke\.warn_margin_m: value -1"),
-        (lambda: mon.CondMonitor(warn_fraction=math.nan), r"cond_H\.warn_fraction: value nan"),
-        (lambda: mon.ActuatorTrackingMonitor(tolerance_N=0.0), r"tolerance_N: value 0"),
-        (lambda: mon.WrenchBound(warn_fraction=2.0), r"internal_wrench\.warn_fraction: value 2"),
-        (lambda: mon.TrackingMonitor(orientation_max_rad=4.0), r"orientation_max_rad: value 4"),
-        (lambda: mon.EventLog(max_records=0), r"max_records: 0"),
+        (
+            lambda: mon.StrokeMonitor(reaction="panic"),  # type: ignore[arg-type]
+            r"StrokeMonitor\nreaction\n.*'flag' or 'stop'.*input_value='panic'",
+        ),
+        (
+            lambda: mon.StrokeMonitor(warn_margin_m=-1.0),
+            r"warn_margin_m\n.*greater than or equal to 0.*input_value=-1\.0",
+        ),
+        (lambda: mon.CondMonitor(warn_fraction=math.nan), r"warn_fraction\n.*input_value=nan"),
+        (
+            lambda: mon.ActuatorTrackingMonitor(tolerance_N=0.0),
+            r"tolerance_N\n.*greater than 0.*input_value=0\.0",
+        ),
+        (
+            lambda: mon.WrenchBound(warn_fraction=2.0),
+            r"warn_fraction\n.*less than or equal to 1.*input_value=2\.0",
+        ),
+        (
+            lambda: mon.TrackingMonitor(orientation_max_rad=4.0),
+            r"orientation_max_rad\n.*less than or equal to 3\.14.*input_value=4\.0",
+        ),
+        (lambda: mon.StrokeMonitor(enabled=1), r"enabled\n.*valid boolean.*input_value=1"),  # type: ignore[arg-type]
+        (lambda: mon.StrokeMonitor(warn_margin_mm=1.0), r"warn_margin_mm\n.*Unexpected keyword"),  # type: ignore[call-arg]
     ],
 )
 def test_monitor_config_errors_name_key_and_value(make, match: str) -> None:  # type: ignore[no-untyped-def]
-    with pytest.raises(ModelError, match=match):
+    # The monitors' configuration is the scenario's schema (pydantic): a ValueError naming the
+    # field, the bound and the value given.
+    with pytest.raises(ValueError, match=re.compile(match, re.DOTALL)):
         make()
+
+
+@pytest.mark.unit
+def test_event_log_needs_records() -> None:
+    with pytest.raises(ModelError, match=r"max_records: 0"):
+        mon.EventLog(max_records=0)
+
+
+@pytest.mark.unit
+def test_monitor_config_is_the_scenario_schema() -> None:
+    # One type per concept: the scenario's monitors: section validates into the monitors' types,
+    # the internal-error bound keeps its own name and defaults, degrees become radians once.
+    scn = load_scenario("paper").with_overrides(
+        **{"monitors.joint_cones.warn_margin_deg": 3.0, "monitors.internal_error.force_max_N": 7.0}
+    )
+    cfg = scn.monitors
+    assert type(cfg) is mon.MonitorConfig
+    assert cfg.joint_cones.warn_margin_rad == pytest.approx(math.radians(3.0))
+    assert (cfg.internal_error.name, cfg.internal_error.force_max_N) == ("internal_error", 7.0)
+    assert (
+        cfg.internal_error.moment_max_Nm == 1000.0 and cfg.internal_wrench.name == "internal_wrench"
+    )
+    with pytest.raises(ScenarioError, match=r"monitors\.stroke\.warn_margn_m: Unexpected"):
+        scenario_from_data(
+            {**load_scenario_data("paper"), "monitors": {"stroke": {"warn_margn_m": 0.1}}},
+            source="typo",
+        )
 
 
 @pytest.mark.unit

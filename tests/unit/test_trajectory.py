@@ -151,7 +151,6 @@ def test_path_sample_rejects_bad_shapes() -> None:
 def test_sample_equals_the_checked_construction() -> None:
     """``sample`` builds the PathSample from scalars without re-validation; compare with the
     validated construction from ``coordinates`` and the Euler-rate matrices."""
-    from coop_stewart_control.core import ControlError
     from coop_stewart_sim.model.trajectory import _sample_checked
 
     rng = np.random.default_rng(14)
@@ -173,5 +172,5 @@ def test_sample_equals_the_checked_construction() -> None:
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * max(1.0, np.abs(want).max()))
             assert not got.flags.writeable
             assert got.shape == want.shape and got.dtype == np.float64
-    with pytest.raises(ControlError, match="must be finite"), np.errstate(invalid="ignore"):
+    with pytest.raises(PathError, match="must be finite"), np.errstate(invalid="ignore"):
         MultisinePath(x=MultisineAxis(amplitude=(1.0,), omega=(1.0,))).sample(float("inf"))

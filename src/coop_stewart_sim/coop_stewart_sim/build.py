@@ -261,57 +261,9 @@ def _fault(kind: str, c: object, names: list[str]) -> fl.Fault:
 
 
 def monitor_config(scn: Scenario) -> mon.MonitorConfig:
-    """The scenario's ``monitors:`` as the core's :class:`~coop_stewart_sim.runtime.monitors.
-    MonitorConfig` (the ERROR limits of stroke, cones, cond(H) and forces are the hexapods')."""
-    m = scn.monitors
-
-    def bound(c: object, name: str) -> mon.WrenchBound:
-        from coop_stewart_sim.scenario import WrenchBoundConfig
-
-        assert isinstance(c, WrenchBoundConfig)
-        return mon.WrenchBound(
-            enabled=c.enabled,
-            reaction=c.reaction,
-            force_max_N=c.force_max_N,
-            moment_max_Nm=c.moment_max_Nm,
-            warn_fraction=c.warn_fraction,
-            name=name,
-        )
-
-    return mon.MonitorConfig(
-        stroke=mon.StrokeMonitor(
-            enabled=m.stroke.enabled,
-            reaction=m.stroke.reaction,
-            warn_margin_m=m.stroke.warn_margin_m,
-        ),
-        joint_cones=mon.ConeMonitor(
-            enabled=m.joint_cones.enabled,
-            reaction=m.joint_cones.reaction,
-            warn_margin_rad=math.radians(m.joint_cones.warn_margin_deg),
-        ),
-        cond_H=mon.CondMonitor(
-            enabled=m.cond_H.enabled,
-            reaction=m.cond_H.reaction,
-            warn_fraction=m.cond_H.warn_fraction,
-        ),
-        actuator_force=mon.ActuatorForceMonitor(
-            enabled=m.actuator_force.enabled, reaction=m.actuator_force.reaction
-        ),
-        actuator_tracking=mon.ActuatorTrackingMonitor(
-            enabled=m.actuator_tracking.enabled,
-            reaction=m.actuator_tracking.reaction,
-            tolerance_N=m.actuator_tracking.tolerance_N,
-        ),
-        internal_wrench=bound(m.internal_wrench, "internal_wrench"),
-        internal_error=bound(m.internal_error, "internal_error"),
-        tracking=mon.TrackingMonitor(
-            enabled=m.tracking.enabled,
-            reaction=m.tracking.reaction,
-            position_max_m=m.tracking.position_max_m,
-            orientation_max_rad=m.tracking.orientation_max_rad,
-            warn_fraction=m.tracking.warn_fraction,
-        ),
-    )
+    """The scenario's ``monitors:`` (already the monitors' own type; the ERROR limits of stroke,
+    cones, cond(H) and forces are the hexapods')."""
+    return scn.monitors
 
 
 def object_world(scn: Scenario) -> ObjectWorld:

@@ -18,12 +18,13 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from coop_stewart_sim.runtime.monitor_config import MonitorConfig
+
 __all__ = [
     "FAULT_KINDS",
     "NODE_ROLES",
     "SCENARIO_DIR",
     "FaultEntry",
-    "MonitorsConfig",
     "Scenario",
     "ScenarioError",
     "builtin_scenarios",
@@ -207,87 +208,8 @@ class ControlConfig(_Strict):
 
 
 # --------------------------------------------------------------------------------------------
-# runtime monitors (coop_stewart_sim.runtime.monitors): thresholds and reactions
+# runtime monitors: the monitors' own types (coop_stewart_sim.runtime.monitor_config)
 # --------------------------------------------------------------------------------------------
-Reaction = Literal["flag", "stop"]
-Positive = Annotated[float, Field(gt=0.0, le=1e7)]
-Fraction = Annotated[float, Field(gt=0.0, le=1.0)]
-
-
-class StrokeMonitorConfig(_Strict):
-    enabled: bool = True
-    reaction: Reaction = "stop"
-    warn_margin_m: Annotated[float, Field(ge=0.0, le=10.0)] = 0.05
-
-
-class ConeMonitorConfig(_Strict):
-    """U (base) and S (top) joint cones; the limits are ``hexapod.*_cone_max_deg``."""
-
-    enabled: bool = True
-    reaction: Reaction = "stop"
-    warn_margin_deg: Annotated[float, Field(ge=0.0, lt=90.0)] = 2.0
-
-
-class CondMonitorConfig(_Strict):
-    """cond(H): ERROR above ``hexapod.cond_max``, WARN above ``warn_fraction`` of it."""
-
-    enabled: bool = True
-    reaction: Reaction = "stop"
-    warn_fraction: Fraction = 0.8
-
-
-class ActuatorForceMonitorConfig(_Strict):
-    """WARN above ``force_continuous_N``, ERROR when a demand above ``force_peak_N`` is clipped."""
-
-    enabled: bool = True
-    reaction: Reaction = "flag"
-
-
-class ActuatorTrackingMonitorConfig(_Strict):
-    """ERROR when a leg's applied force differs from its command by more than the tolerance."""
-
-    enabled: bool = True
-    reaction: Reaction = "stop"
-    tolerance_N: Positive = 10.0
-
-
-class WrenchBoundConfig(_Strict):
-    """Bound on |f| and |tau| per grasp; WARN above ``warn_fraction`` of it."""
-
-    enabled: bool = True
-    reaction: Reaction = "flag"
-    force_max_N: Positive = 2000.0
-    moment_max_Nm: Positive = 1500.0
-    warn_fraction: Fraction = 0.5
-
-
-class TrackingMonitorConfig(_Strict):
-    enabled: bool = True
-    reaction: Reaction = "flag"
-    position_max_m: Annotated[float, Field(gt=0.0, le=100.0)] = 0.10
-    orientation_max_rad: Annotated[float, Field(gt=0.0, le=math.pi)] = 0.20
-    warn_fraction: Fraction = 0.5
-
-
-class NonFiniteMonitorConfig(_Strict):
-    """A NaN or inf anywhere always stops the run."""
-
-    reaction: Literal["stop"] = "stop"
-
-
-class MonitorsConfig(_Strict):
-    """Reaction of each runtime monitor to its ERROR level: ``flag`` (record, saturate, go on)
-    or ``stop`` (controlled stop: hold the last safe command, end the run, exit non-zero)."""
-
-    stroke: StrokeMonitorConfig = StrokeMonitorConfig()
-    joint_cones: ConeMonitorConfig = ConeMonitorConfig()
-    cond_H: CondMonitorConfig = CondMonitorConfig()
-    actuator_force: ActuatorForceMonitorConfig = ActuatorForceMonitorConfig()
-    actuator_tracking: ActuatorTrackingMonitorConfig = ActuatorTrackingMonitorConfig()
-    internal_wrench: WrenchBoundConfig = WrenchBoundConfig()
-    internal_error: WrenchBoundConfig = WrenchBoundConfig(force_max_N=1000.0, moment_max_Nm=1000.0)
-    tracking: TrackingMonitorConfig = TrackingMonitorConfig()
-    non_finite: NonFiniteMonitorConfig = NonFiniteMonitorConfig()
 
 
 class VisualizationConfig(_Strict):
@@ -421,7 +343,7 @@ class Scenario(_Strict):
     path: PathConfig
     initial: InitialConfig = InitialConfig()
     control: ControlConfig
-    monitors: MonitorsConfig = MonitorsConfig()
+    monitors: MonitorConfig = Field(default_factory=MonitorConfig)
     faults: tuple[FaultEntry, ...] = ()
     visualization: VisualizationConfig = VisualizationConfig()
 

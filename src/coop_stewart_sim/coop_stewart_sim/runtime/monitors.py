@@ -37,14 +37,27 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..model.errors import ModelError
 from ..model.platform import PlatformModel, WorkspaceReport
+from .monitor_config import (
+    ActuatorForceMonitor,
+    ActuatorTrackingMonitor,
+    CondMonitor,
+    ConeMonitor,
+    InternalErrorBound,
+    MonitorConfig,
+    NonFiniteMonitor,
+    Reaction,
+    StrokeMonitor,
+    TrackingMonitor,
+    WrenchBound,
+)
 
 __all__ = [
     "MONITOR_NAMES",
@@ -53,10 +66,12 @@ __all__ = [
     "CondMonitor",
     "ConeMonitor",
     "EventLog",
+    "InternalErrorBound",
     "Level",
     "MonitorConfig",
     "MonitorEvent",
     "MonitorReport",
+    "NonFiniteMonitor",
     "PlatformSignals",
     "Reaction",
     "RecordedEvent",
@@ -73,8 +88,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-Reaction = Literal["flag", "stop"]
-_REACTIONS: tuple[str, ...] = ("flag", "stop")
 
 #: Names of the monitors, in the order :func:`evaluate` reports them.
 MONITOR_NAMES: tuple[str, ...] = (
@@ -97,141 +110,6 @@ class Level(enum.IntEnum):
     OK = 0
     WARN = 1
     ERROR = 2
-
-
-# --------------------------------------------------------------------------------------------
-# configuration
-# --------------------------------------------------------------------------------------------
-def _check_reaction(where: str, reaction: str) -> None:
-    if reaction not in _REACTIONS:
-        raise ModelError(f"{where}.reaction: {reaction!r} is not one of {_REACTIONS}")
-
-
-def _check_positive(where: str, value: float, *, upper: float = math.inf) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and 0.0 < value <= upper):
-        raise ModelError(f"{where}: value {value!r} violates limit 0 < value <= {upper:g}")
-
-
-def _check_non_negative(where: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0.0):
-        raise ModelError(f"{where}: value {value!r} violates limit >= 0 (finite)")
-
-
-@dataclass(frozen=True)
-class StrokeMonitor:
-    """ERROR when a leg leaves its stroke (margin < 0 m), WARN within ``warn_margin_m`` of it."""
-
-    enabled: bool = True
-    reaction: Reaction = "stop"
-    warn_margin_m: float = 0.05
-
-    def __post_init__(self) -> None:
-        _check_reaction("stroke", self.reaction)
-        _check_non_negative("stroke.warn_margin_m", self.warn_margin_m)
-
-
-@dataclass(frozen=True)
-class ConeMonitor:
-    """U (base) and S (top) joint cones: ERROR beyond the model's limit, WARN within the margin."""
-
-    enabled: bool = True
-    reaction: Reaction = "stop"
-    warn_margin_rad: float = math.radians(2.0)
-
-    def __post_init__(self) -> None:
-        _check_reaction("joint_cones", self.reaction)
-        _check_non_negative("joint_cones.warn_margin_rad", self.warn_margin_rad)
-
-
-@dataclass(frozen=True)
-class CondMonitor:
-    """ERROR when cond(H) exceeds the model's ``cond_max``, WARN above ``warn_fraction`` of it."""
-
-    enabled: bool = True
-    reaction: Reaction = "stop"
-    warn_fraction: float = 0.8
-
-    def __post_init__(self) -> None:
-        _check_reaction("cond_H", self.reaction)
-        _check_positive("cond_H.warn_fraction", self.warn_fraction, upper=1.0)
-
-
-@dataclass(frozen=True)
-class ActuatorForceMonitor:
-    """WARN when an applied leg force exceeds the continuous rating, ERROR when the demand
-    exceeds the peak rating (the coordinator clipped it)."""
-
-    enabled: bool = True
-    reaction: Reaction = "flag"
-
-    def __post_init__(self) -> None:
-        _check_reaction("actuator_force", self.reaction)
-
-
-@dataclass(frozen=True)
-class ActuatorTrackingMonitor:
-    """ERROR when a leg's applied force differs from its command by more than ``tolerance_N``."""
-
-    enabled: bool = True
-    reaction: Reaction = "stop"
-    tolerance_N: float = 10.0
-
-    def __post_init__(self) -> None:
-        _check_reaction("actuator_tracking", self.reaction)
-        _check_positive("actuator_tracking.tolerance_N", self.tolerance_N)
-
-
-@dataclass(frozen=True)
-class WrenchBound:
-    """Bound on ``|f|`` [N] and ``|tau|`` [N m] of a per-grasp wrench; WARN above the fraction."""
-
-    enabled: bool = True
-    reaction: Reaction = "flag"
-    force_max_N: float = 2000.0
-    moment_max_Nm: float = 1500.0
-    warn_fraction: float = 0.5
-    name: str = "internal_wrench"
-
-    def __post_init__(self) -> None:
-        _check_reaction(self.name, self.reaction)
-        _check_positive(f"{self.name}.force_max_N", self.force_max_N)
-        _check_positive(f"{self.name}.moment_max_Nm", self.moment_max_Nm)
-        _check_positive(f"{self.name}.warn_fraction", self.warn_fraction, upper=1.0)
-
-
-@dataclass(frozen=True)
-class TrackingMonitor:
-    """Bound on the object's position [m] and orientation [rad] error to the desired path."""
-
-    enabled: bool = True
-    reaction: Reaction = "flag"
-    position_max_m: float = 0.10
-    orientation_max_rad: float = 0.20
-    warn_fraction: float = 0.5
-
-    def __post_init__(self) -> None:
-        _check_reaction("tracking", self.reaction)
-        _check_positive("tracking.position_max_m", self.position_max_m)
-        _check_positive("tracking.orientation_max_rad", self.orientation_max_rad, upper=math.pi)
-        _check_positive("tracking.warn_fraction", self.warn_fraction, upper=1.0)
-
-
-def _default_internal_error() -> WrenchBound:
-    return WrenchBound(force_max_N=1000.0, moment_max_Nm=1000.0, name="internal_error")
-
-
-@dataclass(frozen=True)
-class MonitorConfig:
-    """Every monitor's thresholds and reaction (scenario key ``monitors:``)."""
-
-    stroke: StrokeMonitor = field(default_factory=StrokeMonitor)
-    joint_cones: ConeMonitor = field(default_factory=ConeMonitor)
-    cond_H: CondMonitor = field(default_factory=CondMonitor)
-    actuator_force: ActuatorForceMonitor = field(default_factory=ActuatorForceMonitor)
-    actuator_tracking: ActuatorTrackingMonitor = field(default_factory=ActuatorTrackingMonitor)
-    internal_wrench: WrenchBound = field(default_factory=WrenchBound)
-    internal_error: WrenchBound = field(default_factory=_default_internal_error)
-    tracking: TrackingMonitor = field(default_factory=TrackingMonitor)
 
 
 # --------------------------------------------------------------------------------------------
