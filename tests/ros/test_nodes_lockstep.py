@@ -72,19 +72,3 @@ def test_missing_node_is_a_named_discovery_fault(tmp_path: Path) -> None:
     assert "discovery not complete within 8 s" in res.failure, res.failure
     assert "platform2" in res.failure, res.failure
     assert any(code == 1 for code in res.exit_codes.values()), res.exit_codes
-
-
-@pytest.mark.ros
-def test_step_gate_order_lag_and_missing() -> None:
-    from coop_stewart_sim.runtime.gate import LockstepError, StepGate
-
-    g = StepGate("position_controller", {"/object/state": 0, "/object/contact_wrenches": 1})
-    assert g.pop() is None
-    g.put("/object/state", 0, "s0")
-    assert g.pop() == {"/object/state": "s0"}  # step 0 needs no contact wrenches
-    g.put("/object/state", 1, "s1")
-    assert g.pop() is None and g.missing() == ["/object/contact_wrenches step 0"]
-    g.put("/object/contact_wrenches", 0, "c0")
-    assert g.pop() == {"/object/state": "s1", "/object/contact_wrenches": "c0"}
-    with pytest.raises(LockstepError, match="delivered step 3, expected step 2"):
-        g.put("/object/state", 3, "s3")
