@@ -71,7 +71,7 @@ def scene_geometry(scn: Scenario) -> SceneGeometry:
     Raises:
         SceneError: the object's inertia gives no box (see :func:`box_from_inertia`).
     """
-    from coop_stewart_control import build  # here: reading a bag needs no control package
+    from coop_stewart_sim import build  # here: reading a bag needs no control package
 
     gps = build.grasped_platforms(scn)
     path = build.path(scn)
