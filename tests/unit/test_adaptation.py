@@ -11,8 +11,6 @@ from coop_stewart_control.core import (
     AdaptationState,
     ConfigError,
     FilteredRegressor,
-    MultisineAxis,
-    MultisinePath,
     adaptation_step,
     adaptation_step_filtered,
     inertia_from_theta,
@@ -23,6 +21,7 @@ from coop_stewart_control.core import (
     regressor_gravity,
     regressor_momentum,
 )
+from coop_stewart_sim.model.trajectory import MultisineAxis, MultisinePath
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation

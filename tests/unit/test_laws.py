@@ -10,9 +10,6 @@ import numpy as np
 import pytest
 from coop_stewart_control.core import (
     ControlError,
-    MultisineAxis,
-    MultisinePath,
-    PathSample,
     distributed_law,
     internal_force_command,
     object_wrench_demand,
@@ -22,6 +19,7 @@ from coop_stewart_control.core import (
     tracking_acceleration,
 )
 from coop_stewart_sim.model.so3 import exp_so3
+from coop_stewart_sim.model.trajectory import MultisineAxis, MultisinePath, PathSample
 from scipy.spatial.transform import Rotation
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])

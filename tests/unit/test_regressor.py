@@ -6,8 +6,6 @@ import numpy as np
 import pytest
 from coop_stewart_control.core import (
     ControlError,
-    MultisineAxis,
-    MultisinePath,
     inertia_from_theta,
     inertia_L,
     regressor,
@@ -15,6 +13,7 @@ from coop_stewart_control.core import (
     regressor_momentum,
     theta_from_inertia,
 )
+from coop_stewart_sim.model.trajectory import MultisineAxis, MultisinePath
 from scipy.spatial.transform import Rotation
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
