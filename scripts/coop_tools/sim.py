@@ -7,13 +7,13 @@ refuses a duration below one step, a run beyond the free disk or memory and an o
 that is not ours before it simulates, and a full disk while writing is one line naming the bag
 and what reached the disk (recoverable with ``scripts/coop recover``).
 
-Step k, with the scenario's faults and monitors (``coop_stewart_sim.model.faults`` /
+Step k, with the scenario's faults and monitors (``coop_stewart_sim.runtime.faults`` /
 ``.monitors``):
 
 1. faults whose time has come are applied: a payload change to the true object, a grasp offset
    error to the controllers' grasp model, a stuck or weakened leg to its platform's actuators;
 2. the controllers receive the contact wrenches measured at an earlier step through a
-   :class:`~coop_stewart_sim.model.faults.WrenchChannel` (F/T noise and bias are added when they
+   :class:`~coop_stewart_sim.runtime.faults.WrenchChannel` (F/T noise and bias are added when they
    are measured; a dropped or delayed message leaves the controllers with the last one received,
    which they reuse: the embedded stand-in for a missing DDS sample);
 3. position controller, internal-force controller, coordinator, platforms, as before;
@@ -52,8 +52,6 @@ from coop_stewart_control.core.controllers import (
 )
 from coop_stewart_control.core.internal_force import InternalForceState
 from coop_stewart_sim.model import _kernels as pk
-from coop_stewart_sim.model import faults as fl
-from coop_stewart_sim.model import monitors as mon
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import (
     ObjectWorld,
@@ -62,6 +60,8 @@ from coop_stewart_sim.model.plant import (
     PlatformPlant,
 )
 from coop_stewart_sim.model.rigid_object import theta_from_object
+from coop_stewart_sim.runtime import faults as fl
+from coop_stewart_sim.runtime import monitors as mon
 from coop_stewart_sim.scenario import Scenario, ScenarioError, load_scenario
 from scipy.spatial.transform import Rotation
 
@@ -362,7 +362,7 @@ CHUNK_STEPS = 2000
 
 def _delivery_plan(schedule: fl.FaultSchedule, dt: float, K: int) -> tuple[np.ndarray, np.ndarray]:
     """Per step k: the step whose F/T reading the controllers hold (-1: none yet), from the
-    :class:`~coop_stewart_sim.model.faults.WrenchChannel` of the run's drops and delays; and
+    :class:`~coop_stewart_sim.runtime.faults.WrenchChannel` of the run's drops and delays; and
     per step j whether the reading sent after it was dropped."""
     channel = fl.WrenchChannel(schedule.drops, schedule.delays, dt=dt)
     held = np.full(K, -1, dtype=np.int64)

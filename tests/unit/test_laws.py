@@ -10,9 +10,6 @@ import numpy as np
 import pytest
 from coop_stewart_control.core import (
     ControlError,
-    MultisineAxis,
-    MultisinePath,
-    PathSample,
     distributed_law,
     internal_force_command,
     object_wrench_demand,
@@ -22,6 +19,7 @@ from coop_stewart_control.core import (
     tracking_acceleration,
 )
 from coop_stewart_sim.model.so3 import exp_so3
+from coop_stewart_sim.model.trajectory import MultisineAxis, MultisinePath, PathSample
 from scipy.spatial.transform import Rotation
 
 GRAVITY_W = np.array([0.0, 0.0, -9.81])
@@ -517,8 +515,7 @@ def _reference_position_step(  # type: ignore[no-untyped-def]
         regressor_gravity,
         regressor_momentum,
     )
-    from coop_stewart_control.core.controllers import grasp_geometry
-    from coop_stewart_sim.model.grasp import grasp_velocity_bias
+    from coop_stewart_sim.model.grasp import grasp_geometry, grasp_velocity_bias
     from coop_stewart_sim.model.plant import platform_state_at_grasp
     from coop_stewart_sim.model.platform import inverse_kinematics, platform_dynamics
 

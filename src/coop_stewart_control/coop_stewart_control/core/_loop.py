@@ -124,7 +124,7 @@ def monitor_levels(
     levels: np.ndarray,
 ) -> None:
     """The level of every monitor key (see the module docstring) at one step, as
-    ``coop_stewart_sim.model.monitors.evaluate`` grades the same signals (``non_finite`` is
+    ``coop_stewart_sim.runtime.monitors.evaluate`` grades the same signals (``non_finite`` is
     left to the caller: 0 here)."""
     n = ml.shape[0]
     levels[0] = 0
