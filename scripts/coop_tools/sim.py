@@ -392,10 +392,14 @@ class _FastLoop:
         meas: np.ndarray,
     ) -> None:
         n = len(plants)
-        self.keys = [("non_finite", "")]
+        # the kernel's key layout (core._loop): non_finite, per platform the monitors between
+        # it and tracking in MONITOR_NAMES' order, tracking
+        first, *per_platform, last = mon.MONITOR_NAMES
+        assert (first, last, len(per_platform)) == ("non_finite", "tracking", 8)
+        self.keys = [(first, "")]
         for name in names:
-            self.keys += [(m, name) for m in lp.PLATFORM_MONITORS]
-        self.keys.append(("tracking", ""))
+            self.keys += [(m, name) for m in per_platform]
+        self.keys.append((last, ""))
         iw, ie, tr = cfg.internal_wrench, cfg.internal_error, cfg.tracking
         self.mc = np.array(
             [

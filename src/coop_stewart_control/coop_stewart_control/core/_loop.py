@@ -37,17 +37,6 @@ __all__: list[str] = []
 kernel_cache.drop_stale(__file__, [pk.__file__, ck.__file__, __file__])
 kernel = ck.kernel
 
-#: per-platform monitor keys, in key order
-PLATFORM_MONITORS = (
-    "stroke",
-    "base_cone",
-    "top_cone",
-    "cond_H",
-    "actuator_force",
-    "actuator_tracking",
-    "internal_wrench",
-    "internal_error",
-)
 # ---- monitor configuration array ``mc`` ----
 MC_STROKE_ON = 0
 MC_STROKE_WARN_M = 1
