@@ -12,6 +12,13 @@ process groups) and still closes a readable bag. At the end it reads the bag bac
 and prints a summary. ``--only`` starts a subset; the other nodes then run elsewhere (same
 ``ROS_DOMAIN_ID``, a discovery range that reaches them).
 
+Two deployments of the same nodes: one process per node (the default) or, with ``--compose``,
+every node started here (recorder included) in one process on one executor
+(:mod:`coop_tools.container`, as a ROS 2 component container); ``--group A,B --group C,D``
+composes chosen sets. Each node keeps its name, parameters and topics either way, its log
+(``DIR/logs/<node>.log``) and its exit code, so the supervision below judges nodes, not
+processes. A node that a ``kill`` fault of the scenario SIGKILLs keeps a process of its own.
+
 Before anything starts: a duration below one step, a bag or memory estimate beyond what is free
 (:mod:`coop_tools.preflight`), an output folder that is not ours or is locked
 (:mod:`coop_tools.outdir`) and a domain in which the graph already holds nodes (another run, or
@@ -28,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import math
 import os
 import re
@@ -61,8 +69,11 @@ __all__ = [
     "RunOptions",
     "RunResult",
     "build_commands",
+    "compose_commands",
+    "deployment_groups",
     "kill_steps",
     "main",
+    "parse_groups",
     "parse_only",
     "run",
     "stall_root",
@@ -78,6 +89,9 @@ ROLE_MODULES = {
     "coordinator": "coop_stewart_control.nodes.coordinator_node",
     RECORDER: "coop_tools.recorder",
 }
+#: Role (and default process name) of a process that holds several nodes (--compose, --group).
+CONTAINER = "container"
+CONTAINER_MODULE = "coop_tools.container"
 #: Exit codes of the nodes (coop_stewart_sim.nodes.lockstep) and what they mean.
 EXIT_MEANING = {
     0: "finished",
@@ -144,6 +158,10 @@ class RunOptions:
     #: the run id (default: a new one; with --only, give the same one on every host to have
     #: the nodes check it, else none is checked)
     run_id: str | None = None
+    #: every node started here (recorder included) in one process on one executor
+    compose: bool = False
+    #: sets of nodes that share one process each (the others get a process of their own)
+    groups: tuple[tuple[str, ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -151,6 +169,15 @@ class NodeCommand:
     name: str
     role: str
     argv: tuple[str, ...]
+    #: the nodes a container process holds (role CONTAINER), each with its own command
+    members: tuple[NodeCommand, ...] = ()
+
+    def ros_args(self) -> tuple[str, ...]:
+        """This node's own ``--ros-args ...`` (its name and parameters)."""
+        return self.argv[self.argv.index("--ros-args") :]
+
+    def holds_recorder(self) -> bool:
+        return self.role == RECORDER or any(m.role == RECORDER for m in self.members)
 
 
 @dataclass
@@ -178,6 +205,62 @@ def parse_only(text: str, platforms: Sequence[str]) -> tuple[str, ...]:
     if unknown:
         raise LaunchError(f"--only: unknown node(s) {unknown}; the nodes of this run are {known}")
     return tuple(n for n in known if n in names)
+
+
+def parse_groups(texts: Sequence[str], platforms: Sequence[str]) -> tuple[tuple[str, ...], ...]:
+    """``["object_world,platform1,platform2", ...]`` -> node sets, each in start order.
+
+    Raises:
+        LaunchError: an unknown node, or a node in two groups.
+    """
+    groups = tuple(parse_only(t, platforms) for t in texts)
+    seen: set[str] = set()
+    for g in groups:
+        twice = seen & set(g)
+        if twice:
+            raise LaunchError(f"--group: {sorted(twice)} in more than one group")
+        seen |= set(g)
+    return groups
+
+
+def compose_commands(
+    commands: Sequence[NodeCommand],
+    groups: Sequence[Sequence[str]],
+    python: str,
+    logs: Path,
+) -> list[NodeCommand]:
+    """The processes of the run when each of ``groups`` shares one process (a container).
+
+    A container takes the place of its first member in the start order and holds the members'
+    own commands; a group with fewer than two of its nodes among ``commands`` stays as it is.
+    Containers are named ``container`` (one) or ``container1``, ``container2``, ...
+    """
+    by_group = {n: i for i, g in enumerate(groups) for n in g}
+    members: dict[int, list[NodeCommand]] = {}
+    for c in commands:
+        if c.name in by_group:
+            members.setdefault(by_group[c.name], []).append(c)
+    composed = [i for i in sorted(members) if len(members[i]) > 1]
+    names = {
+        i: CONTAINER if len(composed) == 1 else f"{CONTAINER}{j + 1}"
+        for j, i in enumerate(composed)
+    }
+    out: list[NodeCommand] = []
+    for c in commands:
+        i = by_group.get(c.name)
+        if i not in names:
+            out.append(c)
+            continue
+        if c is not members[i][0]:
+            continue
+        name = names[i]
+        argv = [python, "-m", CONTAINER_MODULE, "--logs", str(logs)]
+        argv += ["--codes", str(logs / f"{name}.codes.json")]
+        for m in members[i]:
+            spec = {"name": m.name, "role": m.role, "args": list(m.ros_args())}
+            argv += ["--node", json.dumps(spec)]
+        out.append(NodeCommand(name, CONTAINER, tuple(argv), members=tuple(members[i])))
+    return out
 
 
 def _ros_value(value: object) -> str:
@@ -264,6 +347,22 @@ def build_commands(
                 params["wait_for"] = ",".join(opts.wait_for)
         out.append(node_command(name, role, params, python))
     return out
+
+
+def deployment_groups(
+    opts: RunOptions, names: Sequence[str], kills: Mapping[str, int]
+) -> tuple[tuple[str, ...], ...]:
+    """The node sets that share a process: ``--compose`` (all of ``names``), ``--group``, or
+    none (one process per node). A node the scenario kills (``kills``) keeps a process of its
+    own: the fault is a real SIGKILL, which would end every node of a shared process.
+
+    Raises:
+        LaunchError: both ``--compose`` and ``--group``.
+    """
+    if opts.compose and opts.groups:
+        raise LaunchError("--compose puts every node in one process; --group chooses the sets")
+    groups = [tuple(names)] if opts.compose else [tuple(g) for g in opts.groups]
+    return tuple(kept for g in groups if (kept := tuple(n for n in g if n not in kills)))
 
 
 def kill_steps(scn: Any, platforms: Sequence[str]) -> dict[str, int]:
@@ -399,6 +498,9 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     if not commands:
         raise LaunchError("--only: nothing to start")
     started_recorder = any(c.role == RECORDER for c in commands)
+    groups = deployment_groups(opts, [c.name for c in commands], kills)
+    if groups:
+        commands = compose_commands(commands, groups, str(venv_python()), out / "logs")
     outdir.check_target(out)
     est = preflight.estimate(scn, storage=opts.storage, record=started_recorder)
     preflight.check_resources(
@@ -436,7 +538,7 @@ def _run_claimed(
     echo: Callable[[str], None],
 ) -> RunResult:
     platforms = [p.name for p in scn.platforms]
-    started_recorder = any(c.role == RECORDER for c in commands)
+    started_recorder = any(c.holds_recorder() for c in commands)
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
     env["ROS_LOG_DIR"] = str(logs / "ros")
@@ -455,6 +557,14 @@ def _run_claimed(
         )
     for node, k in kills.items():
         echo(f"coop run: fault injection: {node} is SIGKILLed at step {k} (t = {k * scn.dt_s:g} s)")
+        if opts.compose or any(node in g for g in opts.groups):
+            echo(f"coop run: {node} keeps a process of its own: its kill fault is a real SIGKILL")
+    for cmd in commands:
+        if cmd.members:
+            echo(
+                f"coop run: {cmd.name}: {', '.join(m.name for m in cmd.members)} in one process "
+                "on one executor"
+            )
     children: list[_Child] = []
     result = RunResult(exit_code=0, out=out, bag=bag_path if started_recorder else None)
     old_term = signal.signal(signal.SIGTERM, _raise_terminated)
@@ -502,7 +612,7 @@ def _run_claimed(
             _shutdown(children, nodes_done=done)
             for ch in children:
                 ch.log_file.close()
-                result.exit_codes[ch.cmd.name] = ch.proc.returncode
+                result.exit_codes.update(_node_codes(ch))
     wall = time.monotonic() - t0
     result.loop_wall_s = _loop_wall(logs / f"{OBJECT_WORLD}.log")
     if result.failure and (full := disk_full(out)):
@@ -559,38 +669,83 @@ def _primary(children: Sequence[_Child]) -> list[_Child]:
     return [c for c in children if c.proc.poll() not in (None, 0, *_SECONDARY)]
 
 
+@dataclass(frozen=True)
+class _Unit:
+    """What the root cause is traced on: a node (in its own process or in a container that
+    reported its members' codes), or a container that died without saying them."""
+
+    name: str
+    code: int | None
+    log: Path
+    holds_recorder: bool
+
+
+def _member_codes(ch: _Child) -> dict[str, int]:
+    """A container's members' exit codes as it wrote them; {} while it runs or if it could not."""
+    if ch.proc.poll() is None:
+        return {}
+    try:
+        codes = json.loads((ch.log.parent / f"{ch.cmd.name}.codes.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return {m.name: int(codes[m.name]) for m in ch.cmd.members if m.name in codes}
+
+
+def _node_codes(ch: _Child) -> dict[str, int]:
+    """Node -> exit code; a container's members get the container's code if it said none."""
+    code = ch.proc.returncode
+    if not ch.cmd.members:
+        return {ch.cmd.name: code}
+    codes = _member_codes(ch)
+    return {m.name: codes.get(m.name, code) for m in ch.cmd.members}
+
+
+def _units(children: Sequence[_Child]) -> list[_Unit]:
+    out = []
+    for ch in children:
+        codes = _member_codes(ch) if ch.cmd.members else {}
+        if codes:
+            out += [
+                _Unit(m.name, codes.get(m.name), ch.log.parent / f"{m.name}.log", m.holds_recorder())
+                for m in ch.cmd.members
+            ]
+        else:
+            out.append(_Unit(ch.cmd.name, ch.proc.poll(), ch.log, ch.cmd.holds_recorder()))
+    return out
+
+
 def _root_cause(children: Sequence[_Child], kills: Mapping[str, int]) -> str:
-    """The process that failed first in spirit: killed or FAULT before 'stopped by a peer'.
+    """The node that failed first in spirit: killed or FAULT before 'stopped by a peer'.
 
     A node that ended the run by a monitor's controlled stop (exit 4) gives a message that
-    starts with ``controlled stop`` and quotes the monitor's message from its log.
+    starts with ``controlled stop`` and quotes the monitor's message from its log. The nodes of
+    a container are judged one by one, from the exit codes the container wrote.
     """
-    done = [(c, c.proc.returncode) for c in children if c.proc.returncode not in (None, 0)]
+    units = _units(children)
+    done = [(u, u.code) for u in units if u.code not in (None, 0)]
     primary = [x for x in done if x[1] not in _SECONDARY] or done
-    stops = [ch for ch, code in primary if code == _MONITOR_STOP]
+    stops = [u for u, code in primary if code == _MONITOR_STOP]
     if stops and len(stops) == len(primary):
-        msgs = [f"{ch.cmd.name}: {_stop_message(ch.log)}" for ch in stops]
+        msgs = [f"{u.name}: {_stop_message(u.log)}" for u in stops]
         return "controlled stop by a monitor: " + "; ".join(msgs)
     lines = []
-    stall = stall_message(
-        {c.cmd.name: c.log for c in children},
-        {c.cmd.name: c.proc.poll() for c in children},
-        describe_exit,
-    )
+    stall = stall_message({u.name: u.log for u in units}, {u.name: u.code for u in units},
+                          describe_exit)  # fmt: skip
     if stall:
         lines.append(stall)
-    for ch, code in primary:
+    for u, code in primary:
+        assert code is not None
         injected = ""
-        if code == -signal.SIGKILL and ch.cmd.name in kills:
-            injected = f" (fault injection: the scenario's kill at step {kills[ch.cmd.name]})"
-        if ch.cmd.role == RECORDER and code < 0:
+        if code == -signal.SIGKILL and u.name in kills:
+            injected = f" (fault injection: the scenario's kill at step {kills[u.name]})"
+        if u.holds_recorder and code < 0:
             injected = (
                 "; the bag has no metadata: recover the part written before with "
                 "scripts/coop recover BAG_DIR"
             )
         lines.append(
-            f"{ch.cmd.name} died: {describe_exit(code)}{injected}; last lines of {ch.log}:\n"
-            f"{_log_tail(ch.log)}"
+            f"{u.name} died: {describe_exit(code)}{injected}; last lines of {u.log}:\n"
+            f"{_log_tail(u.log)}"
         )
     return "\n".join(lines)
 
@@ -608,8 +763,8 @@ def _stop_message(log: Path) -> str:
 
 def _shutdown(children: Sequence[_Child], *, nodes_done: bool) -> None:
     """Stop the nodes, then let the recorder close the bag (signal it if it does not)."""
-    nodes = [c.proc for c in children if c.cmd.role != RECORDER]
-    recorder = [c.proc for c in children if c.cmd.role == RECORDER]
+    nodes = [c.proc for c in children if not c.cmd.holds_recorder()]
+    recorder = [c.proc for c in children if c.cmd.holds_recorder()]
     stop_processes(nodes)
     if recorder and nodes_done:
         deadline = time.monotonic() + RECORDER_CLOSE_S
@@ -734,6 +889,19 @@ def main(argv: list[str] | None = None) -> int:
         metavar="NODE,...",
         help="observers whose RunStatus RUNNING the first step waits for",
     )
+    ap.add_argument(
+        "--compose",
+        action="store_true",
+        help="every node started here, recorder included, in ONE process on one executor "
+        "(as a ROS 2 component container; same node names, parameters and topics)",
+    )
+    ap.add_argument(
+        "--group",
+        action="append",
+        default=[],
+        metavar="NODE,...",
+        help="nodes that share one process (repeat for more sets; the others get a process each)",
+    )
     ap.add_argument("--no-record", action="store_true", help="run without the recorder")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report")
     ap.add_argument(
@@ -756,7 +924,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         scn = load_scenario(args.scenario)
-        only = None if args.only is None else parse_only(args.only, [p.name for p in scn.platforms])
+        names = [p.name for p in scn.platforms]
+        only = None if args.only is None else parse_only(args.only, names)
         opts = RunOptions(
             scenario=args.scenario,
             out=args.out,
@@ -772,6 +941,8 @@ def main(argv: list[str] | None = None) -> int:
             force=args.force,
             ignore_limits=args.ignore_limits,
             run_id=args.run_id,
+            compose=args.compose,
+            groups=parse_groups(args.group, names),
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
         )
         result = run(opts)

@@ -66,7 +66,7 @@ from coop_stewart_sim import topics as tp
 from coop_tools import bag, scene_live
 from coop_tools.sim import run_info
 
-__all__ = ["Recorder", "main"]
+__all__ = ["Recorder", "end_recording", "main"]
 
 #: Longest wait for an event before the flush period and deadlines are checked (s).
 POLL_S = 0.05
@@ -108,8 +108,8 @@ def flush_storage(writer: Writer) -> None:
 
 
 class Recorder(Node):
-    def __init__(self) -> None:
-        super().__init__(RECORDER)
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__(RECORDER, cli_args=cli_args)
         #: The launcher's run id; statuses of another run id are not recorded.
         self.run_id = os.environ.get("COOP_RUN_ID", "")
         self.p = declare_parameters(self, PARAMETERS[RECORDER])
@@ -283,6 +283,40 @@ class Recorder(Node):
             pass
 
 
+def end_recording(rec: Recorder, executor: Any, reason: str) -> int:
+    """Drain after a stop signal, close the bag (without index after a write error), say so;
+    returns the recorder's exit code. ``executor`` is the one ``rec`` spins on."""
+    if reason == "stop signal":  # take what already arrived, then close
+        t_end = time.monotonic() + DRAIN_MAX_S
+        quiet_since = time.monotonic()
+        while time.monotonic() < t_end and time.monotonic() - quiet_since < DRAIN_QUIET_S:
+            before = rec._last_msg
+            executor.spin_once(timeout_sec=DRAIN_QUIET_S / 4)
+            if rec._last_msg != before:
+                quiet_since = time.monotonic()
+    if rec.write_error:
+        rec.abort()
+        print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+        return EXIT_FAULT
+    rec._status(RunStatus.FINISHED, f"bag closed: {reason}")
+    try:
+        rec.close()
+    except OSError as exc:
+        rec._write_failed(exc)
+        rec.abort()
+        print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+        return EXIT_FAULT
+    total = sum(rec.counts.values())
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    print(
+        f"coop recorder: {reason}; bag closed: {rec.path} ({total} messages); "
+        f"cpu {ru.ru_utime + ru.ru_stime:.2f} s",
+        file=sys.stderr,
+        flush=True,
+    )
+    return EXIT_FAULT if reason.startswith("FAULT") else EXIT_FINISHED
+
+
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     rec: Recorder | None = None
@@ -305,35 +339,7 @@ def main(args: list[str] | None = None) -> int:
         while reason is None:
             executor.spin_once(timeout_sec=POLL_S)
             reason = rec.poll()
-        if reason == "stop signal":  # take what already arrived, then close
-            t_end = time.monotonic() + DRAIN_MAX_S
-            quiet_since = time.monotonic()
-            while time.monotonic() < t_end and time.monotonic() - quiet_since < DRAIN_QUIET_S:
-                before = rec._last_msg
-                executor.spin_once(timeout_sec=DRAIN_QUIET_S / 4)
-                if rec._last_msg != before:
-                    quiet_since = time.monotonic()
-        if rec.write_error:
-            rec.abort()
-            print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
-            return EXIT_FAULT
-        rec._status(RunStatus.FINISHED, f"bag closed: {reason}")
-        try:
-            rec.close()
-        except OSError as exc:
-            rec._write_failed(exc)
-            rec.abort()
-            print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
-            return EXIT_FAULT
-        total = sum(rec.counts.values())
-        ru = resource.getrusage(resource.RUSAGE_SELF)
-        print(
-            f"coop recorder: {reason}; bag closed: {rec.path} ({total} messages); "
-            f"cpu {ru.ru_utime + ru.ru_stime:.2f} s",
-            file=sys.stderr,
-            flush=True,
-        )
-        return EXIT_FAULT if reason.startswith("FAULT") else EXIT_FINISHED
+        return end_recording(rec, executor, reason)
     finally:
         if rec is not None:
             if rec.writer.storage is not None:

@@ -18,8 +18,11 @@ from coop_tools.launcher import (
     LaunchError,
     RunOptions,
     build_commands,
+    compose_commands,
+    deployment_groups,
     describe_exit,
     node_command,
+    parse_groups,
     parse_only,
     run,
 )
@@ -189,3 +192,70 @@ def test_stall_root_follows_the_waits_to_the_node_that_stopped_first() -> None:
     )
     assert stall_root({"a": ["b"], "b": ["a"]}) is None  # a cycle names nobody
     assert stall_root({}) is None
+
+
+@pytest.mark.unit
+def test_compose_puts_every_node_in_one_container_with_its_own_ros_args() -> None:
+    import json
+
+    from coop_tools.container import parse_member
+
+    cmds = build_commands(RunOptions(), SCN, PLATFORMS, BAG, PY)
+    names = [c.name for c in cmds]
+    groups = deployment_groups(RunOptions(compose=True), names, {})
+    assert groups == (tuple(names),)
+    logs = Path("/tmp/out/logs")
+    (box,) = compose_commands(cmds, groups, PY, logs)
+    assert box.name == "container" and box.role == "container" and box.holds_recorder()
+    assert box.argv[:3] == (PY, "-m", "coop_tools.container")
+    assert [m.name for m in box.members] == names
+    specs = [parse_member(box.argv[i + 1]) for i, a in enumerate(box.argv) if a == "--node"]
+    by_name = {c.name: c for c in cmds}
+    for spec in specs:  # the same name and parameters as the node's own process gets
+        assert spec.args == by_name[spec.name].ros_args()
+        assert spec.role == by_name[spec.name].role
+    assert json.dumps(list(specs[0].args))  # round-trips as JSON
+    assert box.argv[box.argv.index("--codes") + 1] == str(logs / "container.codes.json")
+
+
+@pytest.mark.unit
+def test_groups_compose_chosen_sets_and_the_rest_keep_their_processes() -> None:
+    cmds = build_commands(RunOptions(), SCN, PLATFORMS, BAG, PY)
+    groups = parse_groups(
+        ["coordinator,position_controller,internal_force_controller", "platform1,platform2"],
+        PLATFORMS,
+    )
+    out = compose_commands(cmds, groups, PY, Path("/l"))
+    assert [c.name for c in out] == ["recorder", "container2", "container1", "object_world"]
+    by_name = {c.name: c for c in out}
+    assert [m.name for m in by_name["container1"].members] == [
+        "position_controller", "internal_force_controller", "coordinator"
+    ]  # fmt: skip
+    assert not by_name["container1"].holds_recorder()
+    with pytest.raises(LaunchError, match="more than one group"):
+        parse_groups(["platform1,coordinator", "coordinator"], PLATFORMS)
+    with pytest.raises(LaunchError, match="unknown"):
+        parse_groups(["platform9"], PLATFORMS)
+    with pytest.raises(LaunchError, match="--compose"):
+        deployment_groups(RunOptions(compose=True, groups=groups), [c.name for c in cmds], {})
+
+
+@pytest.mark.unit
+def test_a_killed_node_keeps_its_own_process_when_composed() -> None:
+    cmds = build_commands(RunOptions(), SCN, PLATFORMS, BAG, PY, kills={"platform2": 40})
+    names = [c.name for c in cmds]
+    groups = deployment_groups(RunOptions(compose=True), names, {"platform2": 40})
+    out = compose_commands(cmds, groups, PY, Path("/l"))
+    assert [c.name for c in out] == ["container", "platform2"]
+    assert "platform2" not in [m.name for m in out[0].members]
+
+
+@pytest.mark.unit
+def test_container_exit_code_is_its_worst_member() -> None:
+    from coop_tools.container import container_code
+
+    assert container_code({"a": 0, "b": 0}) == 0
+    assert container_code({"a": 3, "b": 1, "c": 0}) == 1
+    assert container_code({"a": 3, "b": 4}) == 4
+    assert container_code({"a": 3, "b": 130}) == 130
+    assert container_code({"a": 3}) == 3

@@ -34,8 +34,8 @@ __all__ = ["CoordinatorNode", "main"]
 
 
 class CoordinatorNode(LockstepNode):
-    def __init__(self) -> None:
-        super().__init__(COORDINATOR, COORDINATOR)
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__(COORDINATOR, COORDINATOR, cli_args=cli_args)
         self.coordinator = build.coordinator(self.scn)
         n = 6 * len(self.platforms)
         self.pub_commands = [

@@ -36,8 +36,8 @@ __all__ = ["InternalForceControllerNode", "main"]
 
 
 class InternalForceControllerNode(LockstepNode):
-    def __init__(self) -> None:
-        super().__init__(INTERNAL_FORCE_CONTROLLER, INTERNAL_FORCE_CONTROLLER)
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__(INTERNAL_FORCE_CONTROLLER, INTERNAL_FORCE_CONTROLLER, cli_args=cli_args)
         self.controller = build.internal_force_controller(self.scn)
         frames = [tp.grasp_frame(p) for p in self.platforms]
         self.pub_forces = self.publisher(LegForces, tp.INTERNAL_FORCES)

@@ -41,8 +41,8 @@ __all__ = ["PositionControllerNode", "main"]
 
 
 class PositionControllerNode(LockstepNode):
-    def __init__(self) -> None:
-        super().__init__(POSITION_CONTROLLER, POSITION_CONTROLLER)
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__(POSITION_CONTROLLER, POSITION_CONTROLLER, cli_args=cli_args)
         self.law = self.p["law"] or self.scn.control.law
         self.controller = build.position_controller(self.scn, self.law)
         frames = [tp.grasp_frame(p) for p in self.platforms]

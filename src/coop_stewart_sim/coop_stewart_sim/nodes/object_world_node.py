@@ -47,8 +47,8 @@ __all__ = ["ObjectWorldNode", "main"]
 
 
 class ObjectWorldNode(LockstepNode):
-    def __init__(self) -> None:
-        super().__init__(OBJECT_WORLD, OBJECT_WORLD)
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__(OBJECT_WORLD, OBJECT_WORLD, cli_args=cli_args)
         scn = self.scn
         self.world = build.object_world(scn)
         self.grasped = build.grasped_platforms(scn)

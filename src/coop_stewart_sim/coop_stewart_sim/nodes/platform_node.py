@@ -36,8 +36,8 @@ __all__ = ["PlatformNode", "main"]
 
 
 class PlatformNode(LockstepNode):
-    def __init__(self) -> None:
-        super().__init__(PLATFORM_ROLE, "platform")
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__(PLATFORM_ROLE, "platform", cli_args=cli_args)
         index = int(self.p["platform_index"])
         if index > len(self.platforms):
             raise ValueError(
