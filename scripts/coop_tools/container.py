@@ -126,6 +126,9 @@ class _LogRouter:
     def isatty(self) -> bool:
         return False
 
+    def fileno(self) -> int:  # faulthandler (the EventsExecutor enables it) writes here
+        return self.out.fileno()
+
 
 def _build(member: Member) -> Any:
     module, cls = ROLE_CLASSES[member.role]
@@ -237,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     args.logs.mkdir(parents=True, exist_ok=True)
     logs = {m.name: (args.logs / f"{m.name}.log").open("w") for m in members}
     real_stderr = sys.stderr
-    sys.stderr = _LogRouter(real_stderr, logs)  # type: ignore[assignment]
+    sys.stderr = _LogRouter(real_stderr, logs)
     try:
         codes = run_members(members)
     finally:
@@ -249,8 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     tmp.write_text(json.dumps(codes, indent=1) + "\n")
     tmp.replace(args.codes)
     print(
-        "coop container: "
-        + ", ".join(f"{n} exit code {c}" for n, c in codes.items()),
+        "coop container: " + ", ".join(f"{n} exit code {c}" for n, c in codes.items()),
         file=sys.stderr,
         flush=True,
     )

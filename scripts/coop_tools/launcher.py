@@ -706,7 +706,9 @@ def _units(children: Sequence[_Child]) -> list[_Unit]:
         codes = _member_codes(ch) if ch.cmd.members else {}
         if codes:
             out += [
-                _Unit(m.name, codes.get(m.name), ch.log.parent / f"{m.name}.log", m.holds_recorder())
+                _Unit(
+                    m.name, codes.get(m.name), ch.log.parent / f"{m.name}.log", m.holds_recorder()
+                )
                 for m in ch.cmd.members
             ]
         else:

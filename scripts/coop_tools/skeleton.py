@@ -227,7 +227,7 @@ def _spin(nodes: list[Any], platforms: Sequence[str], steps: int, record: bool) 
 
     for nd in nodes:  # a process that exits before its last step is acknowledged loses it
         for pub, _ in nd.out.values():
-            pub.wait_for_all_acked(Duration(seconds=ACK_S))  # type: ignore[no-untyped-call]
+            pub.wait_for_all_acked(Duration(seconds=ACK_S))
     out: dict[str, Any] = {"steps": {nd.get_name(): nd.steps_done for nd in nodes}}
     if clock is not None and clock.steps_done:
         wall = clock.t_last - clock.t_first

@@ -84,13 +84,24 @@ def test_faults_match_the_embedded_loop(tmp_path: Path) -> None:
     assert masses[99] == 200.0 and masses[100] == 240.0
 
 
-def test_stuck_leg_is_a_controlled_stop_as_in_the_embedded_loop(tmp_path: Path) -> None:
+@pytest.mark.parametrize("compose", [False, True], ids=["processes", "composed"])
+def test_stuck_leg_is_a_controlled_stop_as_in_the_embedded_loop(
+    tmp_path: Path, compose: bool
+) -> None:
+    # Composed too: the stopping node ends its peers in the same process cleanly (each with
+    # its own exit code) and the recorder there closes a readable bag.
     scn = load_scenario("faults_stuck_leg").with_overrides(duration_s=0.5)
     ref, outcome = simulate(scn)
     assert outcome.state == "STOPPED" and outcome.stopped_by is not None
     assert outcome.stopped_by.monitor == "actuator_tracking"
     res = run(
-        RunOptions(scenario="faults_stuck_leg", duration_s=0.5, out=tmp_path, report=False),
+        RunOptions(
+            scenario="faults_stuck_leg",
+            duration_s=0.5,
+            out=tmp_path,
+            report=False,
+            compose=compose,
+        ),
         echo=lambda s: None,
     )
     assert res.exit_code == 3, res.failure
@@ -98,6 +109,8 @@ def test_stuck_leg_is_a_controlled_stop_as_in_the_embedded_loop(tmp_path: Path) 
     # embedded outcome's.
     assert res.failure == f"controlled stop by a monitor: platform1: {outcome.message}"
     assert res.exit_codes["platform1"] == 4, res.exit_codes
+    others = {n: c for n, c in res.exit_codes.items() if n != "platform1"}
+    assert set(others.values()) <= {0, 3}, res.exit_codes
     got = bag.read_bag(res.bag)  # type: ignore[arg-type]
     assert got.n_steps == outcome.steps_done == ref.n_steps
     _compare(got, ref, ref.n_steps)
@@ -109,12 +122,25 @@ def test_stuck_leg_is_a_controlled_stop_as_in_the_embedded_loop(tmp_path: Path) 
     assert any(m.node == "platform1" and m.message == outcome.message for m in statuses)
 
 
-def test_node_kill_is_reported_by_name_and_the_bag_reads(tmp_path: Path) -> None:
+@pytest.mark.parametrize("compose", [False, True], ids=["processes", "composed"])
+def test_node_kill_is_reported_by_name_and_the_bag_reads(tmp_path: Path, compose: bool) -> None:
+    # With --compose the killed node keeps a process of its own (a kill is a real SIGKILL);
+    # the others share one.
     scn_file = _scenario(tmp_path, KILL)
+    said: list[str] = []
     res = run(
-        RunOptions(scenario=str(scn_file), out=tmp_path / "run", report=False, step_timeout_s=1.0),
-        echo=lambda s: None,
+        RunOptions(
+            scenario=str(scn_file),
+            out=tmp_path / "run",
+            report=False,
+            step_timeout_s=1.0,
+            compose=compose,
+        ),
+        echo=said.append,
     )
+    if compose:
+        assert any("position_controller keeps a process of its own" in s for s in said), said
+        assert (tmp_path / "run" / "logs" / "container.codes.json").is_file()
     assert res.exit_code == 1
     assert "position_controller died: killed by SIGKILL (fault injection: the scenario's kill " \
         "at step 100)" in res.failure, res.failure  # fmt: skip

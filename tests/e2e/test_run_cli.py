@@ -122,6 +122,36 @@ def test_run_mcap_reads_back_with_rosbags_and_mcap(tmp_path: Path, marker: str) 
 
 
 @pytest.mark.e2e
+def test_compose_run_is_one_process_and_its_bag_equals_the_embedded_run(
+    tmp_path: Path, marker: str
+) -> None:
+    import numpy as np
+    from coop_stewart_sim.scenario import load_scenario
+    from coop_tools.sim import simulate
+
+    from .test_faults_ros import COMPARED, TOL
+
+    r = _coop_run(tmp_path, "--compose")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (
+        "coop run: container: recorder, platform1, platform2, position_controller, "
+        "internal_force_controller, coordinator, object_world in one process on one executor"
+    ) in r.stdout, r.stdout
+    _check_counts(bag.message_counts(tmp_path / "bag"), STEPS)
+    got = bag.read_bag(tmp_path / "bag")
+    ref, outcome = simulate(load_scenario("paper").with_overrides(duration_s=DURATION_S))
+    assert outcome.state == "FINISHED" and got.n_steps == ref.n_steps == STEPS
+    for name in COMPARED:
+        a = np.asarray(getattr(got, name), dtype=float)
+        b = np.asarray(getattr(ref, name), dtype=float)
+        err = float(np.max(np.abs(a - b)))
+        assert err <= TOL, f"{name}: max |composed - embedded| = {err:.3e} > {TOL}"
+    assert "real-time factor" in r.stdout  # the loop time came from object_world's own log
+    logs = {p.name for p in (tmp_path / "logs").glob("*.log")}
+    assert {"container.log", "object_world.log", "recorder.log", "platform2.log"} <= logs
+
+
+@pytest.mark.e2e
 def test_run_sqlite3_reads_back_with_rosbags_and_sqlite(tmp_path: Path, marker: str) -> None:
     r = _coop_run(tmp_path, "--storage", "sqlite3")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -158,7 +188,7 @@ def _pid_of(node: str) -> int | None:
     return None
 
 
-def _start_long_run(out: Path) -> subprocess.Popen[str]:
+def _start_long_run(out: Path, *args: str) -> subprocess.Popen[str]:
     cmd = [
         sys.executable,
         str(COOP),
@@ -170,6 +200,7 @@ def _start_long_run(out: Path) -> subprocess.Popen[str]:
         "--no-report",
         "--step-timeout",
         "2",
+        *args,
     ]
     return subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT

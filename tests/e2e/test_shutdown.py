@@ -70,6 +70,36 @@ def test_signal_to_launcher_closes_the_bag(tmp_path: Path, sig: int, code: int) 
 
 
 @pytest.mark.e2e
+def test_composed_run_closes_the_bag_on_sigint_and_on_the_launchers_death(tmp_path: Path) -> None:
+    import time
+
+    # SIGINT to the launcher: the container stops its nodes, its recorder closes the bag.
+    proc = _start_long_run(tmp_path / "int", "--compose")
+    _wait_running(tmp_path / "int", proc)
+    proc.send_signal(signal.SIGINT)
+    out = _finish(proc)
+    assert proc.returncode == 130, out
+    assert "interrupted by SIGINT to the launcher" in out, out
+    assert (tmp_path / "int" / "bag" / "metadata.yaml").is_file()
+    _check_prefix(tmp_path / "int" / "bag")
+    # SIGKILL of the launcher: the container gets the parent-death signal and closes the bag.
+    proc = _start_long_run(tmp_path / "kill", "--compose")
+    _wait_running(tmp_path / "kill", proc)
+    cmds = [cmd for pid, cmd in _marked() if pid != proc.pid]
+    # One process holds every node and the recorder; none has a process of its own.
+    assert sum("coop_tools.container" in c for c in cmds) == 1, cmds
+    assert not any("__node:=" in c and "coop_tools.container" not in c for c in cmds), cmds
+    proc.kill()
+    proc.wait(timeout=10)
+    t_kill = time.monotonic()
+    while _marked() and time.monotonic() - t_kill < ORPHAN_DEADLINE_S:
+        time.sleep(0.05)
+    assert not _marked(), _marked()
+    assert (tmp_path / "kill" / "bag" / "metadata.yaml").is_file()
+    assert _check_prefix(tmp_path / "kill" / "bag") > 10
+
+
+@pytest.mark.e2e
 @pytest.mark.parametrize(
     "node", ["object_world", "position_controller", "internal_force_controller", "coordinator"]
 )

@@ -5,7 +5,8 @@ Subscribes to ``/platform1/grasp_wrench`` (WrenchStamped), ``/object/pose`` (Pos
 so on ``/run_status`` (node ``observer``), so that the launcher's ``--wait-for observer`` holds
 step 0 until it listens. It stops when it has ``--steps`` messages of each topic, when
 object_world reports the end of the run, or after ``--max-s``, and prints one JSON line: per
-topic, the stamps (ns) and frame ids received.
+topic, the stamps (ns) and frame ids received, and under ``nodes`` every node name it saw in the
+graph while the run went (as ``ros2 node list`` would show them).
 """
 
 from __future__ import annotations
@@ -76,6 +77,7 @@ def main() -> int:
     deadline = time.monotonic() + args.max_s
     announced = False
     matched_at = None
+    seen: set[str] = set()
     try:
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
@@ -86,11 +88,13 @@ def main() -> int:
                 if matched_at is not None and now - matched_at > SETTLE_S:
                     status.publish(RunStatus(state=RunStatus.RUNNING, node=NAME, message="ready"))
                     announced = True
+            if announced and not state["ended"]:
+                seen.update(node.get_node_names())
             if state["ended"] and now - max(state["ended"], state["last"]) > QUIET_S:
                 break
             if args.steps and all(len(g["stamps"]) >= args.steps for g in got.values()):
                 break
-        print(json.dumps(got), flush=True)
+        print(json.dumps({**got, "nodes": sorted(seen - {NAME})}), flush=True)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         return 130
     finally:

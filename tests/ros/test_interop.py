@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from coop_stewart_sim.nodes.graph import lockstep_nodes
 from coop_tools.launcher import RunOptions, run
 from coop_tools.workspace import coop_environment
 
@@ -18,7 +19,10 @@ PROBE_DEADLINE_S = 90.0
 
 
 @pytest.mark.ros
-def test_standard_type_subscriber_gets_every_step_in_order(tmp_path: Path) -> None:
+@pytest.mark.parametrize("compose", [False, True], ids=["processes", "composed"])
+def test_standard_type_subscriber_gets_every_step_in_order(tmp_path: Path, compose: bool) -> None:
+    """... and sees the same node names in both deployments (one process per node, or all in
+    one process on one executor)."""
     env = coop_environment()  # the test session's ROS_DOMAIN_ID and loopback-only discovery
     probe = subprocess.Popen(
         [
@@ -42,6 +46,7 @@ def test_standard_type_subscriber_gets_every_step_in_order(tmp_path: Path) -> No
                 out=tmp_path,
                 report=False,
                 wait_for=("observer",),
+                compose=compose,
             ),
             echo=lambda s: None,
         )
@@ -69,3 +74,4 @@ def test_standard_type_subscriber_gets_every_step_in_order(tmp_path: Path) -> No
         np.testing.assert_array_equal(stamps, expected_ns, err_msg=topic)
         assert set(got[topic]["frames"]) == {frame}, topic
     assert got["/platform1/legs"]["names"] == [f"leg{k}" for k in range(1, 7)]
+    assert got["nodes"] == sorted(["recorder", *lockstep_nodes(["platform1", "platform2"])])

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from coop_stewart_sim.nodes.graph import lockstep_nodes
 from coop_stewart_sim.scenario import load_scenario
 from coop_tools import bag
 from coop_tools.launcher import RunOptions, run
@@ -28,9 +29,14 @@ COMPARED = [
 
 
 @pytest.mark.ros
-def test_multi_process_run_matches_embedded_simulation(tmp_path: Path) -> None:
+@pytest.mark.parametrize("compose", [False, True], ids=["processes", "composed"])
+def test_multi_process_run_matches_embedded_simulation(tmp_path: Path, compose: bool) -> None:
+    # Both deployments: one process per node, and every node (recorder included) composed in
+    # one process on one executor (--compose).
     res = run(
-        RunOptions(scenario="paper", duration_s=DURATION_S, out=tmp_path, report=False),
+        RunOptions(
+            scenario="paper", duration_s=DURATION_S, out=tmp_path, report=False, compose=compose
+        ),
         echo=lambda s: None,
     )
     assert res.exit_code == 0, res.failure
@@ -54,6 +60,12 @@ def test_multi_process_run_matches_embedded_simulation(tmp_path: Path) -> None:
         err = float(np.max(np.abs(a - b)))
         assert err <= TOL, f"{name}: max |ros - embedded| = {err:.3e} > {TOL}"
     assert (tmp_path / "metrics.json").is_file()
+    assert sorted(res.exit_codes) == sorted(
+        ["recorder", *lockstep_nodes(["platform1", "platform2"])]
+    )
+    assert set(res.exit_codes.values()) == {0}, res.exit_codes
+    for name in res.exit_codes:  # each node's own log, in either deployment
+        assert (tmp_path / "logs" / f"{name}.log").stat().st_size > 0, name
 
 
 @pytest.mark.ros

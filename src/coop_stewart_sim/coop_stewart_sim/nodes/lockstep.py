@@ -223,9 +223,7 @@ class StepGate:
 class LockstepNode(Node):
     """Base of the lockstep nodes; subclasses create publishers and inputs, implement on_step."""
 
-    def __init__(
-        self, role: str, default_name: str, *, cli_args: list[str] | None = None
-    ) -> None:
+    def __init__(self, role: str, default_name: str, *, cli_args: list[str] | None = None) -> None:
         """``cli_args``: this node's own ``--ros-args`` (name, parameters) when several nodes
         share one process (``coop_tools.container``); else the process's arguments apply."""
         super().__init__(
