@@ -28,6 +28,7 @@ import re
 import resource
 import signal
 import sys
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +65,10 @@ ROLE_CLASSES = {
 _RANK = (1, 2, 4, 130, 3)
 _EXIT_FAULT, _EXIT_CONFIG, _EXIT_STOPPED, _EXIT_INTERRUPTED = 1, 2, 3, 130
 _LINE = re.compile(r"coop (\w+):")
+#: The members' deadlines are checked after an event only when this much wall time passed
+#: since the last check (s): a step is tens of events here, and checking every member after
+#: each of them cost 7 % of the loop; deadlines (>= 10 ms) are still seen within a millisecond.
+CHECK_EVERY_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -172,6 +177,7 @@ def run_members(members: Sequence[Member]) -> dict[str, int]:
         for node in built.values():
             executor.add_node(node)
         reason: str | None = None
+        checked, wait = 0.0, 0.0
         while True:
             if got_signal:
                 for node in nodes:
@@ -179,16 +185,21 @@ def run_members(members: Sequence[Member]) -> dict[str, int]:
                         node.outcome, node.exit_code = "INTERRUPTED", _EXIT_INTERRUPTED
                 if rec is not None:
                     rec.stop_signal = True
+            executor.spin_once(timeout_sec=wait)
+            now = time.monotonic()
+            if now - checked < CHECK_EVERY_S and not got_signal:
+                continue
+            checked = now
             pending = [n for n in nodes if n.outcome is None]
+            for node in pending:
+                node.poll()
+            if rec is not None and reason is None and (reason := rec.poll()) is not None:
+                codes[RECORDER] = end_recording(rec, executor, reason)
+            pending = [n for n in pending if n.outcome is None]
             recording = rec is not None and reason is None
             if not pending and not recording:
                 break
-            waits = [n.wait_s() for n in pending] + ([POLL_S] if recording else [])
-            executor.spin_once(timeout_sec=min(waits))
-            for node in pending:
-                node.poll()
-            if recording and (reason := rec.poll()) is not None:
-                codes[RECORDER] = end_recording(rec, executor, reason)
+            wait = min([n.wait_s() for n in pending] + ([POLL_S] if recording else []))
         ru = resource.getrusage(resource.RUSAGE_SELF)
         for m in members:
             if m.role == RECORDER:
