@@ -176,7 +176,6 @@ def run_members(members: Sequence[Member]) -> dict[str, int]:
         executor = make_executor()
         for node in built.values():
             executor.add_node(node)
-        reason: str | None = None
         checked, wait = 0.0, 0.0
         while True:
             if got_signal:
@@ -193,10 +192,12 @@ def run_members(members: Sequence[Member]) -> dict[str, int]:
             pending = [n for n in nodes if n.outcome is None]
             for node in pending:
                 node.poll()
-            if rec is not None and reason is None and (reason := rec.poll()) is not None:
-                codes[RECORDER] = end_recording(rec, executor, reason)
+            if rec is not None and RECORDER not in codes:
+                reason = rec.poll()
+                if reason is not None:
+                    codes[RECORDER] = end_recording(rec, executor, reason)
             pending = [n for n in pending if n.outcome is None]
-            recording = rec is not None and reason is None
+            recording = rec is not None and RECORDER not in codes
             if not pending and not recording:
                 break
             wait = min([n.wait_s() for n in pending] + ([POLL_S] if recording else []))

@@ -92,6 +92,8 @@ ROLE_MODULES = {
 #: Role (and default process name) of a process that holds several nodes (--compose, --group).
 CONTAINER = "container"
 CONTAINER_MODULE = "coop_tools.container"
+#: The recorder's progress file in DIR/logs (with --progress, the command line's default).
+PROGRESS_FILE = "progress.json"
 #: Exit codes of the nodes (coop_stewart_sim.nodes.lockstep) and what they mean.
 EXIT_MEANING = {
     0: "finished",
@@ -162,6 +164,9 @@ class RunOptions:
     compose: bool = False
     #: sets of nodes that share one process each (the others get a process of their own)
     groups: tuple[tuple[str, ...], ...] = ()
+    #: show progress while the run goes (a bar on a terminal, else a line every few seconds);
+    #: read from the recorder's progress file, so only when the recorder runs here
+    progress: bool = False
 
 
 @dataclass(frozen=True)
@@ -303,11 +308,13 @@ def build_commands(
     python: str,
     *,
     kills: Mapping[str, int] | None = None,
+    progress_file: Path | None = None,
 ) -> list[NodeCommand]:
     """Every process of the run (recorder first, object_world last), filtered by ``--only``.
 
     ``kills`` maps a lockstep node to the step at which it is SIGKILLed (the scenario's
-    ``kill`` faults, see :func:`kill_steps`); that node gets ``kill_at_step``.
+    ``kill`` faults, see :func:`kill_steps`); that node gets ``kill_at_step``. The recorder
+    writes its progress to ``progress_file`` if one is given.
     """
     kills = dict(kills or {})
     names = [RECORDER] if opts.record else []
@@ -331,6 +338,8 @@ def build_commands(
         }
         if role == RECORDER:
             params.update(bag_path=str(bag_path), storage=opts.storage, law=opts.law or "")
+            if progress_file is not None:
+                params["progress_file"] = str(progress_file)
         else:
             params["record"] = opts.record
             if opts.timing_dir is not None:
@@ -492,8 +501,15 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     run_id = opts.run_id or outdir.new_run_id()
     out = opts.out or outdir.default_out("run", scn.name, law, run_id)
     bag_path = out / "bag"
+    progress_file = out / "logs" / PROGRESS_FILE if opts.progress else None
     commands = build_commands(
-        opts, scenario_file, platforms, bag_path, str(venv_python()), kills=kills
+        opts,
+        scenario_file,
+        platforms,
+        bag_path,
+        str(venv_python()),
+        kills=kills,
+        progress_file=progress_file,
     )
     if not commands:
         raise LaunchError("--only: nothing to start")
@@ -594,7 +610,20 @@ def _run_claimed(
                 scn.dt_s / max(opts.real_time, 1e-9) if opts.real_time > 0 else WALL_PER_STEP_S,
             )
         )
-        result.failure = _watch(children, t0 + limit, kills)
+        shown = None
+        if opts.progress and started_recorder:
+            from coop_tools.progress import RunProgress
+
+            shown = RunProgress(
+                logs / PROGRESS_FILE, scn.steps, scn.dt_s, echo=echo, tty=sys.stderr.isatty()
+            )
+        try:
+            result.failure = _watch(
+                children, t0 + limit, kills, tick=shown.update if shown else None
+            )
+        finally:
+            if shown is not None:
+                shown.close()
     except KeyboardInterrupt:
         interrupted = int(signal.SIGINT)
     except _Terminated:
@@ -638,11 +667,18 @@ def _run_claimed(
 
 
 def _watch(
-    children: Sequence[_Child], deadline: float, kills: Mapping[str, int] | None = None
+    children: Sequence[_Child],
+    deadline: float,
+    kills: Mapping[str, int] | None = None,
+    *,
+    tick: Callable[[], None] | None = None,
 ) -> str:
-    """Wait until every node finished (''), one failed, or the deadline; returns the failure."""
+    """Wait until every node finished (''), one failed, or the deadline; returns the failure.
+    ``tick`` (the progress display) is called between the looks at the processes."""
     nodes = [c for c in children if c.cmd.role != RECORDER]
     while True:
+        if tick is not None:
+            tick()
         failed = [c for c in children if c.proc.poll() not in (None, 0)]
         if failed:
             # A node stopped by a peer's FAULT (exit 3) exits first when the faulty one is still
@@ -905,6 +941,12 @@ def main(argv: list[str] | None = None) -> int:
         help="nodes that share one process (repeat for more sets; the others get a process each)",
     )
     ap.add_argument("--no-record", action="store_true", help="run without the recorder")
+    ap.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress display (default: a bar on a terminal, else a line every 5 s; "
+        "from the recorder, so none without it)",
+    )
     ap.add_argument("--no-report", action="store_true", help="skip figures and report")
     ap.add_argument(
         "--force",
@@ -946,6 +988,7 @@ def main(argv: list[str] | None = None) -> int:
             compose=args.compose,
             groups=parse_groups(args.group, names),
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
+            progress=not args.no_progress,
         )
         result = run(opts)
     except DomainBusyError as exc:

@@ -9,7 +9,9 @@ written at t = 0. Record timestamps are sim time: the last ``/clock`` the record
 (its stamp is read from the CDR bytes; no other message is parsed but ``/run_status``).
 
 The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
-sqlite3: the transaction is committed), so a SIGKILL loses at most the last period. The bag is
+sqlite3: the transaction is committed), so a SIGKILL loses at most the last period; with
+``progress_file`` set, the steps recorded so far and their sim time are written there (JSON) at
+every flush, for the launcher's progress display. The bag is
 closed on SIGINT/SIGTERM (after draining what already arrived), once the run ended (FINISHED,
 STOPPED or FAULT on ``/run_status``) and every per-step topic is complete or nothing came for
 ``quiet_s``, and when the run stalls past its deadlines. mcap chunks are zstd-compressed
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import json
 import os
 import resource
 import signal
@@ -239,6 +242,7 @@ class Recorder(Node):
                 self._write_failed(exc)
                 return self.write_error
             self._last_flush = now
+            self._write_progress()
         if not self.ready:
             if all(sub.get_publisher_count() >= need for sub, need in self._subs.values()):
                 self.ready = True
@@ -267,6 +271,18 @@ class Recorder(Node):
             # Longer than the nodes' own step deadline: their named FAULT comes first.
             return f"FAULT: no message for {IDLE_STEPS * self.p['step_timeout_s']:g} s"
         return None
+
+    def _write_progress(self) -> None:
+        """Steps recorded so far and their sim time, for the launcher (``progress_file``)."""
+        if not self.p["progress_file"]:
+            return
+        path = Path(self.p["progress_file"])
+        tmp = path.with_name(path.name + ".tmp")
+        try:  # a display aid: a failure here costs the display, never the bag
+            tmp.write_text(json.dumps({"steps": self.counts[tp.CLOCK], "t_s": self.now_ns / 1e9}))
+            tmp.replace(path)
+        except OSError:
+            pass
 
     def _status(self, state: int, message: str) -> None:
         k = max(0, round(self.now_ns / (self.dt * _NS_PER_S)))

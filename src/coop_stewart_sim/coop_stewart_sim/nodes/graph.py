@@ -193,6 +193,13 @@ PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
             0.01,
             60.0,
         ),
+        ParamSpec(
+            "progress_file",
+            "string",
+            "",
+            "if set: JSON file rewritten every flush period with the steps recorded so far and "
+            "their sim time (the launcher's progress display)",
+        ),
     ),
 }
 
