@@ -85,13 +85,14 @@ class RunProgress:
         )
         self._read_at = self._line_at = clock()
         self._first: tuple[float, int] | None = None  # (wall, steps) when steps were first seen
+        self._changed = 0.0  # wall time the step count last changed
         self.steps = 0
 
-    def rate(self, now: float) -> float | None:
-        """Steps per wall second since steps were first seen; None until measurable."""
-        if self._first is None or now - self._first[0] < 0.5 or self.steps <= self._first[1]:
+    def rate(self) -> float | None:
+        """Steps per wall second from the first steps seen to the last; None until known."""
+        if self._first is None or self._changed - self._first[0] < 0.5:
             return None
-        return (self.steps - self._first[1]) / (now - self._first[0])
+        return (self.steps - self._first[1]) / (self._changed - self._first[0])
 
     def update(self) -> None:
         now = self.clock()
@@ -103,10 +104,11 @@ class RunProgress:
             steps, t_s = int(d["steps"]), float(d["t_s"])
         except (OSError, ValueError, KeyError, TypeError):
             return  # not written yet (or being replaced): next time
-        self.steps = steps
+        if steps != self.steps:
+            self.steps, self._changed = steps, now
         if self._first is None and steps > 0:
             self._first = (now, steps)
-        rate = self.rate(now)
+        rate = self.rate()
         if self._bar is not None:
             self._bar.update(steps - self._bar.n)
             if rate:

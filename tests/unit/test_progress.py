@@ -40,9 +40,10 @@ def test_run_progress_reads_the_recorders_file_and_prints_a_line_every_few_secon
     now[0] = 1.0 + LINE_EVERY_S
     shown.update()
     rate = 200 / (LINE_EVERY_S - READ_EVERY_S)  # since the steps were first seen
-    assert shown.rate(now[0]) == pytest.approx(rate)
+    assert shown.rate() == pytest.approx(rate)
     assert lines == ["coop run: " + format_progress(300, 1000, 0.299, 1e-3, rate)], lines
     now[0] += 1.0
     shown.update()  # within LINE_EVERY_S of the last line: no new line
     assert len(lines) == 1
+    assert shown.rate() == pytest.approx(rate)  # no new steps: the rate is not diluted
     shown.close()
