@@ -223,7 +223,8 @@ def main(argv: list[str] | None = None) -> int:
     if "ros" in result:
         r = result["ros"]
         print(
-            f"ros: real-time factor {r['real_time_factor']:.3f} at 1 kHz, "
+            f"ros: real-time factor {r['real_time_factor']:.3f} at 1 kHz (one process per node), "
+            f"{r['real_time_factor_composed']:.3f} composed; "
             f"hop RTT median {r['hop_rtt_ms_median']:.3f} ms"
         )
     if "sweep" in result:

@@ -1,9 +1,10 @@
 """Speed of the multi-process system: real-time factor, per-step latency breakdown, hop floor.
 
-:func:`ros_benchmark` runs the paper scenario through the launcher (every node its own process,
-recorder on, nothing paced) with each node writing per-step monotonic times, and measures in the
-same call the bare rclpy round trip between two processes (EventsExecutor, the same QoS), which
-is the floor of every hop of the loop. All times are wall-clock on this machine (CLOCK_MONOTONIC
+:func:`ros_benchmark` runs the paper scenario through the launcher (recorder on, nothing paced),
+once with every node its own process and once with all of them in one process (``--compose``),
+each node writing per-step monotonic times, and measures in the same call the bare rclpy round
+trip between two processes (EventsExecutor, the same QoS), which is the floor of every hop of
+the loop. All times are wall-clock on this machine (CLOCK_MONOTONIC
 is shared by all processes, so cross-process differences are meaningful).
 
 ``scripts/coop bench-ros [--duration S]`` prints the JSON (``scripts/coop bench`` embeds
@@ -168,20 +169,10 @@ def latency_breakdown(timing_dir: Path, platforms: list[str]) -> dict[str, Any]:
     }
 
 
-def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
-    """Multi-process run of the paper scenario (``duration_s`` simulated) plus the hop floor.
+def _timed_run(duration_s: float, *, compose: bool) -> tuple[Any, dict[str, Any]]:
+    """One launcher run of the paper scenario with timing logs; (result, latency breakdown)."""
+    from coop_tools import launcher
 
-    Keys: ``real_time_factor``, ``steps_per_s``, ``hop_rtt_ms_median``, ``hop_rtt_ms_p99``,
-    ``latency_ms`` (per-step breakdown), ``node_compute_ms``, ``duration_s``, ``steps``, and the
-    yardstick of the same graph without math (:mod:`coop_tools.skeleton`, raw recorder on):
-    ``skeleton_steps_per_s`` (one process per node), ``skeleton_steps_per_s_composed`` (all in
-    one process on one executor) and ``ratio_to_skeleton`` (this run's steps/s over the first).
-    """
-    from coop_tools import launcher, skeleton
-    from coop_tools.workspace import coop_environment
-
-    env = coop_environment()
-    hop = hop_rtt(env)
     with tempfile.TemporaryDirectory(prefix="coop-bench-ros-") as tmp:
         out = Path(tmp)
         opts = launcher.RunOptions(
@@ -190,16 +181,41 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
             out=out / "run",
             timing_dir=out / "timing",
             report=False,
+            compose=compose,
         )
         res = launcher.run(opts, echo=lambda s: print(s, file=sys.stderr))
         if res.exit_code != 0 or res.loop_wall_s is None:
-            raise RuntimeError(f"ROS benchmark run failed: {res.failure}")
-        steps = res.series.n_steps
-        dt = res.series.info.dt_s
-        br = latency_breakdown(out / "timing", list(res.series.info.platforms))
+            how = "composed" if compose else "one process per node"
+            raise RuntimeError(f"ROS benchmark run ({how}) failed: {res.failure}")
+        return res, latency_breakdown(out / "timing", list(res.series.info.platforms))
+
+
+def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
+    """Runs of the paper scenario (``duration_s`` simulated) in both deployments, the hop floor.
+
+    Keys: ``real_time_factor``, ``steps_per_s``, ``hop_rtt_ms_median``, ``hop_rtt_ms_p99``,
+    ``latency_ms`` (per-step breakdown), ``node_compute_ms``, ``duration_s``, ``steps`` of the run
+    with one process per node; ``real_time_factor_composed``, ``steps_per_s_composed``,
+    ``latency_ms_composed``, ``node_compute_ms_composed`` of the same run with every node and the
+    recorder in one process (``--compose``); and the yardstick of the same graph without math
+    (:mod:`coop_tools.skeleton`, raw recorder on): ``skeleton_steps_per_s`` (one process per
+    node), ``skeleton_steps_per_s_composed`` (all in one process on one executor),
+    ``ratio_to_skeleton`` and ``ratio_to_skeleton_composed`` (each run's steps/s over its
+    skeleton's).
+    """
+    from coop_tools import skeleton
+    from coop_tools.workspace import coop_environment
+
+    env = coop_environment()
+    hop = hop_rtt(env)
+    res, br = _timed_run(duration_s, compose=False)
+    res_c, br_c = _timed_run(duration_s, compose=True)
+    steps = res.series.n_steps
+    dt = res.series.info.dt_s
     platforms = list(res.series.info.platforms)
     bare = skeleton.run_processes(platforms, steps, record=True, env=env)
     bare_composed = skeleton.run_composed(platforms, steps, record=True, env=env)
+    composed_rate = res_c.series.n_steps / res_c.loop_wall_s
     return {
         "scenario": "paper",
         "duration_s": steps * dt,
@@ -215,6 +231,12 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
         "skeleton_steps_per_s": bare["steps_per_s"],
         "skeleton_steps_per_s_composed": bare_composed["steps_per_s"],
         "ratio_to_skeleton": steps / res.loop_wall_s / bare["steps_per_s"],
+        "loop_wall_s_composed": res_c.loop_wall_s,
+        "steps_per_s_composed": composed_rate,
+        "real_time_factor_composed": composed_rate * dt,
+        "latency_ms_composed": br_c["median_ms"],
+        "node_compute_ms_composed": br_c["node_compute_median_ms"],
+        "ratio_to_skeleton_composed": composed_rate / bare_composed["steps_per_s"],
     }
 
 
