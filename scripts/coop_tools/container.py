@@ -15,13 +15,19 @@ codes their own ``main()`` would have returned) are written as JSON to ``--codes
 process exits with the code of the member that failed first in spirit (:func:`container_code`).
 
 SIGINT or SIGTERM: the lockstep members stop (exit code 130 each), the recorder drains what
-already arrived and closes the bag, then the process exits. A scenario's ``kill`` fault
-SIGKILLs a process, so the launcher never composes a node that a scenario kills.
+already arrived and closes the bag, then the process exits. One thread runs every member, so a
+member that hangs in a callback stalls them all and no peer's deadline can fire: while the loop
+runs, the process touches ``--heartbeat`` every :data:`HEARTBEAT_S` (removed when the loop
+ends), and the launcher stops a container whose heartbeat is stale; SIGUSR1 makes the process
+write every thread's Python stack to its output (faulthandler), which names the stuck callback.
+A scenario's ``kill`` fault SIGKILLs a process, so the launcher never composes a node that a
+scenario kills.
 """
 
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import importlib
 import json
 import re
@@ -69,6 +75,8 @@ _LINE = re.compile(r"coop (\w+):")
 #: since the last check (s): a step is tens of events here, and checking every member after
 #: each of them cost 7 % of the loop; deadlines (>= 10 ms) are still seen within a millisecond.
 CHECK_EVERY_S = 1e-3
+#: How often the loop touches its heartbeat file (wall s).
+HEARTBEAT_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -140,8 +148,11 @@ def _build(member: Member) -> Any:
     return getattr(importlib.import_module(module), cls)(cli_args=list(member.args))
 
 
-def run_members(members: Sequence[Member]) -> dict[str, int]:
-    """Build, spin and end the members in this process; returns name -> exit code."""
+def run_members(members: Sequence[Member], heartbeat: Path | None = None) -> dict[str, int]:
+    """Build, spin and end the members in this process; returns name -> exit code.
+
+    ``heartbeat``: a file touched every :data:`HEARTBEAT_S` while the loop runs, removed after.
+    """
     import rclpy
     from coop_stewart_sim.nodes.lockstep import POLL_S, make_executor
     from rclpy.exceptions import ParameterException
@@ -176,7 +187,7 @@ def run_members(members: Sequence[Member]) -> dict[str, int]:
         executor = make_executor()
         for node in built.values():
             executor.add_node(node)
-        checked, wait = 0.0, 0.0
+        checked, wait, beat = 0.0, 0.0, 0.0
         while True:
             if got_signal:
                 for node in nodes:
@@ -189,6 +200,9 @@ def run_members(members: Sequence[Member]) -> dict[str, int]:
             if now - checked < CHECK_EVERY_S and not got_signal:
                 continue
             checked = now
+            if heartbeat is not None and now - beat > HEARTBEAT_S:
+                heartbeat.touch()
+                beat = now
             pending = [n for n in nodes if n.outcome is None]
             for node in pending:
                 node.poll()
@@ -201,6 +215,8 @@ def run_members(members: Sequence[Member]) -> dict[str, int]:
             if not pending and not recording:
                 break
             wait = min([n.wait_s() for n in pending] + ([POLL_S] if recording else []))
+        if heartbeat is not None:
+            heartbeat.unlink(missing_ok=True)
         ru = resource.getrusage(resource.RUSAGE_SELF)
         for m in members:
             if m.role == RECORDER:
@@ -243,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--logs", type=Path, required=True, help="folder of the members' logs")
     ap.add_argument("--codes", type=Path, required=True, help="JSON file: member -> exit code")
+    ap.add_argument("--heartbeat", type=Path, default=None, help="file touched while the loop runs")
     args = ap.parse_args(argv)
     try:
         members = [parse_member(t) for t in args.node]
@@ -254,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     real_stderr = sys.stderr
     sys.stderr = _LogRouter(real_stderr, logs)
     try:
-        codes = run_members(members)
+        faulthandler.register(signal.SIGUSR1, file=real_stderr, all_threads=True)
+        codes = run_members(members, args.heartbeat)
     finally:
         sys.stderr.flush()
         sys.stderr = real_stderr

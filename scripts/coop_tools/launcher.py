@@ -122,6 +122,12 @@ SETTLE_S = 0.5
 CAUSE_WAIT_S = 8.0
 #: After the nodes finished: how long the recorder may take to close the bag by itself (s).
 RECORDER_CLOSE_S = 15.0
+#: A container whose loop has not come back for this many step deadlines (at least
+#: CONTAINER_STALL_MIN_S) is stalled: one of its nodes hangs, or the process is stopped.
+CONTAINER_STALL_STEPS = 3
+CONTAINER_STALL_MIN_S = 10.0
+#: After SIGUSR1 to a stalled container: time for its stack dump to reach its log (s).
+STACK_DUMP_S = 0.5
 #: Launcher's own deadline: discovery + step deadlines + this much wall time per step (s).
 WALL_PER_STEP_S = 0.05
 LOG_TAIL_LINES = 12
@@ -261,6 +267,7 @@ def compose_commands(
         name = names[i]
         argv = [python, "-m", CONTAINER_MODULE, "--logs", str(logs)]
         argv += ["--codes", str(logs / f"{name}.codes.json")]
+        argv += ["--heartbeat", str(logs / f"{name}.alive")]
         for m in members[i]:
             spec = {"name": m.name, "role": m.role, "args": list(m.ros_args())}
             argv += ["--node", json.dumps(spec)]
@@ -618,8 +625,13 @@ def _run_claimed(
                 logs / PROGRESS_FILE, scn.steps, scn.dt_s, echo=echo, tty=sys.stderr.isatty()
             )
         try:
+            stall_s = max(CONTAINER_STALL_STEPS * opts.step_timeout_s, CONTAINER_STALL_MIN_S)
             result.failure = _watch(
-                children, t0 + limit, kills, tick=shown.update if shown else None
+                children,
+                t0 + limit,
+                kills,
+                tick=shown.update if shown else None,
+                stall_s=stall_s,
             )
         finally:
             if shown is not None:
@@ -672,13 +684,18 @@ def _watch(
     kills: Mapping[str, int] | None = None,
     *,
     tick: Callable[[], None] | None = None,
+    stall_s: float = CONTAINER_STALL_MIN_S,
 ) -> str:
-    """Wait until every node finished (''), one failed, or the deadline; returns the failure.
-    ``tick`` (the progress display) is called between the looks at the processes."""
+    """Wait until every node finished (''), one failed, a container stalled (its heartbeat is
+    older than ``stall_s``) or the deadline; returns the failure. ``tick`` (the progress
+    display) is called between the looks at the processes."""
     nodes = [c for c in children if c.cmd.role != RECORDER]
     while True:
         if tick is not None:
             tick()
+        for ch in children:
+            if ch.cmd.members and ch.proc.poll() is None and (why := _stalled(ch, stall_s)):
+                return why
         failed = [c for c in children if c.proc.poll() not in (None, 0)]
         if failed:
             # A node stopped by a peer's FAULT (exit 3) exits first when the faulty one is still
@@ -698,6 +715,43 @@ def _watch(
                 f"the run did not finish before the launcher's deadline; still running: {running}"
             )
         time.sleep(POLL_S)
+
+
+def _stalled(ch: _Child, stall_s: float) -> str:
+    """'' or why the container ``ch`` is stalled: its loop's heartbeat is older than ``stall_s``.
+
+    Asks the container for its Python stack (SIGUSR1, faulthandler) and quotes the innermost
+    frames: the callback that hangs.
+    """
+    beat = ch.log.parent / f"{ch.cmd.name}.alive"
+    try:
+        age = time.time() - beat.stat().st_mtime
+    except FileNotFoundError:  # the loop has not started yet, or has ended
+        return ""
+    if age <= stall_s:
+        return ""
+    try:
+        os.kill(ch.proc.pid, signal.SIGUSR1)
+    except ProcessLookupError:
+        return ""
+    time.sleep(STACK_DUMP_S)
+    try:
+        text = ch.log.read_text(errors="replace")
+    except OSError:
+        text = ""
+    _, found, dump = text.rpartition("(most recent call first):")
+    frames = [ln for ln in dump.splitlines() if ln.strip().startswith("File ")][:6]
+    stack = (
+        "innermost frames of its stack (the callback that hangs):\n"
+        + "\n".join("    " + ln.strip() for ln in frames)
+        if found and frames
+        else "it wrote no stack: the process is stopped (SIGSTOP) or stuck outside Python"
+    )
+    names = ", ".join(m.name for m in ch.cmd.members)
+    return (
+        f"{ch.cmd.name} stalled: its loop ({names}) did not come back for {age:.1f} s, so none "
+        f"of its nodes can run or keep a deadline; {stack}"
+    )
 
 
 def _primary(children: Sequence[_Child]) -> list[_Child]:

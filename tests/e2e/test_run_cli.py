@@ -266,3 +266,27 @@ def test_hung_node_is_a_named_step_timeout(tmp_path: Path, marker: str) -> None:
     assert "coordinator stopped answering first (it was still running but silent" in out, out
     assert re.search(r"platform\d waited for /platform\d/command from coordinator", out), out
     assert bag.read_bag(tmp_path / "bag").n_steps > 0
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_a_stopped_container_is_named_as_stalled_and_nothing_is_left(
+    tmp_path: Path, marker: str
+) -> None:
+    # One thread runs every composed node: when it stops, no peer's step deadline can fire.
+    # The launcher sees the container's heartbeat go stale, says so, and stops the process.
+    proc = _start_long_run(tmp_path, "--compose")
+    try:
+        _wait_running(tmp_path, proc)
+        (pid,) = [p for p, cmd in _marked() if "coop_tools.container" in cmd]
+        os.kill(pid, signal.SIGSTOP)
+        out, _ = proc.communicate(timeout=RUN_DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 1, out
+    assert re.search(r"container stalled: its loop \(recorder, .*object_world\) did not come back "
+                     r"for 1\d\.\d s", out), out  # fmt: skip
+    assert "it wrote no stack: the process is stopped (SIGSTOP)" in out, out
+    assert "scripts/coop recover" in out, out  # the bag kept what was flushed before
