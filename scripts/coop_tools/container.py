@@ -170,7 +170,6 @@ def run_members(members: Sequence[Member], heartbeat: Path | None = None) -> dic
         got_signal.append(signum)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rec: Any = None
     try:
         for m in members:
             try:
@@ -235,11 +234,13 @@ def run_members(members: Sequence[Member], heartbeat: Path | None = None) -> dic
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        if rec is not None and rec.writer.storage is not None:
-            try:
-                rec.close()
-            except OSError:
-                rec.abort()
+        for m in members:  # a recorder built before another member's error closes its bag too
+            r = built.get(m.name) if m.role == RECORDER else None
+            if r is not None and r.writer.storage is not None:
+                try:
+                    r.close()
+                except OSError:
+                    r.abort()
         for node in built.values():
             node.destroy_node()
         try_shutdown()

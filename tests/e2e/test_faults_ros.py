@@ -109,8 +109,9 @@ def test_stuck_leg_is_a_controlled_stop_as_in_the_embedded_loop(
     # embedded outcome's.
     assert res.failure == f"controlled stop by a monitor: platform1: {outcome.message}"
     assert res.exit_codes["platform1"] == 4, res.exit_codes
-    others = {n: c for n, c in res.exit_codes.items() if n != "platform1"}
-    assert set(others.values()) <= {0, 3}, res.exit_codes
+    if compose:  # its peers in the same process ended by themselves: stopped (3) or finished
+        others = {n: c for n, c in res.exit_codes.items() if n != "platform1"}
+        assert set(others.values()) <= {0, 3}, res.exit_codes
     got = bag.read_bag(res.bag)  # type: ignore[arg-type]
     assert got.n_steps == outcome.steps_done == ref.n_steps
     _compare(got, ref, ref.n_steps)
