@@ -596,6 +596,8 @@ def _run_claimed(
     try:
         for cmd in commands:
             log = logs / f"{cmd.name}.log"
+            for left in (f"{cmd.name}.alive", f"{cmd.name}.codes.json") if cmd.members else ():
+                (logs / left).unlink(missing_ok=True)  # a container's, from an earlier run
             fh = log.open("wb")
             proc = subprocess.Popen(
                 list(cmd.argv),
