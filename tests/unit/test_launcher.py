@@ -259,3 +259,18 @@ def test_container_exit_code_is_its_worst_member() -> None:
     assert container_code({"a": 3, "b": 4}) == 4
     assert container_code({"a": 3, "b": 130}) == 130
     assert container_code({"a": 3}) == 3
+
+
+@pytest.mark.unit
+def test_container_routes_each_members_lines_to_its_own_log() -> None:
+    import io
+
+    from coop_tools.container import _LogRouter
+
+    out, a, b = io.StringIO(), io.StringIO(), io.StringIO()
+    router = _LogRouter(out, {"platform1": a, "recorder": b})
+    router.write("coop platform1: FAULT: no /platform1/command step 3 within 2 s\ncoop rec")
+    router.write("order: bag closed\nTraceback (most recent call last):\ncoop other: x\n")
+    assert a.getvalue() == "coop platform1: FAULT: no /platform1/command step 3 within 2 s\n"
+    assert b.getvalue() == "coop recorder: bag closed\n"  # a line written in two parts
+    assert out.getvalue().count("\n") == 4  # the process's own output keeps every line
