@@ -9,7 +9,9 @@ written at t = 0. Record timestamps are sim time: the last ``/clock`` the record
 (its stamp is read from the CDR bytes; no other message is parsed but ``/run_status``).
 
 The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
-sqlite3: the transaction is committed), so a SIGKILL loses at most the last period. The bag is
+sqlite3: the transaction is committed), so a SIGKILL loses at most the last period; with
+``progress_file`` set, the steps recorded so far and their sim time are written there (JSON) at
+every flush, for the launcher's progress display. The bag is
 closed on SIGINT/SIGTERM (after draining what already arrived), once the run ended (FINISHED,
 STOPPED or FAULT on ``/run_status``) and every per-step topic is complete or nothing came for
 ``quiet_s``, and when the run stalls past its deadlines. mcap chunks are zstd-compressed
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import json
 import os
 import resource
 import signal
@@ -66,7 +69,7 @@ from coop_stewart_sim import topics as tp
 from coop_tools import bag, scene_live
 from coop_tools.sim import run_info
 
-__all__ = ["Recorder", "main"]
+__all__ = ["Recorder", "end_recording", "main"]
 
 #: Longest wait for an event before the flush period and deadlines are checked (s).
 POLL_S = 0.05
@@ -108,8 +111,8 @@ def flush_storage(writer: Writer) -> None:
 
 
 class Recorder(Node):
-    def __init__(self) -> None:
-        super().__init__(RECORDER)
+    def __init__(self, *, cli_args: list[str] | None = None) -> None:
+        super().__init__(RECORDER, cli_args=cli_args)
         #: The launcher's run id; statuses of another run id are not recorded.
         self.run_id = os.environ.get("COOP_RUN_ID", "")
         self.p = declare_parameters(self, PARAMETERS[RECORDER])
@@ -239,6 +242,7 @@ class Recorder(Node):
                 self._write_failed(exc)
                 return self.write_error
             self._last_flush = now
+            self._write_progress()
         if not self.ready:
             if all(sub.get_publisher_count() >= need for sub, need in self._subs.values()):
                 self.ready = True
@@ -268,6 +272,18 @@ class Recorder(Node):
             return f"FAULT: no message for {IDLE_STEPS * self.p['step_timeout_s']:g} s"
         return None
 
+    def _write_progress(self) -> None:
+        """Steps recorded so far and their sim time, for the launcher (``progress_file``)."""
+        if not self.p["progress_file"]:
+            return
+        path = Path(self.p["progress_file"])
+        tmp = path.with_name(path.name + ".tmp")
+        try:  # a display aid: a failure here costs the display, never the bag
+            tmp.write_text(json.dumps({"steps": self.counts[tp.CLOCK], "t_s": self.now_ns / 1e9}))
+            tmp.replace(path)
+        except OSError:
+            pass
+
     def _status(self, state: int, message: str) -> None:
         k = max(0, round(self.now_ns / (self.dt * _NS_PER_S)))
         self._status_pub.publish(cv.run_status(k, self.dt, state, RECORDER, message, self.run_id))
@@ -281,6 +297,40 @@ class Recorder(Node):
             self.writer.abort()
         except OSError:
             pass
+
+
+def end_recording(rec: Recorder, executor: Any, reason: str) -> int:
+    """Drain after a stop signal, close the bag (without index after a write error), say so;
+    returns the recorder's exit code. ``executor`` is the one ``rec`` spins on."""
+    if reason == "stop signal":  # take what already arrived, then close
+        t_end = time.monotonic() + DRAIN_MAX_S
+        quiet_since = time.monotonic()
+        while time.monotonic() < t_end and time.monotonic() - quiet_since < DRAIN_QUIET_S:
+            before = rec._last_msg
+            executor.spin_once(timeout_sec=DRAIN_QUIET_S / 4)
+            if rec._last_msg != before:
+                quiet_since = time.monotonic()
+    if rec.write_error:
+        rec.abort()
+        print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+        return EXIT_FAULT
+    rec._status(RunStatus.FINISHED, f"bag closed: {reason}")
+    try:
+        rec.close()
+    except OSError as exc:
+        rec._write_failed(exc)
+        rec.abort()
+        print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+        return EXIT_FAULT
+    total = sum(rec.counts.values())
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    print(
+        f"coop recorder: {reason}; bag closed: {rec.path} ({total} messages); "
+        f"cpu {ru.ru_utime + ru.ru_stime:.2f} s",
+        file=sys.stderr,
+        flush=True,
+    )
+    return EXIT_FAULT if reason.startswith("FAULT") else EXIT_FINISHED
 
 
 def main(args: list[str] | None = None) -> int:
@@ -305,35 +355,7 @@ def main(args: list[str] | None = None) -> int:
         while reason is None:
             executor.spin_once(timeout_sec=POLL_S)
             reason = rec.poll()
-        if reason == "stop signal":  # take what already arrived, then close
-            t_end = time.monotonic() + DRAIN_MAX_S
-            quiet_since = time.monotonic()
-            while time.monotonic() < t_end and time.monotonic() - quiet_since < DRAIN_QUIET_S:
-                before = rec._last_msg
-                executor.spin_once(timeout_sec=DRAIN_QUIET_S / 4)
-                if rec._last_msg != before:
-                    quiet_since = time.monotonic()
-        if rec.write_error:
-            rec.abort()
-            print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
-            return EXIT_FAULT
-        rec._status(RunStatus.FINISHED, f"bag closed: {reason}")
-        try:
-            rec.close()
-        except OSError as exc:
-            rec._write_failed(exc)
-            rec.abort()
-            print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
-            return EXIT_FAULT
-        total = sum(rec.counts.values())
-        ru = resource.getrusage(resource.RUSAGE_SELF)
-        print(
-            f"coop recorder: {reason}; bag closed: {rec.path} ({total} messages); "
-            f"cpu {ru.ru_utime + ru.ru_stime:.2f} s",
-            file=sys.stderr,
-            flush=True,
-        )
-        return EXIT_FAULT if reason.startswith("FAULT") else EXIT_FINISHED
+        return end_recording(rec, executor, reason)
     finally:
         if rec is not None:
             if rec.writer.storage is not None:

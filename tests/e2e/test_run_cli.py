@@ -122,6 +122,36 @@ def test_run_mcap_reads_back_with_rosbags_and_mcap(tmp_path: Path, marker: str) 
 
 
 @pytest.mark.e2e
+def test_compose_run_is_one_process_and_its_bag_equals_the_embedded_run(
+    tmp_path: Path, marker: str
+) -> None:
+    import numpy as np
+    from coop_stewart_sim.scenario import load_scenario
+    from coop_tools.sim import simulate
+
+    from .test_faults_ros import COMPARED, TOL
+
+    r = _coop_run(tmp_path, "--compose")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (
+        "coop run: container: recorder, platform1, platform2, position_controller, "
+        "internal_force_controller, coordinator, object_world in one process on one executor"
+    ) in r.stdout, r.stdout
+    _check_counts(bag.message_counts(tmp_path / "bag"), STEPS)
+    got = bag.read_bag(tmp_path / "bag")
+    ref, outcome = simulate(load_scenario("paper").with_overrides(duration_s=DURATION_S))
+    assert outcome.state == "FINISHED" and got.n_steps == ref.n_steps == STEPS
+    for name in COMPARED:
+        a = np.asarray(getattr(got, name), dtype=float)
+        b = np.asarray(getattr(ref, name), dtype=float)
+        err = float(np.max(np.abs(a - b)))
+        assert err <= TOL, f"{name}: max |composed - embedded| = {err:.3e} > {TOL}"
+    assert "real-time factor" in r.stdout  # the loop time came from object_world's own log
+    logs = {p.name for p in (tmp_path / "logs").glob("*.log")}
+    assert {"container.log", "object_world.log", "recorder.log", "platform2.log"} <= logs
+
+
+@pytest.mark.e2e
 def test_run_sqlite3_reads_back_with_rosbags_and_sqlite(tmp_path: Path, marker: str) -> None:
     r = _coop_run(tmp_path, "--storage", "sqlite3")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -158,7 +188,7 @@ def _pid_of(node: str) -> int | None:
     return None
 
 
-def _start_long_run(out: Path) -> subprocess.Popen[str]:
+def _start_long_run(out: Path, *args: str) -> subprocess.Popen[str]:
     cmd = [
         sys.executable,
         str(COOP),
@@ -170,6 +200,7 @@ def _start_long_run(out: Path) -> subprocess.Popen[str]:
         "--no-report",
         "--step-timeout",
         "2",
+        *args,
     ]
     return subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT
@@ -235,3 +266,27 @@ def test_hung_node_is_a_named_step_timeout(tmp_path: Path, marker: str) -> None:
     assert "coordinator stopped answering first (it was still running but silent" in out, out
     assert re.search(r"platform\d waited for /platform\d/command from coordinator", out), out
     assert bag.read_bag(tmp_path / "bag").n_steps > 0
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_a_stopped_container_is_named_as_stalled_and_nothing_is_left(
+    tmp_path: Path, marker: str
+) -> None:
+    # One thread runs every composed node: when it stops, no peer's step deadline can fire.
+    # The launcher sees the container's heartbeat go stale, says so, and stops the process.
+    proc = _start_long_run(tmp_path, "--compose")
+    try:
+        _wait_running(tmp_path, proc)
+        (pid,) = [p for p, cmd in _marked() if "coop_tools.container" in cmd]
+        os.kill(pid, signal.SIGSTOP)
+        out, _ = proc.communicate(timeout=RUN_DEADLINE_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    assert proc.returncode == 1, out
+    assert re.search(r"container stalled: its loop \(recorder, .*object_world\) did not come back "
+                     r"for 1\d\.\d s", out), out  # fmt: skip
+    assert "it wrote no stack: the process is stopped (SIGSTOP)" in out, out
+    assert "scripts/coop recover" in out, out  # the bag kept what was flushed before
