@@ -30,6 +30,7 @@ import argparse
 import faulthandler
 import importlib
 import json
+import os
 import re
 import resource
 import signal
@@ -246,6 +247,10 @@ def run_members(members: Sequence[Member], heartbeat: Path | None = None) -> dic
         try_shutdown()
 
 
+#: Environment variable: a folder where the container writes a cProfile of its loop.
+PROFILE_ENV = "COOP_PROFILE_DIR"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m coop_tools.container",
@@ -273,7 +278,15 @@ def main(argv: list[str] | None = None) -> int:
     sys.stderr = _LogRouter(real_stderr, logs)
     try:
         faulthandler.register(signal.SIGUSR1, file=real_stderr, all_threads=True)
-        codes = run_members(members, args.heartbeat)
+        profile_dir = os.environ.get(PROFILE_ENV)
+        if profile_dir:  # a developer's look at where the composed loop's time goes
+            import cProfile
+
+            prof = cProfile.Profile()
+            codes = prof.runcall(run_members, members, args.heartbeat)
+            prof.dump_stats(Path(profile_dir) / f"{args.codes.stem.split('.')[0]}.prof")
+        else:
+            codes = run_members(members, args.heartbeat)
     finally:
         sys.stderr.flush()
         sys.stderr = real_stderr
