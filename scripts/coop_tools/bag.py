@@ -71,7 +71,7 @@ from tqdm import tqdm
 
 from coop_stewart_sim import topics as tp
 from coop_tools import scene, scene_stream
-from coop_tools.metrics import theta_true_series
+from coop_tools.metrics import jsonable, theta_true_series
 from coop_tools.series import RunInfo, RunSeries
 from coop_tools.workspace import ROOT
 
@@ -87,7 +87,9 @@ __all__ = [
     "RUN_INFO_TYPE",
     "STORAGE_PLUGINS",
     "STROKE_MARGIN_WARN_M",
+    "OUTCOME_KEY",
     "BagError",
+    "BagStream",
     "BagWriteError",
     "grasp_rotations",
     "iter_topic",
@@ -112,6 +114,9 @@ DIAGNOSTICS_PERIOD_STEPS = 100
 STROKE_MARGIN_WARN_M = 0.05
 #: ... or when cond(H) (moment rows scaled by the platform radius) exceeds this (-).
 COND_H_WARN = 100.0
+#: custom_data key (metadata.yaml) of what a streamed run knows only at its end (JSON object,
+#: merged into ``RunInfo.extra`` by read_bag): monitor events and summary, faults, wall time.
+OUTCOME_KEY = "coop_run_outcome"
 #: Node name in /run_status of a bag written by :func:`write_bag`.
 STATUS_NODE = "embedded"
 FINAL_STATES = ("FINISHED", "STOPPED", "FAULT")
@@ -380,6 +385,225 @@ def _workspace_status(
     return out
 
 
+class BagStream:
+    """A run bag written as the run goes: :meth:`write` takes its steps block by block,
+    :meth:`close` ends it with the run's final status. Memory does not grow with the run.
+
+    The bag is the one :func:`write_bag` writes of the whole series (it is this class over one
+    block): every topic of ``run_topics(info.platforms)`` gets one message per step
+    (``/diagnostics`` every :data:`DIAGNOSTICS_PERIOD_STEPS` steps and at the last one,
+    ``/run_status`` RUNNING at step 0 and the final state at the last step), ``/run_info`` at
+    step 0 (written when the stream opens, so that a cut bag is readable), the 3D scene
+    (``/scene``, ``/tf``, ``/tf_static``) at its rate. Record timestamps are the sim time of the
+    step (ns). The last step handed over is held back until the next block or :meth:`close`,
+    which knows it is the last one. ``theta_true(a, b)`` gives the true object parameters of
+    steps ``a..b-1`` ((b - a, 7), ``/object/inertia_true``); by default they come from ``info``
+    (:func:`~coop_tools.metrics.theta_true_series`). ``steps_expected`` (default
+    ``info.steps``) is only used in the message of a failed write.
+
+    Raises (constructor):
+        FileExistsError: ``path`` exists.
+        ValueError: unknown ``storage``; ``RunInfo.extra['R_OG']`` is not a rotation.
+        BagWriteError: ``path`` cannot be created (nothing was saved).
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        info: RunInfo,
+        *,
+        storage: str = "mcap",
+        theta_true: Callable[[int, int], F64] | None = None,
+        steps_expected: int | None = None,
+    ) -> None:
+        path = Path(path)
+        if storage not in STORAGE_PLUGINS:
+            raise ValueError(f"storage {storage!r} is not one of {sorted(STORAGE_PLUGINS)}")
+        if path.exists():
+            raise FileExistsError(f"{path} exists already; a bag is written to a new directory")
+        grasp_rotations(info)  # a bad R_OG is refused before anything is created
+        self.path = path
+        self.info = info
+        self._store = make_typestore()
+        self._theta_true = theta_true or _theta_from_info(info)
+        self._expected = info.steps if steps_expected is None else int(steps_expected)
+        self._scene = scene_stream.BagScene.of(info, self._store)
+        all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
+        if self._scene is not None:
+            all_topics.update(
+                {t: scene_stream.SCENE_TOPICS[t] for t in (scene.TF_STATIC, scene.SCENE, scene.TF)}
+            )
+        try:
+            self._writer = open_writer(path, storage)
+        except OSError as exc:
+            raise BagWriteError(
+                f"cannot create the bag {path}: {_os_reason(exc)}; nothing was saved"
+            ) from None
+        self._open = True
+        self.steps_handed = 0  # steps given to write()
+        self.steps_written = 0  # steps whose messages went to the writer
+        self._ctx: RunSeries | None = None  # the last steps handed over (held one included)
+        self._ctx_k0 = 0  # the step of _ctx's row 0
+        with self._guard():
+            self._conns: dict[str, Connection] = {}
+            for topic, msgtype in all_topics.items():
+                qos = QOS_LATCHED if topic in _LATCHED_TOPICS else QOS_STREAM
+                self._conns[topic] = self._writer.add_connection(
+                    topic, msgtype, typestore=self._store, offered_qos_profiles=[qos]
+                )
+            String = self._store.types["std_msgs/msg/String"]
+            self._writer.write(
+                self._conns[RUN_INFO],
+                0,
+                self._store.serialize_cdr(String(run_info_json(info)), RUN_INFO_TYPE),
+            )
+
+    @property
+    def is_open(self) -> bool:
+        """True until :meth:`close`, :meth:`abort` or a failed write."""
+        return self._open
+
+    def write(self, block: RunSeries, k0: int) -> None:
+        """Hand over steps ``k0 .. k0 + block.n_steps - 1`` (row 0 of ``block`` is step ``k0``).
+
+        Raises:
+            ValueError: the stream is closed; ``k0`` is not the next step; an array of
+                ``block`` has the wrong shape or a quaternion is zero (the bag is removed).
+            BagWriteError: the disk is full or another I/O error; what reached the disk is
+                left in place for ``scripts/coop recover``.
+        """
+        if not self._open:
+            raise ValueError(f"the bag {self.path} is closed")
+        if k0 != self.steps_handed:
+            raise ValueError(f"block starts at step {k0}, expected step {self.steps_handed}")
+        with self._guard():
+            if len(block.info.platforms) != len(self.info.platforms):
+                raise ValueError(
+                    f"block has {len(block.info.platforms)} platforms, the bag "
+                    f"{len(self.info.platforms)}"
+                )
+            _check_shapes(block)
+            m = block.n_steps
+            for c0 in range(0, m, WRITE_CHUNK_STEPS):
+                self._add(_steps(block, c0, min(c0 + WRITE_CHUNK_STEPS, m)))
+
+    def close(
+        self,
+        final_state: str = "FINISHED",
+        final_message: str = "",
+        *,
+        extra: dict[str, Any] | None = None,
+    ) -> Path:
+        """Write the last step with ``final_state`` (one of :data:`FINAL_STATES`) and close.
+
+        A run without any step (a fault before the first one) gets its final ``/run_status`` at
+        t = 0. ``extra``: what the run knows only at its end (monitor events, wall time, ...),
+        stored as JSON in the bag's metadata (``custom_data`` key :data:`OUTCOME_KEY`);
+        :func:`read_bag` adds it to ``RunInfo.extra``. Returns the bag's path.
+
+        Raises:
+            ValueError: unknown ``final_state``; the stream is closed.
+            BagWriteError: as :meth:`write`.
+        """
+        if final_state not in FINAL_STATES:
+            raise ValueError(f"final_state {final_state!r} is not one of {FINAL_STATES}")
+        if not self._open:
+            raise ValueError(f"the bag {self.path} is closed")
+        with self._guard():
+            if self._ctx is None:
+                self._empty_run(final_state, final_message)
+            else:
+                final = (final_state, final_message)
+                self._emit(self._ctx, self._ctx_k0, self.steps_handed, final)
+            if extra:
+                text = json.dumps(jsonable(extra), sort_keys=True, allow_nan=False)
+                self._writer.set_custom_data(OUTCOME_KEY, text)
+            self._writer.close()
+            self._open = False
+        return self.path
+
+    def abort(self) -> None:
+        """Stop without closing: the bag folder is removed (a bag without metadata is none)."""
+        if self._open:
+            self._open = False
+            with contextlib.suppress(OSError):
+                self._writer.abort()
+            shutil.rmtree(self.path, ignore_errors=True)
+
+    @contextlib.contextmanager
+    def _guard(self) -> Iterator[None]:
+        """OSError -> BagWriteError (the part on disk is kept); anything else removes the bag."""
+        try:
+            yield
+        except OSError as exc:
+            # Disk full or an I/O error: keep what reached the disk (recoverable), say so.
+            self._open = False
+            with contextlib.suppress(OSError):
+                self._writer.abort()
+            raise BagWriteError(
+                f"cannot write the bag {self.path}: {_os_reason(exc)}; {self.steps_written} of "
+                f"{self._expected} steps were handed to the writer, what reached the disk is "
+                f"recoverable with scripts/coop recover {self.path}",
+                steps_written=self.steps_written,
+            ) from None
+        except BaseException:
+            self.abort()
+            raise
+
+    def _add(self, piece: RunSeries) -> None:
+        """Take ``piece`` (the next steps); write all handed-over steps but the last."""
+        window = piece if self._ctx is None else _concat(self._ctx, piece)
+        w0 = self._ctx_k0 if self._ctx is not None else self.steps_handed
+        self.steps_handed += piece.n_steps
+        self._emit(window, w0, self.steps_handed - 1, None)
+        # keep the held step and the diagnostics window before it (and acc_W of the step before)
+        keep = min(window.n_steps, DIAGNOSTICS_PERIOD_STEPS + 1)
+        self._ctx = _copy(_steps(window, window.n_steps - keep, window.n_steps))
+        self._ctx_k0 = w0 + window.n_steps - keep
+
+    def _emit(
+        self, window: RunSeries, w0: int, upto: int, final: tuple[str, str] | None
+    ) -> None:
+        """Write steps ``steps_written .. upto-1`` from ``window`` (row 0 = step ``w0``)."""
+        a = self.steps_written
+        if upto <= a:
+            return
+        j0, j1 = a - w0, upto - w0
+        plan = _message_plan(
+            window, self._store, j0=j0, j1=j1, step0=w0, theta_true=self._theta_true(a, upto),
+            final=final,
+        )  # fmt: skip
+        scene_plan = (
+            {} if self._scene is None else self._scene.plan(window, j0, j1, w0, last=final is not None)
+        )
+        conns, write, serialize = self._conns, self._writer.write, self._store.serialize_cdr
+        every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
+        t_ns = np.rint(np.asarray(window.t[j0:j1], dtype=np.float64) * _NS_PER_S).astype(np.int64)
+        for k, stamp_ns in enumerate(t_ns.tolist()):
+            for topic, msgtype, build in plan.before(k):
+                write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+            for conn, msgtype, build in every:
+                write(conn, stamp_ns, serialize(build(k), msgtype))
+            for topic, msgtype, build in plan.after(k):
+                write(conns[topic], stamp_ns, serialize(build(k), msgtype))
+            for topic, msgtype, build in scene_plan.get(a + k, ()):
+                write(conns[topic], stamp_ns, serialize(build(a + k), msgtype))
+            self.steps_written = a + k + 1
+
+    def _empty_run(self, final_state: str, final_message: str) -> None:
+        """The final /run_status of a run that completed no step (at t = 0)."""
+        T: dict[str, Any] = dict(self._store.types)
+        RunStatus = T[f"{MSG_PACKAGE}/msg/RunStatus"]
+        header = T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](0, 0), tp.FRAME_WORLD)
+        status = RunStatus(
+            header, 0, getattr(RunStatus, final_state), STATUS_NODE, final_message, ""
+        )
+        status_type = tp.run_topics(self.info.platforms)[tp.RUN_STATUS]
+        self._writer.write(
+            self._conns[tp.RUN_STATUS], 0, self._store.serialize_cdr(status, status_type)
+        )
+
+
 def write_bag(
     series: RunSeries,
     path: Path | str,
@@ -388,15 +612,12 @@ def write_bag(
     final_state: str = "FINISHED",
     final_message: str = "",
 ) -> Path:
-    """Write ``series`` as a rosbag2 (version 9) bag at the new directory ``path``.
+    """Write ``series`` as a rosbag2 (version 9) bag at the new directory ``path``: a
+    :class:`BagStream` given the whole series as one block. Returns ``path``.
 
-    ``storage`` is ``"mcap"`` or ``"sqlite3"``; ``final_state`` one of :data:`FINAL_STATES`.
-
-    Every topic of ``run_topics(series.info.platforms)`` gets one message per step (``/diagnostics``
-    every :data:`DIAGNOSTICS_PERIOD_STEPS` steps and at the last one, ``/run_status`` RUNNING at
-    step 0 and ``final_state`` at the last step), plus ``/run_info`` at step 0. Record
-    timestamps are the sim time of the step (ns). A series without any step (a fault before the
-    first one) gives a bag with ``/run_info`` and the final ``/run_status`` only. Returns ``path``.
+    ``storage`` is ``"mcap"`` or ``"sqlite3"``; ``final_state`` one of :data:`FINAL_STATES`. A
+    series without any step (a fault before the first one) gives a bag with ``/run_info`` and
+    the final ``/run_status`` only.
 
     Raises:
         FileExistsError: ``path`` exists.
@@ -413,70 +634,40 @@ def write_bag(
     if path.exists():
         raise FileExistsError(f"{path} exists already; a bag is written to a new directory")
     _check_shapes(series)
-    store = make_typestore()
-    info = series.info
-    n_all = series.n_steps
-    chunks = [(k0, min(k0 + WRITE_CHUNK_STEPS, n_all)) for k0 in range(0, n_all, WRITE_CHUNK_STEPS)]
-    if not n_all:
-        chunks = [(0, 0)]
-    # the 3D scene (/scene, /tf, /tf_static at their own rate): coop_tools.scene_stream; its
-    # builders take the run's step (not the chunk's)
-    all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
-    scene = scene_stream.bag_scene_plan(series, store)
-    for entries in scene.values():
-        all_topics.update({topic: msgtype for topic, msgtype, _ in entries})
-    try:
-        writer = open_writer(path, storage)
-    except OSError as exc:
-        raise BagWriteError(
-            f"cannot create the bag {path}: {_os_reason(exc)}; nothing was saved"
-        ) from None
-    steps_done = 0
-    try:
-        conns: dict[str, Connection] = {}
-        for topic, msgtype in all_topics.items():
-            qos = QOS_LATCHED if topic in _LATCHED_TOPICS else QOS_STREAM
-            conns[topic] = writer.add_connection(
-                topic, msgtype, typestore=store, offered_qos_profiles=[qos]
+    stream = BagStream(path, series.info, storage=storage, steps_expected=series.n_steps)
+    stream.write(series, 0)
+    return stream.close(final_state, final_message)
+
+
+def _theta_from_info(info: RunInfo) -> Callable[[int, int], F64]:
+    """``theta_true(a, b)`` from ``info``: its ``theta_true_series`` (converted once) or the
+    constant ``theta_true``."""
+    raw = info.extra.get("theta_true_series")
+    if raw is None:
+        row = np.asarray(info.theta_true, dtype=np.float64)
+        return lambda a, b: np.tile(row, (b - a, 1))
+    arr = theta_true_series(info, len(raw))
+
+    def rows(a: int, b: int) -> F64:
+        if b > arr.shape[0]:
+            raise ValueError(
+                f"RunInfo.extra['theta_true_series'] has {arr.shape[0]} rows, step {b - 1} asked"
             )
-        t_all = np.rint(np.asarray(series.t, dtype=np.float64) * _NS_PER_S).astype(np.int64)
-        serialize = store.serialize_cdr
-        write = writer.write
-        # Chunk by chunk: the messages' derived arrays exist for one chunk at a time.
-        for k0, k1 in chunks:
-            if n_all:
-                plan = _message_plan(series, store, final_state, final_message, k0=k0, k1=k1)
-                t_ns = t_all[k0:k1]
-            else:
-                plan = _empty_run_plan(series, store, final_state, final_message)
-                t_ns = np.zeros(1, dtype=np.int64)  # step 0 of the run that never completed it
-            every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
-            for k, stamp_ns in enumerate(t_ns.tolist()):
-                for topic, msgtype, build in plan.before(k):
-                    write(conns[topic], stamp_ns, serialize(build(k), msgtype))
-                for conn, msgtype, build in every:
-                    write(conn, stamp_ns, serialize(build(k), msgtype))
-                for topic, msgtype, build in plan.after(k):
-                    write(conns[topic], stamp_ns, serialize(build(k), msgtype))
-                for topic, msgtype, build in scene.get(k0 + k, ()):
-                    write(conns[topic], stamp_ns, serialize(build(k0 + k), msgtype))
-                steps_done = k0 + k + 1
-        writer.close()
-    except OSError as exc:
-        # Disk full or an I/O error: keep what reached the disk (recoverable), say so.
-        with contextlib.suppress(OSError):
-            writer.abort()
-        raise BagWriteError(
-            f"cannot write the bag {path}: {_os_reason(exc)}; {steps_done} of {series.n_steps} "
-            f"steps were handed to the writer, what reached the disk is recoverable with "
-            f"scripts/coop recover {path}",
-            steps_written=steps_done,
-        ) from None
-    except BaseException:
-        writer.abort()
-        shutil.rmtree(path, ignore_errors=True)  # a bag without metadata is no bag
-        raise
-    return path
+        return arr[a:b]
+
+    return rows
+
+
+def _concat(a: RunSeries, b: RunSeries) -> RunSeries:
+    """The steps of ``a`` followed by those of ``b`` (new arrays; ``a``'s info)."""
+    parts = {
+        n: v if n == "info" else np.concatenate([v, getattr(b, n)]) for n, v in vars(a).items()
+    }
+    return RunSeries(**parts)
+
+
+def _copy(series: RunSeries) -> RunSeries:
+    return RunSeries(**{n: v if n == "info" else v.copy() for n, v in vars(series).items()})
 
 
 def _os_reason(exc: OSError) -> str:
@@ -503,55 +694,40 @@ class _Plan:
         return self.last.get(k, [])
 
 
-def _empty_run_plan(
-    series: RunSeries, store: Typestore, final_state: str, final_message: str
-) -> _Plan:
-    """/run_info and the final /run_status of a run that completed no step (at t = 0)."""
-    T: dict[str, Any] = dict(store.types)
-    RunStatus = T[f"{MSG_PACKAGE}/msg/RunStatus"]
-    header = T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](0, 0), tp.FRAME_WORLD)
-    info_text = run_info_json(series.info)
-    state = getattr(RunStatus, final_state)
-    status_type = tp.run_topics(series.info.platforms)[tp.RUN_STATUS]
-    return _Plan(
-        every=[],
-        first={0: [(RUN_INFO, RUN_INFO_TYPE, lambda k: T["std_msgs/msg/String"](info_text))]},
-        last={
-            0: [
-                (
-                    tp.RUN_STATUS,
-                    status_type,
-                    lambda k: RunStatus(header, 0, state, STATUS_NODE, final_message, ""),
-                )
-            ]
-        },
-    )
-
-
 def _steps(series: RunSeries, k0: int, k1: int) -> RunSeries:
     """Steps ``k0..k1-1`` of ``series`` as views (no copy)."""
     parts = {n: v if n == "info" else v[k0:k1] for n, v in vars(series).items()}
     return RunSeries(**parts)
 
 
-def _message_plan(
-    full: RunSeries,
-    store: Typestore,
-    final_state: str,
-    final_message: str,
-    *,
-    k0: int = 0,
-    k1: int | None = None,
-) -> _Plan:
-    """Precompute the derived arrays of steps ``k0..k1-1`` of ``full``; return per-topic
-    builders of their messages, indexed from 0 at step ``k0`` (the messages carry step k0 + k).
+def _diagnostics_from(k: int) -> int:
+    """First step of the /diagnostics window that ends at step ``k`` (a multiple of the period
+    covers the period before it; the run's last step the steps since the multiple before)."""
+    P = DIAGNOSTICS_PERIOD_STEPS
+    return k - P + 1 if k % P == 0 else (k // P) * P + 1
 
-    The run's first chunk (``k0 == 0``) adds ``/run_info`` and RUNNING, its last the final
-    status; ``k0`` must be a multiple of :data:`DIAGNOSTICS_PERIOD_STEPS`.
+
+def _message_plan(
+    window: RunSeries,
+    store: Typestore,
+    *,
+    j0: int,
+    j1: int,
+    step0: int,
+    theta_true: F64,
+    final: tuple[str, str] | None,
+) -> _Plan:
+    """Precompute the derived arrays of rows ``j0..j1-1`` of ``window`` (row j is the run's
+    step ``step0 + j``); return per-topic builders of their messages, indexed from 0 at row
+    ``j0``. ``theta_true``: the true parameters of those rows; ``final``: (state, message) when
+    row ``j1 - 1`` is the run's last step.
+
+    Rows before ``j0`` are context: the acceleration of the step before (``/object/state``
+    carries it) and the :data:`DIAGNOSTICS_PERIOD_STEPS` steps a ``/diagnostics`` message
+    looks back over; ``window`` must hold them (or start at step 0).
     """
-    k1 = full.n_steps if k1 is None else k1
-    last_chunk = k1 == full.n_steps
-    series = _steps(full, k0, k1)
+    k0 = step0 + j0  # the run's step of row j0
+    series = _steps(window, j0, j1)
     T: dict[str, Any] = dict(store.types)  # message classes
     Time = T["builtin_interfaces/msg/Time"]
     Header = T["std_msgs/msg/Header"]
@@ -571,7 +747,6 @@ def _message_plan(
     KeyValue = T["diagnostic_msgs/msg/KeyValue"]
     DiagStatus = T["diagnostic_msgs/msg/DiagnosticStatus"]
     DiagArray = T["diagnostic_msgs/msg/DiagnosticArray"]
-    String = T["std_msgs/msg/String"]
     ObjectState = T[f"{MSG_PACKAGE}/msg/ObjectState"]
     ContactWrenches = T[f"{MSG_PACKAGE}/msg/ContactWrenches"]
     LegForces = T[f"{MSG_PACKAGE}/msg/LegForces"]
@@ -605,13 +780,13 @@ def _message_plan(
     pos_fb = np.hstack([p, rv])
     pos_err = np.hstack([p - p_d, rv_err])
     v_cmd = f64(series.v_cmd)
-    acc_before = np.zeros((1, 6)) if k0 == 0 else f64(full.acc_W[k0 - 1 : k0])
+    acc_before = np.zeros((1, 6)) if k0 == 0 else f64(window.acc_W[j0 - 1 : j0])
     acc_prev = np.vstack([acc_before, f64(series.acc_W)[:-1]]).tolist()
     p_l, q_l = p.tolist(), f64(series.q_WO).tolist()
     pd_l, qd_l = p_d.tolist(), f64(series.q_d_WO).tolist()
     v_l, w_l = f64(series.v_W).tolist(), f64(series.w_W).tolist()
     theta_hat = f64(series.theta_hat).tolist()
-    theta_true = theta_true_series(info, k1)[k0:k1].tolist()
+    theta_true_l = f64(theta_true).tolist()
     motion = f64(series.leg_motion).reshape(K, 6 * N)
     internal = f64(series.leg_internal).reshape(K, 6 * N)
     command = f64(series.leg_force).reshape(K, 6 * N)
@@ -719,7 +894,7 @@ def _message_plan(
         tp.OBJECT_WRENCH_COMMAND,
         lambda k: WrenchStamped(Header(stamps[k], O), wrench(cmd_O[k])),
     )
-    add(tp.OBJECT_INERTIA_TRUE, lambda k: inertia_msg(k, O, theta_true[k]))
+    add(tp.OBJECT_INERTIA_TRUE, lambda k: inertia_msg(k, O, theta_true_l[k]))
     add(tp.ESTIMATE, lambda k: inertia_msg(k, O, theta_hat[k]))
     add(
         tp.POSITION_STATE,
@@ -746,17 +921,15 @@ def _message_plan(
         lambda k: LegForces(Header(stamps[k], W), k0 + k, "command", command[k], saturated[k]),
     )
 
-    first: dict[int, list[tuple[str, str, Builder]]] = {}
+    first: dict[int, list[tuple[str, str, Builder]]] = {}  # /run_info: BagStream writes it
     last: dict[int, list[tuple[str, str, Builder]]] = {}
-    info_text = run_info_json(info)
-    if k0 == 0:
-        first[0] = [(RUN_INFO, RUN_INFO_TYPE, lambda k: String(info_text))]
 
     def status(state: int, message: str) -> Builder:
         return lambda k: RunStatus(Header(stamps[k], W), k0 + k, state, STATUS_NODE, message, "")
 
     def diagnostics(k_from: int) -> Builder:
         def build(k: int) -> object:
+            window_status = _workspace_status(window, k_from - step0, k0 + k - step0)
             statuses = [
                 DiagStatus(
                     level,
@@ -765,28 +938,31 @@ def _message_plan(
                     pn,
                     [KeyValue(key, value) for key, value in values.items()],
                 )
-                for pn, (level, message, values) in zip(
-                    platforms, _workspace_status(full, k_from, k0 + k), strict=True
-                )
+                for pn, (level, message, values) in zip(platforms, window_status, strict=True)
             ]
             return DiagArray(Header(stamps[k], W), statuses)
 
         return build
 
     # Every DIAGNOSTICS_PERIOD_STEPS steps and at the run's last one, each over the steps since
-    # the one before (absolute steps of the whole run).
-    n_all = full.n_steps
-    diag_steps = sorted({*range(0, n_all, DIAGNOSTICS_PERIOD_STEPS), n_all - 1})
-    for k_prev, k in zip([-1, *diag_steps[:-1]], diag_steps, strict=True):
-        if k0 <= k < k1:
-            last.setdefault(k - k0, []).append(
-                (tp.DIAGNOSTICS, topics[tp.DIAGNOSTICS], diagnostics(k_prev + 1))
-            )
+    # the one before (the run's steps).
+    P = DIAGNOSTICS_PERIOD_STEPS
+    diag_steps = list(range(-(-k0 // P) * P, k0 + K, P))
+    if final is not None and (k0 + K - 1) % P:
+        diag_steps.append(k0 + K - 1)
+    for k in diag_steps:
+        k_from = max(0, _diagnostics_from(k))
+        if k_from < step0:
+            raise ValueError(f"/diagnostics of step {k} needs step {k_from}, not in the window")
+        last.setdefault(k - k0, []).append(
+            (tp.DIAGNOSTICS, topics[tp.DIAGNOSTICS], diagnostics(k_from))
+        )
     if k0 == 0:
         last.setdefault(0, []).append(
             (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
         )
-    if last_chunk:
+    if final is not None:
+        final_state, final_message = final
         last.setdefault(K - 1, []).append(
             (
                 tp.RUN_STATUS,
@@ -957,7 +1133,7 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
         break
     if text is None:
         raise BagError(f"{path}: topic {RUN_INFO} has no message")
-    info = run_info_from_json(text)
+    info = _with_outcome(run_info_from_json(text), reader, path)
     if not (math.isfinite(info.dt_s) and info.dt_s > 0.0):
         raise BagError(f"{RUN_INFO}: dt_s = {info.dt_s} is not a positive number")
     N = len(info.platforms)
@@ -1024,6 +1200,17 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
         estimate.add(stamp_step(tp.ESTIMATE, m.header), row)
 
     handlers[tp.ESTIMATE] = on_estimate
+    # optional: the true parameters (they change when a fault changes the payload)
+    true_col = _Column(tp.OBJECT_INERTIA_TRUE)
+    true_conn = by_topic.get(tp.OBJECT_INERTIA_TRUE)
+    if true_conn is not None and true_conn.msgtype == topics[tp.OBJECT_INERTIA_TRUE]:
+
+        def on_true(m: Any) -> None:
+            i = m.inertia
+            row = (i.m, i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz)
+            true_col.add(stamp_step(tp.OBJECT_INERTIA_TRUE, m.header), row)
+
+        handlers[tp.OBJECT_INERTIA_TRUE] = on_true
 
     def leg_forces(topic: str, with_saturation: bool) -> None:
         col = column(topic)
@@ -1107,7 +1294,39 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
     if K == 0:
         empty = next(c.topic for c in columns.values() if not c.steps)
         raise BagError(f"{path}: topic {empty} has no message, the bag holds no complete step")
-    return _assemble(info, K, n_state, columns, internal_w, contrib)
+    return _assemble(_with_true_series(info, true_col, K), K, n_state, columns, internal_w, contrib)
+
+
+def _with_outcome(info: RunInfo, reader: Reader, path: Path) -> RunInfo:
+    """``info`` with the run's outcome (metadata ``custom_data`` :data:`OUTCOME_KEY`) added."""
+    metadata = getattr(reader, "metadata", None)
+    custom = getattr(metadata, "custom", None) or {}
+    text = custom.get(OUTCOME_KEY)
+    if not text:
+        return info
+    try:
+        outcome = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise BagError(f"{path}: metadata {OUTCOME_KEY} is not JSON: {exc}") from exc
+    if not isinstance(outcome, dict):
+        raise BagError(f"{path}: metadata {OUTCOME_KEY} is not a JSON object")
+    return dataclasses.replace(info, extra={**info.extra, **outcome})
+
+
+def _with_true_series(info: RunInfo, true_col: _Column, K: int) -> RunInfo:
+    """``info`` with ``extra["theta_true_series"]`` from ``/object/inertia_true`` when the true
+    parameters change during the run and ``/run_info`` does not hold them already."""
+    if "theta_true_series" in info.extra or not true_col.steps:
+        return info
+    try:
+        if true_col.contiguous() < K:
+            return info
+    except BagError:
+        return info  # an optional topic with a gap: the constant theta_true stands
+    rows = true_col.array(K)
+    if np.array_equal(rows, np.tile(np.asarray(info.theta_true, dtype=np.float64), (K, 1))):
+        return info
+    return dataclasses.replace(info, extra={**info.extra, "theta_true_series": rows.tolist()})
 
 
 def _assemble(

@@ -8,6 +8,11 @@ moment between the object and manipulator 1 (Fig. 6) and the leg forces of manip
 true value, the internal wrench in physical coordinates (squeeze, shear, torsion, bending), leg
 lengths against the stroke limits and cond(H) of each platform. :func:`caption` gives the
 caption of a figure file.
+
+The figures draw every row of the series they are given; ``scripts/coop sim`` gives them a
+:class:`~coop_tools.series.Decimator` series for a long run (at most about
+:data:`~coop_tools.series.PLOT_ROWS_MAX` rows: every d-th step and the last), and the report
+says so.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Metrics of a run: pure functions of a :class:`RunSeries`, SI units, JSON-ready.
 
 :func:`compute_metrics` returns a nested dict (``metrics["tracking"]["pos_err_final_m"]``);
-:func:`write_metrics` writes it as JSON. "last 5 s" means the last :func:`window_steps` steps:
+:class:`MetricsAccumulator` gives the same of a run streamed block by block (memory flat in the
+duration); :func:`write_metrics` writes it as JSON. "last 5 s" means the last :func:`window_steps` steps:
 ``min(K, round(5 s / dt))``, i.e. the whole run when it is shorter than 5 s. Orientation errors
 are rotation-vector norms ``|log(R R_d^T)|`` (PHYSICS.md section 4); the internal wrench's physical
 components are those of PHYSICS.md section 2 for grasp 1 against grasp 2.
@@ -22,6 +23,7 @@ from coop_tools.series import RunInfo, RunSeries
 
 __all__ = [
     "LAST_WINDOW_S",
+    "MetricsAccumulator",
     "compute_metrics",
     "euler_zyx_rad",
     "internal_physical",
@@ -128,118 +130,200 @@ def _rms(x: F64) -> float:
 
 
 def compute_metrics(series: RunSeries, *, wall_s: float | None = None) -> dict[str, Any]:
-    """Metrics of one run (nested dict, SI units; see the module docstring for "last 5 s").
+    """Metrics of one run (nested dict, SI units; see the module docstring for "last 5 s"):
+    a :class:`MetricsAccumulator` given the whole series as one block.
 
     ``wall_s`` is the wall-clock time the run took; without it ``real_time_factor`` is None.
 
     Raises:
-        ValueError: the series has no step.
+        ValueError: the series has no step; two grasps coincide.
     """
-    info = series.info
-    K, N = series.n_steps, series.n_platforms
-    if K == 0:
-        raise ValueError("RunSeries has no step")
-    n_win = window_steps(series)
-    win = slice(K - n_win, K)
-    duration = K * info.dt_s
+    acc = MetricsAccumulator(series.info)
+    acc.update(series, 0)
+    return acc.result(wall_s=wall_s)
 
-    pos_err = position_error_m(series)
-    ori_err = orientation_error_rad(series)
 
-    f_int = np.linalg.norm(series.F_int[:, :, :3], axis=2)  # (K, N)
-    m_int = np.linalg.norm(series.F_int[:, :, 3:], axis=2)
-    err = series.int_meas - series.int_ref
-    internal: dict[str, Any] = {
-        "force_max_last5s_N": float(f_int[win].max()),
-        "moment_max_last5s_Nm": float(m_int[win].max()),
-        "force_final_N": float(f_int[-1].max()),
-        "moment_final_Nm": float(m_int[-1].max()),
-        "error_force_max_last5s_N": float(np.linalg.norm(err[win, :, :3], axis=2).max()),
-        "error_moment_max_last5s_Nm": float(np.linalg.norm(err[win, :, 3:], axis=2).max()),
-    }
-    if N >= 2:
-        phys = internal_physical(series, 0, 1)
-        sq, sh, to, be = phys["squeeze"], phys["shear"], phys["torsion"], phys["bending"]
-        internal.update(
-            {
-                "squeeze_final_N": float(sq[-1]),
-                "squeeze_mean_last5s_N": float(sq[win].mean()),
-                "squeeze_max_abs_last5s_N": float(np.abs(sq[win]).max()),
-                "shear_final_N": float(sh[-1]),
-                "shear_max_last5s_N": float(sh[win].max()),
-                "torsion_final_Nm": float(to[-1]),
-                "torsion_max_abs_last5s_Nm": float(np.abs(to[win]).max()),
-                "bending_final_Nm": float(be[-1]),
-                "bending_max_last5s_Nm": float(be[win].max()),
-            }
+class MetricsAccumulator:
+    """The metrics of :func:`compute_metrics` of a run handed over block by block.
+
+    :meth:`update` takes steps ``k0 ..`` in order; it keeps running extrema and counts, the
+    last row, and the per-step quantities of the final window only (``round(5 s / dt)`` steps),
+    so memory does not grow with the run. :meth:`result` gives exactly the dict that
+    :func:`compute_metrics` gives of the whole series.
+    """
+
+    def __init__(self, info: RunInfo) -> None:
+        self.info = info
+        self.steps = 0
+        N = len(info.platforms)
+        self._window = int(max(1, round(LAST_WINDOW_S / info.dt_s)))
+        self._tail: dict[str, F64] = {}
+        self._theta_final: F64 | None = None
+        self._ext: dict[str, Any] = {}  # running min / max
+        self._count = {"over_continuous": 0, "saturated": 0}
+        self._f_cont = np.asarray(info.force_continuous_N, dtype=np.float64)[None, :, None]
+        r_O = np.asarray(info.grasp_O_m, dtype=np.float64)
+        self._physical = N >= 2 and bool(np.linalg.norm(r_O[1] - r_O[0]) != 0.0)
+
+    def update(self, block: RunSeries, k0: int) -> None:
+        """Take steps ``k0 .. k0 + block.n_steps - 1`` (row 0 of ``block`` is step ``k0``).
+
+        Raises:
+            ValueError: ``k0`` is not the next step.
+        """
+        if k0 != self.steps:
+            raise ValueError(f"block starts at step {k0}, expected step {self.steps}")
+        if block.n_steps == 0:
+            return
+        self.steps += block.n_steps
+        err = block.int_meas - block.int_ref
+        per_step: dict[str, F64] = {
+            "pos_err": position_error_m(block),
+            "ori_err": orientation_error_rad(block),
+            "f_int": np.linalg.norm(block.F_int[:, :, :3], axis=2),  # (K, N)
+            "m_int": np.linalg.norm(block.F_int[:, :, 3:], axis=2),
+            "err_f": np.linalg.norm(err[:, :, :3], axis=2),
+            "err_m": np.linalg.norm(err[:, :, 3:], axis=2),
+        }
+        if self._physical:
+            phys = internal_physical(block, 0, 1)
+            per_step.update({f"phys_{k}": v for k, v in phys.items()})
+        for name, value in per_step.items():
+            old = self._tail.get(name)
+            joined = value if old is None else np.concatenate([old, value])
+            self._tail[name] = joined[-self._window :].copy()
+        self._theta_final = np.array(block.theta_hat[-1], dtype=np.float64)
+
+        margin = stroke_margin_m(block)
+        force = block.leg_force
+        self._extreme("force_min", np.minimum, force.min())
+        self._extreme("force_max", np.maximum, force.max())
+        self._extreme("force_abs_max", np.maximum, np.abs(force).max())
+        self._extreme("length_min", np.minimum, block.leg_length.min())
+        self._extreme("length_max", np.maximum, block.leg_length.max())
+        self._extreme("margin_min", np.minimum, margin.min())
+        self._extreme("cond_max", np.maximum, block.cond_H.max())
+        self._extreme("margin_min_i", np.minimum, margin.min(axis=(0, 2)))
+        self._extreme("force_abs_max_i", np.maximum, np.abs(force).max(axis=(0, 2)))
+        self._extreme("cond_max_i", np.maximum, block.cond_H.max(axis=0))
+        self._count["over_continuous"] += int(
+            np.count_nonzero(np.any(np.abs(force) > self._f_cont, axis=(1, 2)))
         )
+        self._count["saturated"] += int(np.count_nonzero(np.any(block.saturated, axis=(1, 2))))
 
-    theta_true = theta_true_series(info, K)[-1]
-    theta_final = series.theta_hat[-1]
-    I_true = _inertia_matrix(theta_true)
-    I_final = _inertia_matrix(theta_final)
-    I_norm = float(np.linalg.norm(I_true))
-    estimate = {
-        "theta_final": theta_final.tolist(),
-        "theta_true": theta_true.tolist(),
-        "theta_err_final": (theta_final - theta_true).tolist(),
-        "mass_err_final_rel": abs(float(theta_final[0] - theta_true[0])) / abs(theta_true[0])
-        if theta_true[0] != 0.0
-        else None,
-        "inertia_err_final_rel": float(np.linalg.norm(I_final - I_true)) / I_norm
-        if I_norm > 0.0
-        else None,
-    }
+    def _extreme(self, name: str, pick: Any, value: Any) -> None:
+        old = self._ext.get(name)
+        self._ext[name] = value if old is None else pick(old, value)
 
-    margin = stroke_margin_m(series)
-    f_cont = np.asarray(info.force_continuous_N, dtype=np.float64)[None, :, None]
-    legs = {
-        "force_min_N": float(series.leg_force.min()),
-        "force_max_N": float(series.leg_force.max()),
-        "force_abs_max_N": float(np.abs(series.leg_force).max()),
-        "force_over_continuous_steps": int(
-            np.count_nonzero(np.any(np.abs(series.leg_force) > f_cont, axis=(1, 2)))
-        ),
-        "length_min_m": float(series.leg_length.min()),
-        "length_max_m": float(series.leg_length.max()),
-        "stroke_margin_min_m": float(margin.min()),
-        "saturated_steps": int(np.count_nonzero(np.any(series.saturated, axis=(1, 2)))),
-        "per_platform": {
-            name: {
-                "stroke_margin_min_m": float(margin[:, i].min()),
-                "force_abs_max_N": float(np.abs(series.leg_force[:, i]).max()),
-                "cond_H_max": float(series.cond_H[:, i].max()),
-            }
-            for i, name in enumerate(info.platforms)
-        },
-    }
+    def result(self, *, wall_s: float | None = None, info: RunInfo | None = None) -> dict[str, Any]:
+        """The metrics of the steps so far. ``info``: the run's final description (when the
+        true parameters are only known at the end: ``theta_true_series``), else the one given
+        to the constructor.
 
-    return {
-        "scenario": info.scenario,
-        "law": info.law,
-        "mode": info.mode,
-        "platforms": list(info.platforms),
-        "dt_s": float(info.dt_s),
-        "duration_s": float(duration),
-        "steps": int(K),
-        "steps_requested": int(info.steps),
-        "complete": bool(K >= info.steps),
-        "window_last_s": float(n_win * info.dt_s),
-        "wall_s": None if wall_s is None else float(wall_s),
-        "real_time_factor": duration / wall_s if wall_s else None,
-        "tracking": {
-            "pos_err_final_m": float(pos_err[-1]),
-            "pos_err_rms_last5s_m": _rms(pos_err[win]),
-            "pos_err_max_last5s_m": float(pos_err[win].max()),
-            "ori_err_final_rad": float(ori_err[-1]),
-            "ori_err_rms_last5s_rad": _rms(ori_err[win]),
-            "ori_err_max_last5s_rad": float(ori_err[win].max()),
-        },
-        "internal_wrench": internal,
-        "estimate": estimate,
-        "legs": legs,
-        "cond_H_max": float(series.cond_H.max()),
-    }
+        Raises:
+            ValueError: no step was handed over; two grasps coincide.
+        """
+        info = self.info if info is None else info
+        K, N = self.steps, len(info.platforms)
+        if K == 0:
+            raise ValueError("RunSeries has no step")
+        if N >= 2 and not self._physical:
+            r = info.grasp_O_m[0]
+            raise ValueError(f"grasps 1 and 2 coincide at {list(r)} m")
+        n_win = int(min(K, self._window))
+        duration = K * info.dt_s
+        tail, ext, count = self._tail, self._ext, self._count
+
+        pos_err, ori_err = tail["pos_err"], tail["ori_err"]
+        f_int, m_int = tail["f_int"], tail["m_int"]
+        internal: dict[str, Any] = {
+            "force_max_last5s_N": float(f_int.max()),
+            "moment_max_last5s_Nm": float(m_int.max()),
+            "force_final_N": float(f_int[-1].max()),
+            "moment_final_Nm": float(m_int[-1].max()),
+            "error_force_max_last5s_N": float(tail["err_f"].max()),
+            "error_moment_max_last5s_Nm": float(tail["err_m"].max()),
+        }
+        if N >= 2:
+            sq, sh = tail["phys_squeeze"], tail["phys_shear"]
+            to, be = tail["phys_torsion"], tail["phys_bending"]
+            internal.update(
+                {
+                    "squeeze_final_N": float(sq[-1]),
+                    "squeeze_mean_last5s_N": float(sq.mean()),
+                    "squeeze_max_abs_last5s_N": float(np.abs(sq).max()),
+                    "shear_final_N": float(sh[-1]),
+                    "shear_max_last5s_N": float(sh.max()),
+                    "torsion_final_Nm": float(to[-1]),
+                    "torsion_max_abs_last5s_Nm": float(np.abs(to).max()),
+                    "bending_final_Nm": float(be[-1]),
+                    "bending_max_last5s_Nm": float(be.max()),
+                }
+            )
+
+        theta_true = theta_true_series(info, K)[-1]
+        theta_final = self._theta_final
+        assert theta_final is not None
+        I_true = _inertia_matrix(theta_true)
+        I_final = _inertia_matrix(theta_final)
+        I_norm = float(np.linalg.norm(I_true))
+        estimate = {
+            "theta_final": theta_final.tolist(),
+            "theta_true": theta_true.tolist(),
+            "theta_err_final": (theta_final - theta_true).tolist(),
+            "mass_err_final_rel": abs(float(theta_final[0] - theta_true[0])) / abs(theta_true[0])
+            if theta_true[0] != 0.0
+            else None,
+            "inertia_err_final_rel": float(np.linalg.norm(I_final - I_true)) / I_norm
+            if I_norm > 0.0
+            else None,
+        }
+
+        legs = {
+            "force_min_N": float(ext["force_min"]),
+            "force_max_N": float(ext["force_max"]),
+            "force_abs_max_N": float(ext["force_abs_max"]),
+            "force_over_continuous_steps": int(count["over_continuous"]),
+            "length_min_m": float(ext["length_min"]),
+            "length_max_m": float(ext["length_max"]),
+            "stroke_margin_min_m": float(ext["margin_min"]),
+            "saturated_steps": int(count["saturated"]),
+            "per_platform": {
+                name: {
+                    "stroke_margin_min_m": float(ext["margin_min_i"][i]),
+                    "force_abs_max_N": float(ext["force_abs_max_i"][i]),
+                    "cond_H_max": float(ext["cond_max_i"][i]),
+                }
+                for i, name in enumerate(info.platforms)
+            },
+        }
+
+        return {
+            "scenario": info.scenario,
+            "law": info.law,
+            "mode": info.mode,
+            "platforms": list(info.platforms),
+            "dt_s": float(info.dt_s),
+            "duration_s": float(duration),
+            "steps": int(K),
+            "steps_requested": int(info.steps),
+            "complete": bool(K >= info.steps),
+            "window_last_s": float(n_win * info.dt_s),
+            "wall_s": None if wall_s is None else float(wall_s),
+            "real_time_factor": duration / wall_s if wall_s else None,
+            "tracking": {
+                "pos_err_final_m": float(pos_err[-1]),
+                "pos_err_rms_last5s_m": _rms(pos_err),
+                "pos_err_max_last5s_m": float(pos_err.max()),
+                "ori_err_final_rad": float(ori_err[-1]),
+                "ori_err_rms_last5s_rad": _rms(ori_err),
+                "ori_err_max_last5s_rad": float(ori_err.max()),
+            },
+            "internal_wrench": internal,
+            "estimate": estimate,
+            "legs": legs,
+            "cond_H_max": float(ext["cond_max"]),
+        }
 
 
 def _inertia_matrix(theta: F64) -> F64:

@@ -4,7 +4,8 @@
 :func:`estimate` gives the bag size and the memory a run will need, from figures measured on
 this project's bags (:data:`BAG_BYTES_PER_STEP_BASE` + :data:`BAG_BYTES_PER_STEP_PLATFORM` per
 platform, mcap with chunk compression; sqlite3 stores uncompressed rows) and from the in-memory
-series the run keeps for its metrics (:func:`series_bytes_per_step`).
+series (:func:`series_bytes_per_step`): the whole run read back for the metrics of a
+multi-process run, a block and the figures' decimated rows for the streamed embedded run.
 :func:`check_resources` compares them with the free space of the output folder's file system
 and with ``MemAvailable``: more than is free is refused (:class:`ResourceError`, exit 2) unless
 the caller passes ``ignore_limits``; more than :data:`WARN_FRACTION` of it is a warning.
@@ -38,6 +39,8 @@ BAG_BYTES_PER_STEP_PLATFORM = 700.0
 SQLITE_FACTOR = 3.0
 #: Process memory that does not grow with the run (interpreter, numpy, scipy, rclpy; bytes).
 BASE_MEMORY_BYTES = 300e6
+#: Steps per block of a streamed embedded run (``simulate(on_block=...)``, ``scripts/coop sim``).
+STREAM_BLOCK_STEPS = 10000
 #: Above this fraction of what is free, a warning is printed (the run still starts).
 WARN_FRACTION = 0.5
 _FLOATS_PER_STEP_BASE = 64  # t, pose, twist, acc, desired pose, wrench command, theta, v, R, R_d
@@ -81,15 +84,28 @@ def series_bytes_per_step(platforms: int) -> float:
     return 8.0 * (_FLOATS_PER_STEP_BASE + _FLOATS_PER_STEP_PLATFORM * platforms)
 
 
-def estimate(scn: Scenario, *, storage: str, record: bool = True) -> Estimate:
-    """Bag size and peak memory of a run of ``scn`` (bytes)."""
+def estimate(
+    scn: Scenario, *, storage: str, record: bool = True, streamed: bool = False
+) -> Estimate:
+    """Bag size and peak memory of a run of ``scn`` (bytes).
+
+    ``streamed``: the embedded run streams to its bag (``scripts/coop sim``): it holds a block
+    of :data:`STREAM_BLOCK_STEPS` steps (and its copy) and the figures' decimated series
+    (:data:`~coop_tools.series.PLOT_ROWS_MAX` rows at most), whatever the duration. Otherwise
+    (the multi-process run) the series is read back from the bag for the metrics.
+    """
+    from coop_tools.series import PLOT_ROWS_MAX
+
     n = len(scn.platforms)
     per_step = BAG_BYTES_PER_STEP_BASE + BAG_BYTES_PER_STEP_PLATFORM * n
     if storage == "sqlite3":
         per_step *= SQLITE_FACTOR
     bag_bytes = per_step * scn.steps if record else 0.0
-    # The series is kept for the metrics and read back from the bag once: twice the series.
-    memory = BASE_MEMORY_BYTES + 2.0 * series_bytes_per_step(n) * scn.steps
+    if streamed:
+        rows = 2 * min(STREAM_BLOCK_STEPS, scn.steps) + min(PLOT_ROWS_MAX, scn.steps)
+    else:  # the series is kept for the metrics and read back from the bag once: twice
+        rows = 2 * scn.steps
+    memory = BASE_MEMORY_BYTES + series_bytes_per_step(n) * rows
     return Estimate(steps=scn.steps, bag_bytes=bag_bytes, memory_bytes=memory)
 
 

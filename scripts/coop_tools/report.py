@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from coop_tools.figures import caption, run_label
-from coop_tools.series import RunSeries
+from coop_tools.series import DECIMATED, RunSeries, run_steps
 from coop_tools.verdict import MARK_TEXT, verdict_rows
 
 __all__ = ["KEY_FIGURES", "flatten_metrics", "run_line", "write_report"]
@@ -103,8 +103,8 @@ def _tables(
         ("mode", lambda s: s.info.mode),
         ("platforms", lambda s: ", ".join(s.info.platforms)),
         ("dt [s]", lambda s: _fmt(s.info.dt_s)),
-        ("steps (present / requested)", lambda s: f"{s.n_steps} / {s.info.steps}"),
-        ("simulated duration [s]", lambda s: _fmt(s.n_steps * s.info.dt_s)),
+        ("steps (present / requested)", lambda s: f"{run_steps(s)} / {s.info.steps}"),
+        ("simulated duration [s]", lambda s: _fmt(run_steps(s) * s.info.dt_s)),
     ):
         run_rows.append([key, *(str(getter(s)) for s in series_list)])
     flat = [flatten_metrics(m) for m in metrics_list]
@@ -147,11 +147,12 @@ def _looks_numeric(text: str) -> bool:
 def run_line(series: RunSeries) -> str:
     """The run in one line: scenario, law, mode, platforms, steps, duration, rate."""
     info = series.info
+    steps = run_steps(series)
     rate = 1.0 / info.dt_s if info.dt_s > 0 else math.nan
     return (
         f"{info.scenario}: law {info.law}, {info.mode} run, {len(info.platforms)} platforms "
-        f"({', '.join(info.platforms)}), {series.n_steps} of {info.steps} steps at "
-        f"{rate:g} Hz ({series.n_steps * info.dt_s:.3g} s simulated)"
+        f"({', '.join(info.platforms)}), {steps} of {info.steps} steps at "
+        f"{rate:g} Hz ({steps * info.dt_s:.3g} s simulated)"
     )
 
 
@@ -254,6 +255,13 @@ def write_report(
     )
     if len(series_list) == 2:
         intro += " Column A is the first run, B the comparison (dashed in the figures)."
+    for s in series_list:
+        dec = s.info.extra.get(DECIMATED)
+        if isinstance(dec, dict):
+            intro += (
+                f" The figures of this {dec['steps']}-step run are plotted decimated (every "
+                f"{dec['every']}th step and the last); the metrics cover every step."
+            )
 
     md = [f"# {title}", "", *[f"**{text}**  " for text in lines], "", "## Verdict", ""]
     md.append(_md_table(v_header, [[c[0] for c in row] for row in v_rows]))

@@ -4,8 +4,9 @@
   plant's platform models, grasps, the object box of its true inertia, the desired path);
   :func:`coop_tools.sim.run_info` stores it in ``RunInfo.extra["scene"]`` and
   :func:`geometry_of` reads it back from any run's ``RunInfo``.
-* :func:`bag_scene_plan` gives the embedded bag writer its ``/scene``, ``/tf`` and ``/tf_static``
-  messages (every :func:`~coop_tools.scene.scene_every` steps, ``/tf_static`` once at step 0).
+* :class:`BagScene` gives the embedded bag writer its ``/scene``, ``/tf`` and ``/tf_static``
+  messages piece by piece as the run streams (every :func:`~coop_tools.scene.scene_every` steps
+  and at the last one, ``/tf_static`` once at step 0); :func:`bag_scene_plan` over a whole run.
 * :class:`SceneStream` does the same in the multi-process recorder from the serialized messages it
   records: it reads the step from the header stamp in the CDR bytes of ``/object/state``,
   ``/object/contact_wrenches`` and ``/<p>/contribution`` and deserializes only the messages of
@@ -45,6 +46,7 @@ from coop_tools.series import RunInfo, RunSeries
 
 __all__ = [
     "SCENE_TOPICS",
+    "BagScene",
     "SceneStream",
     "bag_scene_plan",
     "geometry_of",
@@ -106,8 +108,78 @@ def geometry_of(info: RunInfo) -> SceneGeometry | None:
     return None if raw is None else SceneGeometry.from_dict(raw)
 
 
+class BagScene:
+    """Scene messages of a run handed over in pieces (the embedded bag writer's stream).
+
+    :meth:`plan` takes rows ``j0..j1-1`` of a window of the run whose row 0 is step ``step0``
+    and returns their messages by the run's step: every :func:`~coop_tools.scene.scene_every`
+    steps and at the run's last step (``last``), ``/tf_static`` once at step 0. The object
+    path of the ``object_path`` line carries over from piece to piece, so the messages do not
+    depend on how the run was cut. Steps with a non-finite value (the last steps of a run that
+    ended in FAULT) have no scene.
+    """
+
+    def __init__(self, geom: SceneGeometry, dt_s: float, store: Typestore) -> None:
+        self.geom = geom
+        self.store = store
+        self.every = scene_every(geom.rate_hz, dt_s)
+        self._trail: list[Any] = []  # p_W of the scene steps so far, the last TRAIL_MAX
+
+    @classmethod
+    def of(cls, info: RunInfo, store: Typestore) -> BagScene | None:
+        """The scene of ``info``'s run, or None for a run without scene geometry.
+
+        Raises:
+            SceneError: the geometry is malformed.
+        """
+        geom = geometry_of(info)
+        return None if geom is None else cls(geom, info.dt_s, store)
+
+    def plan(
+        self, window: RunSeries, j0: int, j1: int, step0: int, *, last: bool
+    ) -> dict[int, list[Entry]]:
+        """``{step: [(topic, type, build(step)), ...]}`` of rows ``j0..j1-1`` of ``window``
+        (row j is step ``step0 + j``); ``last``: row ``j1 - 1`` is the run's last step."""
+        plan: dict[int, list[Entry]] = {}
+        if j1 <= j0:
+            return plan
+        rows = np.arange(j0, j1)
+        pick = ((step0 + rows) % self.every == 0) | (last & (rows == j1 - 1))
+        rows = rows[pick]
+        p_W = np.asarray(window.p_W[rows], dtype=np.float64)
+        finite = (
+            np.isfinite(p_W).all(axis=1)
+            & np.isfinite(window.q_WO[rows]).all(axis=1)
+            & np.isfinite(window.leg_force[rows]).all(axis=(1, 2))
+            & np.isfinite(window.F_e[rows]).all(axis=(1, 2))
+        )
+        for j, p, ok in zip(rows.tolist(), p_W, finite.tolist(), strict=True):
+            if not ok:
+                continue  # a step with a non-finite value (a run that ended in FAULT)
+            self._trail.append(p)
+            del self._trail[:-TRAIL_MAX]
+            step = StepData(
+                t_s=float(window.t[j]),
+                p_W=p,
+                q_WO=np.asarray(window.q_WO[j], dtype=np.float64),
+                leg_force_N=np.asarray(window.leg_force[j], dtype=np.float64),
+                F_e_W=np.asarray(window.F_e[j], dtype=np.float64),
+                path_W=np.array(self._trail),
+            )
+            markers, tf = scene_messages(self.geom, step, self.store)
+            plan[step0 + j] = [
+                (SCENE, SCENE_TYPE, lambda k, m=markers: m),
+                (TF, TF_TYPE, lambda k, m=tf: m),
+            ]
+        if step0 + j0 == 0:
+            static = static_transforms(self.geom, self.store)
+            plan.setdefault(0, []).insert(0, (TF_STATIC, TF_TYPE, lambda k: static))
+        return plan
+
+
 def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]]:
-    """Scene messages of a recorded run, by step: ``{k: [(topic, type, build(k)), ...]}``.
+    """Scene messages of a whole recorded run, by step: ``{k: [(topic, type, build(k)), ...]}``
+    (:class:`BagScene` over all of it).
 
     Empty for a run without scene geometry (an old bag's RunInfo) or without steps; steps with
     a non-finite value (the last steps of a run that ended in FAULT) are left out.
@@ -115,50 +187,10 @@ def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]
     Raises:
         SceneError: the geometry is malformed.
     """
-    geom = geometry_of(series.info)
-    K = series.n_steps
-    if geom is None or K == 0:
+    scene = BagScene.of(series.info, store)
+    if scene is None or series.n_steps == 0:
         return {}
-    every = scene_every(geom.rate_hz, series.info.dt_s)
-    steps = sorted({*range(0, K, every), K - 1})
-    p_W = np.asarray(series.p_W, dtype=np.float64)
-    finite = np.asarray(
-        np.isfinite(p_W).all(axis=1)
-        & np.isfinite(series.q_WO).all(axis=1)
-        & np.isfinite(series.leg_force).all(axis=(1, 2))
-        & np.isfinite(series.F_e).all(axis=(1, 2)),
-        dtype=np.bool_,
-    )
-    # a step with a non-finite value (a run that ended in FAULT) has no scene
-    steps = [k for k in steps if finite[k]]
-    ks = np.asarray(steps)
-    cache: dict[int, tuple[Any, Any]] = {}
-
-    def messages(k: int) -> tuple[Any, Any]:
-        if k not in cache:
-            cache.clear()
-            j = int(np.searchsorted(ks, k))
-            trail = p_W[ks[max(0, j + 1 - TRAIL_MAX) : j + 1]]
-            step = StepData(
-                t_s=float(series.t[k]),
-                p_W=p_W[k],
-                q_WO=np.asarray(series.q_WO[k], dtype=np.float64),
-                leg_force_N=np.asarray(series.leg_force[k], dtype=np.float64),
-                F_e_W=np.asarray(series.F_e[k], dtype=np.float64),
-                path_W=trail,
-            )
-            cache[k] = scene_messages(geom, step, store)
-        return cache[k]
-
-    plan: dict[int, list[Entry]] = {}
-    for k in steps:
-        plan[k] = [
-            (SCENE, SCENE_TYPE, lambda k: messages(k)[0]),
-            (TF, TF_TYPE, lambda k: messages(k)[1]),
-        ]
-    static = static_transforms(geom, store)
-    plan.setdefault(0, []).insert(0, (TF_STATIC, TF_TYPE, lambda k: static))
-    return plan
+    return scene.plan(series, 0, series.n_steps, 0, last=True)
 
 
 def _stamp_ns(data: bytes) -> int:

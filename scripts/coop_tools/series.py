@@ -8,13 +8,20 @@ analysis reads any bag (embedded or multi-process, mcap or sqlite3) back into a
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RunInfo", "RunSeries"]
+__all__ = ["DECIMATED", "PLOT_ROWS_MAX", "Decimator", "RunInfo", "RunSeries", "run_steps"]
+
+#: ``RunInfo.extra`` key of a decimated series: ``{"every": d, "steps": K}`` (rows are the
+#: steps 0, d, 2d, ... and the run's last step K - 1).
+DECIMATED = "decimated"
+#: A decimated series keeps about this many rows at most (figures of a long run).
+PLOT_ROWS_MAX = 20000
 
 F64 = NDArray[np.float64]
 
@@ -122,3 +129,69 @@ class RunSeries:
         for name, value in vars(self).items():
             out[name] = value if name == "info" else value[:n_steps]
         return RunSeries(**out)
+
+
+def run_steps(series: RunSeries) -> int:
+    """Steps of the run ``series`` shows: ``n_steps``, or the run's own for a decimated one."""
+    dec = series.info.extra.get(DECIMATED)
+    return int(dec["steps"]) if isinstance(dec, dict) else series.n_steps
+
+
+class Decimator:
+    """Every ``every``-th step of a streamed run and its last step, for figures.
+
+    ``every = ceil(info.steps / max_rows)``, so a run of up to ``max_rows`` steps is kept whole
+    and a longer one in about ``max_rows`` rows. :meth:`update` takes the blocks in order,
+    :meth:`series` gives the kept rows (``info.extra[DECIMATED]`` says how they were taken).
+    """
+
+    def __init__(self, info: RunInfo, *, max_rows: int = PLOT_ROWS_MAX) -> None:
+        self.info = info
+        self.every = max(1, math.ceil(info.steps / max(1, max_rows)))
+        self.steps = 0
+        self._kept: list[RunSeries] = []
+        self._last: RunSeries | None = None  # the last step so far, when it is not kept
+
+    def update(self, block: RunSeries, k0: int) -> None:
+        """Take steps ``k0 .. k0 + block.n_steps - 1``.
+
+        Raises:
+            ValueError: ``k0`` is not the next step.
+        """
+        if k0 != self.steps:
+            raise ValueError(f"block starts at step {k0}, expected step {self.steps}")
+        m = block.n_steps
+        if m == 0:
+            return
+        self.steps += m
+        rows = np.arange((-k0) % self.every, m, self.every)
+        self._kept.append(_rows(block, rows))
+        last_kept = rows.size and rows[-1] == m - 1
+        self._last = None if last_kept else _rows(block, np.array([m - 1]))
+
+    def series(self, info: RunInfo | None = None) -> RunSeries:
+        """The kept rows, with ``info`` (default: the constructor's); a ``theta_true_series``
+        in it is decimated alike. The run itself when ``every`` is 1."""
+        info = self.info if info is None else info
+        parts = [*self._kept, *([self._last] if self._last is not None else [])]
+        if not parts:
+            return RunSeries.allocate(info, 0)
+        fields = {
+            n: np.concatenate([getattr(p, n) for p in parts]) for n in vars(parts[0]) if n != "info"
+        }
+        if self.every == 1:
+            return RunSeries(info=info, **fields)
+        K = self.steps
+        steps = np.unique(np.append(np.arange(0, K, self.every), K - 1))
+        extra = {**info.extra, DECIMATED: {"every": self.every, "steps": K}}
+        raw = extra.get("theta_true_series")
+        if raw is not None and len(raw) >= K:
+            extra["theta_true_series"] = [raw[k] for k in steps.tolist()]
+        return RunSeries(info=replace(info, extra=extra), **fields)
+
+
+def _rows(series: RunSeries, rows: NDArray[np.int64]) -> RunSeries:
+    """Copies of the rows ``rows`` of ``series``."""
+    return RunSeries(
+        **{n: v if n == "info" else v[rows].copy() for n, v in vars(series).items()}
+    )

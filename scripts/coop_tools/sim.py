@@ -68,7 +68,7 @@ from scipy.spatial.transform import Rotation
 from coop_stewart_control import build
 from coop_tools.series import RunInfo, RunSeries
 
-__all__ = ["AppliedFault", "SimOutcome", "main", "run_info", "simulate"]
+__all__ = ["AppliedFault", "SimOutcome", "main", "run_info", "simulate", "true_theta_steps"]
 
 #: Outcome states (the bag's RunStatus states without RUNNING).
 OUTCOME_STATES = ("FINISHED", "STOPPED", "FAULT")
@@ -649,7 +649,7 @@ def main(argv: list[str] | None = None) -> int:
         run_id = outdir.new_run_id()
         out = args.out or outdir.default_out("sim", scn.name, law, run_id)
         outdir.check_target(out)
-        est = preflight.estimate(scn, storage=args.storage)
+        est = preflight.estimate(scn, storage=args.storage, streamed=True)
         preflight.check_resources(
             est, out, ignore_limits=args.ignore_limits, prog="coop sim", echo=_warn
         )
@@ -681,48 +681,106 @@ def _warn(text: str) -> None:
     print(text, file=sys.stderr)
 
 
+def true_theta_steps(scn: Scenario) -> Callable[[int, int], np.ndarray]:
+    """``theta_true(a, b)``: the true object parameters of steps ``a..b-1`` ((b - a, 7)) as
+    :func:`simulate` sees them (the payload changes among ``scn``'s faults take effect at their
+    first step), for a bag written while the run streams."""
+    schedule = fl.FaultSchedule(build.faults(scn), scn.dt_s)
+    obj = build.object_world(scn).obj
+    starts, thetas = [0], [theta_from_object(obj)]
+    for step in sorted({fl.first_step(f.at_s, scn.dt_s) for f in schedule.faults}):
+        payload = [f for f in schedule.starting(step) if isinstance(f, fl.PayloadChange)]
+        for f in payload:
+            obj = f.new_object(obj)
+        if payload:
+            starts.append(step)
+            thetas.append(theta_from_object(obj))
+    start_steps = np.asarray(starts, dtype=np.int64)
+    table = np.asarray(thetas, dtype=np.float64)
+
+    def rows(a: int, b: int) -> np.ndarray:
+        idx = np.searchsorted(start_steps, np.arange(a, b), side="right") - 1
+        return np.asarray(table[idx], dtype=np.float64)
+
+    return rows
+
+
 def _run_and_write(
     scn: Scenario, law: str, out: Path, storage: str, yaml_text: str, report: bool
 ) -> int:
-    from coop_tools import bag, metrics
+    """Simulate ``scn`` streaming: every block of steps goes to the bag, the metrics and (for
+    the figures, decimated when the run is long) a :class:`~coop_tools.series.Decimator` as it
+    is done, so memory stays flat in the duration."""
+    from coop_tools import bag, metrics, preflight
     from coop_tools.progress import progress_bar
+    from coop_tools.series import Decimator
 
     bag_path = out / "bag"
-    with progress_bar(scn.steps, "simulating") as tick:
-        series, outcome = simulate(scn, law=law, progress=tick, scenario_yaml=yaml_text)
-    series.info.extra["wall_s"] = outcome.wall_s  # so that analyze can report the speed
+    info = run_info(scn, law, "embedded", scn.steps, yaml_text)
     try:
-        bag.write_bag(
-            series,
-            bag_path,
-            storage=storage,
-            final_state=outcome.state,
-            final_message=outcome.message,
-        )
+        stream = bag.BagStream(bag_path, info, storage=storage, theta_true=true_theta_steps(scn))
     except bag.BagWriteError as exc:
         print(f"coop sim: error: {exc}", file=sys.stderr)
         return 1
-    if series.n_steps == 0:  # stopped before the first step completed: nothing to measure
+    acc = metrics.MetricsAccumulator(info)
+    plot = Decimator(info) if report else None
+
+    def on_block(block: RunSeries, k0: int) -> None:
+        stream.write(block, k0)
+        acc.update(block, k0)
+        if plot is not None:
+            plot.update(block, k0)
+
+    try:
+        with progress_bar(scn.steps, "simulating") as tick:
+            series, outcome = simulate(
+                scn, law=law, progress=tick, scenario_yaml=yaml_text, on_block=on_block,
+                block_steps=preflight.STREAM_BLOCK_STEPS,
+            )  # fmt: skip
+        # what the run knows only at its end goes into the bag's metadata; the true
+        # parameters are in /object/inertia_true already
+        extra = {**series.info.extra, "wall_s": outcome.wall_s}  # analyze reports the speed
+        final_info = dataclasses.replace(series.info, extra=extra)
+        outcome_extra = {
+            k: v for k, v in extra.items() if k not in info.extra and k != "theta_true_series"
+        }
+        stream.close(outcome.state, outcome.message, extra=outcome_extra)
+    except bag.BagWriteError as exc:
+        print(f"coop sim: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        if not stream.is_open:
+            print(f"coop sim: interrupted; no bag was kept at {bag_path}", file=sys.stderr)
+            return 1
+        stream.close("STOPPED", f"interrupted (Ctrl-C) after {stream.steps_handed} steps")
+        print(
+            f"coop sim: interrupted after {stream.steps_handed} steps; the bag {bag_path} holds "
+            "them (STOPPED)",
+            file=sys.stderr,
+        )
+        return 1
+    if acc.steps == 0:  # stopped before the first step completed: nothing to measure
         print(
             f"coop sim: {scn.name} / {law}: {outcome.state} after 0 steps\n"
             f"  {outcome.state.lower()}: {outcome.message}\n  files: {bag_path}"
         )
         return 1
-    m = metrics.compute_metrics(series, wall_s=outcome.wall_s)
+    m = acc.result(wall_s=outcome.wall_s, info=final_info)
     try:
         metrics.write_metrics(m, out / "metrics.json")
-        if report and series.n_steps > 1:
+        if plot is not None and acc.steps > 1:
             from coop_tools import figures
             from coop_tools import report as report_mod
 
-            figs = figures.make_figures(series, out / "figures")
-            report_mod.write_report([series], [m], figs, out)
+            plotted = plot.series(final_info)
+            figs = figures.make_figures(plotted, out / "figures")
+            report_mod.write_report([plotted], [m], figs, out)
     except OSError as exc:
         from coop_tools.outdir import describe_os_error
 
         print(
             f"coop sim: error: cannot write into {out}: {describe_os_error(exc)}; the bag "
-            f"{bag_path} is complete ({series.n_steps} steps)",
+            f"{bag_path} is complete ({acc.steps} steps)",
             file=sys.stderr,
         )
         return 1

@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 from coop_stewart_sim.scenario import Scenario
 
-from coop_tools.series import RunSeries
+from coop_tools.series import RunSeries, run_steps
 
 __all__ = ["MARK_TEXT", "Mark", "VerdictRow", "scenario_limits", "verdict_rows"]
 
@@ -96,7 +96,7 @@ def verdict_rows(series: RunSeries, metrics: dict[str, Any]) -> list[VerdictRow]
         return None if a is None or f is None else a * f
 
     rows: list[VerdictRow] = []
-    done, asked = series.n_steps, series.info.steps
+    done, asked = run_steps(series), series.info.steps
     rows.append(
         VerdictRow(
             "steps completed",
