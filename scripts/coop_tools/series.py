@@ -140,14 +140,15 @@ def run_steps(series: RunSeries) -> int:
 class Decimator:
     """Every ``every``-th step of a streamed run and its last step, for figures.
 
-    ``every = ceil(info.steps / max_rows)``, so a run of up to ``max_rows`` steps is kept whole
+    ``every = ceil(info.steps / max_rows)`` (default :data:`PLOT_ROWS_MAX`), so a run of up to ``max_rows`` steps is kept whole
     and a longer one in about ``max_rows`` rows. :meth:`update` takes the blocks in order,
     :meth:`series` gives the kept rows (``info.extra[DECIMATED]`` says how they were taken).
     """
 
-    def __init__(self, info: RunInfo, *, max_rows: int = PLOT_ROWS_MAX) -> None:
+    def __init__(self, info: RunInfo, *, max_rows: int | None = None) -> None:
         self.info = info
-        self.every = max(1, math.ceil(info.steps / max(1, max_rows)))
+        rows = PLOT_ROWS_MAX if max_rows is None else max_rows  # read here: tests lower it
+        self.every = max(1, math.ceil(info.steps / max(1, rows)))
         self.steps = 0
         self._kept: list[RunSeries] = []
         self._last: RunSeries | None = None  # the last step so far, when it is not kept
