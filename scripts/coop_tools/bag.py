@@ -1299,7 +1299,8 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
 
 def _with_outcome(info: RunInfo, reader: Reader, path: Path) -> RunInfo:
     """``info`` with the run's outcome (metadata ``custom_data`` :data:`OUTCOME_KEY`) added."""
-    metadata = getattr(reader, "metadata", None)
+    # rosbags' Reader has no accessor of its own for custom_data: its storage's metadata has
+    metadata = getattr(getattr(reader, "storage", None), "metadata", None)
     custom = getattr(metadata, "custom", None) or {}
     text = custom.get(OUTCOME_KEY)
     if not text:
