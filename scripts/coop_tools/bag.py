@@ -80,6 +80,7 @@ __all__ = [
     "DIAGNOSTICS_PERIOD_STEPS",
     "FINAL_STATES",
     "MSG_DIR",
+    "OUTCOME_KEY",
     "QOS_LATCHED",
     "QOS_STREAM",
     "ROSBAG2_VERSION",
@@ -87,7 +88,6 @@ __all__ = [
     "RUN_INFO_TYPE",
     "STORAGE_PLUGINS",
     "STROKE_MARGIN_WARN_M",
-    "OUTCOME_KEY",
     "BagError",
     "BagStream",
     "BagWriteError",
@@ -561,9 +561,7 @@ class BagStream:
         self._ctx = _copy(_steps(window, window.n_steps - keep, window.n_steps))
         self._ctx_k0 = w0 + window.n_steps - keep
 
-    def _emit(
-        self, window: RunSeries, w0: int, upto: int, final: tuple[str, str] | None
-    ) -> None:
+    def _emit(self, window: RunSeries, w0: int, upto: int, final: tuple[str, str] | None) -> None:
         """Write steps ``steps_written .. upto-1`` from ``window`` (row 0 = step ``w0``)."""
         a = self.steps_written
         if upto <= a:
@@ -574,7 +572,9 @@ class BagStream:
             final=final,
         )  # fmt: skip
         scene_plan = (
-            {} if self._scene is None else self._scene.plan(window, j0, j1, w0, last=final is not None)
+            {}
+            if self._scene is None
+            else self._scene.plan(window, j0, j1, w0, last=final is not None)
         )
         conns, write, serialize = self._conns, self._writer.write, self._store.serialize_cdr
         every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
@@ -660,10 +660,8 @@ def _theta_from_info(info: RunInfo) -> Callable[[int, int], F64]:
 
 def _concat(a: RunSeries, b: RunSeries) -> RunSeries:
     """The steps of ``a`` followed by those of ``b`` (new arrays; ``a``'s info)."""
-    parts = {
-        n: v if n == "info" else np.concatenate([v, getattr(b, n)]) for n, v in vars(a).items()
-    }
-    return RunSeries(**parts)
+    parts = {n: np.concatenate([v, getattr(b, n)]) for n, v in vars(a).items() if n != "info"}
+    return RunSeries(info=a.info, **parts)
 
 
 def _copy(series: RunSeries) -> RunSeries:

@@ -167,14 +167,15 @@ class BagScene:
                 path_W=np.array(self._trail),
             )
             markers, tf = scene_messages(self.geom, step, self.store)
-            plan[step0 + j] = [
-                (SCENE, SCENE_TYPE, lambda k, m=markers: m),
-                (TF, TF_TYPE, lambda k, m=tf: m),
-            ]
+            plan[step0 + j] = [(SCENE, SCENE_TYPE, _const(markers)), (TF, TF_TYPE, _const(tf))]
         if step0 + j0 == 0:
             static = static_transforms(self.geom, self.store)
             plan.setdefault(0, []).insert(0, (TF_STATIC, TF_TYPE, lambda k: static))
         return plan
+
+
+def _const(message: object) -> Callable[[int], object]:
+    return lambda k: message
 
 
 def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]]:

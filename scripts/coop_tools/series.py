@@ -140,9 +140,9 @@ def run_steps(series: RunSeries) -> int:
 class Decimator:
     """Every ``every``-th step of a streamed run and its last step, for figures.
 
-    ``every = ceil(info.steps / max_rows)`` (default :data:`PLOT_ROWS_MAX`), so a run of up to ``max_rows`` steps is kept whole
-    and a longer one in about ``max_rows`` rows. :meth:`update` takes the blocks in order,
-    :meth:`series` gives the kept rows (``info.extra[DECIMATED]`` says how they were taken).
+    ``every = ceil(info.steps / max_rows)`` (default :data:`PLOT_ROWS_MAX`), so a run of up to
+    ``max_rows`` steps is kept whole and a longer one in about ``max_rows`` rows.
+    :meth:`update` takes the blocks in order, :meth:`series` gives the kept rows (``info.extra[DECIMATED]`` says how they were taken).
     """
 
     def __init__(self, info: RunInfo, *, max_rows: int | None = None) -> None:
@@ -193,6 +193,4 @@ class Decimator:
 
 def _rows(series: RunSeries, rows: NDArray[np.int64]) -> RunSeries:
     """Copies of the rows ``rows`` of ``series``."""
-    return RunSeries(
-        **{n: v if n == "info" else v[rows].copy() for n, v in vars(series).items()}
-    )
+    return RunSeries(**{n: v if n == "info" else v[rows].copy() for n, v in vars(series).items()})
