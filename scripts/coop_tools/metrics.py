@@ -3,9 +3,10 @@
 :func:`compute_metrics` returns a nested dict (``metrics["tracking"]["pos_err_final_m"]``);
 :class:`MetricsAccumulator` gives the same of a run streamed block by block (memory flat in the
 duration); :func:`write_metrics` writes it as JSON. "last 5 s" means the last
-:func:`window_steps` steps: ``min(K, round(5 s / dt))``, i.e. the whole run when it is
-shorter than 5 s. Orientation errors are rotation-vector norms ``|log(R R_d^T)|`` (PHYSICS.md section 4); the internal wrench's physical
-components are those of PHYSICS.md section 2 for grasp 1 against grasp 2.
+:func:`window_steps` steps: ``min(K, round(5 s / dt))``, i.e. the whole run when it is shorter
+than 5 s. Orientation errors are rotation-vector norms ``|log(R R_d^T)|`` (PHYSICS.md section
+4); the internal wrench's physical components are those of PHYSICS.md section 2 for grasp 1
+against grasp 2.
 """
 
 from __future__ import annotations

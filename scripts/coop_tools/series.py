@@ -142,7 +142,8 @@ class Decimator:
 
     ``every = ceil(info.steps / max_rows)`` (default :data:`PLOT_ROWS_MAX`), so a run of up to
     ``max_rows`` steps is kept whole and a longer one in about ``max_rows`` rows.
-    :meth:`update` takes the blocks in order, :meth:`series` gives the kept rows (``info.extra[DECIMATED]`` says how they were taken).
+    :meth:`update` takes the blocks in order, :meth:`series` gives the kept rows
+    (``info.extra[DECIMATED]`` says how they were taken).
     """
 
     def __init__(self, info: RunInfo, *, max_rows: int | None = None) -> None:
