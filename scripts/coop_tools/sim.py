@@ -2,7 +2,10 @@
 
 ``simulate(scenario)`` calls the numeric core exactly as the ROS system does (DESIGN.md
 "Lockstep on sim time") and returns the run as a :class:`~coop_tools.series.RunSeries`;
-``main()`` (``scripts/coop sim``) adds the bag, ``metrics.json``, the report and a summary; it
+``main()`` (``scripts/coop sim``) adds the bag, ``metrics.json``, the report and a summary, all
+streamed (``simulate(on_block=...)``: each block of steps goes to a
+:class:`~coop_tools.bag.BagStream`, a :class:`~coop_tools.metrics.MetricsAccumulator` and, for
+the figures, a :class:`~coop_tools.series.Decimator`; memory stays flat in the duration); it
 refuses a duration below one step, a run beyond the free disk or memory and an output folder
 that is not ours before it simulates, and a full disk while writing is one line naming the bag
 and what reached the disk (recoverable with ``scripts/coop recover``).
