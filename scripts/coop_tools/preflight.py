@@ -40,7 +40,7 @@ SQLITE_FACTOR = 3.0
 #: Process memory that does not grow with the run (interpreter, numpy, scipy, rclpy; bytes).
 BASE_MEMORY_BYTES = 300e6
 #: Steps per block of a streamed embedded run (``simulate(on_block=...)``, ``scripts/coop sim``).
-STREAM_BLOCK_STEPS = 10000
+STREAM_BLOCK_STEPS = 2000
 #: Above this fraction of what is free, a warning is printed (the run still starts).
 WARN_FRACTION = 0.5
 _FLOATS_PER_STEP_BASE = 64  # t, pose, twist, acc, desired pose, wrench command, theta, v, R, R_d

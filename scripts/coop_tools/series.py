@@ -21,7 +21,7 @@ __all__ = ["DECIMATED", "PLOT_ROWS_MAX", "Decimator", "RunInfo", "RunSeries", "r
 #: steps 0, d, 2d, ... and the run's last step K - 1).
 DECIMATED = "decimated"
 #: A decimated series keeps about this many rows at most (figures of a long run).
-PLOT_ROWS_MAX = 20000
+PLOT_ROWS_MAX = 10000
 
 F64 = NDArray[np.float64]
 
@@ -141,8 +141,8 @@ class Decimator:
     """Every ``every``-th step of a streamed run and its last step, for figures.
 
     ``every = ceil(info.steps / max_rows)`` (default :data:`PLOT_ROWS_MAX`), so a run of up to
-    ``max_rows`` steps is kept whole and a longer one in about ``max_rows`` rows.
-    :meth:`update` takes the blocks in order, :meth:`series` gives the kept rows
+    ``max_rows`` steps is kept whole and a longer one in about ``max_rows`` rows (allocated
+    once). :meth:`update` takes the blocks in order, :meth:`series` gives the kept rows
     (``info.extra[DECIMATED]`` says how they were taken).
     """
 
@@ -151,23 +151,29 @@ class Decimator:
         rows = PLOT_ROWS_MAX if max_rows is None else max_rows  # read here: tests lower it
         self.every = max(1, math.ceil(info.steps / max(1, rows)))
         self.steps = 0
-        self._kept: list[RunSeries] = []
+        self._buf = RunSeries.allocate(info, -(-info.steps // self.every) + 1)
+        self._n = 0  # rows of _buf filled with kept steps
         self._last: RunSeries | None = None  # the last step so far, when it is not kept
 
     def update(self, block: RunSeries, k0: int) -> None:
         """Take steps ``k0 .. k0 + block.n_steps - 1``.
 
         Raises:
-            ValueError: ``k0`` is not the next step.
+            ValueError: ``k0`` is not the next step, or the run is longer than ``info.steps``.
         """
         if k0 != self.steps:
             raise ValueError(f"block starts at step {k0}, expected step {self.steps}")
         m = block.n_steps
         if m == 0:
             return
-        self.steps += m
         rows = np.arange((-k0) % self.every, m, self.every)
-        self._kept.append(_rows(block, rows))
+        if self._n + rows.size > self._buf.n_steps - 1:
+            raise ValueError(f"the run is longer than the {self.info.steps} steps it asked for")
+        self.steps += m
+        for name, value in vars(block).items():
+            if name != "info":
+                getattr(self._buf, name)[self._n : self._n + rows.size] = value[rows]
+        self._n += rows.size
         last_kept = rows.size and rows[-1] == m - 1
         self._last = None if last_kept else _rows(block, np.array([m - 1]))
 
@@ -175,12 +181,13 @@ class Decimator:
         """The kept rows, with ``info`` (default: the constructor's); a ``theta_true_series``
         in it is decimated alike. The run itself when ``every`` is 1."""
         info = self.info if info is None else info
-        parts = [*self._kept, *([self._last] if self._last is not None else [])]
-        if not parts:
-            return RunSeries.allocate(info, 0)
-        fields = {
-            n: np.concatenate([getattr(p, n) for p in parts]) for n in vars(parts[0]) if n != "info"
-        }
+        n = self._n
+        if self._last is not None:
+            for name, value in vars(self._last).items():
+                if name != "info":
+                    getattr(self._buf, name)[n : n + 1] = value
+            n += 1
+        fields = {name: v[:n] for name, v in vars(self._buf).items() if name != "info"}
         if self.every == 1:
             return RunSeries(info=info, **fields)
         K = self.steps
