@@ -259,8 +259,8 @@ def write_report(
         dec = s.info.extra.get(DECIMATED)
         if isinstance(dec, dict):
             intro += (
-                f" The figures of this {dec['steps']}-step run are plotted decimated (every "
-                f"{dec['every']}th step and the last); the metrics cover every step."
+                f" The figures of this {dec['steps']}-step run are plotted decimated (one step "
+                f"in {dec['every']} and the last); the metrics cover every step."
             )
 
     md = [f"# {title}", "", *[f"**{text}**  " for text in lines], "", "## Verdict", ""]
