@@ -17,6 +17,7 @@ import dataclasses
 
 import numpy as np
 from coop_stewart_sim.build import (
+    check_each,
     check_path_feasible,
     check_plant,
     faults,
@@ -31,7 +32,7 @@ from coop_stewart_sim.build import (
 )
 from coop_stewart_sim.model.plant import GraspedPlatform
 from coop_stewart_sim.runtime import faults as fl
-from coop_stewart_sim.scenario import Scenario, ScenarioError
+from coop_stewart_sim.scenario import Scenario
 
 from .core.adaptation import AdaptationConfig
 from .core.controllers import Coordinator, InternalForceController, PositionController
@@ -80,18 +81,11 @@ def check_scenario(scn: Scenario) -> None:
         ScenarioError: naming the key, the value and the limit.
     """
     check_plant(scn)
-    for what, fn in (
-        ("control.adaptation", adaptation_config),
-        ("control", position_controller),
-        ("control", internal_force_controller),
-        ("control", coordinator),
-    ):
-        try:
-            fn(scn)
-        except ScenarioError:
-            raise
-        except ValueError as exc:
-            raise ScenarioError(f"scenario {scn.name}: {what}: {exc}") from None
+    check_each(
+        scn,
+        (("control.adaptation", adaptation_config), ("control", position_controller),
+         ("control", internal_force_controller), ("control", coordinator)),
+    )  # fmt: skip
 
 
 def adaptation_config(scn: Scenario) -> AdaptationConfig:

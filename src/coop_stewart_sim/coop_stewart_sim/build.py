@@ -12,6 +12,7 @@ every platform's workspace (:func:`check_path_feasible`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -34,6 +35,7 @@ from coop_stewart_sim.runtime import monitors as mon
 from coop_stewart_sim.scenario import HexapodConfig, PlatformConfig, Scenario, ScenarioError
 
 __all__ = [
+    "check_each",
     "check_path_feasible",
     "check_plant",
     "faults",
@@ -296,16 +298,21 @@ def check_plant(scn: Scenario) -> None:
             platform_model(scn, i)
         except ValueError as exc:
             raise ScenarioError(f"scenario {scn.name}: {key}: {exc}") from None
-    for what, fn in (
-        ("object", object_model),
-        ("path", path),
-        ("monitors", monitor_config),
-        ("faults", faults),
-    ):
+    check_each(
+        scn,
+        (("object", object_model), ("path", path), ("monitors", monitor_config),
+         ("faults", faults)),
+    )  # fmt: skip
+    check_path_feasible(scn)
+
+
+def check_each(scn: Scenario, builders: Sequence[tuple[str, Callable[[Scenario], object]]]) -> None:
+    """Build each ``(key, builder)`` of ``scn``; a ValueError becomes a ScenarioError naming
+    the scenario and the key."""
+    for what, fn in builders:
         try:
             fn(scn)
         except ScenarioError:
             raise
         except ValueError as exc:
             raise ScenarioError(f"scenario {scn.name}: {what}: {exc}") from None
-    check_path_feasible(scn)
