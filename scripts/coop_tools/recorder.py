@@ -37,6 +37,7 @@ from types import FrameType
 from typing import Any
 
 import rclpy
+import ruamel.yaml  # noqa: F401  (rosbags writes the metadata with it: load it now, not at the stop)
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import (
     OBJECT_WORLD,
@@ -75,7 +76,7 @@ __all__ = ["Recorder", "end_recording", "main"]
 POLL_S = 0.05
 #: After a stop signal: drain until nothing came for this long (s), at most DRAIN_MAX_S.
 DRAIN_QUIET_S = 0.2
-DRAIN_MAX_S = 3.0
+DRAIN_MAX_S = 1.5
 _NS_PER_S = 1_000_000_000
 #: The recorder gives up after this many step deadlines without any message.
 IDLE_STEPS = 3
@@ -367,5 +368,14 @@ def main(args: list[str] | None = None) -> int:
         try_shutdown()
 
 
+def _exit_now(code: int) -> None:
+    """Exit without the interpreter's finalization once the bag is closed: tearing down the
+    loaded libraries took about 2 s here, and a recorder must be gone within a second or two
+    of its launcher's death (nothing is left to write: stdio is flushed first)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    _exit_now(main())

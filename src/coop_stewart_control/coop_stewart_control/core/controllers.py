@@ -158,6 +158,13 @@ class PositionController(_PlatformModels):
             m.pp, m.gr, x0, _packed(des), np.array(self.adapt.theta_hat), self.gravity_W,
             self.lam, self._law_code, self.length_scale_m, np.empty(n6), np.empty(6), np.empty(6),
         )  # fmt: skip
+        cfg = adaptation
+        ck.adapt_gradient(
+            m.gr, x0, np.zeros(6), np.zeros(n6), self.gravity_W, np.array(self.adapt.theta_hat),
+            pk.arg(cfg.gain_array), 1e-3, cfg.dead_zone, cfg.mass_min, cfg.mass_max, cfg.eps,
+            np.empty(7), np.empty(6),
+        )  # fmt: skip
+        ck.object_wrench_measured(m.gr, pk.arg(des.R), np.zeros(n6), np.empty(6))
 
     def adapt_from(
         self, prev: ObjectState, xdd_prev: ArrayLike, F_e_prev: ArrayLike, dt: float
@@ -360,6 +367,9 @@ class Coordinator:
             self.limits.flags.writeable = False  # replace it to change it (checked once each)
         self._checked_limits: FloatArray | None = None
         self._kernel_limits = _NO_LIMITS
+        # load the compiled kernel now (from the cache), not at the first step of a run
+        z = np.zeros(6 * self.n)
+        ck.coordinate(z, z, _NO_LIMITS, np.empty(6 * self.n), np.empty(6 * self.n, np.bool_))
 
     def _valid_limits(self, lim: FloatArray) -> bool:
         """True if ``lim`` (the current ``self.limits``) is a finite (6N,) > 0 (cached)."""

@@ -458,6 +458,10 @@ class MeasuredWrenches:
         self.sensors = schedule.sensors
         self.R_OG = list(R_OG)
         self.dt = dt
+        if self.sensors:  # load the compiled kernel now (from the cache), not at a step
+            n = len(self.R_OG)
+            kn.add_grasp_wrenches(np.zeros(6 * n), np.tile(np.eye(3), (n, 1, 1)),
+                                  np.zeros((n, 6)), np.empty(6 * n))  # fmt: skip
 
     def receive(self, k: int, F_true_prev: Any, state_prev: Any) -> Any:
         if k == 0:
