@@ -82,6 +82,9 @@ _NS_PER_S = 1_000_000_000
 IDLE_STEPS = 3
 #: How often the recorder looks for publishers of another run on its topics (s).
 FOREIGN_CHECK_S = 0.5
+#: After the graph shows another run: how long to wait for its status, which names its run
+#: id, before closing (s); nothing is written meanwhile.
+FOREIGN_GRACE_S = 1.0
 #: Topics that do not carry one message per step.
 NOT_PER_STEP = (tp.DIAGNOSTICS, tp.RUN_STATUS)
 
@@ -168,12 +171,15 @@ class Recorder(Node):
         self.ready = False
         self.write_error = ""
         self._foreign_checked = 0.0
+        #: (time, reason) when the graph first showed another run's publishers: the recorder
+        #: stops writing at once and waits FOREIGN_GRACE_S for that run's status (its run id)
+        self._foreign_seen: tuple[float, str] | None = None
         self.foreign = ""
         self.scene = scene_live.LiveScene(self, info, store, self.writer)
 
     # ---------------------------------------------------------------------- callbacks
     def _write(self, conn: Connection, data: bytes) -> None:
-        if self.write_error:
+        if self.write_error or self._foreign_seen is not None:  # nothing of another run
             return
         try:
             self.writer.write(conn, self.now_ns, data)
@@ -252,16 +258,23 @@ class Recorder(Node):
             return "stop signal"
         if self.foreign:
             return self.foreign
+        if self._foreign_seen is not None:
+            t_seen, why = self._foreign_seen
+            return why if now - t_seen > FOREIGN_GRACE_S else None
         if now - self._foreign_checked > FOREIGN_CHECK_S:
             self._foreign_checked = now
             for topic, (sub, need) in self._subs.items():
                 if topic != tp.RUN_STATUS and sub.get_publisher_count() > need:
                     domain = os.environ.get("ROS_DOMAIN_ID", "0")
-                    return (
-                        f"FAULT: another run is using ROS_DOMAIN_ID {domain}: {topic} has "
-                        f"{sub.get_publisher_count()} publishers, this run has {need}; the bag "
-                        "was closed before more of it came in"
+                    names = sorted({i.node_name for i in self.get_publishers_info_by_topic(topic)})
+                    self._foreign_seen = (
+                        now,
+                        f"FAULT: another run is using ROS_DOMAIN_ID {domain} (node "
+                        f"{', '.join(names)}): {topic} has {sub.get_publisher_count()} "
+                        f"publishers, this run has {need}; the bag was closed before more of it "
+                        "came in",
                     )
+                    return None
         if self.ended and (self.complete() or now - self._last_msg > self.p["quiet_s"]):
             return f"run ended ({self.outcome})"
         if not self._first_clock:
