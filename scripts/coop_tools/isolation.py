@@ -64,7 +64,7 @@ def die_with_parent(parent: int) -> Callable[[], None]:
 OBSERVER_PREFIXES = ("coop_live_", "coop_domain_look_")
 
 #: How long the launcher looks at the graph of its domain before the run starts (s).
-DOMAIN_LOOK_S = 1.5
+DOMAIN_LOOK_S = 3.0
 
 
 def domain_nodes(domain_id: int, *, look_s: float = DOMAIN_LOOK_S) -> list[str]:
