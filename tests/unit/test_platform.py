@@ -339,6 +339,66 @@ def test_workspace_report_matches_numpy_reference() -> None:
         assert rep.top_cone_max_rad == np.max(rep.top_cone_rad)
 
 
+def _symmetric_test_matrices(rng: np.random.Generator) -> list[np.ndarray]:
+    """Symmetric matrices with spread, clustered, repeated, zero and signed spectra."""
+    out = []
+    for spectrum in (
+        lambda: rng.uniform(0.1, 10.0, 6),
+        lambda: np.logspace(-10, 2, 6) * rng.uniform(0.5, 2.0, 6),
+        lambda: 1.0 + 1e-9 * rng.normal(size=6),
+        lambda: np.array([1e-3, 1e-3, 5.0, 5.0, 5.0, 7.0]),
+        lambda: np.array([2.0, 3.0, 3.0, 3.0, 3.0, 3.0]),
+        lambda: np.array([-4.0, -1.0, 0.0, 0.0, 2.0, 9.0]),
+    ):
+        for _ in range(50):
+            Q = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+            A = (Q * spectrum()) @ Q.T
+            out.append((A + A.T) / 2)
+    out += [np.diag(rng.normal(size=6)), np.zeros((6, 6)), np.eye(6)]
+    return out
+
+
+def test_tridiagonal_qr_eigenvalues_equal_lapack() -> None:
+    """The QL eigenvalues of cond(H) (Householder + implicit QL, compiled) equal LAPACK's
+    (``numpy.linalg.eigvalsh``) to its own accuracy, eps * |A|, on hard spectra."""
+    from coop_stewart_sim.model import _kernels as pk
+
+    rng = np.random.default_rng(SEED + 11)
+    for A in _symmetric_test_matrices(rng):
+        d, e = np.empty(6), np.empty(6)
+        A_in = A.copy()
+        pk.sym_tridiagonal(A, d, e)
+        np.testing.assert_array_equal(A, A_in)  # the input is not modified
+        assert pk.tridiagonal_eigenvalues(d, e)
+        ref = np.linalg.eigvalsh(A)
+        scale = max(np.abs(ref).max(), 1e-300)
+        np.testing.assert_allclose(np.sort(d), ref, rtol=0, atol=2e-14 * scale)
+
+
+def test_cond_h_of_ill_conditioned_and_singular_h_equals_the_svd() -> None:
+    """cond(H) from the Gram eigenvalues equals numpy's SVD condition number over a range of
+    conditioning, and a singular H gives a value far above any cond(H) limit."""
+    from coop_stewart_sim.model import _kernels as pk
+
+    model = _ref()
+    rng = np.random.default_rng(SEED + 12)
+    p, R = _pose_near_reference(rng)
+    kin = inverse_kinematics(model, p, R)
+    pp = np.array(model.params)
+    for target in (1e1, 1e3, 1e5):
+        U, _, Vt = np.linalg.svd(rng.normal(size=(6, 6)))
+        H = (U * np.geomspace(1.0, 1.0 / target, 6)) @ Vt
+        H_unscaled = H.copy()
+        H_unscaled[3:] *= model.radius_m  # workspace divides the moment rows by radius_m
+        out = np.empty(18)
+        got = pk.workspace(pp, np.array(kin.lengths), H_unscaled, np.array(R), out)
+        # the Gram matrix squares the conditioning: relative error about eps * cond^2
+        assert got == pytest.approx(np.linalg.cond(H), rel=1e-13 * target**2)
+    singular = np.array(kin.H)
+    singular[5] = singular[4]
+    assert pk.workspace(pp, np.array(kin.lengths), singular, np.array(R), np.empty(18)) > 1e7
+
+
 def test_dynamics_of_a_hand_built_kinematics_equal_the_inverse_kinematics_ones() -> None:
     """platform_dynamics and workspace_report read any PlatformKinematics, not only IK's."""
     model = _ref()

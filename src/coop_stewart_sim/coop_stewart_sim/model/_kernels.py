@@ -402,6 +402,109 @@ def platform_dynamics(
 
 
 @kernel
+def sym_tridiagonal(A: np.ndarray, d: np.ndarray, e: np.ndarray) -> None:
+    """Householder reduction of the symmetric ``A`` (n, n) to tridiagonal form (Golub and
+    Van Loan, Algorithm 8.3.1): diagonal ``d`` (n,), sub-diagonal ``e[1:]`` (``e[0] = 0``); the
+    eigenvalues are those of ``A``. ``A`` is not modified."""
+    n = A.shape[0]
+    a = A.copy()
+    v = np.empty(n)
+    p = np.empty(n)
+    e[0] = 0.0
+    for k in range(n - 2):
+        alpha2 = 0.0
+        for i in range(k + 1, n):
+            alpha2 += a[i, k] * a[i, k]
+        if alpha2 == 0.0:
+            e[k + 1] = 0.0
+            continue
+        alpha = -math.copysign(math.sqrt(alpha2), a[k + 1, k])
+        v[k + 1] = a[k + 1, k] - alpha  # v = x - alpha e_1, no cancellation
+        for i in range(k + 2, n):
+            v[i] = a[i, k]
+        vn2 = 0.0
+        for i in range(k + 1, n):
+            vn2 += v[i] * v[i]
+        beta = 2.0 / vn2
+        for i in range(k + 1, n):  # p = beta A v, then w = p - (beta p.v / 2) v
+            acc = 0.0
+            for j in range(k + 1, n):
+                acc += a[i, j] * v[j]
+            p[i] = beta * acc
+        pv = 0.0
+        for i in range(k + 1, n):
+            pv += p[i] * v[i]
+        half = 0.5 * beta * pv
+        for i in range(k + 1, n):
+            p[i] -= half * v[i]
+        for i in range(k + 1, n):  # A <- A - v w^T - w v^T on the trailing block
+            for j in range(i, n):
+                a[i, j] -= v[i] * p[j] + p[i] * v[j]
+                a[j, i] = a[i, j]
+        e[k + 1] = alpha
+    if n > 1:
+        e[n - 1] = a[n - 1, n - 2]
+    for i in range(n):
+        d[i] = a[i, i]
+
+
+@kernel
+def tridiagonal_eigenvalues(d: np.ndarray, e: np.ndarray) -> bool:
+    """Eigenvalues of the symmetric tridiagonal matrix (diagonal ``d``, sub-diagonal ``e[1:]``)
+    by the implicit QL method (EISPACK ``tql1``), into ``d`` (unordered); ``e`` is destroyed.
+    False if an eigenvalue needed more than 60 iterations. Entries must be far from overflow
+    when squared (scale the matrix first; :func:`workspace` scales it to a largest entry of 1).
+
+    For the 6x6 matrices of cond(H) this is about twice as fast as ``np.linalg.eigvalsh``
+    inside a kernel (LAPACK's call and workspace cost more than the arithmetic)."""
+    n = d.shape[0]
+    for i in range(1, n):
+        e[i - 1] = e[i]
+    e[n - 1] = 0.0
+    for low in range(n):
+        iterations = 0
+        while True:
+            m = low
+            while m < n - 1 and abs(e[m]) > 2.220446049250313e-16 * (abs(d[m]) + abs(d[m + 1])):
+                m += 1
+            if m == low:
+                break
+            iterations += 1
+            if iterations > 60:
+                return False
+            g = (d[low + 1] - d[low]) / (2.0 * e[low])
+            r = math.sqrt(g * g + 1.0)
+            g = d[m] - d[low] + e[low] / (g + math.copysign(r, g))
+            s = c = 1.0
+            p = 0.0
+            i = m - 1
+            deflated = False
+            while i >= low:
+                f = s * e[i]
+                b = c * e[i]
+                r = math.sqrt(f * f + g * g)  # no hypot: the caller scales T to O(1)
+                e[i + 1] = r
+                if r == 0.0:  # underflow: deflate and restart this eigenvalue
+                    d[i + 1] -= p
+                    e[m] = 0.0
+                    deflated = True
+                    break
+                s = f / r
+                c = g / r
+                g = d[i + 1] - p
+                r = (d[i] - g) * s + 2.0 * c * b
+                p = s * r
+                d[i + 1] = g + p
+                g = c * r - b
+                i -= 1
+            if not deflated:
+                d[low] -= p
+                e[low] = g
+                e[m] = 0.0
+    return True
+
+
+@kernel
 def workspace(
     pp: np.ndarray, lengths: np.ndarray, H: np.ndarray, R: np.ndarray, out: np.ndarray
 ) -> float:
@@ -426,23 +529,31 @@ def workspace(
     if not finite or not (lengths.min() > 0.0):
         return math.nan
     inv_r = 1.0 / pp[PP_RADIUS]
-    hs = np.empty((6, 6))
-    for j in range(6):
-        f = 1.0 if j < 3 else inv_r
-        for k in range(6):
-            hs[j, k] = H[j, k] * f
-    gram = np.empty((6, 6))  # Hs Hs^T (loops: BLAS costs more than the product at 6x6)
-    for i in range(6):
+    gram = np.empty((6, 6))  # Hs Hs^T, Hs = H with its moment rows / radius_m (loops: BLAS
+    for i in range(6):  # costs more than the product at 6x6)
+        fi = 1.0 if i < 3 else inv_r
         for j in range(i, 6):
             acc = 0.0
             for k in range(6):
-                acc += hs[i, k] * hs[j, k]
+                acc += H[i, k] * H[j, k]
+            acc *= fi * (1.0 if j < 3 else inv_r)
             gram[i, j] = acc
             gram[j, i] = acc
-    eig = np.linalg.eigvalsh(gram)
-    if eig[0] > 1e-20 * eig[5]:
-        return math.sqrt(eig[5] / eig[0])
+    big = 0.0
+    for i in range(6):
+        big = max(big, gram[i, i])  # the largest entry of a Gram matrix is on its diagonal
+    if big > 0.0:
+        gram *= 1.0 / big  # the ratio is scale-free; entries O(1) for the QL iteration
+    d = np.empty(6)
+    e = np.empty(6)
+    sym_tridiagonal(gram, d, e)
+    if tridiagonal_eigenvalues(d, e):
+        lo, hi = d.min(), d.max()
+        if lo > 1e-20 * hi:
+            return math.sqrt(hi / lo)
     # (nearly) singular: squaring lost s_min, take the singular values themselves
+    hs = H.copy()
+    hs[3:] *= inv_r
     sv = np.linalg.svd(hs)[1]
     return sv[0] / sv[5] if sv[5] > 0.0 else math.inf
 
