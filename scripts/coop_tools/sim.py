@@ -483,11 +483,8 @@ class _FastLoop:
         k = k0
         while k < k1:
             end = min(k1, k + CHUNK_STEPS)
-            sens = np.zeros((end - k if self.sensors else 0, n, 6))
-            for j in range(sens.shape[0]):
-                err = fl.sensor_errors(self.sensors, n, k + j, self.dt)
-                if err is not None:
-                    sens[j] = err
+            err = fl.sensor_errors_range(self.sensors, n, k, end, self.dt) if self.sensors else None
+            sens = np.zeros((end - k if self.sensors else 0, n, 6)) if err is None else err
             io = (self.held, self.meas, self.R_OG, sens)
             k_stop = int(
                 lp.run_steps(k, end, self.dt, ctl, pl_args, io,

@@ -84,14 +84,59 @@ def test_sensor_noise_is_seeded_stateless_and_in_the_grasp_frame() -> None:
     a = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 42, DT)
     b = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 42, DT)
     assert np.array_equal(a, b)  # same (seed, grasp, step): same draw, in any process
-    expected = 3.0 * np.random.default_rng([11, 1, 42]).standard_normal(6)
-    assert np.array_equal(a[6:], expected)
+    assert np.array_equal(a[6:], 3.0 * fl.sensor_noise(11, 1, 42, 43)[0])  # grasp 1's draw
+    assert not np.array_equal(a[:6], a[6:])  # each grasp has its own stream
     c = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 43, DT)
     assert not np.array_equal(a, c)
     late = fl.SensorFault(at_s=0.1, until_s=0.2, noise_std=np.zeros(6), bias=np.ones(6))
     assert np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 99, DT), F)
     assert not np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 100, DT), F)
     assert np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 200, DT), F)
+
+
+@pytest.mark.unit
+def test_sensor_noise_is_standard_normal_and_a_block_equals_its_steps() -> None:
+    """The F/T noise is N(0, 1) (Kolmogorov-Smirnov against scipy's normal), uncorrelated
+    across axes, grasps, seeds and steps, and a block of steps (the embedded loop) equals the
+    steps drawn one at a time (each node) bit for bit."""
+    from scipy import stats
+
+    block = fl.sensor_noise(7, 0, 100, 20_100)
+    assert block.shape == (20_000, 6)
+    assert stats.kstest(block.ravel(), "norm").pvalue > 1e-3
+    assert abs(block.mean()) < 0.02 and abs(block.std() - 1.0) < 0.02
+    corr = np.corrcoef(block.T)
+    assert np.max(np.abs(corr - np.eye(6))) < 0.05
+    other_grasp = fl.sensor_noise(7, 1, 100, 20_100)
+    other_seed = fl.sensor_noise(8, 0, 100, 20_100)
+    for other in (other_grasp, other_seed, fl.sensor_noise(7, 0, 101, 20_101)):
+        assert abs(np.corrcoef(block.ravel(), other.ravel())[0, 1]) < 0.03
+    for k in (100, 101, 4_567, 20_099):
+        np.testing.assert_array_equal(fl.sensor_noise(7, 0, k, k + 1)[0], block[k - 100])
+    with pytest.raises(ModelError, match="steps"):
+        fl.sensor_noise(7, 0, 5, 4)
+
+
+@pytest.mark.unit
+def test_sensor_errors_of_a_range_equal_those_of_each_step() -> None:
+    """Bias and noise of overlapping faults, active windows cut inside the range."""
+    faults = [
+        fl.SensorFault(at_s=0.004, until_s=0.009, noise_std=np.full(6, 2.0), bias=np.ones(6),
+                       seed=3),
+        fl.SensorFault(at_s=0.006, noise_std=np.zeros(6), bias=np.arange(6.0), platform_index=1,
+                       platform="platform2"),
+    ]  # fmt: skip
+    rng = fl.sensor_errors_range(faults, 2, 0, 12, DT)
+    assert rng is not None and rng.shape == (12, 2, 6)
+    for k in range(12):
+        one = fl.sensor_errors(faults, 2, k, DT)
+        if one is None:
+            assert not rng[k].any() and k < 4
+        else:
+            np.testing.assert_array_equal(one, rng[k])
+    assert not rng[:4].any() and rng[4:9, 0].any() and not rng[9:, 0].any()
+    np.testing.assert_array_equal(rng[9:, 1], np.broadcast_to(np.arange(6.0), (3, 6)))
+    assert fl.sensor_errors_range(faults, 2, 0, 4, DT) is None
 
 
 def _plant() -> tuple[PlatformPlant, ObjectState]:

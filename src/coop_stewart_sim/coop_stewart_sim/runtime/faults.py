@@ -15,9 +15,10 @@ simulation and in the multi-process run:
   internal wrench the controllers measure in their (wrong) null space is not what they want.
 * :class:`SensorFault`: F/T sensor noise and bias on the contact wrenches the controllers
   RECEIVE (never on the plant): ``F_meas = F_e + blkdiag(R_WG, R_WG) (bias_G + std_G * n)`` with
-  ``n ~ N(0, I6)`` drawn from ``numpy.random.default_rng([seed, grasp, step])``: stateless, so
-  every process that applies it draws the same numbers. Bias and std are in the grasp (sensor)
-  frame ``[fx, fy, fz (N), tx, ty, tz (N m)]``.
+  ``n ~ N(0, I6)`` a pure function of ``(seed, grasp, step)`` (:func:`sensor_noise`: the
+  counter-based Philox generator at a counter given by the step), so every process that applies
+  it draws the same numbers, one step or a whole block of steps at a time. Bias and std are in
+  the grasp (sensor) frame ``[fx, fy, fz (N), tx, ty, tz (N m)]``.
 * :class:`MessageDrop` / :class:`MessageDelay`: the contact-wrench messages from the object to
   the controllers (:class:`WrenchChannel`). Message ``j`` (wrenches measured at step ``j``)
   normally reaches the controllers at step ``j + 1``. A drop loses the messages that would arrive
@@ -62,6 +63,8 @@ __all__ = [
     "first_step",
     "measure_wrenches",
     "sensor_errors",
+    "sensor_errors_range",
+    "sensor_noise",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -347,27 +350,67 @@ class FaultSchedule:
         return tuple(f for f in self.faults if isinstance(f, NodeKill))
 
 
-def sensor_errors(
-    sensors: Sequence[SensorFault], n: int, step: int, dt: float
+#: Philox4x64 draws per step of one sensor: two 64-bit words per Box-Muller normal, 6 normals.
+_RAW_PER_STEP = 12
+#: Philox4x64 yields 4 words per counter increment.
+_RAW_PER_COUNTER = 4
+
+
+def sensor_noise(seed: int, grasp: int, k0: int, k1: int) -> FloatArray:
+    """Standard normal noise ``(k1 - k0, 6)`` of grasp ``grasp``'s sensor at steps
+    ``k0 .. k1 - 1``: a pure function of ``(seed, grasp, step)``.
+
+    Step ``k`` reads the 12 words of numpy's counter-based ``Philox`` generator (key
+    ``(seed, grasp)``) at counter ``3 k`` and turns each pair into one normal (Box-Muller), so a
+    block of steps is one vectorised draw and equals the steps drawn one by one.
+    """
+    if not 0 <= k0 <= k1:
+        raise ModelError(f"sensor_noise: steps [{k0}, {k1}) must satisfy 0 <= k0 <= k1")
+    bits = np.random.Philox(key=np.array([seed, grasp], dtype=np.uint64))
+    state = bits.state
+    state["state"]["counter"] = np.array(
+        [k0 * (_RAW_PER_STEP // _RAW_PER_COUNTER), 0, 0, 0], dtype=np.uint64
+    )
+    state["buffer_pos"] = _RAW_PER_COUNTER  # empty buffer: the next word is at the counter
+    bits.state = state
+    raw = bits.random_raw(_RAW_PER_STEP * (k1 - k0)).reshape(k1 - k0, 6, 2)
+    u = ((raw >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53  # uniform in (0, 1)
+    noise: FloatArray = np.sqrt(-2.0 * np.log(u[..., 0])) * np.cos(2.0 * np.pi * u[..., 1])
+    return noise
+
+
+def sensor_errors_range(
+    sensors: Sequence[SensorFault], n: int, k0: int, k1: int, dt: float
 ) -> FloatArray | None:
-    """What the active sensor faults add at ``step``, per grasp in its sensor frame (N, 6):
-    ``bias + std * n`` summed over the faults, ``n`` from ``default_rng([seed, i, step])``;
-    None when no fault is active."""
+    """What the active sensor faults add at steps ``k0 .. k1 - 1``, per step and grasp in its
+    sensor frame ``(k1 - k0, N, 6)``: ``bias + std * n`` summed over the faults, ``n`` from
+    :func:`sensor_noise`; None when no fault is active in the range."""
     err: FloatArray | None = None
     for s in sensors:
-        if not s.active(step, dt):
+        a = max(k0, first_step(s.at_s, dt))
+        b = min(k1, first_step(s.until_s, dt))
+        if a >= b:
             continue
         if err is None:
-            err = np.zeros((n, 6))
+            err = np.zeros((k1 - k0, n, 6))
         grasps = range(n) if s.platform_index is None else (s.platform_index,)
         for i in grasps:
             if i >= n:
                 raise ModelError(f"ft_sensor.platform_index: value {i} violates limit < {n}")
-            e = s.bias.copy()
+            e = err[a - k0 : b - k0, i]
+            e += s.bias
             if np.any(s.noise_std > 0.0):
-                e = e + s.noise_std * np.random.default_rng([s.seed, i, step]).standard_normal(6)
-            err[i] += e
+                e += s.noise_std * sensor_noise(s.seed, i, a, b)
     return err
+
+
+def sensor_errors(
+    sensors: Sequence[SensorFault], n: int, step: int, dt: float
+) -> FloatArray | None:
+    """What the active sensor faults add at ``step``, per grasp in its sensor frame (N, 6)
+    (:func:`sensor_errors_range` of that one step); None when no fault is active."""
+    err = sensor_errors_range(sensors, n, step, step + 1, dt)
+    return None if err is None else err[0]
 
 
 def measure_wrenches(
