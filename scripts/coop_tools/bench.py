@@ -40,7 +40,7 @@ from coop_stewart_sim.model import _kernels as pk
 from coop_stewart_sim.model.plant import Plant
 from coop_stewart_sim.scenario import Scenario, load_scenario
 
-from coop_stewart_control import build
+from coop_stewart_sim import build
 from coop_tools.sim import simulate
 
 __all__ = ["embedded_benchmark", "main"]

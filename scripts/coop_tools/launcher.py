@@ -387,8 +387,9 @@ def kill_steps(scn: Any, platforms: Sequence[str]) -> dict[str, int]:
     Raises:
         LaunchError: a kill names the recorder or a node this scenario does not have.
     """
-    import coop_stewart_control.build as build
     from coop_stewart_sim.runtime import faults as fl
+
+    from coop_stewart_sim import build
 
     known = lockstep_nodes(platforms)
     out: dict[str, int] = {}

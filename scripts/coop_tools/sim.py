@@ -69,6 +69,7 @@ from coop_stewart_sim.scenario import Scenario, ScenarioError, load_scenario
 from scipy.spatial.transform import Rotation
 
 from coop_stewart_control import build
+from coop_stewart_sim import build as plant_build
 from coop_tools.series import RunInfo, RunSeries
 
 __all__ = ["AppliedFault", "SimOutcome", "main", "run_info", "simulate", "true_theta_steps"]
@@ -108,7 +109,7 @@ class SimOutcome:
 
 
 def run_info(scn: Scenario, law: str, mode: str, steps: int, scenario_yaml: str = "") -> RunInfo:
-    gps = build.grasped_platforms(scn)
+    gps = plant_build.grasped_platforms(scn)
     return RunInfo(
         scenario=scn.name,
         law=law,
@@ -121,7 +122,7 @@ def run_info(scn: Scenario, law: str, mode: str, steps: int, scenario_yaml: str 
         leg_max_m=tuple(gp.model.leg_length_max for gp in gps),
         force_continuous_N=tuple(gp.model.force_continuous_N for gp in gps),
         force_peak_N=tuple(gp.model.force_peak_N for gp in gps),
-        theta_true=tuple(float(x) for x in theta_from_object(build.object_model(scn))),
+        theta_true=tuple(float(x) for x in theta_from_object(plant_build.object_model(scn))),
         mode=mode,
         scenario_yaml=scenario_yaml,
         # Grasp frame orientation in the object frame, per platform: the bag expresses the
@@ -186,15 +187,15 @@ def simulate(
     dt = scn.dt_s
     n = len(scn.platforms)
     names = [p.name for p in scn.platforms]
-    schedule = fl.FaultSchedule(build.faults(scn), dt)
-    monitor_cfg = build.monitor_config(scn)
-    world = build.object_world(scn)
-    plants = build.plants(scn)
+    schedule = fl.FaultSchedule(plant_build.faults(scn), dt)
+    monitor_cfg = plant_build.monitor_config(scn)
+    world = plant_build.object_world(scn)
+    plants = plant_build.plants(scn)
     plant = Plant(plants, world)
     pos = build.position_controller(scn, law)
     ifc = build.internal_force_controller(scn)
     coord = build.coordinator(scn)
-    R_OG = [gp.R_OG for gp in build.grasped_platforms(scn)]
+    R_OG = [gp.R_OG for gp in plant_build.grasped_platforms(scn)]
     sensors = schedule.sensors
     held, dropped = _delivery_plan(schedule, dt, K)
     # the F/T readings sent after each step, step j in row j % M (M > the oldest one held)
@@ -314,7 +315,7 @@ def simulate(
             if payload_changes:
                 theta_true[k] = theta_from_object(world.obj)
         R_WG = [state.R_WO @ R for R in R_OG]
-        meas[k % M] = fl.measure_wrenches(res.F_e, R_WG, sensors, k, dt)
+        meas[k % M] = fl.measure_wrenches(res.F_e, R_WG, sensors, k, dt, names)
         prev_state, prev_xdd = state, res.xdd
         k = done = k + 1
         if stream and k - base == rows:
@@ -425,7 +426,7 @@ class _FastLoop:
                 for m in (pl.gp.model for pl in plants)
             ]
         )  # fmt: skip
-        self.sensors = sensors
+        self.sensors, self.names = sensors, names
         self.held, self.meas, self.R_OG = held, meas, np.array(R_OG, dtype=np.float64)
         self.dt = scn.dt_s
         self.n = n
@@ -451,14 +452,8 @@ class _FastLoop:
         """Steps ``k0 ..`` up to ``k1`` (exclusive) or the first one that needs Python; the
         objects' state is brought up to date; returns the first step not done."""
         n = self.n
-        cfg = pos.cfg
-        path = pos.path.kernel_arrays
-        ctl = (
-            pos._models.pp, pos._models.gr, pos.gravity_W, pos.lam, pos._law_code,
-            pos.length_scale_m, path, pos.fast_gradient, pk.arg(cfg.gain_array), cfg.dead_zone,
-            cfg.mass_min, cfg.mass_max, cfg.eps, ifc._models.pp, ifc._models.gr, ifc.length_scale_m,
-            pk.arg(ifc.cfg.setpoint_O), pk.arg(ifc.cfg.gains), coord.kernel_limits,
-        )  # fmt: skip
+        # a plain tuple (a NamedTuple would be another type to the compiled loop)
+        ctl = (*pos.kernel_args(), *ifc.kernel_args(), coord.kernel_limits)
         mode = np.zeros((n, 6), dtype=np.int64)
         factor = np.ones((n, 6))
         stuck = np.full((n, 6), np.nan)
@@ -485,7 +480,7 @@ class _FastLoop:
             end = min(k1, k + CHUNK_STEPS)
             sens = np.zeros((end - k if self.sensors else 0, n, 6))
             for j in range(sens.shape[0]):
-                err = fl.sensor_errors(self.sensors, n, k + j, self.dt)
+                err = fl.sensor_errors(self.sensors, self.names, k + j, self.dt)
                 if err is not None:
                     sens[j] = err
             io = (self.held, self.meas, self.R_OG, sens)
@@ -546,7 +541,7 @@ def _apply_fault(
         ifc.platforms = build.controller_grasped_platforms(scn, t)
         kind = "grasp_offset"
     elif isinstance(f, fl.ActuatorFault):
-        plants[f.platform_index].set_actuator_fault(f)
+        plants[fl.platform_index(f, [p.name for p in scn.platforms])].set_actuator_fault(f)
         kind = "actuator"
     elif isinstance(f, fl.SensorFault):
         kind = "ft_sensor"
@@ -692,8 +687,8 @@ def true_theta_steps(scn: Scenario) -> Callable[[int, int], np.ndarray]:
     """``theta_true(a, b)``: the true object parameters of steps ``a..b-1`` ((b - a, 7)) as
     :func:`simulate` sees them (the payload changes among ``scn``'s faults take effect at their
     first step), for a bag written while the run streams."""
-    schedule = fl.FaultSchedule(build.faults(scn), scn.dt_s)
-    obj = build.object_world(scn).obj
+    schedule = fl.FaultSchedule(plant_build.faults(scn), scn.dt_s)
+    obj = plant_build.object_world(scn).obj
     starts, thetas = [0], [theta_from_object(obj)]
     for step in sorted({fl.first_step(f.at_s, scn.dt_s) for f in schedule.faults}):
         payload = [f for f in schedule.starting(step) if isinstance(f, fl.PayloadChange)]

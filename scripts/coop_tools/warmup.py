@@ -44,6 +44,7 @@ def warm_kernels() -> dict[str, float | int]:
     from coop_stewart_sim.scenario import load_scenario
 
     from coop_stewart_control import build
+    from coop_stewart_sim import build as plant_build
     from coop_tools.sim import simulate
 
     for name in ("paper", "tri"):
@@ -52,8 +53,8 @@ def warm_kernels() -> dict[str, float | int]:
             simulate(scn, law=law, steps=3, record=True)
         simulate(scn, steps=3, record=False)  # the compiled loop without recording
         # the nodes' per-platform and object steps, both regressor modes
-        world = build.object_world(scn)
-        outs = [pl.step(world.state, np.zeros(6)) for pl in build.plants(scn)]
+        world = plant_build.object_world(scn)
+        outs = [pl.step(world.state, np.zeros(6)) for pl in plant_build.plants(scn)]
         world.step([o.contribution for o in outs])
         modes: tuple[Literal["ideal", "filtered"], ...] = ("ideal", "filtered")
         for mode in modes:
@@ -62,7 +63,7 @@ def warm_kernels() -> dict[str, float | int]:
             st = world.state
             for _ in range(2):
                 pc.step(0.0, st, previous=(st, np.zeros(6), np.zeros(6 * len(outs))), dt=1e-3)
-        gp = build.grasped_platforms(scn)[0]
+        gp = plant_build.grasped_platforms(scn)[0]
         R = np.eye(3)
         kin = platform.inverse_kinematics(gp.model, gp.grasp_O + world.state.p_W, R)
         J, eta = platform.platform_dynamics(gp.model, kin, R, np.zeros(6))
@@ -87,7 +88,7 @@ def warm_kernels() -> dict[str, float | int]:
         regressor_momentum(R, np.zeros(3), np.zeros(3))
         so3.log_so3(so3.exp_so3([0.1, 0.2, 0.3]))
         sys_ = coupled.CooperativeSystem(
-            obj=world.obj, platforms=tuple(g.model for g in build.grasped_platforms(scn)),
+            obj=world.obj, platforms=tuple(g.model for g in plant_build.grasped_platforms(scn)),
             grasp_offsets_B=r_W,
         )  # fmt: skip
         coupled.cooperative_rhs(0.0, world.state.as_vector(), np.zeros(6 * n), sys_)

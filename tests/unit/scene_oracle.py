@@ -16,7 +16,7 @@ from coop_stewart_sim.scenario import Scenario
 from coop_tools import bag
 from scipy.spatial.transform import Rotation
 
-from coop_stewart_control import build
+from coop_stewart_sim import build
 
 TOL_M = 1e-9
 

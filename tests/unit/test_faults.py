@@ -26,6 +26,7 @@ from coop_tools.sim import simulate
 from scipy.spatial.transform import Rotation
 
 from coop_stewart_control import build
+from coop_stewart_sim import build as plant_build
 
 DT = 0.001
 
@@ -47,7 +48,7 @@ def test_first_step_is_the_first_step_at_or_after_the_time() -> None:
 def test_channel_nominal_drop_and_delay_timing() -> None:
     """Message j (measured at step j) normally arrives at j+1; the receiver holds the newest."""
     drop = fl.MessageDrop(at_s=3 * DT, steps=2)  # messages due at steps 3, 4 are lost
-    delay = fl.MessageDelay(at_s=7 * DT, steps=2, until_s=9 * DT)  # due at 7, 8: two late
+    delay = fl.MessageDelay(at_s=7 * DT, steps=2, duration_s=2 * DT)  # due at 7, 8: two late
     ch = fl.WrenchChannel([drop], [delay], dt=DT)
     got = []
     for k in range(13):
@@ -71,27 +72,25 @@ def test_channel_nominal_drop_and_delay_timing() -> None:
 @pytest.mark.unit
 def test_sensor_noise_is_seeded_stateless_and_in_the_grasp_frame() -> None:
     R = Rotation.from_rotvec([0.0, 0.0, 0.5 * math.pi]).as_matrix()  # grasp x = world y
-    s = fl.SensorFault(
-        at_s=0.0, noise_std=np.zeros(6), bias=np.array([10.0, 0, 0, 0, 0, 2.0]), platform_index=1,
-        platform="platform2",
-    )  # fmt: skip
+    names = ["platform1", "platform2"]
+    s = fl.SensorFault(at_s=0.0, bias=(10.0, 0.0, 0.0, 0.0, 0.0, 2.0), platform="platform2")
     F = np.arange(12.0)
-    out = fl.measure_wrenches(F, [np.eye(3), R], [s], 5, DT)
+    out = fl.measure_wrenches(F, [np.eye(3), R], [s], 5, DT, names)
     assert np.allclose(out[:6], F[:6])  # platform1's sensor is healthy
     assert np.allclose(out[6:] - F[6:], [0.0, 10.0, 0.0, 0.0, 0.0, 2.0])
     assert np.array_equal(F, np.arange(12.0))  # the true wrenches are not touched
-    noisy = fl.SensorFault(at_s=0.0, noise_std=np.full(6, 3.0), bias=np.zeros(6), seed=11)
-    a = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 42, DT)
-    b = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 42, DT)
+    noisy = fl.SensorFault(at_s=0.0, noise_std=(3.0,) * 6, seed=11)
+    a = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 42, DT, names)
+    b = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 42, DT, names)
     assert np.array_equal(a, b)  # same (seed, grasp, step): same draw, in any process
     expected = 3.0 * np.random.default_rng([11, 1, 42]).standard_normal(6)
     assert np.array_equal(a[6:], expected)
-    c = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 43, DT)
+    c = fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [noisy], 43, DT, names)
     assert not np.array_equal(a, c)
-    late = fl.SensorFault(at_s=0.1, until_s=0.2, noise_std=np.zeros(6), bias=np.ones(6))
-    assert np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 99, DT), F)
-    assert not np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 100, DT), F)
-    assert np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 200, DT), F)
+    late = fl.SensorFault(at_s=0.1, duration_s=0.1, bias=(1.0,) * 6)
+    assert np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 99, DT, names), F)
+    assert not np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 100, DT, names), F)
+    assert np.array_equal(fl.measure_wrenches(F, [np.eye(3)] * 2, [late], 200, DT, names), F)
 
 
 def _plant() -> tuple[PlatformPlant, ObjectState]:
@@ -110,9 +109,7 @@ def _plant() -> tuple[PlatformPlant, ObjectState]:
 def test_stuck_leg_keeps_its_last_applied_force() -> None:
     plant, state = _plant()
     plant.step(state, np.full(6, 300.0))
-    plant.set_actuator_fault(
-        fl.ActuatorFault(at_s=0.0, platform_index=0, platform="platform1", leg=3, mode="stuck")
-    )
+    plant.set_actuator_fault(fl.ActuatorFault(at_s=0.0, platform="platform1", leg=3, mode="stuck"))
     out = plant.step(state, np.full(6, 500.0))
     assert np.array_equal(out.leg_force_command, np.full(6, 500.0))
     assert np.array_equal(out.leg_force, [500.0, 500.0, 300.0, 500.0, 500.0, 500.0])
@@ -129,13 +126,9 @@ def test_stuck_leg_keeps_its_last_applied_force() -> None:
 @pytest.mark.unit
 def test_stuck_before_any_step_freezes_the_first_command_and_weakened_scales() -> None:
     plant, state = _plant()
+    plant.set_actuator_fault(fl.ActuatorFault(at_s=0.0, platform="p", leg=1, mode="stuck"))
     plant.set_actuator_fault(
-        fl.ActuatorFault(at_s=0.0, platform_index=0, platform="p", leg=1, mode="stuck")
-    )
-    plant.set_actuator_fault(
-        fl.ActuatorFault(
-            at_s=0.0, platform_index=0, platform="p", leg=6, mode="weakened", factor=0.25
-        )
+        fl.ActuatorFault(at_s=0.0, platform="p", leg=6, mode="weakened", factor=0.25)
     )
     assert plant.step(state, np.full(6, 400.0)).leg_force.tolist() == [400.0] * 5 + [100.0]
     assert plant.step(state, np.full(6, 800.0)).leg_force.tolist() == [400.0] + [800.0] * 4 + [
@@ -147,43 +140,60 @@ def test_stuck_before_any_step_freezes_the_first_command_and_weakened_scales() -
 @pytest.mark.parametrize(
     ("make", "match"),
     [
-        (lambda: fl.PayloadChange(at_s=1.0, mass=-5.0), r"payload\.mass: value -5"),
         (
-            lambda: fl.PayloadChange(at_s=1.0, mass=5.0, inertia_B=np.diag([1.0, 1.0, 5.0])),
-            r"payload\.inertia_B: principal moments .* triangle",
-        ),
-        (lambda: fl.PayloadChange(at_s=math.nan, mass=5.0), r"payload\.at_s: value nan"),
-        (lambda: fl.MessageDrop(at_s=1.0, steps=0), r"drop\.steps: value 0"),
-        (lambda: fl.MessageDelay(at_s=1.0, steps=2, until_s=0.5), r"delay\.until_s: value 0\.5"),
-        (
-            lambda: fl.ActuatorFault(at_s=0.0, platform_index=0, platform="p", leg=7, mode="stuck"),
-            r"actuator\.leg: value 7 violates limit 1\.\.6",
+            lambda: fl.PayloadChange(at_s=1.0, mass_kg=-5.0),
+            r"mass_kg\n  Input should be greater than 0 .*input_value=-5\.0",
         ),
         (
-            lambda: fl.ActuatorFault(
-                at_s=0.0, platform_index=0, platform="p", leg=1, mode="weakened", factor=1.5
+            lambda: fl.PayloadChange(
+                at_s=1.0, mass_kg=5.0, inertia_O_kg_m2=((1.0, 0, 0), (0, 1.0, 0), (0, 0, 5.0))
             ),
-            r"actuator\.factor: value 1\.5",
+            r"inertia_O_kg_m2: inertia_B: principal moments .* triangle",
         ),
         (
-            lambda: fl.SensorFault(at_s=0.0, noise_std=-np.ones(6), bias=np.zeros(6)),
-            r"ft_sensor\.noise_std\[0\]: value -1",
+            lambda: fl.PayloadChange(at_s=math.nan, mass_kg=5.0),
+            r"at_s\n  Input should be a finite number .*input_value=nan",
         ),
         (
-            lambda: fl.SensorFault(at_s=0.0, noise_std=np.zeros(5), bias=np.zeros(6)),
-            r"ft_sensor\.noise_std: shape \(5,\)",
+            lambda: fl.MessageDrop(at_s=1.0, steps=0),
+            r"steps\n  Input should be greater than or equal to 1 .*input_value=0",
         ),
         (
-            lambda: fl.GraspOffsetError(
-                at_s=0.0, platform_index=0, platform="p", offset_O=np.array([0.0, math.inf, 0.0])
-            ),
-            r"grasp_offset\.offset_O: value .*inf.* not finite",
+            lambda: fl.MessageDelay(at_s=1.0, steps=2, duration_s=-0.5),
+            r"duration_s\n  Input should be greater than 0 .*input_value=-0\.5",
+        ),
+        (
+            lambda: fl.ActuatorFault(at_s=0.0, platform="p", leg=7, mode="stuck"),
+            r"leg\n  Input should be less than or equal to 6 .*input_value=7",
+        ),
+        (
+            lambda: fl.ActuatorFault(at_s=0.0, platform="p", leg=1, mode="weakened", factor=1.5),
+            r"factor\n  Input should be less than or equal to 1 .*input_value=1\.5",
+        ),
+        (
+            lambda: fl.SensorFault(at_s=0.0, noise_std=(-1.0,) * 6),
+            r"noise_std\.0\n  Input should be greater than or equal to 0 .*input_value=-1\.0",
+        ),
+        (
+            lambda: fl.SensorFault(at_s=0.0, noise_std=(0.0,) * 5),
+            r"noise_std\.5\n  Field required",
+        ),
+        (
+            lambda: fl.GraspOffsetError(at_s=0.0, platform="p", offset_O_m=(0.0, math.inf, 0.0)),
+            r"offset_O_m\.1\n  Input should be a finite number .*input_value=inf",
         ),
     ],
 )
 def test_fault_values_are_checked(make, match: str) -> None:  # type: ignore[no-untyped-def]
-    with pytest.raises(ModelError, match=match):
+    with pytest.raises(ValueError, match=match):
         make()
+
+
+@pytest.mark.unit
+def test_a_fault_on_an_unknown_platform_is_named() -> None:
+    s = fl.SensorFault(platform="platform3", bias=(1.0,) * 6)
+    with pytest.raises(ModelError, match=r"ft_sensor\.platform: 'platform3' is not one of"):
+        fl.measure_wrenches(np.zeros(12), [np.eye(3)] * 2, [s], 0, DT, ["platform1", "platform2"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -237,21 +247,20 @@ def test_fault_schema_errors_name_the_key(faults: list, match: str) -> None:  # 
 
 @pytest.mark.unit
 def test_unphysical_new_inertia_is_rejected_before_the_run() -> None:
-    scn = load_scenario("paper").with_overrides(
-        faults=[
-            {
-                "payload": {
-                    "at_s": 1.0,
-                    "mass_kg": 240.0,
-                    "inertia_O_kg_m2": [[1, 0, 0], [0, 1, 0], [0, 0, 5.0]],
-                }
+    faults = [
+        {
+            "payload": {
+                "at_s": 1.0,
+                "mass_kg": 240.0,
+                "inertia_O_kg_m2": [[1, 0, 0], [0, 1, 0], [0, 0, 5.0]],
             }
-        ]
-    )
-    with pytest.raises(ScenarioError, match=r"faults\.0\.payload: payload\.inertia_B: .*triangle"):
-        build.check_scenario(scn)
-    with pytest.raises(ScenarioError, match=r"faults\.0\.payload"):
-        simulate(scn, steps=1)
+        }
+    ]
+    # the loader checks it (the fault is the runtime's own type): nothing can be built or run
+    with pytest.raises(
+        ScenarioError, match=r"faults\.0\.payload: Value error, inertia_O_kg_m2: .*triangle"
+    ):
+        load_scenario("paper").with_overrides(faults=faults)
 
 
 @pytest.mark.unit
@@ -304,7 +313,7 @@ def test_grasp_offset_error_is_bounded_and_reported() -> None:
     assert out0.state == out.state == "FINISHED", (out0.message, out.message)
     # The plant keeps the true grasp; only the controllers' model moved.
     assert [gp.grasp_O[0] for gp in build.controller_grasped_platforms(scn)] == [0.05, 0.0]
-    assert [gp.grasp_O[0] for gp in build.grasped_platforms(scn)] == [0.0, 0.0]
+    assert [gp.grasp_O[0] for gp in plant_build.grasped_platforms(scn)] == [0.0, 0.0]
     e = np.linalg.norm(faulty.p_W - faulty.p_d_W, axis=1)
     assert e[-300:].max() < 2e-3  # tracking bounded (22 mm initial offset, < 2 mm at the end)
     err_healthy = np.abs(healthy.int_meas - healthy.int_ref)[-300:].max()
@@ -359,10 +368,11 @@ def test_sensor_and_message_faults_keep_the_run_bounded() -> None:
 
 def _measured(scn, series, j: int) -> np.ndarray:  # type: ignore[no-untyped-def]
     """What the F/T sensors reported at step j (plant wrench + the scenario's sensor faults)."""
-    sensors = fl.FaultSchedule(build.faults(scn), scn.dt_s).sensors
+    sensors = fl.FaultSchedule(plant_build.faults(scn), scn.dt_s).sensors
     R = Rotation.from_quat(series.q_WO[j]).as_matrix()
-    R_WG = [R @ gp.R_OG for gp in build.grasped_platforms(scn)]
-    return fl.measure_wrenches(series.F_e[j].reshape(-1), R_WG, sensors, j, scn.dt_s)
+    R_WG = [R @ gp.R_OG for gp in plant_build.grasped_platforms(scn)]
+    names = [p.name for p in scn.platforms]
+    return fl.measure_wrenches(series.F_e[j].reshape(-1), R_WG, sensors, j, scn.dt_s, names)
 
 
 @pytest.mark.unit
@@ -435,9 +445,8 @@ def test_node_kill_is_rejected_by_the_embedded_simulation(tmp_path: Path) -> Non
 def test_payload_change_keeps_inertia_unless_given() -> None:
     obj = ObjectModel(mass=200.0, inertia_B=np.diag([38.0, 17.0, 54.0]))
     assert np.array_equal(
-        fl.PayloadChange(at_s=1.0, mass=240.0).new_object(obj).inertia_B, obj.inertia_B
+        fl.PayloadChange(at_s=1.0, mass_kg=240.0).new_object(obj).inertia_B, obj.inertia_B
     )
-    new = fl.PayloadChange(at_s=1.0, mass=240.0, inertia_B=np.diag([40.0, 20.0, 58.0])).new_object(
-        obj
-    )
+    inertia = ((40.0, 0.0, 0.0), (0.0, 20.0, 0.0), (0.0, 0.0, 58.0))
+    new = fl.PayloadChange(at_s=1.0, mass_kg=240.0, inertia_O_kg_m2=inertia).new_object(obj)
     assert new.mass == 240.0 and new.inertia_B[2, 2] == 58.0

@@ -43,6 +43,7 @@ NODE_LIKE_CALLS = """
 import json
 import numpy as np
 from coop_stewart_control import build
+from coop_stewart_sim import build as plant_build
 from coop_stewart_sim.scenario import load_scenario
 from coop_tools.warmup import _dispatchers
 
@@ -52,8 +53,8 @@ def ro(a):
     return a
 
 scn = load_scenario("paper")
-world = build.object_world(scn)
-plants = build.plants(scn)
+world = plant_build.object_world(scn)
+plants = plant_build.plants(scn)
 pos = build.position_controller(scn)
 ifc = build.internal_force_controller(scn)
 st = world.state

@@ -14,7 +14,7 @@ from coop_stewart_sim.scenario import (
     load_scenario_data,
 )
 
-from coop_stewart_control import build
+from coop_stewart_sim import build
 
 
 def _write(tmp_path: Path, data: object, name: str = "s.yaml") -> Path:

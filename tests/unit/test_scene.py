@@ -20,7 +20,7 @@ from coop_tools.sim import simulate
 from rosbags.rosbag2 import Reader
 from scipy.spatial.transform import Rotation
 
-from coop_stewart_control import build
+from coop_stewart_sim import build
 
 from .scene_oracle import check_scene_legs
 

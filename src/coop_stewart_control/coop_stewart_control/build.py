@@ -7,8 +7,7 @@ the plant's true grasps (:func:`coop_stewart_sim.build.grasped_platforms`) by an
 ``grasp_offset`` fault. :func:`check_scenario` is what must pass before a run starts.
 
 The plant side (models, world, plants, faults, monitors, desired path) is built by
-:mod:`coop_stewart_sim.build`; its functions are re-exported here so that a tool that builds a
-whole run (``scripts/``) needs one import. They are the same objects, not copies.
+:mod:`coop_stewart_sim.build`; a tool that builds a whole run (``scripts/``) imports both.
 """
 
 from __future__ import annotations
@@ -16,20 +15,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from coop_stewart_sim.build import (
-    check_each,
-    check_path_feasible,
-    check_plant,
-    faults,
-    grasped_platforms,
-    initial_state,
-    monitor_config,
-    object_model,
-    object_world,
-    path,
-    plants,
-    platform_model,
-)
+from coop_stewart_sim.build import check_each, check_plant, faults, grasped_platforms, path
 from coop_stewart_sim.model.plant import GraspedPlatform
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.scenario import Scenario
@@ -40,21 +26,10 @@ from .core.internal_force import InternalForceConfig
 
 __all__ = [
     "adaptation_config",
-    "check_path_feasible",
-    "check_plant",
     "check_scenario",
     "controller_grasped_platforms",
     "coordinator",
-    "faults",
-    "grasped_platforms",
-    "initial_state",
     "internal_force_controller",
-    "monitor_config",
-    "object_model",
-    "object_world",
-    "path",
-    "plants",
-    "platform_model",
     "position_controller",
 ]
 
@@ -63,10 +38,11 @@ def controller_grasped_platforms(scn: Scenario, t_s: float = 0.0) -> list[Graspe
     """The controllers' model of the grasps at time ``t_s`` [s]: the true grasps of
     :func:`grasped_platforms`, each moved by the ``grasp_offset`` faults with ``at_s <= t_s``."""
     gps = grasped_platforms(scn)
+    names = [p.name for p in scn.platforms]
     for f in faults(scn):
         if isinstance(f, fl.GraspOffsetError) and f.at_s <= t_s:
-            gp = gps[f.platform_index]
-            gps[f.platform_index] = dataclasses.replace(gp, grasp_O=gp.grasp_O + f.offset_O)
+            i = fl.platform_index(f, names)
+            gps[i] = dataclasses.replace(gps[i], grasp_O=gps[i].grasp_O + np.asarray(f.offset_O_m))
     return gps
 
 

@@ -16,7 +16,6 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import GraspedPlatform, ObjectWorld, PlatformPlant
 from coop_stewart_sim.model.platform import (
@@ -203,63 +202,9 @@ def _check_pose(
 
 
 def faults(scn: Scenario) -> list[fl.Fault]:
-    """The scenario's ``faults:`` as core objects, in file order (platform names -> indices).
-
-    Raises:
-        ScenarioError: a fault value the core rejects (e.g. an unphysical new inertia), naming
-            ``faults.<j>.<kind>`` and the value.
-    """
-    names = [p.name for p in scn.platforms]
-    out: list[fl.Fault] = []
-    for j, entry in enumerate(scn.faults):
-        kind, c = entry.kind, entry.spec
-        try:
-            out.append(_fault(kind, c, names))
-        except ModelError as exc:
-            raise ScenarioError(f"scenario {scn.name}: faults.{j}.{kind}: {exc}") from None
-    return out
-
-
-def _fault(kind: str, c: object, names: list[str]) -> fl.Fault:
-    from coop_stewart_sim import scenario as sc
-
-    if isinstance(c, sc.PayloadFaultConfig):
-        inertia = None if c.inertia_O_kg_m2 is None else np.asarray(c.inertia_O_kg_m2, np.float64)
-        return fl.PayloadChange(at_s=c.at_s, mass=c.mass_kg, inertia_B=inertia)
-    if isinstance(c, sc.GraspOffsetFaultConfig):
-        return fl.GraspOffsetError(
-            at_s=c.at_s,
-            platform_index=names.index(c.platform),
-            platform=c.platform,
-            offset_O=np.asarray(c.offset_O_m, np.float64),
-        )
-    if isinstance(c, sc.FTSensorFaultConfig):
-        return fl.SensorFault(
-            at_s=c.at_s,
-            until_s=math.inf if c.duration_s is None else c.at_s + c.duration_s,
-            noise_std=np.asarray(c.noise_std, np.float64),
-            bias=np.asarray(c.bias, np.float64),
-            seed=c.seed,
-            platform_index=None if c.platform is None else names.index(c.platform),
-            platform=c.platform or "",
-        )
-    if isinstance(c, sc.DropFaultConfig):
-        return fl.MessageDrop(at_s=c.at_s, steps=c.steps, topic=c.topic)
-    if isinstance(c, sc.DelayFaultConfig):
-        until = math.inf if c.duration_s is None else c.at_s + c.duration_s
-        return fl.MessageDelay(at_s=c.at_s, steps=c.steps, until_s=until, topic=c.topic)
-    if isinstance(c, sc.ActuatorFaultConfig):
-        return fl.ActuatorFault(
-            at_s=c.at_s,
-            platform_index=names.index(c.platform),
-            platform=c.platform,
-            leg=c.leg,
-            mode=c.mode,
-            factor=c.factor,
-        )
-    if isinstance(c, sc.KillFaultConfig):
-        return fl.NodeKill(at_s=c.at_s, node=c.node)
-    raise ModelError(f"unknown fault kind {kind!r}")
+    """The scenario's ``faults:``, in file order (already the runtime's own types, checked by
+    the scenario loader; a fault names its platform as ``platforms:`` does)."""
+    return [entry.spec for entry in scn.faults]
 
 
 def monitor_config(scn: Scenario) -> mon.MonitorConfig:

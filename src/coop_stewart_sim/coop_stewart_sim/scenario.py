@@ -16,9 +16,13 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
+from coop_stewart_sim.runtime import fault_config as fc
+from coop_stewart_sim.runtime.fault_config import FAULT_KINDS
 from coop_stewart_sim.runtime.monitor_config import MonitorConfig
+from coop_stewart_sim.schema import Angles6, Finite, Mat3, ParamEntry, Vec3, Vec6
+from coop_stewart_sim.schema import StrictModel as _Strict
 
 __all__ = [
     "FAULT_KINDS",
@@ -39,26 +43,6 @@ SCENARIO_DIR = Path(__file__).resolve().parents[3] / "scenarios"
 
 class ScenarioError(ValueError):
     """A scenario file is malformed or describes a run that cannot work; says key, value, limit."""
-
-
-#: Bounds that keep every number far from float overflow in the models (a position of 1e300 m
-#: is a typo, not a robot): lengths, angles and accelerations, inertias, wrenches, parameters.
-Finite = Annotated[float, Field(allow_inf_nan=False, ge=-1e4, le=1e4)]
-InertiaEntry = Annotated[float, Field(allow_inf_nan=False, ge=-1e8, le=1e8)]
-WrenchEntry = Annotated[float, Field(allow_inf_nan=False, ge=-1e7, le=1e7)]
-ParamEntry = Annotated[float, Field(allow_inf_nan=False, ge=-1e8, le=1e8)]
-Vec3 = tuple[Finite, Finite, Finite]
-Vec6 = tuple[WrenchEntry, WrenchEntry, WrenchEntry, WrenchEntry, WrenchEntry, WrenchEntry]
-Mat3 = tuple[
-    tuple[InertiaEntry, InertiaEntry, InertiaEntry],
-    tuple[InertiaEntry, InertiaEntry, InertiaEntry],
-    tuple[InertiaEntry, InertiaEntry, InertiaEntry],
-]
-Angles6 = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
 
 
 class SineTerm(_Strict):
@@ -220,12 +204,9 @@ class VisualizationConfig(_Strict):
 
 
 # --------------------------------------------------------------------------------------------
-# fault injection (coop_stewart_sim.runtime.faults): one single-key mapping per fault
+# fault injection: one single-key mapping per fault, validated into the runtime's own types
+# (coop_stewart_sim.runtime.fault_config)
 # --------------------------------------------------------------------------------------------
-AtTime = Annotated[float, Field(ge=0.0, le=3600.0, description="s from the start of the run")]
-NonNeg = Annotated[float, Field(ge=0.0, le=1e7)]
-Vec6NonNeg = tuple[NonNeg, NonNeg, NonNeg, NonNeg, NonNeg, NonNeg]
-PlatformName = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,30}$")]
 #: Fixed node names of the multi-process run; platform nodes are named like their platform.
 NODE_ROLES = (
     "object_world",
@@ -236,83 +217,16 @@ NODE_ROLES = (
 )
 
 
-class PayloadFaultConfig(_Strict):
-    """The true object changes mass (and inertia, if given; else it keeps its inertia)."""
-
-    at_s: AtTime
-    mass_kg: Annotated[float, Field(gt=0.0, le=1e5)]
-    inertia_O_kg_m2: Mat3 | None = None
-
-
-class GraspOffsetFaultConfig(_Strict):
-    """The controllers' grasp point of ``platform`` is off by ``offset_O_m`` (object frame)."""
-
-    at_s: AtTime = 0.0
-    platform: PlatformName
-    offset_O_m: Vec3
-
-
-class FTSensorFaultConfig(_Strict):
-    """Noise (std) and bias on the measured contact wrenches the controllers receive, grasp
-    frame ``[fx, fy, fz (N), tx, ty, tz (N m)]``; ``platform`` omitted = every grasp."""
-
-    at_s: AtTime = 0.0
-    duration_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = None
-    platform: PlatformName | None = None
-    noise_std: Vec6NonNeg = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    bias: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
-
-
-class DropFaultConfig(_Strict):
-    """``steps`` messages of ``topic`` lost from ``at_s`` on (the receivers reuse the last)."""
-
-    at_s: AtTime
-    steps: Annotated[int, Field(ge=1, le=10**6)] = 1
-    topic: Literal["contact_wrenches"] = "contact_wrenches"
-
-
-class DelayFaultConfig(_Strict):
-    """Messages of ``topic`` arrive ``steps`` steps late from ``at_s`` for ``duration_s``."""
-
-    at_s: AtTime
-    steps: Annotated[int, Field(ge=1, le=10**5)]
-    duration_s: Annotated[float, Field(gt=0.0, le=3600.0)] | None = None
-    topic: Literal["contact_wrenches"] = "contact_wrenches"
-
-
-class ActuatorFaultConfig(_Strict):
-    """Leg ``leg`` (1..6, as ``leg1..leg6`` on ``/<platform>/legs``) of ``platform`` is stuck
-    (its force frozen at the value it had) or weakened (force = ``factor`` x command)."""
-
-    at_s: AtTime
-    platform: PlatformName
-    leg: Annotated[int, Field(ge=1, le=6)]
-    mode: Literal["stuck", "weakened"]
-    factor: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
-
-
-class KillFaultConfig(_Strict):
-    """The multi-process launcher kills ``node`` at ``at_s`` (the embedded run rejects it)."""
-
-    at_s: AtTime
-    node: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,40}$")]
-
-
-#: Keys of a fault entry; each entry of ``faults:`` has exactly one.
-FAULT_KINDS = ("payload", "grasp_offset", "ft_sensor", "drop", "delay", "actuator", "kill")
-
-
 class FaultEntry(_Strict):
     """One fault: a mapping with exactly one of :data:`FAULT_KINDS` as its key."""
 
-    payload: PayloadFaultConfig | None = None
-    grasp_offset: GraspOffsetFaultConfig | None = None
-    ft_sensor: FTSensorFaultConfig | None = None
-    drop: DropFaultConfig | None = None
-    delay: DelayFaultConfig | None = None
-    actuator: ActuatorFaultConfig | None = None
-    kill: KillFaultConfig | None = None
+    payload: fc.PayloadChange | None = None
+    grasp_offset: fc.GraspOffsetError | None = None
+    ft_sensor: fc.SensorFault | None = None
+    drop: fc.MessageDrop | None = None
+    delay: fc.MessageDelay | None = None
+    actuator: fc.ActuatorFault | None = None
+    kill: fc.NodeKill | None = None
 
     @model_validator(mode="after")
     def _one(self) -> FaultEntry:
@@ -326,8 +240,10 @@ class FaultEntry(_Strict):
         return next(k for k in FAULT_KINDS if getattr(self, k) is not None)
 
     @property
-    def spec(self) -> Any:
-        return getattr(self, self.kind)
+    def spec(self) -> fc.Fault:
+        """The fault itself (the runtime's type)."""
+        fault: fc.Fault = getattr(self, self.kind)
+        return fault
 
 
 class Scenario(_Strict):

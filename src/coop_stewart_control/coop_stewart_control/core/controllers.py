@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from coop_stewart_sim.model import _kernels as pk
@@ -52,9 +52,11 @@ __all__ = [
     "Coordinator",
     "CoordinatorOutput",
     "InternalForceController",
+    "InternalKernelArgs",
     "InternalOutput",
     "Law",
     "PositionController",
+    "PositionKernelArgs",
     "PositionOutput",
 ]
 
@@ -87,6 +89,37 @@ def _check_construction(n_platforms: int, length_scale_m: float) -> None:
         raise ConfigError(f"platforms: {n_platforms} given, at least 2 required")
     if not (np.isfinite(length_scale_m) and length_scale_m > 0):
         raise ConfigError(f"length_scale_m: {length_scale_m} must be a finite value > 0")
+
+
+class PositionKernelArgs(NamedTuple):
+    """What :meth:`PositionController.kernel_args` hands to a compiled loop (the first part of
+    ``ctl`` of :func:`coop_stewart_control.core._loop.run_steps`, in this order)."""
+
+    pp: FloatArray  #: (N, PP_SIZE) platform models
+    gr: FloatArray  #: (N, GR_SIZE) grasps
+    gravity_W: FloatArray  #: (3,) m/s^2
+    lam: float  #: lambda [rad/s]
+    law_code: int  #: ``_kernels.LAW_*`` of the law
+    length_scale_m: float  #: of the weighted pseudo-inverse
+    path: tuple[FloatArray, ...]  #: the desired path's arrays (``MultisinePath.kernel_arrays``)
+    adapt: bool  #: the update is the compiled gradient law alone (:attr:`fast_gradient`)
+    gains: FloatArray  #: (7,) gradient gains
+    dead_zone_N: float
+    mass_min_kg: float
+    mass_max_kg: float
+    inertia_eps_kg_m2: float
+
+
+class InternalKernelArgs(NamedTuple):
+    """What :meth:`InternalForceController.kernel_args` hands to a compiled loop (the part of
+    ``ctl`` of :func:`coop_stewart_control.core._loop.run_steps` after the position
+    controller's, in this order)."""
+
+    pp: FloatArray  #: (N, PP_SIZE) platform models
+    gr: FloatArray  #: (N, GR_SIZE) grasps
+    length_scale_m: float  #: of the weighted pseudo-inverse
+    setpoint_O: FloatArray  #: (6N,) internal wrench set-point, object frame
+    gains: FloatArray  #: (6N,) K_f
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,6 +238,17 @@ class PositionController(_PlatformModels):
         self.adapt, E = adaptation_step(self.adapt, cfg, Y, F_star, dt)
         return E
 
+    def kernel_args(self) -> PositionKernelArgs:
+        """The controller's models, law and adaptation parameters as the compiled loop takes
+        them (the arrays are the controller's own: read, do not modify). Call it again after
+        ``platforms`` or the estimate changes (:attr:`fast_gradient` depends on both)."""
+        cfg = self.cfg
+        return PositionKernelArgs(
+            self._models.pp, self._models.gr, self.gravity_W, self.lam, self._law_code,
+            self.length_scale_m, self.path.kernel_arrays, self.fast_gradient,
+            pk.arg(cfg.gain_array), cfg.dead_zone, cfg.mass_min, cfg.mass_max, cfg.eps,
+        )  # fmt: skip
+
     @property
     def fast_gradient(self) -> bool:
         """True if the next update is the compiled gradient law alone (:func:`._kernels.
@@ -299,6 +343,16 @@ class InternalForceController(_PlatformModels):
             m.pp, m.gr, x0, self.length_scale_m, pk.arg(cfg.setpoint_O), pk.arg(cfg.gains),
             np.zeros(n6), np.zeros(n6), True, 1e-3, np.empty((n6, n6)),
             *(np.empty(n6) for _ in range(6)),
+        )  # fmt: skip
+
+    def kernel_args(self) -> InternalKernelArgs:
+        """The controller's models and loop parameters as the compiled loop takes them (the
+        arrays are the controller's own: read, do not modify; call it again after
+        ``platforms`` changes)."""
+        cfg = self.cfg
+        return InternalKernelArgs(
+            self._models.pp, self._models.gr, self.length_scale_m, pk.arg(cfg.setpoint_O),
+            pk.arg(cfg.gains),
         )  # fmt: skip
 
     def step(self, state: ObjectState, F_e_prev: ArrayLike | None, dt: float) -> InternalOutput:

@@ -28,6 +28,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from coop_stewart_control import build
 from coop_stewart_msgs.msg import LegForces
+from coop_stewart_sim import build as plant_build
 from coop_stewart_sim import topics as tp
 
 __all__ = ["CoordinatorNode", "main"]
@@ -43,8 +44,8 @@ class CoordinatorNode(LockstepNode):
         ]
         self.pub_stacked = self.publisher(LegForces, tp.COMMAND_FORCES)
         self.base_frames = [tp.base_frame(p) for p in self.platforms]
-        self.monitor_cfg = build.monitor_config(self.scn)
-        self.models = [gp.model for gp in build.grasped_platforms(self.scn)]
+        self.monitor_cfg = plant_build.monitor_config(self.scn)
+        self.models = [gp.model for gp in plant_build.grasped_platforms(self.scn)]
         self.hold = mon.SafeHold()
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), COORDINATOR, self.dt, self.steps

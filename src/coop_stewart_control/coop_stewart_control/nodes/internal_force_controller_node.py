@@ -31,6 +31,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from coop_stewart_control import build
 from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
+from coop_stewart_sim import build as plant_build
 from coop_stewart_sim import topics as tp
 
 __all__ = ["InternalForceControllerNode", "main"]
@@ -43,10 +44,12 @@ class InternalForceControllerNode(LockstepNode):
         frames = [tp.grasp_frame(p) for p in self.platforms]
         self.pub_forces = self.publisher(LegForces, tp.INTERNAL_FORCES)
         self.pub_state = self.publisher(ControllerState, tp.INTERNAL_STATE)
-        gps = build.grasped_platforms(self.scn)
-        self.schedule = fl.FaultSchedule(build.faults(self.scn), self.dt)
-        self.wrenches = MeasuredWrenches(self.schedule, [gp.R_OG for gp in gps], self.dt)
-        self.monitor_cfg = build.monitor_config(self.scn)
+        gps = plant_build.grasped_platforms(self.scn)
+        self.schedule = fl.FaultSchedule(plant_build.faults(self.scn), self.dt)
+        self.wrenches = MeasuredWrenches(
+            self.schedule, [gp.R_OG for gp in gps], self.dt, platforms=self.platforms
+        )
+        self.monitor_cfg = plant_build.monitor_config(self.scn)
         # Names and models only: the internal-wrench monitors need the platform names.
         self.signals = [mon.PlatformSignals(name=p, model=gp.model)
                         for p, gp in zip(self.platforms, gps, strict=True)]  # fmt: skip

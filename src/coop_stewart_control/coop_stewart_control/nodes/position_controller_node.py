@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from coop_stewart_control import build
 from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
+from coop_stewart_sim import build as plant_build
 from coop_stewart_sim import topics as tp
 
 __all__ = ["PositionControllerNode", "main"]
@@ -63,11 +64,14 @@ class PositionControllerNode(LockstepNode):
             }
         )
         self._previous_state: State | None = None
-        self.schedule = fl.FaultSchedule(build.faults(self.scn), self.dt)
+        self.schedule = fl.FaultSchedule(plant_build.faults(self.scn), self.dt)
         self.wrenches = MeasuredWrenches(
-            self.schedule, [gp.R_OG for gp in build.grasped_platforms(self.scn)], self.dt
+            self.schedule,
+            [gp.R_OG for gp in plant_build.grasped_platforms(self.scn)],
+            self.dt,
+            platforms=self.platforms,
         )
-        self.monitor_cfg = build.monitor_config(self.scn)
+        self.monitor_cfg = plant_build.monitor_config(self.scn)
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), POSITION_CONTROLLER, self.dt,
             self.steps,

@@ -83,7 +83,7 @@ class PlatformNode(LockstepNode):
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         for f in self.schedule.starting(k):
-            if isinstance(f, fl.ActuatorFault) and f.platform_index == self.index - 1:
+            if isinstance(f, fl.ActuatorFault) and f.platform == self.label:
                 self.plant.set_actuator_fault(f)
                 print(f"coop {self.label}: fault injected at step {k}: {f.describe()}",
                       file=sys.stderr, flush=True)  # fmt: skip

@@ -1,7 +1,10 @@
-"""Fault injection: each scenario fault as frozen data, plus the helpers that apply it (no rclpy).
+"""Fault injection: what each scenario fault does, and the helpers that apply it (no rclpy).
 
 Part of the runtime layer (faults, monitors, message channels): it uses the physics of
-:mod:`coop_stewart_sim.model` and is used by the embedded simulation and the nodes.
+:mod:`coop_stewart_sim.model` and is used by the embedded simulation and the nodes. The fault
+types themselves (frozen data, the scenario's ``faults:`` schema) are those of
+:mod:`.fault_config`, re-exported here. A fault names its platform as ``platforms:`` does; the
+helpers that need its index take the platform names in scenario order.
 
 Time enters as floats: a fault with ``at_s`` acts from the first step ``k`` with
 ``k dt >= at_s`` (:func:`first_step`). Defined behaviour of each fault, the same in the embedded
@@ -10,7 +13,7 @@ simulation and in the multi-process run:
 * :class:`PayloadChange`: from ``at_s`` the TRUE object (the plant) has the new mass, and the
   new inertia if one is given (else its inertia is unchanged). The controllers are not told; the
   adaptive law has to find the new mass.
-* :class:`GraspOffsetError`: the CONTROLLERS' model of grasp ``i`` is ``r_i_b + offset_O``
+* :class:`GraspOffsetError`: the CONTROLLERS' model of grasp ``platform`` is ``r_i_b + offset_O_m``
   (object frame) from ``at_s`` on; the plant keeps the true grasp. Tracking stays bounded, the
   internal wrench the controllers measure in their (wrong) null space is not what they want.
 * :class:`SensorFault`: F/T sensor noise and bias on the contact wrenches the controllers
@@ -37,16 +40,27 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..model import _kernels as kn
 from ..model.errors import ModelError
-from ..model.rigid_object import ObjectModel
+from .fault_config import (
+    FAULT_KINDS,
+    ActuatorFault,
+    Fault,
+    GraspOffsetError,
+    MessageDelay,
+    MessageDrop,
+    NodeKill,
+    PayloadChange,
+    SensorFault,
+)
 
 __all__ = [
+    "FAULT_KINDS",
     "ActuatorFault",
     "Delivery",
     "Fault",
@@ -61,11 +75,13 @@ __all__ = [
     "WrenchChannel",
     "first_step",
     "measure_wrenches",
+    "message_window",
+    "platform_index",
+    "sensor_active",
     "sensor_errors",
 ]
 
 FloatArray = NDArray[np.float64]
-ActuatorMode = Literal["stuck", "weakened"]
 #: Slack (in steps) of :func:`first_step` against round-off in ``at_s / dt``.
 _STEP_SLACK = 1e-9
 
@@ -81,239 +97,19 @@ def first_step(at_s: float, dt: float) -> int:
     return max(0, math.ceil(at_s / dt - _STEP_SLACK))
 
 
-def _time(name: str, value: float, *, allow_inf: bool = False) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ModelError(f"{name}: value {value!r} is not a number") from exc
-    if math.isnan(x) or (math.isinf(x) and not (allow_inf and x > 0)) or x < 0.0:
-        raise ModelError(f"{name}: value {x} violates limit >= 0 (finite)")
-    return x
+def sensor_active(s: SensorFault, step: int, dt: float) -> bool:
+    """Whether sensor fault ``s`` acts at ``step``: ``first_step(at_s) <= step <
+    first_step(until_s)``."""
+    return first_step(s.at_s, dt) <= step < first_step(s.until_s, dt)
 
 
-def _count(name: str, value: int, *, lower: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lower:
-        raise ModelError(f"{name}: value {value!r} violates limit integer >= {lower}")
-    return int(value)
-
-
-def _vector(name: str, value: ArrayLike, size: int, *, non_negative: bool = False) -> FloatArray:
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ModelError(f"{name}: {value!r} is not convertible to a float array") from exc
-    if arr.shape != (size,):
-        raise ModelError(f"{name}: shape {arr.shape} does not match required shape ({size},)")
-    if not np.all(np.isfinite(arr)):
-        raise ModelError(f"{name}: value {arr.tolist()} is not finite (limit: all entries finite)")
-    if non_negative and np.any(arr < 0.0):
-        j = int(np.argmax(arr < 0.0))
-        raise ModelError(f"{name}[{j}]: value {arr[j]} violates limit >= 0")
-    arr.setflags(write=False)
-    return arr
-
-
-def _platform(index: int, name: str) -> None:
-    _count("platform_index", index, lower=0)
-    if not isinstance(name, str):
-        raise ModelError(f"platform: value {name!r} is not a str")
-
-
-@dataclass(frozen=True, eq=False)
-class PayloadChange:
-    """The true object changes at ``at_s`` [s]: new ``mass`` [kg], new ``inertia_B`` (3,3,
-    body frame about the CoM, kg m^2) or None to keep the current inertia."""
-
-    at_s: float
-    mass: float
-    inertia_B: FloatArray | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "at_s", _time("payload.at_s", self.at_s))
-        # ObjectModel validates mass and inertia (physically consistent) and names the field.
-        inertia = np.eye(3) if self.inertia_B is None else self.inertia_B
-        try:
-            checked = ObjectModel(mass=self.mass, inertia_B=np.asarray(inertia, np.float64))
-        except (TypeError, ValueError) as exc:
-            raise ModelError(f"payload.{exc}") from None
-        object.__setattr__(self, "mass", checked.mass)
-        if self.inertia_B is not None:
-            object.__setattr__(self, "inertia_B", checked.inertia_B)
-
-    def new_object(self, current: ObjectModel) -> ObjectModel:
-        """The object after the change (``current``'s inertia if none was given)."""
-        inertia = current.inertia_B if self.inertia_B is None else self.inertia_B
-        return ObjectModel(mass=self.mass, inertia_B=inertia)
-
-    def describe(self) -> str:
-        tail = "" if self.inertia_B is None else ", new inertia"
-        return f"payload change to {self.mass:.6g} kg{tail} at {self.at_s:g} s"
-
-
-@dataclass(frozen=True, eq=False)
-class GraspOffsetError:
-    """From ``at_s`` the controllers place grasp ``platform_index`` at ``r_i_b + offset_O``."""
-
-    at_s: float
-    platform_index: int
-    platform: str
-    offset_O: FloatArray  # (3,) m, object frame
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "at_s", _time("grasp_offset.at_s", self.at_s))
-        _platform(self.platform_index, self.platform)
-        object.__setattr__(self, "offset_O", _vector("grasp_offset.offset_O", self.offset_O, 3))
-
-    def describe(self) -> str:
-        off = ", ".join(f"{x:.4g}" for x in self.offset_O)
-        return f"{self.platform}: controllers' grasp offset by [{off}] m at {self.at_s:g} s"
-
-
-@dataclass(frozen=True, eq=False)
-class SensorFault:
-    """Noise and bias on the F/T sensor of grasp ``platform_index`` (None: every grasp) from
-    ``at_s`` to ``until_s`` [s] (``inf``: to the end). ``noise_std`` and ``bias`` (6,) are in the
-    grasp frame [N, N, N, N m, N m, N m]; ``seed`` >= 0 seeds the stateless generator."""
-
-    at_s: float
-    noise_std: FloatArray
-    bias: FloatArray
-    seed: int = 0
-    platform_index: int | None = None
-    platform: str = ""
-    until_s: float = math.inf
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "at_s", _time("ft_sensor.at_s", self.at_s))
-        until = _time("ft_sensor.until_s", self.until_s, allow_inf=True)
-        if until < self.at_s:
-            raise ModelError(f"ft_sensor.until_s: value {until} violates limit >= at_s {self.at_s}")
-        object.__setattr__(self, "until_s", until)
-        std = _vector("ft_sensor.noise_std", self.noise_std, 6, non_negative=True)
-        object.__setattr__(self, "noise_std", std)
-        object.__setattr__(self, "bias", _vector("ft_sensor.bias", self.bias, 6))
-        object.__setattr__(self, "seed", _count("ft_sensor.seed", self.seed, lower=0))
-        if self.platform_index is not None:
-            _platform(self.platform_index, self.platform)
-
-    def active(self, step: int, dt: float) -> bool:
-        return first_step(self.at_s, dt) <= step < first_step(self.until_s, dt)
-
-    def describe(self) -> str:
-        who = self.platform or "every grasp"
-        return (
-            f"{who}: F/T noise std {self.noise_std.tolist()} bias {self.bias.tolist()} "
-            f"from {self.at_s:g} s"
-        )
-
-
-@dataclass(frozen=True)
-class MessageDrop:
-    """The contact-wrench messages that would reach the controllers at the ``steps`` steps from
-    ``at_s`` on are lost."""
-
-    at_s: float
-    steps: int = 1
-    topic: str = "contact_wrenches"
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "at_s", _time("drop.at_s", self.at_s))
-        object.__setattr__(self, "steps", _count("drop.steps", self.steps))
-
-    def window(self, dt: float) -> tuple[int, int]:
-        k0 = first_step(self.at_s, dt)
-        return k0, k0 + self.steps
-
-    def describe(self) -> str:
-        return f"{self.topic}: {self.steps} message(s) dropped from {self.at_s:g} s"
-
-
-@dataclass(frozen=True)
-class MessageDelay:
-    """Contact-wrench messages that would reach the controllers in ``[at_s, until_s)`` arrive
-    ``steps`` steps later."""
-
-    at_s: float
-    steps: int
-    until_s: float = math.inf
-    topic: str = "contact_wrenches"
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "at_s", _time("delay.at_s", self.at_s))
-        object.__setattr__(self, "steps", _count("delay.steps", self.steps))
-        until = _time("delay.until_s", self.until_s, allow_inf=True)
-        if until < self.at_s:
-            raise ModelError(f"delay.until_s: value {until} violates limit >= at_s {self.at_s}")
-        object.__setattr__(self, "until_s", until)
-
-    def window(self, dt: float) -> tuple[int, int]:
-        return first_step(self.at_s, dt), first_step(self.until_s, dt)
-
-    def describe(self) -> str:
-        end = "the end" if math.isinf(self.until_s) else f"{self.until_s:g} s"
-        return f"{self.topic}: delayed by {self.steps} step(s) from {self.at_s:g} s to {end}"
-
-
-@dataclass(frozen=True)
-class ActuatorFault:
-    """Leg ``leg`` (1..6, as ``leg1..leg6``) of platform ``platform_index`` is ``stuck`` or
-    ``weakened`` (applied force = ``factor`` x command, ``0 <= factor <= 1``) from ``at_s``."""
-
-    at_s: float
-    platform_index: int
-    platform: str
-    leg: int
-    mode: ActuatorMode
-    factor: float = 0.5
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "at_s", _time("actuator.at_s", self.at_s))
-        _platform(self.platform_index, self.platform)
-        leg = _count("actuator.leg", self.leg)
-        if leg > 6:
-            raise ModelError(f"actuator.leg: value {leg} violates limit 1..6")
-        if self.mode not in ("stuck", "weakened"):
-            raise ModelError(f"actuator.mode: {self.mode!r} is not one of ('stuck', 'weakened')")
-        f = float(self.factor)
-        if not (math.isfinite(f) and 0.0 <= f <= 1.0):
-            raise ModelError(f"actuator.factor: value {self.factor!r} violates limit 0..1")
-        object.__setattr__(self, "factor", f)
-
-    @property
-    def index(self) -> int:
-        """0-based leg index into a platform's (6,) force vector."""
-        return self.leg - 1
-
-    def describe(self) -> str:
-        what = "stuck" if self.mode == "stuck" else f"weakened to {self.factor:g} x command"
-        return f"{self.platform} leg {self.leg} actuator {what} at {self.at_s:g} s"
-
-
-@dataclass(frozen=True)
-class NodeKill:
-    """The multi-process launcher kills node ``node`` at ``at_s`` (schema only here)."""
-
-    at_s: float
-    node: str
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "at_s", _time("kill.at_s", self.at_s))
-        if not isinstance(self.node, str) or not self.node:
-            raise ModelError(f"kill.node: value {self.node!r} is not a node name")
-
-    def describe(self) -> str:
-        return f"node {self.node} killed at {self.at_s:g} s"
-
-
-Fault = (
-    PayloadChange
-    | GraspOffsetError
-    | SensorFault
-    | MessageDrop
-    | MessageDelay
-    | ActuatorFault
-    | NodeKill
-)
+def message_window(f: MessageDrop | MessageDelay, dt: float) -> tuple[int, int]:
+    """Steps ``[k0, k1)`` at which the messages a drop loses or a delay holds back would have
+    arrived: a drop's ``steps`` steps from ``at_s``, a delay's ``[at_s, until_s)``."""
+    k0 = first_step(f.at_s, dt)
+    if isinstance(f, MessageDrop):
+        return k0, k0 + f.steps
+    return k0, first_step(f.until_s, dt)
 
 
 class FaultSchedule:
@@ -348,26 +144,47 @@ class FaultSchedule:
 
 
 def sensor_errors(
-    sensors: Sequence[SensorFault], n: int, step: int, dt: float
+    sensors: Sequence[SensorFault], platforms: Sequence[str], step: int, dt: float
 ) -> FloatArray | None:
-    """What the active sensor faults add at ``step``, per grasp in its sensor frame (N, 6):
-    ``bias + std * n`` summed over the faults, ``n`` from ``default_rng([seed, i, step])``;
-    None when no fault is active."""
+    """What the active sensor faults add at ``step``, per grasp in its sensor frame (N, 6) for
+    the N ``platforms`` (names, scenario order): ``bias + std * n`` summed over the faults,
+    ``n`` from ``default_rng([seed, i, step])`` (``i`` the grasp's index); None when no fault
+    is active."""
+    n = len(platforms)
     err: FloatArray | None = None
     for s in sensors:
-        if not s.active(step, dt):
+        if not sensor_active(s, step, dt):
             continue
         if err is None:
             err = np.zeros((n, 6))
-        grasps = range(n) if s.platform_index is None else (s.platform_index,)
+        grasps = range(n) if s.platform is None else (_index(platforms, s.platform, s.kind),)
+        std = np.asarray(s.noise_std, dtype=np.float64)
         for i in grasps:
-            if i >= n:
-                raise ModelError(f"ft_sensor.platform_index: value {i} violates limit < {n}")
-            e = s.bias.copy()
-            if np.any(s.noise_std > 0.0):
-                e = e + s.noise_std * np.random.default_rng([s.seed, i, step]).standard_normal(6)
+            e = np.array(s.bias, dtype=np.float64)
+            if np.any(std > 0.0):
+                e = e + std * np.random.default_rng([s.seed, i, step]).standard_normal(6)
             err[i] += e
     return err
+
+
+def _index(platforms: Sequence[str], name: str, kind: str) -> int:
+    try:
+        return list(platforms).index(name)
+    except ValueError:
+        raise ModelError(f"{kind}.platform: {name!r} is not one of {list(platforms)}") from None
+
+
+def platform_index(
+    f: GraspOffsetError | SensorFault | ActuatorFault, platforms: Sequence[str]
+) -> int:
+    """Index of the platform ``f`` names among ``platforms`` (names, scenario order).
+
+    Raises:
+        ModelError: ``f`` names no platform, or one not among ``platforms``.
+    """
+    if f.platform is None:
+        raise ModelError(f"{f.kind}.platform: None names no single platform")
+    return _index(platforms, f.platform, f.kind)
 
 
 def measure_wrenches(
@@ -376,18 +193,21 @@ def measure_wrenches(
     sensors: Sequence[SensorFault],
     step: int,
     dt: float,
+    platforms: Sequence[str],
 ) -> FloatArray:
     """What the F/T sensors report at ``step``: ``F_e`` (6N,) plus the active sensor faults.
 
-    ``R_WG[i]`` is grasp i's frame in world at that step (``R_WO R_OG``). The active faults add
-    ``blkdiag(R, R) e_i`` at grasp i, ``e`` from :func:`sensor_errors`. Returns a new array;
-    ``F_e`` is not changed.
+    ``R_WG[i]`` is grasp i's frame in world at that step (``R_WO R_OG``), ``platforms[i]`` its
+    platform's name. The active faults add ``blkdiag(R, R) e_i`` at grasp i, ``e`` from
+    :func:`sensor_errors`. Returns a new array; ``F_e`` is not changed.
     """
     out = np.array(F_e, dtype=np.float64)
     n = len(R_WG)
     if out.shape != (6 * n,):
         raise ModelError(f"F_e: shape {out.shape} does not match required shape ({6 * n},)")
-    err = sensor_errors(sensors, n, step, dt)
+    if len(platforms) != n:
+        raise ModelError(f"platforms: {len(platforms)} names for {n} grasps")
+    err = sensor_errors(sensors, platforms, step, dt)
     if err is not None:
         R = np.array(R_WG, dtype=np.float64).reshape(n, 3, 3)
         kn.add_grasp_wrenches(out.copy(), R, err, out)
@@ -416,8 +236,8 @@ class WrenchChannel:
         self, drops: Sequence[MessageDrop] = (), delays: Sequence[MessageDelay] = (), *, dt: float
     ) -> None:
         self.dt = float(dt)
-        self._drops = [d.window(self.dt) for d in drops]
-        self._delays = [(*d.window(self.dt), d.steps) for d in delays]
+        self._drops = [message_window(d, self.dt) for d in drops]
+        self._delays = [(*message_window(d, self.dt), d.steps) for d in delays]
         self._pending: list[tuple[int, int, FloatArray]] = []  # (arrival step, measured, F)
         self._last: FloatArray | None = None
         self._last_step = -1
@@ -450,12 +270,16 @@ class MeasuredWrenches:
     :func:`measure_wrenches` (noise and bias, grasp frames of state k-1) and a
     :class:`WrenchChannel` (drops, delays), and returns what the controller holds (None before
     the first delivery). Both controllers hold the same wrenches: the noise is a stateless
-    function of (seed, grasp, step).
+    function of (seed, grasp, step). ``platforms`` and ``R_OG``: each grasp's platform name and
+    grasp frame in the object, scenario order.
     """
 
-    def __init__(self, schedule: FaultSchedule, R_OG: Sequence[Any], dt: float) -> None:
+    def __init__(
+        self, schedule: FaultSchedule, R_OG: Sequence[Any], dt: float, *, platforms: Sequence[str]
+    ) -> None:
         self.channel = WrenchChannel(schedule.drops, schedule.delays, dt=dt)
         self.sensors = schedule.sensors
+        self.platforms = list(platforms)
         self.R_OG = list(R_OG)
         self.dt = dt
         if self.sensors:  # load the compiled kernel now (from the cache), not at a step
@@ -467,6 +291,6 @@ class MeasuredWrenches:
         if k == 0:
             return None
         R_WG = [state_prev.R_WO @ R for R in self.R_OG]
-        measured = measure_wrenches(F_true_prev, R_WG, self.sensors, k - 1, self.dt)
+        measured = measure_wrenches(F_true_prev, R_WG, self.sensors, k - 1, self.dt, self.platforms)
         self.channel.send(k - 1, measured)
         return self.channel.receive(k).wrenches
