@@ -37,7 +37,6 @@ def warm_kernels() -> dict[str, float | int]:
     t0 = time.perf_counter()
     import numpy as np
     from coop_stewart_control.core import laws
-    from coop_stewart_control.core.adaptation import AdaptationConfig
     from coop_stewart_control.core.regressor import regressor as regressor_Y
     from coop_stewart_control.core.regressor import regressor_momentum
     from coop_stewart_sim.model import coupled, grasp, platform, so3
@@ -59,7 +58,7 @@ def warm_kernels() -> dict[str, float | int]:
         modes: tuple[Literal["ideal", "filtered"], ...] = ("ideal", "filtered")
         for mode in modes:
             pc = build.position_controller(scn)
-            pc.cfg = AdaptationConfig(regressor=mode)
+            pc.cfg = pc.cfg.model_copy(update={"regressor": mode})
             st = world.state
             for _ in range(2):
                 pc.step(0.0, st, previous=(st, np.zeros(6), np.zeros(6 * len(outs))), dt=1e-3)

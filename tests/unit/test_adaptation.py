@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -31,6 +32,24 @@ GRAVITY_W = np.array([0.0, 0.0, -9.81])
 THETA_TRUE = np.array([200.0, 38.0, 0.0, 0.0, 17.0, 0.0, 54.0])
 #: Principal moments of the paper's initial inertia estimate (37) (PHYSICS.md finding K).
 PAPER_INITIAL_MOMENTS = np.array([14.79, 35.16, 56.05])
+
+
+#: What these tests were written for (the settings they do not name): gains 1, a start at the
+#: true parameters, loose mass bounds, a 1e-6 kg m^2 eigenvalue floor, no RLS forgetting.
+_BASE = {
+    "gains": (1.0,) * 7,
+    "theta_initial": tuple(THETA_TRUE.tolist()),
+    "mass_min_kg": 1e-3,
+    "mass_max_kg": 1e6,
+    "inertia_eps_kg_m2": 1e-6,
+    "rls_forgetting": 1.0,
+    "filter_rad_s": 10.0,
+}
+
+
+def _cfg(**changes: Any) -> AdaptationConfig:
+    """An :class:`AdaptationConfig` of :data:`_BASE` with ``changes``."""
+    return AdaptationConfig(**{**_BASE, **changes})
 
 
 def _theta(m: float, inertia: np.ndarray) -> np.ndarray:
@@ -75,33 +94,39 @@ def _excitation_path() -> MultisinePath:
     [
         ({"law": "lms"}, "law"),
         ({"regressor": "fancy"}, "regressor"),
-        ({"gains": (1.0,) * 6}, "gains"),
-        ({"gains": (1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0)}, r"gains\[2\]"),
-        ({"mass_min": 0.0}, "mass_min"),
-        ({"mass_min": 10.0, "mass_max": 5.0}, "mass_max"),
-        ({"eps": -1.0}, "eps"),
-        ({"dead_zone": float("nan")}, "dead_zone"),
+        ({"gains": (1.0,) * 6}, "gains needs 7 entries"),
+        ({"gains": (1.0, 1.0, -1.0, 1.0, 1.0, 1.0, 1.0)}, r"gains\.2\n"),
+        ({"mass_min_kg": 0.0}, "mass_min_kg"),
+        ({"mass_min_kg": 10.0, "mass_max_kg": 5.0}, "mass_max_kg"),
+        ({"inertia_eps_kg_m2": -1.0}, "inertia_eps_kg_m2"),
+        ({"dead_zone_N": float("nan")}, "dead_zone_N"),
         ({"rls_forgetting": 1.5}, "rls_forgetting"),
         ({"rls_forgetting": 0.0}, "rls_forgetting"),
         ({"rls_initial_cov": 0.0}, "rls_initial_cov"),
         ({"rls_cov_max_trace": -1.0}, "rls_cov_max_trace"),
-        ({"filter_bandwidth": 0.0}, "filter_bandwidth"),
+        ({"filter_rad_s": 0.0}, "filter_rad_s"),
+        ({"gain": 1.0}, r"gain\n  Extra inputs are not permitted"),
     ],
 )
 def test_config_rejects_bad_values_naming_the_key(kwargs: dict[str, object], needle: str) -> None:
-    with pytest.raises(ConfigError, match=needle):
-        AdaptationConfig(**kwargs)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=needle):
+        _cfg(**kwargs)
 
 
 @pytest.mark.unit
-def test_config_from_mapping() -> None:
-    cfg = AdaptationConfig.from_mapping({"law": "rls", "gains": 0.5, "mass_max": 500.0})
-    assert cfg.law == "rls"
-    assert cfg.gains == (0.5,) * 7
-    with pytest.raises(ConfigError, match=r"adaptation\.gain"):
-        AdaptationConfig.from_mapping({"gain": 1.0})
-    with pytest.raises(ConfigError, match=r"adaptation\.mass_min"):
-        AdaptationConfig.from_mapping({"mass_min": -1.0})
+def test_config_is_the_scenarios() -> None:
+    """The core takes the scenario's control.adaptation as it is (one type, one set of names)."""
+    from coop_stewart_sim.scenario import load_scenario
+
+    from coop_stewart_control import build
+
+    scn = load_scenario("paper")
+    assert build.adaptation_config(scn) is scn.control.adaptation
+    assert build.position_controller(scn).cfg is scn.control.adaptation
+    data = {"law": "rls", "gains": (0.5,) * 7, "theta_initial": (1.0,) * 7, "mass_max_kg": 500.0}
+    cfg = AdaptationConfig.model_validate(data)
+    assert cfg.law == "rls" and cfg.gain_array.tolist() == [0.5] * 7
+    assert np.array_equal(cfg.initial_cov, np.eye(7))
 
 
 # ------------------------------------------------------------------------------------------
@@ -112,15 +137,15 @@ def test_config_from_mapping() -> None:
 @pytest.mark.unit
 def test_paper_initial_inertia_is_projected_to_a_realizable_one() -> None:
     rng = np.random.default_rng(20)
-    cfg = AdaptationConfig(eps=1e-3)
+    cfg = _cfg(inertia_eps_kg_m2=1e-3)
     axes = Rotation.random(random_state=rng).as_matrix()
     raw = _theta(150.0, axes @ np.diag(PAPER_INITIAL_MOMENTS) @ axes.T)
     assert np.all(np.linalg.eigvalsh(inertia_from_theta(raw)) > 0)  # positive definite ...
     assert not is_physically_consistent(raw)  # ... but not realizable
     assert not _consistent_by_definition(raw, eps=0.0)
     proj = project_theta(raw, cfg)
-    assert is_physically_consistent(proj, eps=cfg.eps)
-    assert _consistent_by_definition(proj, eps=cfg.eps)
+    assert is_physically_consistent(proj, eps=cfg.inertia_eps_kg_m2)
+    assert _consistent_by_definition(proj, eps=cfg.inertia_eps_kg_m2)
     # Closed form: only l3 <= l1 + l2 is violated, by d = 6.10; the projection onto that
     # half-space moves every moment by d/3 along its normal (-1, -1, 1).
     d = PAPER_INITIAL_MOMENTS[2] - PAPER_INITIAL_MOMENTS[0] - PAPER_INITIAL_MOMENTS[1]
@@ -135,7 +160,7 @@ def test_paper_initial_inertia_is_projected_to_a_realizable_one() -> None:
 
 @pytest.mark.unit
 def test_projection_clips_mass_and_floors_eigenvalues() -> None:
-    cfg = AdaptationConfig(mass_min=10.0, mass_max=300.0, eps=0.5)
+    cfg = _cfg(mass_min_kg=10.0, mass_max_kg=300.0, inertia_eps_kg_m2=0.5)
     th = project_theta(np.array([-5.0, 1.0, 0.0, 0.0, 1.0, 0.0, -2.0]), cfg)
     assert th[0] == 10.0
     assert _consistent_by_definition(th, eps=0.5)
@@ -148,7 +173,7 @@ def test_projection_clips_mass_and_floors_eigenvalues() -> None:
 @pytest.mark.unit
 def test_consistent_parameters_are_left_unchanged() -> None:
     rng = np.random.default_rng(21)
-    cfg = AdaptationConfig()
+    cfg = _cfg()
     for _ in range(50):
         A = rng.normal(size=(3, 3))
         sigma = A @ A.T + 0.01 * np.eye(3)
@@ -165,7 +190,7 @@ finite = st.floats(min_value=-100.0, max_value=100.0, allow_nan=False)
 @settings(max_examples=150, deadline=None)
 @given(st.lists(finite, min_size=7, max_size=7), st.sampled_from([0.0, 1e-3, 1.0]))
 def test_projection_properties(values: list[float], eps: float) -> None:
-    cfg = AdaptationConfig(eps=eps, mass_min=1e-3, mass_max=1e3)
+    cfg = _cfg(inertia_eps_kg_m2=eps, mass_min_kg=1e-3, mass_max_kg=1e3)
     th = np.array(values)
     proj = project_theta(th, cfg)
     assert is_physically_consistent(proj, eps=eps)
@@ -203,13 +228,13 @@ def _run_ideal(cfg: AdaptationConfig, theta0: np.ndarray, steps: int, dt: float)
         s = path.sample(k * dt)
         Y = regressor(s.R, s.w, s.a, s.w_dot, GRAVITY_W)
         state, _ = adaptation_step(state, cfg, Y, Y @ THETA_TRUE, dt)
-        assert is_physically_consistent(state.theta_hat, eps=cfg.eps)
+        assert is_physically_consistent(state.theta_hat, eps=cfg.inertia_eps_kg_m2)
     return np.asarray(state.theta_hat)
 
 
 @pytest.mark.unit
 def test_gradient_law_converges_with_persistent_excitation() -> None:
-    cfg = AdaptationConfig(law="gradient", gains=(1e-2, 8.0, 8.0, 8.0, 8.0, 8.0, 8.0))
+    cfg = _cfg(law="gradient", gains=(1e-2, 8.0, 8.0, 8.0, 8.0, 8.0, 8.0))
     theta0 = np.array([150.0, 20.0, 0.0, 0.0, 20.0, 0.0, 30.0])
     theta = _run_ideal(cfg, theta0, steps=6000, dt=5e-3)
     np.testing.assert_allclose(theta, THETA_TRUE, rtol=0.0, atol=1e-3)
@@ -217,7 +242,7 @@ def test_gradient_law_converges_with_persistent_excitation() -> None:
 
 @pytest.mark.unit
 def test_rls_converges() -> None:
-    cfg = AdaptationConfig(law="rls", rls_initial_cov=1e4, rls_forgetting=0.999)
+    cfg = _cfg(law="rls", rls_initial_cov=1e4, rls_forgetting=0.999)
     theta0 = np.array([150.0, 20.0, 0.0, 0.0, 20.0, 0.0, 30.0])
     theta = _run_ideal(cfg, theta0, steps=2000, dt=5e-3)
     np.testing.assert_allclose(theta, THETA_TRUE, rtol=0.0, atol=1e-6)
@@ -225,7 +250,7 @@ def test_rls_converges() -> None:
 
 @pytest.mark.unit
 def test_rls_covariance_cap_limits_windup() -> None:
-    cfg = AdaptationConfig(law="rls", rls_forgetting=0.9, rls_cov_max_trace=50.0)
+    cfg = _cfg(law="rls", rls_forgetting=0.9, rls_cov_max_trace=50.0)
     state = AdaptationState.initial(THETA_TRUE * 0.9, cfg)
     Y = regressor(np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3), GRAVITY_W)  # mass only
     for _ in range(200):
@@ -237,7 +262,7 @@ def test_rls_covariance_cap_limits_windup() -> None:
 @pytest.mark.unit
 def test_mass_only_converges_without_rotation() -> None:
     """PHYSICS finding M: with R_d = I only the mass is identifiable; inertia stays put."""
-    cfg = AdaptationConfig(gains=(5e-2, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0))
+    cfg = _cfg(gains=(5e-2, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0))
     theta0 = np.array([150.0, 20.0, 0.0, 0.0, 20.0, 0.0, 30.0])
     state = AdaptationState.initial(theta0, cfg)
     dt = 1e-3
@@ -254,12 +279,12 @@ def test_dead_zone_and_frozen_law_do_not_update() -> None:
     Y = regressor(np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3), GRAVITY_W)
     theta0 = THETA_TRUE.copy()
     theta0[0] = 199.0  # E = 9.81 N
-    for cfg in (AdaptationConfig(dead_zone=10.0), AdaptationConfig(law="none")):
+    for cfg in (_cfg(dead_zone_N=10.0), _cfg(law="none")):
         state = AdaptationState.initial(theta0, cfg)
         new, E = adaptation_step(state, cfg, Y, Y @ THETA_TRUE, 1e-3)
         assert new is state
         np.testing.assert_allclose(E, [0, 0, -9.81, 0, 0, 0], atol=1e-12)
-    cfg = AdaptationConfig(dead_zone=9.0)
+    cfg = _cfg(dead_zone_N=9.0)
     new, _ = adaptation_step(AdaptationState.initial(theta0, cfg), cfg, Y, Y @ THETA_TRUE, 1e-3)
     assert new.theta_hat[0] > 199.0
     assert new.updates == 1
@@ -269,7 +294,7 @@ def test_dead_zone_and_frozen_law_do_not_update() -> None:
 def test_gradient_step_is_explicit_euler_then_projection() -> None:
     rng = np.random.default_rng(22)
     gains = rng.uniform(0.1, 1.0, 7)
-    cfg = AdaptationConfig(gains=tuple(gains))
+    cfg = _cfg(gains=tuple(gains.tolist()))
     Y = rng.normal(size=(6, 7))
     F = rng.normal(size=6)
     state = AdaptationState.initial(THETA_TRUE, cfg)
@@ -325,9 +350,7 @@ def test_filtered_pair_satisfies_identity_on_exact_trajectory(bandwidth: float) 
 
 @pytest.mark.unit
 def test_filtered_adaptation_converges() -> None:
-    cfg = AdaptationConfig(
-        law="rls", regressor="filtered", filter_bandwidth=10.0, rls_initial_cov=1e4
-    )
+    cfg = _cfg(law="rls", regressor="filtered", filter_rad_s=10.0, rls_initial_cov=1e4)
     path = _excitation_path()
     dt = 2e-3
     Yg = regressor_gravity(GRAVITY_W)
@@ -338,7 +361,7 @@ def test_filtered_adaptation_converges() -> None:
         state, _ = adaptation_step_filtered(state, cfg, Y1, Yg, _mean_wrench(path, k * dt, dt), dt)
     np.testing.assert_allclose(state.theta_hat, THETA_TRUE, rtol=0.0, atol=1e-4)
     with pytest.raises(ConfigError, match="regressor"):
-        adaptation_step_filtered(state, AdaptationConfig(), Y1, Yg, np.zeros(6), dt)
+        adaptation_step_filtered(state, _cfg(), Y1, Yg, np.zeros(6), dt)
 
 
 # --------------------------------------------------------------------------------------------
@@ -349,9 +372,9 @@ def test_filtered_adaptation_converges() -> None:
 def _projection_reference(theta: np.ndarray, cfg: AdaptationConfig) -> np.ndarray:
     """project_theta as specified: mass clip, eigvalsh test, project_inertia if inconsistent."""
     th = np.array(theta, dtype=np.float64)
-    th[0] = min(max(th[0], cfg.mass_min), cfg.mass_max)
-    if not is_physically_consistent(th, eps=cfg.eps, mass_min=0.0):
-        p = project_inertia(inertia_from_theta(th), cfg.eps)
+    th[0] = min(max(th[0], cfg.mass_min_kg), cfg.mass_max_kg)
+    if not is_physically_consistent(th, eps=cfg.inertia_eps_kg_m2, mass_min=0.0):
+        p = project_inertia(inertia_from_theta(th), cfg.inertia_eps_kg_m2)
         th[1:] = [p[0, 0], p[0, 1], p[0, 2], p[1, 1], p[1, 2], p[2, 2]]
     return th
 
@@ -367,7 +390,7 @@ def test_compiled_consistency_test_only_skips_the_projection_where_it_changes_no
     skipped = 0
     for k in range(3000):
         eps = (0.0, 1e-6, 1e-3, 0.5)[k % 4]
-        cfg = AdaptationConfig(mass_min=1.0, mass_max=500.0, eps=eps)
+        cfg = _cfg(mass_min_kg=1.0, mass_max_kg=500.0, inertia_eps_kg_m2=eps)
         A = rng.normal(size=(3, 3))
         scale = 10.0 ** rng.uniform(-3.0, 3.0)
         S = A @ A.T
@@ -395,7 +418,7 @@ def test_compiled_consistency_test_only_skips_the_projection_where_it_changes_no
 @pytest.mark.unit
 @pytest.mark.parametrize("law", ["gradient", "rls", "none"])
 def test_adaptation_step_shares_one_array_only_where_the_law_allows(law: str) -> None:
-    cfg = AdaptationConfig(law=law, gains=0.5, rls_forgetting=0.99, mass_min=1.0)  # type: ignore[arg-type]
+    cfg = _cfg(law=law, gains=(0.5,) * 7, rls_forgetting=0.99, mass_min_kg=1.0)
     rng = np.random.default_rng(401)
     state = AdaptationState.initial([150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81], cfg)
     for _ in range(50):
@@ -407,7 +430,7 @@ def test_adaptation_step_shares_one_array_only_where_the_law_allows(law: str) ->
         np.testing.assert_allclose(E, Y @ state.theta_hat - F, rtol=1e-14, atol=1e-10)
         for arr in (new.theta_hat, new.theta_raw, new.cov):
             assert not arr.flags.writeable
-        assert is_physically_consistent(new.theta_hat, eps=cfg.eps)
+        assert is_physically_consistent(new.theta_hat, eps=cfg.inertia_eps_kg_m2)
         state = new
     assert state.updates == (0 if law == "none" else 50)
 
@@ -417,8 +440,8 @@ def test_adaptation_step_shares_one_array_only_where_the_law_allows(law: str) ->
 def test_gradient_step_equals_the_formula(dead_zone: float) -> None:
     """adaptation_step's gradient law against (22) written in numpy: E = Y theta - F*,
     theta - dt Gamma Y^T E, then project_theta; no update while |E| <= dead_zone."""
-    cfg = AdaptationConfig(gains=(0.02, 3.0, 1.0, 1.0, 3.0, 1.0, 3.0), mass_min=10.0,
-                           dead_zone=dead_zone)  # fmt: skip
+    cfg = _cfg(gains=(0.02, 3.0, 1.0, 1.0, 3.0, 1.0, 3.0), mass_min_kg=10.0,
+               dead_zone_N=dead_zone)  # fmt: skip
     rng = np.random.default_rng(402)
     state = AdaptationState.initial([150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81], cfg)
     gains = np.array(cfg.gains)

@@ -43,6 +43,7 @@ from coop_stewart_sim.model.trajectory import MultisineAxis, MultisinePath
 from coop_stewart_sim.scenario import ScenarioError, load_scenario, load_scenario_data
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from pydantic import ValidationError
 
 from coop_stewart_control import build
 
@@ -454,8 +455,9 @@ def test_object_model_rejects_unphysical_inertia(mass: float, entries: list[floa
 
 
 ADAPT_FIELDS = [
-    "law", "gains", "mass_min", "mass_max", "eps", "dead_zone", "rls_forgetting",
-    "rls_initial_cov", "rls_cov_max_trace", "regressor", "filter_bandwidth",
+    "law", "gains", "theta_initial", "mass_min_kg", "mass_max_kg", "inertia_eps_kg_m2",
+    "dead_zone_N", "rls_forgetting", "rls_initial_cov", "rls_cov_max_trace", "regressor",
+    "filter_rad_s",
 ]  # fmt: skip
 
 
@@ -463,10 +465,12 @@ ADAPT_FIELDS = [
 @SETTINGS
 @given(key=st.sampled_from(ADAPT_FIELDS), value=BAD_VALUES)
 def test_adaptation_config(key: str, value: Any) -> None:
+    data = {"gains": (1.0,) * 7, "theta_initial": (1.0,) * 7, key: value}
     try:
-        AdaptationConfig(**{key: value})
-    except ConfigError as exc:
-        assert str(exc).startswith(key), exc
+        AdaptationConfig(**data)
+    except ValidationError as exc:
+        for e in exc.errors():  # the key, or (a check across keys) a message that names it
+            assert (e["loc"] and e["loc"][0] == key) or key in e["msg"], exc
 
 
 @pytest.mark.unit

@@ -582,13 +582,15 @@ def test_position_controller_equals_the_public_functions(
         z=MultisineAxis(offset=1.0, amplitude=(0.05,), omega=(1.0,)),
         alpha=MultisineAxis(amplitude=(0.1,), omega=(0.7,)),
     )
+    theta0 = (150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81)  # not realizable: projected
     cfg = AdaptationConfig(
-        law=adaptation[0], regressor=adaptation[1], gains=0.01, mass_min=10.0,  # type: ignore[arg-type]
+        law=adaptation[0], regressor=adaptation[1], gains=(0.01,) * 7, theta_initial=theta0,
+        mass_min_kg=10.0, mass_max_kg=1e6, inertia_eps_kg_m2=1e-6, rls_forgetting=1.0,
+        filter_rad_s=10.0,
     )  # fmt: skip
-    theta0 = [150.0, 19.16, -6.08, 6.48, 35.03, 8.94, 51.81]  # not realizable: projected
     pc = PositionController(
         gps, path, law=law, lam=10.0, gravity_W=GRAVITY_W, adaptation=cfg,  # type: ignore[arg-type]
-        theta_initial=theta0, length_scale_m=0.8,
+        length_scale_m=0.8,
     )  # fmt: skip
     adapt = pc.adapt
     dt = 1e-3
@@ -631,7 +633,7 @@ def test_position_controller_rejects_bad_measurements() -> None:
     gps = _grasped_platforms(rng, 2)
     pc = PositionController(
         gps, MultisinePath(), law="paper", lam=5.0, gravity_W=GRAVITY_W,  # type: ignore[arg-type]
-        adaptation=AdaptationConfig(), theta_initial=[200.0, 38, 0, 0, 17, 0, 54],
+        adaptation=AdaptationConfig(gains=(1.0,) * 7, theta_initial=(200.0, 38, 0, 0, 17, 0, 54)),
     )  # fmt: skip
     s = ObjectState(np.array([0.0, 0.0, 1.0]), np.eye(3), np.zeros(3), np.zeros(3))
     pc.step(0.0, s, previous=None, dt=1e-3)

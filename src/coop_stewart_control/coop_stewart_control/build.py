@@ -16,11 +16,11 @@ import dataclasses
 
 import numpy as np
 from coop_stewart_sim.build import check_each, check_plant, faults, grasped_platforms, path
+from coop_stewart_sim.control_config import AdaptationConfig
 from coop_stewart_sim.model.plant import GraspedPlatform
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.scenario import Scenario
 
-from .core.adaptation import AdaptationConfig
 from .core.controllers import Coordinator, InternalForceController, PositionController
 from .core.internal_force import InternalForceConfig
 
@@ -65,19 +65,8 @@ def check_scenario(scn: Scenario) -> None:
 
 
 def adaptation_config(scn: Scenario) -> AdaptationConfig:
-    a = scn.control.adaptation
-    return AdaptationConfig(
-        law=a.law,
-        gains=tuple(a.gains),
-        mass_min=a.mass_min_kg,
-        mass_max=a.mass_max_kg,
-        eps=a.inertia_eps_kg_m2,
-        dead_zone=a.dead_zone_N,
-        rls_forgetting=a.rls_forgetting,
-        rls_initial_cov=(a.rls_initial_cov,) * 7,
-        regressor=a.regressor,
-        filter_bandwidth=a.filter_rad_s,
-    )
+    """The scenario's ``control.adaptation`` (already the control core's own type)."""
+    return scn.control.adaptation
 
 
 def position_controller(scn: Scenario, law: str | None = None) -> PositionController:
@@ -88,7 +77,6 @@ def position_controller(scn: Scenario, law: str | None = None) -> PositionContro
         lam=scn.control.lambda_rad_s,
         gravity_W=scn.gravity_W_m_s2,
         adaptation=adaptation_config(scn),
-        theta_initial=scn.control.adaptation.theta_initial,
         length_scale_m=scn.control.weighted_pinv_length_m,
     )
 

@@ -18,10 +18,11 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import Field, ValidationError, model_validator
 
+from coop_stewart_sim.control_config import ControlConfig
 from coop_stewart_sim.runtime import fault_config as fc
 from coop_stewart_sim.runtime.fault_config import FAULT_KINDS
 from coop_stewart_sim.runtime.monitor_config import MonitorConfig
-from coop_stewart_sim.schema import Angles6, Finite, Mat3, ParamEntry, Vec3, Vec6
+from coop_stewart_sim.schema import Angles6, Finite, Mat3, Vec3
 from coop_stewart_sim.schema import StrictModel as _Strict
 
 __all__ = [
@@ -144,51 +145,6 @@ class InitialConfig(_Strict):
     )
     position_offset_W_m: Vec3 = (0.0, 0.0, 0.0)
     rotation_offset_W_rad: Vec3 = (0.0, 0.0, 0.0)
-
-
-class AdaptationConfig(_Strict):
-    law: Literal["gradient", "rls", "none"] = "gradient"
-    regressor: Literal["ideal", "filtered"] = "ideal"
-    gains: tuple[Annotated[float, Field(ge=0.0, le=1e6)], ...] = Field(
-        description="per-parameter gradient gains for [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz]"
-    )
-    theta_initial: tuple[
-        ParamEntry, ParamEntry, ParamEntry, ParamEntry, ParamEntry, ParamEntry, ParamEntry
-    ]
-    mass_min_kg: Annotated[float, Field(gt=0.0, le=1e5)] = 1.0
-    mass_max_kg: Annotated[float, Field(gt=0.0, le=1e6)] = 1e4
-    inertia_eps_kg_m2: Annotated[float, Field(gt=0.0, le=1e3)] = 1e-3
-    dead_zone_N: Annotated[float, Field(ge=0.0, le=1e6)] = 0.0
-    rls_forgetting: Annotated[float, Field(gt=0.0, le=1.0)] = 0.999
-    rls_initial_cov: Annotated[float, Field(gt=0.0, le=1e9)] = 1.0
-    filter_rad_s: Annotated[float, Field(gt=0.0, le=1e4)] = 20.0
-
-    @model_validator(mode="after")
-    def _check(self) -> AdaptationConfig:
-        if len(self.gains) != 7:
-            raise ValueError(
-                f"gains needs 7 entries [m, Ixx, Ixy, Ixz, Iyy, Iyz, Izz], got {len(self.gains)}"
-            )
-        if self.mass_min_kg >= self.mass_max_kg:
-            raise ValueError(
-                f"mass_min_kg={self.mass_min_kg} must be < mass_max_kg={self.mass_max_kg}"
-            )
-        return self
-
-
-class ControlConfig(_Strict):
-    law: Literal["paper", "distributed"] = "paper"
-    rate_hz: Annotated[float, Field(gt=0.0, le=1e5)] = 1000.0
-    lambda_rad_s: Annotated[float, Field(gt=0.0, le=1e4)]
-    internal_gain_K_f: Annotated[float, Field(ge=0.0, le=1e5)]
-    internal_setpoint_O: tuple[Vec6, ...] = Field(
-        default=(),
-        description="set-point of the internal wrench at each grasp, object frame "
-        "[f (N); tau about the grasp (N m)]; empty = zero",
-    )
-    weighted_pinv_length_m: Annotated[float, Field(gt=0.0, le=1e3)] = 1.0
-    force_limit: Literal["peak", "continuous", "none"] = "peak"
-    adaptation: AdaptationConfig
 
 
 # --------------------------------------------------------------------------------------------

@@ -23,11 +23,10 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, Literal
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from coop_stewart_sim.control_config import AdaptationConfig
 from coop_stewart_sim.model import _kernels as pk
 from numpy.typing import ArrayLike, NDArray
 
@@ -47,133 +46,12 @@ __all__ = [
     "project_theta",
 ]
 
-AdaptationLaw = Literal["gradient", "rls", "none"]
-RegressorMode = Literal["ideal", "filtered"]
-_LAWS: tuple[str, ...] = ("gradient", "rls", "none")
-_MODES: tuple[str, ...] = ("ideal", "filtered")
 
 #: Relative tolerance (times the inertia scale) of the consistency checks.
 CONSISTENCY_RTOL = 1e-10
 #: A projected inertia lands this far (relative to the input's scale) inside the consistent set.
 _PROJECTION_MARGIN = 1e-12
 _TINY = float(np.finfo(np.float64).tiny)
-
-
-def _per_param(key: str, value: float | Sequence[float] | NDArray[np.float64]) -> tuple[float, ...]:
-    if isinstance(value, (str, bytes, Mapping)):
-        raise ConfigError(f"{key}: {value!r} given, expected a number or {N_PARAMS} numbers")
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{key}: {value!r} given, expected {N_PARAMS} numbers") from exc
-    if arr.ndim == 0:
-        arr = np.full(N_PARAMS, float(arr))
-    arr = as_finite_array(key, arr, (N_PARAMS,), error=ConfigError)
-    for j, x in enumerate(arr):
-        if x < 0.0:
-            raise ConfigError(f"{key}[{j}]: {x} must be >= 0")
-    return tuple(float(x) for x in arr)
-
-
-@dataclass(frozen=True)
-class AdaptationConfig:
-    """Adaptation settings, validated on construction (ConfigError names the key).
-
-    Attributes:
-        law: ``"gradient"`` (default), ``"rls"`` or ``"none"``.
-        gains: ``Gamma`` diagonal (7,) for the gradient law (a scalar is broadcast), each >= 0.
-            Units ``[theta_j] / (s N^2)``; with explicit Euler keep ``dt gain |Y|^2 < 2``.
-        mass_min, mass_max: bounds on the mass estimate [kg], ``0 < mass_min <= mass_max``.
-        eps: floor of the inertia eigenvalues [kg m^2], >= 0.
-        dead_zone: no update while ``|E| <= dead_zone`` [N, mixed with N m], >= 0.
-        rls_forgetting: forgetting factor per update, in ``(0, 1]`` (1 = no forgetting).
-        rls_initial_cov: initial covariance diagonal (7,) (a scalar is broadcast), each > 0.
-        rls_cov_max_trace: if ``trace(P)`` exceeds it, P is scaled down to it (anti wind-up
-            under forgetting without excitation); ``inf`` disables the cap.
-        regressor: ``"ideal"`` (regressor at the measured acceleration) or ``"filtered"``.
-        filter_bandwidth: ``a`` of the ``a/(s + a)`` regressor filter [rad/s], > 0.
-    """
-
-    law: AdaptationLaw = "gradient"
-    gains: tuple[float, ...] = (1.0,) * N_PARAMS
-    mass_min: float = 1e-3
-    mass_max: float = math.inf
-    eps: float = 1e-6
-    dead_zone: float = 0.0
-    rls_forgetting: float = 1.0
-    rls_initial_cov: tuple[float, ...] = (1.0,) * N_PARAMS
-    rls_cov_max_trace: float = math.inf
-    regressor: RegressorMode = "ideal"
-    filter_bandwidth: float = 10.0
-    #: ``gains`` as a float64 array (what the compiled update takes; do not modify)
-    gain_array: NDArray[np.float64] = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        if self.law not in _LAWS:
-            raise ConfigError(f"law: {self.law!r} given, expected one of {_LAWS}")
-        if self.regressor not in _MODES:
-            raise ConfigError(f"regressor: {self.regressor!r} given, expected one of {_MODES}")
-        object.__setattr__(self, "gains", _per_param("gains", self.gains))
-        object.__setattr__(self, "gain_array", np.array(self.gains, dtype=np.float64))
-        cov = _per_param("rls_initial_cov", self.rls_initial_cov)
-        for j, x in enumerate(cov):
-            if x <= 0.0:
-                raise ConfigError(f"rls_initial_cov[{j}]: {x} must be > 0")
-        object.__setattr__(self, "rls_initial_cov", cov)
-        mass_min = as_finite_scalar(
-            "mass_min", self.mass_min, minimum=0.0, strict_minimum=True, error=ConfigError
-        )
-        try:
-            mass_max = float(self.mass_max)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"mass_max: {self.mass_max!r} is not a number") from exc
-        if math.isnan(mass_max) or mass_max < mass_min:
-            raise ConfigError(f"mass_max: {mass_max} must be >= mass_min = {mass_min}")
-        object.__setattr__(self, "mass_min", mass_min)
-        object.__setattr__(self, "mass_max", mass_max)
-        for key in ("eps", "dead_zone"):
-            x = as_finite_scalar(key, getattr(self, key), minimum=0.0, error=ConfigError)
-            object.__setattr__(self, key, x)
-        lam = as_finite_scalar(
-            "rls_forgetting",
-            self.rls_forgetting,
-            minimum=0.0,
-            strict_minimum=True,
-            maximum=1.0,
-            error=ConfigError,
-        )
-        object.__setattr__(self, "rls_forgetting", lam)
-        try:
-            cap = float(self.rls_cov_max_trace)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(
-                f"rls_cov_max_trace: {self.rls_cov_max_trace!r} is not a number"
-            ) from exc
-        if math.isnan(cap) or cap <= 0.0:
-            raise ConfigError(f"rls_cov_max_trace: {cap} must be > 0 (inf disables the cap)")
-        object.__setattr__(self, "rls_cov_max_trace", cap)
-        bw = as_finite_scalar(
-            "filter_bandwidth",
-            self.filter_bandwidth,
-            minimum=0.0,
-            strict_minimum=True,
-            error=ConfigError,
-        )
-        object.__setattr__(self, "filter_bandwidth", bw)
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, key: str = "adaptation") -> AdaptationConfig:
-        """Build from a mapping of the attribute names; unknown keys raise ConfigError."""
-        if not isinstance(data, Mapping):
-            raise ConfigError(f"{key}: {data!r} given, expected a mapping")
-        names = [f.name for f in fields(cls) if f.init]
-        for k in data:
-            if k not in names:
-                raise ConfigError(f"{key}.{k}: unknown key (allowed: {', '.join(names)})")
-        try:
-            return cls(**dict(data))
-        except ConfigError as exc:
-            raise ConfigError(f"{key}.{exc}") from exc
 
 
 # --------------------------------------------------------------------------------------------
@@ -310,7 +188,7 @@ def _project_inertia_checked_input(i_b: NDArray[np.float64], eps: float) -> NDAr
 def project_theta(theta: ArrayLike, cfg: AdaptationConfig) -> NDArray[np.float64]:
     """Project ``theta`` onto physically consistent parameters under ``cfg``.
 
-    Mass clipped to ``[cfg.mass_min, cfg.mass_max]``; inertia by :func:`project_inertia` with
+    Mass clipped to ``[cfg.mass_min_kg, cfg.mass_max_kg]``; inertia by :func:`project_inertia` with
     floor ``cfg.eps``. Parameters that are already consistent are returned unchanged (a copy).
     """
     th = as_finite_array("theta", theta, (N_PARAMS,)).copy()
@@ -319,12 +197,12 @@ def project_theta(theta: ArrayLike, cfg: AdaptationConfig) -> NDArray[np.float64
 
 def _project_theta_exact(th: NDArray[np.float64], cfg: AdaptationConfig) -> NDArray[np.float64]:
     """:func:`project_theta` of a finite float64 (7,) array, modified in place."""
-    th[0] = min(max(th[0], cfg.mass_min), cfg.mass_max)
+    th[0] = min(max(th[0], cfg.mass_min_kg), cfg.mass_max_kg)
     _, ixx, ixy, ixz, iyy, iyz, izz = th.tolist()
     inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     moments = np.asarray(np.linalg.eigvalsh(inertia), dtype=np.float64)
-    if not _moments_consistent(moments, cfg.eps):
-        p = _project_inertia_checked_input(inertia, cfg.eps)
+    if not _moments_consistent(moments, cfg.inertia_eps_kg_m2):
+        p = _project_inertia_checked_input(inertia, cfg.inertia_eps_kg_m2)
         th[1:] = [p[0, 0], p[0, 1], p[0, 2], p[1, 1], p[1, 2], p[2, 2]]
     return th
 
@@ -470,7 +348,7 @@ class AdaptationState:
         return cls(
             theta_hat=_readonly(th),
             theta_raw=_readonly(th),
-            cov=_readonly(np.diag(np.asarray(cfg.rls_initial_cov, dtype=np.float64))),
+            cov=_readonly(cfg.initial_cov),
         )
 
 
@@ -488,7 +366,7 @@ def adaptation_step(
     wrench; in filtered mode pass :meth:`FilteredRegressor.pair` (or use
     :func:`adaptation_step_filtered`). ``dt`` [s] > 0 scales the gradient law; RLS uses a
     per-update forgetting factor and ignores ``dt``. No update while the law's own prediction
-    error ``|Y theta_raw - F*|`` is within ``cfg.dead_zone``.
+    error ``|Y theta_raw - F*|`` is within ``cfg.dead_zone_N``.
     """
     Y_arr = as_finite_array("Y", Y, (6, N_PARAMS))
     F_arr = as_finite_array("F_star", F_star, (6,))
@@ -515,10 +393,10 @@ def finish_gradient_update(
         theta,
         cfg.gain_array,
         float(dt),
-        cfg.dead_zone,
-        cfg.mass_min,
-        cfg.mass_max,
-        cfg.eps,
+        cfg.dead_zone_N,
+        cfg.mass_min_kg,
+        cfg.mass_max_kg,
+        cfg.inertia_eps_kg_m2,
         theta_new,
         E,
     )
@@ -561,7 +439,7 @@ def _update(
     theta = np.asarray(state.theta_raw, dtype=np.float64)
     E = Y_arr @ theta_hat - F_arr
     E_raw = Y_arr @ theta - F_arr
-    if cfg.law == "none" or math.sqrt(float(E_raw.dot(E_raw))) <= cfg.dead_zone:
+    if cfg.law == "none" or math.sqrt(float(E_raw.dot(E_raw))) <= cfg.dead_zone_N:
         return state, E
     cov = np.asarray(state.cov, dtype=np.float64)
     # rls
@@ -572,8 +450,9 @@ def _update(
     cov = (cov - K @ Y_arr @ cov) / lam
     cov = 0.5 * (cov + cov.T)
     trace = float(np.trace(cov))
-    if trace > cfg.rls_cov_max_trace:
-        cov = cov * (cfg.rls_cov_max_trace / trace)
+    cap = cfg.rls_cov_max_trace
+    if cap is not None and trace > cap:
+        cov = cov * (cap / trace)
     theta_hat = project_theta(theta_raw, cfg)
     theta_hat.flags.writeable = False
     theta_raw.flags.writeable = False
@@ -607,7 +486,7 @@ def adaptation_step_filtered(
             f"regressor: {cfg.regressor!r}, adaptation_step_filtered needs 'filtered'"
         )
     if state.filter is None:
-        flt = FilteredRegressor.start(cfg.filter_bandwidth, Y1, Yg, F_star)
+        flt = FilteredRegressor.start(cfg.filter_rad_s, Y1, Yg, F_star)
         return replace(state, filter=flt), np.zeros(6)
     flt = state.filter.step(Y1, Yg, F_star, dt)
     Y_f, F_f = flt.pair()

@@ -161,7 +161,6 @@ class PositionController(_PlatformModels):
         lam: float,
         gravity_W: ArrayLike,
         adaptation: AdaptationConfig,
-        theta_initial: ArrayLike,
         length_scale_m: float = 1.0,
     ) -> None:
         if law not in ("paper", "distributed", "paper_literal"):
@@ -176,7 +175,7 @@ class PositionController(_PlatformModels):
         self.gravity_W = pk.arg(as_finite_array("gravity_W", gravity_W, (3,), error=ConfigError))
         self.cfg = adaptation
         self.length_scale_m = float(length_scale_m)
-        self.adapt = AdaptationState.initial(theta_initial, adaptation)
+        self.adapt = AdaptationState.initial(adaptation.theta_initial, adaptation)
         self._law_code = {
             "paper": ck.LAW_PAPER,
             "distributed": ck.LAW_DISTRIBUTED,
@@ -194,8 +193,8 @@ class PositionController(_PlatformModels):
         cfg = adaptation
         ck.adapt_gradient(
             m.gr, x0, np.zeros(6), np.zeros(n6), self.gravity_W, np.array(self.adapt.theta_hat),
-            pk.arg(cfg.gain_array), 1e-3, cfg.dead_zone, cfg.mass_min, cfg.mass_max, cfg.eps,
-            np.empty(7), np.empty(6),
+            pk.arg(cfg.gain_array), 1e-3, cfg.dead_zone_N, cfg.mass_min_kg, cfg.mass_max_kg,
+            cfg.inertia_eps_kg_m2, np.empty(7), np.empty(6),
         )  # fmt: skip
         ck.object_wrench_measured(m.gr, pk.arg(des.R), np.zeros(n6), np.empty(6))
 
@@ -227,7 +226,8 @@ class PositionController(_PlatformModels):
             theta_new, E = np.empty(7), np.empty(6)
             code = ck.adapt_gradient(
                 m.gr, pk.arg(prev.x), a, F_e, self.gravity_W, theta, cfg.gain_array, dt,
-                cfg.dead_zone, cfg.mass_min, cfg.mass_max, cfg.eps, theta_new, E,
+                cfg.dead_zone_N, cfg.mass_min_kg, cfg.mass_max_kg, cfg.inertia_eps_kg_m2,
+                theta_new, E,
             )  # fmt: skip
             self.adapt = gradient_result(self.adapt, cfg, code, theta_new)
             return E
@@ -246,7 +246,8 @@ class PositionController(_PlatformModels):
         return PositionKernelArgs(
             self._models.pp, self._models.gr, self.gravity_W, self.lam, self._law_code,
             self.length_scale_m, self.path.kernel_arrays, self.fast_gradient,
-            pk.arg(cfg.gain_array), cfg.dead_zone, cfg.mass_min, cfg.mass_max, cfg.eps,
+            pk.arg(cfg.gain_array), cfg.dead_zone_N, cfg.mass_min_kg, cfg.mass_max_kg,
+            cfg.inertia_eps_kg_m2,
         )  # fmt: skip
 
     @property
