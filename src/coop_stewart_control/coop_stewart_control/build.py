@@ -7,8 +7,7 @@ the plant's true grasps (:func:`coop_stewart_sim.build.grasped_platforms`) by an
 ``grasp_offset`` fault. :func:`check_scenario` is what must pass before a run starts.
 
 The plant side (models, world, plants, faults, monitors, desired path) is built by
-:mod:`coop_stewart_sim.build`; its functions are re-exported here so that a tool that builds a
-whole run (``scripts/``) needs one import. They are the same objects, not copies.
+:mod:`coop_stewart_sim.build`; a tool that builds a whole run (``scripts/``) imports both.
 """
 
 from __future__ import annotations
@@ -16,45 +15,21 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from coop_stewart_sim.build import (
-    check_each,
-    check_path_feasible,
-    check_plant,
-    faults,
-    grasped_platforms,
-    initial_state,
-    monitor_config,
-    object_model,
-    object_world,
-    path,
-    plants,
-    platform_model,
-)
+from coop_stewart_sim.build import check_each, check_plant, faults, grasped_platforms, path
+from coop_stewart_sim.control_config import AdaptationConfig
 from coop_stewart_sim.model.plant import GraspedPlatform
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.scenario import Scenario
 
-from .core.adaptation import AdaptationConfig
 from .core.controllers import Coordinator, InternalForceController, PositionController
 from .core.internal_force import InternalForceConfig
 
 __all__ = [
     "adaptation_config",
-    "check_path_feasible",
-    "check_plant",
     "check_scenario",
     "controller_grasped_platforms",
     "coordinator",
-    "faults",
-    "grasped_platforms",
-    "initial_state",
     "internal_force_controller",
-    "monitor_config",
-    "object_model",
-    "object_world",
-    "path",
-    "plants",
-    "platform_model",
     "position_controller",
 ]
 
@@ -63,10 +38,11 @@ def controller_grasped_platforms(scn: Scenario, t_s: float = 0.0) -> list[Graspe
     """The controllers' model of the grasps at time ``t_s`` [s]: the true grasps of
     :func:`grasped_platforms`, each moved by the ``grasp_offset`` faults with ``at_s <= t_s``."""
     gps = grasped_platforms(scn)
+    names = [p.name for p in scn.platforms]
     for f in faults(scn):
         if isinstance(f, fl.GraspOffsetError) and f.at_s <= t_s:
-            gp = gps[f.platform_index]
-            gps[f.platform_index] = dataclasses.replace(gp, grasp_O=gp.grasp_O + f.offset_O)
+            i = fl.platform_index(f, names)
+            gps[i] = dataclasses.replace(gps[i], grasp_O=gps[i].grasp_O + np.asarray(f.offset_O_m))
     return gps
 
 
@@ -89,19 +65,8 @@ def check_scenario(scn: Scenario) -> None:
 
 
 def adaptation_config(scn: Scenario) -> AdaptationConfig:
-    a = scn.control.adaptation
-    return AdaptationConfig(
-        law=a.law,
-        gains=tuple(a.gains),
-        mass_min=a.mass_min_kg,
-        mass_max=a.mass_max_kg,
-        eps=a.inertia_eps_kg_m2,
-        dead_zone=a.dead_zone_N,
-        rls_forgetting=a.rls_forgetting,
-        rls_initial_cov=(a.rls_initial_cov,) * 7,
-        regressor=a.regressor,
-        filter_bandwidth=a.filter_rad_s,
-    )
+    """The scenario's ``control.adaptation`` (already the control core's own type)."""
+    return scn.control.adaptation
 
 
 def position_controller(scn: Scenario, law: str | None = None) -> PositionController:
@@ -112,7 +77,6 @@ def position_controller(scn: Scenario, law: str | None = None) -> PositionContro
         lam=scn.control.lambda_rad_s,
         gravity_W=scn.gravity_W_m_s2,
         adaptation=adaptation_config(scn),
-        theta_initial=scn.control.adaptation.theta_initial,
         length_scale_m=scn.control.weighted_pinv_length_m,
     )
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from coop_stewart_sim.model import _kernels as pk
@@ -52,9 +52,11 @@ __all__ = [
     "Coordinator",
     "CoordinatorOutput",
     "InternalForceController",
+    "InternalKernelArgs",
     "InternalOutput",
     "Law",
     "PositionController",
+    "PositionKernelArgs",
     "PositionOutput",
 ]
 
@@ -87,6 +89,37 @@ def _check_construction(n_platforms: int, length_scale_m: float) -> None:
         raise ConfigError(f"platforms: {n_platforms} given, at least 2 required")
     if not (np.isfinite(length_scale_m) and length_scale_m > 0):
         raise ConfigError(f"length_scale_m: {length_scale_m} must be a finite value > 0")
+
+
+class PositionKernelArgs(NamedTuple):
+    """What :meth:`PositionController.kernel_args` hands to a compiled loop (the first part of
+    ``ctl`` of :func:`coop_stewart_control.core._loop.run_steps`, in this order)."""
+
+    pp: FloatArray  #: (N, PP_SIZE) platform models
+    gr: FloatArray  #: (N, GR_SIZE) grasps
+    gravity_W: FloatArray  #: (3,) m/s^2
+    lam: float  #: lambda [rad/s]
+    law_code: int  #: ``_kernels.LAW_*`` of the law
+    length_scale_m: float  #: of the weighted pseudo-inverse
+    path: tuple[FloatArray, ...]  #: the desired path's arrays (``MultisinePath.kernel_arrays``)
+    adapt: bool  #: the update is the compiled gradient law alone (:attr:`fast_gradient`)
+    gains: FloatArray  #: (7,) gradient gains
+    dead_zone_N: float
+    mass_min_kg: float
+    mass_max_kg: float
+    inertia_eps_kg_m2: float
+
+
+class InternalKernelArgs(NamedTuple):
+    """What :meth:`InternalForceController.kernel_args` hands to a compiled loop (the part of
+    ``ctl`` of :func:`coop_stewart_control.core._loop.run_steps` after the position
+    controller's, in this order)."""
+
+    pp: FloatArray  #: (N, PP_SIZE) platform models
+    gr: FloatArray  #: (N, GR_SIZE) grasps
+    length_scale_m: float  #: of the weighted pseudo-inverse
+    setpoint_O: FloatArray  #: (6N,) internal wrench set-point, object frame
+    gains: FloatArray  #: (6N,) K_f
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,7 +161,6 @@ class PositionController(_PlatformModels):
         lam: float,
         gravity_W: ArrayLike,
         adaptation: AdaptationConfig,
-        theta_initial: ArrayLike,
         length_scale_m: float = 1.0,
     ) -> None:
         if law not in ("paper", "distributed", "paper_literal"):
@@ -143,7 +175,7 @@ class PositionController(_PlatformModels):
         self.gravity_W = pk.arg(as_finite_array("gravity_W", gravity_W, (3,), error=ConfigError))
         self.cfg = adaptation
         self.length_scale_m = float(length_scale_m)
-        self.adapt = AdaptationState.initial(theta_initial, adaptation)
+        self.adapt = AdaptationState.initial(adaptation.theta_initial, adaptation)
         self._law_code = {
             "paper": ck.LAW_PAPER,
             "distributed": ck.LAW_DISTRIBUTED,
@@ -161,8 +193,8 @@ class PositionController(_PlatformModels):
         cfg = adaptation
         ck.adapt_gradient(
             m.gr, x0, np.zeros(6), np.zeros(n6), self.gravity_W, np.array(self.adapt.theta_hat),
-            pk.arg(cfg.gain_array), 1e-3, cfg.dead_zone, cfg.mass_min, cfg.mass_max, cfg.eps,
-            np.empty(7), np.empty(6),
+            pk.arg(cfg.gain_array), 1e-3, cfg.dead_zone_N, cfg.mass_min_kg, cfg.mass_max_kg,
+            cfg.inertia_eps_kg_m2, np.empty(7), np.empty(6),
         )  # fmt: skip
         ck.object_wrench_measured(m.gr, pk.arg(des.R), np.zeros(n6), np.empty(6))
 
@@ -194,7 +226,8 @@ class PositionController(_PlatformModels):
             theta_new, E = np.empty(7), np.empty(6)
             code = ck.adapt_gradient(
                 m.gr, pk.arg(prev.x), a, F_e, self.gravity_W, theta, cfg.gain_array, dt,
-                cfg.dead_zone, cfg.mass_min, cfg.mass_max, cfg.eps, theta_new, E,
+                cfg.dead_zone_N, cfg.mass_min_kg, cfg.mass_max_kg, cfg.inertia_eps_kg_m2,
+                theta_new, E,
             )  # fmt: skip
             self.adapt = gradient_result(self.adapt, cfg, code, theta_new)
             return E
@@ -204,6 +237,18 @@ class PositionController(_PlatformModels):
         ck.regressor(pk.arg(prev.R_WO), pk.arg(prev.w_W), a, self.gravity_W, Y)
         self.adapt, E = adaptation_step(self.adapt, cfg, Y, F_star, dt)
         return E
+
+    def kernel_args(self) -> PositionKernelArgs:
+        """The controller's models, law and adaptation parameters as the compiled loop takes
+        them (the arrays are the controller's own: read, do not modify). Call it again after
+        ``platforms`` or the estimate changes (:attr:`fast_gradient` depends on both)."""
+        cfg = self.cfg
+        return PositionKernelArgs(
+            self._models.pp, self._models.gr, self.gravity_W, self.lam, self._law_code,
+            self.length_scale_m, self.path.kernel_arrays, self.fast_gradient,
+            pk.arg(cfg.gain_array), cfg.dead_zone_N, cfg.mass_min_kg, cfg.mass_max_kg,
+            cfg.inertia_eps_kg_m2,
+        )  # fmt: skip
 
     @property
     def fast_gradient(self) -> bool:
@@ -299,6 +344,16 @@ class InternalForceController(_PlatformModels):
             m.pp, m.gr, x0, self.length_scale_m, pk.arg(cfg.setpoint_O), pk.arg(cfg.gains),
             np.zeros(n6), np.zeros(n6), True, 1e-3, np.empty((n6, n6)),
             *(np.empty(n6) for _ in range(6)),
+        )  # fmt: skip
+
+    def kernel_args(self) -> InternalKernelArgs:
+        """The controller's models and loop parameters as the compiled loop takes them (the
+        arrays are the controller's own: read, do not modify; call it again after
+        ``platforms`` changes)."""
+        cfg = self.cfg
+        return InternalKernelArgs(
+            self._models.pp, self._models.gr, self.length_scale_m, pk.arg(cfg.setpoint_O),
+            pk.arg(cfg.gains),
         )  # fmt: skip
 
     def step(self, state: ObjectState, F_e_prev: ArrayLike | None, dt: float) -> InternalOutput:
