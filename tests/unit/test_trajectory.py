@@ -97,39 +97,21 @@ def test_constant_path_and_sample_is_read_only() -> None:
 
 
 @pytest.mark.unit
-def test_from_mapping_equals_direct_construction() -> None:
-    data = {
-        "x": {"offset": 0.1, "amplitude": [0.2, 0.05], "omega": [0.5, 1.0]},
-        "gamma": {"amplitude": 0.087, "omega": 1.3, "phase": 0.2},
-    }
-    path = MultisinePath.from_mapping(data)
-    direct = MultisinePath(
-        x=MultisineAxis(offset=0.1, amplitude=(0.2, 0.05), omega=(0.5, 1.0)),
-        gamma=MultisineAxis(amplitude=(0.087,), omega=(1.3,), phase=(0.2,)),
-    )
-    assert path == direct
-    a, b = path.sample(2.5), direct.sample(2.5)
-    np.testing.assert_array_equal(a.R, b.R)
-    np.testing.assert_array_equal(a.w_dot, b.w_dot)
-
-
-@pytest.mark.unit
 @pytest.mark.parametrize(
-    ("data", "needle"),
+    ("axis", "needle"),
     [
-        ({"x": {"amplitude": [1.0], "omega": [-1.0]}}, "trajectory.x.omega[0]"),
-        ({"beta": {"amplitude": [float("nan")], "omega": [1.0]}}, "trajectory.beta.amplitude"),
-        ({"y": {"amplitude": [1.0, 2.0], "omega": [1.0]}}, "trajectory.y.omega"),
-        ({"y": {"amplitude": [1.0], "omega": [1.0], "phase": [0, 1]}}, "trajectory.y.phase"),
-        ({"z": {"amplitdue": [1.0]}}, "trajectory.z.amplitdue"),
-        ({"roll": {}}, "trajectory.roll"),
-        ({"x": {"offset": "a"}}, "trajectory.x.offset"),
-        ({"x": {"omega": [float("inf")], "amplitude": [1.0]}}, "trajectory.x.omega"),
+        (MultisineAxis(amplitude=(1.0,), omega=(-1.0,)), "x.omega[0]"),
+        (MultisineAxis(amplitude=(float("nan"),), omega=(1.0,)), "x.amplitude"),
+        (MultisineAxis(amplitude=(1.0, 2.0), omega=(1.0,)), "x.omega"),
+        (MultisineAxis(amplitude=(1.0,), omega=(1.0,), phase=(0.0, 1.0)), "x.phase"),
+        (MultisineAxis(amplitude=(1.0,), omega=(float("inf"),)), "x.omega"),
     ],
 )
-def test_invalid_mapping_names_the_key(data: dict[str, object], needle: str) -> None:
+def test_invalid_axis_values_name_the_entry(axis: MultisineAxis, needle: str) -> None:
+    """The one schema of a path is the scenario's ``path:`` (tests/unit/test_bad_input.py);
+    the core type still refuses values that would break the kernel, naming the entry."""
     with pytest.raises(PathError, match=needle.replace("[", r"\[").replace("]", r"\]")):
-        MultisinePath.from_mapping(data)
+        MultisinePath(x=axis)
 
 
 @pytest.mark.unit

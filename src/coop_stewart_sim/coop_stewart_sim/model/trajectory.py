@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -26,8 +24,6 @@ __all__ = ["AXIS_NAMES", "MultisineAxis", "MultisinePath", "PathSample"]
 
 #: Axis names of a multisine path, in order: position [m] then Z-Y-X Euler angles [rad].
 AXIS_NAMES: tuple[str, ...] = ("x", "y", "z", "alpha", "beta", "gamma")
-
-_AXIS_KEYS = ("offset", "amplitude", "omega", "phase")
 
 
 def _finite_array(
@@ -109,15 +105,6 @@ class PathSample:
         return np.concatenate([self.a, self.w_dot])
 
 
-def _as_float_tuple(key: str, value: Any) -> tuple[float, ...]:
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = (value,)
-    if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise PathError(f"{key}: {value!r} given, expected a number or a list of numbers")
-    arr = _finite_array(key, value, (None,))
-    return tuple(float(x) for x in arr)
-
-
 @dataclass(frozen=True)
 class MultisineAxis:
     """One axis: ``q(t) = offset + sum_j amplitude_j sin(omega_j t + phase_j)``.
@@ -163,26 +150,6 @@ class MultisineAxis:
                     f"{key}.amplitude[{j}]: {a} at omega {om} rad/s makes the acceleration "
                     "amplitude |a| omega^2 overflow (limit: a finite float)"
                 )
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, key: str = "axis") -> MultisineAxis:
-        """Build from ``{offset, amplitude, omega, phase}``; unknown keys are a PathError."""
-        if not isinstance(data, Mapping):
-            raise PathError(f"{key}: {data!r} given, expected a mapping with keys {_AXIS_KEYS}")
-        for k in data:
-            if k not in _AXIS_KEYS:
-                raise PathError(f"{key}.{k}: unknown key (allowed: {', '.join(_AXIS_KEYS)})")
-        offset = data.get("offset", 0.0)
-        if isinstance(offset, bool) or not isinstance(offset, (int, float)):
-            raise PathError(f"{key}.offset: {offset!r} must be a finite number")
-        axis = cls(
-            offset=float(offset),
-            amplitude=_as_float_tuple(f"{key}.amplitude", data.get("amplitude", ())),
-            omega=_as_float_tuple(f"{key}.omega", data.get("omega", ())),
-            phase=_as_float_tuple(f"{key}.phase", data.get("phase", ())),
-        )
-        axis.validate(key)
-        return axis
 
 
 @dataclass(frozen=True)
@@ -231,24 +198,6 @@ class MultisinePath:
         offset = np.array([a.offset for a in axes], dtype=np.float64)
         arrays = _AxisArrays(offset, amp, om, ph, amp * om, amp * om**2)
         object.__setattr__(self, "_arrays", arrays)
-
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], *, key: str = "trajectory") -> MultisinePath:
-        """Build from ``{x: {...}, ..., gamma: {...}}`` (missing axes are constant zero).
-
-        Unknown keys and invalid values raise PathError naming ``key.axis.entry``.
-        """
-        if not isinstance(data, Mapping):
-            raise PathError(f"{key}: {data!r} given, expected a mapping with keys {AXIS_NAMES}")
-        for k in data:
-            if k not in AXIS_NAMES:
-                raise PathError(f"{key}.{k}: unknown key (allowed: {', '.join(AXIS_NAMES)})")
-        axes = {
-            name: MultisineAxis.from_mapping(data[name], key=f"{key}.{name}")
-            for name in AXIS_NAMES
-            if name in data
-        }
-        return cls(**axes)
 
     def coordinates(
         self, t: float
