@@ -269,6 +269,8 @@ def _ensure_build() -> None:
 KERNEL_SOURCES = (
     "src/coop_stewart_sim/coop_stewart_sim/model/_kernels.py",
     "src/coop_stewart_control/coop_stewart_control/core/_kernels.py",
+    "src/coop_stewart_control/coop_stewart_control/core/_loop.py",
+    "src/coop_stewart_sim/coop_stewart_sim/runtime/_grading.py",
     "scripts/coop_tools/warmup.py",
 )
 

@@ -23,10 +23,9 @@ internal_error; ``1 + 8 N`` tracking.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from coop_stewart_sim.model import _kernels as pk
+from coop_stewart_sim.runtime import _grading as gr
 
 from coop_stewart_sim import kernel_cache
 
@@ -34,7 +33,7 @@ from . import _kernels as ck
 
 __all__: list[str] = []
 
-kernel_cache.drop_stale(__file__, [pk.__file__, ck.__file__, __file__])
+kernel_cache.drop_stale(__file__, [pk.__file__, ck.__file__, gr.__file__, __file__])
 kernel = ck.kernel
 
 # ---- monitor configuration array ``mc`` ----
@@ -68,24 +67,6 @@ ACT_STUCK = 2
 
 
 @kernel
-def level_below(value: float, error: float, warn: float) -> int:
-    """The level of a value that must stay below ``error`` (WARN above ``warn``; NaN ERROR)."""
-    if not value <= error:
-        return 2
-    if value > warn:
-        return 1
-    return 0
-
-
-@kernel
-def _norm3(a: np.ndarray, i0: int, b: np.ndarray, sign: float) -> float:
-    x = a[i0] + sign * b[i0]
-    y = a[i0 + 1] + sign * b[i0 + 1]
-    z = a[i0 + 2] + sign * b[i0 + 2]
-    return math.sqrt(x * x + y * y + z * z)
-
-
-@kernel
 def _wrench_level(
     mc: np.ndarray, at: int, w: np.ndarray, ref: np.ndarray, sign: float, i: int
 ) -> int:
@@ -93,8 +74,8 @@ def _wrench_level(
     if mc[at] == 0.0:
         return 0
     fmax, tmax, frac = mc[at + 1], mc[at + 2], mc[at + 3]
-    lf = level_below(_norm3(w, 6 * i, ref, sign), fmax, frac * fmax)
-    lt = level_below(_norm3(w, 6 * i + 3, ref, sign), tmax, frac * tmax)
+    lf = gr.level_below(gr.norm3(w, 6 * i, ref, sign), fmax, frac * fmax)
+    lt = gr.level_below(gr.norm3(w, 6 * i + 3, ref, sign), tmax, frac * tmax)
     return max(lf, lt)
 
 
@@ -123,60 +104,32 @@ def monitor_levels(
         for m in range(8):
             levels[b + m] = 0
         if mc[MC_STROKE_ON] != 0.0:
-            margin = ws[0]
-            for k in range(1, 6):
-                margin = min(margin, ws[k])
-            if not margin >= 0.0:
-                levels[b] = 2
-            elif margin < mc[MC_STROKE_WARN_M]:
-                levels[b] = 1
+            levels[b] = gr.stroke_grade(ws[0:6], mc[MC_STROKE_WARN_M])[0]
         if mc[MC_CONE_ON] != 0.0:
             for c in range(2):
-                a = ws[6 + 6 * c]
-                for k in range(1, 6):
-                    a = max(a, ws[6 + 6 * c + k])
                 lim = ml[i, ML_BASE_CONE + c]
-                warn = max(lim - mc[MC_CONE_WARN_RAD], 0.0)
-                levels[b + 1 + c] = level_below(
-                    math.degrees(a), math.degrees(lim), math.degrees(warn)
-                )
+                angles = ws[6 + 6 * c : 12 + 6 * c]
+                levels[b + 1 + c] = gr.cone_grade(angles, lim, mc[MC_CONE_WARN_RAD])[0]
         if mc[MC_COND_ON] != 0.0:
             cmax = ml[i, ML_COND]
-            levels[b + 3] = level_below(work[i, pk.PW_COND], cmax, mc[MC_COND_FRAC] * cmax)
+            levels[b + 3] = gr.level_below(work[i, pk.PW_COND], cmax, mc[MC_COND_FRAC] * cmax)
         if mc[MC_FORCE_ON] != 0.0:
-            dmax = 0.0
-            amax = 0.0
-            for k in range(6):
-                dmax = max(dmax, abs(demand[6 * i + k]))
-                amax = max(amax, abs(applied[i, k]))
-            if not dmax <= ml[i, ML_PEAK]:
-                levels[b + 4] = 2
-            elif not amax <= ml[i, ML_CONT]:
-                levels[b + 4] = 1
+            levels[b + 4] = gr.force_grade(
+                demand[6 * i : 6 * i + 6], True, applied[i], True, ml[i, ML_PEAK], ml[i, ML_CONT]
+            )[0]
         if mc[MC_TRACK_ACT_ON] != 0.0:
-            diff = 0.0
-            for k in range(6):
-                diff = max(diff, abs(applied[i, k] - command[6 * i + k]))
-            tol = mc[MC_TRACK_ACT_TOL]
-            levels[b + 5] = level_below(diff, tol, tol)
+            levels[b + 5] = gr.tracking_grade(
+                applied[i], command[6 * i : 6 * i + 6], mc[MC_TRACK_ACT_TOL]
+            )[0]
         levels[b + 6] = _wrench_level(mc, MC_IW, meas, ref, 0.0, i)
         levels[b + 7] = _wrench_level(mc, MC_IE, meas, ref, -1.0, i)
     t = 1 + 8 * n
     levels[t] = 0
     if mc[MC_TRACKING] != 0.0:
         pmax, omax, frac = mc[MC_TRACKING + 1], mc[MC_TRACKING + 2], mc[MC_TRACKING + 3]
-        e_p = math.sqrt((x[0] - ds[0]) ** 2 + (x[1] - ds[1]) ** 2 + (x[2] - ds[2]) ** 2)
-        R = x[3:12].reshape(3, 3)
-        Rd = ds[9:18].reshape(3, 3)
-        M = np.empty((3, 3))
-        for r in range(3):
-            for c in range(3):
-                M[r, c] = R[r, 0] * Rd[c, 0] + R[r, 1] * Rd[c, 1] + R[r, 2] * Rd[c, 2]
-        s = 0.5 * math.sqrt(
-            (M[2, 1] - M[1, 2]) ** 2 + (M[0, 2] - M[2, 0]) ** 2 + (M[1, 0] - M[0, 1]) ** 2
-        )
-        e_o = math.atan2(s, 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0))
-        levels[t] = max(level_below(e_p, pmax, frac * pmax), level_below(e_o, omax, frac * omax))
+        e_p, e_o = gr.pose_errors(x[0:3], x[3:12].reshape(3, 3), ds[0:3], ds[9:18].reshape(3, 3))
+        lp = gr.level_below(e_p, pmax, frac * pmax)
+        levels[t] = max(lp, gr.level_below(e_o, omax, frac * omax))
 
 
 @kernel

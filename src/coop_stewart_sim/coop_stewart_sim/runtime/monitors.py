@@ -43,8 +43,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..model import _kernels as kn
 from ..model.errors import ModelError
 from ..model.platform import PlatformModel, WorkspaceReport
+from . import _grading as gr
 from .monitor_config import (
     ActuatorForceMonitor,
     ActuatorTrackingMonitor,
@@ -237,6 +239,24 @@ class MonitorReport:
 _OK, _WARN, _ERROR = Level.OK, Level.WARN, Level.ERROR
 
 
+def _graded(
+    monitor: str,
+    platform: str,
+    item: str,
+    value: float,
+    level: int,
+    error: float,
+    warn: float,
+    unit: str,
+    reaction: Reaction,
+    detail: str = "",
+) -> MonitorEvent:
+    """The event of a graded value: its limit is ``warn`` at WARN, ``error`` otherwise."""
+    lv = Level(level)
+    limit = warn if lv is _WARN else error
+    return MonitorEvent(monitor, platform, item, value, limit, unit, lv, reaction, detail)
+
+
 def _event(
     monitor: str,
     platform: str,
@@ -248,29 +268,11 @@ def _event(
     reaction: Reaction,
     detail: str = "",
 ) -> MonitorEvent:
-    """Event of a value that must stay below ``error`` (WARN above ``warn``); NaN is an ERROR."""
-    if not value <= error:
-        return MonitorEvent(monitor, platform, item, value, error, unit, _ERROR, reaction, detail)
-    if value > warn:
-        return MonitorEvent(monitor, platform, item, value, warn, unit, _WARN, reaction, detail)
-    return MonitorEvent(monitor, platform, item, value, error, unit, _OK, reaction, detail)
-
-
-def _worst(values: list[float], *, lower: bool) -> int:
-    """Index of the worst entry (smallest if ``lower``), the first NaN counting as the worst."""
-    total = sum(values)
-    if total != total:  # a NaN (or inf - inf) somewhere
-        for k, v in enumerate(values):
-            if v != v:
-                return k
-    return values.index(min(values) if lower else max(values))
-
-
-def _as_list(x: ArrayLike) -> list[float]:
-    if type(x) is np.ndarray and x.dtype == np.float64:
-        out: list[float] = x.ravel().tolist()
-        return out
-    return [float(v) for v in np.asarray(x, dtype=np.float64).ravel().tolist()]
+    """Event of a value that must stay below ``error`` (WARN above ``warn``; NaN is an ERROR:
+    :func:`._grading.level_below`)."""
+    value, error, warn = float(value), float(error), float(warn)
+    level = gr.level_below(value, error, warn)
+    return _graded(monitor, platform, item, value, level, error, warn, unit, reaction, detail)
 
 
 # --------------------------------------------------------------------------------------------
@@ -286,32 +288,24 @@ def check_workspace_limits(
     """
     out: list[MonitorEvent] = []
     if cfg.stroke.enabled:
-        margin = _as_list(report.stroke_margin_m)
-        k = _worst(margin, lower=True)
         c = cfg.stroke
-        v, item = margin[k], f"leg {k + 1}"
-        if not v >= 0.0:  # the margin must stay above 0 m; NaN is an ERROR
-            out.append(MonitorEvent("stroke", name, item, v, 0.0, "m", _ERROR, c.reaction))
-        elif v < c.warn_margin_m:
-            out.append(
-                MonitorEvent("stroke", name, item, v, c.warn_margin_m, "m", _WARN, c.reaction)
-            )
-        else:
-            out.append(MonitorEvent("stroke", name, item, v, 0.0, "m", _OK, c.reaction))
+        level, k, v = gr.stroke_grade(kn.arg(report.stroke_margin_m), float(c.warn_margin_m))
+        out.append(
+            _graded("stroke", name, f"leg {k + 1}", v, level, 0.0, c.warn_margin_m, "m",
+                    c.reaction)
+        )  # fmt: skip
     if cfg.joint_cones.enabled:
         c2 = cfg.joint_cones
         for monitor, angles, limit in (
             ("base_cone", report.base_cone_rad, model.base_cone_max_rad),
             ("top_cone", report.top_cone_rad, model.top_cone_max_rad),
         ):
-            a = _as_list(angles)
-            k = _worst(a, lower=False)
+            level, k, deg, lim, warn = gr.cone_grade(
+                kn.arg(angles), float(limit), float(c2.warn_margin_rad)
+            )
             out.append(
-                _event(
-                    monitor, name, f"leg {k + 1}", math.degrees(a[k]), math.degrees(limit),
-                    math.degrees(max(limit - c2.warn_margin_rad, 0.0)), "deg", c2.reaction,
-                )
-            )  # fmt: skip
+                _graded(monitor, name, f"leg {k + 1}", deg, level, lim, warn, "deg", c2.reaction)
+            )
     if cfg.cond_H.enabled:
         c3 = cfg.cond_H
         out.append(
@@ -342,44 +336,34 @@ def check_actuators(
     rating.
     """
     out: list[MonitorEvent] = []
-    command = None if command_N is None else _as_list(command_N)
-    applied = None if applied_N is None else _as_list(applied_N)
+    command = None if command_N is None else kn.arg(command_N).ravel()
+    applied = None if applied_N is None else kn.arg(applied_N).ravel()
     if cfg.actuator_force.enabled and (demand_N is not None or command is not None):
-        demand = None if demand_N is None else [abs(v) for v in _as_list(demand_N)]
         actual = applied if applied is not None else command
-        peak, cont = model.force_peak_N, model.force_continuous_N
-        reaction = cfg.actuator_force.reaction
-        mags = demand if demand is not None else [abs(v) for v in actual or ()]
-        k = _worst(mags, lower=False)
-        act = [abs(v) for v in actual] if actual is not None else []
-        j = _worst(act, lower=False) if act else 0
-        if demand is not None and not demand[k] <= peak:
-            ev = MonitorEvent(
-                "actuator_force", name, f"leg {k + 1}", demand[k], peak, "N", _ERROR, reaction,
-                f"clipped to {peak:.4g} N",
-            )  # fmt: skip
-        elif act and not act[j] <= cont:
-            ev = MonitorEvent(
-                "actuator_force", name, f"leg {j + 1}", act[j], cont, "N", _WARN, reaction,
-                "continuous rating exceeded",
-            )  # fmt: skip
-        else:
-            ev = MonitorEvent(
-                "actuator_force", name, f"leg {k + 1}", mags[k], peak, "N", _OK, reaction
+        demand = kn.arg(demand_N).ravel() if demand_N is not None else None
+        peak, cont = float(model.force_peak_N), float(model.force_continuous_N)
+        none = np.zeros(6)
+        level, k, v = gr.force_grade(
+            none if demand is None else demand, demand is not None,
+            none if actual is None else actual, actual is not None, peak, cont,
+        )  # fmt: skip
+        why = {_ERROR: f"clipped to {peak:.4g} N", _WARN: "continuous rating exceeded"}
+        out.append(
+            MonitorEvent(
+                "actuator_force", name, f"leg {k + 1}", v, cont if level == _WARN else peak, "N",
+                Level(level), cfg.actuator_force.reaction, why.get(Level(level), ""),
             )
-        out.append(ev)
+        )  # fmt: skip
     if cfg.actuator_tracking.enabled and command is not None and applied is not None:
         c = cfg.actuator_tracking
-        diff = [abs(a - b) for a, b in zip(applied, command, strict=True)]
-        k = _worst(diff, lower=False)
+        tol = float(c.tolerance_N)
+        level, k, diff = gr.tracking_grade(applied, command, tol)
         detail = ""
-        if not diff[k] <= c.tolerance_N:
+        if level == _ERROR:
             detail = f"commanded {command[k]:.4g} N, applied {applied[k]:.4g} N"
         out.append(
-            _event(
-                "actuator_tracking", name, f"leg {k + 1}", diff[k], c.tolerance_N,
-                c.tolerance_N, "N", c.reaction, detail,
-            )
+            _graded("actuator_tracking", name, f"leg {k + 1}", diff, level, tol, tol, "N",
+                    c.reaction, detail)
         )  # fmt: skip
     return out
 
@@ -398,20 +382,20 @@ def check_internal_wrench(
     same layout, or None (``internal_error`` not checked). One event per grasp and quantity.
     """
     n = len(names)
-    fi = np.asarray(internal_W, dtype=np.float64).reshape(2 * n, 3)
+    fi = kn.arg(internal_W).reshape(6 * n)
+    ref = None if reference_W is None else kn.arg(reference_W).reshape(6 * n)
     out: list[MonitorEvent] = []
-    pairs: list[tuple[WrenchBound, FloatArray]] = [(cfg.internal_wrench, fi)]
-    if reference_W is not None:
-        ref = np.asarray(reference_W, dtype=np.float64).reshape(2 * n, 3)
-        pairs.append((cfg.internal_error, fi - ref))
-    for bound, w in pairs:
+    pairs: list[tuple[WrenchBound, FloatArray, float]] = [(cfg.internal_wrench, fi, 0.0)]
+    if ref is not None:
+        pairs.append((cfg.internal_error, ref, -1.0))
+    for bound, other, sign in pairs:
         if not bound.enabled:
             continue
-        norms = np.sqrt((w * w).sum(axis=1)).tolist()  # |f_1|, |tau_1|, |f_2|, ...
         frac = bound.warn_fraction
         fmax, tmax = bound.force_max_N, bound.moment_max_Nm
         for i, pname in enumerate(names):
-            f, tau = norms[2 * i], norms[2 * i + 1]
+            f = gr.norm3(fi, 6 * i, other, sign)  # |f_i| and |tau_i| of fi + sign * other
+            tau = gr.norm3(fi, 6 * i + 3, other, sign)
             out.append(
                 _event(bound.name, pname, "force", f, fmax, frac * fmax, "N", bound.reaction)
             )
@@ -421,13 +405,6 @@ def check_internal_wrench(
     return out
 
 
-def _rotation_angle(R: FloatArray) -> float:
-    """``|log(R)|`` [rad] of a rotation matrix, accurate near 0 and pi (atan2 form)."""
-    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
-    s = 0.5 * math.sqrt((h - f) ** 2 + (c - g) ** 2 + (d - b) ** 2)
-    return math.atan2(s, 0.5 * (a + e + i - 1.0))
-
-
 def check_tracking(
     p_W: ArrayLike, R_WO: ArrayLike, p_d_W: ArrayLike, R_d_WO: ArrayLike, cfg: MonitorConfig
 ) -> list[MonitorEvent]:
@@ -435,11 +412,10 @@ def check_tracking(
     c = cfg.tracking
     if not c.enabled:
         return []
-    (x, y, z), (xd, yd, zd) = _as_list(p_W), _as_list(p_d_W)
-    e_p = math.sqrt((x - xd) ** 2 + (y - yd) ** 2 + (z - zd) ** 2)
-    R = np.asarray(R_WO, dtype=np.float64)
-    Rd = np.asarray(R_d_WO, dtype=np.float64)
-    e_o = _rotation_angle(R @ Rd.T)
+    e_p, e_o = gr.pose_errors(
+        kn.arg(p_W).ravel(), kn.arg(R_WO).reshape(3, 3), kn.arg(p_d_W).ravel(),
+        kn.arg(R_d_WO).reshape(3, 3),
+    )  # fmt: skip
     frac = c.warn_fraction
     return [
         _event("tracking", "", "position", e_p, c.position_max_m, frac * c.position_max_m, "m",
