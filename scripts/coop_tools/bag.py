@@ -39,7 +39,7 @@ import functools
 import json
 import math
 import shutil
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -714,15 +714,23 @@ def _message_plan(
     step0: int,
     theta_true: F64,
     final: tuple[str, str] | None,
+    topics: Collection[str] | None = None,
+    leg_command: F64 | None = None,
 ) -> _Plan:
     """Precompute the derived arrays of rows ``j0..j1-1`` of ``window`` (row j is the run's
     step ``step0 + j``); return per-topic builders of their messages, indexed from 0 at row
     ``j0``. ``theta_true``: the true parameters of those rows; ``final``: (state, message) when
     row ``j1 - 1`` is the run's last step.
 
+    ``topics``: build only these (default: every topic of the run, ``/diagnostics`` and
+    ``/run_status`` included); the recorder asks for the people-facing ones
+    (:data:`PEOPLE_TOPICS`), which it writes from the step-tagged messages it records.
+    ``leg_command``: (rows, N, 6) forces of ``/<p>/command`` and ``/coordinator/leg_forces``
+    (default ``window.leg_force``, the applied forces: the embedded run's commands).
+
     Rows before ``j0`` are context: the acceleration of the step before (``/object/state``
     carries it) and the :data:`DIAGNOSTICS_PERIOD_STEPS` steps a ``/diagnostics`` message
-    looks back over; ``window`` must hold them (or start at step 0).
+    looks back over; ``window`` must hold them (or start at step 0) when those are built.
     """
     k0 = step0 + j0  # the run's step of row j0
     series = _steps(window, j0, j1)
@@ -755,56 +763,23 @@ def _message_plan(
     info = series.info
     K, N = series.n_steps, series.n_platforms
     platforms = info.platforms
+    all_topics = tp.run_topics(platforms)
+    wanted = set(all_topics if topics is None else topics)
     f64 = functools.partial(np.ascontiguousarray, dtype=np.float64)
 
     t_ns = np.rint(f64(series.t) * _NS_PER_S).astype(np.int64)
     stamps = [Time(int(s // _NS_PER_S), int(s % _NS_PER_S)) for s in t_ns.tolist()]
     W, O = tp.FRAME_WORLD, tp.FRAME_OBJECT
-
-    rot = _rotations(f64(series.q_WO), "q_WO")
-    rot_d = _rotations(f64(series.q_d_WO), "q_d_WO")
-    R_WO = rot.as_matrix().reshape(K, 3, 3)
-    R_WG = np.einsum("kab,nbc->knac", R_WO, grasp_rotations(info))
-    F_e_G = _rotate(R_WG, f64(series.F_e), transpose=True).tolist()
-    F_int_G = _rotate(R_WG, f64(series.F_int), transpose=True).tolist()
-    F_e_W = f64(series.F_e).tolist()
-    cmd_O = _rotate(R_WO, f64(series.wrench_cmd), transpose=True).tolist()
-    rv = rot.as_rotvec().reshape(K, 3)
-    rv_d = rot_d.as_rotvec().reshape(K, 3)
-    rv_err = (rot * rot_d.inv()).as_rotvec().reshape(K, 3)
-    p = f64(series.p_W)
-    p_d = f64(series.p_d_W)
-    pos_ref = np.hstack([p_d, rv_d])
-    pos_fb = np.hstack([p, rv])
-    pos_err = np.hstack([p - p_d, rv_err])
-    v_cmd = f64(series.v_cmd)
-    acc_before = np.zeros((1, 6)) if k0 == 0 else f64(window.acc_W[j0 - 1 : j0])
-    acc_prev = np.vstack([acc_before, f64(series.acc_W)[:-1]]).tolist()
-    p_l, q_l = p.tolist(), f64(series.q_WO).tolist()
-    pd_l, qd_l = p_d.tolist(), f64(series.q_d_WO).tolist()
-    v_l, w_l = f64(series.v_W).tolist(), f64(series.w_W).tolist()
-    theta_hat = f64(series.theta_hat).tolist()
-    theta_true_l = f64(theta_true).tolist()
-    motion = f64(series.leg_motion).reshape(K, 6 * N)
-    internal = f64(series.leg_internal).reshape(K, 6 * N)
-    command = f64(series.leg_force).reshape(K, 6 * N)
-    saturated = np.ascontiguousarray(series.saturated, dtype=np.bool_).reshape(K, 6 * N)
-    leg_len, leg_vel = f64(series.leg_length), f64(series.leg_velocity)
-    leg_force = f64(series.leg_force)
-    inertia = f64(series.contrib_inertia).reshape(K, N, 36)
-    bias = f64(series.contrib_bias)
-    cond = f64(series.cond_H).tolist()
-    int_ref = f64(series.int_ref).reshape(K, 6 * N)
-    int_meas = f64(series.int_meas).reshape(K, 6 * N)
-    int_out = f64(series.int_out).reshape(K, 6 * N)
-    int_err = int_meas - int_ref
-    no_bools = np.zeros(0, dtype=np.bool_)
     grasp_frames = [tp.grasp_frame(pn) for pn in platforms]
     base_frames = [tp.base_frame(pn) for pn in platforms]
     legs = tp.leg_names()
-    pos_names = ["x[m]", "y[m]", "z[m]", "rx[rad]", "ry[rad]", "rz[rad]"]
-    wrench_units = ["fx[N]", "fy[N]", "fz[N]", "tx[N m]", "ty[N m]", "tz[N m]"]
-    int_names = [f"{pn}.{u}" for pn in platforms for u in wrench_units]
+    no_bools = np.zeros(0, dtype=np.bool_)
+
+    def want(*names: str) -> bool:
+        return any(n in wanted for n in names)
+
+    def per_platform(what: str) -> list[str]:
+        return [tp.platform_topic(pn, what) for pn in platforms]
 
     def wrench(w: list[float]) -> object:
         return Wrench(V3(w[0], w[1], w[2]), V3(w[3], w[4], w[5]))
@@ -819,33 +794,56 @@ def _message_plan(
         )
 
     every: list[tuple[str, str, Builder]] = []
-    topics = tp.run_topics(platforms)
 
     def add(topic: str, build: Builder) -> None:
-        every.append((topic, topics[topic], build))
+        if topic in wanted:
+            every.append((topic, all_topics[topic], build))
 
+    p = f64(series.p_W)
+    p_l, q_l = p.tolist(), f64(series.q_WO).tolist()
+    need_R = want(*per_platform("grasp_wrench"), *per_platform("internal_wrench"))
+    need_rot = need_R or want(tp.OBJECT_WRENCH_COMMAND, tp.POSITION_STATE)
+    rot = _rotations(f64(series.q_WO), "q_WO") if need_rot else None
     add(tp.CLOCK, lambda k: Clock(stamps[k]))
-    add(
-        tp.OBJECT_STATE,
-        lambda k: ObjectState(
-            Header(stamps[k], W),
-            k0 + k,
-            pose(p_l[k], q_l[k]),
-            Twist(V3(*v_l[k]), V3(*w_l[k])),
-            Accel(V3(*acc_prev[k][:3]), V3(*acc_prev[k][3:])),
-        ),
-    )
+    if want(tp.OBJECT_STATE):
+        v_l, w_l = f64(series.v_W).tolist(), f64(series.w_W).tolist()
+        acc_before = np.zeros((1, 6)) if k0 == 0 else f64(window.acc_W[j0 - 1 : j0])
+        acc_prev = np.vstack([acc_before, f64(series.acc_W)[:-1]]).tolist()
+        add(
+            tp.OBJECT_STATE,
+            lambda k: ObjectState(
+                Header(stamps[k], W),
+                k0 + k,
+                pose(p_l[k], q_l[k]),
+                Twist(V3(*v_l[k]), V3(*w_l[k])),
+                Accel(V3(*acc_prev[k][:3]), V3(*acc_prev[k][3:])),
+            ),
+        )
     add(tp.OBJECT_POSE, lambda k: PoseStamped(Header(stamps[k], W), pose(p_l[k], q_l[k])))
+    pd_l, qd_l = f64(series.p_d_W).tolist(), f64(series.q_d_WO).tolist()
     add(
         tp.OBJECT_POSE_DESIRED,
         lambda k: PoseStamped(Header(stamps[k], W), pose(pd_l[k], qd_l[k])),
     )
-    add(
-        tp.OBJECT_CONTACT_WRENCHES,
-        lambda k: ContactWrenches(
-            Header(stamps[k], W), k0 + k, [wrench(w) for w in F_e_W[k]], grasp_frames
-        ),
-    )
+    if want(tp.OBJECT_CONTACT_WRENCHES):
+        F_e_W = f64(series.F_e).tolist()
+        add(
+            tp.OBJECT_CONTACT_WRENCHES,
+            lambda k: ContactWrenches(
+                Header(stamps[k], W), k0 + k, [wrench(w) for w in F_e_W[k]], grasp_frames
+            ),
+        )
+    if need_R:
+        assert rot is not None
+        R_WO = rot.as_matrix().reshape(K, 3, 3)
+        R_WG = np.einsum("kab,nbc->knac", R_WO, grasp_rotations(info))
+        F_e_G = _rotate(R_WG, f64(series.F_e), transpose=True).tolist()
+        F_int_G = _rotate(R_WG, f64(series.F_int), transpose=True).tolist()
+    command_src = series.leg_force if leg_command is None else leg_command[j0:j1]
+    command = f64(command_src).reshape(K, 6 * N)
+    saturated = np.ascontiguousarray(series.saturated, dtype=np.bool_).reshape(K, 6 * N)
+    leg_len, leg_vel = f64(series.leg_length), f64(series.leg_velocity)
+    leg_force = f64(series.leg_force)
 
     def add_platform(i: int) -> None:
         pn, gf, bf = platforms[i], grasp_frames[i], base_frames[i]
@@ -886,30 +884,65 @@ def _message_plan(
         add(tp.platform_topic(pn, "legs"), joint_state)
         add(tp.platform_topic(pn, "contribution"), contribution)
 
+    inertia = f64(series.contrib_inertia).reshape(K, N, 36)
+    bias = f64(series.contrib_bias)
+    cond = f64(series.cond_H).tolist()
     for i in range(N):
         add_platform(i)
-    add(
-        tp.OBJECT_WRENCH_COMMAND,
-        lambda k: WrenchStamped(Header(stamps[k], O), wrench(cmd_O[k])),
-    )
+    if want(tp.OBJECT_WRENCH_COMMAND):
+        assert rot is not None
+        R_WO_c = rot.as_matrix().reshape(K, 3, 3)
+        cmd_O = _rotate(R_WO_c, f64(series.wrench_cmd), transpose=True).tolist()
+        add(
+            tp.OBJECT_WRENCH_COMMAND,
+            lambda k: WrenchStamped(Header(stamps[k], O), wrench(cmd_O[k])),
+        )
+    theta_true_l = f64(theta_true).tolist()
+    theta_hat = f64(series.theta_hat).tolist()
     add(tp.OBJECT_INERTIA_TRUE, lambda k: inertia_msg(k, O, theta_true_l[k]))
     add(tp.ESTIMATE, lambda k: inertia_msg(k, O, theta_hat[k]))
-    add(
-        tp.POSITION_STATE,
-        lambda k: ControllerState(
-            Header(stamps[k], W), k0 + k, pos_names, pos_ref[k], pos_fb[k], pos_err[k], v_cmd[k]
-        ),
-    )
+    if want(tp.POSITION_STATE):
+        assert rot is not None
+        rot_d = _rotations(f64(series.q_d_WO), "q_d_WO")
+        rv = rot.as_rotvec().reshape(K, 3)
+        rv_d = rot_d.as_rotvec().reshape(K, 3)
+        rv_err = (rot * rot_d.inv()).as_rotvec().reshape(K, 3)
+        p_d = f64(series.p_d_W)
+        pos_ref = np.hstack([p_d, rv_d])
+        pos_fb = np.hstack([p, rv])
+        pos_err = np.hstack([p - p_d, rv_err])
+        v_cmd = f64(series.v_cmd)
+        th_hat = f64(series.theta_hat)
+        w_cmd = f64(series.wrench_cmd)
+        pos_names = ["x[m]", "y[m]", "z[m]", "rx[rad]", "ry[rad]", "rz[rad]"]
+        add(
+            tp.POSITION_STATE,
+            lambda k: ControllerState(
+                Header(stamps[k], W), k0 + k, pos_names, pos_ref[k], pos_fb[k], pos_err[k],
+                v_cmd[k], th_hat[k], w_cmd[k],
+            ),
+        )  # fmt: skip
+    motion = f64(series.leg_motion).reshape(K, 6 * N)
     add(
         tp.MOTION_FORCES,
         lambda k: LegForces(Header(stamps[k], W), k0 + k, "motion", motion[k], no_bools),
     )
-    add(
-        tp.INTERNAL_STATE,
-        lambda k: ControllerState(
-            Header(stamps[k], W), k0 + k, int_names, int_ref[k], int_meas[k], int_err[k], int_out[k]
-        ),
-    )
+    if want(tp.INTERNAL_STATE):
+        int_ref = f64(series.int_ref).reshape(K, 6 * N)
+        int_meas = f64(series.int_meas).reshape(K, 6 * N)
+        int_out = f64(series.int_out).reshape(K, 6 * N)
+        int_err = int_meas - int_ref
+        wrench_units = ["fx[N]", "fy[N]", "fz[N]", "tx[N m]", "ty[N m]", "tz[N m]"]
+        int_names = [f"{pn}.{u}" for pn in platforms for u in wrench_units]
+        no_values = np.zeros(0, dtype=np.float64)
+        add(
+            tp.INTERNAL_STATE,
+            lambda k: ControllerState(
+                Header(stamps[k], W), k0 + k, int_names, int_ref[k], int_meas[k], int_err[k],
+                int_out[k], no_values, no_values,
+            ),
+        )  # fmt: skip
+    internal = f64(series.leg_internal).reshape(K, 6 * N)
     add(
         tp.INTERNAL_FORCES,
         lambda k: LegForces(Header(stamps[k], W), k0 + k, "internal", internal[k], no_bools),
@@ -945,26 +978,27 @@ def _message_plan(
     # Every DIAGNOSTICS_PERIOD_STEPS steps and at the run's last one, each over the steps since
     # the one before (the run's steps).
     P = DIAGNOSTICS_PERIOD_STEPS
-    diag_steps = list(range(-(-k0 // P) * P, k0 + K, P))
-    if final is not None and (k0 + K - 1) % P:
+    want_diag = want(tp.DIAGNOSTICS)
+    diag_steps = list(range(-(-k0 // P) * P, k0 + K, P)) if want_diag else []
+    if want_diag and final is not None and (k0 + K - 1) % P:
         diag_steps.append(k0 + K - 1)
     for k in diag_steps:
         k_from = max(0, _diagnostics_from(k))
         if k_from < step0:
             raise ValueError(f"/diagnostics of step {k} needs step {k_from}, not in the window")
         last.setdefault(k - k0, []).append(
-            (tp.DIAGNOSTICS, topics[tp.DIAGNOSTICS], diagnostics(k_from))
+            (tp.DIAGNOSTICS, all_topics[tp.DIAGNOSTICS], diagnostics(k_from))
         )
-    if k0 == 0:
+    if k0 == 0 and want(tp.RUN_STATUS):
         last.setdefault(0, []).append(
-            (tp.RUN_STATUS, topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
+            (tp.RUN_STATUS, all_topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))
         )
-    if final is not None:
+    if final is not None and want(tp.RUN_STATUS):
         final_state, final_message = final
         last.setdefault(K - 1, []).append(
             (
                 tp.RUN_STATUS,
-                topics[tp.RUN_STATUS],
+                all_topics[tp.RUN_STATUS],
                 status(getattr(RunStatus, final_state), final_message),
             )
         )

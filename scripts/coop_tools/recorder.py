@@ -1,12 +1,19 @@
-"""``recorder``: every topic of a run, written as serialized bytes into a rosbag2 bag.
+"""``recorder``: every topic of a run, written into a rosbag2 bag.
 
-One rclpy node subscribes to every topic of ``run_topics(platforms)`` in serialized form
-(``raw=True``) and hands the CDR bytes to a rosbags :class:`~rosbags.rosbag2.Writer` without
-deserializing them. The bag's connections carry the message definitions of
+One rclpy node subscribes to every step-tagged topic the nodes publish
+(:func:`~coop_stewart_sim.nodes.graph.recorded_topics`) in serialized form (``raw=True``) and
+hands the CDR bytes to a rosbags :class:`~rosbags.rosbag2.Writer` as they come. The
+people-facing standard-typed topics (``/object/pose``, ``/<p>/legs``, the grasp and internal
+wrenches, ...), which the nodes publish only while someone subscribes, it writes into the same
+bag itself, from the step-tagged messages, by the code that writes the embedded run's bag
+(:class:`coop_tools.derived.DerivedTopics`, stamped at their step's sim time, a block of steps
+at a time, at every flush and before the bag closes), so that every topic of
+``run_topics(platforms)`` has one message per step. The bag's connections carry the message
+definitions of
 :func:`coop_tools.bag.make_typestore` (so ``ros2 bag play`` replays it once coop_stewart_msgs is
 built) and ``/run_info`` (the run's :class:`~coop_tools.series.RunInfo`, mode ``ros``) is
 written at t = 0. Record timestamps are sim time: the last ``/clock`` the recorder has seen
-(its stamp is read from the CDR bytes; no other message is parsed but ``/run_status``).
+(its stamp is read from the CDR bytes), the step's own for the derived topics.
 
 The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
 sqlite3: the transaction is committed), so a SIGKILL loses at most the last period; with
@@ -44,6 +51,7 @@ from coop_stewart_sim.nodes.graph import (
     PARAMETERS,
     RECORDER,
     expected_publishers,
+    recorded_topics,
     wiring,
 )
 from coop_stewart_sim.nodes.lockstep import (
@@ -65,10 +73,11 @@ from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Writer
 from std_msgs.msg import String
 
+from coop_stewart_control import build
 from coop_stewart_msgs.msg import RunStatus
 from coop_stewart_sim import topics as tp
-from coop_tools import bag, scene_live
-from coop_tools.sim import run_info
+from coop_tools import bag, derived, scene_live
+from coop_tools.sim import run_info, true_theta_steps
 
 __all__ = ["Recorder", "end_recording", "main"]
 
@@ -154,7 +163,14 @@ class Recorder(Node):
         self.create_publisher(String, bag.RUN_INFO, status_qos()).publish(String(data=text))
         self._status_pub = self.create_publisher(RunStatus, tp.RUN_STATUS, status_qos())
         self._subs: dict[str, tuple[Any, int]] = {}
-        for topic, msgtype in tp.run_topics(platforms).items():
+        types = tp.run_topics(platforms)
+        self.derived: derived.DerivedTopics | None = derived.DerivedTopics(
+            info, store, grasped=build.grasped_platforms(scn),
+            length_scale_m=scn.control.weighted_pinv_length_m, theta_true=true_theta_steps(scn),
+        )  # fmt: skip
+        self._conns = conns
+        for topic in recorded_topics(graph):
+            msgtype = types[topic]
             handler = {tp.CLOCK: self._on_clock, tp.RUN_STATUS: self._on_status}.get(
                 topic, self._on_message
             )
@@ -192,7 +208,8 @@ class Recorder(Node):
     def _write_failed(self, exc: OSError) -> None:
         from coop_tools.outdir import describe_os_error
 
-        steps = min((n for t, n in self.counts.items() if t not in NOT_PER_STEP), default=0)
+        per_step = [self.counts[t] for t in self._subs if t not in NOT_PER_STEP]
+        steps = min(per_step, default=0)
         self.write_error = (
             f"FAULT: cannot write the bag {self.path}: {describe_os_error(exc)}; {steps} steps "
             f"were recorded before, what reached the disk is recoverable with scripts/coop "
@@ -202,12 +219,37 @@ class Recorder(Node):
 
     def _on_message(self, conn: Connection, data: bytes) -> None:
         self._write(conn, data)
-        if self.write_error:
+        if self.write_error or self._foreign_seen is not None:
             return
         try:
             self.scene.feed(conn.topic, data)  # /scene, /tf at scene steps (coop_tools.scene_live)
         except OSError as exc:  # disk full while writing a scene step
             self._write_failed(exc)
+            return
+        if self.derived is not None:
+            self.derived.feed(conn.topic, data)
+            if self.derived.waiting() >= derived.BLOCK_STEPS:
+                self.write_derived()
+
+    def write_derived(self) -> None:
+        """Write the people-facing topics of the complete steps not yet written (all of them:
+        called at every flush and before the bag closes)."""
+        if self.derived is None or self.write_error or self._foreign_seen is not None:
+            return
+        try:
+            for topic, stamp_ns, raw in self.derived.take(force=True):
+                self.writer.write(self._conns[topic], stamp_ns, raw)
+                self.counts[topic] = self.counts.get(topic, 0) + 1
+        except OSError as exc:  # disk full
+            self._write_failed(exc)
+        except derived.DerivedError as exc:  # the bag keeps the step-tagged topics
+            print(
+                f"coop recorder: the people-facing topics stop at step "
+                f"{self.derived.steps_taken}: {exc}",
+                file=sys.stderr,
+                flush=True,
+            )
+            self.derived = None
 
     def _on_clock(self, conn: Connection, data: bytes) -> None:
         self.now_ns = _clock_ns(data)
@@ -235,7 +277,8 @@ class Recorder(Node):
 
     # ---------------------------------------------------------------------- loop
     def complete(self) -> bool:
-        return all(n >= self.steps for t, n in self.counts.items() if t not in NOT_PER_STEP)
+        """Every step-tagged topic the recorder subscribes to has every step."""
+        return all(self.counts[t] >= self.steps for t in self._subs if t not in NOT_PER_STEP)
 
     def poll(self) -> str | None:
         """Flush, readiness and the reasons to close; returns the reason or None."""
@@ -243,6 +286,9 @@ class Recorder(Node):
         if self.write_error:
             return self.write_error
         if now - self._last_flush > self.p["flush_period_s"]:
+            self.write_derived()
+            if self.write_error:
+                return self.write_error
             try:
                 flush_storage(self.writer)
             except OSError as exc:
@@ -324,6 +370,11 @@ def end_recording(rec: Recorder, executor: Any, reason: str) -> int:
             executor.spin_once(timeout_sec=DRAIN_QUIET_S / 4)
             if rec._last_msg != before:
                 quiet_since = time.monotonic()
+    if rec.write_error:
+        rec.abort()
+        print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
+        return EXIT_FAULT
+    rec.write_derived()  # the people-facing topics of the last steps
     if rec.write_error:
         rec.abort()
         print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)

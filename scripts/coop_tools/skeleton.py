@@ -8,7 +8,9 @@ message types of :func:`coop_stewart_sim.topics.run_topics` and their sizes (6N 
 outputs of step k, and starts step k + 1 when every contribution of step k is in. Every node runs
 on sim time (subscribed to ``/clock``), as the real nodes do; ``/diagnostics`` goes out every
 100 steps, as the monitors send it. Optionally a raw recorder subscribes (serialized, no
-deserialisation) to every topic and drops what it gets (the bag's writing cost is not in it).
+deserialisation) to every topic the real recorder records (the step-tagged ones) and drops
+what it gets (the bag's writing cost is not in it). The people-facing ``live`` topics, which
+the real nodes publish only while someone subscribes, are not in the skeleton.
 
 Two deployments: one process per node (:func:`run_processes`) or all nodes in one process on
 one EventsExecutor (:func:`run_composed`). Because the skeleton is derived from the graph's
@@ -61,6 +63,8 @@ def _message(msgtype: str, n_platforms: int, topic: str) -> Any:
     elif msgtype.endswith("/ControllerState"):
         msg.names = [f"x{i}" for i in range(6)]
         msg.reference = msg.feedback = msg.error = msg.output = [0.0] * 6
+        if topic == "/position_controller/state":  # it carries the estimate and the wrench
+            msg.estimate, msg.wrench = [0.0] * 7, [0.0] * 6
     elif msgtype.endswith("/JointState"):
         msg.name = [f"leg{k}" for k in range(1, 7)]
         msg.position = msg.velocity = msg.effort = [0.0] * 6
@@ -107,10 +111,10 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
             }
             self.raw: dict[str, Any] = {}
             if name == graph.RECORDER:  # raw: what rosbag2 does before it writes
-                for t, ty in types.items():
+                for t in graph.recorded_topics(wiring):
                     cb = self._on_clock_raw if t == tp.CLOCK else _drop
                     self.raw[t] = self.create_subscription(
-                        get_message(ty), t, cb, step_qos(), raw=True
+                        get_message(types[t]), t, cb, step_qos(), raw=True
                     )
             # the start handshake of the real nodes: each node announces on /run_status once
             # its own endpoints have matched every peer; the clock starts when all have

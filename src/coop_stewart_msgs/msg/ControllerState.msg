@@ -13,3 +13,10 @@ float64[] feedback
 float64[] error
 # Controller output (e.g. commanded object acceleration v (m/s^2, rad/s^2) or internal wrench (N, N m)).
 float64[] output
+# Parameter estimate of an adaptive controller used at step k, empty for a controller without
+# one: the position controller's theta_hat = [m (kg); Ixx, Ixy, Ixz, Iyy, Iyz, Izz (kg m^2, about
+# the CoM, object axes)].
+float64[] estimate
+# Object wrench the controller asks for at step k, empty for a controller that asks none: the
+# position controller's [force (N); moment about the CoM (N m)], world axes.
+float64[] wrench

@@ -4,7 +4,8 @@ the 6N leg forces into one command per platform.
 Step k needs ``/position_controller/leg_forces`` and ``/internal_force_controller/leg_forces``
 of step k (the step gate watches that both arrive, in order, before the deadline). It calls
 :meth:`Coordinator.step` and publishes ``/<p>/command`` for every platform (what the platforms
-wait for, base frame), then the stacked applied forces ``/coordinator/leg_forces`` (world).
+wait for, base frame); the stacked applied forces ``/coordinator/leg_forces`` (world) only while
+something subscribes (the recorder writes them into the bag from the commands).
 
 Its share of the runtime monitors is ``actuator_force`` (the demand ``F_motion + F_internal``
 against the peak rating, the command against the continuous one), one ``/diagnostics`` status
@@ -41,7 +42,7 @@ class CoordinatorNode(LockstepNode):
         self.pub_commands = [
             self.publisher(LegForces, tp.platform_topic(p, "command")) for p in self.platforms
         ]
-        self.pub_stacked = self.publisher(LegForces, tp.COMMAND_FORCES)
+        self.live_stacked = self.live(LegForces, tp.COMMAND_FORCES)
         self.base_frames = [tp.base_frame(p) for p in self.platforms]
         self.monitor_cfg = build.monitor_config(self.scn)
         self.models = [gp.model for gp in build.grasped_platforms(self.scn)]
@@ -99,8 +100,8 @@ class CoordinatorNode(LockstepNode):
                 )
             )
         self.sent()
-        self.pub_stacked.publish(
-            cv.leg_forces(k, dt, tp.FRAME_WORLD, "command", out.F_command, out.saturated)
+        self.live_stacked.publish(
+            lambda: cv.leg_forces(k, dt, tp.FRAME_WORLD, "command", out.F_command, out.saturated)
         )
         if k == self.steps - 1:
             self.finish()

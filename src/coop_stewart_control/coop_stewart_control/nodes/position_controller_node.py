@@ -4,8 +4,10 @@ Step k needs ``/object/state`` of step k (its ``accel`` is the acceleration of s
 from step 1 on, ``/object/contact_wrenches`` of step k-1 (one sample of F/T sensor delay). It
 calls :meth:`PositionController.step` with ``previous = (state k-1, xdd k-1, F_e k-1)`` exactly
 as the embedded simulation does, and publishes the motion part of the leg forces
-``/position_controller/leg_forces`` (what the coordinator waits for), then the estimate, the
-controller state, the desired pose and the object wrench it asks for.
+``/position_controller/leg_forces`` (what the coordinator waits for), then its controller
+state (which carries the estimate and the object wrench it asks for). The estimate, the desired
+pose and the object wrench as standard types go out only while something subscribes (the
+recorder writes them into the bag from the controller state).
 
 Faults and monitors as the embedded loop (``coop_tools.sim``): a ``grasp_offset`` fault that
 starts at step k replaces the controller's grasp model; the contact wrenches it uses are the
@@ -48,10 +50,11 @@ class PositionControllerNode(LockstepNode):
         self.controller = build.position_controller(self.scn, self.law)
         frames = [tp.grasp_frame(p) for p in self.platforms]
         self.pub_forces = self.publisher(LegForces, tp.MOTION_FORCES)
-        self.pub_estimate = self.publisher(InertiaStamped, tp.ESTIMATE)
         self.pub_state = self.publisher(ControllerState, tp.POSITION_STATE)
-        self.pub_desired = self.publisher(PoseStamped, tp.OBJECT_POSE_DESIRED)
-        self.pub_wrench = self.publisher(WrenchStamped, tp.OBJECT_WRENCH_COMMAND)
+        # for people and tools, while someone subscribes (the bag gets them from the recorder)
+        self.live_estimate = self.live(InertiaStamped, tp.ESTIMATE)
+        self.live_desired = self.live(PoseStamped, tp.OBJECT_POSE_DESIRED)
+        self.live_wrench = self.live(WrenchStamped, tp.OBJECT_WRENCH_COMMAND)
         self.inputs(
             {
                 tp.OBJECT_STATE: (ObjectState, 0, _state_in),
@@ -107,12 +110,14 @@ class PositionControllerNode(LockstepNode):
         dt = self.dt
         self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "motion", out.F_motion))
         self.sent()
-        self.pub_estimate.publish(cv.inertia(k, dt, tp.FRAME_OBJECT, out.theta_hat))
         des = out.desired
-        self.pub_state.publish(cv.position_state(k, dt, state, des.p, des.R, out.v_cmd))
-        self.pub_desired.publish(cv.pose(k, dt, tp.FRAME_WORLD, des.p, des.R))
-        self.pub_wrench.publish(
-            cv.wrench_in_frame(k, dt, tp.FRAME_OBJECT, out.wrench_cmd, state.R_WO)
+        self.pub_state.publish(
+            cv.position_state(k, dt, state, des.p, des.R, out.v_cmd, out.theta_hat, out.wrench_cmd)
+        )
+        self.live_estimate.publish(lambda: cv.inertia(k, dt, tp.FRAME_OBJECT, out.theta_hat))
+        self.live_desired.publish(lambda: cv.pose(k, dt, tp.FRAME_WORLD, des.p, des.R))
+        self.live_wrench.publish(
+            lambda: cv.wrench_in_frame(k, dt, tp.FRAME_OBJECT, out.wrench_cmd, state.R_WO)
         )
         if k == self.steps - 1:
             self.finish()

@@ -29,6 +29,7 @@ __all__ = [
     "grasp_map",
     "grasp_velocity_bias",
     "internal_projector",
+    "internal_wrench",
     "internal_wrench_components",
     "weighted_pinv",
 ]
@@ -134,6 +135,27 @@ def grasp_geometry(
     G = grasp_map(r_W)
     Gp = weighted_pinv(G, length_scale_m)
     return GraspGeometry(r_W=r_W, G=G, G_pinv=Gp, P=internal_projector(G, Gp))
+
+
+def internal_wrench(
+    platforms: Sequence[GraspedPlatform],
+    R_WO: FloatArray,
+    F_e_W: ArrayLike,
+    length_scale_m: float,
+) -> FloatArray:
+    """``P F_e`` (6N,): the internal part of the stacked contact wrenches at orientation ``R_WO``
+    (world axes, moments about each grasp point), what ``/<p>/internal_wrench`` reports.
+
+    The plant's live topic and the recorder's bag both take it from here.
+
+    Raises:
+        ModelError: as :func:`grasp_geometry`, or ``F_e_W`` is not (6N,).
+    """
+    F = np.asarray(F_e_W, dtype=np.float64).reshape(-1)
+    if F.shape != (6 * len(platforms),):
+        raise ModelError(f"F_e_W: shape {F.shape}, required ({6 * len(platforms)},)")
+    out: FloatArray = grasp_geometry(platforms, R_WO, length_scale_m).P @ F
+    return out
 
 
 class InternalWrenchComponents(NamedTuple):

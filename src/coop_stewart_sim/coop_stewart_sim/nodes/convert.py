@@ -5,6 +5,10 @@ stamps are the sim time ``t_k = k dt`` in whole nanoseconds, exactly as the embe
 bag writer computes them. Readers validate what arrives (``frame_id``, sizes, finiteness) and
 raise :class:`ConversionError` naming the topic, the field and the value. The contents match
 ``coop_tools.bag.write_bag`` topic for topic, so that one analysis reads both kinds of bag.
+The standard-typed topics (pose, legs, grasp and internal wrenches, estimate, ...) are built
+here only for a live subscriber (the nodes publish them while someone listens); the bag gets
+them from the recorder, which writes them from the step-tagged messages with the embedded
+bag's writer (``coop_tools.derived``).
 """
 
 from __future__ import annotations
@@ -409,9 +413,17 @@ def _rotvec(R: ArrayLike) -> F64:
 
 
 def position_state(
-    k: int, dt: float, state: State, p_d: ArrayLike, R_d: ArrayLike, v_cmd: ArrayLike
+    k: int,
+    dt: float,
+    state: State,
+    p_d: ArrayLike,
+    R_d: ArrayLike,
+    v_cmd: ArrayLike,
+    theta_hat: ArrayLike,
+    wrench_W: ArrayLike,
 ) -> ControllerState:
-    """``/position_controller/state``: reference / feedback / error as [p (m); rotvec (rad)]."""
+    """``/position_controller/state``: reference / feedback / error as [p (m); rotvec (rad)],
+    output ``v_cmd``, the estimate ``theta_hat`` and the object wrench asked for (world)."""
     p, pd = state.p_W, np.asarray(p_d, dtype=np.float64)
     Rd = np.asarray(R_d, dtype=np.float64)
     msg = ControllerState(header=_header(k, dt, tp.FRAME_WORLD), step=k, names=POSITION_NAMES)
@@ -419,6 +431,8 @@ def position_state(
     msg.feedback = np.concatenate([p, _rotvec(state.R_WO)]).tolist()
     msg.error = np.concatenate([p - pd, _rotvec(state.R_WO @ Rd.T)]).tolist()
     msg.output = np.asarray(v_cmd, dtype=np.float64).tolist()
+    msg.estimate = np.asarray(theta_hat, dtype=np.float64).tolist()
+    msg.wrench = np.asarray(wrench_W, dtype=np.float64).tolist()
     return msg
 
 

@@ -26,7 +26,9 @@ __all__ = [
     "Wiring",
     "expected_publishers",
     "expected_subscribers",
+    "live_topics",
     "lockstep_nodes",
+    "recorded_topics",
     "role_of",
     "wiring",
 ]
@@ -221,10 +223,18 @@ def role_of(name: str, platforms: Sequence[str]) -> str:
 
 @dataclass(frozen=True)
 class Wiring:
-    """Per-step topics a node publishes and the per-step inputs it subscribes to."""
+    """What a node publishes and subscribes to at every step.
+
+    ``publishes``: its step-tagged topics (``/diagnostics`` and ``/clock`` included): what the
+    lockstep needs and what the recorder records. ``subscribes``: its per-step inputs.
+    ``live``: the standard-typed topics for people and tools, which the node publishes only
+    while something subscribes to them; the recorder writes them into the bag from the
+    step-tagged messages (``coop_tools.derived``), so they are on no one's critical path.
+    """
 
     publishes: tuple[str, ...]
     subscribes: tuple[str, ...]
+    live: tuple[str, ...] = ()
 
 
 def wiring(platforms: Sequence[str]) -> dict[str, Wiring]:
@@ -232,42 +242,49 @@ def wiring(platforms: Sequence[str]) -> dict[str, Wiring]:
     pt = tp.platform_topic
     out = {
         OBJECT_WORLD: Wiring(
+            (tp.CLOCK, tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES),
+            tuple(pt(p, "contribution") for p in platforms),
             (
-                tp.CLOCK,
-                tp.OBJECT_STATE,
                 tp.OBJECT_POSE,
                 tp.OBJECT_INERTIA_TRUE,
-                tp.OBJECT_CONTACT_WRENCHES,
                 *(pt(p, w) for p in platforms for w in ("grasp_wrench", "internal_wrench")),
             ),
-            tuple(pt(p, "contribution") for p in platforms),
         ),
         POSITION_CONTROLLER: Wiring(
-            (
-                tp.MOTION_FORCES,
-                tp.ESTIMATE,
-                tp.POSITION_STATE,
-                tp.OBJECT_POSE_DESIRED,
-                tp.OBJECT_WRENCH_COMMAND,
-                tp.DIAGNOSTICS,
-            ),
+            (tp.MOTION_FORCES, tp.POSITION_STATE, tp.DIAGNOSTICS),
             (tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES),
+            (tp.ESTIMATE, tp.OBJECT_POSE_DESIRED, tp.OBJECT_WRENCH_COMMAND),
         ),
         INTERNAL_FORCE_CONTROLLER: Wiring(
             (tp.INTERNAL_FORCES, tp.INTERNAL_STATE, tp.DIAGNOSTICS),
             (tp.OBJECT_STATE, tp.OBJECT_CONTACT_WRENCHES),
         ),
         COORDINATOR: Wiring(
-            (*(pt(p, "command") for p in platforms), tp.COMMAND_FORCES, tp.DIAGNOSTICS),
+            (*(pt(p, "command") for p in platforms), tp.DIAGNOSTICS),
             (tp.MOTION_FORCES, tp.INTERNAL_FORCES),
+            (tp.COMMAND_FORCES,),
         ),
     }
     for p in platforms:
         out[p] = Wiring(
-            (pt(p, "contribution"), pt(p, "legs"), tp.DIAGNOSTICS),
+            (pt(p, "contribution"), tp.DIAGNOSTICS),
             (tp.OBJECT_STATE, pt(p, "command")),
+            (pt(p, "legs"),),
         )
     return out
+
+
+def recorded_topics(graph: Mapping[str, Wiring]) -> tuple[str, ...]:
+    """The topics the recorder subscribes to and writes as they come: every node's step-tagged
+    ``publishes`` (in the graph's order) and ``/run_status``. The ``live`` topics it writes
+    itself, derived from these."""
+    seen = dict.fromkeys(t for w in graph.values() for t in w.publishes)
+    return (*seen, tp.RUN_STATUS)
+
+
+def live_topics(graph: Mapping[str, Wiring]) -> tuple[str, ...]:
+    """The standard-typed topics the nodes publish only while something subscribes."""
+    return tuple(dict.fromkeys(t for w in graph.values() for t in w.live))
 
 
 def expected_subscribers(graph: Mapping[str, Wiring], topic: str, *, record: bool) -> int:

@@ -25,6 +25,7 @@ checks the deadlines in between.
 from __future__ import annotations
 
 import functools
+import math
 import os
 import resource
 import signal
@@ -67,6 +68,7 @@ __all__ = [
     "EXIT_INTERRUPTED",
     "EXIT_MONITOR_STOP",
     "EXIT_STOPPED",
+    "LiveTopic",
     "LockstepError",
     "LockstepNode",
     "StepGate",
@@ -97,6 +99,8 @@ FOREIGN_CHECK_S = 1.0
 #: loop's readers; the depth leaves a slow recorder or observer about a second of slack.
 STEP_QOS_DEPTH = 1000
 STATUS_QOS_DEPTH = 100
+#: How often a node looks whether its live (people-facing) topics have a subscriber (s, wall).
+LIVE_CHECK_S = 0.25
 
 
 def step_qos() -> QoSProfile:
@@ -178,6 +182,32 @@ def load_run_scenario(scenario_file: str, duration_s: float) -> Scenario:
     return scn.with_overrides(duration_s=duration_s) if duration_s > 0.0 else scn
 
 
+class LiveTopic:
+    """A people-facing topic (``Wiring.live``): published only while something subscribes.
+
+    The subscription count is looked at every :data:`LIVE_CHECK_S` of wall time, not at every
+    step, so a topic nobody listens to costs the lockstep neither the message nor the query;
+    a new subscriber gets messages from at most that long after it matched.
+    """
+
+    def __init__(self, publisher: Publisher) -> None:
+        self.publisher = publisher
+        self._checked = -math.inf
+        self._wanted = False
+
+    def wanted(self) -> bool:
+        now = time.monotonic()
+        if now - self._checked > LIVE_CHECK_S:
+            self._checked = now
+            self._wanted = self.publisher.get_subscription_count() > 0
+        return self._wanted
+
+    def publish(self, build: Callable[[], Any]) -> None:
+        """Publish ``build()`` if someone subscribes (``build`` is not called otherwise)."""
+        if self.wanted():
+            self.publisher.publish(build())
+
+
 class LockstepNode(Node):
     """Base of the lockstep nodes; subclasses create publishers and inputs, implement on_step."""
 
@@ -222,6 +252,13 @@ class LockstepNode(Node):
         pub = self.create_publisher(msg_type, topic, step_qos())
         self._pubs[topic] = pub
         return pub
+
+    def live(self, msg_type: Any, topic: str) -> LiveTopic:
+        """A publisher of one of this node's ``Wiring.live`` topics (published on demand;
+        discovery does not wait for its subscribers)."""
+        if topic not in self.graph[self.label].live:
+            raise ValueError(f"{self.label}: {topic} is not one of its live topics")
+        return LiveTopic(self.create_publisher(msg_type, topic, step_qos()))
 
     def inputs(self, spec: Mapping[str, tuple[Any, int, Callable[[Any], tuple[int, Any]]]]) -> None:
         """Subscribe the step inputs: topic -> (message type, lag, msg -> (step, value))."""

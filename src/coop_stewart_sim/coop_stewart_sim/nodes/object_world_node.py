@@ -5,9 +5,10 @@ ready, it publishes ``/clock`` and ``/object/state`` of step 0. Step k is comple
 contributions of all N platforms for step k are in: :meth:`ObjectWorld.step` solves the object
 acceleration and the contact wrenches at state k and integrates to state k+1. It then publishes
 ``/clock`` and ``/object/state`` of step k+1 and ``/object/contact_wrenches`` of step k (what the
-controllers wait for: the wrenches measured at step k are used at step k+1), then, for people
-and tools, ``/<p>/grasp_wrench`` and ``/<p>/internal_wrench``
-(stamp t_k, grasp frame) and ``/object/pose``, ``/object/inertia_true`` of step k+1. After the
+controllers wait for: the wrenches measured at step k are used at step k+1). For people and
+tools, only while something subscribes to them (the recorder writes them into the bag from the
+step-tagged messages): ``/<p>/grasp_wrench`` and ``/<p>/internal_wrench`` (stamp t_k, grasp
+frame) and ``/object/pose``, ``/object/inertia_true`` of step k+1. After the
 last step it reports FINISHED on ``/run_status``.
 
 A ``payload`` fault of the scenario that starts at step k changes the true object
@@ -35,7 +36,7 @@ import coop_stewart_sim.build as build
 from coop_stewart_msgs.msg import ContactWrenches, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.model.errors import ModelError
-from coop_stewart_sim.model.grasp import grasp_geometry
+from coop_stewart_sim.model.grasp import internal_wrench
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.rigid_object import theta_from_object
 from coop_stewart_sim.nodes import convert as cv
@@ -64,14 +65,14 @@ class ObjectWorldNode(LockstepNode):
         self.pub_clock = self.publisher(Clock, tp.CLOCK)
         self.pub_state = self.publisher(ObjectState, tp.OBJECT_STATE)
         self.pub_contact = self.publisher(ContactWrenches, tp.OBJECT_CONTACT_WRENCHES)
-        self.pub_pose = self.publisher(PoseStamped, tp.OBJECT_POSE)
-        self.pub_inertia = self.publisher(InertiaStamped, tp.OBJECT_INERTIA_TRUE)
-        self.pub_grasp = [
-            self.publisher(WrenchStamped, tp.platform_topic(p, "grasp_wrench"))
-            for p in self.platforms
+        # for people and tools, while someone subscribes (the bag gets them from the recorder)
+        self.live_pose = self.live(PoseStamped, tp.OBJECT_POSE)
+        self.live_inertia = self.live(InertiaStamped, tp.OBJECT_INERTIA_TRUE)
+        self.live_grasp = [
+            self.live(WrenchStamped, tp.platform_topic(p, "grasp_wrench")) for p in self.platforms
         ]
-        self.pub_internal = [
-            self.publisher(WrenchStamped, tp.platform_topic(p, "internal_wrench"))
+        self.live_internal = [
+            self.live(WrenchStamped, tp.platform_topic(p, "internal_wrench"))
             for p in self.platforms
         ]
         self.contribution_topics = [tp.platform_topic(p, "contribution") for p in self.platforms]
@@ -137,16 +138,7 @@ class ObjectWorldNode(LockstepNode):
         else:
             self._publish_state(k + 1, res.next_state, res.xdd, contact)
         self.sent()
-        # For people and tools: the measured and internal wrenches at state k, grasp frames.
-        geo = grasp_geometry(self.grasped, state.R_WO, self.length_scale_m)
-        R_OG = [gp.R_OG for gp in self.grasped]
-        measured = cv.grasp_wrenches(k, self.dt, self.grasp_frames, res.F_e, state.R_WO, R_OG)
-        internal = cv.grasp_wrenches(
-            k, self.dt, self.grasp_frames, geo.P @ res.F_e, state.R_WO, R_OG
-        )
-        for i, (m, f) in enumerate(zip(measured, internal, strict=True)):
-            self.pub_grasp[i].publish(m)
-            self.pub_internal[i].publish(f)
+        self._publish_live_wrenches(k, state, res.F_e)
         if last:
             wall = time.monotonic() - self._wall_start
             print(
@@ -170,8 +162,25 @@ class ObjectWorldNode(LockstepNode):
                       file=sys.stderr, flush=True)  # fmt: skip
 
     def _publish_pose(self, k: int, state: State) -> None:
-        self.pub_pose.publish(cv.pose(k, self.dt, tp.FRAME_WORLD, state.p_W, state.R_WO))
-        self.pub_inertia.publish(cv.inertia(k, self.dt, tp.FRAME_OBJECT, self.theta_true))
+        """Live: the pose and the true parameters of step k."""
+        dt = self.dt
+        self.live_pose.publish(lambda: cv.pose(k, dt, tp.FRAME_WORLD, state.p_W, state.R_WO))
+        self.live_inertia.publish(lambda: cv.inertia(k, dt, tp.FRAME_OBJECT, self.theta_true))
+
+    def _publish_live_wrenches(self, k: int, state: State, F_e: np.ndarray) -> None:
+        """Live: the measured and internal wrenches at state k, in the grasp frames."""
+        R_OG = [gp.R_OG for gp in self.grasped]
+        if any(t.wanted() for t in self.live_grasp):
+            measured = cv.grasp_wrenches(k, self.dt, self.grasp_frames, F_e, state.R_WO, R_OG)
+            for live, m in zip(self.live_grasp, measured, strict=True):
+                if live.wanted():
+                    live.publisher.publish(m)
+        if any(t.wanted() for t in self.live_internal):
+            F_int = internal_wrench(self.grasped, state.R_WO, F_e, self.length_scale_m)
+            internal = cv.grasp_wrenches(k, self.dt, self.grasp_frames, F_int, state.R_WO, R_OG)
+            for live, m in zip(self.live_internal, internal, strict=True):
+                if live.wanted():
+                    live.publisher.publish(m)
 
 
 def main(args: list[str] | None = None) -> int:

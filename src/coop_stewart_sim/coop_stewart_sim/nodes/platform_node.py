@@ -5,7 +5,8 @@ weakened leg, :meth:`PlatformPlant.set_actuator_fault`), takes ``/object/state``
 ``/<p>/command`` (step k), calls :meth:`PlatformPlant.step`, runs its share of the runtime
 monitors (stroke, joint cones, cond(H) at the pose; ``actuator_tracking``: applied vs commanded
 force; ``actuator_force`` is the coordinator's, which has the demand), and publishes its
-task-space contribution ``/<p>/contribution`` (what object_world waits for) and ``/<p>/legs``.
+task-space contribution ``/<p>/contribution`` (what object_world waits for); ``/<p>/legs`` only
+while something subscribes (the recorder writes it into the bag from the contribution).
 A monitor's stop ends the run before the contribution of step k is published, as the embedded
 simulation ends it before step k is integrated. ``/diagnostics``: one status for this platform
 (see :class:`~coop_stewart_sim.nodes.monitoring.DiagnosticsOutput`).
@@ -59,7 +60,7 @@ class PlatformNode(LockstepNode):
         self.pub_contribution = self.publisher(
             PlatformContribution, tp.platform_topic(self.label, "contribution")
         )
-        self.pub_legs = self.publisher(JointState, tp.platform_topic(self.label, "legs"))
+        self.live_legs = self.live(JointState, tp.platform_topic(self.label, "legs"))
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), self.label, self.dt, self.steps
         )
@@ -114,8 +115,10 @@ class PlatformNode(LockstepNode):
             )
         )
         self.sent()
-        self.pub_legs.publish(
-            cv.joint_state(k, self.dt, self.base_frame, lengths, out.leg_velocity, out.leg_force)
+        self.live_legs.publish(
+            lambda: cv.joint_state(
+                k, self.dt, self.base_frame, lengths, out.leg_velocity, out.leg_force
+            )
         )
         if k == self.steps - 1:
             self.finish()
