@@ -56,6 +56,7 @@ from coop_stewart_sim.nodes.graph import (
     lockstep_nodes,
     role_of,
 )
+from coop_stewart_sim.runtime.pacing import PacingSummary, parse_summary
 from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
 
 from coop_tools.isolation import DomainBusyError, die_with_parent, disk_full, free_domain_env
@@ -199,6 +200,8 @@ class RunResult:
     failure: str = ""
     exit_codes: dict[str, int] = field(default_factory=dict)
     loop_wall_s: float | None = None
+    #: a paced run (``--real-time X``): how it kept pace (late steps, worst lateness)
+    pacing: PacingSummary | None = None
     series: Any = None
     metrics: dict[str, Any] | None = None
 
@@ -658,6 +661,7 @@ def _run_claimed(
                 result.exit_codes.update(_node_codes(ch))
     wall = time.monotonic() - t0
     result.loop_wall_s = _loop_wall(logs / f"{OBJECT_WORLD}.log")
+    result.pacing = _pacing(logs / f"{OBJECT_WORLD}.log") if opts.real_time > 0 else None
     if result.failure and (full := disk_full(out)):
         # The nodes' logs are on the same disk: their own words are lost; say what happened.
         what = (
@@ -875,6 +879,13 @@ def _loop_wall(log: Path) -> float | None:
     return float(m.group(2)) if m else None
 
 
+def _pacing(log: Path) -> PacingSummary | None:
+    try:
+        return parse_summary(log.read_text(errors="replace"))
+    except OSError:
+        return None
+
+
 def _finish(
     result: RunResult,
     opts: RunOptions,
@@ -904,6 +915,8 @@ def _finish(
         return
     result.series = series
     m = metrics.compute_metrics(series, wall_s=result.loop_wall_s or wall)
+    if result.pacing is not None:
+        m["pacing"] = result.pacing.as_dict()
     metrics.write_metrics(m, result.out / "metrics.json")
     result.metrics = m
     report = ""
@@ -931,6 +944,12 @@ def _finish(
         f"  tracking: position error final {tr['pos_err_final_m'] * 1e3:.4f} mm; "
         f"estimate: mass {est['theta_final'][0]:.3f} kg (true {est['theta_true'][0]:.3f} kg)"
     )
+    if (pacing := result.pacing) is not None:
+        echo(
+            f"  pacing: {pacing.real_time_factor:g}x real time, {pacing.late_steps} of "
+            f"{pacing.steps} steps late by more than {pacing.tolerance_s * 1e3:g} ms (worst "
+            f"{pacing.worst_lateness_s * 1e3:.1f} ms)"
+        )
     echo(
         f"  files: {result.bag}, {result.out / 'metrics.json'}{report}, logs in "
         f"{result.out / 'logs'}"

@@ -287,11 +287,7 @@ def simulate(
             stop = report.stop
             if stop is not None:
                 stopped_by = stop
-                state_msg = "FAULT" if stop.monitor == "non_finite" else "STOPPED"
-                message = (
-                    f"step {k} (t = {t:.3f} s): monitor {stop.monitor}: {stop.message} "
-                    f"(reaction stop)"
-                )
+                state_msg, message = mon.stop_outcome(k, dt, stop)
                 break
             res = step.object
             finite = mon.check_finite({"object.xdd": res.xdd, "object.F_e": res.F_e})

@@ -6,6 +6,7 @@ after each test the process table must hold no process with that marker.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -119,6 +120,19 @@ def test_run_mcap_reads_back_with_rosbags_and_mcap(tmp_path: Path, marker: str) 
     assert decoded["/object/state"].step == 0
     assert len(decoded["/platform1/contribution"].apparent_inertia) == 36
     assert decoded["/platform1/grasp_wrench"].header.frame_id == "platform1_grasp"
+    assert "pacing" not in json.loads((tmp_path / "metrics.json").read_text())  # not paced
+
+
+@pytest.mark.e2e
+def test_a_paced_run_reports_its_late_steps(tmp_path: Path, marker: str) -> None:
+    # This 2-core machine cannot keep 1x real time at 1 kHz: the run says by how much.
+    r = _coop_run(tmp_path, "--real-time", "1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    pacing = json.loads((tmp_path / "metrics.json").read_text())["pacing"]
+    assert pacing["real_time_factor_target"] == 1.0 and pacing["steps"] == STEPS, pacing
+    assert 0 <= pacing["late_steps"] <= STEPS, pacing
+    assert (pacing["late_steps"] == 0) == (pacing["worst_lateness_s"] == 0.0), pacing
+    assert f"pacing: 1x real time, {pacing['late_steps']} of {STEPS} steps late" in r.stdout
 
 
 @pytest.mark.e2e

@@ -463,15 +463,15 @@ class LockstepNode(Node):
         as a FAULT, any other as a controlled stop (``STOPPED``, exit
         :data:`EXIT_MONITOR_STOP`), the message worded as the embedded simulation's.
         """
-        from coop_stewart_sim.nodes.monitoring import stop_message
+        from coop_stewart_sim.runtime.monitors import stop_outcome
 
         if diagnostics is not None:
             diagnostics.update(k, report)
         stop = report.stop
         if stop is None:
             return False
-        message = stop_message(k, self.dt, stop)
-        if stop.monitor == "non_finite":
+        state, message = stop_outcome(k, self.dt, stop)
+        if state == "FAULT":
             self.fault(message)
         else:
             self.monitor_stop(message)

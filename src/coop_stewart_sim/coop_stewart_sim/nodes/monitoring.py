@@ -23,9 +23,9 @@ __all__ = ["DiagnosticsOutput", "stop_message"]
 
 
 def stop_message(k: int, dt: float, event: mon.MonitorEvent) -> str:
-    """``step k (t = ... s): monitor <name>: <message> (reaction stop)``, as coop_tools.sim."""
-    t = k * dt
-    return f"step {k} (t = {t:.3f} s): monitor {event.monitor}: {event.message} (reaction stop)"
+    """``step k (t = ... s): monitor <name>: <message> (reaction stop)``
+    (:func:`~coop_stewart_sim.runtime.monitors.stop_outcome`, as coop_tools.sim)."""
+    return mon.stop_outcome(k, dt, event)[1]
 
 
 class DiagnosticsOutput:

@@ -17,6 +17,10 @@ A ``payload`` fault of the scenario that starts at step k changes the true objec
 the true ones; F/T noise, bias, drops and delays are applied where they are measured and
 received, in the controllers (:class:`~coop_stewart_sim.runtime.faults.MeasuredWrenches`).
 
+Paced (``real_time_factor`` > 0), each step's state waits for its wall-clock due time
+(:class:`~coop_stewart_sim.runtime.pacing.Pacer`); the FINISHED line then says how many steps
+started late and the worst lateness (the launcher puts it into metrics.json and its summary).
+
 Parameters (besides the common ones): ``real_time_factor`` (0 = as fast as possible),
 ``wait_for`` (observers to wait for before step 0).
 """
@@ -43,6 +47,7 @@ from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import OBJECT_WORLD, RECORDER, lockstep_nodes
 from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
 from coop_stewart_sim.runtime import faults as fl
+from coop_stewart_sim.runtime.pacing import Pacer
 
 __all__ = ["ObjectWorldNode", "main"]
 
@@ -82,7 +87,8 @@ class ObjectWorldNode(LockstepNode):
                 for i, topic in enumerate(self.contribution_topics)
             }
         )
-        self.pace = float(self.p["real_time_factor"])
+        pace = float(self.p["real_time_factor"])
+        self.pacer = Pacer(self.dt, pace) if pace > 0.0 else None
         self.schedule = fl.FaultSchedule(build.faults(scn), self.dt)
         self._wall_start = 0.0
 
@@ -116,10 +122,8 @@ class ObjectWorldNode(LockstepNode):
         back, built beforehand, wakes each subscriber once instead of twice.
         """
         clock, msg = cv.clock(k, self.dt), cv.object_state(k, self.dt, state, accel_prev)
-        if self.pace > 0.0:
-            delay = self._wall_start + k * self.dt / self.pace - time.monotonic()
-            if delay > 0.0:
-                time.sleep(delay)
+        if self.pacer is not None and (delay := self.pacer.wait_s(k, time.monotonic())) > 0.0:
+            time.sleep(delay)
         self.pub_clock.publish(clock)
         self.pub_state.publish(msg)
         if contact is not None:
@@ -143,7 +147,8 @@ class ObjectWorldNode(LockstepNode):
             wall = time.monotonic() - self._wall_start
             print(
                 f"coop {self.label}: FINISHED {self.steps} steps in {wall:.3f} s "
-                f"({self.steps / wall:.0f} steps/s)",
+                f"({self.steps / wall:.0f} steps/s)"
+                + ("" if self.pacer is None else f"; {self.pacer.summary().line()}"),
                 file=sys.stderr,
                 flush=True,
             )

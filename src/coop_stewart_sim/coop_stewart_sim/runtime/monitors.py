@@ -85,6 +85,7 @@ __all__ = [
     "check_tracking",
     "check_workspace_limits",
     "evaluate",
+    "stop_outcome",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -632,3 +633,15 @@ class SafeHold:
             self.last_safe = cmd
             return cmd.copy()
         return None if self.last_safe is None else self.last_safe.copy()
+
+
+def stop_outcome(k: int, dt: float, event: MonitorEvent) -> tuple[str, str]:
+    """The run's outcome when ``event`` stops it at step k: (state, message), state
+    ``FAULT`` for ``non_finite`` and ``STOPPED`` for any other monitor, message
+    ``step k (t = ... s): monitor <name>: <message> (reaction stop)``. The embedded loop
+    (``coop_tools.sim``) and the nodes (``LockstepNode.check``) both word a stop with it."""
+    state = "FAULT" if event.monitor == "non_finite" else "STOPPED"
+    message = (
+        f"step {k} (t = {k * dt:.3f} s): monitor {event.monitor}: {event.message} (reaction stop)"
+    )
+    return state, message
