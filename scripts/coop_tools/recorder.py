@@ -73,8 +73,8 @@ from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Writer
 from std_msgs.msg import String
 
-from coop_stewart_control import build
 from coop_stewart_msgs.msg import RunStatus
+from coop_stewart_sim import build
 from coop_stewart_sim import topics as tp
 from coop_tools import bag, derived, scene_live
 from coop_tools.sim import run_info, true_theta_steps
