@@ -55,6 +55,7 @@ from coop_stewart_control.core.controllers import (
 )
 from coop_stewart_control.core.internal_force import InternalForceState
 from coop_stewart_sim.model import _kernels as pk
+from coop_stewart_sim.model.grasp import grasp_geometry
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import (
     ObjectWorld,
@@ -192,6 +193,13 @@ def simulate(
     world = plant_build.object_world(scn)
     plants = plant_build.plants(scn)
     plant = Plant(plants, world)
+    true_grasps = [pl.gp for pl in plants]
+
+    def true_P(R_WO: np.ndarray) -> np.ndarray:
+        # the recorded F_int = P F_e uses the plant's (true) grasps, as the recorder of a
+        # multi-process run does (coop_tools.derived); the controllers' P may be off
+        return pk.arg(grasp_geometry(true_grasps, R_WO, scn.control.weighted_pinv_length_m).P)
+
     pos = build.position_controller(scn, law)
     ifc = build.internal_force_controller(scn)
     coord = build.coordinator(scn)
@@ -306,7 +314,7 @@ def simulate(
                 pk.arg(po.wrench_cmd), pk.arg(po.theta_hat), pk.arg(po.v_cmd),
                 np.stack([o.leg_force for o in outs]), np.ascontiguousarray(co.saturated),
                 pk.arg(po.F_motion), pk.arg(io.F_internal), pk.arg(io.reference_W),
-                pk.arg(io.measured_W), pk.arg(io.output_W), plant.work, pk.arg(io.P),
+                pk.arg(io.measured_W), pk.arg(io.output_W), plant.work, true_P(state.R_WO),
             )  # fmt: skip
             if payload_changes:
                 theta_true[k] = theta_from_object(world.obj)

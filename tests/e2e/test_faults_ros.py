@@ -73,11 +73,9 @@ def test_faults_match_the_embedded_loop(tmp_path: Path) -> None:
     assert outcome.state == "FINISHED", outcome.message
     assert got.n_steps == ref.n_steps == 300
     assert outcome.messages_dropped == 5
-    # F_int (/<p>/internal_wrench) is P F_e with object_world's true grasp geometry; the
-    # embedded loop records it with the controllers' P, which the grasp offset moves from
-    # step 120 on. Everything else agrees over the whole run.
-    _compare(got, ref, ref.n_steps, skip=("F_int",))
-    _compare(got, ref, 120)
+    # F_int (/<p>/internal_wrench) is P F_e with the true grasp geometry in both runs, also
+    # after the grasp offset (step 120) moved the controllers' model of the grasp
+    _compare(got, ref, ref.n_steps)
     # The true object's mass on /object/inertia_true steps from 200 to 240 kg at step 100.
     masses = {m.header.stamp.nanosec // 1_000_000: m.inertia.m
               for _, m in bag.iter_topic(res.bag, "/object/inertia_true")}  # type: ignore[arg-type]  # fmt: skip

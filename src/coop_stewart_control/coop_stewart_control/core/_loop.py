@@ -271,6 +271,10 @@ def run_steps(
     v_cmd = np.empty(6)
     wrench = np.empty(6)
     P = np.empty((n6, n6))
+    r_true = np.empty((n, 3))  # the plant's (true) grasp geometry, for the recorded P F_e
+    G_true = np.empty((6, n6))
+    Gp_true = np.empty((n6, 6))
+    P_true = np.empty((n6, n6))
     y_next = np.empty(n6)
     e_W = np.empty(n6)
     ref = np.empty(n6)
@@ -340,10 +344,14 @@ def run_steps(
         if code == 1:
             theta[:] = theta_new
             updates[0] += 1
-        if record:
+        if record:  # F_int is P F_e with the TRUE grasps (the controllers' P may be off)
+            pk.grasp_points(gr_p, x[3:12].reshape(3, 3), r_true)
+            pk.grasp_map(r_true, G_true)
+            pk.weighted_pinv(G_true, ls_int, Gp_true)
+            pk.internal_projector(G_true, Gp_true, P_true)
             record_step(
                 rec, k - rec_base, t, x, ds, xdd, F_e, wrench, theta, v_cmd, F_a, sat, F_m, F_i,
-                ref, meas_W, out_W, work, P,
+                ref, meas_W, out_W, work, P_true,
             )  # fmt: skip
         # the F/T sensors' reading of step k, delivered to the controllers later
         R = x[3:12].reshape(3, 3)
