@@ -78,10 +78,10 @@ __all__ = [
     "measure_wrenches",
     "message_window",
     "platform_index",
-    "sensor_active",
     "sensor_errors",
     "sensor_errors_range",
     "sensor_noise",
+    "sensor_window",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -100,10 +100,10 @@ def first_step(at_s: float, dt: float) -> int:
     return max(0, math.ceil(at_s / dt - _STEP_SLACK))
 
 
-def sensor_active(s: SensorFault, step: int, dt: float) -> bool:
-    """Whether sensor fault ``s`` acts at ``step``: ``first_step(at_s) <= step <
-    first_step(until_s)``."""
-    return first_step(s.at_s, dt) <= step < first_step(s.until_s, dt)
+def sensor_window(s: SensorFault, dt: float) -> tuple[int, int]:
+    """Steps ``[k0, k1)`` at which sensor fault ``s`` acts: ``first_step(at_s)`` to
+    ``first_step(until_s)``."""
+    return first_step(s.at_s, dt), first_step(s.until_s, dt)
 
 
 def message_window(f: MessageDrop | MessageDelay, dt: float) -> tuple[int, int]:
@@ -185,8 +185,8 @@ def sensor_errors_range(
     n = len(platforms)
     err: FloatArray | None = None
     for s in sensors:
-        a = max(k0, first_step(s.at_s, dt))
-        b = min(k1, first_step(s.until_s, dt))
+        a, b = sensor_window(s, dt)
+        a, b = max(k0, a), min(k1, b)
         if a >= b:
             continue
         if err is None:
