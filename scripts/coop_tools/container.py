@@ -49,7 +49,12 @@ from coop_stewart_sim.nodes.graph import (
     PLATFORM_ROLE,
     POSITION_CONTROLLER,
     RECORDER,
+    expected_publishers,
 )
+
+from coop_tools.bag import make_typestore
+from coop_tools.cdr import trimmer
+from coop_tools.intra import IntraProcess
 
 __all__ = ["ROLE_CLASSES", "Member", "container_code", "main", "parse_member"]
 
@@ -149,10 +154,14 @@ def _build(member: Member) -> Any:
     return getattr(importlib.import_module(module), cls)(cli_args=list(member.args))
 
 
-def run_members(members: Sequence[Member], heartbeat: Path | None = None) -> dict[str, int]:
+def run_members(
+    members: Sequence[Member], heartbeat: Path | None = None, *, intra: bool = True
+) -> dict[str, int]:
     """Build, spin and end the members in this process; returns name -> exit code.
 
     ``heartbeat``: a file touched every :data:`HEARTBEAT_S` while the loop runs, removed after.
+    ``intra``: the members' messages to each other go intra-process (:mod:`coop_tools.intra`);
+    else through DDS, as between processes.
     """
     import rclpy
     from coop_stewart_sim.nodes.lockstep import POLL_S, make_executor
@@ -184,9 +193,18 @@ def run_members(members: Sequence[Member], heartbeat: Path | None = None) -> dic
             return codes
         rec = next((built[m.name] for m in members if m.role == RECORDER), None)
         nodes = [built[m.name] for m in members if m.role != RECORDER]
+        bus = None
+        if intra and nodes and len(built) > 1:  # before add_node: it rewires the callbacks
+            run_graph = nodes[0].graph
+            bus = IntraProcess(
+                built.values(),
+                lambda t: expected_publishers(run_graph, t),
+                trimmer(make_typestore()),
+            )
         executor = make_executor()
         for node in built.values():
             executor.add_node(node)
+        loop = executor if bus is None else bus.executor(executor)
         checked, wait, beat = 0.0, 0.0, 0.0
         while True:
             if got_signal:
@@ -195,7 +213,7 @@ def run_members(members: Sequence[Member], heartbeat: Path | None = None) -> dic
                         node.outcome, node.exit_code = "INTERRUPTED", _EXIT_INTERRUPTED
                 if rec is not None:
                     rec.stop_signal = True
-            executor.spin_once(timeout_sec=wait)
+            loop.spin_once(timeout_sec=wait)
             now = time.monotonic()
             if now - checked < CHECK_EVERY_S and not got_signal:
                 continue
@@ -209,7 +227,7 @@ def run_members(members: Sequence[Member], heartbeat: Path | None = None) -> dic
             if rec is not None and RECORDER not in codes:
                 reason = rec.poll()
                 if reason is not None:
-                    codes[RECORDER] = end_recording(rec, executor, reason)
+                    codes[RECORDER] = end_recording(rec, loop, reason)
             pending = [n for n in pending if n.outcome is None]
             recording = rec is not None and RECORDER not in codes
             if not pending and not recording:
@@ -266,6 +284,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--logs", type=Path, required=True, help="folder of the members' logs")
     ap.add_argument("--codes", type=Path, required=True, help="JSON file: member -> exit code")
     ap.add_argument("--heartbeat", type=Path, default=None, help="file touched while the loop runs")
+    ap.add_argument(
+        "--no-intra-process",
+        action="store_true",
+        help="the members' messages to each other go through DDS (default: intra-process)",
+    )
     args = ap.parse_args(argv)
     try:
         members = [parse_member(t) for t in args.node]
@@ -283,10 +306,12 @@ def main(argv: list[str] | None = None) -> int:
             import cProfile
 
             prof = cProfile.Profile()
-            codes = prof.runcall(run_members, members, args.heartbeat)
+            codes = prof.runcall(
+                run_members, members, args.heartbeat, intra=not args.no_intra_process
+            )
             prof.dump_stats(Path(profile_dir) / f"{args.codes.stem.split('.')[0]}.prof")
         else:
-            codes = run_members(members, args.heartbeat)
+            codes = run_members(members, args.heartbeat, intra=not args.no_intra_process)
     finally:
         sys.stderr.flush()
         sys.stderr = real_stderr

@@ -171,6 +171,9 @@ class RunOptions:
     compose: bool = False
     #: sets of nodes that share one process each (the others get a process of their own)
     groups: tuple[tuple[str, ...], ...] = ()
+    #: the nodes of one container send each other their messages intra-process (as rclcpp's
+    #: intra-process comms; DDS only for subscribers outside), else through DDS
+    intra_process: bool = True
     #: show progress while the run goes (a bar on a terminal, else a line every few seconds);
     #: read from the recorder's progress file, so only when the recorder runs here
     progress: bool = False
@@ -242,6 +245,8 @@ def compose_commands(
     groups: Sequence[Sequence[str]],
     python: str,
     logs: Path,
+    *,
+    intra_process: bool = True,
 ) -> list[NodeCommand]:
     """The processes of the run when each of ``groups`` shares one process (a container).
 
@@ -271,6 +276,7 @@ def compose_commands(
         argv = [python, "-m", CONTAINER_MODULE, "--logs", str(logs)]
         argv += ["--codes", str(logs / f"{name}.codes.json")]
         argv += ["--heartbeat", str(logs / f"{name}.alive")]
+        argv += [] if intra_process else ["--no-intra-process"]
         for m in members[i]:
             spec = {"name": m.name, "role": m.role, "args": list(m.ros_args())}
             argv += ["--node", json.dumps(spec)]
@@ -527,7 +533,9 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     started_recorder = any(c.role == RECORDER for c in commands)
     groups = deployment_groups(opts, [c.name for c in commands], kills)
     if groups:
-        commands = compose_commands(commands, groups, str(venv_python()), out / "logs")
+        commands = compose_commands(
+            commands, groups, str(venv_python()), out / "logs", intra_process=opts.intra_process
+        )
     outdir.check_target(out)
     est = preflight.estimate(scn, storage=opts.storage, record=started_recorder)
     preflight.check_resources(
@@ -1016,6 +1024,12 @@ def main(argv: list[str] | None = None) -> int:
         metavar="NODE,...",
         help="nodes that share one process (repeat for more sets; the others get a process each)",
     )
+    ap.add_argument(
+        "--no-intra-process",
+        action="store_true",
+        help="composed nodes send each other their messages through DDS (default: "
+        "intra-process, as rclcpp's intra-process comms; DDS only for subscribers outside)",
+    )
     ap.add_argument("--no-record", action="store_true", help="run without the recorder")
     ap.add_argument(
         "--no-progress",
@@ -1063,6 +1077,7 @@ def main(argv: list[str] | None = None) -> int:
             run_id=args.run_id,
             compose=args.compose,
             groups=parse_groups(args.group, names),
+            intra_process=not args.no_intra_process,
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
             progress=not args.no_progress,
         )

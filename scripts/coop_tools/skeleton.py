@@ -20,6 +20,7 @@ wiring, a change of topology (fewer hops) changes the yardstick with it.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -197,13 +198,26 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
     return _Skeleton()
 
 
-def _spin(nodes: list[Any], platforms: Sequence[str], steps: int, record: bool) -> dict[str, Any]:
+def _spin(
+    nodes: list[Any], platforms: Sequence[str], steps: int, record: bool, *, intra: bool
+) -> dict[str, Any]:
     from coop_stewart_sim.nodes import graph
     from coop_stewart_sim.nodes.lockstep import make_executor
 
+    from coop_tools.intra import IntraProcess
+
+    wiring = graph.wiring(platforms)
+    bus = None
+    if intra:
+        from coop_tools.bag import make_typestore
+        from coop_tools.cdr import trimmer
+
+        run_publishers = functools.partial(graph.expected_publishers, wiring)
+        bus = IntraProcess(nodes, run_publishers, trimmer(make_typestore()))
     ex = make_executor()
     for node in nodes:
         ex.add_node(node)
+    spin = bus.spin_once if bus is not None else lambda e, timeout_sec: e.spin_once(timeout_sec)
     clock = next((nd for nd in nodes if nd.get_name() == CLOCK_NODE), None)
     others = set(graph.lockstep_nodes(platforms)) - {CLOCK_NODE}
     if record:
@@ -214,7 +228,7 @@ def _spin(nodes: list[Any], platforms: Sequence[str], steps: int, record: bool) 
     ):
         for nd in nodes:
             nd.poll_ready()
-        ex.spin_once(timeout_sec=0.02)
+        spin(ex, timeout_sec=0.02)
         if time.monotonic() > deadline:
             waiting = sorted(nd.get_name() for nd in nodes if not nd.ready)
             if clock is not None:
@@ -224,7 +238,7 @@ def _spin(nodes: list[Any], platforms: Sequence[str], steps: int, record: bool) 
         clock.start()
     deadline = time.monotonic() + DISCOVERY_S + PER_STEP_S * steps
     while not all(nd.done for nd in nodes):
-        ex.spin_once(timeout_sec=0.1)
+        spin(ex, timeout_sec=0.1)
         if time.monotonic() > deadline:
             break
     from rclpy.duration import Duration
@@ -239,7 +253,9 @@ def _spin(nodes: list[Any], platforms: Sequence[str], steps: int, record: bool) 
     return out
 
 
-def _run_in_process(names: list[str], platforms: list[str], steps: int, record: bool) -> int:
+def _run_in_process(
+    names: list[str], platforms: list[str], steps: int, record: bool, *, intra: bool = True
+) -> int:
     import rclpy
     from rclpy.utilities import try_shutdown
 
@@ -247,7 +263,7 @@ def _run_in_process(names: list[str], platforms: list[str], steps: int, record: 
     nodes: list[Any] = []
     try:
         nodes = [make_node(nm, platforms, steps, record=record) for nm in names]
-        result = _spin(nodes, platforms, steps, record)
+        result = _spin(nodes, platforms, steps, record, intra=intra and len(nodes) > 1)
         print(json.dumps(result), flush=True)
         return 0 if all(v >= steps for v in result["steps"].values()) else 1
     finally:
@@ -262,11 +278,13 @@ def _names(platforms: Sequence[str], record: bool) -> list[str]:
     return [*graph.lockstep_nodes(platforms), *(["recorder"] if record else [])]
 
 
-def _cmd(names: list[str], platforms: Sequence[str], steps: int, record: bool) -> list[str]:
+def _cmd(
+    names: list[str], platforms: Sequence[str], steps: int, record: bool, intra: bool = True
+) -> list[str]:
     return [
         sys.executable, "-m", "coop_tools.skeleton", "--node", ",".join(names),
         "--platforms", ",".join(platforms), "--steps", str(steps),
-        *(["--record"] if record else []),
+        *(["--record"] if record else []), *([] if intra else ["--no-intra-process"]),
     ]  # fmt: skip
 
 
@@ -276,14 +294,21 @@ def _check_env(env: dict[str, str]) -> None:
 
 
 def run_composed(
-    platforms: Sequence[str], steps: int, *, record: bool, env: dict[str, str]
+    platforms: Sequence[str],
+    steps: int,
+    *,
+    record: bool,
+    env: dict[str, str],
+    intra: bool = True,
 ) -> dict[str, Any]:
-    """Every node (and the raw recorder) in one process on one EventsExecutor."""
+    """Every node (and the raw recorder) in one process on one EventsExecutor; with ``intra``
+    (the default, as the real container) the nodes' messages go intra-process
+    (:mod:`coop_tools.intra`), else through DDS."""
     _check_env(env)
     names = _names(platforms, record)
     timeout = DISCOVERY_S * 2 + PER_STEP_S * steps + 30
     done = subprocess.run(
-        _cmd(names, platforms, steps, record),
+        _cmd(names, platforms, steps, record, intra),
         env=env,
         capture_output=True,
         text=True,
@@ -344,11 +369,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--platforms", default="platform1,platform2")
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--record", action="store_true")
+    ap.add_argument("--no-intra-process", action="store_true", help="composed nodes use DDS")
     args = ap.parse_args(argv)
     if not os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
         print("skeleton: ROS_AUTOMATIC_DISCOVERY_RANGE is not set", file=sys.stderr)
         return 2
-    return _run_in_process(args.node.split(","), args.platforms.split(","), args.steps, args.record)
+    return _run_in_process(
+        args.node.split(","),
+        args.platforms.split(","),
+        args.steps,
+        args.record,
+        intra=not args.no_intra_process,
+    )
 
 
 if __name__ == "__main__":

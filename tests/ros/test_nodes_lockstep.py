@@ -9,6 +9,7 @@ round-off.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -29,13 +30,26 @@ COMPARED = [
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("compose", [False, True], ids=["processes", "composed"])
-def test_multi_process_run_matches_embedded_simulation(tmp_path: Path, compose: bool) -> None:
+@pytest.mark.parametrize(
+    "deployment",
+    [
+        {},
+        {"compose": True},
+        {"compose": True, "intra_process": False},
+        {"groups": (("position_controller", "internal_force_controller", "coordinator"),
+                    ("object_world", "platform1", "platform2", "recorder"))},
+    ],
+    ids=["processes", "composed", "composed-dds", "two-containers"],
+)  # fmt: skip
+def test_multi_process_run_matches_embedded_simulation(
+    tmp_path: Path, deployment: dict[str, Any]
+) -> None:
     # Both deployments: one process per node, and every node (recorder included) composed in
-    # one process on one executor (--compose).
+    # one process on one executor (--compose), its nodes talking intra-process (the default)
+    # or through DDS; and two containers (--group), intra-process inside each, DDS between.
     res = run(
         RunOptions(
-            scenario="paper", duration_s=DURATION_S, out=tmp_path, report=False, compose=compose
+            scenario="paper", duration_s=DURATION_S, out=tmp_path, report=False, **deployment
         ),
         echo=lambda s: None,
     )

@@ -1,0 +1,174 @@
+"""Intra-process delivery between the nodes of one container, as rclcpp's intra-process comms.
+
+In one process rclpy still sends every message through DDS: the publisher serialises it, the
+middleware hands it to the participant's own readers, and each subscription deserialises it into
+a new Python object (about 50 us for ``/object/state``, once per subscriber, on this 2-core
+machine). A container built
+with :class:`IntraProcess` does what an rclcpp component container does with
+``use_intra_process_comms``:
+
+- a message a member publishes on an *intra* topic goes to the members' subscriptions of that
+  topic as the same object, through one FIFO queue that the container's loop drains between
+  executor events (:meth:`spin_once`), never from inside the publishing callback; the raw
+  subscriptions (the recorder's) get it serialised once, cut to the bytes DDS would have sent
+  (``exact``: :func:`coop_tools.cdr.trimmer`);
+- it also goes to DDS, but only while the topic has subscribers outside the container
+  (``get_subscription_count()`` above the number of the members' own subscriptions of it):
+  another container of a ``--group`` run, a ``ros2 topic echo``;
+- the members' DDS subscriptions of intra topics stay, so the graph looks the same from outside
+  (``ros2 node info``, the start handshake's matched counts), but they drop what DDS brings them:
+  they had it already.
+
+A topic is intra when it is volatile and every publisher the run has on it is a member
+(``run_publishers``: the run graph's count). Latched topics (``/run_status``, ``/run_info``,
+TRANSIENT_LOCAL: late joiners get them from DDS's history) and topics with a publisher outside
+the container stay on DDS as they are.
+
+Contract (the same as rclcpp's, which hands subscribers a shared const message): a message is
+not modified after it is published, nor by a subscriber.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections import deque
+from collections.abc import Callable, Iterable
+from typing import Any
+
+__all__ = ["BATCH", "IntraProcess", "type_name"]
+
+#: Deliveries made between two looks at the executor (:meth:`IntraProcess.spin_once`): a step
+#: of the paper run is about 30 deliveries, so DDS events (statuses, signals, another host's
+#: messages) wait at most a few steps.
+BATCH = 256
+
+
+def _drop(_msg: Any) -> None:
+    """The DDS callback of a member's subscription to an intra topic: it had the message."""
+
+
+def type_name(msg_type: type) -> str:
+    """``pkg/msg/Type`` of an rclpy message class."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+
+def _message_only(callback: Callable[..., Any]) -> bool:
+    try:
+        inspect.signature(callback).bind(object())
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+class IntraProcess:
+    """The intra-process links of ``nodes`` (rclpy nodes in one process, not yet added to an
+    executor: their subscriptions' callbacks are replaced here).
+
+    Args:
+        nodes: the container's members.
+        run_publishers: topic -> how many publishers the whole run has on it (0 if the run
+            graph does not know the topic: such a topic stays on DDS).
+    """
+
+    def __init__(
+        self,
+        nodes: Iterable[Any],
+        run_publishers: Callable[[str], int],
+        exact: Callable[[bytes, str], bytes],
+    ) -> None:
+        from rclpy.qos import DurabilityPolicy
+        from rclpy.serialization import deserialize_message, serialize_message
+
+        self._serialize, self._deserialize, self._exact = (
+            serialize_message,
+            deserialize_message,
+            exact,
+        )
+        self._queue: deque[tuple[Callable[[Any], None], Any]] = deque()
+        nodes = list(nodes)
+        pubs: dict[str, list[Any]] = {}
+        for node in nodes:
+            for pub in node.publishers:
+                pubs.setdefault(pub.topic_name, []).append(pub)
+        subs: dict[str, list[Any]] = {}
+        for node in nodes:
+            for sub in node.subscriptions:
+                subs.setdefault(sub.topic_name, []).append(sub)
+        #: intra topic -> (object callbacks, raw callbacks, the members' DDS subscriptions)
+        self.links: dict[
+            str, tuple[list[Callable[[Any], None]], list[Callable[[Any], None]], int]
+        ] = {}
+        for topic, tpubs in pubs.items():
+            volatile = all(p.qos_profile.durability == DurabilityPolicy.VOLATILE for p in tpubs)
+            tsubs = subs.get(topic, [])
+            if not volatile or len(tpubs) != run_publishers(topic) or not tsubs:
+                continue
+            if not all(_message_only(s.callback) for s in tsubs):
+                continue  # a callback that wants the message info keeps DDS's
+            plain = [s.callback for s in tsubs if not s.raw]
+            raw = [s.callback for s in tsubs if s.raw]
+            self.links[topic] = (plain, raw, len(tsubs))
+            for s in tsubs:  # what DDS still brings (when someone else listens): taken raw
+                s.callback, s.raw = _drop, True
+            for pub in tpubs:
+                pub.publish = self._publisher(pub, topic)
+
+    def _publisher(self, pub: Any, topic: str) -> Callable[[Any], None]:
+        from rclpy.publisher import Publisher
+
+        plain, raw, local = self.links[topic]
+        queue, msg_type = self._queue, pub.msg_type
+        serialize, deserialize, exact = self._serialize, self._deserialize, self._exact
+        name = type_name(msg_type)
+
+        def publish(msg: Any) -> None:
+            if isinstance(msg, bytes):
+                data, obj = msg, (deserialize(msg, msg_type) if plain else None)
+            elif isinstance(msg, msg_type):
+                data, obj = (exact(serialize(msg), name) if raw else b""), msg
+            else:
+                raise TypeError(f"Expected {msg_type}, got {type(msg)}")
+            for cb in plain:
+                queue.append((cb, obj))
+            for cb in raw:
+                queue.append((cb, data))
+            if pub.get_subscription_count() > local:  # someone outside the process listens
+                Publisher.publish(pub, msg)
+
+        return publish
+
+    def pending(self) -> int:
+        """Deliveries queued and not yet made."""
+        return len(self._queue)
+
+    def drain(self, limit: int = BATCH) -> int:
+        """Make up to ``limit`` queued deliveries (in publishing order); returns how many."""
+        queue = self._queue
+        n = 0
+        while queue and n < limit:
+            cb, msg = queue.popleft()
+            cb(msg)
+            n += 1
+        return n
+
+    def spin_once(self, executor: Any, timeout_sec: float) -> None:
+        """One turn of a container's loop: queued deliveries first (then a look at DDS without
+        waiting), else the executor's next event within ``timeout_sec``."""
+        if self._queue:
+            self.drain()
+            executor.spin_once(timeout_sec=0.0)
+        else:
+            executor.spin_once(timeout_sec=timeout_sec)
+
+    def executor(self, executor: Any) -> _Spinner:
+        """``executor`` as code that only calls ``spin_once(timeout_sec=...)`` sees it, with
+        the queued deliveries made first (the recorder's drain at the end of a run)."""
+        return _Spinner(self, executor)
+
+
+class _Spinner:
+    def __init__(self, intra: IntraProcess, executor: Any) -> None:
+        self._intra, self._executor = intra, executor
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        self._intra.spin_once(self._executor, 0.0 if timeout_sec is None else timeout_sec)
