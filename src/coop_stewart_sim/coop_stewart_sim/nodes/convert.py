@@ -164,9 +164,52 @@ def _finite(topic: str, field: str, values: ArrayLike, size: int | None = None) 
     arr = np.asarray(values, dtype=np.float64)
     if size is not None and arr.size != size:
         raise ConversionError(f"{topic}: {field} has {arr.size} entries, expected {size}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ConversionError(f"{topic}: {field} is not finite: {arr.tolist()}")
     return arr
+
+
+def _finite_values(
+    topic: str, fields: Sequence[tuple[str, int, int]], values: Sequence[float]
+) -> None:
+    """Raise naming the first of ``fields`` (name, start, stop in ``values``) that holds a NaN
+    or an inf."""
+    if all(map(math.isfinite, values)):
+        return
+    for field, i, j in fields:
+        part = list(values[i:j])
+        if not all(map(math.isfinite, part)):
+            raise ConversionError(f"{topic}: {field} is not finite: {part}")
+
+
+def _frozen(*arrays: F64) -> None:
+    for a in arrays:
+        a.flags.writeable = False
+
+
+class _LastMessage:
+    """The result of a conversion for the last message object it was given.
+
+    In a container (:mod:`coop_tools.intra`) every member's subscription gets the SAME message
+    object, so the four subscribers of ``/object/state`` convert it once; between processes each
+    message is a new object and this never hits. The arrays returned are read-only, as they
+    are shared.
+    """
+
+    __slots__ = ("msg", "value")
+
+    def __init__(self) -> None:
+        self.msg: Any = None
+        self.value: Any = None
+
+
+_last_state = _LastMessage()
+#: where each field of /object/state sits in the values object_state_from_msg checks
+_STATE_FIELDS = (
+    ("pose.position", 0, 3), ("twist.linear", 3, 6), ("twist.angular", 6, 9), ("accel", 9, 15),
+    ("orientation", 15, 19),
+)  # fmt: skip
+_last_contact = _LastMessage()
 
 
 def _frame(topic: str, header: Header, expected: str) -> None:
@@ -202,19 +245,30 @@ def object_state(k: int, dt: float, state: State, accel_prev: ArrayLike) -> Obje
 
 
 def object_state_from_msg(msg: ObjectState) -> tuple[int, State, F64]:
-    """(k, state k, acceleration of step k-1) from ``/object/state``."""
+    """(k, state k, acceleration of step k-1) from ``/object/state`` (arrays read-only)."""
+    if msg is _last_state.msg:
+        return _last_state.value  # type: ignore[no-any-return]
     topic = tp.OBJECT_STATE
     _frame(topic, msg.header, tp.FRAME_WORLD)
-    o = msg.pose.orientation
-    q = _finite(topic, "pose.orientation", (o.x, o.y, o.z, o.w))
-    if abs(float(np.linalg.norm(q)) - 1.0) > QUATERNION_NORM_TOL:
-        raise ConversionError(f"{topic}: orientation {q.tolist()} is not a unit quaternion")
-    p = _finite(topic, "pose.position", _xyz(msg.pose.position))
-    v = _finite(topic, "twist.linear", _xyz(msg.twist.linear))
-    w = _finite(topic, "twist.angular", _xyz(msg.twist.angular))
-    a = _finite(topic, "accel", (*_xyz(msg.accel.linear), *_xyz(msg.accel.angular)))
-    R = matrix_from_quaternion(q.tolist())
-    return int(msg.step), State(p_W=p, R_WO=R, v_W=v, w_W=w), a
+    po, tw, ac = msg.pose, msg.twist, msg.accel
+    o, pp = po.orientation, po.position
+    q = (o.x, o.y, o.z, o.w)
+    values = (
+        pp.x, pp.y, pp.z, *_xyz(tw.linear), *_xyz(tw.angular),
+        *_xyz(ac.linear), *_xyz(ac.angular), *q,
+    )  # fmt: skip
+    _finite_values(topic, _STATE_FIELDS, values)
+    if abs(math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) - 1.0) > (
+        QUATERNION_NORM_TOL
+    ):
+        raise ConversionError(f"{topic}: orientation {list(q)} is not a unit quaternion")
+    arr = np.array(values[:15])
+    R = matrix_from_quaternion(q)
+    _frozen(arr, R)  # before the views are taken: they inherit it
+    p, v, w, a = arr[0:3], arr[3:6], arr[6:9], arr[9:15]
+    value = int(msg.step), State(p_W=p, R_WO=R, v_W=v, w_W=w), a
+    _last_state.msg, _last_state.value = msg, value
+    return value
 
 
 def pose(k: int, dt: float, frame: str, p: ArrayLike, R: ArrayLike) -> PoseStamped:
@@ -234,7 +288,9 @@ def contact_wrenches(k: int, dt: float, F_e: ArrayLike, frames: Sequence[str]) -
 
 
 def contact_wrenches_from_msg(msg: ContactWrenches, frames: Sequence[str]) -> tuple[int, F64]:
-    """(k, (6N,) contact wrenches in world, platform order)."""
+    """(k, (6N,) contact wrenches in world, platform order; read-only)."""
+    if msg is _last_contact.msg and _last_contact.value[0] == list(frames):
+        return _last_contact.value[1]  # type: ignore[no-any-return]
     topic = tp.OBJECT_CONTACT_WRENCHES
     _frame(topic, msg.header, tp.FRAME_WORLD)
     if list(msg.frame_id) != list(frames):
@@ -242,7 +298,11 @@ def contact_wrenches_from_msg(msg: ContactWrenches, frames: Sequence[str]) -> tu
             f"{topic}: grasp frames {list(msg.frame_id)}, expected {list(frames)}"
         )
     rows = [_wrench_row(w) for w in msg.wrench]
-    return int(msg.step), _finite(topic, "wrench", rows, 6 * len(frames)).reshape(-1)
+    F = _finite(topic, "wrench", rows, 6 * len(frames)).reshape(-1)
+    _frozen(F)
+    value = int(msg.step), F
+    _last_contact.msg, _last_contact.value = msg, (list(frames), value)
+    return value
 
 
 def wrench_in_frame(
