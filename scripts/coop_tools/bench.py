@@ -204,6 +204,11 @@ def main(argv: list[str] | None = None) -> int:
         "--ros-duration", type=float, default=5.0, help="simulated s of the ROS run (0: skip)"
     )
     ap.add_argument(
+        "--ros-platforms",
+        default="3,4",
+        help="also the ROS runs with these platform counts (3: tri, 4: quad; '' for none)",
+    )
+    ap.add_argument(
         "--no-compile-times",
         action="store_true",
         help="skip first_compile_s / warm_start_s (each a fresh process, up to minutes)",
@@ -224,9 +229,15 @@ def main(argv: list[str] | None = None) -> int:
         ),
     }
     if args.ros_duration > 0:
-        from coop_tools.bench_ros import ros_benchmark
+        from coop_tools.bench_ros import MORE_PLATFORMS, ros_benchmark
 
-        result["ros"] = ros_benchmark(args.ros_duration)
+        wanted = [int(n) for n in args.ros_platforms.split(",") if n.strip()]
+        unknown = sorted(set(wanted) - set(MORE_PLATFORMS))
+        if unknown:
+            known = sorted(MORE_PLATFORMS)
+            ap.error(f"--ros-platforms: no scenario for {unknown} (known: {known})")
+        more = {n: MORE_PLATFORMS[n] for n in wanted}
+        result["ros"] = ros_benchmark(args.ros_duration, more)
     if args.sweep_cases > 0:
         from coop_tools.sweep.bench import sweep_benchmark
 
@@ -250,8 +261,14 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"ros: real-time factor {r['real_time_factor']:.3f} at 1 kHz (one process per node), "
             f"{r['real_time_factor_composed']:.3f} composed; "
-            f"hop RTT median {r['hop_rtt_ms_median']:.3f} ms"
+            f"hop RTT median {r['hop_rtt_ms_median']:.3f} ms; skeleton "
+            f"{r['skeleton_steps_per_s']:.0f} / {r['skeleton_steps_per_s_composed']:.0f} steps/s"
         )
+        for n, b in r["by_platforms"].items():
+            print(
+                f"ros, {n} platforms ({b['scenario']}): real-time factor "
+                f"{b['real_time_factor']:.3f}, {b['real_time_factor_composed']:.3f} composed"
+            )
     if "sweep" in result:
         s = result["sweep"]
         print(

@@ -169,14 +169,16 @@ def latency_breakdown(timing_dir: Path, platforms: list[str]) -> dict[str, Any]:
     }
 
 
-def _timed_run(duration_s: float, *, compose: bool) -> tuple[Any, dict[str, Any]]:
-    """One launcher run of the paper scenario with timing logs; (result, latency breakdown)."""
+def _timed_run(
+    duration_s: float, *, compose: bool, scenario: str = "paper"
+) -> tuple[Any, dict[str, Any]]:
+    """One launcher run of ``scenario`` with timing logs; (result, latency breakdown)."""
     from coop_tools import launcher
 
     with tempfile.TemporaryDirectory(prefix="coop-bench-ros-") as tmp:
         out = Path(tmp)
         opts = launcher.RunOptions(
-            scenario="paper",
+            scenario=scenario,
             duration_s=duration_s,
             out=out / "run",
             timing_dir=out / "timing",
@@ -190,7 +192,13 @@ def _timed_run(duration_s: float, *, compose: bool) -> tuple[Any, dict[str, Any]
         return res, latency_breakdown(out / "timing", list(res.series.info.platforms))
 
 
-def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
+#: More platforms, for ``by_platforms``: the bench's own scenarios (as the embedded bench).
+MORE_PLATFORMS = {3: "tri", 4: "quad"}
+
+
+def ros_benchmark(
+    duration_s: float = 20.0, more_platforms: dict[int, str] | None = None
+) -> dict[str, Any]:
     """Runs of the paper scenario (``duration_s`` simulated) in both deployments, the hop floor.
 
     Keys: ``real_time_factor``, ``steps_per_s``, ``hop_rtt_ms_median``, ``hop_rtt_ms_p99``,
@@ -201,7 +209,8 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
     (:mod:`coop_tools.skeleton`, raw recorder on): ``skeleton_steps_per_s`` (one process per
     node), ``skeleton_steps_per_s_composed`` (all in one process on one executor),
     ``ratio_to_skeleton`` and ``ratio_to_skeleton_composed`` (each run's steps/s over its
-    skeleton's).
+    skeleton's). ``by_platforms``: for each of ``more_platforms`` (default
+    :data:`MORE_PLATFORMS`; ``{}`` for none), the scenario and both real-time factors.
     """
     from coop_tools import skeleton
     from coop_tools.workspace import coop_environment
@@ -216,6 +225,17 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
     bare = skeleton.run_processes(platforms, steps, record=True, env=env)
     bare_composed = skeleton.run_composed(platforms, steps, record=True, env=env)
     composed_rate = res_c.series.n_steps / res_c.loop_wall_s
+    by_platforms: dict[str, Any] = {}
+    for n, scenario in (MORE_PLATFORMS if more_platforms is None else more_platforms).items():
+        rtf = {}
+        for compose in (False, True):
+            r, _ = _timed_run(duration_s, compose=compose, scenario=scenario)
+            rtf[compose] = r.series.n_steps * r.series.info.dt_s / r.loop_wall_s
+        by_platforms[str(n)] = {
+            "scenario": scenario,
+            "real_time_factor": rtf[False],
+            "real_time_factor_composed": rtf[True],
+        }
     return {
         "scenario": "paper",
         "duration_s": steps * dt,
@@ -237,6 +257,7 @@ def ros_benchmark(duration_s: float = 20.0) -> dict[str, Any]:
         "latency_ms_composed": br_c["median_ms"],
         "node_compute_ms_composed": br_c["node_compute_median_ms"],
         "ratio_to_skeleton_composed": composed_rate / bare_composed["steps_per_s"],
+        "by_platforms": by_platforms,
     }
 
 
