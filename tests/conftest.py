@@ -7,12 +7,36 @@ import os
 import pytest
 from coop_tools.workspace import DOMAIN_CHOSEN, DOMAIN_ID_MAX, free_domain_id
 
+#: The ROS_DOMAIN_IDs of pytest-xdist's workers, one each, chosen by the controller.
+WORKER_DOMAINS = "COOP_TEST_WORKER_DOMAINS"
+
+
+def _workers(config: pytest.Config) -> int:
+    n = getattr(config.option, "numprocesses", None)
+    if n in ("auto", "logical"):
+        return os.cpu_count() or 1
+    return int(n or 0)
+
 
 def pytest_configure(config: pytest.Config) -> None:
     # Decide the domain before any test (or subprocess it starts) reads the environment.
     if not os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    if not os.environ.get("COOP_TEST_DOMAIN_FIXED"):
+    worker = os.environ.get("PYTEST_XDIST_WORKER")  # "gw0", "gw1", ... in an xdist worker
+    if worker is not None:  # each worker its own domain: tests in parallel must not meet
+        os.environ["ROS_DOMAIN_ID"] = os.environ[WORKER_DOMAINS].split(",")[int(worker[2:])]
+        os.environ["COOP_TEST_DOMAIN_FIXED"] = "1"
+    elif _workers(config) > 0:  # the xdist controller: one free domain per worker
+        fixed = os.environ.get("COOP_TEST_DOMAIN_FIXED") and os.environ.get("ROS_DOMAIN_ID")
+        if fixed:  # the caller's domain and the next ones (a developer's chosen range)
+            chosen = [int(fixed) + i for i in range(_workers(config))]
+            assert chosen[-1] <= DOMAIN_ID_MAX, f"ROS_DOMAIN_ID {fixed} + workers is too large"
+        else:
+            chosen = []
+            while len(chosen) < _workers(config):
+                chosen.append(free_domain_id(exclude=chosen))
+        os.environ[WORKER_DOMAINS] = ",".join(map(str, chosen))
+    elif not os.environ.get("COOP_TEST_DOMAIN_FIXED"):
         os.environ["ROS_DOMAIN_ID"] = str(free_domain_id())  # one no participant here uses
         os.environ["COOP_TEST_DOMAIN_FIXED"] = "1"
     # The tests' domain is theirs, not one scripts/coop chose: a launcher started by a test must

@@ -599,6 +599,7 @@ def _run_claimed(
             echo(
                 f"coop run: {cmd.name}: {', '.join(m.name for m in cmd.members)} in one process "
                 "on one executor"
+                + (", messages intra-process" if opts.intra_process else ", messages through DDS")
             )
     children: list[_Child] = []
     result = RunResult(exit_code=0, out=out, bag=bag_path if started_recorder else None)

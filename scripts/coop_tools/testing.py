@@ -47,7 +47,17 @@ def main(argv: list[str] | None = None) -> int:
         description="ruff, mypy, then pytest (extra arguments are passed to pytest)",
     )
     parser.add_argument("--no-lint", action="store_true", help="skip ruff and mypy")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        metavar="N",
+        help="pytest workers (pytest-xdist; each worker has its own ROS_DOMAIN_ID; tests marked "
+        "xdist_group run on one worker; default: 2 where there are 2 cores; 1: no workers)",
+    )
     args, pytest_args = parser.parse_known_args(argv)
+    if args.jobs > 1 and not any(a == "-n" or a.startswith("--numprocesses") for a in pytest_args):
+        pytest_args = ["-n", str(args.jobs), "--dist", "loadgroup", *pytest_args]
     assert os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"), "run through scripts/coop"
     py = sys.executable
     failed: list[str] = []

@@ -149,7 +149,8 @@ def test_compose_run_is_one_process_and_its_bag_equals_the_embedded_run(
     assert r.returncode == 0, r.stdout + r.stderr
     assert (
         "coop run: container: recorder, platform1, platform2, position_controller, "
-        "internal_force_controller, coordinator, object_world in one process on one executor"
+        "internal_force_controller, coordinator, object_world in one process on one executor, "
+        "messages intra-process"
     ) in r.stdout, r.stdout
     _check_counts(bag.message_counts(tmp_path / "bag"), STEPS)
     got = bag.read_bag(tmp_path / "bag")

@@ -160,8 +160,10 @@ def test_sigkill_of_recorder_is_recoverable_and_a_second_run_works(
     assert bag.read_bag(tmp_path / "bag").n_steps == STEPS
 
 
-#: After the launcher's SIGKILL, every node and the recorder must be gone within this (s).
-ORPHAN_DEADLINE_S = 3.0
+#: After the launcher's SIGKILL, every node and the recorder must be gone within this (s): each
+#: gets SIGTERM from the kernel (parent-death signal) and stops as on Ctrl-C; seven Python
+#: processes ending at once on 2 cores under a parallel suite's load took 3.1 s once.
+ORPHAN_DEADLINE_S = 10.0
 
 
 @pytest.mark.e2e

@@ -33,7 +33,13 @@ PLANTS = "platform1,platform2"
 REST = "recorder,object_world,position_controller,internal_force_controller,coordinator"
 DEADLINE_S = 300.0
 STEP_TIMEOUT_S = 3.0
-pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.usefixtures("marker")]
+# one worker at a time builds network namespaces (their private subnets are drawn at random)
+pytestmark = [
+    pytest.mark.e2e,
+    pytest.mark.slow,
+    pytest.mark.usefixtures("marker"),
+    pytest.mark.xdist_group("netns"),
+]
 
 
 @dataclass(frozen=True)
