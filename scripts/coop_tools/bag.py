@@ -70,7 +70,7 @@ from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from coop_stewart_sim import topics as tp
-from coop_tools import scene, scene_stream
+from coop_tools import cdr_block, scene, scene_stream
 from coop_tools.metrics import jsonable, theta_true_series
 from coop_tools.series import RunInfo, RunSeries
 from coop_tools.workspace import ROOT
@@ -577,13 +577,13 @@ class BagStream:
             else self._scene.plan(window, j0, j1, w0, last=final is not None)
         )
         conns, write, serialize = self._conns, self._writer.write, self._store.serialize_cdr
-        every = [(conns[topic], msgtype, build) for topic, msgtype, build in plan.every]
+        every = [(conns[topic], rows) for topic, _, rows in plan.serialized(self._store)]
         t_ns = np.rint(np.asarray(window.t[j0:j1], dtype=np.float64) * _NS_PER_S).astype(np.int64)
         for k, stamp_ns in enumerate(t_ns.tolist()):
             for topic, msgtype, build in plan.before(k):
                 write(conns[topic], stamp_ns, serialize(build(k), msgtype))
-            for conn, msgtype, build in every:
-                write(conn, stamp_ns, serialize(build(k), msgtype))
+            for conn, rows in every:
+                write(conn, stamp_ns, rows[k])
             for topic, msgtype, build in plan.after(k):
                 write(conns[topic], stamp_ns, serialize(build(k), msgtype))
             for topic, msgtype, build in scene_plan.get(a + k, ()):
@@ -675,21 +675,54 @@ def _os_reason(exc: OSError) -> str:
 
 
 Builder = Callable[[int], object]
+#: The numbers of one topic's messages as columns (field path -> rows) and constants (field
+#: path -> the same numbers in every message), for :func:`coop_tools.cdr_block.encode`.
+Columns = tuple[dict[str, Any], dict[str, Any]]
 
 
 @dataclasses.dataclass
 class _Plan:
-    """Message builders: ``every`` step, and the occasional ones before/after them at step k."""
+    """Message builders: ``every`` step, and the occasional ones before/after them at step k.
+
+    ``columns``: for a topic of ``every``, the numbers of its ``rows`` messages as columns, so
+    that :meth:`serialized` encodes them all at once (the messages the builders make, byte for
+    byte: tests/unit/test_derived_fast.py).
+    """
 
     every: list[tuple[str, str, Builder]]
     first: dict[int, list[tuple[str, str, Builder]]]
     last: dict[int, list[tuple[str, str, Builder]]]
+    rows: int = 0
+    columns: dict[str, Callable[[], Columns]] = dataclasses.field(default_factory=dict)
 
     def before(self, k: int) -> list[tuple[str, str, Builder]]:
         return self.first.get(k, [])
 
     def after(self, k: int) -> list[tuple[str, str, Builder]]:
         return self.last.get(k, [])
+
+    def serialized(self, store: Typestore) -> list[tuple[str, str, list[bytes]]]:
+        """``(topic, msgtype, messages)`` of ``every``: the serialised messages of its rows.
+
+        A topic with columns: its row-0 message, serialised by rosbags, is the template of all
+        rows (the strings and sequence lengths of a topic do not change from row to row), its
+        numbers are set from the columns. A topic without: each row built and serialised.
+        """
+        out: list[tuple[str, str, list[bytes]]] = []
+        serialize = store.serialize_cdr
+        for topic, msgtype, build in self.every:
+            columns = self.columns.get(topic)
+            if self.rows == 0:
+                rows: list[bytes] = []
+            elif columns is None:
+                rows = [bytes(serialize(build(k), msgtype)) for k in range(self.rows)]
+            else:
+                template = bytes(serialize(build(0), msgtype))
+                lay = cdr_block.layout(template, msgtype, store)
+                per_row, constants = columns()
+                rows = cdr_block.encode(template, lay, self.rows, per_row, constants)
+            out.append((topic, msgtype, rows))
+        return out
 
 
 def _steps(series: RunSeries, k0: int, k1: int) -> RunSeries:
@@ -794,21 +827,39 @@ def _message_plan(
         )
 
     every: list[tuple[str, str, Builder]] = []
+    columns: dict[str, Callable[[], Columns]] = {}
+    sec, nsec = np.divmod(t_ns, _NS_PER_S)
+    header = {"header.stamp.sec": sec, "header.stamp.nanosec": nsec}
+    steps = k0 + np.arange(K, dtype=np.int64)
 
-    def add(topic: str, build: Builder) -> None:
+    def stepped(**cols: Any) -> Columns:
+        return {**header, "step": steps, **cols}, {}
+
+    def stamped(**cols: Any) -> Columns:
+        return {**header, **cols}, {}
+
+    def add(topic: str, build: Builder, cols: Callable[[], Columns] | None = None) -> None:
         if topic in wanted:
             every.append((topic, all_topics[topic], build))
+            if cols is not None:
+                columns[topic] = cols
 
-    p = f64(series.p_W)
-    p_l, q_l = p.tolist(), f64(series.q_WO).tolist()
+    p, q = f64(series.p_W), f64(series.q_WO)
+    p_l, q_l = p.tolist(), q.tolist()
     need_R = want(*per_platform("grasp_wrench"), *per_platform("internal_wrench"))
     need_rot = need_R or want(tp.OBJECT_WRENCH_COMMAND, tp.POSITION_STATE)
     rot = _rotations(f64(series.q_WO), "q_WO") if need_rot else None
-    add(tp.CLOCK, lambda k: Clock(stamps[k]))
+    add(
+        tp.CLOCK,
+        lambda k: Clock(stamps[k]),
+        lambda: ({"clock.sec": sec, "clock.nanosec": nsec}, {}),
+    )
     if want(tp.OBJECT_STATE):
-        v_l, w_l = f64(series.v_W).tolist(), f64(series.w_W).tolist()
+        v, w = f64(series.v_W), f64(series.w_W)
+        v_l, w_l = v.tolist(), w.tolist()
         acc_before = np.zeros((1, 6)) if k0 == 0 else f64(window.acc_W[j0 - 1 : j0])
-        acc_prev = np.vstack([acc_before, f64(series.acc_W)[:-1]]).tolist()
+        acc_prev_a = np.vstack([acc_before, f64(series.acc_W)[:-1]])
+        acc_prev = acc_prev_a.tolist()
         add(
             tp.OBJECT_STATE,
             lambda k: ObjectState(
@@ -818,27 +869,37 @@ def _message_plan(
                 Twist(V3(*v_l[k]), V3(*w_l[k])),
                 Accel(V3(*acc_prev[k][:3]), V3(*acc_prev[k][3:])),
             ),
+            lambda: stepped(pose=np.hstack([p, q]), twist=np.hstack([v, w]), accel=acc_prev_a),
         )
-    add(tp.OBJECT_POSE, lambda k: PoseStamped(Header(stamps[k], W), pose(p_l[k], q_l[k])))
-    pd_l, qd_l = f64(series.p_d_W).tolist(), f64(series.q_d_WO).tolist()
+    add(
+        tp.OBJECT_POSE,
+        lambda k: PoseStamped(Header(stamps[k], W), pose(p_l[k], q_l[k])),
+        lambda: stamped(pose=np.hstack([p, q])),
+    )
+    p_d_a, q_d_a = f64(series.p_d_W), f64(series.q_d_WO)
+    pd_l, qd_l = p_d_a.tolist(), q_d_a.tolist()
     add(
         tp.OBJECT_POSE_DESIRED,
         lambda k: PoseStamped(Header(stamps[k], W), pose(pd_l[k], qd_l[k])),
+        lambda: stamped(pose=np.hstack([p_d_a, q_d_a])),
     )
     if want(tp.OBJECT_CONTACT_WRENCHES):
-        F_e_W = f64(series.F_e).tolist()
+        F_e_W_a = f64(series.F_e)
+        F_e_W = F_e_W_a.tolist()
         add(
             tp.OBJECT_CONTACT_WRENCHES,
             lambda k: ContactWrenches(
                 Header(stamps[k], W), k0 + k, [wrench(w) for w in F_e_W[k]], grasp_frames
             ),
+            lambda: stepped(wrench=F_e_W_a),
         )
     if need_R:
         assert rot is not None
         R_WO = rot.as_matrix().reshape(K, 3, 3)
         R_WG = np.einsum("kab,nbc->knac", R_WO, grasp_rotations(info))
-        F_e_G = _rotate(R_WG, f64(series.F_e), transpose=True).tolist()
-        F_int_G = _rotate(R_WG, f64(series.F_int), transpose=True).tolist()
+        F_e_G_a = _rotate(R_WG, f64(series.F_e), transpose=True)
+        F_int_G_a = _rotate(R_WG, f64(series.F_int), transpose=True)
+        F_e_G, F_int_G = F_e_G_a.tolist(), F_int_G_a.tolist()
     command_src = series.leg_force if leg_command is None else leg_command[j0:j1]
     command = f64(command_src).reshape(K, 6 * N)
     saturated = np.ascontiguousarray(series.saturated, dtype=np.bool_).reshape(K, 6 * N)
@@ -878,29 +939,76 @@ def _message_plan(
                 cond[k][i],
             )
 
-        add(tp.platform_topic(pn, "grasp_wrench"), grasp_wrench)
-        add(tp.platform_topic(pn, "internal_wrench"), internal_wrench)
-        add(tp.platform_topic(pn, "command"), platform_command)
-        add(tp.platform_topic(pn, "legs"), joint_state)
-        add(tp.platform_topic(pn, "contribution"), contribution)
+        add(
+            tp.platform_topic(pn, "grasp_wrench"),
+            grasp_wrench,
+            lambda: stamped(wrench=F_e_G_a[:, i]),
+        )
+        add(
+            tp.platform_topic(pn, "internal_wrench"),
+            internal_wrench,
+            lambda: stamped(wrench=F_int_G_a[:, i]),
+        )
+        add(
+            tp.platform_topic(pn, "command"),
+            platform_command,
+            lambda: stepped(force=command[:, legs_i], saturated=saturated[:, legs_i]),
+        )
+        add(
+            tp.platform_topic(pn, "legs"),
+            joint_state,
+            lambda: stamped(position=leg_len[:, i], velocity=leg_vel[:, i], effort=leg_force[:, i]),
+        )
+        add(
+            tp.platform_topic(pn, "contribution"),
+            contribution,
+            lambda: (
+                {
+                    **stepped()[0],
+                    "apparent_inertia": inertia[:, i],
+                    "bias_wrench": bias[:, i],
+                    "leg_length": leg_len[:, i],
+                    "leg_velocity": leg_vel[:, i],
+                    "leg_force": leg_force[:, i],
+                    "cond_h": cond_a[:, i],
+                },
+                {"platform": i + 1},
+            ),
+        )
 
     inertia = f64(series.contrib_inertia).reshape(K, N, 36)
     bias = f64(series.contrib_bias)
-    cond = f64(series.cond_H).tolist()
+    cond_a = f64(series.cond_H)
+    cond = cond_a.tolist()
     for i in range(N):
         add_platform(i)
     if want(tp.OBJECT_WRENCH_COMMAND):
         assert rot is not None
         R_WO_c = rot.as_matrix().reshape(K, 3, 3)
-        cmd_O = _rotate(R_WO_c, f64(series.wrench_cmd), transpose=True).tolist()
+        cmd_O_a = _rotate(R_WO_c, f64(series.wrench_cmd), transpose=True)
+        cmd_O = cmd_O_a.tolist()
         add(
             tp.OBJECT_WRENCH_COMMAND,
             lambda k: WrenchStamped(Header(stamps[k], O), wrench(cmd_O[k])),
+            lambda: stamped(wrench=cmd_O_a),
         )
-    theta_true_l = f64(theta_true).tolist()
-    theta_hat = f64(series.theta_hat).tolist()
-    add(tp.OBJECT_INERTIA_TRUE, lambda k: inertia_msg(k, O, theta_true_l[k]))
-    add(tp.ESTIMATE, lambda k: inertia_msg(k, O, theta_hat[k]))
+    theta_true_a, theta_hat_a = f64(theta_true), f64(series.theta_hat)
+    theta_true_l, theta_hat = theta_true_a.tolist(), theta_hat_a.tolist()
+
+    def inertia_columns(th: F64) -> Columns:
+        # Inertia: m, com (x, y, z), ixx, ixy, ixz, iyy, iyz, izz; the builders' com is zero
+        return stamped(inertia=np.hstack([th[:, :1], np.zeros((K, 3)), th[:, 1:7]]))
+
+    add(
+        tp.OBJECT_INERTIA_TRUE,
+        lambda k: inertia_msg(k, O, theta_true_l[k]),
+        lambda: inertia_columns(theta_true_a),
+    )
+    add(
+        tp.ESTIMATE,
+        lambda k: inertia_msg(k, O, theta_hat[k]),
+        lambda: inertia_columns(theta_hat_a),
+    )
     if want(tp.POSITION_STATE):
         assert rot is not None
         rot_d = _rotations(f64(series.q_d_WO), "q_d_WO")
@@ -921,11 +1029,16 @@ def _message_plan(
                 Header(stamps[k], W), k0 + k, pos_names, pos_ref[k], pos_fb[k], pos_err[k],
                 v_cmd[k], th_hat[k], w_cmd[k],
             ),
+            lambda: stepped(
+                reference=pos_ref, feedback=pos_fb, error=pos_err, output=v_cmd, estimate=th_hat,
+                wrench=w_cmd,
+            ),
         )  # fmt: skip
     motion = f64(series.leg_motion).reshape(K, 6 * N)
     add(
         tp.MOTION_FORCES,
         lambda k: LegForces(Header(stamps[k], W), k0 + k, "motion", motion[k], no_bools),
+        lambda: stepped(force=motion),
     )
     if want(tp.INTERNAL_STATE):
         int_ref = f64(series.int_ref).reshape(K, 6 * N)
@@ -941,15 +1054,18 @@ def _message_plan(
                 Header(stamps[k], W), k0 + k, int_names, int_ref[k], int_meas[k], int_err[k],
                 int_out[k], no_values, no_values,
             ),
+            lambda: stepped(reference=int_ref, feedback=int_meas, error=int_err, output=int_out),
         )  # fmt: skip
     internal = f64(series.leg_internal).reshape(K, 6 * N)
     add(
         tp.INTERNAL_FORCES,
         lambda k: LegForces(Header(stamps[k], W), k0 + k, "internal", internal[k], no_bools),
+        lambda: stepped(force=internal),
     )
     add(
         tp.COMMAND_FORCES,
         lambda k: LegForces(Header(stamps[k], W), k0 + k, "command", command[k], saturated[k]),
+        lambda: stepped(force=command, saturated=saturated),
     )
 
     first: dict[int, list[tuple[str, str, Builder]]] = {}  # /run_info: BagStream writes it
@@ -1002,7 +1118,7 @@ def _message_plan(
                 status(getattr(RunStatus, final_state), final_message),
             )
         )
-    return _Plan(every=every, first=first, last=last)
+    return _Plan(every=every, first=first, last=last, rows=K, columns=columns)
 
 
 # --------------------------------------------------------------------------------------------

@@ -40,7 +40,7 @@ from rosbags.typesys.store import Typestore
 from scipy.spatial.transform import Rotation
 
 from coop_stewart_sim import topics as tp
-from coop_tools import bag
+from coop_tools import bag, cdr_block
 from coop_tools.series import RunInfo, RunSeries
 
 __all__ = ["BLOCK_STEPS", "DerivedError", "DerivedTopics", "derived_topics", "source_topics"]
@@ -155,13 +155,80 @@ class DerivedTopics:
             )  # fmt: skip
         except ValueError as exc:  # a zero quaternion, a bad R_OG
             raise DerivedError(f"steps {k0}..{k0 + m - 1}: {exc}") from exc
-        serialize = self.store.serialize_cdr
+        every = [(topic, rows) for topic, _, rows in plan.serialized(self.store)]
         t_ns = np.rint(series.t * _NS_PER_S).astype(np.int64).tolist()
         for k, stamp_ns in enumerate(t_ns):
-            for topic, msgtype, build in plan.every:
-                yield topic, stamp_ns, bytes(serialize(build(k), msgtype))
+            for topic, rows in every:
+                yield topic, stamp_ns, rows[k]
 
     def _series(self, k0: int, steps: list[dict[str, bytes]]) -> tuple[RunSeries, F64]:
+        """The block's RunSeries and leg commands: read from all its messages at once when
+        each topic's messages share one layout that passes the checks, else message by message
+        (which raises the DerivedError naming the topic and step)."""
+        fast = self._series_block(k0, steps)
+        return fast if fast is not None else self._series_each(k0, steps)
+
+    def _series_block(self, k0: int, steps: list[dict[str, bytes]]) -> tuple[RunSeries, F64] | None:
+        """:meth:`_series_each`'s values, read with numpy at the offsets of the block's one
+        layout per topic (:mod:`coop_tools.cdr_block`); None when a topic's messages do not
+        share a layout or the layout fails one of :meth:`_series_each`'s checks."""
+        info, ty = self.info, self.types
+        n, m = len(info.platforms), len(steps)
+        blocks: dict[str, tuple[cdr_block.Layout, NDArray[np.uint8]]] = {}
+        for topic in self._need:
+            got = cdr_block.decode([parts[topic] for parts in steps], ty[topic], self.store)
+            if got is None:
+                return None
+            blocks[topic] = got
+
+        def col(topic: str, path: str) -> NDArray[Any]:
+            lay, buf = blocks[topic]
+            return cdr_block.column(lay, buf, path)
+
+        cw = blocks[tp.OBJECT_CONTACT_WRENCHES][0]
+        frames = [tp.grasp_frame(p) for p in info.platforms]
+        got_frames = [cw.strings.get(f"frame_id.{i}") for i in range(cw.sizes["frame_id"])]
+        if cw.sizes["wrench"] != n or got_frames != frames:
+            return None
+        ps = blocks[tp.POSITION_STATE][0]
+        sizes = {"reference": 6, "output": 6, "estimate": 7, "wrench": 6}
+        if any(ps.sizes[name] != size for name, size in sizes.items()):
+            return None
+        commands = [tp.platform_topic(p, "command") for p in info.platforms]
+        for topic in commands:
+            f = blocks[topic][0]
+            if f.sizes["force"] != 6 or f.sizes["saturated"] not in (0, 6):
+                return None
+        s = RunSeries.allocate(info, m)
+        s.t[:] = (k0 + np.arange(m)) * info.dt_s
+        pose = col(tp.OBJECT_STATE, "pose")
+        s.p_W[:] = pose[:, 0:3]
+        s.q_WO[:] = pose[:, 3:7]
+        twist = col(tp.OBJECT_STATE, "twist")
+        s.v_W[:] = twist[:, 0:3]
+        s.w_W[:] = twist[:, 3:6]
+        s.F_e[:] = col(tp.OBJECT_CONTACT_WRENCHES, "wrench").reshape(m, n, 6)
+        reference = col(tp.POSITION_STATE, "reference")
+        s.p_d_W[:] = reference[:, 0:3]
+        rv_d = reference[:, 3:6]
+        s.v_cmd[:] = col(tp.POSITION_STATE, "output")
+        s.theta_hat[:] = col(tp.POSITION_STATE, "estimate")
+        s.wrench_cmd[:] = col(tp.POSITION_STATE, "wrench")
+        command = np.zeros((m, n, 6))
+        for i, p in enumerate(info.platforms):
+            topic = tp.platform_topic(p, "contribution")
+            s.contrib_inertia[:, i] = col(topic, "apparent_inertia").reshape(m, 6, 6)
+            s.contrib_bias[:, i] = col(topic, "bias_wrench")
+            s.leg_length[:, i] = col(topic, "leg_length")
+            s.leg_velocity[:, i] = col(topic, "leg_velocity")
+            s.leg_force[:, i] = col(topic, "leg_force")
+            s.cond_H[:, i] = col(topic, "cond_h")[:, 0]
+            command[:, i] = col(commands[i], "force")
+            if blocks[commands[i]][0].sizes["saturated"]:
+                s.saturated[:, i] = col(commands[i], "saturated")
+        return self._finish(s, rv_d), command
+
+    def _series_each(self, k0: int, steps: list[dict[str, bytes]]) -> tuple[RunSeries, F64]:
         info, ty = self.info, self.types
         de: Callable[[bytes, str], Any] = self.store.deserialize_cdr
         n, m = len(info.platforms), len(steps)
@@ -211,13 +278,19 @@ class DerivedTopics:
                         s.saturated[j, i] = _sized(f.saturated, 6, "saturated")
             except (DerivedError, ValueError) as exc:
                 raise DerivedError(f"{topic} step {k}: {exc}") from exc
+        return self._finish(s, rv_d), command
+
+    def _finish(self, s: RunSeries, rv_d: F64) -> RunSeries:
+        """``s`` with what follows from the decoded values: ``q_d_WO`` from the reference's
+        rotation vectors ``rv_d``, ``F_int`` = P F_e at the true grasps."""
+        m, n = s.n_steps, s.n_platforms
         s.q_d_WO[:] = Rotation.from_rotvec(rv_d).as_quat()
         R_WO = Rotation.from_quat(s.q_WO).as_matrix().reshape(m, 3, 3)
         for j in range(m):
             s.F_int[j] = internal_wrench(
                 self._grasped, R_WO[j], s.F_e[j].reshape(-1), self._length_scale_m
             ).reshape(n, 6)
-        return s, command
+        return s
 
 
 def _wrench_row(w: Any) -> tuple[float, ...]:
