@@ -219,6 +219,7 @@ def _walk(data: bytes, msgtype: str, store: Typestore) -> Layout:
 
 
 _LAYOUTS: dict[tuple[str, int, Typestore], list[tuple[bytes, Layout]]] = {}
+_MAX_KEYS = 1024
 
 
 def layout(data: bytes, msgtype: str, store: Typestore) -> Layout:
@@ -229,6 +230,8 @@ def layout(data: bytes, msgtype: str, store: Typestore) -> Layout:
             terminator or not UTF-8, more than 3 bytes after the end (what rosbags refuses).
     """
     key = (msgtype, len(data), store)
+    if key not in _LAYOUTS and len(_LAYOUTS) >= _MAX_KEYS:
+        _LAYOUTS.clear()  # many lengths of a type: the cache would only grow
     known = _LAYOUTS.setdefault(key, [])
     buf = np.frombuffer(data, np.uint8)
     for fixed_bytes, lay in known:

@@ -10,6 +10,13 @@ them into a :class:`~coop_tools.series.RunSeries` block and returns the serializ
 people-facing messages of those steps, built by the code that writes the embedded bag
 (``coop_tools.bag``'s message plan): one writer for both kinds of bag.
 
+Both ends work a block at a time (:mod:`coop_tools.cdr_block`): the step-tagged messages of a
+block are read with numpy at the offsets of their one layout (a topic's strings and sequence
+lengths do not change from step to step), and the plan encodes each people-facing topic's
+messages at once into copies of one rosbags-serialised message. A block whose messages of a
+topic differ in layout, or whose layout fails a check (frames, sizes), is decoded message by
+message with rosbags, which raises the :class:`DerivedError` naming the topic and the step.
+
 What each people-facing topic is derived from (step k, stamp ``t_k``):
 
 - ``/object/pose``: ``/object/state`` k; ``/<p>/grasp_wrench``: ``/object/contact_wrenches``

@@ -125,8 +125,8 @@ def test_recorder_topics_with_leg_commands_encode_as_rosbags(embedded: Any) -> N
 
 
 def test_encode_refuses_numbers_left_unset_or_of_the_wrong_size() -> None:
-    T = STORE.types
-    msg = T["geometry_msgs/msg/WrenchStamped"](
+    T: dict[str, Any] = dict(STORE.types)
+    msg: Any = T["geometry_msgs/msg/WrenchStamped"](
         T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](1, 2), "world"),
         T["geometry_msgs/msg/Wrench"](
             T["geometry_msgs/msg/Vector3"](1.0, 2.0, 3.0),
