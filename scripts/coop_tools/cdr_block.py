@@ -313,4 +313,6 @@ def column(lay: Layout, buf: NDArray[np.uint8], path: str) -> NDArray[Any]:
     """The numbers under ``path`` of every row of ``buf`` (from :func:`decode`):
     ``(rows, count)`` of the leaf's dtype (a new array)."""
     leaf = lay.span(path)
-    return np.ascontiguousarray(buf[:, leaf.offset : leaf.stop]).view(leaf.dtype)
+    # a copy (writable, whatever the rows): a one-row slice of the read-only bytes would
+    # otherwise come back as a read-only view
+    return buf[:, leaf.offset : leaf.stop].copy().view(leaf.dtype)

@@ -258,16 +258,21 @@ def _old_take(d: DerivedTopics, k0: int, steps: list[dict[str, bytes]]) -> list[
 
 
 def _run(
-    d: DerivedTopics, per_step: list[list[tuple[str, bytes]]], *, with_old: bool = True
+    d: DerivedTopics,
+    per_step: list[list[tuple[str, bytes]]],
+    *,
+    with_old: bool = True,
+    flush_at: frozenset[int] = frozenset(),
 ) -> tuple[list[tuple[Any, ...]], list[tuple[Any, ...]]]:
-    """Feed every message; take() as the recorder does; also (``with_old``) the old path's
-    output of the same blocks."""
+    """Feed every message; take() as the recorder does (every BLOCK_STEPS steps, after the
+    steps of ``flush_at`` as at its flushes, and at the end); also (``with_old``) the old
+    path's output of the same blocks."""
     got: list[tuple[Any, ...]] = []
     old: list[tuple[Any, ...]] = []
     for k, messages in enumerate(per_step):
         for topic, data in messages:
             d.feed(topic, data)
-        if d.waiting() >= BLOCK_STEPS or k == len(per_step) - 1:
+        if d.waiting() >= BLOCK_STEPS or k == len(per_step) - 1 or k in flush_at:
             if with_old:
                 old += _old_take(d, d.steps_taken, list(d._complete))
             got += list(d.take(force=True))
@@ -297,6 +302,19 @@ def test_derived_topics_are_those_of_the_per_message_path(embedded: Any) -> None
     assert d.steps_taken == series.n_steps
     assert len(got) == len(old) == series.n_steps * len(d.topics)
     assert got == old  # topics, stamps, bytes
+
+
+def test_blocks_of_any_size_are_those_of_the_per_message_path(embedded: Any) -> None:
+    """The recorder's flushes take whatever is complete: blocks of one step, of a few, and
+    the end of the run."""
+    scn, series = embedded
+    per_step = _source_messages(scn, series)
+    d = _derived(scn, series)
+    calls = _spy(d)
+    got, old = _run(d, per_step, flush_at=frozenset({0, 1, 2, 5, 6, 17, 99, 130, 131, 198}))
+    assert not calls
+    assert d.steps_taken == series.n_steps
+    assert got == old
 
 
 def _replace_at(
