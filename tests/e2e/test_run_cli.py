@@ -222,16 +222,22 @@ def _start_long_run(out: Path, *args: str) -> subprocess.Popen[str]:
     )
 
 
-def _wait_running(out: Path, proc: subprocess.Popen[str], deadline_s: float = 60.0) -> None:
-    log = out / "logs" / "object_world.log"
+def _wait_running(
+    out: Path, proc: subprocess.Popen[str], deadline_s: float = 60.0, min_steps: int = 100
+) -> None:
+    """Until the recorder has flushed ``min_steps`` steps (its progress file), whatever the
+    machine's speed: a fixed sleep after the start gave 8 steps once on a loaded machine."""
+    progress = out / "logs" / "progress.json"
     deadline = time.monotonic() + deadline_s
     while time.monotonic() < deadline:
-        if log.is_file() and "peers ready" in log.read_text(errors="replace"):
-            time.sleep(0.5)  # a few hundred steps into the run
-            return
+        try:
+            if json.loads(progress.read_text())["steps"] >= min_steps:
+                return
+        except (OSError, ValueError, KeyError):
+            pass  # not written yet, or being replaced
         assert proc.poll() is None, proc.communicate()[0]
         time.sleep(0.1)
-    raise AssertionError(f"the run did not start within {deadline_s} s")
+    raise AssertionError(f"the run did not record {min_steps} steps within {deadline_s} s")
 
 
 @pytest.mark.e2e
