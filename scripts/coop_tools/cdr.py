@@ -11,7 +11,9 @@ them to :func:`exact_length`.
 
 The walk follows the type's fields as the typestore defines them (XCDR1, the ROS 2 default):
 primitives aligned to their size, strings and sequences a uint32 length aligned to 4, nested
-messages in place; offsets count from the end of the 4-byte encapsulation header.
+messages in place; offsets count from the end of the 4-byte encapsulation header. It is
+generated code that reads only the lengths, 1 to 4 us a message on the recorder's hot path;
+:func:`coop_tools.cdr_block.layout` walks the same rules for where every number is.
 """
 
 from __future__ import annotations
@@ -21,16 +23,21 @@ import struct
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
-__all__ = ["exact_length", "trimmer"]
+__all__ = ["HEADER", "PRIMITIVES", "exact_length", "trimmer"]
 
-_SIZE = {
-    "bool": 1, "byte": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
-    "int32": 4, "uint32": 4, "float32": 4, "int64": 8, "uint64": 8, "float64": 8,
+#: The primitive field types of a message and their little-endian numpy dtypes.
+PRIMITIVES = {
+    "bool": "?", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1", "int16": "<i2",
+    "uint16": "<u2", "int32": "<i4", "uint32": "<u4", "float32": "<f4", "int64": "<i8",
+    "uint64": "<u8", "float64": "<f8",
 }  # fmt: skip
-_HEADER = 4
+#: Bytes of the CDR encapsulation header; alignment counts from its end.
+HEADER = 4
+_SIZE = {name: np.dtype(dtype).itemsize for name, dtype in PRIMITIVES.items()}
 
 
 def _lines(node: tuple[Any, Any], store: Typestore, ind: str, depth: int) -> list[str]:
@@ -40,7 +47,7 @@ def _lines(node: tuple[Any, Any], store: Typestore, ind: str, depth: int) -> lis
         name = spec[0]
         if name in ("string", "wstring"):
             unit = "" if name == "string" else "2 * "
-            return [f"{ind}p += -p % 4", f"{ind}p += 4 + {unit}u(d, {_HEADER} + p)[0]"]
+            return [f"{ind}p += -p % 4", f"{ind}p += 4 + {unit}u(d, {HEADER} + p)[0]"]
         size = _SIZE[name]
         return ([f"{ind}p += -p % {size}"] if size > 1 else []) + [f"{ind}p += {size}"]
     if kind == Nodetype.NAME:
@@ -48,7 +55,7 @@ def _lines(node: tuple[Any, Any], store: Typestore, ind: str, depth: int) -> lis
     sub, count = spec
     if kind == Nodetype.SEQUENCE:
         n = f"n{depth}"
-        out = [f"{ind}p += -p % 4", f"{ind}{n} = u(d, {_HEADER} + p)[0]", f"{ind}p += 4"]
+        out = [f"{ind}p += -p % 4", f"{ind}{n} = u(d, {HEADER} + p)[0]", f"{ind}p += 4"]
     elif kind == Nodetype.ARRAY:
         n, out = str(count), []
     else:
@@ -78,7 +85,7 @@ def exact_length(data: bytes | memoryview, msgtype: str, store: Typestore) -> in
         ValueError: ``data`` is shorter than the message its lengths describe.
     """
     try:
-        end = _HEADER + _walker(msgtype, store)(data)
+        end = HEADER + _walker(msgtype, store)(data)
     except struct.error:
         end = len(data) + 1
     if end > len(data):

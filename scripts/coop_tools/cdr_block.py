@@ -30,15 +30,11 @@ from numpy.typing import ArrayLike, NDArray
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
+from coop_tools.cdr import HEADER, PRIMITIVES
+
 __all__ = ["Layout", "LayoutError", "Leaf", "column", "decode", "encode", "layout"]
 
-_HEADER = 4
 _LE = b"\x00\x01"
-_DTYPE = {
-    "bool": "?", "byte": "u1", "char": "u1", "int8": "i1", "uint8": "u1", "int16": "<i2",
-    "uint16": "<u2", "int32": "<i4", "uint32": "<u4", "float32": "<f4", "int64": "<i8",
-    "uint64": "<u8", "float64": "<f8",
-}  # fmt: skip
 _U32 = struct.Struct("<I").unpack_from
 #: rosbags' deserializer accepts at most this many bytes after a message's end.
 _SLACK = 3
@@ -61,7 +57,7 @@ class Leaf:
 
     @property
     def dtype(self) -> np.dtype[Any]:
-        return np.dtype(_DTYPE[self.base])
+        return np.dtype(PRIMITIVES[self.base])
 
     @property
     def stop(self) -> int:
@@ -134,7 +130,7 @@ class Layout:
 class _Walk:
     def __init__(self, data: bytes, store: Typestore) -> None:
         self.d = data
-        self.n = len(data) - _HEADER
+        self.n = len(data) - HEADER
         self.store = store
         self.p = 0  # offset after the encapsulation header
         self.leaves: list[Leaf] = []
@@ -144,20 +140,20 @@ class _Walk:
 
     def need(self, size: int) -> None:
         if self.p + size > self.n:
-            raise LayoutError(f"ends before byte {_HEADER + self.p + size}")
+            raise LayoutError(f"ends before byte {HEADER + self.p + size}")
 
     def u32(self) -> int:
         self.p += -self.p % 4
         self.need(4)
-        self.fixed.append(range(_HEADER + self.p, _HEADER + self.p + 4))
-        value: int = _U32(self.d, _HEADER + self.p)[0]
+        self.fixed.append(range(HEADER + self.p, HEADER + self.p + 4))
+        value: int = _U32(self.d, HEADER + self.p)[0]
         self.p += 4
         return value
 
     def string(self, path: str) -> None:
         size = self.u32()
         self.need(size)
-        a = _HEADER + self.p
+        a = HEADER + self.p
         if size < 1 or self.d[a + size - 1] != 0:
             raise LayoutError(f"string {path!r} has no terminator")
         try:
@@ -168,11 +164,11 @@ class _Walk:
         self.p += size
 
     def numbers(self, path: str, base: str, count: int) -> None:
-        size = np.dtype(_DTYPE[base]).itemsize
+        size = np.dtype(PRIMITIVES[base]).itemsize
         if count:
             self.p += -self.p % size
             self.need(size * count)
-            self.leaves.append(Leaf(path, _HEADER + self.p, base, count))
+            self.leaves.append(Leaf(path, HEADER + self.p, base, count))
             self.p += size * count
 
     def node(self, node: tuple[Any, Any], path: str) -> None:
@@ -195,7 +191,7 @@ class _Walk:
             self.sizes[path] = count
         elif kind != Nodetype.ARRAY:
             raise LayoutError(f"unknown field kind {kind!r}")
-        if sub[0] == Nodetype.BASE and sub[1][0] in _DTYPE:
+        if sub[0] == Nodetype.BASE and sub[1][0] in PRIMITIVES:
             self.need(count)  # a bogus length fails here, before anything is allocated
             self.numbers(path, sub[1][0], count)
             return
@@ -204,14 +200,14 @@ class _Walk:
 
 
 def _walk(data: bytes, msgtype: str, store: Typestore) -> Layout:
-    if len(data) < _HEADER or bytes(data[:2]) != _LE:
+    if len(data) < HEADER or bytes(data[:2]) != _LE:
         raise LayoutError(f"{msgtype}: not little-endian CDR")
     w = _Walk(data, store)
     try:
         w.node((Nodetype.NAME, msgtype), "")
     except LayoutError as exc:
         raise LayoutError(f"{msgtype}: {exc}") from None
-    end = _HEADER + w.p
+    end = HEADER + w.p
     if len(data) - end > _SLACK:
         raise LayoutError(f"{msgtype}: {len(data) - end} bytes after the message's end")
     fixed = np.fromiter((i for r in w.fixed for i in r), dtype=np.intp)

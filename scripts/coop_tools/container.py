@@ -52,8 +52,6 @@ from coop_stewart_sim.nodes.graph import (
     expected_publishers,
 )
 
-from coop_tools.bag import make_typestore
-from coop_tools.cdr import trimmer
 from coop_tools.intra import IntraProcess
 
 __all__ = ["ROLE_CLASSES", "Member", "container_code", "main", "parse_member"]
@@ -196,11 +194,7 @@ def run_members(
         bus = None
         if intra and nodes and len(built) > 1:  # before add_node: it rewires the callbacks
             run_graph = nodes[0].graph
-            bus = IntraProcess(
-                built.values(),
-                lambda t: expected_publishers(run_graph, t),
-                trimmer(make_typestore()),
-            )
+            bus = IntraProcess(built.values(), lambda t: expected_publishers(run_graph, t))
         executor = make_executor()
         for node in built.values():
             executor.add_node(node)

@@ -9,9 +9,9 @@ with :class:`IntraProcess` does what an rclcpp component container does with
 
 - a message a member publishes on an *intra* topic goes to the members' subscriptions of that
   topic as the same object, through one FIFO queue that the container's loop drains between
-  executor events (:meth:`spin_once`), never from inside the publishing callback; the raw
-  subscriptions (the recorder's) get it serialised once, cut to the bytes DDS would have sent
-  (``exact``: :func:`coop_tools.cdr.trimmer`);
+  executor events (:meth:`IntraProcess.executor`), never from inside the publishing
+  callback; the raw subscriptions (the recorder's) get it serialised once, cut to the bytes
+  DDS would have sent (``exact``: :func:`coop_tools.cdr.trimmer`);
 - it also goes to DDS, but only while the topic has subscribers outside the container
   (``get_subscription_count()`` above the number of the members' own subscriptions of it):
   another container of a ``--group`` run, a ``ros2 topic echo``;
@@ -37,7 +37,7 @@ from typing import Any
 
 __all__ = ["BATCH", "IntraProcess", "type_name"]
 
-#: Deliveries made between two looks at the executor (:meth:`IntraProcess.spin_once`): a step
+#: Deliveries made between two looks at the executor (:meth:`IntraProcess.executor`): a step
 #: of the paper run is about 30 deliveries, so DDS events (statuses, signals, another host's
 #: messages) wait at most a few steps.
 BATCH = 256
@@ -68,17 +68,24 @@ class IntraProcess:
         nodes: the container's members.
         run_publishers: topic -> how many publishers the whole run has on it (0 if the run
             graph does not know the topic: such a topic stays on DDS).
+        exact: ``(serialised message, pkg/msg/Type) -> the bytes DDS sends``, for the raw
+            subscriptions (default: :func:`coop_tools.cdr.trimmer` of the project's typestore).
     """
 
     def __init__(
         self,
         nodes: Iterable[Any],
         run_publishers: Callable[[str], int],
-        exact: Callable[[bytes, str], bytes],
+        exact: Callable[[bytes, str], bytes] | None = None,
     ) -> None:
         from rclpy.qos import DurabilityPolicy
         from rclpy.serialization import deserialize_message, serialize_message
 
+        if exact is None:
+            from coop_tools.bag import make_typestore
+            from coop_tools.cdr import trimmer
+
+            exact = trimmer(make_typestore())
         self._serialize, self._deserialize, self._exact = (
             serialize_message,
             deserialize_message,
@@ -151,18 +158,9 @@ class IntraProcess:
             n += 1
         return n
 
-    def spin_once(self, executor: Any, timeout_sec: float) -> None:
-        """One turn of a container's loop: queued deliveries first (then a look at DDS without
-        waiting), else the executor's next event within ``timeout_sec``."""
-        if self._queue:
-            self.drain()
-            executor.spin_once(timeout_sec=0.0)
-        else:
-            executor.spin_once(timeout_sec=timeout_sec)
-
     def executor(self, executor: Any) -> _Spinner:
-        """``executor`` as code that only calls ``spin_once(timeout_sec=...)`` sees it, with
-        the queued deliveries made first (the recorder's drain at the end of a run)."""
+        """``executor`` with the queued deliveries first: its ``spin_once(timeout_sec)`` is one
+        turn of a container's loop (and of the recorder's drain at the end of a run)."""
         return _Spinner(self, executor)
 
 
@@ -171,4 +169,10 @@ class _Spinner:
         self._intra, self._executor = intra, executor
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
-        self._intra.spin_once(self._executor, 0.0 if timeout_sec is None else timeout_sec)
+        """Queued deliveries first (then a look at DDS without waiting), else the executor's
+        next event within ``timeout_sec``."""
+        if self._intra.pending():
+            self._intra.drain()
+            self._executor.spin_once(timeout_sec=0.0)
+        else:
+            self._executor.spin_once(timeout_sec=timeout_sec)

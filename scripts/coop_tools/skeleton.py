@@ -207,17 +207,13 @@ def _spin(
     from coop_tools.intra import IntraProcess
 
     wiring = graph.wiring(platforms)
-    bus = None
-    if intra:
-        from coop_tools.bag import make_typestore
-        from coop_tools.cdr import trimmer
-
-        run_publishers = functools.partial(graph.expected_publishers, wiring)
-        bus = IntraProcess(nodes, run_publishers, trimmer(make_typestore()))
+    bus = (
+        IntraProcess(nodes, functools.partial(graph.expected_publishers, wiring)) if intra else None
+    )
     ex = make_executor()
     for node in nodes:
         ex.add_node(node)
-    spin = bus.spin_once if bus is not None else lambda e, timeout_sec: e.spin_once(timeout_sec)
+    loop = ex if bus is None else bus.executor(ex)
     clock = next((nd for nd in nodes if nd.get_name() == CLOCK_NODE), None)
     others = set(graph.lockstep_nodes(platforms)) - {CLOCK_NODE}
     if record:
@@ -228,7 +224,7 @@ def _spin(
     ):
         for nd in nodes:
             nd.poll_ready()
-        spin(ex, timeout_sec=0.02)
+        loop.spin_once(timeout_sec=0.02)
         if time.monotonic() > deadline:
             waiting = sorted(nd.get_name() for nd in nodes if not nd.ready)
             if clock is not None:
@@ -238,7 +234,7 @@ def _spin(
         clock.start()
     deadline = time.monotonic() + DISCOVERY_S + PER_STEP_S * steps
     while not all(nd.done for nd in nodes):
-        spin(ex, timeout_sec=0.1)
+        loop.spin_once(timeout_sec=0.1)
         if time.monotonic() > deadline:
             break
     from rclpy.duration import Duration

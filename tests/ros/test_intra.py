@@ -103,7 +103,6 @@ def two_contexts(ros_isolation: str) -> Iterator[tuple[Any, Any]]:
 def test_members_get_the_published_object_once_and_outsiders_get_it_through_dds(
     two_contexts: tuple[Any, Any],
 ) -> None:
-    from coop_tools.cdr import trimmer
     from coop_tools.intra import IntraProcess
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.serialization import deserialize_message
@@ -112,10 +111,11 @@ def test_members_get_the_published_object_once_and_outsiders_get_it_through_dds(
     ctx, other = two_contexts
     topic = f"/coop_intra_{time.monotonic_ns()}"
     member = _Probe(ctx, "member", topic)
-    bus = IntraProcess([member.node], lambda t: 1, trimmer(_store()))
+    bus = IntraProcess([member.node], lambda t: 1)
     assert set(bus.links) == {topic}  # the latched topic stays on DDS
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(member.node)
+    loop = bus.executor(ex)
 
     # alone: members only (nothing outside), so nothing goes through DDS
     sent = [String(data=f"m{i}") for i in range(5)]
@@ -137,12 +137,12 @@ def test_members_get_the_published_object_once_and_outsiders_get_it_through_dds(
         member.pub.publish(m)
     member.pub_latched.publish(String(data="latched"))
     _spin_until(
-        lambda: (bus.spin_once(ex, 0.01), ex_out.spin_once(timeout_sec=0.01)),
+        lambda: (loop.spin_once(0.01), ex_out.spin_once(timeout_sec=0.01)),
         lambda: len(outsider.got) == 3 and len(outsider.raw) == 3 and outsider.latched != [],
     )
     end = time.monotonic() + 0.5  # DDS copies to the member's own subscriptions are dropped
     while time.monotonic() < end:
-        bus.spin_once(ex, 0.01)
+        loop.spin_once(0.01)
     assert member.got == sent and len(member.raw) == len(sent)
     assert outsider.got == sent[2:]
     assert [deserialize_message(r, String) for r in outsider.raw] == sent[2:]
@@ -158,7 +158,6 @@ def test_a_topic_with_a_publisher_outside_stays_on_dds_and_delivery_is_not_reent
     two_contexts: tuple[Any, Any],
 ) -> None:
     import rclpy
-    from coop_tools.cdr import trimmer
     from coop_tools.intra import IntraProcess
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import UInt64
@@ -166,7 +165,7 @@ def test_a_topic_with_a_publisher_outside_stays_on_dds_and_delivery_is_not_reent
     ctx, _ = two_contexts
     topic = f"/coop_intra_{time.monotonic_ns()}"
     probe = _Probe(ctx, "member2", topic)
-    assert IntraProcess([probe.node], lambda t: 2, trimmer(_store())).links == {}
+    assert IntraProcess([probe.node], lambda t: 2).links == {}
 
     # ping-pong of 20,000 messages between two members: a delivery made inside publish()
     # would recurse 20,000 deep
@@ -186,7 +185,7 @@ def test_a_topic_with_a_publisher_outside_stays_on_dds_and_delivery_is_not_reent
 
     b.create_subscription(UInt64, topic + "_ping", on_ping, qos)
     a.create_subscription(UInt64, topic + "_pong", on_pong, qos)
-    bus = IntraProcess([a, b], lambda t: 1, trimmer(_store()))
+    bus = IntraProcess([a, b], lambda t: 1)
     pa.publish(UInt64(data=0))
     deadline = time.monotonic() + DEADLINE_S
     while bus.pending():
