@@ -17,6 +17,7 @@ import sys
 import time
 
 import rclpy
+from coop_tools.isolation import OBSERVER_PREFIXES
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -88,8 +89,8 @@ def main() -> int:
                 if matched_at is not None and now - matched_at > SETTLE_S:
                     status.publish(RunStatus(state=RunStatus.RUNNING, node=NAME, message="ready"))
                     announced = True
-            if announced and not state["ended"]:
-                seen.update(node.get_node_names())
+            if announced and not state["ended"]:  # the run's nodes: not the launcher's look
+                seen.update(n for n in node.get_node_names() if not n.startswith(OBSERVER_PREFIXES))
             if state["ended"] and now - max(state["ended"], state["last"]) > QUIET_S:
                 break
             if args.steps and all(len(g["stamps"]) >= args.steps for g in got.values()):
