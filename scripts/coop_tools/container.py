@@ -118,6 +118,13 @@ def container_code(codes: Mapping[str, int]) -> int:
     return _EXIT_FAULT if present else 0
 
 
+def write_codes(path: Path, codes: Mapping[str, int]) -> None:
+    """Member -> exit code, as JSON, replaced atomically (the launcher reads it)."""
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(dict(codes), indent=1) + "\n")
+    tmp.replace(path)
+
+
 class _LogRouter:
     """sys.stderr of the container: every line goes to the process's own output; a member's
     lines (``coop NAME: ...``) also go to that member's log, as its own process would write."""
@@ -153,16 +160,22 @@ def _build(member: Member) -> Any:
 
 
 def run_members(
-    members: Sequence[Member], heartbeat: Path | None = None, *, intra: bool = True
+    members: Sequence[Member],
+    heartbeat: Path | None = None,
+    *,
+    intra: bool = True,
+    codes_path: Path | None = None,
 ) -> dict[str, int]:
     """Build, spin and end the members in this process; returns name -> exit code.
 
     ``heartbeat``: a file touched every :data:`HEARTBEAT_S` while the loop runs, removed after.
     ``intra``: the members' messages to each other go intra-process (:mod:`coop_tools.intra`);
     else through DDS, as between processes.
+    ``codes_path``: where the codes are written if the ROS teardown hangs and the process ends
+    without returning (:func:`~coop_stewart_sim.nodes.lockstep.teardown_deadline`).
     """
     import rclpy
-    from coop_stewart_sim.nodes.lockstep import POLL_S, make_executor
+    from coop_stewart_sim.nodes.lockstep import POLL_S, make_executor, teardown_deadline
     from rclpy.exceptions import ParameterException
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import try_shutdown
@@ -254,9 +267,16 @@ def run_members(
                     r.close()
                 except OSError:
                     r.abort()
-        for node in built.values():
-            node.destroy_node()
-        try_shutdown()
+
+        def stuck() -> int:  # the teardown hangs: the members' outcomes are final, say them
+            if codes_path is not None:
+                write_codes(codes_path, codes)
+            return container_code(codes)
+
+        with teardown_deadline("container", stuck):
+            for node in built.values():
+                node.destroy_node()
+            try_shutdown()
 
 
 #: Environment variable: a folder where the container writes a cProfile of its loop.
@@ -301,19 +321,23 @@ def main(argv: list[str] | None = None) -> int:
 
             prof = cProfile.Profile()
             codes = prof.runcall(
-                run_members, members, args.heartbeat, intra=not args.no_intra_process
+                run_members,
+                members,
+                args.heartbeat,
+                intra=not args.no_intra_process,
+                codes_path=args.codes,
             )
             prof.dump_stats(Path(profile_dir) / f"{args.codes.stem.split('.')[0]}.prof")
         else:
-            codes = run_members(members, args.heartbeat, intra=not args.no_intra_process)
+            codes = run_members(
+                members, args.heartbeat, intra=not args.no_intra_process, codes_path=args.codes
+            )
     finally:
         sys.stderr.flush()
         sys.stderr = real_stderr
         for log in logs.values():
             log.close()
-    tmp = args.codes.with_suffix(".tmp")
-    tmp.write_text(json.dumps(codes, indent=1) + "\n")
-    tmp.replace(args.codes)
+    write_codes(args.codes, codes)
     print(
         "coop container: " + ", ".join(f"{n} exit code {c}" for n, c in codes.items()),
         file=sys.stderr,

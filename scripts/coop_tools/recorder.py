@@ -63,6 +63,7 @@ from coop_stewart_sim.nodes.lockstep import (
     make_executor,
     status_qos,
     step_qos,
+    teardown_deadline,
 )
 from coop_stewart_sim.scenario import resolve_scenario_path
 from rclpy.node import Node
@@ -408,28 +409,32 @@ def main(args: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    code = EXIT_FAULT  # until the recording ends
     try:
         try:
             rec = Recorder()
         except (ValueError, OSError, rclpy.exceptions.ParameterException) as exc:
             print(f"coop recorder: error: {exc}", file=sys.stderr, flush=True)
-            return EXIT_CONFIG
+            code = EXIT_CONFIG
+            return code
         executor = make_executor()
         executor.add_node(rec)
         reason = None
         while reason is None:
             executor.spin_once(timeout_sec=POLL_S)
             reason = rec.poll()
-        return end_recording(rec, executor, reason)
+        code = end_recording(rec, executor, reason)
+        return code
     finally:
-        if rec is not None:
-            if rec.writer.storage is not None:
-                try:
-                    rec.close()
-                except OSError:
-                    rec.abort()
-            rec.destroy_node()  # type: ignore[no-untyped-call]
-        try_shutdown()
+        if rec is not None and rec.writer.storage is not None:
+            try:
+                rec.close()
+            except OSError:
+                rec.abort()
+        with teardown_deadline("recorder", lambda: code):  # the bag is closed: bound the rest
+            if rec is not None:
+                rec.destroy_node()  # type: ignore[no-untyped-call]
+            try_shutdown()
 
 
 def _exit_now(code: int) -> None:

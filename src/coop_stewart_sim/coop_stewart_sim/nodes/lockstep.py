@@ -24,14 +24,17 @@ checks the deadlines in between.
 
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import functools
 import math
 import os
 import resource
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +80,7 @@ __all__ = [
     "make_executor",
     "status_qos",
     "step_qos",
+    "teardown_deadline",
 ]
 
 EXIT_FINISHED = 0
@@ -89,6 +93,13 @@ EXIT_INTERRUPTED = 130
 POLL_S = 0.05
 #: Deadline for the peers to acknowledge everything published, before a node exits (s).
 FLUSH_TIMEOUT_S = 5.0
+#: Longest the ROS teardown of a process whose work is done (destroying its nodes, shutting
+#: rclpy down) may take before the process exits without it (s). Seen once in many CI runs: a
+#: node that had printed FINISHED never returned from that teardown.
+TEARDOWN_TIMEOUT_S = 10.0
+#: If the teardown hangs in C++ holding the interpreter, nothing in Python can run: faulthandler
+#: then dumps every thread's stack and ends the process (exit 1) this much later (s).
+TEARDOWN_HARD_S = 5.0
 #: Environment variable holding the run id the launcher gives its nodes.
 RUN_ID_ENV = "COOP_RUN_ID"
 #: A node stopped by a peer while it has waited this fraction of its step deadline was stalled.
@@ -507,16 +518,49 @@ class LockstepNode(Node):
             path.write_text("step,t_in_ns,t_out_ns\n" + rows + "\n")
 
 
+@contextlib.contextmanager
+def teardown_deadline(
+    label: str, exit_code: Callable[[], int], timeout_s: float = TEARDOWN_TIMEOUT_S
+) -> Iterator[None]:
+    """Bound the ROS teardown in the ``with`` body: past ``timeout_s`` the process says so on
+    stderr and exits with ``exit_code()`` (the outcome it had already reached: its work is done
+    and flushed); if the interpreter itself is held, faulthandler dumps the stacks and exits 1
+    :data:`TEARDOWN_HARD_S` later."""
+
+    def expire() -> None:
+        code = exit_code()
+        print(
+            f"coop {label}: the ROS teardown (destroying the nodes, rclpy shutdown) did not end "
+            f"within {timeout_s:g} s; exiting with code {code} without it",
+            file=sys.stderr,
+            flush=True,
+        )
+        sys.stdout.flush()
+        os._exit(code)
+
+    timer = threading.Timer(timeout_s, expire)
+    timer.daemon = True
+    timer.start()
+    faulthandler.dump_traceback_later(timeout_s + TEARDOWN_HARD_S, exit=True)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
+        timer.cancel()
+
+
 def main_of(factory: Callable[[], LockstepNode], name: str, args: list[str] | None = None) -> int:
     """The Jazzy main() idiom around one lockstep node; returns the process exit code."""
     rclpy.init(args=args)
     node: LockstepNode | None = None
+    code = EXIT_FAULT  # until the node reaches an outcome
     try:
         try:
             node = factory()
         except (ValueError, ParameterException) as exc:
             print(f"coop {name}: error: {exc}", file=sys.stderr, flush=True)
-            return EXIT_CONFIG
+            code = EXIT_CONFIG
+            return code
         executor = make_executor()
         executor.add_node(node)
         while node.outcome is None:
@@ -529,10 +573,13 @@ def main_of(factory: Callable[[], LockstepNode], name: str, args: list[str] | No
             file=sys.stderr,
             flush=True,
         )
-        return node.exit_code
+        code = node.exit_code
+        return code
     except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_INTERRUPTED
+        code = EXIT_INTERRUPTED
+        return code
     finally:
-        if node is not None:
-            node.destroy_node()  # type: ignore[no-untyped-call]
-        try_shutdown()
+        with teardown_deadline(node.label if node is not None else name, lambda: code):
+            if node is not None:
+                node.destroy_node()  # type: ignore[no-untyped-call]
+            try_shutdown()

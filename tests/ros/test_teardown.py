@@ -1,0 +1,70 @@
+"""A process whose work is done never hangs in its ROS teardown: the teardown has a deadline.
+
+Once in many CI runs a node printed FINISHED and then never returned from destroying its node
+and shutting rclpy down; the launcher waited for it until its own deadline. The hangs are
+simulated here in a child process, both kinds: one that lets the interpreter run (a blocking
+call that releases the GIL) and one that holds it (a C call through ``ctypes.PyDLL``).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+from coop_stewart_sim.nodes import lockstep
+from coop_tools.workspace import coop_environment
+
+CHILD = """
+import ctypes, sys, time
+from coop_stewart_sim.nodes.lockstep import teardown_deadline
+kind = sys.argv[1]
+with teardown_deadline("platform9", lambda: 4, timeout_s=1.0):
+    if kind == "sleep":
+        time.sleep(60)                      # releases the interpreter
+    elif kind == "held":
+        ctypes.PyDLL(None).sleep(60)        # a C call that keeps the GIL
+print("teardown returned", flush=True)
+time.sleep(3)                               # the deadline was cancelled: nothing ends us here
+print("still alive", flush=True)
+"""
+
+
+def _child(kind: str) -> tuple[subprocess.CompletedProcess[str], float]:
+    t0 = time.monotonic()
+    res = subprocess.run(
+        [sys.executable, "-c", CHILD, kind],
+        capture_output=True,
+        text=True,
+        env=coop_environment(),
+        timeout=60,
+    )
+    return res, time.monotonic() - t0
+
+
+@pytest.mark.ros
+def test_a_teardown_that_hangs_ends_with_the_outcome_already_reached() -> None:
+    res, took = _child("sleep")
+    assert res.returncode == 4, res.stderr
+    assert "coop platform9: the ROS teardown" in res.stderr
+    assert "did not end within 1 s; exiting with code 4" in res.stderr
+    assert "teardown returned" not in res.stdout
+    assert took < 30
+
+
+@pytest.mark.ros
+def test_a_teardown_that_holds_the_interpreter_is_ended_with_its_stacks() -> None:
+    res, took = _child("held")
+    assert res.returncode == 1, res.stderr
+    assert "Timeout (0:00:0" in res.stderr  # faulthandler's dump of the threads' stacks
+    assert "teardown_deadline" in res.stderr or "<string>" in res.stderr
+    assert took < 1.0 + lockstep.TEARDOWN_HARD_S + 25
+
+
+@pytest.mark.ros
+def test_a_teardown_that_ends_cancels_the_deadline() -> None:
+    res, _ = _child("none")
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["teardown", "returned", "still", "alive"]
+    assert "ROS teardown" not in res.stderr
