@@ -51,6 +51,72 @@ def test_exact_length_equals_rosbags_serialiser_for_every_message_of_a_run() -> 
             exact_length(raw[: n - 1], name, store)
 
 
+def _encoder_cases() -> list[Any]:
+    """The samples, the over-serialised case, and the standard types of a run with strings of
+    every length 0-8 in front of 8-byte numbers (every padding)."""
+    import numpy as np
+    from coop_stewart_sim.nodes import convert as cv
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from coop_stewart_msgs.msg import ControllerState, LegForces
+
+    sys.path.insert(0, str(HERE))
+    from msg_samples import samples
+
+    cases = [*samples().values(), ControllerState(step=4), Clock()]
+    cases.append(ControllerState(step=3, names=["a", "bc"], reference=[1.0, 2.0]))
+    rng = np.random.default_rng(7)
+    for n in range(9):
+        frame = "f" * n
+        cases.append(LegForces(step=n, part=frame, force=rng.normal(size=n).tolist()))
+        cases.append(cv.joint_state(n, 1e-3, frame, *rng.normal(size=(3, 6))))
+        cases.append(cv.pose(n, 1e-3, frame, rng.normal(size=3), np.eye(3)))
+        cases.append(cv.inertia(n, 1e-3, frame, rng.normal(size=10)))
+        cases.append(cv.contact_wrenches(n, 1e-3, rng.normal(size=12), [frame, frame + "g"]))
+        cases.append(JointState(name=[frame] * n, position=rng.normal(size=n).tolist()))
+        status = DiagnosticStatus(level=bytes([n % 3]), name=frame, message="é" * n)
+        status.values = [KeyValue(key=frame, value="v" * k) for k in range(n)]
+        cases.append(DiagnosticArray(status=[status] * (n % 3)))
+    return cases
+
+
+@pytest.mark.ros
+def test_encoder_writes_what_rosbags_writes_and_rclpy_reads_back() -> None:
+    """The container's recorder encodes members' messages itself (coop_tools.cdr.encoder):
+    the bytes equal rosbags' serialisation of what rclpy's own bytes hold (rosbags zeroes the
+    padding, as the encoder; Fast DDS leaves garbage there), and rclpy reads them back equal."""
+    from coop_tools.cdr import encoder, exact_length
+    from coop_tools.intra import type_name
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    store = _store()
+    for msg in _encoder_cases():
+        name = type_name(type(msg))
+        raw = serialize_message(msg)
+        raw = raw[: exact_length(raw, name, store)]
+        out = encoder(name, store)(msg)
+        oracle = store.serialize_cdr(store.deserialize_cdr(raw, name), name)
+        assert out == bytes(oracle), (name, msg)
+        assert len(out) == len(raw), name
+        assert deserialize_message(out, type(msg)) == msg, name
+
+
+@pytest.mark.ros
+def test_encoder_refuses_a_field_it_cannot_write_and_intra_falls_back_to_rclpy() -> None:
+    from coop_tools.cdr import encoder
+    from coop_tools.intra import _encoder
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Char
+
+    with pytest.raises(ValueError, match="cannot encode a char field"):
+        encoder("std_msgs/msg/Char", _store())
+    out = _encoder("std_msgs/msg/Char")(Char(data=65))  # rclpy's bytes, cut to the message
+    assert out == serialize_message(Char(data=65))[: len(out)]
+    assert _store().deserialize_cdr(out, "std_msgs/msg/Char").data == 65
+
+
 class _Probe:
     """A node with a publisher on /t (volatile) and /latched (transient local) and plain and raw
     subscriptions to both, in the given context."""
