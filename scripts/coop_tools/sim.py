@@ -279,8 +279,15 @@ def simulate(
         state = world.state
         t = k * dt
         try:
-            for f in schedule.starting(k):
-                applied.append(_apply_fault(f, k, t, scn, world, plants, pos, ifc))
+            if k in starts:  # each role's faults that start now, as the nodes apply them
+                schedule.start_payload_changes(k, world)
+                build.start_grasp_offsets(scn, schedule, k, (pos, ifc))
+                for name, pl in zip(names, plants, strict=True):
+                    schedule.start_actuator_faults(k, name, pl)
+                applied += [
+                    AppliedFault(step=k, t=t, kind=f.kind, description=f.describe())
+                    for f in schedule.starting(k)
+                ]  # the others act through the channel and the sensor model
             F_recv = meas[held[k] % M].copy() if held[k] >= 0 else None
             previous = None
             if prev_state is not None and F_recv is not None:
@@ -525,40 +532,6 @@ class _FastLoop:
         return k
 
 
-def _apply_fault(
-    f: fl.Fault,
-    k: int,
-    t: float,
-    scn: Scenario,
-    world: ObjectWorld,
-    plants: list[PlatformPlant],
-    pos: PositionController,
-    ifc: InternalForceController,
-) -> AppliedFault:
-    """Make fault ``f`` take effect at step k (time-windowed faults act through the channel and
-    the sensor model; they are only logged here)."""
-    if isinstance(f, fl.PayloadChange):
-        world.set_object(f.new_object(world.obj))
-        kind = "payload"
-    elif isinstance(f, fl.GraspOffsetError):
-        # A new list object: the controllers rebuild their grasp kernels when it changes.
-        pos.platforms = build.controller_grasped_platforms(scn, t)
-        ifc.platforms = build.controller_grasped_platforms(scn, t)
-        kind = "grasp_offset"
-    elif isinstance(f, fl.ActuatorFault):
-        plants[fl.platform_index(f, [p.name for p in scn.platforms])].set_actuator_fault(f)
-        kind = "actuator"
-    elif isinstance(f, fl.SensorFault):
-        kind = "ft_sensor"
-    elif isinstance(f, fl.MessageDrop):
-        kind = "drop"
-    elif isinstance(f, fl.MessageDelay):
-        kind = "delay"
-    else:
-        kind = "kill"
-    return AppliedFault(step=k, t=t, kind=kind, description=f.describe())
-
-
 def _monitor_step(
     cfg: mon.MonitorConfig,
     plants: list[PlatformPlant],
@@ -572,30 +545,12 @@ def _monitor_step(
 ) -> mon.MonitorReport:
     """Every monitor on step k, with the signals the nodes would have."""
     demand = po.F_motion + io.F_internal
-    sigs = []
-    for i, (pl, o) in enumerate(zip(plants, outs, strict=True)):
-        sl = slice(6 * i, 6 * i + 6)
-        sigs.append(
-            mon.PlatformSignals(
-                name=names[i],
-                model=pl.gp.model,
-                workspace=o.workspace,
-                demand_N=demand[sl],
-                command_N=o.leg_force_command,
-                applied_N=o.leg_force,
-            )
-        )
-    finite = {
-        "object.state.p": state.p_W,
-        "object.state.R": state.R_WO,
-        "object.state.v": state.v_W,
-        "object.state.w": state.w_W,
-        "position_controller.theta_hat": po.theta_hat,
-        "position_controller.F_motion": po.F_motion,
-        "internal_force_controller.F_internal": io.F_internal,
-    }
-    if F_recv is not None:
-        finite["contact_wrenches.received"] = F_recv
+    sigs = [
+        mon.plant_signals(names[i], pl.gp.model, o, demand[6 * i : 6 * i + 6])
+        for i, (pl, o) in enumerate(zip(plants, outs, strict=True))
+    ]
+    finite = mon.position_finite(state, po.theta_hat, po.F_motion, F_recv)
+    finite.update(mon.internal_finite(io.F_internal))
     return mon.evaluate(
         cfg,
         platforms=sigs,

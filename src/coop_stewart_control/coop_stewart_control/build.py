@@ -13,6 +13,8 @@ The plant side (models, world, plants, faults, monitors, desired path) is built 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from coop_stewart_sim.build import check_each, check_plant, faults, grasped_platforms, path
@@ -31,6 +33,7 @@ __all__ = [
     "coordinator",
     "internal_force_controller",
     "position_controller",
+    "start_grasp_offsets",
 ]
 
 
@@ -44,6 +47,20 @@ def controller_grasped_platforms(scn: Scenario, t_s: float = 0.0) -> list[Graspe
             i = fl.platform_index(f, names)
             gps[i] = dataclasses.replace(gps[i], grasp_O=gps[i].grasp_O + np.asarray(f.offset_O_m))
     return gps
+
+
+def start_grasp_offsets(
+    scn: Scenario, schedule: fl.FaultSchedule, step: int, controllers: Sequence[Any]
+) -> list[fl.GraspOffsetError]:
+    """The ``grasp_offset`` faults that start at ``step``: each of ``controllers`` (the
+    position and the internal-force controller, or one of them in its node) gets the grasp
+    model of :func:`controller_grasped_platforms` at ``step * dt``, a new list (the
+    controllers rebuild their grasp kernels when it changes)."""
+    out = [f for f in schedule.starting(step) if isinstance(f, fl.GraspOffsetError)]
+    if out:
+        for c in controllers:
+            c.platforms = controller_grasped_platforms(scn, step * schedule.dt)
+    return out
 
 
 def check_scenario(scn: Scenario) -> None:

@@ -70,10 +70,8 @@ class InternalForceControllerNode(LockstepNode):
         )
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
-        for f in self.schedule.starting(k):
-            if isinstance(f, fl.GraspOffsetError):
-                t = k * self.dt
-                self.controller.platforms = build.controller_grasped_platforms(self.scn, t)
+        for f in build.start_grasp_offsets(self.scn, self.schedule, k, (self.controller,)):
+            self.injected(k, f)
         state = inputs[tp.OBJECT_STATE]
         F_recv = self.wrenches.receive(
             k, inputs.get(tp.OBJECT_CONTACT_WRENCHES), self._previous_state
@@ -85,7 +83,7 @@ class InternalForceControllerNode(LockstepNode):
             platforms=self.signals,
             internal_W=None if F_recv is None else out.measured_W,
             internal_reference_W=None if F_recv is None else out.reference_W,
-            finite={"internal_force_controller.F_internal": out.F_internal},
+            finite=mon.internal_finite(out.F_internal),
         )
         if self.check(k, report, self.diagnostics):
             return

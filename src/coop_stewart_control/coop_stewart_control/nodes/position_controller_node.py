@@ -81,10 +81,8 @@ class PositionControllerNode(LockstepNode):
         )  # fmt: skip
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
-        for f in self.schedule.starting(k):
-            if isinstance(f, fl.GraspOffsetError):
-                t = k * self.dt
-                self.controller.platforms = build.controller_grasped_platforms(self.scn, t)
+        for f in build.start_grasp_offsets(self.scn, self.schedule, k, (self.controller,)):
+            self.injected(k, f)
         state, xdd_prev = inputs[tp.OBJECT_STATE]
         F_recv = self.wrenches.receive(
             k, inputs.get(tp.OBJECT_CONTACT_WRENCHES), self._previous_state
@@ -94,20 +92,10 @@ class PositionControllerNode(LockstepNode):
             previous = (self._previous_state, xdd_prev, F_recv)
         out = self.controller.step(k * self.dt, state, previous=previous, dt=self.dt)
         self._previous_state = state
-        finite = {
-            "object.state.p": state.p_W,
-            "object.state.R": state.R_WO,
-            "object.state.v": state.v_W,
-            "object.state.w": state.w_W,
-            "position_controller.theta_hat": out.theta_hat,
-            "position_controller.F_motion": out.F_motion,
-        }
-        if F_recv is not None:
-            finite["contact_wrenches.received"] = F_recv
         report = mon.evaluate(
             self.monitor_cfg,
             tracking=(state.p_W, state.R_WO, out.desired.p, out.desired.R),
-            finite=finite,
+            finite=mon.position_finite(state, out.theta_hat, out.F_motion, F_recv),
         )
         if self.check(k, report, self.diagnostics):
             return

@@ -282,6 +282,11 @@ class LockstepNode(Node):
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         raise NotImplementedError
 
+    def injected(self, k: int, fault: Any) -> None:
+        """Say in this node's log that ``fault`` took effect here at step k."""
+        print(f"coop {self.label}: fault injected at step {k}: {fault.describe()}",
+              file=sys.stderr, flush=True)  # fmt: skip
+
     def on_start(self) -> None:
         """Called once discovery is complete (object_world publishes step 0 here)."""
 

@@ -159,12 +159,9 @@ class ObjectWorldNode(LockstepNode):
 
     def _apply_faults(self, k: int) -> None:
         """Payload changes that start at step k (nothing reads the object before step k)."""
-        for f in self.schedule.starting(k):
-            if isinstance(f, fl.PayloadChange):
-                self.world.set_object(f.new_object(self.world.obj))
-                self.theta_true = theta_from_object(self.world.obj)
-                print(f"coop {self.label}: fault injected at step {k}: {f.describe()}",
-                      file=sys.stderr, flush=True)  # fmt: skip
+        for f in self.schedule.start_payload_changes(k, self.world):
+            self.theta_true = theta_from_object(self.world.obj)
+            self.injected(k, f)
 
     def _publish_pose(self, k: int, state: State) -> None:
         """Live: the pose and the true parameters of step k."""

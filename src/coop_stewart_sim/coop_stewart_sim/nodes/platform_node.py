@@ -83,21 +83,12 @@ class PlatformNode(LockstepNode):
         return k, F
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
-        for f in self.schedule.starting(k):
-            if isinstance(f, fl.ActuatorFault) and f.platform == self.label:
-                self.plant.set_actuator_fault(f)
-                print(f"coop {self.label}: fault injected at step {k}: {f.describe()}",
-                      file=sys.stderr, flush=True)  # fmt: skip
+        for f in self.schedule.start_actuator_faults(k, self.label, self.plant):
+            self.injected(k, f)
         state = inputs[tp.OBJECT_STATE]
         F = inputs[self.command_topic]
         out = self.plant.step(state, F)
-        signals = mon.PlatformSignals(
-            name=self.label,
-            model=self.plant.gp.model,
-            workspace=out.workspace,
-            command_N=out.leg_force_command,
-            applied_N=out.leg_force,
-        )
+        signals = mon.plant_signals(self.label, self.plant.gp.model, out)
         if self.check(k, mon.evaluate(self.monitor_cfg, platforms=[signals]), self.diagnostics):
             return
         lengths = out.kinematics.lengths

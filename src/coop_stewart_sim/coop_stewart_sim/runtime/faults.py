@@ -129,6 +129,30 @@ class FaultSchedule:
         """Faults whose first step is ``step``, in scenario order."""
         return list(self._start.get(step, ()))
 
+    # what each role does with the faults that start at step k: written once, for the nodes
+    # and the embedded loop (coop_tools.sim); the grasp offsets are the controllers'
+    # (coop_stewart_control.build.start_grasp_offsets)
+    def start_actuator_faults(self, step: int, platform: str, plant: Any) -> list[ActuatorFault]:
+        """Platform ``platform``'s actuator faults that start at ``step``, set on its
+        ``plant`` (:class:`~coop_stewart_sim.model.plant.PlatformPlant`): from this step's
+        command on, the leg is stuck or weakened."""
+        out = [
+            f
+            for f in self.starting(step)
+            if isinstance(f, ActuatorFault) and f.platform == platform
+        ]
+        for f in out:
+            plant.set_actuator_fault(f)
+        return out
+
+    def start_payload_changes(self, step: int, world: Any) -> list[PayloadChange]:
+        """The payload changes that start at ``step``, made on the true object of ``world``
+        (:class:`~coop_stewart_sim.model.plant.ObjectWorld`; nothing reads it before)."""
+        out = [f for f in self.starting(step) if isinstance(f, PayloadChange)]
+        for f in out:
+            world.set_object(f.new_object(world.obj))
+        return out
+
     @property
     def sensors(self) -> tuple[SensorFault, ...]:
         return tuple(f for f in self.faults if isinstance(f, SensorFault))

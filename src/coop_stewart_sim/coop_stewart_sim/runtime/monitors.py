@@ -38,7 +38,7 @@ import enum
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -87,6 +87,9 @@ __all__ = [
     "check_tracking",
     "check_workspace_limits",
     "evaluate",
+    "internal_finite",
+    "plant_signals",
+    "position_finite",
     "stop_outcome",
 ]
 
@@ -471,6 +474,48 @@ class PlatformSignals:
     demand_N: ArrayLike | None = None
     command_N: ArrayLike | None = None
     applied_N: ArrayLike | None = None
+
+
+# Each role's share of the signals, written once for its node and for the embedded loop
+# (coop_tools.sim, which judges every role's signals together).
+def plant_signals(
+    name: str, model: PlatformModel, out: Any, demand_N: ArrayLike | None = None
+) -> PlatformSignals:
+    """A platform plant's signals from its step output ``out``
+    (:class:`~coop_stewart_sim.model.plant.PlantOutput`: the workspace at the pose, the
+    command after the actuator model's limits, the applied forces); ``demand_N``: the
+    controllers' demand, which only the embedded loop has beside them."""
+    return PlatformSignals(
+        name=name,
+        model=model,
+        workspace=out.workspace,
+        demand_N=demand_N,
+        command_N=out.leg_force_command,
+        applied_N=out.leg_force,
+    )
+
+
+def position_finite(
+    state: Any, theta_hat: ArrayLike, F_motion: ArrayLike, F_recv: ArrayLike | None
+) -> dict[str, ArrayLike]:
+    """The position controller's share of ``non_finite``: the object state it got, its
+    estimate and its output, and the contact wrenches it received (None at step 0)."""
+    finite: dict[str, ArrayLike] = {
+        "object.state.p": state.p_W,
+        "object.state.R": state.R_WO,
+        "object.state.v": state.v_W,
+        "object.state.w": state.w_W,
+        "position_controller.theta_hat": theta_hat,
+        "position_controller.F_motion": F_motion,
+    }
+    if F_recv is not None:
+        finite["contact_wrenches.received"] = F_recv
+    return finite
+
+
+def internal_finite(F_internal: ArrayLike) -> dict[str, ArrayLike]:
+    """The internal-force controller's share of ``non_finite``."""
+    return {"internal_force_controller.F_internal": F_internal}
 
 
 def evaluate(
