@@ -39,6 +39,7 @@ import functools
 import json
 import math
 import shutil
+import struct
 from collections.abc import Callable, Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -95,6 +96,7 @@ __all__ = [
     "iter_topic",
     "make_typestore",
     "message_counts",
+    "message_writer",
     "open_writer",
     "read_bag",
     "run_info_from_json",
@@ -173,6 +175,66 @@ def open_writer(path: Path, storage: str) -> Writer:
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     writer.open()
     return writer
+
+
+#: An MCAP message record's opcode, length, channel id, sequence, log and publish time.
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")
+#: Bytes of a message record after its opcode and length, before the data.
+_MCAP_MESSAGE_FIELDS = 2 + 4 + 8 + 8
+#: rosbags' McapWriter closes the open chunk once it holds more than this many bytes.
+_MCAP_CHUNK_BYTES = 2**20
+
+
+def message_writer(writer: Writer) -> Callable[[Connection, int, bytes | memoryview], None]:
+    """``writer.write`` for the hot paths (the recorder, the embedded bag's steps).
+
+    For mcap without per-message compression (what :func:`open_writer` opens), this appends the
+    very record rosbags' ``McapWriter.write`` appends to the open chunk (and keeps its times,
+    index, statistics and the writer's counts and times), in one ``struct`` call: rosbags' own costs
+    about 15 us a message here (a membership test over every connection, six small writes),
+    and a run writes 20 or more messages a step. ``tests/unit/test_bag.py`` holds the two
+    bags byte for byte equal. Anything else (sqlite3) gets ``writer.write`` itself.
+    """
+    storage: Any = writer.storage  # rosbags' McapWriter (its fields are not in StorageWriter)
+    if (
+        storage is None
+        or type(storage).__name__ != "McapWriter"
+        or writer.compression_mode == CompressionMode.MESSAGE
+    ):
+        return writer.write
+    pack, fields, counts = _MCAP_MESSAGE.pack, _MCAP_MESSAGE_FIELDS, writer.counts
+    stats = storage.channel_stats
+    known = {c.id: c for c in writer.connections}
+
+    def write(connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        cid = connection.id
+        if known.get(cid) is not connection:  # added after this was made, or not the
+            writer.write(connection, timestamp, data)  # writer's: rosbags decides
+            known[cid] = connection
+            return
+        if timestamp < storage.message_start_time:
+            storage.message_start_time = timestamp
+        if timestamp > storage.message_end_time:
+            storage.message_end_time = timestamp
+        if timestamp < writer.min_timestamp:
+            writer.min_timestamp = timestamp
+        if timestamp > writer.max_timestamp:
+            writer.max_timestamp = timestamp
+        stats[cid] += 1
+        chunk = storage.chunk
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+        bio = chunk.bio
+        chunk.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(pack(0x05, fields + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        counts[cid] += 1
+        if bio.tell() > _MCAP_CHUNK_BYTES:
+            storage.close_chunk()
+
+    return write
 
 
 def _qos(durability: QosDurability, depth: int) -> Qos:
@@ -576,7 +638,8 @@ class BagStream:
             if self._scene is None
             else self._scene.plan(window, j0, j1, w0, last=final is not None)
         )
-        conns, write, serialize = self._conns, self._writer.write, self._store.serialize_cdr
+        conns, serialize = self._conns, self._store.serialize_cdr
+        write = message_writer(self._writer)
         every = [(conns[topic], rows) for topic, _, rows in plan.serialized(self._store)]
         t_ns = np.rint(np.asarray(window.t[j0:j1], dtype=np.float64) * _NS_PER_S).astype(np.int64)
         for k, stamp_ns in enumerate(t_ns.tolist()):

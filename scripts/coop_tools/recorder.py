@@ -193,13 +193,14 @@ class Recorder(Node):
         self._foreign_seen: tuple[float, str] | None = None
         self.foreign = ""
         self.scene = scene_live.LiveScene(self, info, store, self.writer)
+        self._put = bag.message_writer(self.writer)
 
     # ---------------------------------------------------------------------- callbacks
     def _write(self, conn: Connection, data: bytes) -> None:
         if self.write_error or self._foreign_seen is not None:  # nothing of another run
             return
         try:
-            self.writer.write(conn, self.now_ns, data)
+            self._put(conn, self.now_ns, data)
         except OSError as exc:  # disk full: stop writing, tell the run, keep what is on disk
             self._write_failed(exc)
             return
@@ -239,7 +240,7 @@ class Recorder(Node):
             return
         try:
             for topic, stamp_ns, raw in self.derived.take(force=True):
-                self.writer.write(self._conns[topic], stamp_ns, raw)
+                self._put(self._conns[topic], stamp_ns, raw)
                 self.counts[topic] = self.counts.get(topic, 0) + 1
         except OSError as exc:  # disk full
             self._write_failed(exc)

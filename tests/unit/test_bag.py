@@ -421,23 +421,44 @@ def test_run_without_a_step_keeps_its_status(tmp_path: Path, series2: RunSeries)
         read_bag(bag)
 
 
+def _fail_at_write(monkeypatch: pytest.MonkeyPatch, n: int, exc: BaseException) -> list[int]:
+    """The n-th message written (by rosbags' Writer.write or the fast path the bag writer
+    uses, coop_tools.bag.message_writer) raises ``exc``; returns the count of calls."""
+    import coop_tools.bag as bag_module
+
+    calls = [0]
+    original_write, original_fast = Writer.write, bag_module.message_writer
+
+    def count() -> None:
+        calls[0] += 1
+        if calls[0] == n:
+            raise exc
+
+    def failing_write(self: Writer, *args: Any) -> None:
+        count()
+        original_write(self, *args)
+
+    def failing_fast(writer: Writer) -> Callable[..., None]:
+        fast = original_fast(writer)
+
+        def write(*args: Any) -> None:
+            count()
+            fast(*args)
+
+        return write
+
+    monkeypatch.setattr(Writer, "write", failing_write)
+    monkeypatch.setattr(bag_module, "message_writer", failing_fast)
+    return calls
+
+
 def test_disk_full_while_writing_keeps_the_part_on_disk_and_names_it(
     tmp_path: Path, series2: RunSeries, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    calls = 0
-    original = Writer.write
-
-    def failing_write(self: Writer, *args: Any) -> None:
-        nonlocal calls
-        calls += 1
-        if calls == 500:
-            raise OSError(errno.ENOSPC, "No space left on device")
-        original(self, *args)
-
-    monkeypatch.setattr(Writer, "write", failing_write)
+    calls = _fail_at_write(monkeypatch, 500, OSError(errno.ENOSPC, "No space left on device"))
     with pytest.raises(BagWriteError) as info:
         write_bag(series2, tmp_path / "bag")
-    assert calls == 500
+    assert calls[0] == 500
     text = str(info.value)
     assert "disk full" in text and str(tmp_path / "bag") in text, text
     assert "scripts/coop recover" in text and f"of {series2.n_steps} steps" in text, text
@@ -448,17 +469,7 @@ def test_disk_full_while_writing_keeps_the_part_on_disk_and_names_it(
 def test_interrupted_write_leaves_no_partial_bag(
     tmp_path: Path, series2: RunSeries, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    calls = 0
-    original = Writer.write
-
-    def failing_write(self: Writer, *args: Any) -> None:
-        nonlocal calls
-        calls += 1
-        if calls == 500:
-            raise KeyboardInterrupt
-        original(self, *args)
-
-    monkeypatch.setattr(Writer, "write", failing_write)
+    _fail_at_write(monkeypatch, 500, KeyboardInterrupt())
     with pytest.raises(KeyboardInterrupt):
         write_bag(series2, tmp_path / "bag")
     assert not (tmp_path / "bag").exists()
@@ -514,3 +525,56 @@ def test_chunked_writing_gives_the_same_messages_as_one_piece(
     a, b = rows(chunked), rows(whole)
     assert len(a) == len(b) > 2345 * 20
     assert a == b  # same messages, same order, same bytes
+
+
+def _write_both(tmp_path: Path, storage: str, fast: bool) -> Path:
+    """Three topics, 3 MB of messages (the open chunk closes three times), timestamps out of
+    order at times, written by rosbags' Writer.write or by message_writer."""
+    from coop_tools.bag import make_typestore, message_writer, open_writer
+
+    store = make_typestore()
+    path = tmp_path / ("fast" if fast else "rosbags") / "bag"
+    path.parent.mkdir()
+    writer = open_writer(path, storage)
+    conns = [
+        writer.add_connection(f"/t{i}", "std_msgs/msg/String", typestore=store) for i in range(3)
+    ]
+    write = message_writer(writer) if fast else writer.write
+    rng = np.random.default_rng(3)
+    String = store.types["std_msgs/msg/String"]
+    for k in range(3000):
+        text = "x" * int(rng.integers(0, 2000))
+        stamp = 10**9 + k * 10**6 - (5 * 10**6 if k % 97 == 0 else 0)
+        write(conns[k % 3], stamp, store.serialize_cdr(String(text), "std_msgs/msg/String"))
+    late = writer.add_connection("/late", "std_msgs/msg/String", typestore=store)
+    write(late, 5, store.serialize_cdr(String("late"), "std_msgs/msg/String"))
+    writer.close()
+    return path
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_message_writer_writes_the_bag_rosbags_writes(tmp_path: Path, storage: str) -> None:
+    """The recorder's and the embedded bag's fast path gives the same bytes as rosbags'
+    Writer.write (the storage file and metadata.yaml), and rosbags reads every message."""
+    a, b = _write_both(tmp_path, storage, False), _write_both(tmp_path, storage, True)
+    files = sorted(p.name for p in a.iterdir())
+    assert files == sorted(p.name for p in b.iterdir())
+    for name in files:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    with Reader(b) as reader:
+        assert reader.message_count == 3001
+        assert sum(1 for _ in reader.messages()) == 3001
+
+
+def test_message_writer_refuses_a_connection_of_another_writer(tmp_path: Path) -> None:
+    from coop_tools.bag import make_typestore, message_writer, open_writer
+    from rosbags.rosbag2 import WriterError
+
+    store = make_typestore()
+    one, two = open_writer(tmp_path / "one", "mcap"), open_writer(tmp_path / "two", "mcap")
+    other = two.add_connection("/x", "std_msgs/msg/String", typestore=store)
+    one.add_connection("/y", "std_msgs/msg/Int32", typestore=store)
+    with pytest.raises(WriterError, match="unknown connection"):
+        message_writer(one)(other, 1, b"\x00\x01\x00\x00")
+    one.close()
+    two.close()
