@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
 
 import pytest
 from coop_tools.workspace import DOMAIN_CHOSEN, DOMAIN_ID_MAX, free_domain_id
@@ -54,3 +57,53 @@ def ros_isolation() -> str:
     domain = os.environ["ROS_DOMAIN_ID"]
     assert 0 <= int(domain) <= DOMAIN_ID_MAX
     return domain
+
+
+def _statuses(items: Iterable[tuple[int, Any]]) -> dict[tuple[int, str], tuple[Any, ...]]:
+    """(step, status name) -> (level, message, hardware id, [(key, number, rest of text)]) of
+    DiagnosticStatus-like items: the core's tuples or rosbags' messages."""
+    from coop_stewart_sim.runtime import monitors as mon
+
+    out: dict[tuple[int, str], tuple[Any, ...]] = {}
+    for k, st in items:
+        pairs = st.values if isinstance(st, mon.DiagnosticStatus) else [
+            (kv.key, kv.value) for kv in st.values]  # fmt: skip
+        values = []
+        for key, text in pairs:
+            number, _, rest = text.partition(" ")
+            values.append((key, float(number), rest))
+        assert (k, st.name) not in out, (k, st.name)
+        out[(k, st.name)] = (int(st.level), st.message, st.hardware_id, values)
+    return out
+
+
+def _same_diagnostics(bag_path: Path, published: Sequence[tuple[int, str, Any]]) -> set[int]:
+    """Assert that the /diagnostics of a ROS run's bag are what the embedded loop's
+    ``on_diagnostics`` gave (``published``: (step, node, events)): the same statuses at the same
+    steps, numbers to 1e-6; returns the steps."""
+    from coop_stewart_sim.runtime import monitors as mon
+    from coop_tools import bag
+
+    embedded = _statuses(
+        (k, st) for k, node, events in published for st in mon.diagnostic_statuses(node, events)
+    )
+    recorded = _statuses(
+        (round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6), st)
+        for _, m in bag.iter_topic(bag_path, "/diagnostics")
+        for st in m.status
+    )
+    assert sorted(recorded) == sorted(embedded)
+    for key, (level, message, hw, values) in embedded.items():
+        r_level, r_message, r_hw, r_values = recorded[key]
+        assert (r_level, r_message, r_hw) == (level, message, hw), key
+        assert [v[0] for v in r_values] == [v[0] for v in values], key
+        for (name, x, rest), (_, y, r_rest) in zip(values, r_values, strict=True):
+            assert r_rest == rest, (key, name)
+            assert y == pytest.approx(x, rel=1e-6, abs=1e-9), (key, name)
+    return {k for k, _ in embedded}
+
+
+@pytest.fixture
+def same_diagnostics() -> Callable[[Path, Sequence[tuple[int, str, Any]]], set[int]]:
+    """:func:`_same_diagnostics`: a ROS bag's /diagnostics against the embedded loop's."""
+    return _same_diagnostics

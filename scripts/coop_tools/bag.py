@@ -40,11 +40,12 @@ import json
 import math
 import shutil
 import struct
-from collections.abc import Callable, Collection, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+from coop_stewart_sim.runtime import monitors as mon
 from numpy.typing import NDArray
 from rosbags.interfaces import (
     Connection,
@@ -88,7 +89,6 @@ __all__ = [
     "RUN_INFO",
     "RUN_INFO_TYPE",
     "STORAGE_PLUGINS",
-    "STROKE_MARGIN_WARN_M",
     "BagError",
     "BagStream",
     "BagWriteError",
@@ -110,11 +110,9 @@ MSG_PACKAGE = "coop_stewart_msgs"
 #: Topic of the run description (std_msgs/String holding the JSON of RunInfo), once at step 0.
 RUN_INFO = "/run_info"
 RUN_INFO_TYPE = "std_msgs/msg/String"
-#: /diagnostics is published every this many steps and at the last step.
-DIAGNOSTICS_PERIOD_STEPS = 100
-#: A platform is WARN when a leg is closer than this to a stroke end (m) ...
-STROKE_MARGIN_WARN_M = 0.05
-#: ... or when cond(H) (moment rows scaled by the platform radius) exceeds this (-).
+#: /diagnostics is published every this many steps, at the last step and at a stop.
+DIAGNOSTICS_PERIOD_STEPS = mon.DIAGNOSTICS_PERIOD_STEPS
+#: The figures' reference line of cond(H) (moment rows scaled by the platform radius) (-).
 COND_H_WARN = 100.0
 #: custom_data key (metadata.yaml) of what a streamed run knows only at its end (JSON object,
 #: merged into ``RunInfo.extra`` by read_bag): monitor events and summary, faults, wall time.
@@ -414,47 +412,15 @@ def run_info_from_json(text: str) -> RunInfo:
 # writing
 
 
-def _workspace_status(
-    series: RunSeries, k_from: int, k_to: int
-) -> list[tuple[int, str, dict[str, str]]]:
-    """(level, message, values) per platform over the steps ``k_from..k_to`` (inclusive)."""
-    info = series.info
-    sl = slice(k_from, k_to + 1)
-    out = []
-    for i in range(series.n_platforms):
-        lengths = series.leg_length[sl, i]
-        margin = float(np.min(np.minimum(lengths - info.leg_min_m[i], info.leg_max_m[i] - lengths)))
-        cond = float(np.max(series.cond_H[sl, i]))
-        force = float(np.max(np.abs(series.leg_force[sl, i])))
-        n_sat = int(np.count_nonzero(np.any(series.saturated[sl, i], axis=0)))
-        problems = []
-        if margin < 0.0:
-            problems.append(f"leg outside stroke by {-margin:.4f} m")
-        elif margin < STROKE_MARGIN_WARN_M:
-            problems.append(f"stroke margin {margin:.4f} m < {STROKE_MARGIN_WARN_M} m")
-        if cond > COND_H_WARN:
-            problems.append(f"cond(H) {cond:.1f} > {COND_H_WARN:g}")
-        if n_sat:
-            problems.append(f"{n_sat} leg(s) saturated")
-        level = 2 if margin < 0.0 else (1 if problems else 0)
-        values = {
-            "stroke_margin_min_m": f"{margin:.9g}",
-            "cond_H": f"{cond:.9g}",
-            "force_abs_max_N": f"{force:.9g}",
-            "saturated_legs": str(n_sat),
-        }
-        out.append((level, "; ".join(problems) or "ok", values))
-    return out
-
-
 class BagStream:
     """A run bag written as the run goes: :meth:`write` takes its steps block by block,
     :meth:`close` ends it with the run's final status. Memory does not grow with the run.
 
     The bag is the one :func:`write_bag` writes of the whole series (it is this class over one
     block): every topic of ``run_topics(info.platforms)`` gets one message per step
-    (``/diagnostics`` every :data:`DIAGNOSTICS_PERIOD_STEPS` steps and at the last one,
-    ``/run_status`` RUNNING at step 0 and the final state at the last step), ``/run_info`` at
+    (``/diagnostics``: what :meth:`add_diagnostics` was given, the nodes' monitor statuses of
+    the steps they publish them at; ``/run_status`` RUNNING at step 0 and the final state at
+    the last step), ``/run_info`` at
     step 0 (written when the stream opens, so that a cut bag is readable), the 3D scene
     (``/scene``, ``/tf``, ``/tf_static``) at its rate. Record timestamps are the sim time of the
     step (ns). The last step handed over is held back until the next block or :meth:`close`,
@@ -488,6 +454,7 @@ class BagStream:
         self.info = info
         self._store = make_typestore()
         self._theta_true = theta_true or _theta_from_info(info)
+        self._diag: dict[int, list[tuple[str, list[mon.DiagnosticStatus]]]] = {}
         self._expected = info.steps if steps_expected is None else int(steps_expected)
         self._scene = scene_stream.BagScene.of(info, self._store)
         all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
@@ -577,6 +544,7 @@ class BagStream:
             else:
                 final = (final_state, final_message)
                 self._emit(self._ctx, self._ctx_k0, self.steps_handed, final)
+            self._unfinished_step_diagnostics()
             if extra:
                 text = json.dumps(jsonable(extra), sort_keys=True, allow_nan=False)
                 self._writer.set_custom_data(OUTCOME_KEY, text)
@@ -612,6 +580,11 @@ class BagStream:
             self.abort()
             raise
 
+    def add_diagnostics(self, k: int, node: str, events: Sequence[mon.MonitorEvent]) -> None:
+        """What ``node`` publishes on ``/diagnostics`` at step k (its monitor events; the
+        embedded loop calls this as it runs, before the block that holds step k)."""
+        self._diag.setdefault(k, []).append((node, mon.diagnostic_statuses(node, events)))
+
     def _add(self, piece: RunSeries) -> None:
         """Take ``piece`` (the next steps); write all handed-over steps but the last."""
         window = piece if self._ctx is None else _concat(self._ctx, piece)
@@ -631,8 +604,10 @@ class BagStream:
         j0, j1 = a - w0, upto - w0
         plan = _message_plan(
             window, self._store, j0=j0, j1=j1, step0=w0, theta_true=self._theta_true(a, upto),
-            final=final,
+            final=final, monitor_diagnostics=self._diag,
         )  # fmt: skip
+        for k in [k for k in self._diag if k < upto]:
+            del self._diag[k]
         scene_plan = (
             {}
             if self._scene is None
@@ -652,6 +627,19 @@ class BagStream:
             for topic, msgtype, build in scene_plan.get(a + k, ()):
                 write(conns[topic], stamp_ns, serialize(build(a + k), msgtype))
             self.steps_written = a + k + 1
+
+    def _unfinished_step_diagnostics(self) -> None:
+        """/diagnostics of the step a monitor stopped (not completed, so in no block): the
+        nodes published their reports of it before the run ended."""
+        T: dict[str, Any] = dict(self._store.types)
+        msgtype = tp.run_topics(self.info.platforms)[tp.DIAGNOSTICS]
+        for k in sorted(self._diag):
+            stamp_ns = round(k * self.info.dt_s * _NS_PER_S)
+            stamp = T["builtin_interfaces/msg/Time"](stamp_ns // _NS_PER_S, stamp_ns % _NS_PER_S)
+            for _node, statuses in self._diag[k]:
+                raw = self._store.serialize_cdr(_diagnostic_array(T, stamp, statuses), msgtype)
+                self._writer.write(self._conns[tp.DIAGNOSTICS], stamp_ns, raw)
+        self._diag.clear()
 
     def _empty_run(self, final_state: str, final_message: str) -> None:
         """The final /run_status of a run that completed no step (at t = 0)."""
@@ -674,9 +662,14 @@ def write_bag(
     storage: str = "mcap",
     final_state: str = "FINISHED",
     final_message: str = "",
+    monitor_diagnostics: Sequence[tuple[int, str, Sequence[mon.MonitorEvent]]] = (),
 ) -> Path:
     """Write ``series`` as a rosbag2 (version 9) bag at the new directory ``path``: a
     :class:`BagStream` given the whole series as one block. Returns ``path``.
+
+    ``monitor_diagnostics``: ``(step, node, events)`` the nodes publish on ``/diagnostics``
+    (what :func:`coop_tools.sim.simulate` hands its ``on_diagnostics``); none: no
+    ``/diagnostics``.
 
     ``storage`` is ``"mcap"`` or ``"sqlite3"``; ``final_state`` one of :data:`FINAL_STATES`. A
     series without any step (a fault before the first one) gives a bag with ``/run_info`` and
@@ -698,6 +691,8 @@ def write_bag(
         raise FileExistsError(f"{path} exists already; a bag is written to a new directory")
     _check_shapes(series)
     stream = BagStream(path, series.info, storage=storage, steps_expected=series.n_steps)
+    for k, node, events in monitor_diagnostics:
+        stream.add_diagnostics(k, node, events)
     stream.write(series, 0)
     return stream.close(final_state, final_message)
 
@@ -788,17 +783,28 @@ class _Plan:
         return out
 
 
+def _diagnostic_array(
+    T: Mapping[str, Any], stamp: Any, statuses: Sequence[mon.DiagnosticStatus]
+) -> Any:
+    """The ``diagnostic_msgs/DiagnosticArray`` of one node's statuses (rosbags' classes ``T``;
+    the nodes publish the same through ``nodes.convert.monitor_diagnostics``)."""
+    KeyValue = T["diagnostic_msgs/msg/KeyValue"]
+    return T["diagnostic_msgs/msg/DiagnosticArray"](
+        T["std_msgs/msg/Header"](stamp, tp.FRAME_WORLD),
+        [
+            T["diagnostic_msgs/msg/DiagnosticStatus"](
+                st.level, st.name, st.message, st.hardware_id,
+                [KeyValue(key, value) for key, value in st.values],
+            )
+            for st in statuses
+        ],
+    )  # fmt: skip
+
+
 def _steps(series: RunSeries, k0: int, k1: int) -> RunSeries:
     """Steps ``k0..k1-1`` of ``series`` as views (no copy)."""
     parts = {n: v if n == "info" else v[k0:k1] for n, v in vars(series).items()}
     return RunSeries(**parts)
-
-
-def _diagnostics_from(k: int) -> int:
-    """First step of the /diagnostics window that ends at step ``k`` (a multiple of the period
-    covers the period before it; the run's last step the steps since the multiple before)."""
-    P = DIAGNOSTICS_PERIOD_STEPS
-    return k - P + 1 if k % P == 0 else (k // P) * P + 1
 
 
 def _message_plan(
@@ -812,6 +818,8 @@ def _message_plan(
     final: tuple[str, str] | None,
     topics: Collection[str] | None = None,
     leg_command: F64 | None = None,
+    monitor_diagnostics: Mapping[int, Sequence[tuple[str, Sequence[mon.DiagnosticStatus]]]]
+    | None = None,
 ) -> _Plan:
     """Precompute the derived arrays of rows ``j0..j1-1`` of ``window`` (row j is the run's
     step ``step0 + j``); return per-topic builders of their messages, indexed from 0 at row
@@ -823,6 +831,8 @@ def _message_plan(
     (:data:`PEOPLE_TOPICS`), which it writes from the step-tagged messages it records.
     ``leg_command``: (rows, N, 6) forces of ``/<p>/command`` and ``/coordinator/leg_forces``
     (default ``window.leg_force``, the applied forces: the embedded run's commands).
+    ``monitor_diagnostics``: run step -> ``(node, statuses)`` the nodes publish on
+    ``/diagnostics`` at that step (none given: no ``/diagnostics``).
 
     Rows before ``j0`` are context: the acceleration of the step before (``/object/state``
     carries it) and the :data:`DIAGNOSTICS_PERIOD_STEPS` steps a ``/diagnostics`` message
@@ -846,9 +856,6 @@ def _message_plan(
     JointState = T["sensor_msgs/msg/JointState"]
     Twist = T["geometry_msgs/msg/Twist"]
     Accel = T["geometry_msgs/msg/Accel"]
-    KeyValue = T["diagnostic_msgs/msg/KeyValue"]
-    DiagStatus = T["diagnostic_msgs/msg/DiagnosticStatus"]
-    DiagArray = T["diagnostic_msgs/msg/DiagnosticArray"]
     ObjectState = T[f"{MSG_PACKAGE}/msg/ObjectState"]
     ContactWrenches = T[f"{MSG_PACKAGE}/msg/ContactWrenches"]
     LegForces = T[f"{MSG_PACKAGE}/msg/LegForces"]
@@ -1137,37 +1144,17 @@ def _message_plan(
     def status(state: int, message: str) -> Builder:
         return lambda k: RunStatus(Header(stamps[k], W), k0 + k, state, STATUS_NODE, message, "")
 
-    def diagnostics(k_from: int) -> Builder:
-        def build(k: int) -> object:
-            window_status = _workspace_status(window, k_from - step0, k0 + k - step0)
-            statuses = [
-                DiagStatus(
-                    level,
-                    f"{pn}/workspace",
-                    message,
-                    pn,
-                    [KeyValue(key, value) for key, value in values.items()],
+    def diagnostics(statuses: Sequence[mon.DiagnosticStatus]) -> Builder:
+        return lambda k: _diagnostic_array(T, stamps[k], statuses)
+
+    # What each node published on /diagnostics at these steps (the embedded loop judges each
+    # role's share as its node does: coop_tools.sim), one message per node.
+    if want(tp.DIAGNOSTICS) and monitor_diagnostics:
+        for k in range(k0, k0 + K):
+            for _node, statuses in monitor_diagnostics.get(k, ()):
+                last.setdefault(k - k0, []).append(
+                    (tp.DIAGNOSTICS, all_topics[tp.DIAGNOSTICS], diagnostics(statuses))
                 )
-                for pn, (level, message, values) in zip(platforms, window_status, strict=True)
-            ]
-            return DiagArray(Header(stamps[k], W), statuses)
-
-        return build
-
-    # Every DIAGNOSTICS_PERIOD_STEPS steps and at the run's last one, each over the steps since
-    # the one before (the run's steps).
-    P = DIAGNOSTICS_PERIOD_STEPS
-    want_diag = want(tp.DIAGNOSTICS)
-    diag_steps = list(range(-(-k0 // P) * P, k0 + K, P)) if want_diag else []
-    if want_diag and final is not None and (k0 + K - 1) % P:
-        diag_steps.append(k0 + K - 1)
-    for k in diag_steps:
-        k_from = max(0, _diagnostics_from(k))
-        if k_from < step0:
-            raise ValueError(f"/diagnostics of step {k} needs step {k_from}, not in the window")
-        last.setdefault(k - k0, []).append(
-            (tp.DIAGNOSTICS, all_topics[tp.DIAGNOSTICS], diagnostics(k_from))
-        )
     if k0 == 0 and want(tp.RUN_STATUS):
         last.setdefault(0, []).append(
             (tp.RUN_STATUS, all_topics[tp.RUN_STATUS], status(RunStatus.RUNNING, ""))

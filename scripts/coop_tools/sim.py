@@ -64,6 +64,11 @@ from coop_stewart_sim.model.plant import (
     PlatformPlant,
 )
 from coop_stewart_sim.model.rigid_object import theta_from_object
+from coop_stewart_sim.nodes.graph import (
+    COORDINATOR,
+    INTERNAL_FORCE_CONTROLLER,
+    POSITION_CONTROLLER,
+)
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.runtime import monitors as mon
 from coop_stewart_sim.scenario import Scenario, ScenarioError, load_scenario
@@ -163,6 +168,7 @@ def simulate(
     compiled: bool = True,
     on_block: Callable[[RunSeries, int], None] | None = None,
     block_steps: int = 10000,
+    on_diagnostics: Callable[[int, str, tuple[mon.MonitorEvent, ...]], None] | None = None,
 ) -> tuple[RunSeries, SimOutcome]:
     """Run the closed loop for ``steps`` steps (default: the scenario's duration).
 
@@ -174,6 +180,12 @@ def simulate(
     ``block_steps`` completed steps (the last block may be shorter) as a series whose row 0 is
     step ``k0``, and the returned series has no step (its ``info`` is the run's). Memory then
     stays flat in the duration.
+
+    ``on_diagnostics(k, node, events)``: what each node of the multi-process run publishes on
+    ``/diagnostics`` at step k (its own share of the monitors, judged as the node judges it:
+    :func:`_role_diagnostics`), for the bag. Those steps (every
+    :data:`~coop_stewart_sim.runtime.monitors.DIAGNOSTICS_PERIOD_STEPS`, the last one, a stop)
+    then run in Python.
 
     Never raises for a fault inside the loop (non-finite value, infeasible pose, a monitor's
     stop): the run ends, the outcome says why, and the series holds every completed step.
@@ -249,16 +261,21 @@ def simulate(
     t0 = time.perf_counter()
     k = 0
     python_next = False  # the compiled loop stopped before step k: it needs Python
+    P = mon.DIAGNOSTICS_PERIOD_STEPS
+    diag_steps = on_diagnostics is not None
     while k < K:
         if (
             compiled
             and not python_next
             and prev_state is not None
             and k not in starts
+            and not (diag_steps and (k % P == 0 or k == K - 1))
             and (pos.fast_gradient or pos.cfg.law == "none")
         ):
             # the uneventful steps up to the next fault, block or the end, in compiled chunks
             end = min([K, *(s for s in starts if s > k)])
+            if diag_steps:  # up to the next step whose /diagnostics the nodes publish
+                end = min(end, (k // P + 1) * P, K - 1)
             if stream:
                 end = min(end, base + rows)
             k_stop = fast.run(k, end, world, plant, pos, ifc, coord, prev_state, prev_xdd,
@@ -299,6 +316,9 @@ def simulate(
             step = plant.step(co.per_platform)
             outs = step.outputs
             report = _monitor_step(monitor_cfg, plants, names, state, po, io, co, outs, F_recv)
+            if on_diagnostics is not None:
+                _role_diagnostics(on_diagnostics, k, K, monitor_cfg, plants, names, state, po,
+                                  io, co, outs, F_recv)  # fmt: skip
             log.update(k, t, report)
             stop = report.stop
             if stop is not None:
@@ -532,6 +552,58 @@ class _FastLoop:
         return k
 
 
+def _role_diagnostics(
+    sink: Callable[[int, str, tuple[mon.MonitorEvent, ...]], None],
+    k: int,
+    steps: int,
+    cfg: mon.MonitorConfig,
+    plants: list[PlatformPlant],
+    names: list[str],
+    state: ObjectState,
+    po: PositionOutput,
+    io: InternalOutput,
+    co: CoordinatorOutput,
+    outs: list[PlantOutput],
+    F_recv: np.ndarray | None,
+) -> None:
+    """What each node publishes on /diagnostics at step k: its own report (the functions its
+    node calls), when due (:func:`~coop_stewart_sim.runtime.monitors.diagnostics_due`). The
+    nodes run a step in stages, each on the one before's outputs: the two controllers, the
+    coordinator, the platforms; after a stage in which a node stops, the later ones never run
+    step k, so they publish nothing of it."""
+    models = [pl.gp.model for pl in plants]
+
+    def controllers() -> list[tuple[str, mon.MonitorReport]]:
+        named = [mon.PlatformSignals(name=n, model=m) for n, m in zip(names, models, strict=True)]
+        return [
+            (POSITION_CONTROLLER, mon.position_report(
+                cfg, state, po.theta_hat, po.F_motion, po.desired.p, po.desired.R, F_recv)),
+            (INTERNAL_FORCE_CONTROLLER, mon.internal_report(
+                cfg, named, io.F_internal, io.measured_W, io.reference_W, F_recv is not None)),
+        ]  # fmt: skip
+
+    def coordinator() -> list[tuple[str, mon.MonitorReport]]:
+        report = mon.coordinator_report(
+            cfg, names, models, po.F_motion, io.F_internal, co.per_platform
+        )
+        return [(COORDINATOR, report)]
+
+    def platforms() -> list[tuple[str, mon.MonitorReport]]:
+        pcfg = mon.platform_config(cfg)
+        return [
+            (n, mon.platform_report(pcfg, n, m, o))
+            for n, m, o in zip(names, models, outs, strict=True)
+        ]
+
+    for stage in (controllers, coordinator, platforms):
+        reports = stage()
+        for node, report in reports:
+            if report.events and mon.diagnostics_due(k, steps, report):
+                sink(k, node, report.events)
+        if any(report.stop is not None for _, report in reports):
+            return
+
+
 def _monitor_step(
     cfg: mon.MonitorConfig,
     plants: list[PlatformPlant],
@@ -697,7 +769,7 @@ def _run_and_write(
         with progress_bar(scn.steps, "simulating") as tick:
             series, outcome = simulate(
                 scn, law=law, progress=tick, scenario_yaml=yaml_text, on_block=on_block,
-                block_steps=preflight.STREAM_BLOCK_STEPS,
+                block_steps=preflight.STREAM_BLOCK_STEPS, on_diagnostics=stream.add_diagnostics,
             )  # fmt: skip
         # what the run knows only at its end goes into the bag's metadata; the true
         # parameters are in /object/inertia_true already

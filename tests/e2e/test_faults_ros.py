@@ -8,6 +8,7 @@ carries the marker of ``test_run_cli``; none may be left afterwards.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -84,12 +85,13 @@ def test_faults_match_the_embedded_loop(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("compose", [False, True], ids=["processes", "composed"])
 def test_stuck_leg_is_a_controlled_stop_as_in_the_embedded_loop(
-    tmp_path: Path, compose: bool
+    tmp_path: Path, compose: bool, same_diagnostics: Any
 ) -> None:
     # Composed too: the stopping node ends its peers in the same process cleanly (each with
     # its own exit code) and the recorder there closes a readable bag.
     scn = load_scenario("faults_stuck_leg").with_overrides(duration_s=0.5)
-    ref, outcome = simulate(scn)
+    published: list[tuple[int, str, Any]] = []
+    ref, outcome = simulate(scn, on_diagnostics=lambda *d: published.append(d))
     assert outcome.state == "STOPPED" and outcome.stopped_by is not None
     assert outcome.stopped_by.monitor == "actuator_tracking"
     res = run(
@@ -117,6 +119,11 @@ def test_stuck_leg_is_a_controlled_stop_as_in_the_embedded_loop(
               for s in m.status if s.level == 2]  # fmt: skip
     assert errors and errors[-1].name == "platform1/platform1", errors
     assert "actuator_tracking" in " ".join(v.key for v in errors[-1].values)
+    # the embedded loop's /diagnostics are the nodes', the stopped step's included (it is not
+    # a periodic step: only the node that stops publishes it)
+    stop = outcome.steps_done
+    assert stop % 100 and max(same_diagnostics(res.bag, published)) == stop
+    assert {node for k, node, _ in published if k == stop} == {"platform1"}
     statuses = [m for _, m in bag.iter_topic(res.bag, "/run_status")]  # type: ignore[arg-type]
     assert any(m.node == "platform1" and m.message == outcome.message for m in statuses)
 

@@ -42,7 +42,7 @@ COMPARED = [
     ids=["processes", "composed", "composed-dds", "two-containers"],
 )  # fmt: skip
 def test_multi_process_run_matches_embedded_simulation(
-    tmp_path: Path, deployment: dict[str, Any]
+    tmp_path: Path, deployment: dict[str, Any], same_diagnostics: Any
 ) -> None:
     # Both deployments: one process per node, and every node (recorder included) composed in
     # one process on one executor (--compose), its nodes talking intra-process (the default)
@@ -64,8 +64,16 @@ def test_multi_process_run_matches_embedded_simulation(
     assert set(per_step.values()) == {steps}, per_step  # nothing lost, nothing doubled
     got = bag.read_bag(res.bag)  # type: ignore[arg-type]
     assert got.info.mode == "ros" and got.n_steps == steps
-    ref, outcome = simulate(load_scenario("paper").with_overrides(duration_s=DURATION_S))
+    published: list[tuple[int, str, Any]] = []
+    ref, outcome = simulate(
+        load_scenario("paper").with_overrides(duration_s=DURATION_S),
+        on_diagnostics=lambda k, node, events: published.append((k, node, events)),
+    )
     assert outcome.state == "FINISHED" and ref.n_steps == steps
+    # /diagnostics: what every node published, the embedded loop judges each role's share the
+    # same way at the same steps (every 100, the last)
+    steps_published = same_diagnostics(res.bag, published)
+    assert steps_published == {0, 100, 200, steps - 1}
     for name in COMPARED:
         a = np.asarray(getattr(got, name), dtype=float)
         b = np.asarray(getattr(ref, name), dtype=float)

@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 import pytest
 from coop_tools.bag import (
-    DIAGNOSTICS_PERIOD_STEPS,
     RUN_INFO,
     BagError,
     BagWriteError,
@@ -89,10 +88,51 @@ def assert_series_equal(got: RunSeries, want: RunSeries, *, last_acc_known: bool
 def _expected_counts(series: RunSeries) -> dict[str, int]:
     K = series.n_steps
     counts = dict.fromkeys(tp.run_topics(series.info.platforms), K)
-    counts[tp.DIAGNOSTICS] = len({*range(0, K, DIAGNOSTICS_PERIOD_STEPS), K - 1})
+    counts[tp.DIAGNOSTICS] = 0  # a series has no monitor reports: write_bag(monitor_diagnostics)
     counts[tp.RUN_STATUS] = 2
     counts[RUN_INFO] = 1
     return counts
+
+
+def _present(counts: dict[str, int]) -> dict[str, int]:
+    """The topics with messages (what a reader of the messages sees)."""
+    return {t: n for t, n in counts.items() if n}
+
+
+def test_monitor_diagnostics_are_written_at_their_steps_as_the_nodes_publish_them(
+    tmp_path: Path,
+) -> None:
+    """write_bag(monitor_diagnostics): one DiagnosticArray per node and step, the statuses of
+    ``monitors.diagnostic_statuses`` (the nodes' builder); an entry of the step a monitor
+    stopped (after the series' last step) is written too, at its own time."""
+    from coop_stewart_sim.runtime import monitors as mon
+    from coop_stewart_sim.scenario import load_scenario
+    from coop_tools.sim import simulate
+
+    published: list[tuple[int, str, Any]] = []
+    series, _ = simulate(
+        load_scenario("paper").with_overrides(duration_s=0.25),
+        on_diagnostics=lambda *d: published.append(d),
+    )
+    assert sorted({k for k, _, _ in published}) == [0, 100, 200, 249]
+    stopped_at = (series.n_steps, "platform2", published[-1][2])  # as a stop would give it
+    path = write_bag(series, tmp_path / "bag", monitor_diagnostics=[*published, stopped_at])
+    got = [
+        (m.header.stamp.sec * NS + m.header.stamp.nanosec, m.status)
+        for _, m in iter_topic(path, tp.DIAGNOSTICS)
+    ]
+    want = [
+        (round(k * series.info.dt_s * NS), mon.diagnostic_statuses(node, events))
+        for k, node, events in [*published, stopped_at]
+    ]
+    assert [t for t, _ in got] == [t for t, _ in want]
+    for (_, statuses), (_, expected) in zip(got, want, strict=True):
+        assert [
+            (int(st.level), st.name, st.message, st.hardware_id,
+             tuple((kv.key, kv.value) for kv in st.values))
+            for st in statuses
+        ] == [tuple(e) for e in expected]  # fmt: skip
+    assert got[-1][1][0].name == "platform2/platform2"
 
 
 # ------------------------------------------------------------------------------ typestore
@@ -170,7 +210,7 @@ def test_mcap_bag_with_the_independent_reader(bags: dict[str, Path], series2: Ru
             qos[channel.topic] = b"".join(
                 channel.metadata.get(k, "").encode() for k in channel.metadata
             )
-    assert dict(counts) == _expected_counts(series2)
+    assert dict(counts) == _present(_expected_counts(series2))
     assert "geometry_msgs/Accel accel" in schemas["coop_stewart_msgs/msg/ObjectState"]
     assert "uint8 FAULT=3" in schemas["coop_stewart_msgs/msg/RunStatus"]
     assert b"reliable" in qos[tp.OBJECT_STATE]
@@ -214,21 +254,7 @@ def test_mcap_bag_with_the_independent_reader(bags: dict[str, Path], series2: Ru
         (0, 0, "embedded", ""),
         (K_STEPS - 1, 3, "embedded", "leg 3 stuck"),
     ]
-    diag = [m for _, m in decoded[tp.DIAGNOSTICS]]
-    assert [d.header.stamp.sec * NS + d.header.stamp.nanosec for d in diag] == [
-        round(k * s.info.dt_s * NS) for k in (0, 100, 200, 299)
-    ]
-    for d in diag:
-        assert [st.name for st in d.status] == ["platform1/workspace", "platform2/workspace"]
-        assert [st.hardware_id for st in d.status] == ["platform1", "platform2"]
-        keys = {kv.key for kv in d.status[0].values}
-        assert keys == {"stroke_margin_min_m", "cond_H", "force_abs_max_N", "saturated_legs"}
-    # step 150 puts a platform2 leg 1 cm beyond its stroke: ERROR in the window (100, 200]
-    assert diag[2].status[1].level == 2
-    margin = {kv.key: kv.value for kv in diag[2].status[1].values}["stroke_margin_min_m"]
-    assert float(margin) == pytest.approx(-0.01, abs=1e-9)
-    # step 100 has cond(H) 150 on platform1: at least WARN in the window (0, 100]
-    assert diag[1].status[0].level >= 1
+    assert tp.DIAGNOSTICS not in decoded  # no monitor reports given: no /diagnostics
 
 
 def test_run_info_is_json_of_the_run(bags: dict[str, Path], series2: RunSeries) -> None:
@@ -253,7 +279,7 @@ def test_sqlite3_bag_with_plain_sqlite(bags: dict[str, Path], series2: RunSeries
             "SELECT topics.name, COUNT(messages.id) FROM topics "
             "LEFT JOIN messages ON messages.topic_id = topics.id GROUP BY topics.name"
         ).fetchall()
-        assert dict(rows) == _expected_counts(series2)
+        assert dict(rows) == _expected_counts(series2)  # LEFT JOIN: empty topics too
         qos = dict(con.execute("SELECT name, offered_qos_profiles FROM topics").fetchall())
         assert "reliable" in qos[tp.OBJECT_STATE]
         defs = dict(

@@ -63,7 +63,13 @@ def run_case(scenario_json: str, bag_dir: str | None = None) -> dict[str, Any]:
             "wall_s": time.perf_counter() - t0,
             "metrics": None,
         }
-    series, outcome = simulate(scn, law=scn.control.law, record=True)
+    diagnostics: list[tuple[int, str, tuple[Any, ...]]] = []  # /diagnostics, for its bag
+    series, outcome = simulate(
+        scn,
+        law=scn.control.law,
+        record=True,
+        on_diagnostics=None if bag_dir is None else lambda *d: diagnostics.append(d),
+    )
     metrics = None
     if series.n_steps > 0:
         metrics = jsonable(compute_metrics(series, wall_s=outcome.wall_s))
@@ -76,6 +82,7 @@ def run_case(scenario_json: str, bag_dir: str | None = None) -> dict[str, Any]:
             Path(bag_dir),
             final_state=outcome.state,
             final_message=outcome.message,
+            monitor_diagnostics=diagnostics,
         )
     return {
         **base,

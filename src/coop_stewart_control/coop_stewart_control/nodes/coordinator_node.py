@@ -71,17 +71,9 @@ class CoordinatorNode(LockstepNode):
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         F_motion, F_internal = inputs[tp.MOTION_FORCES], inputs[tp.INTERNAL_FORCES]
         out = self.coordinator.step(F_motion, F_internal)
-        demand = F_motion + F_internal
-        signals = [
-            mon.PlatformSignals(
-                name=name,
-                model=self.models[i],
-                demand_N=demand[6 * i : 6 * i + 6],
-                command_N=out.per_platform[i],
-            )
-            for i, name in enumerate(self.platforms)
-        ]
-        report = mon.evaluate(self.monitor_cfg, platforms=signals)
+        report = mon.coordinator_report(
+            self.monitor_cfg, self.platforms, self.models, F_motion, F_internal, out.per_platform
+        )
         self.hold.update(out.F_command, report)
         if self.check(k, report, self.diagnostics):
             held = (

@@ -78,13 +78,10 @@ class InternalForceControllerNode(LockstepNode):
         )  # None at step 0
         self._previous_state = state
         out = self.controller.step(state, F_recv, self.dt)
-        report = mon.evaluate(
-            self.monitor_cfg,
-            platforms=self.signals,
-            internal_W=None if F_recv is None else out.measured_W,
-            internal_reference_W=None if F_recv is None else out.reference_W,
-            finite=mon.internal_finite(out.F_internal),
-        )
+        report = mon.internal_report(
+            self.monitor_cfg, self.signals, out.F_internal, out.measured_W, out.reference_W,
+            F_recv is not None,
+        )  # fmt: skip
         if self.check(k, report, self.diagnostics):
             return
         dt = self.dt

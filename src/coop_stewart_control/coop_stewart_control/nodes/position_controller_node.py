@@ -92,11 +92,10 @@ class PositionControllerNode(LockstepNode):
             previous = (self._previous_state, xdd_prev, F_recv)
         out = self.controller.step(k * self.dt, state, previous=previous, dt=self.dt)
         self._previous_state = state
-        report = mon.evaluate(
-            self.monitor_cfg,
-            tracking=(state.p_W, state.R_WO, out.desired.p, out.desired.R),
-            finite=mon.position_finite(state, out.theta_hat, out.F_motion, F_recv),
-        )
+        report = mon.position_report(
+            self.monitor_cfg, state, out.theta_hat, out.F_motion, out.desired.p, out.desired.R,
+            F_recv,
+        )  # fmt: skip
         if self.check(k, report, self.diagnostics):
             return
         dt = self.dt

@@ -50,7 +50,10 @@ from coop_stewart_sim import topics as tp
 from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.so3 import log_so3
-from coop_stewart_sim.runtime.monitors import Level, MonitorEvent
+from coop_stewart_sim.runtime.monitors import (
+    MonitorEvent,
+    diagnostic_statuses,
+)
 
 __all__ = [
     "ConversionError",
@@ -83,8 +86,6 @@ NS_PER_S = 1_000_000_000
 QUATERNION_NORM_TOL = 1e-6
 POSITION_NAMES = ["x[m]", "y[m]", "z[m]", "rx[rad]", "ry[rad]", "rz[rad]"]
 WRENCH_NAMES = ["fx[N]", "fy[N]", "fz[N]", "tx[N m]", "ty[N m]", "tz[N m]"]
-#: /diagnostics: published every this many steps, at the last step and on a level change.
-DIAGNOSTICS_PERIOD_STEPS = 100
 
 
 class ConversionError(ValueError):
@@ -430,38 +431,18 @@ def joint_state(
 def monitor_diagnostics(
     k: int, dt: float, node: str, events: Sequence[MonitorEvent]
 ) -> DiagnosticArray:
-    """``/diagnostics`` of one node's monitor events at step k: one status per platform.
-
-    Events are grouped by platform (``object`` for object-level ones such as ``tracking``);
-    a status is named ``<node>/<platform>``, its level is the worst event's (the core's
-    :class:`~coop_stewart_sim.runtime.monitors.Level` values are DiagnosticStatus' OK / WARN /
-    ERROR), its message lists the events above OK (else ``ok``), and ``values`` hold every
-    event: ``<monitor>.<item>`` -> ``value unit (level, limit L unit, reaction R)``.
-    """
-    groups: dict[str, list[MonitorEvent]] = {}
-    for e in events:
-        groups.setdefault(e.platform or tp.FRAME_OBJECT, []).append(e)
-    statuses = []
-    for who, evs in groups.items():
-        level = max(int(e.level) for e in evs)
-        problems = [e.message for e in evs if e.level is not Level.OK]
-        values = [
-            KeyValue(
-                key=f"{e.monitor}.{e.item}" if e.item else e.monitor,
-                value=f"{e.value:.9g} {e.unit} ({e.level.name}, limit {e.limit:.9g} {e.unit}, "
-                f"reaction {e.reaction})",
-            )
-            for e in evs
-        ]
-        statuses.append(
-            DiagnosticStatus(
-                level=bytes([level]),
-                name=f"{node}/{who}",
-                message="; ".join(problems) or "ok",
-                hardware_id=who,
-                values=values,
-            )
+    """``/diagnostics`` of one node's monitor events at step k: one status per platform
+    (:func:`~coop_stewart_sim.runtime.monitors.diagnostic_statuses`)."""
+    statuses = [
+        DiagnosticStatus(
+            level=bytes([st.level]),
+            name=st.name,
+            message=st.message,
+            hardware_id=st.hardware_id,
+            values=[KeyValue(key=key, value=value) for key, value in st.values],
         )
+        for st in diagnostic_statuses(node, events)
+    ]
     return DiagnosticArray(header=_header(k, dt, tp.FRAME_WORLD), status=statuses)
 
 

@@ -6,8 +6,9 @@ No math: :func:`~coop_stewart_sim.runtime.monitors.evaluate` judges a step,
 what a controller receives. Here:
 
 * :class:`DiagnosticsOutput` publishes a node's monitor events on ``/diagnostics`` (one status
-  per platform) every :data:`~.convert.DIAGNOSTICS_PERIOD_STEPS` steps, at the last step, at a
-  stop and whenever a status' level changed since the last message;
+  per platform) every :data:`~.convert.DIAGNOSTICS_PERIOD_STEPS` steps, at the last step and
+  at a stop (:func:`~coop_stewart_sim.runtime.monitors.diagnostics_due`; the embedded bag holds
+  the same messages);
 * :func:`stop_message` words a stopping event as the embedded simulation does
   (``coop_tools.sim``), so that the launcher's summary and the embedded outcome read alike.
 """
@@ -33,19 +34,8 @@ class DiagnosticsOutput:
 
     def __init__(self, publisher: Any, node: str, dt: float, steps: int) -> None:
         self.publisher, self.node, self.dt, self.steps = publisher, node, dt, steps
-        self._levels: dict[str, int] = {}
 
     def update(self, k: int, report: mon.MonitorReport) -> None:
-        levels: dict[str, int] = {}
-        for e in report.events:
-            who = e.platform or "object"
-            levels[who] = max(levels.get(who, 0), int(e.level))
-        due = (
-            k % cv.DIAGNOSTICS_PERIOD_STEPS == 0
-            or k == self.steps - 1
-            or report.stop is not None
-            or levels != self._levels
-        )
+        due = mon.diagnostics_due(k, self.steps, report)
         if due and report.events:
             self.publisher.publish(cv.monitor_diagnostics(k, self.dt, self.node, report.events))
-            self._levels = levels

@@ -16,7 +16,6 @@ Parameters (besides the common ones): ``platform_index`` (1-based, scenario orde
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from typing import Any
 
@@ -49,11 +48,7 @@ class PlatformNode(LockstepNode):
         self.label = self.platforms[index - 1]
         self.plant = build.plants(self.scn)[index - 1]
         self.schedule = fl.FaultSchedule(build.faults(self.scn), self.dt)
-        cfg = build.monitor_config(self.scn)
-        # actuator_force needs the demand before the limits: the coordinator checks it.
-        self.monitor_cfg = dataclasses.replace(
-            cfg, actuator_force=mon.ActuatorForceMonitor(enabled=False)
-        )
+        self.monitor_cfg = mon.platform_config(build.monitor_config(self.scn))
         self.grasp_frame = tp.grasp_frame(self.label)
         self.base_frame = tp.base_frame(self.label)
         cmd = self.command_topic = tp.platform_topic(self.label, "command")
@@ -88,8 +83,8 @@ class PlatformNode(LockstepNode):
         state = inputs[tp.OBJECT_STATE]
         F = inputs[self.command_topic]
         out = self.plant.step(state, F)
-        signals = mon.plant_signals(self.label, self.plant.gp.model, out)
-        if self.check(k, mon.evaluate(self.monitor_cfg, platforms=[signals]), self.diagnostics):
+        report = mon.platform_report(self.monitor_cfg, self.label, self.plant.gp.model, out)
+        if self.check(k, report, self.diagnostics):
             return
         lengths = out.kinematics.lengths
         self.pub_contribution.publish(

@@ -34,10 +34,10 @@ holds the last command that passed the monitors once a stop was requested.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -62,11 +62,13 @@ from .monitor_config import (
 )
 
 __all__ = [
+    "DIAGNOSTICS_PERIOD_STEPS",
     "MONITOR_NAMES",
     "ActuatorForceMonitor",
     "ActuatorTrackingMonitor",
     "CondMonitor",
     "ConeMonitor",
+    "DiagnosticStatus",
     "EventLog",
     "InternalErrorBound",
     "Level",
@@ -86,10 +88,17 @@ __all__ = [
     "check_internal_wrench",
     "check_tracking",
     "check_workspace_limits",
+    "coordinator_report",
+    "diagnostic_statuses",
+    "diagnostics_due",
     "evaluate",
     "internal_finite",
+    "internal_report",
     "plant_signals",
+    "platform_config",
+    "platform_report",
     "position_finite",
+    "position_report",
     "stop_outcome",
 ]
 
@@ -214,7 +223,7 @@ class MonitorEvent(NamedTuple):
         }
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class MonitorReport:
     """All events of one step: ``non_finite``, then platform by platform its workspace and
     actuator monitors, then the internal wrench per grasp, then the object's tracking."""
@@ -455,7 +464,7 @@ def check_finite(arrays: Mapping[str, ArrayLike | float], *, platform: str = "")
 # --------------------------------------------------------------------------------------------
 # one step
 # --------------------------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
+@dataclasses.dataclass(frozen=True, eq=False)
 class PlatformSignals:
     """What one platform contributes to the monitors at one step (None = not checked).
 
@@ -518,6 +527,141 @@ def internal_finite(F_internal: ArrayLike) -> dict[str, ArrayLike]:
     return {"internal_force_controller.F_internal": F_internal}
 
 
+# Each role's judgement of its step, as its node makes it; the embedded loop makes the same
+# ones for /diagnostics (coop_tools.sim), beside its combined judgement of the step.
+def platform_config(cfg: MonitorConfig) -> MonitorConfig:
+    """A platform's share of ``cfg``: without ``actuator_force``, which needs the demand
+    before the limits (the coordinator's)."""
+    return dataclasses.replace(cfg, actuator_force=ActuatorForceMonitor(enabled=False))
+
+
+def platform_report(cfg: MonitorConfig, name: str, model: PlatformModel, out: Any) -> MonitorReport:
+    """A platform's share, ``cfg`` from :func:`platform_config`: its workspace at the pose and
+    its actuators (command after the actuator model's limits against applied), from its
+    plant's step output ``out``."""
+    return evaluate(cfg, platforms=[plant_signals(name, model, out)])
+
+
+def coordinator_report(
+    cfg: MonitorConfig,
+    names: Sequence[str],
+    models: Sequence[PlatformModel],
+    F_motion: ArrayLike,
+    F_internal: ArrayLike,
+    per_platform: Sequence[ArrayLike],
+) -> MonitorReport:
+    """The coordinator's share: ``actuator_force`` of the demand ``F_motion + F_internal``
+    (6N) against the command it sends each platform (``per_platform``, after its limits)."""
+    demand = kn.arg(F_motion) + kn.arg(F_internal)
+    signals = [
+        PlatformSignals(
+            name=name,
+            model=models[i],
+            demand_N=demand[6 * i : 6 * i + 6],
+            command_N=per_platform[i],
+        )
+        for i, name in enumerate(names)
+    ]
+    return evaluate(cfg, platforms=signals)
+
+
+def position_report(
+    cfg: MonitorConfig,
+    state: Any,
+    theta_hat: ArrayLike,
+    F_motion: ArrayLike,
+    p_d: ArrayLike,
+    R_d: ArrayLike,
+    F_recv: ArrayLike | None,
+) -> MonitorReport:
+    """The position controller's share: ``tracking`` of the object against the reference
+    ``(p_d, R_d)`` and ``non_finite`` of :func:`position_finite`."""
+    return evaluate(
+        cfg,
+        tracking=(state.p_W, state.R_WO, p_d, R_d),
+        finite=position_finite(state, theta_hat, F_motion, F_recv),
+    )
+
+
+def internal_report(
+    cfg: MonitorConfig,
+    platforms: Sequence[PlatformSignals],
+    F_internal: ArrayLike,
+    measured_W: ArrayLike,
+    reference_W: ArrayLike,
+    F_recv_given: bool,
+) -> MonitorReport:
+    """The internal-force controller's share: ``internal_wrench`` and ``internal_error`` of the
+    measured internal wrench (only once wrenches were received: not at step 0) and
+    ``non_finite`` of its output; ``platforms``: names and models only."""
+    return evaluate(
+        cfg,
+        platforms=platforms,
+        internal_W=measured_W if F_recv_given else None,
+        internal_reference_W=reference_W if F_recv_given else None,
+        finite=internal_finite(F_internal),
+    )
+
+
+class DiagnosticStatus(NamedTuple):
+    """One ``diagnostic_msgs/DiagnosticStatus`` of a node's events at one step (level 0 OK,
+    1 WARN, 2 ERROR; ``values``: key -> text)."""
+
+    level: int
+    name: str
+    message: str
+    hardware_id: str
+    values: tuple[tuple[str, str], ...]
+
+
+def diagnostic_statuses(node: str, events: Sequence[MonitorEvent]) -> list[DiagnosticStatus]:
+    """``/diagnostics`` of one node's monitor events at one step: one status per platform, in
+    the order the events name them (``object`` for object-level ones such as ``tracking``).
+
+    A status is named ``<node>/<platform>``; its level is its worst event's; its message lists
+    the events above OK (else ``ok``); its values hold every event:
+    ``<monitor>.<item>`` -> ``value unit (level, limit L unit, reaction R)``. The nodes publish
+    these (``nodes.convert.monitor_diagnostics``) and the embedded bag holds the same
+    (``coop_tools.bag``).
+    """
+    groups: dict[str, list[MonitorEvent]] = {}
+    for e in events:
+        groups.setdefault(e.platform or "object", []).append(e)
+    out = []
+    for who, evs in groups.items():
+        values = tuple(
+            (
+                f"{e.monitor}.{e.item}" if e.item else e.monitor,
+                f"{e.value:.9g} {e.unit} ({e.level.name}, limit {e.limit:.9g} {e.unit}, "
+                f"reaction {e.reaction})",
+            )
+            for e in evs
+        )
+        problems = [e.message for e in evs if e.level is not Level.OK]
+        out.append(
+            DiagnosticStatus(
+                max(int(e.level) for e in evs),
+                f"{node}/{who}",
+                "; ".join(problems) or "ok",
+                who,
+                values,
+            )
+        )
+    return out
+
+
+#: A node publishes its monitor events on /diagnostics every this many steps (and at the last
+#: step and at a stop).
+DIAGNOSTICS_PERIOD_STEPS = 100
+
+
+def diagnostics_due(k: int, steps: int, report: MonitorReport) -> bool:
+    """Whether a node publishes its report of step k on ``/diagnostics``: every
+    :data:`DIAGNOSTICS_PERIOD_STEPS` steps, at the run's last step and at a stop (the embedded
+    bag holds the same steps)."""
+    return k % DIAGNOSTICS_PERIOD_STEPS == 0 or k == steps - 1 or report.stop is not None
+
+
 def evaluate(
     cfg: MonitorConfig,
     *,
@@ -562,7 +706,7 @@ def evaluate(
 # --------------------------------------------------------------------------------------------
 # what a run keeps
 # --------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class RecordedEvent:
     """A level transition of one ``(monitor, platform)``: step k, time t [s] and the event."""
 
