@@ -41,6 +41,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from coop_stewart_control.core import _loop as lp
@@ -315,10 +316,10 @@ def simulate(
             # the plant: every platform, then the object (one compiled call)
             step = plant.step(co.per_platform)
             outs = step.outputs
-            report = _monitor_step(monitor_cfg, plants, names, state, po, io, co, outs, F_recv)
+            signals = _StepSignals(plants, names, state, po, io, co, outs, F_recv)
+            report = _monitor_step(monitor_cfg, signals)
             if on_diagnostics is not None:
-                _role_diagnostics(on_diagnostics, k, K, monitor_cfg, plants, names, state, po,
-                                  io, co, outs, F_recv)  # fmt: skip
+                _role_diagnostics(on_diagnostics, k, K, monitor_cfg, signals)
             log.update(k, t, report)
             stop = report.stop
             if stop is not None:
@@ -552,25 +553,33 @@ class _FastLoop:
         return k
 
 
+class _StepSignals(NamedTuple):
+    """What the monitors judge of one step: the plants, their names, the object state, the
+    controllers', the coordinator's and the plants' outputs, the wrenches received."""
+
+    plants: list[PlatformPlant]
+    names: list[str]
+    state: ObjectState
+    po: PositionOutput
+    io: InternalOutput
+    co: CoordinatorOutput
+    outs: list[PlantOutput]
+    F_recv: np.ndarray | None
+
+
 def _role_diagnostics(
     sink: Callable[[int, str, tuple[mon.MonitorEvent, ...]], None],
     k: int,
     steps: int,
     cfg: mon.MonitorConfig,
-    plants: list[PlatformPlant],
-    names: list[str],
-    state: ObjectState,
-    po: PositionOutput,
-    io: InternalOutput,
-    co: CoordinatorOutput,
-    outs: list[PlantOutput],
-    F_recv: np.ndarray | None,
+    sig: _StepSignals,
 ) -> None:
     """What each node publishes on /diagnostics at step k: its own report (the functions its
     node calls), when due (:func:`~coop_stewart_sim.runtime.monitors.diagnostics_due`). The
     nodes run a step in stages, each on the one before's outputs: the two controllers, the
     coordinator, the platforms; after a stage in which a node stops, the later ones never run
     step k, so they publish nothing of it."""
+    plants, names, state, po, io, co, outs, F_recv = sig
     models = [pl.gp.model for pl in plants]
 
     def controllers() -> list[tuple[str, mon.MonitorReport]]:
@@ -604,18 +613,9 @@ def _role_diagnostics(
             return
 
 
-def _monitor_step(
-    cfg: mon.MonitorConfig,
-    plants: list[PlatformPlant],
-    names: list[str],
-    state: ObjectState,
-    po: PositionOutput,
-    io: InternalOutput,
-    co: CoordinatorOutput,
-    outs: list[PlantOutput],
-    F_recv: np.ndarray | None,
-) -> mon.MonitorReport:
+def _monitor_step(cfg: mon.MonitorConfig, sig: _StepSignals) -> mon.MonitorReport:
     """Every monitor on step k, with the signals the nodes would have."""
+    plants, names, state, po, io, _co, outs, F_recv = sig
     demand = po.F_motion + io.F_internal
     sigs = [
         mon.plant_signals(names[i], pl.gp.model, o, demand[6 * i : 6 * i + 6])
