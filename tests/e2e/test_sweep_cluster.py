@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import cloudpickle
 import pandas as pd
@@ -219,6 +220,7 @@ def test_worker_killed_mid_sweep_loses_only_that_case(client: Client, tmp_path: 
                 victim_addr, victim_key = addr, next(iter(keys))
                 break
         time.sleep(0.02)
+    t_kill = time.time()
     os.kill(pids[victim_addr], signal.SIGKILL)
     thread.join(DEADLINE_S)
     assert not thread.is_alive(), "the sweep did not end after a worker was killed"
@@ -236,8 +238,18 @@ def test_worker_killed_mid_sweep_loses_only_that_case(client: Client, tmp_path: 
         res = store.result(c)
         assert res is not None and res["outcome"] == "FINISHED", c.label
         assert res["steps_done"] == 400
-    # The victim's recorded result comes from a process that was not killed.
-    assert store.result(victim)["pid"] != pids[victim_addr]  # type: ignore[index]
+    # The victim's recorded result comes from a process that was not killed: it was run again.
+    # Unless the victim had finished just before the kill (the scheduler's log of the task has
+    # it in memory before the kill; the race the fresh-clone CI met once): then its result came
+    # from the killed worker in time, or was lost with it and computed again, and only its
+    # outcome (FINISHED, 400 steps, above) can be checked.
+    key = victim_key
+
+    def finished_before_kill(dask_scheduler: Any) -> bool:
+        return any(t[2] == "memory" and t[-1] < t_kill for t in dask_scheduler.story(key))
+
+    if not client.run_on_scheduler(finished_before_kill):
+        assert store.result(victim)["pid"] != pids[victim_addr]  # type: ignore[index]
 
 
 def _coop(*args: str) -> subprocess.CompletedProcess[str]:
