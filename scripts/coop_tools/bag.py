@@ -591,8 +591,8 @@ class BagStream:
         w0 = self._ctx_k0 if self._ctx is not None else self.steps_handed
         self.steps_handed += piece.n_steps
         self._emit(window, w0, self.steps_handed - 1, None)
-        # keep the held step and the diagnostics window before it (and acc_W of the step before)
-        keep = min(window.n_steps, DIAGNOSTICS_PERIOD_STEPS + 1)
+        # keep the held step and the step before it (its acc_W is in /object/state)
+        keep = min(window.n_steps, 2)
         self._ctx = _copy(_steps(window, window.n_steps - keep, window.n_steps))
         self._ctx_k0 = w0 + window.n_steps - keep
 
@@ -834,9 +834,8 @@ def _message_plan(
     ``monitor_diagnostics``: run step -> ``(node, statuses)`` the nodes publish on
     ``/diagnostics`` at that step (none given: no ``/diagnostics``).
 
-    Rows before ``j0`` are context: the acceleration of the step before (``/object/state``
-    carries it) and the :data:`DIAGNOSTICS_PERIOD_STEPS` steps a ``/diagnostics`` message
-    looks back over; ``window`` must hold them (or start at step 0) when those are built.
+    Row ``j0 - 1`` is context: the acceleration of the step before (``/object/state`` carries
+    it); ``window`` must hold it unless it starts at step 0.
     """
     k0 = step0 + j0  # the run's step of row j0
     series = _steps(window, j0, j1)

@@ -318,7 +318,8 @@ def simulate(
             outs = step.outputs
             signals = _StepSignals(plants, names, state, po, io, co, outs, F_recv)
             report = _monitor_step(monitor_cfg, signals)
-            if on_diagnostics is not None:
+            if on_diagnostics is not None and mon.diagnostics_due(k, K, report):
+                # a node publishes at this step only then (its own stop is the step's stop)
                 _role_diagnostics(on_diagnostics, k, K, monitor_cfg, signals)
             log.update(k, t, report)
             stop = report.stop

@@ -6,9 +6,10 @@ No math: :func:`~coop_stewart_sim.runtime.monitors.evaluate` judges a step,
 what a controller receives. Here:
 
 * :class:`DiagnosticsOutput` publishes a node's monitor events on ``/diagnostics`` (one status
-  per platform) every :data:`~.convert.DIAGNOSTICS_PERIOD_STEPS` steps, at the last step and
-  at a stop (:func:`~coop_stewart_sim.runtime.monitors.diagnostics_due`; the embedded bag holds
-  the same messages);
+  per platform) every :data:`~coop_stewart_sim.runtime.monitors.DIAGNOSTICS_PERIOD_STEPS`
+  steps, at the last step and at a stop
+  (:func:`~coop_stewart_sim.runtime.monitors.diagnostics_due`; the embedded bag holds the same
+  messages);
 * :func:`stop_message` words a stopping event as the embedded simulation does
   (``coop_tools.sim``), so that the launcher's summary and the embedded outcome read alike.
 """
