@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import faulthandler
+import gc
 import importlib
 import json
 import os
@@ -175,10 +176,14 @@ def run_members(
     without returning (:func:`~coop_stewart_sim.nodes.lockstep.teardown_deadline`).
     """
     import rclpy
-    from coop_stewart_sim.nodes.lockstep import POLL_S, make_executor, teardown_deadline
+    from coop_stewart_sim.nodes.lockstep import (
+        POLL_S,
+        make_executor,
+        release_ros,
+        teardown_deadline,
+    )
     from rclpy.exceptions import ParameterException
     from rclpy.signals import SignalHandlerOptions
-    from rclpy.utilities import try_shutdown
 
     from coop_tools.recorder import end_recording
 
@@ -191,6 +196,7 @@ def run_members(
         got_signal.append(signum)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    executor: Any = None
     try:
         for m in members:
             try:
@@ -274,9 +280,12 @@ def run_members(
             return container_code(codes)
 
         with teardown_deadline("container", stuck):
-            for node in built.values():
-                node.destroy_node()
-            try_shutdown()
+            release_ros(executor, built.values())
+            executor = None  # its destructor runs here, under the deadline
+            loop = bus = rec = None  # they hold the executor and the nodes too
+            nodes = []
+            built.clear()
+            gc.collect()
 
 
 #: Environment variable: a folder where the container writes a cProfile of its loop.
@@ -347,4 +356,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from coop_stewart_sim.nodes.lockstep import exit_process
+
+    exit_process(main())

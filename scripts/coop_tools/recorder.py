@@ -31,6 +31,7 @@ gives each recorder and node the parent-death signal, so a killed launcher still
 from __future__ import annotations
 
 import functools
+import gc
 import importlib
 import json
 import os
@@ -59,8 +60,10 @@ from coop_stewart_sim.nodes.lockstep import (
     EXIT_FAULT,
     EXIT_FINISHED,
     declare_parameters,
+    exit_process,
     load_run_scenario,
     make_executor,
+    release_ros,
     status_qos,
     step_qos,
     teardown_deadline,
@@ -69,7 +72,6 @@ from coop_stewart_sim.scenario import resolve_scenario_path
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import try_shutdown
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import Writer
 from std_msgs.msg import String
@@ -144,6 +146,7 @@ class Recorder(Node):
         self.now_ns = 0
         self.counts: dict[str, int] = {}
         self.ended = False
+        self.finished = False  # the run ended with object_world's FINISHED (not a stop)
         self.stop_signal = False
         self.outcome = ""
         self._t_start = self._last_msg = self._last_flush = time.monotonic()
@@ -274,13 +277,23 @@ class Recorder(Node):
         if msg.state in (RunStatus.FAULT, RunStatus.STOPPED) or (
             msg.node == OBJECT_WORLD and msg.state == RunStatus.FINISHED
         ):
+            if not self.ended:
+                self.finished = msg.state == RunStatus.FINISHED
             self.ended = True
             self.outcome = self.outcome or f"{msg.node}: {msg.message or 'FINISHED'}"
 
     # ---------------------------------------------------------------------- loop
     def complete(self) -> bool:
         """Every step-tagged topic the recorder subscribes to has every step."""
-        return all(self.counts[t] >= self.steps for t in self._subs if t not in NOT_PER_STEP)
+        return not self.short()
+
+    def short(self) -> dict[str, int]:
+        """The step-tagged topics that lack steps: topic -> messages recorded."""
+        return {
+            t: self.counts[t]
+            for t in self._subs
+            if t not in NOT_PER_STEP and self.counts[t] < self.steps
+        }
 
     def poll(self) -> str | None:
         """Flush, readiness and the reasons to close; returns the reason or None."""
@@ -323,7 +336,16 @@ class Recorder(Node):
                         "came in",
                     )
                     return None
-        if self.ended and (self.complete() or now - self._last_msg > self.p["quiet_s"]):
+        if self.ended and self.complete():
+            return f"run ended ({self.outcome})"
+        if self.ended and now - self._last_msg > self.p["quiet_s"]:
+            short = self.short()
+            if self.finished and short:  # every node finished, yet messages never came
+                lacking = ", ".join(f"{t} has {n}" for t, n in sorted(short.items()))
+                return (
+                    f"FAULT: the run finished ({self.outcome}) but the bag lacks steps of its "
+                    f"{self.steps}: {lacking}; nothing of them came for {self.p['quiet_s']:g} s"
+                )
             return f"run ended ({self.outcome})"
         if not self._first_clock:
             limit = self.p["discovery_timeout_s"] + self.p["step_timeout_s"]
@@ -411,6 +433,7 @@ def main(args: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     code = EXIT_FAULT  # until the recording ends
+    executor: Any = None
     try:
         try:
             rec = Recorder()
@@ -433,19 +456,10 @@ def main(args: list[str] | None = None) -> int:
             except OSError:
                 rec.abort()
         with teardown_deadline("recorder", lambda: code):  # the bag is closed: bound the rest
-            if rec is not None:
-                rec.destroy_node()  # type: ignore[no-untyped-call]
-            try_shutdown()
-
-
-def _exit_now(code: int) -> None:
-    """Exit without the interpreter's finalization once the bag is closed: tearing down the
-    loaded libraries took about 2 s here, and a recorder must be gone within a second or two
-    of its launcher's death (nothing is left to write: stdio is flushed first)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+            release_ros(executor, [rec] if rec is not None else [])
+            executor = rec = None  # their destructors run here, under the deadline
+            gc.collect()
 
 
 if __name__ == "__main__":
-    _exit_now(main())
+    exit_process(main())

@@ -4,6 +4,8 @@ Once in many CI runs a node printed FINISHED and then never returned from destro
 and shutting rclpy down; the launcher waited for it until its own deadline. The hangs are
 simulated here in a child process, both kinds: one that lets the interpreter run (a blocking
 call that releases the GIL) and one that holds it (a C call through ``ctypes.PyDLL``).
+A node's executor and context are torn down under that deadline too, not left to the
+interpreter when ``main()`` returns (where it was seen again, in the two-host test).
 """
 
 from __future__ import annotations
@@ -31,10 +33,31 @@ print("still alive", flush=True)
 """
 
 
+#: A node's main() whose work is done at once, with an executor whose destructor hangs.
+NODE_CHILD = """
+import time
+from coop_stewart_sim.nodes import lockstep
+
+class Node:
+    label, outcome, exit_code = "platform9", "FINISHED", 0
+    def flush(self): pass
+    def destroy_node(self): print("node destroyed", flush=True)
+
+class Executor:
+    def add_node(self, node): pass
+    def shutdown(self, timeout_sec=None): print("executor shut down", flush=True)
+    def __del__(self): time.sleep(60)
+
+lockstep.make_executor = Executor
+lockstep.TEARDOWN_TIMEOUT_S = 1.0
+lockstep.exit_process(lockstep.main_of(Node, "platform9", []))
+"""
+
+
 def _child(kind: str) -> tuple[subprocess.CompletedProcess[str], float]:
     t0 = time.monotonic()
     res = subprocess.run(
-        [sys.executable, "-c", CHILD, kind],
+        [sys.executable, "-c", NODE_CHILD if kind == "node" else CHILD, kind],
         capture_output=True,
         text=True,
         env=coop_environment(),
@@ -68,3 +91,14 @@ def test_a_teardown_that_ends_cancels_the_deadline() -> None:
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["teardown", "returned", "still", "alive"]
     assert "ROS teardown" not in res.stderr
+
+
+@pytest.mark.ros
+def test_a_node_whose_executor_hangs_when_released_exits_with_its_outcome() -> None:
+    """The executor's destructor runs under the deadline: dropped by main_of, not at its return."""
+    res, took = _child("node")
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split("\n")[:2] == ["executor shut down", "node destroyed"]
+    assert "coop platform9: FINISHED; cpu" in res.stderr
+    assert "did not end within 1 s; exiting with code 0" in res.stderr
+    assert took < 30

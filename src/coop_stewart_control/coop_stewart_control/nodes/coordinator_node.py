@@ -22,7 +22,7 @@ from typing import Any
 
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import COORDINATOR
-from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.lockstep import LockstepNode, exit_process, main_of
 from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
 from coop_stewart_sim.runtime import monitors as mon
 from diagnostic_msgs.msg import DiagnosticArray
@@ -105,4 +105,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -17,12 +17,11 @@ published.
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import INTERNAL_FORCE_CONTROLLER
-from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.lockstep import LockstepNode, exit_process, main_of
 from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.runtime import monitors as mon
@@ -99,4 +98,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -21,13 +21,12 @@ Parameters (besides the common ones): ``law`` (``paper`` or ``distributed``; emp
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import POSITION_CONTROLLER
-from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.lockstep import LockstepNode, exit_process, main_of
 from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.runtime import monitors as mon
@@ -124,4 +123,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import faulthandler
 import functools
+import gc
 import math
 import os
 import resource
@@ -34,12 +35,13 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import rclpy
+import rclpy.utilities
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
@@ -76,8 +78,10 @@ __all__ = [
     "LockstepNode",
     "StepGate",
     "declare_parameters",
+    "exit_process",
     "main_of",
     "make_executor",
+    "release_ros",
     "status_qos",
     "step_qos",
     "teardown_deadline",
@@ -513,9 +517,18 @@ class LockstepNode(Node):
     def flush(self) -> None:
         """Wait (bounded) until the peers acknowledged everything; write the timing log."""
         deadline = time.monotonic() + FLUSH_TIMEOUT_S
+        unacked = []
         for pub in [*self._pubs.values(), self._status_pub]:
             left = max(0.0, deadline - time.monotonic())
-            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                unacked.append(pub.topic_name)
+        if unacked:  # what a subscriber (the recorder) lacks is then named in its log too
+            print(
+                f"coop {self.label}: not acknowledged by every subscriber within "
+                f"{FLUSH_TIMEOUT_S:g} s: {', '.join(unacked)}",
+                file=sys.stderr,
+                flush=True,
+            )
         if self._timing is not None:
             path = Path(self.p["timing_log"])
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -525,12 +538,14 @@ class LockstepNode(Node):
 
 @contextlib.contextmanager
 def teardown_deadline(
-    label: str, exit_code: Callable[[], int], timeout_s: float = TEARDOWN_TIMEOUT_S
+    label: str, exit_code: Callable[[], int], timeout_s: float | None = None
 ) -> Iterator[None]:
     """Bound the ROS teardown in the ``with`` body: past ``timeout_s`` the process says so on
     stderr and exits with ``exit_code()`` (the outcome it had already reached: its work is done
     and flushed); if the interpreter itself is held, faulthandler dumps the stacks and exits 1
-    :data:`TEARDOWN_HARD_S` later."""
+    :data:`TEARDOWN_HARD_S` later. ``timeout_s`` defaults to :data:`TEARDOWN_TIMEOUT_S`."""
+    if timeout_s is None:
+        timeout_s = TEARDOWN_TIMEOUT_S
 
     def expire() -> None:
         code = exit_code()
@@ -554,10 +569,38 @@ def teardown_deadline(
         timer.cancel()
 
 
+def release_ros(executor: Any, nodes: Iterable[Node]) -> None:
+    """Tear ROS down completely, now: stop ``executor``, destroy ``nodes``, shut rclpy down and
+    destroy its context (the DDS participant and its shared-memory files).
+
+    Run it inside :func:`teardown_deadline`, and drop the caller's own references to the
+    executor and the nodes right after it, still inside: the executor's C++ destructor then
+    runs under the deadline too. Left to the interpreter, it ran when ``main()`` returned or at
+    finalization, where no deadline holds: a node that had printed FINISHED once never exited
+    (CI, the two-host test), with nothing in its log."""
+    if executor is not None:
+        executor.shutdown(timeout_sec=TEARDOWN_TIMEOUT_S)
+    for node in nodes:
+        node.destroy_node()  # type: ignore[no-untyped-call]
+    try_shutdown()  # drops the context's hold on the executor (its shutdown callback)
+    gc.collect()
+    rclpy.utilities.get_default_context().destroy()
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a node's process with ``code`` once :func:`release_ros` is done, without the
+    interpreter's finalization: nothing is left to write (stdio is flushed here), tearing down
+    the loaded libraries takes about 2 s, and no deadline would hold over it."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def main_of(factory: Callable[[], LockstepNode], name: str, args: list[str] | None = None) -> int:
     """The Jazzy main() idiom around one lockstep node; returns the process exit code."""
     rclpy.init(args=args)
     node: LockstepNode | None = None
+    executor: Any = None
     code = EXIT_FAULT  # until the node reaches an outcome
     try:
         try:
@@ -585,6 +628,6 @@ def main_of(factory: Callable[[], LockstepNode], name: str, args: list[str] | No
         return code
     finally:
         with teardown_deadline(node.label if node is not None else name, lambda: code):
-            if node is not None:
-                node.destroy_node()  # type: ignore[no-untyped-call]
-            try_shutdown()
+            release_ros(executor, [node] if node is not None else [])
+            executor = node = None  # their destructors run here, under the deadline
+            gc.collect()

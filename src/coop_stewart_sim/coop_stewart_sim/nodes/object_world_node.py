@@ -45,7 +45,7 @@ from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.rigid_object import theta_from_object
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import OBJECT_WORLD, RECORDER, lockstep_nodes
-from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.lockstep import LockstepNode, exit_process, main_of
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.runtime.pacing import Pacer
 
@@ -190,4 +190,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

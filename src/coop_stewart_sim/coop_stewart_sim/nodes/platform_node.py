@@ -16,7 +16,6 @@ Parameters (besides the common ones): ``platform_index`` (1-based, scenario orde
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -27,7 +26,7 @@ from coop_stewart_msgs.msg import LegForces, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import PLATFORM_ROLE
-from coop_stewart_sim.nodes.lockstep import LockstepNode, main_of
+from coop_stewart_sim.nodes.lockstep import LockstepNode, exit_process, main_of
 from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.runtime import monitors as mon
@@ -115,4 +114,4 @@ def main(args: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

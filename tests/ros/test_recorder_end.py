@@ -1,0 +1,86 @@
+"""When the recorder ends its bag: a run whose nodes all finished must leave every step in it.
+
+Once, under a loaded parallel suite, the recorder of a run whose six nodes all finished got only
+46 of 200 messages on three of its topics (and so 46 steps of the topics derived from them),
+closed the bag after its quiet time and exited 0, and the launcher said "46 of 200 steps in the
+bag" and succeeded. Such a bag is now a named FAULT. A run that stops early (a FAULT, a monitor
+stop) still ends with what it has.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import rclpy
+from coop_tools import bag
+from coop_tools.recorder import Recorder
+from rclpy.serialization import serialize_message
+from rclpy.utilities import try_shutdown
+
+from coop_stewart_msgs.msg import RunStatus
+from coop_stewart_sim import topics as tp
+
+STEPS = 3
+
+
+@pytest.fixture
+def recorder(tmp_path: Path) -> Iterator[Recorder]:
+    rclpy.init()
+    rec = None
+    try:
+        rec = Recorder(
+            cli_args=[
+                "--ros-args",
+                *("-p", "scenario_file:=paper"),
+                *("-p", f"duration_s:={STEPS * 0.001}"),
+                *("-p", f"bag_path:={tmp_path / 'bag'}"),
+                *("-p", "quiet_s:=0.1"),
+            ]
+        )
+        assert rec.steps == STEPS
+        yield rec
+    finally:
+        if rec is not None:
+            if rec.writer.storage is not None:
+                rec.close()
+            rec.destroy_node()
+        try_shutdown()
+
+
+def _ended(
+    rec: Recorder, state: int, node: str, counts: dict[str, int], message: str = ""
+) -> str | None:
+    """The reason poll() gives once the run ended with ``state`` and the quiet time passed."""
+    for topic in rec.counts:
+        rec.counts[topic] = counts.get(topic, STEPS)
+    status = RunStatus(node=node, state=state, message=message)
+    rec._on_status(rec._conns[tp.RUN_STATUS], serialize_message(status))
+    rec._last_msg = time.monotonic() - 1.0  # the quiet time is over
+    reason: str | None = rec.poll()
+    return reason
+
+
+@pytest.mark.ros
+def test_a_finished_run_with_every_step_ends_the_bag(recorder: Recorder) -> None:
+    reason = _ended(recorder, RunStatus.FINISHED, "object_world", {})
+    assert reason == "run ended (object_world: FINISHED)"
+
+
+@pytest.mark.ros
+def test_a_finished_run_missing_messages_is_a_fault_naming_them(recorder: Recorder) -> None:
+    missing = {tp.CLOCK: 1, "/platform2/command": 2}
+    reason = _ended(recorder, RunStatus.FINISHED, "object_world", missing)
+    assert reason is not None and reason.startswith("FAULT: the run finished"), reason
+    assert f"lacks steps of its {STEPS}: /clock has 1, /platform2/command has 2;" in reason
+    recorder.close()
+    assert bag.message_counts(recorder.path)[bag.RUN_INFO] == 1  # the bag still closes and reads
+
+
+@pytest.mark.ros
+def test_a_run_stopped_early_ends_with_what_it_has(recorder: Recorder) -> None:
+    stop = "controlled stop: leg 3 over its force limit"
+    reason = _ended(recorder, RunStatus.STOPPED, "platform1", {tp.CLOCK: 1}, stop)
+    assert reason == f"run ended (platform1: {stop})"
