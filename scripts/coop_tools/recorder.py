@@ -59,6 +59,7 @@ from coop_stewart_sim.nodes.lockstep import (
     EXIT_CONFIG,
     EXIT_FAULT,
     EXIT_FINISHED,
+    FLUSH_TIMEOUT_S,
     declare_parameters,
     exit_process,
     load_run_scenario,
@@ -97,6 +98,12 @@ FOREIGN_CHECK_S = 0.5
 #: After the graph shows another run: how long to wait for its status, which names its run
 #: id, before closing (s); nothing is written meanwhile.
 FOREIGN_GRACE_S = 1.0
+#: After a run that finished, how long the recorder waits for the steps it still lacks (s):
+#: the nodes' own flush deadline (they wait that long for the recorder's acknowledgements),
+#: and a little more. Under load a reliable sample can be dropped on the way; every later one
+#: of its topic is then held back until the writer's next heartbeat brings the repair (up to
+#: seconds later), so the run's end can come before them.
+REPAIR_WAIT_S = FLUSH_TIMEOUT_S + 1.0
 #: Topics that do not carry one message per step.
 NOT_PER_STEP = (tp.DIAGNOSTICS, tp.RUN_STATUS)
 
@@ -147,6 +154,7 @@ class Recorder(Node):
         self.counts: dict[str, int] = {}
         self.ended = False
         self.finished = False  # the run ended with object_world's FINISHED (not a stop)
+        self._t_ended = 0.0  # when the first status that ended the run came (monotonic)
         self.stop_signal = False
         self.outcome = ""
         self._t_start = self._last_msg = self._last_flush = time.monotonic()
@@ -279,6 +287,7 @@ class Recorder(Node):
         ):
             if not self.ended:
                 self.finished = msg.state == RunStatus.FINISHED
+                self._t_ended = time.monotonic()
             self.ended = True
             self.outcome = self.outcome or f"{msg.node}: {msg.message or 'FINISHED'}"
 
@@ -339,14 +348,15 @@ class Recorder(Node):
         if self.ended and self.complete():
             return f"run ended ({self.outcome})"
         if self.ended and now - self._last_msg > self.p["quiet_s"]:
-            short = self.short()
-            if self.finished and short:  # every node finished, yet messages never came
+            if not self.finished:  # a stop: the steps after it never come
+                return f"run ended ({self.outcome})"
+            short = self.short()  # every node finished: what is missing is still on its way
+            if now - self._t_ended > REPAIR_WAIT_S:
                 lacking = ", ".join(f"{t} has {n}" for t, n in sorted(short.items()))
                 return (
                     f"FAULT: the run finished ({self.outcome}) but the bag lacks steps of its "
-                    f"{self.steps}: {lacking}; nothing of them came for {self.p['quiet_s']:g} s"
+                    f"{self.steps}: {lacking}; they did not come within {REPAIR_WAIT_S:g} s"
                 )
-            return f"run ended ({self.outcome})"
         if not self._first_clock:
             limit = self.p["discovery_timeout_s"] + self.p["step_timeout_s"]
             if now - self._t_start > limit:

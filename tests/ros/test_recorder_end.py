@@ -3,8 +3,12 @@
 Once, under a loaded parallel suite, the recorder of a run whose six nodes all finished got only
 46 of 200 messages on three of its topics (and so 46 steps of the topics derived from them),
 closed the bag after its quiet time and exited 0, and the launcher said "46 of 200 steps in the
-bag" and succeeded. Such a bag is now a named FAULT. A run that stops early (a FAULT, a monitor
-stop) still ends with what it has.
+bag" and succeeded. A reliable sample dropped on the way holds back every later one of its
+topic until the writer's next heartbeat repairs it, which can come after the run's end; the
+recorder closed the bag before that. It now waits for the missing steps up to
+:data:`~coop_tools.recorder.REPAIR_WAIT_S` after the end (the nodes' own flush deadline), and a
+bag still short then is a named FAULT. A run that stops early (a FAULT, a monitor stop) still
+ends with what it has.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from pathlib import Path
 import pytest
 import rclpy
 from coop_tools import bag
-from coop_tools.recorder import Recorder
+from coop_tools.recorder import REPAIR_WAIT_S, Recorder
 from rclpy.serialization import serialize_message
 from rclpy.utilities import try_shutdown
 
@@ -63,6 +67,14 @@ def _ended(
     return reason
 
 
+def _later(rec: Recorder, s: float) -> str | None:
+    """The reason poll() gives ``s`` seconds after the run ended."""
+    rec._t_ended -= s
+    rec._last_msg -= s
+    reason: str | None = rec.poll()
+    return reason
+
+
 @pytest.mark.ros
 def test_a_finished_run_with_every_step_ends_the_bag(recorder: Recorder) -> None:
     reason = _ended(recorder, RunStatus.FINISHED, "object_world", {})
@@ -72,9 +84,12 @@ def test_a_finished_run_with_every_step_ends_the_bag(recorder: Recorder) -> None
 @pytest.mark.ros
 def test_a_finished_run_missing_messages_is_a_fault_naming_them(recorder: Recorder) -> None:
     missing = {tp.CLOCK: 1, "/platform2/command": 2}
-    reason = _ended(recorder, RunStatus.FINISHED, "object_world", missing)
+    assert _ended(recorder, RunStatus.FINISHED, "object_world", missing) is None  # waits on
+    assert _later(recorder, REPAIR_WAIT_S - 1.5) is None  # still within the repair wait
+    reason = _later(recorder, 2.0)
     assert reason is not None and reason.startswith("FAULT: the run finished"), reason
     assert f"lacks steps of its {STEPS}: /clock has 1, /platform2/command has 2;" in reason
+    assert f"did not come within {REPAIR_WAIT_S:g} s" in reason
     recorder.close()
     assert bag.message_counts(recorder.path)[bag.RUN_INFO] == 1  # the bag still closes and reads
 
@@ -84,3 +99,12 @@ def test_a_run_stopped_early_ends_with_what_it_has(recorder: Recorder) -> None:
     stop = "controlled stop: leg 3 over its force limit"
     reason = _ended(recorder, RunStatus.STOPPED, "platform1", {tp.CLOCK: 1}, stop)
     assert reason == f"run ended (platform1: {stop})"
+
+
+@pytest.mark.ros
+def test_steps_that_come_late_after_a_finished_run_complete_the_bag(recorder: Recorder) -> None:
+    """The repair of a dropped sample arrives after the end: the bag waits for it."""
+    assert _ended(recorder, RunStatus.FINISHED, "object_world", {tp.CLOCK: 1}) is None
+    assert _later(recorder, 2.0) is None
+    recorder.counts[tp.CLOCK] = STEPS  # the held-back messages came
+    assert _later(recorder, 0.0) == "run ended (object_world: FINISHED)"
