@@ -100,9 +100,23 @@ def stamp_ns(k: int, dt: float) -> int:
     return int(np.rint(k * dt * NS_PER_S))
 
 
+#: The headers of the latest steps, shared by the messages of a step (about 20 a step in a run:
+#: one Header and Time built each cost 3.5 us here). A message is not modified once published
+#: (the rclcpp contract :mod:`coop_tools.intra` keeps), so neither is a header it holds.
+_HEADERS: dict[tuple[int, float, str], Header] = {}
+_HEADERS_MAX = 64
+
+
 def _header(k: int, dt: float, frame: str) -> Header:
-    ns = stamp_ns(k, dt)
-    return Header(stamp=Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S), frame_id=frame)
+    key = (k, dt, frame)
+    h = _HEADERS.get(key)
+    if h is None:
+        if len(_HEADERS) >= _HEADERS_MAX:
+            _HEADERS.clear()
+        ns = stamp_ns(k, dt)
+        h = Header(stamp=Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S), frame_id=frame)
+        _HEADERS[key] = h
+    return h
 
 
 def _vec(v: ArrayLike) -> Vector3:
