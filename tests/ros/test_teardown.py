@@ -98,7 +98,7 @@ def test_a_node_whose_executor_hangs_when_released_exits_with_its_outcome() -> N
     """The executor's destructor runs under the deadline: dropped by main_of, not at its return."""
     res, took = _child("node")
     assert res.returncode == 0, res.stderr
-    assert res.stdout.split("\n")[:2] == ["executor shut down", "node destroyed"]
+    assert res.stdout.split("\n")[:2] == ["node destroyed", "executor shut down"]
     assert "coop platform9: FINISHED; cpu" in res.stderr
     assert "did not end within 1 s; exiting with code 0" in res.stderr
     assert took < 30

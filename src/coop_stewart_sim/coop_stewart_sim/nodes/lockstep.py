@@ -570,18 +570,22 @@ def teardown_deadline(
 
 
 def release_ros(executor: Any, nodes: Iterable[Node]) -> None:
-    """Tear ROS down completely, now: stop ``executor``, destroy ``nodes``, shut rclpy down and
+    """Tear ROS down completely, now: destroy ``nodes``, stop ``executor``, shut rclpy down and
     destroy its context (the DDS participant and its shared-memory files).
+
+    The nodes go first, while their executor still runs: ``destroy_node`` ends by waking the
+    node's executor, and waking an EventsExecutor that was already shut down hung, holding the
+    interpreter (twice in one CI run, in ``rclpy/node.py``'s ``_wake_executor``).
 
     Run it inside :func:`teardown_deadline`, and drop the caller's own references to the
     executor and the nodes right after it, still inside: the executor's C++ destructor then
     runs under the deadline too. Left to the interpreter, it ran when ``main()`` returned or at
     finalization, where no deadline holds: a node that had printed FINISHED once never exited
     (CI, the two-host test), with nothing in its log."""
-    if executor is not None:
-        executor.shutdown(timeout_sec=TEARDOWN_TIMEOUT_S)
     for node in nodes:
         node.destroy_node()  # type: ignore[no-untyped-call]
+    if executor is not None:
+        executor.shutdown(timeout_sec=TEARDOWN_TIMEOUT_S)
     try_shutdown()  # drops the context's hold on the executor (its shutdown callback)
     gc.collect()
     rclpy.utilities.get_default_context().destroy()
