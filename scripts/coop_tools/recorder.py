@@ -350,9 +350,8 @@ class Recorder(Node):
         if self.ended and now - self._last_msg > self.p["quiet_s"]:
             if not self.finished:  # a stop: the steps after it never come
                 return f"run ended ({self.outcome})"
-            short = self.short()  # every node finished: what is missing is still on its way
-            if now - self._t_ended > REPAIR_WAIT_S:
-                lacking = ", ".join(f"{t} has {n}" for t, n in sorted(short.items()))
+            if now - self._t_ended > REPAIR_WAIT_S:  # every node finished: it was on its way
+                lacking = ", ".join(f"{t} has {n}" for t, n in sorted(self.short().items()))
                 return (
                     f"FAULT: the run finished ({self.outcome}) but the bag lacks steps of its "
                     f"{self.steps}: {lacking}; they did not come within {REPAIR_WAIT_S:g} s"

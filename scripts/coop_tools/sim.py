@@ -270,7 +270,7 @@ def simulate(
             and not python_next
             and prev_state is not None
             and k not in starts
-            and not (diag_steps and (k % P == 0 or k == K - 1))
+            and not (diag_steps and mon.diagnostics_scheduled(k, K))
             and (pos.fast_gradient or pos.cfg.law == "none")
         ):
             # the uneventful steps up to the next fault, block or the end, in compiled chunks

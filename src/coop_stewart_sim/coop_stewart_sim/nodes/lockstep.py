@@ -587,7 +587,6 @@ def release_ros(executor: Any, nodes: Iterable[Node]) -> None:
     if executor is not None:
         executor.shutdown(timeout_sec=TEARDOWN_TIMEOUT_S)
     try_shutdown()  # drops the context's hold on the executor (its shutdown callback)
-    gc.collect()
     rclpy.utilities.get_default_context().destroy()
 
 

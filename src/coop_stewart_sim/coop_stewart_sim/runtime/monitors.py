@@ -91,6 +91,7 @@ __all__ = [
     "coordinator_report",
     "diagnostic_statuses",
     "diagnostics_due",
+    "diagnostics_scheduled",
     "evaluate",
     "internal_finite",
     "internal_report",
@@ -655,11 +656,16 @@ def diagnostic_statuses(node: str, events: Sequence[MonitorEvent]) -> list[Diagn
 DIAGNOSTICS_PERIOD_STEPS = 100
 
 
+def diagnostics_scheduled(k: int, steps: int) -> bool:
+    """Whether step k is one a node publishes on ``/diagnostics`` whatever its report says:
+    every :data:`DIAGNOSTICS_PERIOD_STEPS` steps and the run's last step."""
+    return k % DIAGNOSTICS_PERIOD_STEPS == 0 or k == steps - 1
+
+
 def diagnostics_due(k: int, steps: int, report: MonitorReport) -> bool:
-    """Whether a node publishes its report of step k on ``/diagnostics``: every
-    :data:`DIAGNOSTICS_PERIOD_STEPS` steps, at the run's last step and at a stop (the embedded
-    bag holds the same steps)."""
-    return k % DIAGNOSTICS_PERIOD_STEPS == 0 or k == steps - 1 or report.stop is not None
+    """Whether a node publishes its report of step k on ``/diagnostics``: at the steps
+    :func:`diagnostics_scheduled` names and at a stop (the embedded bag holds the same steps)."""
+    return diagnostics_scheduled(k, steps) or report.stop is not None
 
 
 def evaluate(
