@@ -101,3 +101,88 @@ def test_contact_wrenches_memo_checks_the_frames_each_time() -> None:
     msg2.wrench[1].torque.y = math.nan
     with pytest.raises(cv.ConversionError, match="wrench is not finite"):
         cv.contact_wrenches_from_msg(msg2, ["platform1_grasp", "platform2_grasp"])
+
+
+def test_quaternions_are_scipys_bit_for_bit_on_every_branch() -> None:
+    rng = np.random.default_rng(5)
+    # random rotations, and half turns about each axis (the branches of the largest diagonal)
+    rots = [
+        Rotation.from_rotvec(rng.normal(size=3) * s) for s in (0.1, 1.0, 3.0) for _ in range(50)
+    ]
+    rots += [Rotation.from_rotvec(math.pi * 0.999 * np.eye(3)[i]) for i in range(3)]
+    branches = set()
+    for r in rots:
+        R = r.as_matrix()
+        got = cv.quaternion_from_matrix(R)
+        assert got == Rotation.from_matrix(R).as_quat().tolist()
+        branches.add(int(np.argmax([*np.diag(R), np.trace(R)])))
+    assert branches == {0, 1, 2, 3}
+
+
+def _messages() -> list[object]:
+    s, a = _state(3)
+    F = np.arange(12.0) - 5.5
+    from coop_stewart_sim.model.coupled import PlatformContribution
+
+    c = PlatformContribution(inertia=np.arange(36.0).reshape(6, 6), bias=a)
+    return [
+        cv.clock(12, 0.001),
+        cv.object_state(12, 0.001, s, a),
+        cv.contact_wrenches(12, 0.001, F, ["g1", "g2"]),
+        cv.leg_forces(12, 0.001, "world", "motion", F),
+        cv.leg_forces(12, 0.001, "base", "command", F[:6], F[:6] > 0),
+        cv.contribution(12, 0.001, "g1", 1, c, a, a, a, 3.5),
+        cv.position_state(12, 0.001, s, s.p_W + 0.01, s.R_WO, a, np.arange(7.0), a),
+        cv.internal_state(12, 0.001, ["p1", "p2"], F, F + 1.0, F - 1.0),
+    ]
+
+
+@pytest.mark.ros
+def test_messages_built_without_their_constructor_equal_rclpys_round_trip() -> None:
+    """The builders make messages without the rosidl constructor (``convert._new``): each must
+    equal, field by field, what rclpy's own deserialisation (which calls the constructor)
+    makes of its bytes. (Not the bytes again: rclpy leaves CDR's padding bytes as they were
+    in memory, so two serialisations of one message can differ there.)"""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    for msg in _messages():
+        data = serialize_message(msg)
+        back = deserialize_message(data, type(msg))
+        assert back == msg, type(msg).__name__
+        assert repr(back) == repr(msg)
+
+
+def test_new_refuses_a_message_with_fields_missing_or_unknown() -> None:
+    from geometry_msgs.msg import Vector3
+
+    with pytest.raises(TypeError, match="Vector3: fields"):
+        cv._new(Vector3, x=1.0, y=2.0)
+    with pytest.raises(TypeError, match="Vector3: fields"):
+        cv._new(Vector3, x=1.0, y=2.0, z=3.0, w=4.0)
+    assert cv._new(Vector3, x=1.0, y=2.0, z=3.0) == Vector3(x=1.0, y=2.0, z=3.0)
+
+
+def test_huge_finite_values_pass_and_non_finite_ones_are_named() -> None:
+    from coop_stewart_sim.topics import FRAME_WORLD as W
+
+    F = np.full(12, 1e300)  # finite, but its sum of squares overflows
+    msg = cv.leg_forces(3, 0.001, W, "motion", F)
+    assert (
+        cv.leg_forces_from_msg(msg, "/x", part="motion", frame=W, size=12)[1].tolist() == F.tolist()
+    )
+    for bad in (math.nan, math.inf, -math.inf):
+        F[4] = bad
+        msg = cv.leg_forces(3, 0.001, W, "motion", F)
+        with pytest.raises(cv.ConversionError, match="/x: force is not finite"):
+            cv.leg_forces_from_msg(msg, "/x", part="motion", frame=W, size=12)
+
+
+def test_each_message_has_its_own_header() -> None:
+    """A caller may modify a message it built: nothing else changes with it."""
+    from coop_stewart_sim.topics import FRAME_WORLD as W
+
+    a = cv.leg_forces(9, 0.001, W, "motion", np.zeros(12))
+    a.header.frame_id = "elsewhere"
+    a.header.stamp.sec = 77
+    b = cv.leg_forces(9, 0.001, W, "motion", np.zeros(12))
+    assert (b.header.frame_id, b.header.stamp.sec, b.header.stamp.nanosec) == (W, 0, 9_000_000)

@@ -14,6 +14,7 @@ bag's writer (``coop_tools.derived``).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -88,6 +89,42 @@ POSITION_NAMES = ["x[m]", "y[m]", "z[m]", "rx[rad]", "ry[rad]", "rz[rad]"]
 WRENCH_NAMES = ["fx[N]", "fy[N]", "fz[N]", "tx[N m]", "ty[N m]", "tz[N m]"]
 
 
+#: Field names of each message class :func:`_new` built (``get_fields_and_field_types``).
+_FIELDS: dict[type, frozenset[str]] = {}
+#: ``ROS_PYTHON_CHECK_FIELDS=1`` (rosidl's switch for its field checks): :func:`_new` then
+#: builds messages with their own constructor, which checks every field.
+_CHECK_FIELDS = os.environ.get("ROS_PYTHON_CHECK_FIELDS", "") == "1"
+
+
+def _new(cls: Any, **fields: Any) -> Any:
+    """``cls(**fields)`` with every field of the message given, at a fraction of its cost.
+
+    A rosidl-generated constructor first builds a default value of every sub-message, also for
+    the fields it is given (and imports their classes again): ``ObjectState(...)`` costs
+    13 us here before its fields are set. This makes the instance and sets each field through
+    the class's own property setters (the ones its constructor calls, so sequences become the
+    same ``array.array`` and fixed arrays the same ``numpy`` arrays), with rosidl's field
+    checks off, as by default. Under ``ROS_PYTHON_CHECK_FIELDS=1`` it is the constructor.
+
+    Raises:
+        TypeError: ``fields`` are not exactly the message's fields.
+    """
+    names = _FIELDS.get(cls)
+    if names is None:
+        names = _FIELDS[cls] = frozenset(cls.get_fields_and_field_types())
+    if fields.keys() != names:
+        raise TypeError(
+            f"{cls.__name__}: fields {sorted(fields)} are not its fields {sorted(names)}"
+        )
+    if _CHECK_FIELDS:
+        return cls(**fields)
+    msg = cls.__new__(cls)
+    msg._check_fields = False
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return msg
+
+
 class ConversionError(ValueError):
     """A received message is malformed: wrong frame, size, step or a non-finite value."""
 
@@ -100,33 +137,33 @@ def stamp_ns(k: int, dt: float) -> int:
     return int(np.rint(k * dt * NS_PER_S))
 
 
-#: The headers of the latest steps, shared by the messages of a step (about 20 a step in a run:
-#: one Header and Time built each cost 3.5 us here). A message is not modified once published
-#: (the rclcpp contract :mod:`coop_tools.intra` keeps), so neither is a header it holds.
-_HEADERS: dict[tuple[int, float, str], Header] = {}
-_HEADERS_MAX = 64
+#: ``(sec, nanosec)`` of the latest steps' stamps, by ``(k, dt)``: the messages of a step
+#: share them (about 11 a step on the critical path of a run).
+_STAMPS: dict[tuple[int, float], tuple[int, int]] = {}
+_STAMPS_MAX = 64
 
 
 def _header(k: int, dt: float, frame: str) -> Header:
-    key = (k, dt, frame)
-    h = _HEADERS.get(key)
-    if h is None:
-        if len(_HEADERS) >= _HEADERS_MAX:
-            _HEADERS.clear()
-        ns = stamp_ns(k, dt)
-        h = Header(stamp=Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S), frame_id=frame)
-        _HEADERS[key] = h
-    return h
+    """A new Header of step k in ``frame`` (each message its own: a caller may modify it)."""
+    key = (k, dt)
+    st = _STAMPS.get(key)
+    if st is None:
+        if len(_STAMPS) >= _STAMPS_MAX:
+            _STAMPS.clear()
+        st = _STAMPS[key] = divmod(stamp_ns(k, dt), NS_PER_S)
+    return _new(Header, stamp=_new(Time, sec=st[0], nanosec=st[1]), frame_id=frame)
 
 
 def _vec(v: ArrayLike) -> Vector3:
-    v = np.asarray(v, dtype=np.float64)
-    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+    x, y, z = np.asarray(v, dtype=np.float64).tolist()
+    return _new(Vector3, x=x, y=y, z=z)
 
 
 def _wrench(w: ArrayLike) -> Wrench:
-    w = np.asarray(w, dtype=np.float64)
-    return Wrench(force=_vec(w[0:3]), torque=_vec(w[3:6]))
+    fx, fy, fz, tx, ty, tz = np.asarray(w, dtype=np.float64).tolist()
+    return _new(
+        Wrench, force=_new(Vector3, x=fx, y=fy, z=fz), torque=_new(Vector3, x=tx, y=ty, z=tz)
+    )
 
 
 def quaternion_from_matrix(R: ArrayLike) -> list[float]:
@@ -135,35 +172,42 @@ def quaternion_from_matrix(R: ArrayLike) -> list[float]:
     The same branch choice (largest of the diagonal and the trace) and hence the same sign as
     the embedded simulation's bag, at a tenth of scipy's cost for a single rotation.
     """
-    m = np.asarray(R, dtype=np.float64).reshape(3, 3).tolist()
-    tr = m[0][0] + m[1][1] + m[2][2]
-    vals = [m[0][0], m[1][1], m[2][2], tr]
+    return _quaternion_of_rows(np.asarray(R, dtype=np.float64).reshape(9).tolist())
+
+
+def _quaternion_of_rows(m: Sequence[float]) -> list[float]:
+    """:func:`quaternion_from_matrix` of the 9 entries of a rotation matrix, row-major."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m
+    tr = m00 + m11 + m22
+    vals = [m00, m11, m22, tr]
     c = vals.index(max(vals))
-    if c != 3:
-        i, j, k = c, (c + 1) % 3, (c + 2) % 3
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[i] = 1.0 - tr + 2.0 * m[i][i]
-        q[j] = m[j][i] + m[i][j]
-        q[k] = m[k][i] + m[i][k]
-        q[3] = m[k][j] - m[j][k]
+    if c == 0:
+        q = [1.0 - tr + 2.0 * m00, m10 + m01, m20 + m02, m21 - m12]
+    elif c == 1:
+        q = [m01 + m10, 1.0 - tr + 2.0 * m11, m21 + m12, m02 - m20]
+    elif c == 2:
+        q = [m02 + m20, m12 + m21, 1.0 - tr + 2.0 * m22, m10 - m01]
     else:
-        q = [m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1], 1.0 + tr]
+        q = [m21 - m12, m02 - m20, m10 - m01, 1.0 + tr]
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     return [x / n for x in q]
 
 
 def matrix_from_quaternion(q: Sequence[float]) -> F64:
     """Rotation matrix of a quaternion ``[x, y, z, w]`` (normalised first, as scipy does)."""
+    return np.array(_rows_of_quaternion(q)).reshape(3, 3)
+
+
+def _rows_of_quaternion(q: Sequence[float]) -> list[float]:
+    """The 9 entries, row-major, of :func:`matrix_from_quaternion`."""
     x, y, z, w = (float(v) for v in q)
     n = math.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array(
-        [
-            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)],
-            [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)],
-            [2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)],
-        ]
-    )
+    return [
+        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w),
+        2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w),
+        2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y),
+    ]  # fmt: skip
 
 
 def _pose(p: ArrayLike, R: ArrayLike) -> Pose:
@@ -179,7 +223,10 @@ def _finite(topic: str, field: str, values: ArrayLike, size: int | None = None) 
     arr = np.asarray(values, dtype=np.float64)
     if size is not None and arr.size != size:
         raise ConversionError(f"{topic}: {field} has {arr.size} entries, expected {size}")
-    if not np.isfinite(arr).all():
+    flat = arr.reshape(-1)
+    # a NaN or an inf makes the sum of squares non-finite (a third of isfinite().all()'s
+    # cost); so can an overflow of finite entries, which the exact check then clears
+    if not math.isfinite(flat.dot(flat)) and not np.isfinite(flat).all():
         raise ConversionError(f"{topic}: {field} is not finite: {arr.tolist()}")
     return arr
 
@@ -244,18 +291,33 @@ def _wrench_row(w: Wrench) -> tuple[float, ...]:
 
 
 def clock(k: int, dt: float) -> Clock:
-    return Clock(clock=_header(k, dt, "").stamp)
+    return _new(Clock, clock=_header(k, dt, "").stamp)
 
 
 def object_state(k: int, dt: float, state: State, accel_prev: ArrayLike) -> ObjectState:
     """``/object/state`` of step k; ``accel_prev`` = ``[p_ddot; w_dot]`` of step k-1 (world)."""
-    a = np.asarray(accel_prev, dtype=np.float64)
-    return ObjectState(
+    x = state.x.tolist()  # p (3), R row-major (9), v (3), w (3)
+    a = np.asarray(accel_prev, dtype=np.float64).tolist()
+    qx, qy, qz, qw = _quaternion_of_rows(x[3:12])
+    return _new(
+        ObjectState,
         header=_header(k, dt, tp.FRAME_WORLD),
         step=k,
-        pose=_pose(state.p_W, state.R_WO),
-        twist=Twist(linear=_vec(state.v_W), angular=_vec(state.w_W)),
-        accel=Accel(linear=_vec(a[:3]), angular=_vec(a[3:])),
+        pose=_new(
+            Pose,
+            position=_new(Point, x=x[0], y=x[1], z=x[2]),
+            orientation=_new(Quaternion, x=qx, y=qy, z=qz, w=qw),
+        ),
+        twist=_new(
+            Twist,
+            linear=_new(Vector3, x=x[12], y=x[13], z=x[14]),
+            angular=_new(Vector3, x=x[15], y=x[16], z=x[17]),
+        ),
+        accel=_new(
+            Accel,
+            linear=_new(Vector3, x=a[0], y=a[1], z=a[2]),
+            angular=_new(Vector3, x=a[3], y=a[4], z=a[5]),
+        ),
     )
 
 
@@ -277,11 +339,12 @@ def object_state_from_msg(msg: ObjectState) -> tuple[int, State, F64]:
         QUATERNION_NORM_TOL
     ):
         raise ConversionError(f"{topic}: orientation {list(q)} is not a unit quaternion")
-    arr = np.array(values[:15])
-    R = matrix_from_quaternion(q)
-    _frozen(arr, R)  # before the views are taken: they inherit it
-    p, v, w, a = arr[0:3], arr[3:6], arr[6:9], arr[9:15]
-    value = int(msg.step), State(p_W=p, R_WO=R, v_W=v, w_W=w), a
+    # [p, R row-major, v, w]: R of the normalised quaternion is a rotation by construction
+    # and every value was checked finite above, so the state needs no second validation
+    x = np.array((*values[0:3], *_rows_of_quaternion(q), *values[3:9]))
+    a = np.array(values[9:15])
+    a.flags.writeable = False
+    value = int(msg.step), State.trusted(x), a
     _last_state.msg, _last_state.value = msg, value
     return value
 
@@ -294,7 +357,8 @@ def pose(k: int, dt: float, frame: str, p: ArrayLike, R: ArrayLike) -> PoseStamp
 def contact_wrenches(k: int, dt: float, F_e: ArrayLike, frames: Sequence[str]) -> ContactWrenches:
     """``/object/contact_wrenches``: (6N,) wrenches by the platforms on the object, world."""
     rows = np.asarray(F_e, dtype=np.float64).reshape(-1, 6).tolist()
-    return ContactWrenches(
+    return _new(
+        ContactWrenches,
         header=_header(k, dt, tp.FRAME_WORLD),
         step=k,
         wrench=[_wrench(r) for r in rows],
@@ -369,11 +433,14 @@ def inertia(k: int, dt: float, frame: str, theta: ArrayLike) -> InertiaStamped:
 def leg_forces(
     k: int, dt: float, frame: str, part: str, F: ArrayLike, saturated: ArrayLike | None = None
 ) -> LegForces:
-    msg = LegForces(header=_header(k, dt, frame), step=k, part=part)
-    msg.force = np.asarray(F, dtype=np.float64).tolist()
-    if saturated is not None:
-        msg.saturated = [bool(s) for s in np.asarray(saturated).tolist()]
-    return msg
+    return _new(
+        LegForces,
+        header=_header(k, dt, frame),
+        step=k,
+        part=part,
+        force=np.asarray(F, dtype=np.float64).tolist(),
+        saturated=[] if saturated is None else [bool(s) for s in np.asarray(saturated).tolist()],
+    )
 
 
 def leg_forces_from_msg(
@@ -405,7 +472,8 @@ def contribution(
     cond_H: float,
 ) -> PlatformContribution:
     """``/<p>/contribution`` of platform ``index`` (1-based) at step k (world, grasp point)."""
-    return PlatformContribution(
+    return _new(
+        PlatformContribution,
         header=_header(k, dt, frame),
         step=k,
         platform=index,
@@ -481,14 +549,18 @@ def position_state(
     output ``v_cmd``, the estimate ``theta_hat`` and the object wrench asked for (world)."""
     p, pd = state.p_W, np.asarray(p_d, dtype=np.float64)
     Rd = np.asarray(R_d, dtype=np.float64)
-    msg = ControllerState(header=_header(k, dt, tp.FRAME_WORLD), step=k, names=POSITION_NAMES)
-    msg.reference = np.concatenate([pd, _rotvec(Rd)]).tolist()
-    msg.feedback = np.concatenate([p, _rotvec(state.R_WO)]).tolist()
-    msg.error = np.concatenate([p - pd, _rotvec(state.R_WO @ Rd.T)]).tolist()
-    msg.output = np.asarray(v_cmd, dtype=np.float64).tolist()
-    msg.estimate = np.asarray(theta_hat, dtype=np.float64).tolist()
-    msg.wrench = np.asarray(wrench_W, dtype=np.float64).tolist()
-    return msg
+    return _new(
+        ControllerState,
+        header=_header(k, dt, tp.FRAME_WORLD),
+        step=k,
+        names=POSITION_NAMES,
+        reference=[*pd.tolist(), *_rotvec(Rd).tolist()],
+        feedback=[*p.tolist(), *_rotvec(state.R_WO).tolist()],
+        error=[*(p - pd).tolist(), *_rotvec(state.R_WO @ Rd.T).tolist()],
+        output=np.asarray(v_cmd, dtype=np.float64).tolist(),
+        estimate=np.asarray(theta_hat, dtype=np.float64).tolist(),
+        wrench=np.asarray(wrench_W, dtype=np.float64).tolist(),
+    )
 
 
 def internal_state(
@@ -502,16 +574,18 @@ def internal_state(
     """``/internal_force_controller/state``: P F_int_d, P F_e (one step old), P (F_d - K_f y)."""
     ref = np.asarray(reference, dtype=np.float64)
     meas = np.asarray(measured, dtype=np.float64)
-    msg = ControllerState(
+    return _new(
+        ControllerState,
         header=_header(k, dt, tp.FRAME_WORLD),
         step=k,
         names=[f"{p}.{u}" for p in platforms for u in WRENCH_NAMES],
+        reference=ref.tolist(),
+        feedback=meas.tolist(),
+        error=(meas - ref).tolist(),
+        output=np.asarray(output, dtype=np.float64).tolist(),
+        estimate=[],
+        wrench=[],
     )
-    msg.reference = ref.tolist()
-    msg.feedback = meas.tolist()
-    msg.error = (meas - ref).tolist()
-    msg.output = np.asarray(output, dtype=np.float64).tolist()
-    return msg
 
 
 # ---------------------------------------------------------------------------------- status

@@ -30,6 +30,8 @@ class StepGate:
         self.k = 0  # next step to complete
         self._buffers: dict[str, dict[int, Any]] = {t: {} for t in self.lags}
         self._next: dict[str, int] = dict.fromkeys(self.lags, 0)
+        #: (topic, lag, its buffer): what :meth:`pop` looks at, once per message received
+        self._looks = [(t, lag, self._buffers[t]) for t, lag in self.lags.items()]
 
     def put(self, topic: str, step: int, value: Any) -> None:
         expected = self._next[topic]
@@ -42,11 +44,12 @@ class StepGate:
 
     def pop(self) -> dict[str, Any] | None:
         """The inputs of step :attr:`k` if all are in (then :attr:`k` advances), else None."""
-        need = {t: self.k - lag for t, lag in self.lags.items() if self.k - lag >= 0}
-        if any(s not in self._buffers[t] for t, s in need.items()):
-            return None
-        self.k += 1
-        return {t: self._buffers[t].pop(s) for t, s in need.items()}
+        k = self.k
+        for _, lag, buf in self._looks:
+            if k >= lag and k - lag not in buf:
+                return None
+        self.k = k + 1
+        return {t: buf.pop(k - lag) for t, lag, buf in self._looks if k >= lag}
 
     def missing(self) -> list[str]:
         return [
