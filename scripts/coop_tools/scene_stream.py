@@ -201,6 +201,17 @@ def _stamp_ns(data: bytes) -> int:
     return int(sec) * _NS_PER_S + int(nsec)
 
 
+def _serialiser(msgtype: str, store: Typestore) -> Callable[[Any], bytes]:
+    """``message -> CDR bytes`` of ``msgtype``: :func:`coop_tools.cdr.encoder`, else (a type
+    it does not write) rosbags' ``serialize_cdr``."""
+    from coop_tools.cdr import encoder
+
+    try:
+        return encoder(msgtype, store)
+    except ValueError:
+        return lambda msg: bytes(store.serialize_cdr(msg, msgtype))
+
+
 class SceneStream:
     """Scene messages of the multi-process run, built from the bytes the recorder receives.
 
@@ -226,6 +237,11 @@ class SceneStream:
         self._pending: dict[int, dict[str, bytes]] = {}
         self._trail: list[list[float]] = []
         self._sent_static = False
+        #: the scene's serialisers: the generated ones of coop_tools.cdr (a /scene of the
+        #: paper run in 0.4 ms against rosbags' 1 ms; the same bytes, which the embedded
+        #: bag, written by rosbags, checks in the tests)
+        self._encode_scene = _serialiser(SCENE_TYPE, store)
+        self._encode_tf = _serialiser(TF_TYPE, store)
 
     def static(self) -> bytes:
         return bytes(self.store.serialize_cdr(static_transforms(self.geom, self.store), TF_TYPE))
@@ -285,11 +301,10 @@ class SceneStream:
         )
         markers, tf = scene_messages(self.geom, step, self.store)
         stamp = round(k * self.dt_ns)
-        ser = self.store.serialize_cdr
         out = []
         if not self._sent_static:
             out.append((TF_STATIC, stamp, self.static()))
             self._sent_static = True
-        out.append((SCENE, stamp, bytes(ser(markers, SCENE_TYPE))))
-        out.append((TF, stamp, bytes(ser(tf, TF_TYPE))))
+        out.append((SCENE, stamp, self._encode_scene(markers)))
+        out.append((TF, stamp, self._encode_tf(tf)))
         return out

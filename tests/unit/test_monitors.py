@@ -206,6 +206,14 @@ def test_non_finite_always_stops_and_comes_first() -> None:
 
 
 @pytest.mark.unit
+def test_huge_finite_values_are_finite_and_floats_count() -> None:
+    e = mon.check_finite({"a": np.full((3, 3), 1e300), "b": 2.0, "c": [1e200, -1e200]})
+    assert (e.level, e.value) == (mon.Level.OK, 0.0)  # the squares overflow; the entries do not
+    e = mon.check_finite({"a": np.full((3, 3), 1e300), "b": -math.inf})
+    assert (e.level, e.value, e.item) == (mon.Level.ERROR, 1.0, "b = -inf")
+
+
+@pytest.mark.unit
 def test_flag_reaction_never_stops() -> None:
     cfg = mon.MonitorConfig(stroke=mon.StrokeMonitor(reaction="flag"))
     rep = mon.evaluate(

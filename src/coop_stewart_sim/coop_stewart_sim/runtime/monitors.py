@@ -442,11 +442,13 @@ def check_tracking(
 def check_finite(arrays: Mapping[str, ArrayLike | float], *, platform: str = "") -> MonitorEvent:
     """``non_finite``: one event over all named arrays; ERROR (always ``stop``) if any entry is
     NaN or infinite. ``item`` names the first offending array and entry."""
-    quick = 0.0
-    with np.errstate(all="ignore"):  # an overflowing sum is re-checked entry by entry below
-        for v in arrays.values():
-            quick += v.sum() if isinstance(v, np.ndarray) else float(np.sum(v))
-    if math.isfinite(quick):
+    # One sum of squares over every entry: not finite if an entry is NaN or infinite (or if
+    # finite entries overflow it, which the entry-by-entry count below then clears). A BLAS
+    # dot product sets no floating-point flags, so no warning either.
+    flat = np.concatenate(
+        [v.reshape(-1) if isinstance(v, np.ndarray) else np.ravel(v) for v in arrays.values()]
+    ).astype(np.float64, copy=False)
+    if math.isfinite(flat.dot(flat)):
         return MonitorEvent("non_finite", platform, "", 0.0, 0.0, "", _OK, "stop")
     values = [np.asarray(v, dtype=np.float64) for v in arrays.values()]
     total = 0
