@@ -186,3 +186,24 @@ def test_each_message_has_its_own_header() -> None:
     a.header.stamp.sec = 77
     b = cv.leg_forces(9, 0.001, W, "motion", np.zeros(12))
     assert (b.header.frame_id, b.header.stamp.sec, b.header.stamp.nanosec) == (W, 0, 9_000_000)
+
+
+def test_the_builders_pass_rosidls_own_field_checks() -> None:
+    """Under ``ROS_PYTHON_CHECK_FIELDS=1`` every message is built by its rosidl constructor,
+    which checks each field's type and range: the builders give it what it accepts, and the
+    messages equal the ones built without it."""
+    import os
+    import pickle
+    import subprocess
+    import sys
+
+    code = (
+        "import pickle, sys\n"
+        "from tests.unit.test_convert import _messages\n"
+        "sys.stdout.buffer.write(pickle.dumps([repr(m) for m in _messages()]))\n"
+    )
+    env = {**os.environ, "ROS_PYTHON_CHECK_FIELDS": "1"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, timeout=60, check=True
+    )
+    assert pickle.loads(out.stdout) == [repr(m) for m in _messages()]

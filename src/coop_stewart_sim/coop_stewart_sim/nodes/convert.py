@@ -13,9 +13,10 @@ bag's writer (``coop_tools.derived``).
 
 from __future__ import annotations
 
+import keyword
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -89,11 +90,40 @@ POSITION_NAMES = ["x[m]", "y[m]", "z[m]", "rx[rad]", "ry[rad]", "rz[rad]"]
 WRENCH_NAMES = ["fx[N]", "fy[N]", "fz[N]", "tx[N m]", "ty[N m]", "tz[N m]"]
 
 
-#: Field names of each message class :func:`_new` built (``get_fields_and_field_types``).
-_FIELDS: dict[type, frozenset[str]] = {}
 #: ``ROS_PYTHON_CHECK_FIELDS=1`` (rosidl's switch for its field checks): :func:`_new` then
 #: builds messages with their own constructor, which checks every field.
 _CHECK_FIELDS = os.environ.get("ROS_PYTHON_CHECK_FIELDS", "") == "1"
+#: The maker :func:`_new` generated for each message class.
+_MAKERS: dict[type, Callable[..., Any]] = {}
+
+
+def _maker(cls: Any) -> Callable[..., Any]:
+    """``make(*, field, ...)`` of message class ``cls``: the instance, rosidl's checks off, each
+    field set as the class's own setter sets it with its checks off: an array or sequence of
+    numbers through that setter (it makes the ``array.array`` or ``numpy`` array), any other
+    field straight into its slot (which is all its setter does). Every field is a required
+    keyword. Generated code, as :func:`coop_tools.cdr.encoder`'s."""
+    from rosidl_parser.definition import AbstractSequence, Array, BasicType
+
+    names = list(cls.get_fields_and_field_types())
+    if _CHECK_FIELDS or any(keyword.iskeyword(n) for n in names):
+
+        def construct(**fields: Any) -> Any:
+            if fields.keys() != set(names):
+                raise TypeError("not every field given once")
+            return cls(**fields)
+
+        return construct
+    lines = [f"def make(*, {', '.join(names)}):", "    m = new(cls)", "    m._check_fields = False"]
+    for name, slot in zip(names, cls.SLOT_TYPES, strict=True):
+        numbers = isinstance(slot, AbstractSequence | Array) and isinstance(
+            slot.value_type, BasicType
+        )
+        lines.append(f"    m.{name} = {name}" if numbers else f"    m._{name} = {name}")
+    lines.append("    return m")
+    scope: dict[str, Any] = {"new": cls.__new__, "cls": cls}
+    exec(compile("\n".join(lines), f"<maker of {cls.__name__}>", "exec"), scope)
+    return scope["make"]  # type: ignore[no-any-return]
 
 
 def _new(cls: Any, **fields: Any) -> Any:
@@ -101,28 +131,22 @@ def _new(cls: Any, **fields: Any) -> Any:
 
     A rosidl-generated constructor first builds a default value of every sub-message, also for
     the fields it is given (and imports their classes again): ``ObjectState(...)`` costs
-    13 us here before its fields are set. This makes the instance and sets each field through
-    the class's own property setters (the ones its constructor calls, so sequences become the
-    same ``array.array`` and fixed arrays the same ``numpy`` arrays), with rosidl's field
-    checks off, as by default. Under ``ROS_PYTHON_CHECK_FIELDS=1`` it is the constructor.
+    13 us here before its fields are set. :func:`_maker` sets the given ones only. Under
+    ``ROS_PYTHON_CHECK_FIELDS=1`` it is the constructor.
 
     Raises:
         TypeError: ``fields`` are not exactly the message's fields.
     """
-    names = _FIELDS.get(cls)
-    if names is None:
-        names = _FIELDS[cls] = frozenset(cls.get_fields_and_field_types())
-    if fields.keys() != names:
+    make = _MAKERS.get(cls)
+    if make is None:
+        make = _MAKERS[cls] = _maker(cls)
+    try:
+        return make(**fields)
+    except TypeError as exc:
+        names = sorted(cls.get_fields_and_field_types())
         raise TypeError(
-            f"{cls.__name__}: fields {sorted(fields)} are not its fields {sorted(names)}"
-        )
-    if _CHECK_FIELDS:
-        return cls(**fields)
-    msg = cls.__new__(cls)
-    msg._check_fields = False
-    for name, value in fields.items():
-        setattr(msg, name, value)
-    return msg
+            f"{cls.__name__}: fields {sorted(fields)} are not its fields {names} ({exc})"
+        ) from None
 
 
 class ConversionError(ValueError):
