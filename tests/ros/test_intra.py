@@ -169,7 +169,7 @@ def two_contexts(ros_isolation: str) -> Iterator[tuple[Any, Any]]:
 def test_members_get_the_published_object_once_and_outsiders_get_it_through_dds(
     two_contexts: tuple[Any, Any],
 ) -> None:
-    from coop_tools.intra import IntraProcess
+    from coop_tools.intra import OUTSIDE_CHECK_S, IntraProcess
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import String
@@ -192,13 +192,15 @@ def test_members_get_the_published_object_once_and_outsiders_get_it_through_dds(
     assert member.got == sent[:2] and all(a is b for a, b in zip(member.got, sent, strict=False))
     assert [deserialize_message(r, String) for r in member.raw] == sent[:2]
 
-    # an outsider matches: from then on every message also goes to DDS, once
+    # an outsider matches: from at most OUTSIDE_CHECK_S later every message also goes to DDS,
+    # once
     outsider = _Probe(other, "outsider", topic)
     ex_out = SingleThreadedExecutor(context=other)
     ex_out.add_node(outsider.node)
     _spin_until(
         lambda: ex_out.spin_once(timeout_sec=0.01), lambda: member.pub.get_subscription_count() == 4
     )
+    time.sleep(OUTSIDE_CHECK_S)
     for m in sent[2:]:
         member.pub.publish(m)
     member.pub_latched.publish(String(data="latched"))

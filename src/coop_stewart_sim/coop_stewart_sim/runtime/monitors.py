@@ -251,6 +251,8 @@ class MonitorReport:
 
 
 _OK, _WARN, _ERROR = Level.OK, Level.WARN, Level.ERROR
+#: ``Level`` of a grading kernel's 0, 1, 2 (``Level(i)`` costs an enum lookup, 0.8 us here)
+_LEVELS = (_OK, _WARN, _ERROR)
 
 
 def _graded(
@@ -266,7 +268,7 @@ def _graded(
     detail: str = "",
 ) -> MonitorEvent:
     """The event of a graded value: its limit is ``warn`` at WARN, ``error`` otherwise."""
-    lv = Level(level)
+    lv = _LEVELS[level]
     limit = warn if lv is _WARN else error
     return MonitorEvent(monitor, platform, item, value, limit, unit, lv, reaction, detail)
 
@@ -365,7 +367,7 @@ def check_actuators(
         out.append(
             MonitorEvent(
                 "actuator_force", name, f"leg {k + 1}", v, cont if level == _WARN else peak, "N",
-                Level(level), cfg.actuator_force.reaction, why.get(Level(level), ""),
+                _LEVELS[level], cfg.actuator_force.reaction, why.get(_LEVELS[level], ""),
             )
         )  # fmt: skip
     if cfg.actuator_tracking.enabled and command is not None and applied is not None:
