@@ -25,6 +25,7 @@ import shutil
 import sqlite3
 import struct
 import sys
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,8 +87,31 @@ def _mcap_rows(path: Path, note: list[bool]) -> Iterator[_Row]:
             note.append(True)  # a record cut short by the kill: the rest was never flushed
 
 
+#: The files beside a sqlite3 database that hold its state after a kill: a rollback journal
+#: (rosbags writes in that mode) or a write-ahead log and its index.
+_SQLITE_SIDE_FILES = ("-journal", "-wal", "-shm")
+
+
 def _sqlite_rows(path: Path, note: list[bool]) -> Iterator[_Row]:
-    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    """The committed rows of the bag's database, read from a copy of it and its journal.
+
+    A recorder killed in the middle of a transaction leaves a hot journal beside the database:
+    SQLite must roll it back before it reads anything, which a read-only connection to the
+    source cannot do ("attempt to write a readonly database", and nothing recovered). The copy,
+    in a temporary folder, is rolled back there; the source is never written.
+    """
+    with tempfile.TemporaryDirectory(prefix="coop-recover-") as tmp:
+        copy = Path(tmp) / path.name
+        shutil.copyfile(path, copy)
+        for suffix in _SQLITE_SIDE_FILES:
+            side = path.with_name(path.name + suffix)
+            if side.is_file():
+                shutil.copyfile(side, copy.with_name(copy.name + suffix))
+        yield from _committed_rows(copy, note)
+
+
+def _committed_rows(path: Path, note: list[bool]) -> Iterator[_Row]:
+    con = sqlite3.connect(path)
     try:
         topics = {i: (n, t) for i, n, t in con.execute("SELECT id, name, type FROM topics")}
         for topic_id, stamp, data in con.execute(

@@ -207,3 +207,16 @@ def test_the_builders_pass_rosidls_own_field_checks() -> None:
         [sys.executable, "-c", code], env=env, capture_output=True, timeout=60, check=True
     )
     assert pickle.loads(out.stdout) == [repr(m) for m in _messages()]
+
+
+@pytest.mark.parametrize(
+    ("field_type", "numbers"),
+    [
+        ("double", False), ("sequence<double>", True), ("sequence<double, 6>", True),
+        ("double[36]", True), ("sequence<boolean>", True), ("sequence<string>", False),
+        ("string<8>[2]", False), ("sequence<geometry_msgs/Wrench>", False),
+        ("geometry_msgs/Wrench[2]", False), ("std_msgs/Header", False), ("octet", False),
+    ],
+)  # fmt: skip
+def test_the_maker_knows_which_fields_its_setter_converts(field_type: str, numbers: bool) -> None:
+    assert cv._numbers(field_type) is numbers

@@ -103,9 +103,8 @@ def _maker(cls: Any) -> Callable[..., Any]:
     numbers through that setter (it makes the ``array.array`` or ``numpy`` array), any other
     field straight into its slot (which is all its setter does). Every field is a required
     keyword. Generated code, as :func:`coop_tools.cdr.encoder`'s."""
-    from rosidl_parser.definition import AbstractSequence, Array, BasicType
-
-    names = list(cls.get_fields_and_field_types())
+    types = cls.get_fields_and_field_types()  # name -> 'double', 'sequence<double>', ...
+    names = list(types)
     if _CHECK_FIELDS or any(keyword.iskeyword(n) for n in names):
 
         def construct(**fields: Any) -> Any:
@@ -115,15 +114,25 @@ def _maker(cls: Any) -> Callable[..., Any]:
 
         return construct
     lines = [f"def make(*, {', '.join(names)}):", "    m = new(cls)", "    m._check_fields = False"]
-    for name, slot in zip(names, cls.SLOT_TYPES, strict=True):
-        numbers = isinstance(slot, AbstractSequence | Array) and isinstance(
-            slot.value_type, BasicType
-        )
-        lines.append(f"    m.{name} = {name}" if numbers else f"    m._{name} = {name}")
+    for name in names:
+        direct = not _numbers(types[name])
+        lines.append(f"    m._{name} = {name}" if direct else f"    m.{name} = {name}")
     lines.append("    return m")
     scope: dict[str, Any] = {"new": cls.__new__, "cls": cls}
     exec(compile("\n".join(lines), f"<maker of {cls.__name__}>", "exec"), scope)
     return scope["make"]  # type: ignore[no-any-return]
+
+
+def _numbers(field_type: str) -> bool:
+    """Whether a rosidl field type (``sequence<double, 6>``, ``double[36]``, ``sequence<string>``,
+    ``geometry_msgs/Wrench``, ...) is an array or sequence of numbers (or booleans)."""
+    if field_type.startswith("sequence<"):
+        element = field_type[len("sequence<") :].split(",")[0].rstrip(">").strip()
+    elif field_type.endswith("]"):
+        element = field_type[: field_type.index("[")]
+    else:
+        return False
+    return "/" not in element and not element.startswith(("string", "wstring"))
 
 
 def _new(cls: Any, **fields: Any) -> Any:
