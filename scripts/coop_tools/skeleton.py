@@ -2,7 +2,8 @@
 
 The yardstick of the multi-process speed (issue "Faster than real time at 1 kHz"): each node of
 :func:`coop_stewart_sim.nodes.graph.wiring` becomes a :class:`SkeletonNode` that subscribes to its
-per-step inputs and, once all of step k are in, publishes its per-step outputs of step k with the
+per-step inputs (raw, as the real nodes do: the step is read from the bytes) and, once all of
+step k are in, publishes its per-step outputs of step k with the
 message types of :func:`coop_stewart_sim.topics.run_topics` and their sizes (6N leg forces, a
 36-entry apparent inertia, ...); ``object_world`` is the clock: it publishes ``/clock`` and its
 outputs of step k, and starts step k + 1 when every contribution of step k is in. Every node runs
@@ -79,6 +80,7 @@ def _drop(_data: bytes) -> None:
 def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) -> Any:
     """The rclpy node of role ``name`` (a lockstep node of the graph, or ``recorder``)."""
     from coop_stewart_sim.nodes import graph
+    from coop_stewart_sim.nodes.convert import step_of_cdr
     from coop_stewart_sim.nodes.lockstep import status_qos, step_qos
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -106,8 +108,10 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
                 )
                 for t in mine.publishes
             }
-            self.subs = {
-                t: self.create_subscription(get_message(types[t]), t, self._handler(t), step_qos())
+            self.subs = {  # raw, as the real nodes' step inputs: the step read from the bytes
+                t: self.create_subscription(
+                    get_message(types[t]), t, self._handler(t), step_qos(), raw=True
+                )
                 for t in mine.subscribes
             }
             self.raw: dict[str, Any] = {}
@@ -129,8 +133,8 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
                     get_message(types[tp.RUN_STATUS]), tp.RUN_STATUS, self._on_status, status_qos()
                 )
 
-        def _handler(self, topic: str) -> Callable[[Any], None]:
-            return lambda msg: self._on(topic, msg)
+        def _handler(self, topic: str) -> Callable[[bytes], None]:
+            return lambda data: self._on(topic, step_of_cdr(data))
 
         def _on_clock_raw(self, _data: bytes) -> None:
             self.steps_done += 1
@@ -174,8 +178,7 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
                     msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
                 pub.publish(msg)
 
-        def _on(self, topic: str, msg: Any) -> None:
-            k = int(msg.step)
+        def _on(self, topic: str, k: int) -> None:
             self.got[k].add(topic)
             if self.got[k] != self.inputs:
                 return

@@ -220,3 +220,141 @@ def test_the_builders_pass_rosidls_own_field_checks() -> None:
 )  # fmt: skip
 def test_the_maker_knows_which_fields_its_setter_converts(field_type: str, numbers: bool) -> None:
     assert cv._numbers(field_type) is numbers
+
+
+def _cdr_cases() -> list[tuple[object, object, object]]:
+    """(message, reader of the message, reader of its CDR bytes) for each step input."""
+    from coop_stewart_sim.topics import FRAME_WORLD as W
+
+    frames = ["g1", "g2"]
+    s, a = _state(8)
+    F = np.random.default_rng(2).normal(size=12)
+    from coop_stewart_sim.model.coupled import PlatformContribution
+
+    c = PlatformContribution(inertia=np.arange(36.0).reshape(6, 6) + 0.5, bias=a)
+    sat = np.array([True, False, False, True, False, True])
+    leg = {"part": "command", "frame": "base1", "size": 6}
+    return [
+        (cv.object_state(5, 0.001, s, a), cv.object_state_from_msg, cv.object_state_from_cdr),
+        (
+            cv.contact_wrenches(5, 0.001, F, frames),
+            lambda m: cv.contact_wrenches_from_msg(m, frames),
+            lambda d: cv.contact_wrenches_from_cdr(d, frames),
+        ),
+        (
+            cv.leg_forces(5, 0.001, "base1", "command", F[:6], sat),
+            lambda m: cv.leg_forces_from_msg(m, "/p/command", **leg),
+            lambda d: cv.leg_forces_from_cdr(d, "/p/command", **leg),
+        ),
+        (
+            cv.leg_forces(5, 0.001, W, "motion", F),  # no flags: all False
+            lambda m: cv.leg_forces_from_msg(m, "/m", part="motion", frame=W, size=12),
+            lambda d: cv.leg_forces_from_cdr(d, "/m", part="motion", frame=W, size=12),
+        ),
+        (
+            cv.contribution(5, 0.001, "g1", 1, c, a, a, a, 2.5),
+            lambda m: cv.contribution_from_msg(m, "/c", frame="g1", index=1),
+            lambda d: cv.contribution_from_cdr(d, "/c", frame="g1", index=1),
+        ),
+    ]
+
+
+def _flat(value: object) -> list[object]:
+    """A reader's result as plain numbers, for comparison."""
+    out: list[object] = []
+    for v in value if isinstance(value, tuple) else (value,):
+        if isinstance(v, np.ndarray):
+            out.append(v.tolist())
+        elif hasattr(v, "x"):  # an ObjectState
+            out.append(v.x.tolist())
+        elif hasattr(v, "inertia"):  # a PlatformContribution
+            out.append((v.inertia.tolist(), v.bias.tolist()))
+        else:
+            out.append(v)
+    return out
+
+
+@pytest.mark.ros
+def test_the_step_inputs_read_from_their_bytes_equal_the_readers_of_the_message() -> None:
+    """The oracle: rclpy's serialisation of the message, and the message's own reader."""
+    from rclpy.serialization import serialize_message
+
+    for msg, of_msg, of_cdr in _cdr_cases():
+        data = serialize_message(msg)
+        assert _flat(of_cdr(data)) == _flat(of_msg(msg)), type(msg).__name__
+        if type(msg).__name__ in ("ObjectState", "ContactWrenches"):
+            # the subscribers of one published message in a container read it once
+            assert of_cdr(data) is of_cdr(data)
+
+
+def _error(read: object, arg: object) -> str:
+    try:
+        read(arg)  # type: ignore[operator]
+    except cv.ConversionError as exc:
+        return str(exc)
+    return "no error"
+
+
+@pytest.mark.ros
+def test_bad_inputs_read_from_their_bytes_name_what_the_message_readers_name() -> None:
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    for msg, of_msg, of_cdr in _cdr_cases():
+        name = type(msg).__name__
+        bad = [("header", "frame_id", "elsewhere")]
+        if name == "LegForces":
+            bad += [("", "part", "internal"), ("", "force", [1.0, math.nan, 2.0])]
+        if name == "PlatformContribution":
+            bad += [("", "platform", 2), ("", "bias_wrench", np.array([math.inf] * 6))]
+        if name == "ObjectState":
+            bad += [("pose.orientation", "w", 3.0), ("twist.linear", "y", math.nan)]
+        if name == "ContactWrenches":
+            bad += [("", "frame_id", ["g2", "g1"])]
+        for path, field, value in bad:
+            m = deserialize_message(serialize_message(msg), type(msg))  # a copy
+            target = m
+            for part in [p for p in path.split(".") if p]:
+                target = getattr(target, part)
+            setattr(target, field, value)
+            want = _error(of_msg, m)
+            assert want != "no error", (name, field)
+            assert _error(of_cdr, serialize_message(m)) == want, (name, field)
+        data = serialize_message(msg)
+        for cut in (3, 20, len(data) // 2):
+            got = _error(of_cdr, data[:cut])
+            assert got.startswith("/") and "bytes are not a" in got, (name, got)
+
+
+@pytest.mark.ros
+def test_big_endian_bytes_are_read_through_rclpy() -> None:
+    from coop_tools.bag import make_typestore
+    from rclpy.serialization import serialize_message
+
+    store = make_typestore()
+    for msg, of_msg, of_cdr in _cdr_cases():
+        name = f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
+        little = serialize_message(msg)
+        big = bytes(
+            store.serialize_cdr(store.deserialize_cdr(little, name), name, little_endian=False)
+        )
+        assert big[:2] == b"\x00\x00"
+        assert _flat(of_cdr(big)) == _flat(of_msg(msg)), name
+
+
+@pytest.mark.ros
+def test_the_step_of_every_step_tagged_message_is_read_from_its_bytes() -> None:
+    from coop_tools.bag import make_typestore
+    from coop_tools.cdr import encoder
+    from rclpy.serialization import serialize_message
+
+    store = make_typestore()
+    for msg in _messages()[1:]:  # all but the Clock: a header, then the step
+        name = f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
+        little = serialize_message(msg)
+        exact = encoder(name, store)(msg)  # rosbags refuses rclpy's overlong ControllerState
+        big = bytes(
+            store.serialize_cdr(store.deserialize_cdr(exact, name), name, little_endian=False)
+        )
+        assert cv.step_of_cdr(little) == cv.step_of_cdr(big) == msg.step == 12, name
+    with pytest.raises(cv.ConversionError, match="not a step-tagged message"):
+        cv.step_of_cdr(b"\x00\x01\x00\x00\x00")

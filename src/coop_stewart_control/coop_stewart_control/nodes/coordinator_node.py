@@ -56,7 +56,7 @@ class CoordinatorNode(LockstepNode):
             return (
                 LegForces,
                 0,
-                lambda m: cv.leg_forces_from_msg(m, topic, part=part, frame=tp.FRAME_WORLD, size=n)[
+                lambda m: cv.leg_forces_from_cdr(m, topic, part=part, frame=tp.FRAME_WORLD, size=n)[
                     :2
                 ],
             )

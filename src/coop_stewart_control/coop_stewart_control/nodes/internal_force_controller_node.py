@@ -59,11 +59,11 @@ class InternalForceControllerNode(LockstepNode):
         self._previous_state: Any = None
         self.inputs(
             {
-                tp.OBJECT_STATE: (ObjectState, 0, lambda m: cv.object_state_from_msg(m)[:2]),
+                tp.OBJECT_STATE: (ObjectState, 0, lambda m: cv.object_state_from_cdr(m)[:2]),
                 tp.OBJECT_CONTACT_WRENCHES: (
                     ContactWrenches,
                     1,
-                    lambda m: cv.contact_wrenches_from_msg(m, frames),
+                    lambda m: cv.contact_wrenches_from_cdr(m, frames),
                 ),
             }
         )

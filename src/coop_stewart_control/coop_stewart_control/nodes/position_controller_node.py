@@ -61,7 +61,7 @@ class PositionControllerNode(LockstepNode):
                 tp.OBJECT_CONTACT_WRENCHES: (
                     ContactWrenches,
                     1,
-                    lambda m: cv.contact_wrenches_from_msg(m, frames),
+                    lambda m: cv.contact_wrenches_from_cdr(m, frames),
                 ),
             }
         )
@@ -113,8 +113,8 @@ class PositionControllerNode(LockstepNode):
             self.finish()
 
 
-def _state_in(msg: ObjectState) -> tuple[int, tuple[State, NDArray[Any]]]:
-    k, state, accel_prev = cv.object_state_from_msg(msg)
+def _state_in(data: bytes) -> tuple[int, tuple[State, NDArray[Any]]]:
+    k, state, accel_prev = cv.object_state_from_cdr(data)
     return k, (state, accel_prev)
 
 

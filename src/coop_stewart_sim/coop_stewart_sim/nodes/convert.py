@@ -16,6 +16,7 @@ from __future__ import annotations
 import keyword
 import math
 import os
+import struct
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -61,24 +62,29 @@ __all__ = [
     "ConversionError",
     "clock",
     "contact_wrenches",
+    "contact_wrenches_from_cdr",
     "contact_wrenches_from_msg",
     "contribution",
+    "contribution_from_cdr",
     "contribution_from_msg",
     "grasp_wrenches",
     "inertia",
     "internal_state",
     "joint_state",
     "leg_forces",
+    "leg_forces_from_cdr",
     "leg_forces_from_msg",
     "matrix_from_quaternion",
     "monitor_diagnostics",
     "object_state",
+    "object_state_from_cdr",
     "object_state_from_msg",
     "pose",
     "position_state",
     "quaternion_from_matrix",
     "run_status",
     "stamp_ns",
+    "step_of_cdr",
     "wrench_in_frame",
 ]
 
@@ -308,8 +314,12 @@ _last_contact = _LastMessage()
 
 
 def _frame(topic: str, header: Header, expected: str) -> None:
-    if header.frame_id != expected:
-        raise ConversionError(f"{topic}: frame_id {header.frame_id!r}, expected {expected!r}")
+    _frame_id(topic, header.frame_id, expected)
+
+
+def _frame_id(topic: str, frame_id: str, expected: str) -> None:
+    if frame_id != expected:
+        raise ConversionError(f"{topic}: frame_id {frame_id!r}, expected {expected!r}")
 
 
 def _xyz(v: Any) -> tuple[float, float, float]:
@@ -318,6 +328,178 @@ def _xyz(v: Any) -> tuple[float, float, float]:
 
 def _wrench_row(w: Wrench) -> tuple[float, ...]:
     return (*_xyz(w.force), *_xyz(w.torque))
+
+
+# ------------------------------------------------------------------------- received bytes
+#
+# The nodes subscribe to their step inputs raw: rclpy's deserialisation builds the message
+# object through its generated constructor (48 us for /object/state here, 15 to 30 us for
+# the others), where these read the numbers straight from the CDR bytes (XCDR1 little endian,
+# what ROS 2 sends: primitives aligned to their size counted from the end of the 4-byte
+# encapsulation header, strings and sequences a uint32 length aligned to 4, no alignment before
+# an empty sequence) and hand them to the same checks as the ``*_from_msg`` readers. Bytes of
+# another encapsulation (big endian) go through rclpy's deserialisation and those readers.
+
+_CDR_LE = b"\x00\x01"
+_U32 = struct.Struct("<I").unpack_from
+_U64 = struct.Struct("<Q").unpack_from
+_STEP_U32 = struct.Struct("<QI").unpack_from  # a step, then a uint32 (a length, an index)
+_STATE_DOUBLES = struct.Struct("<19d").unpack_from
+_F8 = np.dtype("<f8")
+_U1 = np.dtype(np.uint8)
+_MALFORMED = (struct.error, IndexError, UnicodeDecodeError, ValueError)
+
+
+def _string_at(data: bytes, pos: int) -> tuple[str, int]:
+    """The CDR string whose uint32 length is at ``pos`` (4-aligned), and the offset after it."""
+    (n,) = _U32(data, pos)
+    end = pos + 4 + n
+    if n < 1 or data[end - 1] != 0:
+        raise ValueError(f"no string at byte {pos}")
+    return data[pos + 4 : end - 1].decode(), end
+
+
+def _aligned(pos: int, n: int) -> int:
+    """``pos`` (bytes, the 4-byte encapsulation header included) aligned to ``n``."""
+    return pos + (-(pos - 4) % n)
+
+
+def _head(data: bytes, topic: str, msg_type: Any) -> tuple[str, int] | None:
+    """``header.frame_id`` and the offset of the step after it (8-aligned) of a step-tagged
+    message, None if the bytes are not little-endian CDR (the stamp is not read: the step
+    names the message)."""
+    if len(data) < 16:
+        raise ConversionError(f"{topic}: {len(data)} bytes are not a {msg_type.__name__}")
+    if data[:2] != _CDR_LE:
+        return None
+    frame, end = _string_at(data, 12)
+    return frame, _aligned(end, 8)
+
+
+def _malformed(topic: str, msg_type: Any, data: bytes, exc: Exception) -> ConversionError:
+    return ConversionError(f"{topic}: {len(data)} bytes are not a {msg_type.__name__}: {exc}")
+
+
+def _deserialize(data: bytes, msg_type: Any) -> Any:
+    from rclpy.serialization import deserialize_message
+
+    return deserialize_message(data, msg_type)
+
+
+def step_of_cdr(data: bytes) -> int:
+    """The step of a step-tagged message (a ``std_msgs/Header header`` then ``uint64 step``)
+    from its CDR bytes, little or big endian.
+
+    Raises:
+        ConversionError: the bytes are too short or not CDR.
+    """
+    try:
+        if data[:2] == _CDR_LE:
+            return int(_U64(data, _aligned(_string_at(data, 12)[1], 8))[0])
+        if data[:2] != b"\x00\x00":
+            raise ValueError(f"encapsulation {data[:2].hex()}")
+        (n,) = struct.unpack_from(">I", data, 12)
+        return int(struct.unpack_from(">Q", data, _aligned(16 + n, 8))[0])
+    except _MALFORMED as exc:
+        raise ConversionError(f"{len(data)} bytes are not a step-tagged message: {exc}") from None
+
+
+def object_state_from_cdr(data: bytes) -> tuple[int, State, F64]:
+    """:func:`object_state_from_msg` of ``/object/state``'s CDR bytes."""
+    if data is _last_state.msg:
+        return _last_state.value  # type: ignore[no-any-return]
+    topic = tp.OBJECT_STATE
+    try:
+        head = _head(data, topic, ObjectState)
+        if head is None:
+            return object_state_from_msg(_deserialize(data, ObjectState))
+        frame, pos = head
+        (step,) = _U64(data, pos)
+        v = _STATE_DOUBLES(data, pos + 8)  # pose (p, q), twist (v, w), accel
+    except ConversionError:
+        raise  # a check of the message's values, or too few bytes: named already
+    except _MALFORMED as exc:
+        raise _malformed(topic, ObjectState, data, exc) from None
+    value = _object_state(frame, step, (*v[0:3], *v[7:19], *v[3:7]))
+    _last_state.msg, _last_state.value = data, value
+    return value
+
+
+def contact_wrenches_from_cdr(data: bytes, frames: Sequence[str]) -> tuple[int, F64]:
+    """:func:`contact_wrenches_from_msg` of ``/object/contact_wrenches``' CDR bytes."""
+    if data is _last_contact.msg and _last_contact.value[0] == list(frames):
+        return _last_contact.value[1]  # type: ignore[no-any-return]
+    topic = tp.OBJECT_CONTACT_WRENCHES
+    try:
+        head = _head(data, topic, ContactWrenches)
+        if head is None:
+            return contact_wrenches_from_msg(_deserialize(data, ContactWrenches), frames)
+        frame, pos = head
+        step, n = _STEP_U32(data, pos)
+        pos = _aligned(pos + 12, 8) if n else pos + 12
+        wrenches = np.frombuffer(data, _F8, 6 * n, pos)
+        pos += 48 * n
+        (count,) = _U32(data, pos)
+        pos += 4
+        grasps = []
+        for _ in range(count):
+            name, pos = _string_at(data, _aligned(pos, 4))
+            grasps.append(name)
+    except ConversionError:
+        raise  # a check of the message's values, or too few bytes: named already
+    except _MALFORMED as exc:
+        raise _malformed(topic, ContactWrenches, data, exc) from None
+    value = _contact_wrenches(frame, step, grasps, wrenches, frames)
+    _last_contact.msg, _last_contact.value = data, (list(frames), value)
+    return value
+
+
+def leg_forces_from_cdr(
+    data: bytes, topic: str, *, part: str, frame: str, size: int
+) -> tuple[int, F64, NDArray[np.bool_]]:
+    """:func:`leg_forces_from_msg` of a LegForces message's CDR bytes."""
+    try:
+        head = _head(data, topic, LegForces)
+        if head is None:
+            msg = _deserialize(data, LegForces)
+            return leg_forces_from_msg(msg, topic, part=part, frame=frame, size=size)
+        got_frame, pos = head
+        (step,) = _U64(data, pos)
+        got_part, pos = _string_at(data, pos + 8)
+        pos = _aligned(pos, 4)
+        (n,) = _U32(data, pos)
+        pos = _aligned(pos + 4, 8) if n else pos + 4
+        force = np.frombuffer(data, _F8, n, pos)
+        pos = _aligned(pos + 8 * n, 4)
+        (m,) = _U32(data, pos)
+        sat = np.frombuffer(data, _U1, m, pos + 4).astype(np.bool_)
+    except ConversionError:
+        raise  # a check of the message's values, or too few bytes: named already
+    except _MALFORMED as exc:
+        raise _malformed(topic, LegForces, data, exc) from None
+    return _leg_forces(got_frame, step, got_part, force, sat, topic,
+                       part=part, frame=frame, size=size)  # fmt: skip
+
+
+def contribution_from_cdr(
+    data: bytes, topic: str, *, frame: str, index: int
+) -> tuple[int, Contribution]:
+    """:func:`contribution_from_msg` of a PlatformContribution message's CDR bytes."""
+    try:
+        head = _head(data, topic, PlatformContribution)
+        if head is None:
+            msg = _deserialize(data, PlatformContribution)
+            return contribution_from_msg(msg, topic, frame=frame, index=index)
+        got_frame, pos = head
+        step, platform = _STEP_U32(data, pos)
+        at = _aligned(pos + 12, 8)  # apparent inertia (36), bias (6), then the legs and cond
+        inertia, bias = np.frombuffer(data, _F8, 36, at), np.frombuffer(data, _F8, 6, at + 288)
+    except ConversionError:
+        raise  # a check of the message's values, or too few bytes: named already
+    except _MALFORMED as exc:
+        raise _malformed(topic, PlatformContribution, data, exc) from None
+    return _contribution(got_frame, step, platform, inertia, bias, topic,
+                         frame=frame, index=index)  # fmt: skip
 
 
 # ------------------------------------------------------------------------------ object world
@@ -358,16 +540,24 @@ def object_state_from_msg(msg: ObjectState) -> tuple[int, State, F64]:
     """(k, state k, acceleration of step k-1) from ``/object/state`` (arrays read-only)."""
     if msg is _last_state.msg:
         return _last_state.value  # type: ignore[no-any-return]
-    topic = tp.OBJECT_STATE
-    _frame(topic, msg.header, tp.FRAME_WORLD)
     po, tw, ac = msg.pose, msg.twist, msg.accel
     o, pp = po.orientation, po.position
-    q = (o.x, o.y, o.z, o.w)
     values = (
         pp.x, pp.y, pp.z, *_xyz(tw.linear), *_xyz(tw.angular),
-        *_xyz(ac.linear), *_xyz(ac.angular), *q,
+        *_xyz(ac.linear), *_xyz(ac.angular), o.x, o.y, o.z, o.w,
     )  # fmt: skip
+    value = _object_state(msg.header.frame_id, int(msg.step), values)
+    _last_state.msg, _last_state.value = msg, value
+    return value
+
+
+def _object_state(frame_id: str, step: int, values: Sequence[float]) -> tuple[int, State, F64]:
+    """The checks and the result of :func:`object_state_from_msg`; ``values``: position,
+    linear and angular velocity, linear and angular acceleration, quaternion ``[x, y, z, w]``."""
+    topic = tp.OBJECT_STATE
+    _frame_id(topic, frame_id, tp.FRAME_WORLD)
     _finite_values(topic, _STATE_FIELDS, values)
+    q = values[15:19]
     if abs(math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) - 1.0) > (
         QUATERNION_NORM_TOL
     ):
@@ -377,9 +567,7 @@ def object_state_from_msg(msg: ObjectState) -> tuple[int, State, F64]:
     x = np.array((*values[0:3], *_rows_of_quaternion(q), *values[3:9]))
     a = np.array(values[9:15])
     a.flags.writeable = False
-    value = int(msg.step), State.trusted(x), a
-    _last_state.msg, _last_state.value = msg, value
-    return value
+    return step, State.trusted(x), a
 
 
 def pose(k: int, dt: float, frame: str, p: ArrayLike, R: ArrayLike) -> PoseStamped:
@@ -403,18 +591,23 @@ def contact_wrenches_from_msg(msg: ContactWrenches, frames: Sequence[str]) -> tu
     """(k, (6N,) contact wrenches in world, platform order; read-only)."""
     if msg is _last_contact.msg and _last_contact.value[0] == list(frames):
         return _last_contact.value[1]  # type: ignore[no-any-return]
-    topic = tp.OBJECT_CONTACT_WRENCHES
-    _frame(topic, msg.header, tp.FRAME_WORLD)
-    if list(msg.frame_id) != list(frames):
-        raise ConversionError(
-            f"{topic}: grasp frames {list(msg.frame_id)}, expected {list(frames)}"
-        )
     rows = [_wrench_row(w) for w in msg.wrench]
-    F = _finite(topic, "wrench", rows, 6 * len(frames)).reshape(-1)
-    _frozen(F)
-    value = int(msg.step), F
+    value = _contact_wrenches(msg.header.frame_id, int(msg.step), list(msg.frame_id), rows, frames)
     _last_contact.msg, _last_contact.value = msg, (list(frames), value)
     return value
+
+
+def _contact_wrenches(
+    frame_id: str, step: int, grasps: list[str], wrenches: Any, frames: Sequence[str]
+) -> tuple[int, F64]:
+    """The checks and the result of :func:`contact_wrenches_from_msg`."""
+    topic = tp.OBJECT_CONTACT_WRENCHES
+    _frame_id(topic, frame_id, tp.FRAME_WORLD)
+    if grasps != list(frames):
+        raise ConversionError(f"{topic}: grasp frames {grasps}, expected {list(frames)}")
+    F = _finite(topic, "wrench", wrenches, 6 * len(frames)).reshape(-1)
+    _frozen(F)
+    return step, F
 
 
 def wrench_in_frame(
@@ -480,14 +673,26 @@ def leg_forces_from_msg(
     msg: LegForces, topic: str, *, part: str, frame: str, size: int
 ) -> tuple[int, F64, NDArray[np.bool_]]:
     """(k, forces (size,), saturation flags (size,), all False if the message has none)."""
-    _frame(topic, msg.header, frame)
-    if msg.part != part:
-        raise ConversionError(f"{topic}: part {msg.part!r}, expected {part!r}")
-    F = _finite(topic, "force", np.frombuffer(msg.force, dtype=np.float64), size)
-    sat = np.asarray(msg.saturated, dtype=np.bool_) if len(msg.saturated) else np.zeros(size, bool)
+    force = np.frombuffer(msg.force, dtype=np.float64)
+    sat = np.asarray(msg.saturated, dtype=np.bool_)
+    return _leg_forces(msg.header.frame_id, int(msg.step), msg.part, force, sat, topic,
+                       part=part, frame=frame, size=size)  # fmt: skip
+
+
+def _leg_forces(
+    frame_id: str, step: int, got_part: str, force: F64, sat: NDArray[np.bool_], topic: str,
+    *, part: str, frame: str, size: int,
+) -> tuple[int, F64, NDArray[np.bool_]]:  # fmt: skip
+    """The checks and the result of :func:`leg_forces_from_msg`."""
+    _frame_id(topic, frame_id, frame)
+    if got_part != part:
+        raise ConversionError(f"{topic}: part {got_part!r}, expected {part!r}")
+    F = _finite(topic, "force", force, size)
+    if not sat.size:
+        sat = np.zeros(size, bool)
     if sat.size != size:
         raise ConversionError(f"{topic}: saturated has {sat.size} entries, expected {size}")
-    return int(msg.step), F, sat
+    return step, F, sat
 
 
 # --------------------------------------------------------------------------------- platforms
@@ -522,12 +727,23 @@ def contribution(
 def contribution_from_msg(
     msg: PlatformContribution, topic: str, *, frame: str, index: int
 ) -> tuple[int, Contribution]:
-    _frame(topic, msg.header, frame)
-    if msg.platform != index:
-        raise ConversionError(f"{topic}: platform {msg.platform}, expected {index}")
-    J = _finite(topic, "apparent_inertia", msg.apparent_inertia, 36).reshape(6, 6)
-    b = _finite(topic, "bias_wrench", msg.bias_wrench, 6)
-    return int(msg.step), Contribution(inertia=J, bias=b)
+    return _contribution(
+        msg.header.frame_id, int(msg.step), int(msg.platform), msg.apparent_inertia,
+        msg.bias_wrench, topic, frame=frame, index=index,
+    )  # fmt: skip
+
+
+def _contribution(
+    frame_id: str, step: int, platform: int, inertia: Any, bias: Any, topic: str,
+    *, frame: str, index: int,
+) -> tuple[int, Contribution]:  # fmt: skip
+    """The checks and the result of :func:`contribution_from_msg`."""
+    _frame_id(topic, frame_id, frame)
+    if platform != index:
+        raise ConversionError(f"{topic}: platform {platform}, expected {index}")
+    J = _finite(topic, "apparent_inertia", inertia, 36).reshape(6, 6)
+    b = _finite(topic, "bias_wrench", bias, 6)
+    return step, Contribution(inertia=J, bias=b)
 
 
 def joint_state(

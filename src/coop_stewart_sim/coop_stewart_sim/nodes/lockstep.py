@@ -275,12 +275,21 @@ class LockstepNode(Node):
             raise ValueError(f"{self.label}: {topic} is not one of its live topics")
         return LiveTopic(self.create_publisher(msg_type, topic, step_qos()))
 
-    def inputs(self, spec: Mapping[str, tuple[Any, int, Callable[[Any], tuple[int, Any]]]]) -> None:
-        """Subscribe the step inputs: topic -> (message type, lag, msg -> (step, value))."""
+    def inputs(
+        self, spec: Mapping[str, tuple[Any, int, Callable[[bytes], tuple[int, Any]]]]
+    ) -> None:
+        """Subscribe the step inputs: topic -> (message type, lag, CDR bytes -> (step, value)).
+
+        The subscriptions are raw: the ``convert`` functions read the numbers from the bytes
+        (``nodes.convert.*_from_cdr``), with no message object in between."""
         self.gate = StepGate(self.label, {t: lag for t, (_, lag, _) in spec.items()})
         for topic, (msg_type, _, convert) in spec.items():
             self._inputs[topic] = self.create_subscription(
-                msg_type, topic, functools.partial(self._on_input, topic, convert), step_qos()
+                msg_type,
+                topic,
+                functools.partial(self._on_input, topic, convert),
+                step_qos(),
+                raw=True,
             )
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:

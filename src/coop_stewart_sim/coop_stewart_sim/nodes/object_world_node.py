@@ -94,7 +94,7 @@ class ObjectWorldNode(LockstepNode):
 
     def _contribution_in(self, topic: str, index: int) -> Callable[[Any], tuple[int, Any]]:
         frame = self.grasp_frames[index - 1]
-        return lambda m: cv.contribution_from_msg(m, topic, frame=frame, index=index)
+        return lambda m: cv.contribution_from_cdr(m, topic, frame=frame, index=index)
 
     def peers_missing(self) -> list[str]:
         missing = sorted(self.expected_peers - self.peers_ready)

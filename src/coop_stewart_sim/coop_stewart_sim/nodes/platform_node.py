@@ -66,13 +66,13 @@ class PlatformNode(LockstepNode):
         )
 
     @staticmethod
-    def _state_in(msg: ObjectState) -> tuple[int, Any]:
-        k, state, _ = cv.object_state_from_msg(msg)
+    def _state_in(data: bytes) -> tuple[int, Any]:
+        k, state, _ = cv.object_state_from_cdr(data)
         return k, state
 
-    def _command_in(self, msg: LegForces) -> tuple[int, Any]:
-        k, F, _sat = cv.leg_forces_from_msg(
-            msg, self.command_topic, part="command", frame=self.base_frame, size=6
+    def _command_in(self, data: bytes) -> tuple[int, Any]:
+        k, F, _sat = cv.leg_forces_from_cdr(
+            data, self.command_topic, part="command", frame=self.base_frame, size=6
         )
         return k, F
 
