@@ -15,20 +15,19 @@ import sys
 import time
 
 import pytest
-from coop_stewart_sim.nodes import lockstep
 from coop_tools.workspace import coop_environment
 
 CHILD = """
 import ctypes, sys, time
-from coop_stewart_sim.nodes.lockstep import teardown_deadline
+lockstep.TEARDOWN_HARD_S = 0.5  # the stacks at 1.5 s, the native exit at 2 s
 kind = sys.argv[1]
-with teardown_deadline("platform9", lambda: 4, timeout_s=1.0):
+with lockstep.teardown_deadline("platform9", lambda: 4, timeout_s=1.0):
     if kind == "sleep":
         time.sleep(60)                      # releases the interpreter
     elif kind == "held":
         ctypes.PyDLL(None).sleep(60)        # a C call that keeps the GIL
 print("teardown returned", flush=True)
-time.sleep(3)                               # the deadline was cancelled: nothing ends us here
+time.sleep(3)                               # the deadlines were disarmed: nothing ends us here
 print("still alive", flush=True)
 """
 
@@ -36,7 +35,6 @@ print("still alive", flush=True)
 #: A node's main() whose work is done at once, with an executor whose destructor hangs.
 NODE_CHILD = """
 import time
-from coop_stewart_sim.nodes import lockstep
 
 class Node:
     label, outcome, exit_code = "platform9", "FINISHED", 0
@@ -77,12 +75,15 @@ def test_a_teardown_that_hangs_ends_with_the_outcome_already_reached() -> None:
 
 
 @pytest.mark.ros
-def test_a_teardown_that_holds_the_interpreter_is_ended_with_its_stacks() -> None:
+def test_a_teardown_that_holds_the_interpreter_is_ended_with_its_stacks_and_outcome() -> None:
+    """Seen in a bench run: a node that had FINISHED hung in Fast DDS' destruction of an event
+    handler, holding the interpreter; it exited 1 and failed a run whose work was done."""
     res, took = _child("held")
-    assert res.returncode == 1, res.stderr
-    assert "Timeout (0:00:0" in res.stderr  # faulthandler's dump of the threads' stacks
+    assert res.returncode == 4, res.stderr  # the outcome, from a thread outside Python
+    assert "Timeout (0:00:01" in res.stderr  # faulthandler's dump of the threads' stacks
     assert "teardown_deadline" in res.stderr or "<string>" in res.stderr
-    assert took < 1.0 + lockstep.TEARDOWN_HARD_S + 25
+    assert "teardown returned" not in res.stdout
+    assert took < 30
 
 
 @pytest.mark.ros

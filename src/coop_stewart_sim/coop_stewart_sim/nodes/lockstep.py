@@ -25,6 +25,7 @@ checks the deadlines in between.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import faulthandler
 import functools
 import gc
@@ -102,7 +103,8 @@ FLUSH_TIMEOUT_S = 5.0
 #: node that had printed FINISHED never returned from that teardown.
 TEARDOWN_TIMEOUT_S = 10.0
 #: If the teardown hangs in C++ holding the interpreter, nothing in Python can run: faulthandler
-#: then dumps every thread's stack and ends the process (exit 1) this much later (s).
+#: then dumps every thread's stack this much later (s), and the process ends with its outcome
+#: (see :func:`teardown_deadline`).
 TEARDOWN_HARD_S = 5.0
 #: Environment variable holding the run id the launcher gives its nodes.
 RUN_ID_ENV = "COOP_RUN_ID"
@@ -545,14 +547,85 @@ class LockstepNode(Node):
             path.write_text("step,t_in_ns,t_out_ns\n" + rows + "\n")
 
 
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+class _ITimerSpec(ctypes.Structure):
+    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
+
+
+class _SigVal(ctypes.Union):
+    _fields_ = [("sival_int", ctypes.c_int), ("sival_ptr", ctypes.c_void_p)]
+
+
+class _SigEvThread(ctypes.Structure):
+    _fields_ = [("function", ctypes.c_void_p), ("attribute", ctypes.c_void_p)]
+
+
+class _SigEvUnion(ctypes.Union):
+    _fields_ = [("pad", ctypes.c_int * 12), ("thread", _SigEvThread)]
+
+
+class _SigEvent(ctypes.Structure):
+    """glibc's ``struct sigevent`` (64 bytes)."""
+
+    _fields_ = [
+        ("sigev_value", _SigVal),
+        ("sigev_signo", ctypes.c_int),
+        ("sigev_notify", ctypes.c_int),
+        ("sigev_un", _SigEvUnion),
+    ]
+
+
+_SIGEV_THREAD = 2
+_CLOCK_MONOTONIC = 1
+
+
+def _exit_timer(delay_s: float, code: int) -> Callable[[], None] | None:
+    """Arm a POSIX timer whose expiry runs ``_exit(code)`` in a thread of its own (libc's
+    ``timer_create`` with ``SIGEV_THREAD``): it ends the process with ``code`` even while the
+    interpreter is held by a C call that never returns, where no Python code can run. Returns
+    the function that disarms it, or None where the C library has no such timer."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        create, settime, delete = libc.timer_create, libc.timer_settime, libc.timer_delete
+        exit_fn = ctypes.cast(libc._exit, ctypes.c_void_p).value
+    except (OSError, AttributeError):
+        return None
+    sev = _SigEvent()
+    sev.sigev_notify = _SIGEV_THREAD
+    sev.sigev_value.sival_int = code  # _exit's int argument: the sigval passed by value
+    sev.sigev_un.thread.function = exit_fn
+    timer = ctypes.c_void_p()
+    if create(_CLOCK_MONOTONIC, ctypes.byref(sev), ctypes.byref(timer)) != 0:
+        return None
+    whole = int(delay_s)
+    spec = _ITimerSpec(it_value=_Timespec(whole, int((delay_s - whole) * 1e9)))
+    if settime(timer, 0, ctypes.byref(spec), None) != 0:
+        delete(timer)
+        return None
+    return lambda: delete(timer)
+
+
+#: After faulthandler dumped the stacks of a teardown that holds the interpreter, the process
+#: exits with its outcome this much later (s).
+TEARDOWN_DUMP_S = 0.5
+
+
 @contextlib.contextmanager
 def teardown_deadline(
     label: str, exit_code: Callable[[], int], timeout_s: float | None = None
 ) -> Iterator[None]:
     """Bound the ROS teardown in the ``with`` body: past ``timeout_s`` the process says so on
     stderr and exits with ``exit_code()`` (the outcome it had already reached: its work is done
-    and flushed); if the interpreter itself is held, faulthandler dumps the stacks and exits 1
-    :data:`TEARDOWN_HARD_S` later. ``timeout_s`` defaults to :data:`TEARDOWN_TIMEOUT_S`."""
+    and flushed). If the interpreter itself is held (a C call in the teardown that never
+    returns: seen in Fast DDS' destruction of an event handler), nothing in Python can run:
+    faulthandler dumps every thread's stack :data:`TEARDOWN_HARD_S` later, and a POSIX timer
+    (:func:`_exit_timer`) ends the process with the same outcome :data:`TEARDOWN_DUMP_S` after
+    that (where the C library has none, faulthandler exits with 1). ``timeout_s`` defaults to
+    :data:`TEARDOWN_TIMEOUT_S`; ``exit_code`` is asked when the deadline is set (the outcome is
+    final by then) and again when it expires."""
     if timeout_s is None:
         timeout_s = TEARDOWN_TIMEOUT_S
 
@@ -570,11 +643,15 @@ def teardown_deadline(
     timer = threading.Timer(timeout_s, expire)
     timer.daemon = True
     timer.start()
-    faulthandler.dump_traceback_later(timeout_s + TEARDOWN_HARD_S, exit=True)
+    hard = timeout_s + TEARDOWN_HARD_S
+    disarm = _exit_timer(hard + TEARDOWN_DUMP_S, exit_code())
+    faulthandler.dump_traceback_later(hard, exit=disarm is None)
     try:
         yield
     finally:
         faulthandler.cancel_dump_traceback_later()
+        if disarm is not None:
+            disarm()
         timer.cancel()
 
 
