@@ -19,6 +19,7 @@ from coop_tools.workspace import coop_environment
 
 CHILD = """
 import ctypes, sys, time
+from coop_stewart_sim.nodes import lockstep
 lockstep.TEARDOWN_HARD_S = 0.5  # the stacks at 1.5 s, the native exit at 2 s
 kind = sys.argv[1]
 with lockstep.teardown_deadline("platform9", lambda: 4, timeout_s=1.0):
@@ -35,6 +36,7 @@ print("still alive", flush=True)
 #: A node's main() whose work is done at once, with an executor whose destructor hangs.
 NODE_CHILD = """
 import time
+from coop_stewart_sim.nodes import lockstep
 
 class Node:
     label, outcome, exit_code = "platform9", "FINISHED", 0
