@@ -193,11 +193,6 @@ def _header(k: int, dt: float, frame: str) -> Header:
     return _new(Header, stamp=_new(Time, sec=st[0], nanosec=st[1]), frame_id=frame)
 
 
-def _vec(v: ArrayLike) -> Vector3:
-    x, y, z = np.asarray(v, dtype=np.float64).tolist()
-    return _new(Vector3, x=x, y=y, z=z)
-
-
 def _wrench(w: ArrayLike) -> Wrench:
     fx, fy, fz, tx, ty, tz = np.asarray(w, dtype=np.float64).tolist()
     return _new(
@@ -311,10 +306,6 @@ _STATE_FIELDS = (
     ("orientation", 15, 19),
 )  # fmt: skip
 _last_contact = _LastMessage()
-
-
-def _frame(topic: str, header: Header, expected: str) -> None:
-    _frame_id(topic, header.frame_id, expected)
 
 
 def _frame_id(topic: str, frame_id: str, expected: str) -> None:
