@@ -7,7 +7,8 @@ step k are in, publishes its per-step outputs of step k with the
 message types of :func:`coop_stewart_sim.topics.run_topics` and their sizes (6N leg forces, a
 36-entry apparent inertia, ...); ``object_world`` is the clock: it publishes ``/clock`` and its
 outputs of step k, and starts step k + 1 when every contribution of step k is in. Every node runs
-on sim time (subscribed to ``/clock``), as the real nodes do; ``/diagnostics`` goes out every
+on sim time that follows the steps (``nodes.lockstep.follow_steps``: its clock set to t_k at step
+k, no ``/clock`` subscription), as the real nodes do; ``/diagnostics`` goes out every
 100 steps, as the monitors send it. Optionally a raw recorder subscribes (serialized, no
 deserialisation) to every topic the real recorder records (the step-tagged ones) and drops
 what it gets (the bag's writing cost is not in it). The people-facing ``live`` topics, which
@@ -81,9 +82,11 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
     """The rclpy node of role ``name`` (a lockstep node of the graph, or ``recorder``)."""
     from coop_stewart_sim.nodes import graph
     from coop_stewart_sim.nodes.convert import step_of_cdr
-    from coop_stewart_sim.nodes.lockstep import status_qos, step_qos
+    from coop_stewart_sim.nodes.lockstep import follow_steps, status_qos, step_qos
+    from rclpy.clock_type import ClockType
     from rclpy.node import Node
     from rclpy.parameter import Parameter
+    from rclpy.time import Time
 
     from coop_stewart_sim import topics as tp
 
@@ -93,8 +96,12 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
 
     class _Skeleton(Node):
         def __init__(self) -> None:
-            sim_time = Parameter("use_sim_time", value=True)  # type: ignore[no-untyped-call]
+            # the lockstep nodes on sim time that follows the steps; the recorder, as the
+            # real one, on no clock (it reads /clock as a topic)
+            lockstep = name != graph.RECORDER
+            sim_time = Parameter("use_sim_time", value=lockstep)  # type: ignore[no-untyped-call]
             super().__init__(name, parameter_overrides=[sim_time])
+            self.clock = follow_steps(self) if lockstep else None
             self.steps_done = 0
             self.t_first = self.t_last = 0.0
             self.done = False
@@ -167,6 +174,10 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
 
         def publish_step(self, k: int) -> None:
             stamp_ns = k * 1_000_000
+            if self.clock is not None:
+                self.clock.set_ros_time_override(
+                    Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME)
+                )
             for t, (pub, msg) in self.out.items():
                 if t == tp.DIAGNOSTICS and k % DIAGNOSTICS_EVERY:
                     continue

@@ -158,7 +158,9 @@ def test_wiring_every_input_has_a_publisher_and_counts_include_the_recorder() ->
             assert expected_publishers(g, topic) == 1, (name, topic)
     assert expected_subscribers(g, "/object/state", record=True) == 5  # 2 ctrl, 2 plants, rec
     assert expected_subscribers(g, "/object/state", record=False) == 4
-    assert expected_subscribers(g, "/clock", record=True) == len(g) + 1
+    # the nodes' clocks follow the steps: only the recorder reads /clock
+    assert expected_subscribers(g, "/clock", record=True) == 1
+    assert expected_subscribers(g, "/clock", record=False) == 0
     # every platform and the three control nodes report their monitors
     assert expected_publishers(g, "/diagnostics") == 2 + 3
 

@@ -290,12 +290,11 @@ def live_topics(graph: Mapping[str, Wiring]) -> tuple[str, ...]:
 def expected_subscribers(graph: Mapping[str, Wiring], topic: str, *, record: bool) -> int:
     """Subscriptions a publisher of ``topic`` must have matched before the first step.
 
-    Every lockstep node runs with ``use_sim_time`` and so subscribes to ``/clock``; the
-    recorder, when there is one, subscribes to every topic.
+    The lockstep nodes' clocks follow the steps, so no node subscribes to ``/clock``
+    (``nodes.lockstep.follow_steps``); the recorder, when there is one, subscribes to every
+    topic.
     """
     n = sum(topic in w.subscribes for w in graph.values())
-    if topic == tp.CLOCK:
-        n += len(graph)
     return n + (1 if record else 0)
 
 

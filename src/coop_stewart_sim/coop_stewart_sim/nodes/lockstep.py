@@ -8,6 +8,11 @@ The base class then
   matched the peers :func:`~coop_stewart_sim.nodes.graph.wiring` says it has (discovery);
 * collects the inputs of step k in a :class:`StepGate` (each topic must deliver steps 0, 1, 2, ...
   in order) and calls ``on_step(k, inputs)`` once all of them are in;
+* runs on sim time that follows the steps: ``use_sim_time`` is true and the node's clock reads
+  t_k = k dt while it computes step k (:func:`follow_steps`). The node does not subscribe to
+  ``/clock``: the step it computes already says the time, exactly, where a ``/clock`` message
+  on a topic of its own could come before or after the step's inputs; and ``/clock`` with one
+  reader (the recorder) instead of seven costs ``object_world`` less per step;
 * turns a wait that passes its wall-clock deadline into a FAULT that names the node, the topic and
   the step, reported on ``/run_status`` and stderr, and a non-zero exit code;
 * stops when a peer reports FAULT or STOPPED and finishes when ``object_world`` reports
@@ -44,6 +49,8 @@ import numpy as np
 import rclpy
 import rclpy.utilities
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.clock import ROSClock
+from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -51,6 +58,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 from rclpy.utilities import try_shutdown
 
 from coop_stewart_msgs.msg import RunStatus
@@ -80,6 +88,7 @@ __all__ = [
     "StepGate",
     "declare_parameters",
     "exit_process",
+    "follow_steps",
     "main_of",
     "make_executor",
     "release_ros",
@@ -225,6 +234,25 @@ class LiveTopic:
             self.publisher.publish(build())
 
 
+def follow_steps(node: Node) -> ROSClock:
+    """Make ``node``'s sim-time clock follow the lockstep instead of ``/clock``; return it.
+
+    ``node`` was made with ``use_sim_time`` true, so its TimeSource subscribed to ``/clock``;
+    that subscription is destroyed here, and the node sets its clock itself
+    (:meth:`LockstepNode.set_time`). ``use_sim_time`` stays true and the clock stays a ROS
+    clock with ROS time active, so what reads it (``get_clock().now()``, a user's controller)
+    gets sim time, as with ``/clock``. Setting ``use_sim_time`` false and true again brings
+    the ``/clock`` subscription back (rclpy's TimeSource makes it then); both say the same time.
+    """
+    clock = node.get_clock()
+    if not isinstance(clock, ROSClock) or not clock.ros_time_is_active:
+        raise RuntimeError(f"{node.get_name()}: follow_steps needs a node with use_sim_time true")
+    for sub in list(node.subscriptions):
+        if sub.topic_name == tp.CLOCK:
+            node.destroy_subscription(sub)
+    return clock
+
+
 class LockstepNode(Node):
     """Base of the lockstep nodes; subclasses create publishers and inputs, implement on_step."""
 
@@ -238,6 +266,7 @@ class LockstepNode(Node):
                 Parameter("use_sim_time", Parameter.Type.BOOL, True)  # type: ignore[no-untyped-call]
             ],
         )
+        self._sim_clock = follow_steps(self)
         self.p = declare_parameters(self, PARAMETERS[role])
         self.scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
         self.dt = self.scn.dt_s
@@ -297,6 +326,13 @@ class LockstepNode(Node):
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         raise NotImplementedError
 
+    def set_time(self, k: int) -> None:
+        """Set this node's clock to t_k (done before ``on_step(k)``; ``object_world`` also
+        when it publishes step k)."""
+        self._sim_clock.set_ros_time_override(
+            Time(nanoseconds=cv.stamp_ns(k, self.dt), clock_type=ClockType.ROS_TIME)
+        )
+
     def injected(self, k: int, fault: Any) -> None:
         """Say in this node's log that ``fault`` took effect here at step k."""
         print(f"coop {self.label}: fault injected at step {k}: {fault.describe()}",
@@ -334,6 +370,7 @@ class LockstepNode(Node):
                 )
                 os.kill(os.getpid(), signal.SIGKILL)
             self._t_in = time.monotonic_ns()
+            self.set_time(k)
             try:
                 self.on_step(k, values)
             except (ValueError, np.linalg.LinAlgError) as exc:

@@ -121,6 +121,7 @@ class ObjectWorldNode(LockstepNode):
         The controllers need both the state of k and the wrenches of k-1: sending them back to
         back, built beforehand, wakes each subscriber once instead of twice.
         """
+        self.set_time(k)
         clock, msg = cv.clock(k, self.dt), cv.object_state(k, self.dt, state, accel_prev)
         if self.pacer is not None and (delay := self.pacer.wait_s(k, time.monotonic())) > 0.0:
             time.sleep(delay)

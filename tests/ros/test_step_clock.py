@@ -1,0 +1,84 @@
+"""The lockstep nodes' clocks follow the steps (``nodes.lockstep.follow_steps``).
+
+A node computing step k reads t_k = k dt from its clock (sim time: ``use_sim_time`` is true),
+without a ``/clock`` subscription of its own. Checked on the real coordinator node, fed its two
+inputs over DDS by a second node in the same process: the clock its ``on_step`` reads is the step's
+stamp, and the only ``/clock`` subscription in the graph would be the recorder's.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import pytest
+
+STEPS = 4
+DEADLINE_S = 20.0
+
+
+@pytest.mark.ros
+def test_a_node_computes_step_k_at_t_k_without_a_clock_subscription() -> None:
+    import numpy as np
+    import rclpy
+    from coop_stewart_control.nodes.coordinator_node import CoordinatorNode
+    from coop_stewart_sim.nodes import convert as cv
+    from coop_stewart_sim.nodes.lockstep import step_qos
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.utilities import try_shutdown
+
+    from coop_stewart_msgs.msg import LegForces
+    from coop_stewart_sim import topics as tp
+
+    seen: list[tuple[int, int]] = []
+
+    class Probe(CoordinatorNode):
+        def on_step(self, k: int, inputs: dict[str, Any]) -> None:
+            seen.append((k, self.get_clock().now().nanoseconds))
+            super().on_step(k, inputs)
+
+    rclpy.init()
+    try:
+        node = Probe(
+            cli_args=[
+                "--ros-args",
+                *("-p", "scenario_file:=paper"),
+                *("-p", f"duration_s:={STEPS * 0.001}"),
+                *("-p", "record:=false"),
+            ]
+        )
+        feeder = Node("feeder")
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        ex.add_node(feeder)
+        pubs = {t: feeder.create_publisher(LegForces, t, step_qos()) for t in
+                (tp.MOTION_FORCES, tp.INTERNAL_FORCES)}  # fmt: skip
+        # sim time is on, and no /clock subscription is there to drive it
+        assert node.get_parameter("use_sim_time").value is True
+        assert node.get_clock().ros_time_is_active
+        assert [s.topic_name for s in node.subscriptions if s.topic_name == tp.CLOCK] == []
+        end = time.monotonic() + DEADLINE_S
+        while time.monotonic() < end and any(p.get_subscription_count() < 1 for p in pubs.values()):
+            ex.spin_once(timeout_sec=0.05)
+        n = 6 * len(node.platforms)
+        dt = node.dt
+        for k in range(STEPS):
+            for topic, pub in pubs.items():
+                part = "motion" if topic == tp.MOTION_FORCES else "internal"
+                pub.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, part, np.zeros(n)))
+        while time.monotonic() < end and len(seen) < STEPS:
+            ex.spin_once(timeout_sec=0.05)
+        assert seen == [(k, cv.stamp_ns(k, dt)) for k in range(STEPS)]
+        assert feeder.get_subscriptions_info_by_topic(tp.CLOCK) == []
+        # use_sim_time false and true again: rclpy's TimeSource subscribes to /clock again
+        node.set_parameters([Parameter("use_sim_time", value=False)])  # type: ignore[no-untyped-call]
+        assert not node.get_clock().ros_time_is_active
+        node.set_parameters([Parameter("use_sim_time", value=True)])  # type: ignore[no-untyped-call]
+        assert [s.topic_name for s in node.subscriptions if s.topic_name == tp.CLOCK] == [tp.CLOCK]
+        ex.shutdown()
+        node.destroy_node()
+        feeder.destroy_node()
+    finally:
+        try_shutdown()
