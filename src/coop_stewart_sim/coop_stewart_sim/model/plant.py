@@ -21,7 +21,6 @@ The embedded simulation and the ROS nodes call these same methods in the same or
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -30,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _kernels as kn
+from .checks import all_finite
 from .coupled import PlatformContribution, not_positive_definite
 from .errors import ModelError
 from .integrator import ObjectState
@@ -165,11 +165,10 @@ class PlatformPlant:
             ModelError: unless ``leg_forces`` are 6 finite values.
         """
         F_cmd = np.asarray(leg_forces, dtype=np.float64)
-        if F_cmd.shape != (6,) or not math.isfinite(float(F_cmd.dot(F_cmd))):
-            if F_cmd.shape != (6,) or not np.all(np.isfinite(F_cmd)):
-                raise ModelError(
-                    f"{self.gp.model.name}: leg_forces must be 6 finite values, got {F_cmd!r}"
-                )
+        if F_cmd.shape != (6,) or not all_finite(F_cmd):
+            raise ModelError(
+                f"{self.gp.model.name}: leg_forces must be 6 finite values, got {F_cmd!r}"
+            )
         F = self.applied_forces(F_cmd)
         self._last_applied = F
         return F, F_cmd
@@ -374,7 +373,7 @@ class Plant:
             numpy.linalg.LinAlgError: if the combined inertia is not positive definite.
         """
         F = kn.arg(forces)
-        if F.shape != self._forces.shape or not math.isfinite(float(F.sum())):
+        if F.shape != self._forces.shape or not all_finite(F):
             raise ModelError(f"forces: {F!r} must be a finite {self._forces.shape} array")
         if not self._run(F):
             raise not_positive_definite()

@@ -50,6 +50,7 @@ from coop_stewart_msgs.msg import (
     RunStatus,
 )
 from coop_stewart_sim import topics as tp
+from coop_stewart_sim.model.checks import all_finite
 from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.so3 import log_so3
@@ -257,10 +258,7 @@ def _finite(topic: str, field: str, values: ArrayLike, size: int | None = None) 
     arr = np.asarray(values, dtype=np.float64)
     if size is not None and arr.size != size:
         raise ConversionError(f"{topic}: {field} has {arr.size} entries, expected {size}")
-    flat = arr.reshape(-1)
-    # a NaN or an inf makes the sum of squares non-finite (a third of isfinite().all()'s
-    # cost); so can an overflow of finite entries, which the exact check then clears
-    if not math.isfinite(flat.dot(flat)) and not np.isfinite(flat).all():
+    if not all_finite(arr):
         raise ConversionError(f"{topic}: {field} is not finite: {arr.tolist()}")
     return arr
 

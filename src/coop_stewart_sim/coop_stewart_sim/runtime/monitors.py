@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
@@ -44,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..model import _kernels as kn
+from ..model.checks import all_finite
 from ..model.errors import ModelError
 from ..model.platform import PlatformModel, WorkspaceReport
 from . import _grading as gr
@@ -444,13 +444,11 @@ def check_tracking(
 def check_finite(arrays: Mapping[str, ArrayLike | float], *, platform: str = "") -> MonitorEvent:
     """``non_finite``: one event over all named arrays; ERROR (always ``stop``) if any entry is
     NaN or infinite. ``item`` names the first offending array and entry."""
-    # One sum of squares over every entry: not finite if an entry is NaN or infinite (or if
-    # finite entries overflow it, which the entry-by-entry count below then clears). A BLAS
-    # dot product sets no floating-point flags, so no warning either.
+    # one quick test over every entry (model.checks.all_finite); the count names them
     flat = np.concatenate(
         [v.reshape(-1) if isinstance(v, np.ndarray) else np.ravel(v) for v in arrays.values()]
     ).astype(np.float64, copy=False)
-    if math.isfinite(flat.dot(flat)):
+    if all_finite(flat):
         return MonitorEvent("non_finite", platform, "", 0.0, 0.0, "", _OK, "stop")
     values = [np.asarray(v, dtype=np.float64) for v in arrays.values()]
     total = 0
