@@ -24,13 +24,13 @@ from __future__ import annotations
 import functools
 import struct
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
-__all__ = ["HEADER", "PRIMITIVES", "encoder", "exact_length", "trimmer"]
+__all__ = ["HEADER", "PRIMITIVES", "encoder", "exact_length", "serialiser", "trimmer"]
 
 #: The primitive field types of a message and their little-endian numpy dtypes.
 PRIMITIVES = {
@@ -264,6 +264,25 @@ def encoder(msgtype: str, store: Typestore) -> Callable[[Any], bytes]:
     }
     exec(compile(src, f"<cdr encoder of {msgtype}>", "exec"), scope)  # our own generated code
     return scope["encode"]  # type: ignore[no-any-return]
+
+
+def serialiser(
+    msgtype: str, store: Typestore, *, kind: Literal["rclpy", "rosbags"]
+) -> Callable[[Any], bytes]:
+    """``msg -> CDR bytes`` of ``msgtype`` for message objects of ``kind``: :func:`encoder`,
+    else (a type it does not write) the serialiser of the messages' own library, with the same
+    bytes: rclpy's ``serialize_message`` cut to :func:`exact_length` for rclpy messages,
+    rosbags' ``serialize_cdr`` for the typestore's."""
+    try:
+        return encoder(msgtype, store)
+    except ValueError:
+        pass
+    if kind == "rosbags":
+        return lambda msg: bytes(store.serialize_cdr(msg, msgtype))
+    from rclpy.serialization import serialize_message
+
+    trim = trimmer(store)
+    return lambda msg: trim(serialize_message(msg), msgtype)
 
 
 def trimmer(store: Typestore) -> Callable[[bytes, str], bytes]:

@@ -66,16 +66,9 @@ def type_name(msg_type: type) -> str:
 def _encoder(name: str) -> Callable[[Any], bytes]:
     """The project's CDR encoder of ``name``, else rclpy's serialisation cut to its length."""
     from coop_tools.bag import make_typestore
-    from coop_tools.cdr import encoder, trimmer
+    from coop_tools.cdr import serialiser
 
-    store = make_typestore()
-    try:
-        return encoder(name, store)
-    except ValueError:
-        from rclpy.serialization import serialize_message
-
-        trim = trimmer(store)
-        return lambda msg: trim(serialize_message(msg), name)
+    return serialiser(name, make_typestore(), kind="rclpy")
 
 
 def _message_only(callback: Callable[..., Any]) -> bool:

@@ -25,6 +25,7 @@ from coop_stewart_sim.scenario import Scenario
 from rosbags.typesys.store import Typestore
 
 from coop_stewart_sim import topics as tp
+from coop_tools.cdr import serialiser
 from coop_tools.scene import (
     SCENE,
     SCENE_TYPE,
@@ -201,17 +202,6 @@ def _stamp_ns(data: bytes) -> int:
     return int(sec) * _NS_PER_S + int(nsec)
 
 
-def _serialiser(msgtype: str, store: Typestore) -> Callable[[Any], bytes]:
-    """``message -> CDR bytes`` of ``msgtype``: :func:`coop_tools.cdr.encoder`, else (a type
-    it does not write) rosbags' ``serialize_cdr``."""
-    from coop_tools.cdr import encoder
-
-    try:
-        return encoder(msgtype, store)
-    except ValueError:
-        return lambda msg: bytes(store.serialize_cdr(msg, msgtype))
-
-
 class SceneStream:
     """Scene messages of the multi-process run, built from the bytes the recorder receives.
 
@@ -240,8 +230,8 @@ class SceneStream:
         #: the scene's serialisers: the generated ones of coop_tools.cdr (a /scene of the
         #: paper run in 0.4 ms against rosbags' 1 ms; the same bytes, which the embedded
         #: bag, written by rosbags, checks in the tests)
-        self._encode_scene = _serialiser(SCENE_TYPE, store)
-        self._encode_tf = _serialiser(TF_TYPE, store)
+        self._encode_scene = serialiser(SCENE_TYPE, store, kind="rosbags")
+        self._encode_tf = serialiser(TF_TYPE, store, kind="rosbags")
 
     def static(self) -> bytes:
         return bytes(self.store.serialize_cdr(static_transforms(self.geom, self.store), TF_TYPE))

@@ -104,8 +104,8 @@ def test_encoder_writes_what_rosbags_writes_and_rclpy_reads_back() -> None:
 
 
 @pytest.mark.ros
-def test_encoder_refuses_a_field_it_cannot_write_and_intra_falls_back_to_rclpy() -> None:
-    from coop_tools.cdr import encoder
+def test_encoder_refuses_a_field_it_cannot_write_and_serialiser_falls_back_to_the_library() -> None:
+    from coop_tools.cdr import encoder, serialiser
     from coop_tools.intra import _encoder
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Char
@@ -115,6 +115,10 @@ def test_encoder_refuses_a_field_it_cannot_write_and_intra_falls_back_to_rclpy()
     out = _encoder("std_msgs/msg/Char")(Char(data=65))  # rclpy's bytes, cut to the message
     assert out == serialize_message(Char(data=65))[: len(out)]
     assert _store().deserialize_cdr(out, "std_msgs/msg/Char").data == 65
+    # the scene's rosbags messages fall back to rosbags' serialiser, with the same bytes
+    store = _store()
+    char = store.types["std_msgs/msg/Char"](data=65)
+    assert serialiser("std_msgs/msg/Char", store, kind="rosbags")(char) == out
 
 
 class _Probe:
