@@ -81,6 +81,9 @@ _PULL = (0.1, 0.3, 0.9)
 _AXES_RGB = ((0.9, 0.1, 0.1), (0.1, 0.8, 0.1), (0.1, 0.2, 0.9))
 _NS_PER_S = 1_000_000_000
 _ARROW, _CUBE, _CYLINDER, _LINE_STRIP = 0, 1, 3, 4
+#: Point messages by typestore class and value (:meth:`_Builder.points`), at most this many.
+POINT_CACHE_MAX = 4 * PATH_POINTS_MAX
+_POINTS: dict[type, dict[tuple[float, ...], Any]] = {}
 
 
 def leg_force_color(force_N: float, scale_N: float) -> tuple[float, float, float]:
@@ -136,6 +139,24 @@ class _Builder:
             data=np.zeros(0, dtype=np.uint8),
         )
 
+    def points(self, points: ArrayLike) -> list[Any]:
+        """``Point`` messages of the rows of ``points``, each made once per run and value.
+
+        The desired path is the same 400 points in every scene message, and the object path
+        adds one point per message; the messages share their Point objects (no one modifies
+        a message once built), so a scene costs no 800 new ones.
+        """
+        cache = _POINTS.setdefault(self.Point, {})
+        if len(cache) > POINT_CACHE_MAX:
+            cache.clear()
+        out = []
+        for row in map(tuple, np.asarray(points, dtype=np.float64).reshape(-1, 3).tolist()):
+            pt = cache.get(row)
+            if pt is None:
+                pt = cache[row] = self.Point(x=row[0], y=row[1], z=row[2])
+            out.append(pt)
+        return out
+
     def header(self, frame: str) -> Any:
         return self.Header(stamp=self.stamp, frame_id=frame)
 
@@ -166,7 +187,7 @@ class _Builder:
                 color=self.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
                 lifetime=self.Duration(sec=0, nanosec=0),
                 frame_locked=False,
-                points=[self.Point(x=p[0], y=p[1], z=p[2]) for p in np.asarray(points).tolist()],
+                points=self.points(points),
                 colors=[],
                 texture_resource="",
                 texture=self._no_image,
@@ -253,7 +274,9 @@ def scene_messages(geom: SceneGeometry, step: StepData, store: Typestore) -> tup
     q_WO = np.asarray(step.q_WO, dtype=np.float64)
     R_WO = Rotation.from_quat(q_WO).as_matrix()
     R_W_box = R_WO @ geom.R_O_box
-    q_box = Rotation.from_matrix(R_W_box).as_quat()
+    p_Gs, R_WPs, a_all = platform_poses(geom, p_W, R_WO)
+    # the box's and the platforms' quaternions in one call (each row as alone)
+    q_box, *q_WPs = Rotation.from_matrix(np.concatenate([R_W_box[None], R_WPs])).as_quat()
     b.marker(
         "object_box",
         _CUBE,
@@ -266,7 +289,6 @@ def scene_messages(geom: SceneGeometry, step: StepData, store: Typestore) -> tup
     transforms = [b.transform(_WORLD, _OBJECT, p_W, q_WO)]
     force = np.asarray(step.leg_force_N, dtype=np.float64)
     F_e = np.asarray(step.F_e_W, dtype=np.float64)
-    p_Gs, R_WPs, a_all = platform_poses(geom, p_W, R_WO)
     for i, name in enumerate(geom.platforms):
         p_G, R_WP, a_k = p_Gs[i], R_WPs[i], a_all[i]  # grasp, platform frame, S joints
         b_k = geom.base_joints_W[i]
@@ -336,8 +358,7 @@ def scene_messages(geom: SceneGeometry, step: StepData, store: Typestore) -> tup
             rgba=(0.8, 0.0, 0.8, 1.0),
             points=(p_G, tip_m),
         )
-        q_WP = Rotation.from_matrix(R_WP).as_quat()
-        transforms.append(b.transform(f"{name}_base", name, p_G - centre, q_WP))
+        transforms.append(b.transform(f"{name}_base", name, p_G - centre, q_WPs[i]))
     if geom.desired_path_W.shape[0] >= 2:
         b.marker(
             "desired_path",

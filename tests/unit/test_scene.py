@@ -183,3 +183,43 @@ def test_non_finite_steps_have_no_scene_and_the_bag_is_written(tmp_path: Path) -
         ]
     assert sorted({t for t, _, _ in out}) == ["/scene", "/tf", "/tf_static"]
     assert len([1 for t, _, _ in out if t == "/scene"]) == 3
+
+
+def test_path_points_are_the_given_rows_across_messages_and_cache_resets() -> None:
+    """The Point objects a scene shares between messages (scene._Builder.points) always carry
+    the rows they were made for: every message's lines, read back by rosbags from its bytes,
+    equal the trail and the desired path given, also after the cache filled and was cleared."""
+    from coop_tools import scene
+    from coop_tools.cdr import encoder
+    from coop_tools.scene_geometry import StepData
+    from coop_tools.scene_stream import scene_geometry
+
+    store = bag.make_typestore()
+    enc = encoder(scene.SCENE_TYPE, store)
+    geom = scene_geometry(load_scenario("paper"))
+    n = len(geom.platforms)
+    rng = np.random.default_rng(5)
+    trail: list[np.ndarray] = []
+    msgs = []
+    for i in range(3 * scene.POINT_CACHE_MAX // scene.PATH_POINTS_MAX + 8):
+        # a new trail each time after a few: more distinct points than the cache holds
+        trail = [*trail, rng.normal(size=3)] if i % 4 else list(rng.normal(size=(400, 3)))
+        step = StepData(
+            t_s=0.01 * i,
+            p_W=np.array([0.0, 0.0, 1.0]),
+            q_WO=np.array([0.0, 0.0, 0.0, 1.0]),
+            leg_force_N=np.zeros((n, 6)),
+            F_e_W=np.zeros((n, 6)),
+            path_W=np.array(trail[-scene.PATH_POINTS_MAX :]),
+        )
+        markers, _ = scene.scene_messages(geom, step, store)
+        msgs.append((enc(markers), np.array(trail[-scene.PATH_POINTS_MAX :])))
+    cache = scene._POINTS[store.types["geometry_msgs/msg/Point"]]
+    assert len(cache) <= scene.POINT_CACHE_MAX + 2 * scene.PATH_POINTS_MAX  # cleared when full
+    desired_rows = scene._resample(geom.desired_path_W, scene.PATH_POINTS_MAX)
+    for raw, expected in msgs:  # read after all were built: nothing changed a built message
+        lines = {m.ns: m for m in store.deserialize_cdr(raw, scene.SCENE_TYPE).markers}
+        got = np.array([[p.x, p.y, p.z] for p in lines["object_path"].points])
+        np.testing.assert_array_equal(got, expected)
+        desired = np.array([[p.x, p.y, p.z] for p in lines["desired_path"].points])
+        np.testing.assert_array_equal(desired, desired_rows)
