@@ -30,7 +30,7 @@ import numpy as np
 from rosbags.interfaces import Nodetype
 from rosbags.typesys.store import Typestore
 
-__all__ = ["HEADER", "PRIMITIVES", "encoder", "exact_length", "serialiser", "trimmer"]
+__all__ = ["HEADER", "PRIMITIVES", "encoder", "exact_length", "serialiser", "stamp_ns", "trimmer"]
 
 #: The primitive field types of a message and their little-endian numpy dtypes.
 PRIMITIVES = {
@@ -283,6 +283,14 @@ def serialiser(
 
     trim = trimmer(store)
     return lambda msg: trim(serialize_message(msg), msgtype)
+
+
+def stamp_ns(data: bytes | memoryview) -> int:
+    """The time (ns) a message's CDR bytes start with: the stamp of a message that starts with
+    a ``std_msgs/Header``, the ``clock`` of a ``rosgraph_msgs/Clock`` (int32 sec, uint32
+    nanosec after the encapsulation header), in either byte order."""
+    sec, nsec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, 4)
+    return int(sec) * 1_000_000_000 + int(nsec)
 
 
 def trimmer(store: Typestore) -> Callable[[bytes, str], bytes]:

@@ -34,7 +34,6 @@ What each people-facing topic is derived from (step k, stamp ``t_k``):
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -47,7 +46,7 @@ from rosbags.typesys.store import Typestore
 from scipy.spatial.transform import Rotation
 
 from coop_stewart_sim import topics as tp
-from coop_tools import bag, cdr_block
+from coop_tools import bag, cdr, cdr_block
 from coop_tools.series import RunInfo, RunSeries
 
 __all__ = ["BLOCK_STEPS", "DerivedError", "DerivedTopics", "derived_topics", "source_topics"]
@@ -77,13 +76,6 @@ def source_topics(platforms: tuple[str, ...] | list[str]) -> tuple[str, ...]:
         *(tp.platform_topic(p, "contribution") for p in platforms),
         *(tp.platform_topic(p, "command") for p in platforms),
     )
-
-
-def _stamp_ns(data: bytes) -> int:
-    """Header stamp (ns) of a serialized message that starts with std_msgs/Header."""
-    little = data[1] & 1
-    sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
-    return int(sec) * _NS_PER_S + int(nsec)
 
 
 class DerivedTopics:
@@ -125,7 +117,7 @@ class DerivedTopics:
         """Keep ``data`` if a people-facing topic needs it (cheap: only its stamp is read)."""
         if topic not in self._need:
             return
-        k = round(_stamp_ns(data) / self._dt_ns)
+        k = round(cdr.stamp_ns(data) / self._dt_ns)
         if k < self.next_step:
             return  # a step already complete (a repeated message): nothing new
         self._pending.setdefault(k, {})[topic] = bytes(data)

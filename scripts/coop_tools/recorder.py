@@ -37,7 +37,6 @@ import json
 import os
 import resource
 import signal
-import struct
 import sys
 import time
 from pathlib import Path
@@ -80,7 +79,7 @@ from std_msgs.msg import String
 from coop_stewart_msgs.msg import RunStatus
 from coop_stewart_sim import build
 from coop_stewart_sim import topics as tp
-from coop_tools import bag, derived, scene_live
+from coop_tools import bag, cdr, derived, scene_live
 from coop_tools.sim import run_info, true_theta_steps
 
 __all__ = ["Recorder", "end_recording", "main"]
@@ -111,13 +110,6 @@ NOT_PER_STEP = (tp.DIAGNOSTICS, tp.RUN_STATUS)
 def _message_class(msgtype: str) -> Any:
     pkg, _, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
-
-
-def _clock_ns(data: bytes) -> int:
-    """Stamp (ns) of a serialized rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec."""
-    little = data[1] & 1
-    sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
-    return int(sec) * _NS_PER_S + int(nsec)
 
 
 def flush_storage(writer: Writer) -> None:
@@ -265,7 +257,7 @@ class Recorder(Node):
             self.derived = None
 
     def _on_clock(self, conn: Connection, data: bytes) -> None:
-        self.now_ns = _clock_ns(data)
+        self.now_ns = cdr.stamp_ns(data)
         self._first_clock = True
         self._write(conn, data)
 

@@ -16,7 +16,6 @@
 from __future__ import annotations
 
 import math
-import struct
 from collections.abc import Callable
 from typing import Any
 
@@ -25,6 +24,7 @@ from coop_stewart_sim.scenario import Scenario
 from rosbags.typesys.store import Typestore
 
 from coop_stewart_sim import topics as tp
+from coop_tools import cdr
 from coop_tools.cdr import serialiser
 from coop_tools.scene import (
     SCENE,
@@ -195,13 +195,6 @@ def bag_scene_plan(series: RunSeries, store: Typestore) -> dict[int, list[Entry]
     return scene.plan(series, 0, series.n_steps, 0, last=True)
 
 
-def _stamp_ns(data: bytes) -> int:
-    """Header stamp (ns) of a serialized message that starts with std_msgs/Header."""
-    little = data[1] & 1
-    sec, nsec = struct.unpack_from("<iI" if little else ">iI", data, 4)
-    return int(sec) * _NS_PER_S + int(nsec)
-
-
 class SceneStream:
     """Scene messages of the multi-process run, built from the bytes the recorder receives.
 
@@ -243,7 +236,7 @@ class SceneStream:
         """
         if topic not in self._wanted:
             return []
-        k = round(_stamp_ns(data) / self.dt_ns)
+        k = round(cdr.stamp_ns(data) / self.dt_ns)
         if k % self.every and k != self.last_step:
             return []
         parts = self._pending.setdefault(k, {})
