@@ -174,7 +174,7 @@ class ConversionError(ValueError):
 
 def stamp_ns(k: int, dt: float) -> int:
     """Sim time of step k in whole ns (``rint(k dt 1e9)``, as the embedded bag writer)."""
-    return int(np.rint(k * dt * NS_PER_S))
+    return round(k * dt * NS_PER_S)  # ties to even, as np.rint
 
 
 #: ``(sec, nanosec)`` of the latest steps' stamps, by ``(k, dt)``: the messages of a step

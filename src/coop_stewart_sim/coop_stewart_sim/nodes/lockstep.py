@@ -267,6 +267,7 @@ class LockstepNode(Node):
             ],
         )
         self._sim_clock = follow_steps(self)
+        self._clock_k = -1  # the step the clock reads
         self.p = declare_parameters(self, PARAMETERS[role])
         self.scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
         self.dt = self.scn.dt_s
@@ -327,11 +328,13 @@ class LockstepNode(Node):
         raise NotImplementedError
 
     def set_time(self, k: int) -> None:
-        """Set this node's clock to t_k (done before ``on_step(k)``; ``object_world`` also
-        when it publishes step k)."""
-        self._sim_clock.set_ros_time_override(
-            Time(nanoseconds=cv.stamp_ns(k, self.dt), clock_type=ClockType.ROS_TIME)
-        )
+        """Set this node's clock to t_k (done before ``on_step(k)``; ``object_world`` sets it
+        when it publishes step k, and its ``on_step(k)`` then finds it set)."""
+        if k != self._clock_k:
+            self._clock_k = k
+            self._sim_clock.set_ros_time_override(
+                Time(nanoseconds=cv.stamp_ns(k, self.dt), clock_type=ClockType.ROS_TIME)
+            )
 
     def injected(self, k: int, fault: Any) -> None:
         """Say in this node's log that ``fault`` took effect here at step k."""
