@@ -234,6 +234,17 @@ class LiveTopic:
             self.publisher.publish(build())
 
 
+#: rclpy's C time point (what ``rclpy.time.Time`` wraps): :meth:`LockstepNode.set_time` sets the
+#: clock with it directly, 1.4 instead of 2.6 us a step and node here (rclpy 7.1.6, pinned;
+#: ``tests/ros/test_step_clock.py`` reads the clock back); None: ``Time`` is used.
+try:
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
+
+    _time_point: Callable[[int, ClockType], Any] | None = _rclpy_impl.rcl_time_point_t
+except (ImportError, AttributeError):  # pragma: no cover - another rclpy
+    _time_point = None
+
+
 def follow_steps(node: Node) -> ROSClock:
     """Make ``node``'s sim-time clock follow the lockstep instead of ``/clock``; return it.
 
@@ -332,9 +343,15 @@ class LockstepNode(Node):
         when it publishes step k, and its ``on_step(k)`` then finds it set)."""
         if k != self._clock_k:
             self._clock_k = k
-            self._sim_clock.set_ros_time_override(
-                Time(nanoseconds=cv.stamp_ns(k, self.dt), clock_type=ClockType.ROS_TIME)
-            )
+            ns = cv.stamp_ns(k, self.dt)
+            if _time_point is None:  # pragma: no cover - an rclpy without the binding
+                self._sim_clock.set_ros_time_override(
+                    Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME)
+                )
+                return
+            handle = self._sim_clock.handle
+            with handle:
+                handle.set_ros_time_override(_time_point(ns, ClockType.ROS_TIME))
 
     def injected(self, k: int, fault: Any) -> None:
         """Say in this node's log that ``fault`` took effect here at step k."""
