@@ -82,11 +82,9 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
     """The rclpy node of role ``name`` (a lockstep node of the graph, or ``recorder``)."""
     from coop_stewart_sim.nodes import graph
     from coop_stewart_sim.nodes.convert import step_of_cdr
-    from coop_stewart_sim.nodes.lockstep import follow_steps, status_qos, step_qos
-    from rclpy.clock_type import ClockType
+    from coop_stewart_sim.nodes.lockstep import follow_steps, set_clock, status_qos, step_qos
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from rclpy.time import Time
 
     from coop_stewart_sim import topics as tp
 
@@ -175,9 +173,7 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
         def publish_step(self, k: int) -> None:
             stamp_ns = k * 1_000_000
             if self.clock is not None:
-                self.clock.set_ros_time_override(
-                    Time(nanoseconds=stamp_ns, clock_type=ClockType.ROS_TIME)
-                )
+                set_clock(self.clock, stamp_ns)
             for t, (pub, msg) in self.out.items():
                 if t == tp.DIAGNOSTICS and k % DIAGNOSTICS_EVERY:
                     continue

@@ -82,3 +82,32 @@ def test_a_node_computes_step_k_at_t_k_without_a_clock_subscription() -> None:
         feeder.destroy_node()
     finally:
         try_shutdown()
+
+
+@pytest.mark.ros
+def test_set_clock_through_the_c_time_point_and_through_rclpy_time_agree(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import rclpy
+    from coop_stewart_sim.nodes import lockstep
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.utilities import try_shutdown
+
+    rclpy.init()
+    try:
+        node = Node("clock_probe", parameter_overrides=[Parameter("use_sim_time", value=True)])  # type: ignore[no-untyped-call]
+        clock = lockstep.follow_steps(node)
+        assert lockstep._time_point is not None  # the pinned rclpy has the binding
+        for ns in (1, 999_999_999, 20 * 10**9, 2**62):
+            lockstep.set_clock(clock, ns)
+            assert clock.now().nanoseconds == ns
+        monkeypatch.setattr(lockstep, "_time_point", None)  # an rclpy without it: Time
+        for ns in (7, 3 * 10**9 + 5):
+            lockstep.set_clock(clock, ns)
+            assert clock.now().nanoseconds == ns
+        with pytest.raises(RuntimeError, match="use_sim_time"):
+            lockstep.follow_steps(Node("wall_probe"))
+        node.destroy_node()
+    finally:
+        try_shutdown()

@@ -92,6 +92,7 @@ __all__ = [
     "main_of",
     "make_executor",
     "release_ros",
+    "set_clock",
     "status_qos",
     "step_qos",
     "teardown_deadline",
@@ -234,8 +235,8 @@ class LiveTopic:
             self.publisher.publish(build())
 
 
-#: rclpy's C time point (what ``rclpy.time.Time`` wraps): :meth:`LockstepNode.set_time` sets the
-#: clock with it directly, 1.4 instead of 2.6 us a step and node here (rclpy 7.1.6, pinned;
+#: rclpy's C time point (what ``rclpy.time.Time`` wraps): :func:`set_clock` sets the clock
+#: with it directly, 1.4 instead of 2.6 us a step and node here (rclpy 7.1.6, pinned;
 #: ``tests/ros/test_step_clock.py`` reads the clock back); None: ``Time`` is used.
 try:
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
@@ -262,6 +263,16 @@ def follow_steps(node: Node) -> ROSClock:
         if sub.topic_name == tp.CLOCK:
             node.destroy_subscription(sub)
     return clock
+
+
+def set_clock(clock: ROSClock, ns: int) -> None:
+    """Set the ROS time of ``clock`` (a clock of :func:`follow_steps`) to ``ns``."""
+    if _time_point is None:  # pragma: no cover - an rclpy without the binding
+        clock.set_ros_time_override(Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME))
+        return
+    handle = clock.handle
+    with handle:
+        handle.set_ros_time_override(_time_point(ns, ClockType.ROS_TIME))
 
 
 class LockstepNode(Node):
@@ -343,15 +354,7 @@ class LockstepNode(Node):
         when it publishes step k, and its ``on_step(k)`` then finds it set)."""
         if k != self._clock_k:
             self._clock_k = k
-            ns = cv.stamp_ns(k, self.dt)
-            if _time_point is None:  # pragma: no cover - an rclpy without the binding
-                self._sim_clock.set_ros_time_override(
-                    Time(nanoseconds=ns, clock_type=ClockType.ROS_TIME)
-                )
-                return
-            handle = self._sim_clock.handle
-            with handle:
-                handle.set_ros_time_override(_time_point(ns, ClockType.ROS_TIME))
+            set_clock(self._sim_clock, cv.stamp_ns(k, self.dt))
 
     def injected(self, k: int, fault: Any) -> None:
         """Say in this node's log that ``fault`` took effect here at step k."""
