@@ -106,8 +106,10 @@ def test_set_clock_through_the_c_time_point_and_through_rclpy_time_agree(
         for ns in (7, 3 * 10**9 + 5):
             lockstep.set_clock(clock, ns)
             assert clock.now().nanoseconds == ns
+        wall = Node("wall_probe")
         with pytest.raises(RuntimeError, match="use_sim_time"):
-            lockstep.follow_steps(Node("wall_probe"))
+            lockstep.follow_steps(wall)
+        wall.destroy_node()
         node.destroy_node()
     finally:
         try_shutdown()
