@@ -139,18 +139,22 @@ class _Builder:
             data=np.zeros(0, dtype=np.uint8),
         )
 
-    def points(self, points: ArrayLike) -> list[Any]:
-        """``Point`` messages of the rows of ``points``, each made once per run and value.
+    def points(self, points: ArrayLike, *, shared: bool) -> list[Any]:
+        """``Point`` messages of the rows of ``points``; ``shared``: each made once per value.
 
-        The desired path is the same 400 points in every scene message, and the object path
-        adds one point per message; the messages share their Point objects (no one modifies
-        a message once built), so a scene costs no 800 new ones.
+        The lines are shared: the desired path is the same 400 points in every scene message,
+        and the object path adds one point per message; the messages share their Point objects
+        (no one modifies a message once built), so a scene costs no 800 new ones. An arrow's
+        two points move with its frame and are made anew (they would only fill the cache).
         """
+        rows = np.asarray(points, dtype=np.float64).reshape(-1, 3).tolist()
+        if not shared:
+            return [self.Point(x=x, y=y, z=z) for x, y, z in rows]
         cache = _POINTS.setdefault(self.Point, {})
         if len(cache) > POINT_CACHE_MAX:
             cache.clear()
         out = []
-        for row in map(tuple, np.asarray(points, dtype=np.float64).reshape(-1, 3).tolist()):
+        for row in map(tuple, rows):
             pt = cache.get(row)
             if pt is None:
                 pt = cache[row] = self.Point(x=row[0], y=row[1], z=row[2])
@@ -187,7 +191,7 @@ class _Builder:
                 color=self.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
                 lifetime=self.Duration(sec=0, nanosec=0),
                 frame_locked=False,
-                points=self.points(points),
+                points=self.points(points, shared=kind == _LINE_STRIP),
                 colors=[],
                 texture_resource="",
                 texture=self._no_image,

@@ -25,7 +25,6 @@ from rosbags.typesys.store import Typestore
 
 from coop_stewart_sim import topics as tp
 from coop_tools import cdr
-from coop_tools.cdr import serialiser
 from coop_tools.scene import (
     SCENE,
     SCENE_TYPE,
@@ -223,8 +222,8 @@ class SceneStream:
         #: the scene's serialisers: the generated ones of coop_tools.cdr (a /scene of the
         #: paper run in 0.4 ms against rosbags' 1 ms; the same bytes, which the embedded
         #: bag, written by rosbags, checks in the tests)
-        self._encode_scene = serialiser(SCENE_TYPE, store, kind="rosbags")
-        self._encode_tf = serialiser(TF_TYPE, store, kind="rosbags")
+        self._encode_scene = cdr.serialiser(SCENE_TYPE, store, kind="rosbags")
+        self._encode_tf = cdr.serialiser(TF_TYPE, store, kind="rosbags")
 
     def static(self) -> bytes:
         return bytes(self.store.serialize_cdr(static_transforms(self.geom, self.store), TF_TYPE))

@@ -250,11 +250,12 @@ def follow_steps(node: Node) -> ROSClock:
     """Make ``node``'s sim-time clock follow the lockstep instead of ``/clock``; return it.
 
     ``node`` was made with ``use_sim_time`` true, so its TimeSource subscribed to ``/clock``;
-    that subscription is destroyed here, and the node sets its clock itself
-    (:meth:`LockstepNode.set_time`). ``use_sim_time`` stays true and the clock stays a ROS
-    clock with ROS time active, so what reads it (``get_clock().now()``, a user's controller)
-    gets sim time, as with ``/clock``. Setting ``use_sim_time`` false and true again brings
-    the ``/clock`` subscription back (rclpy's TimeSource makes it then); both say the same time.
+    that subscription is destroyed here, and the node sets its clock itself (:func:`set_clock`;
+    :meth:`LockstepNode.set_time` at each step). ``use_sim_time`` stays true and the clock stays
+    a ROS clock with ROS time active, so what reads it (``get_clock().now()``, a user's
+    controller) gets sim time, as with ``/clock``. Setting ``use_sim_time`` false and true
+    again brings the ``/clock`` subscription back (rclpy's TimeSource makes it then); both say
+    the same time.
     """
     clock = node.get_clock()
     if not isinstance(clock, ROSClock) or not clock.ros_time_is_active:
