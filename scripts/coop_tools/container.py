@@ -268,7 +268,7 @@ def run_members(
             signal.signal(s, h)
         for m in members:  # a recorder built before another member's error closes its bag too
             r = built.get(m.name) if m.role == RECORDER else None
-            if r is not None and r.writer.storage is not None:
+            if r is not None and r.open:
                 try:
                     r.close()
                 except OSError:

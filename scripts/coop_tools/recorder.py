@@ -2,7 +2,9 @@
 
 One rclpy node subscribes to every step-tagged topic the nodes publish
 (:func:`~coop_stewart_sim.nodes.graph.recorded_topics`) in serialized form (``raw=True``) and
-hands the CDR bytes to a rosbags :class:`~rosbags.rosbag2.Writer` as they come. The
+hands the CDR bytes as they come to its bag writer, a child process
+(:mod:`coop_tools.bag_writer`) that writes them with a rosbags :class:`~rosbags.rosbag2.Writer`
+and does all the work below on the other core. The
 people-facing standard-typed topics (``/object/pose``, ``/<p>/legs``, the grasp and internal
 wrenches, ...), which the nodes publish only while someone subscribes, it writes into the same
 bag itself, from the step-tagged messages, by the code that writes the embedded run's bag
@@ -17,15 +19,17 @@ written at t = 0. Record timestamps are sim time: the last ``/clock`` the record
 
 The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
 sqlite3: the transaction is committed), so a SIGKILL loses at most the last period; with
-``progress_file`` set, the steps recorded so far and their sim time are written there (JSON) at
-every flush, for the launcher's progress display. The bag is
+``progress_file`` set, the steps handed to the bag so far and their sim time are written there
+(JSON) at every flush, for the launcher's progress display. The bag is
 closed on SIGINT/SIGTERM (after draining what already arrived), once the run ended (FINISHED,
 STOPPED or FAULT on ``/run_status``) and every per-step topic is complete or nothing came for
 ``quiet_s``, and when the run stalls past its deadlines. mcap chunks are zstd-compressed
 (:func:`coop_tools.bag.open_writer`). A write that fails (disk full) ends the recording at once:
 ``FAULT`` on ``/run_status`` naming the bag and the steps recorded (the nodes stop), the storage
-is closed without index (what reached the disk stays recoverable), exit code 1. The launcher
-gives each recorder and node the parent-death signal, so a killed launcher still closes the bag.
+is closed without index (what reached the disk stays recoverable), exit code 1; a bag writer
+that dies is the same FAULT, named. The launcher gives each recorder and node the parent-death
+signal, so a killed launcher still closes the bag; the bag writer gets SIGKILL when its recorder
+dies, so a recorder killed outright leaves what was flushed, recoverable.
 """
 
 from __future__ import annotations
@@ -68,19 +72,14 @@ from coop_stewart_sim.nodes.lockstep import (
     step_qos,
     teardown_deadline,
 )
-from coop_stewart_sim.scenario import resolve_scenario_path
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
-from rosbags.interfaces import Connection
-from rosbags.rosbag2 import Writer
 from std_msgs.msg import String
 
 from coop_stewart_msgs.msg import RunStatus
-from coop_stewart_sim import build
 from coop_stewart_sim import topics as tp
-from coop_tools import bag, cdr, derived, scene_live
-from coop_tools.sim import run_info, true_theta_steps
+from coop_tools import bag, bag_writer, cdr, scene_live
 
 __all__ = ["Recorder", "end_recording", "main"]
 
@@ -112,7 +111,7 @@ def _message_class(msgtype: str) -> Any:
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
-def flush_storage(writer: Writer) -> None:
+def flush_storage(writer: Any) -> None:
     """Put everything written so far on disk (rosbags has no public flush)."""
     storage: Any = writer.storage
     if storage is None:
@@ -131,17 +130,29 @@ class Recorder(Node):
         #: The launcher's run id; statuses of another run id are not recorded.
         self.run_id = os.environ.get("COOP_RUN_ID", "")
         self.p = declare_parameters(self, PARAMETERS[RECORDER])
-        scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
-        law = self.p["law"] or scn.control.law
-        yaml_text = resolve_scenario_path(self.p["scenario_file"]).read_text()
-        info = run_info(scn, law, "ros", scn.steps, scenario_yaml=yaml_text)
-        info.extra["run_id"] = self.run_id
+        load_run_scenario(self.p["scenario_file"], self.p["duration_s"])  # its errors, here
+        spec = bag_writer.BagSpec(
+            bag_path=self.p["bag_path"], storage=self.p["storage"],
+            scenario_file=self.p["scenario_file"], duration_s=self.p["duration_s"],
+            law=self.p["law"], run_id=self.run_id, parent_pid=os.getpid(),
+        )  # fmt: skip
+        #: the bag writer child, started first: its start overlaps the rest of this one's
+        self.sink = bag_writer.WriterProcess(spec)
+        try:
+            self._setup(spec)
+        except BaseException:
+            self.sink.kill()
+            raise
+
+    def _setup(self, spec: bag_writer.BagSpec) -> None:
+        info, scn = bag_writer.run_info_of(spec)
         self.dt, self.steps = scn.dt_s, scn.steps
         platforms = [pc.name for pc in scn.platforms]
         graph = wiring(platforms)
         self.path = Path(self.p["bag_path"])
         store = bag.make_typestore()
-        self.writer: Writer = bag.open_writer(self.path, self.p["storage"])
+        self._topics = bag_writer.bag_topics(platforms)
+        self._index = {t: i for i, t in enumerate(self._topics)}
         self.now_ns = 0
         self.counts: dict[str, int] = {}
         self.ended = False
@@ -151,28 +162,11 @@ class Recorder(Node):
         self.outcome = ""
         self._t_start = self._last_msg = self._last_flush = time.monotonic()
         self._first_clock = False
-        latched = (bag.RUN_INFO, tp.RUN_STATUS)
-        conns: dict[str, Connection] = {}
-        all_topics = {bag.RUN_INFO: bag.RUN_INFO_TYPE, **tp.run_topics(platforms)}
-        for topic, msgtype in all_topics.items():
-            offered = bag.QOS_LATCHED if topic in latched else bag.QOS_STREAM
-            conns[topic] = self.writer.add_connection(
-                topic, msgtype, typestore=store, offered_qos_profiles=[offered]
-            )
-        text = bag._info_json(info)
-        String_ = store.types[bag.RUN_INFO_TYPE]
-        self.writer.write(
-            conns[bag.RUN_INFO], 0, store.serialize_cdr(String_(data=text), bag.RUN_INFO_TYPE)
-        )
+        text = bag._info_json(info)  # the bag writer writes it into the bag at t = 0
         self.create_publisher(String, bag.RUN_INFO, status_qos()).publish(String(data=text))
         self._status_pub = self.create_publisher(RunStatus, tp.RUN_STATUS, status_qos())
         self._subs: dict[str, tuple[Any, int]] = {}
         types = tp.run_topics(platforms)
-        self.derived: derived.DerivedTopics | None = derived.DerivedTopics(
-            info, store, grasped=build.grasped_platforms(scn),
-            length_scale_m=scn.control.weighted_pinv_length_m, theta_true=true_theta_steps(scn),
-        )  # fmt: skip
-        self._conns = conns
         for topic in recorded_topics(graph):
             msgtype = types[topic]
             handler = {tp.CLOCK: self._on_clock, tp.RUN_STATUS: self._on_status}.get(
@@ -182,7 +176,7 @@ class Recorder(Node):
             sub = self.create_subscription(
                 _message_class(msgtype),
                 topic,
-                functools.partial(handler, conns[topic]),
+                functools.partial(handler, self._index[topic]),
                 qos,
                 raw=True,
             )
@@ -195,73 +189,50 @@ class Recorder(Node):
         #: stops writing at once and waits FOREIGN_GRACE_S for that run's status (its run id)
         self._foreign_seen: tuple[float, str] | None = None
         self.foreign = ""
-        self.scene = scene_live.LiveScene(self, info, store, self.writer)
-        self._put = bag.message_writer(self.writer)
+        self.scene = scene_live.LiveScene(self, info, store)
+        self._put = self.sink.put
+        self.total_messages = 0
+        self.sink.wait_ready()  # raises WriterError (an OSError) naming why the bag cannot open
+        if self.sink.topics != self._topics:
+            raise bag_writer.WriterError(
+                f"the bag writer's topics {self.sink.topics} are not the recorder's {self._topics}"
+            )
+
+    @property
+    def open(self) -> bool:
+        """The bag is not closed yet (nor abandoned)."""
+        return not self.sink.closed
 
     # ---------------------------------------------------------------------- callbacks
-    def _write(self, conn: Connection, data: bytes) -> None:
+    def _write(self, index: int, data: bytes) -> None:
         if self.write_error or self._foreign_seen is not None:  # nothing of another run
             return
-        try:
-            self._put(conn, self.now_ns, data)
-        except OSError as exc:  # disk full: stop writing, tell the run, keep what is on disk
-            self._write_failed(exc)
-            return
-        self.counts[conn.topic] += 1
+        self._put(index, self.now_ns, data)  # to the bag writer (bag_writer.WriterProcess)
+        self.counts[self._topics[index]] += 1
         self._last_msg = time.monotonic()
 
-    def _write_failed(self, exc: OSError) -> None:
-        from coop_tools.outdir import describe_os_error
-
+    def _write_failed(self, reason: str) -> None:
+        """The bag cannot be written any more (the bag writer's reason): FAULT, naming it."""
         per_step = [self.counts[t] for t in self._subs if t not in NOT_PER_STEP]
-        steps = min(per_step, default=0)
+        steps = self.sink.steps_written or min(per_step, default=0)
         self.write_error = (
-            f"FAULT: cannot write the bag {self.path}: {describe_os_error(exc)}; {steps} steps "
-            f"were recorded before, what reached the disk is recoverable with scripts/coop "
-            f"recover {self.path}"
+            f"FAULT: cannot write the bag {self.path}: {reason}; {steps} steps were recorded "
+            f"before, what reached the disk is recoverable with scripts/coop recover {self.path}"
         )
         self._status(RunStatus.FAULT, self.write_error[len("FAULT: ") :])
 
-    def _on_message(self, conn: Connection, data: bytes) -> None:
-        self._write(conn, data)
+    def _on_message(self, index: int, data: bytes) -> None:
+        self._write(index, data)
         if self.write_error or self._foreign_seen is not None:
             return
-        try:
-            self.scene.feed(conn.topic, data)  # /scene, /tf at scene steps (coop_tools.scene_live)
-        except OSError as exc:  # disk full while writing a scene step
-            self._write_failed(exc)
-            return
-        if self.derived is not None:
-            self.derived.feed(conn.topic, data)
-            if self.derived.waiting() >= derived.BLOCK_STEPS:
-                self.write_derived()
+        self.scene.feed(self._topics[index], data)  # live /scene, /tf while someone looks
 
-    def write_derived(self) -> None:
-        """Write the people-facing topics of the complete steps not yet written (all of them:
-        called at every flush and before the bag closes)."""
-        if self.derived is None or self.write_error or self._foreign_seen is not None:
-            return
-        try:
-            for topic, stamp_ns, raw in self.derived.take(force=True):
-                self._put(self._conns[topic], stamp_ns, raw)
-                self.counts[topic] = self.counts.get(topic, 0) + 1
-        except OSError as exc:  # disk full
-            self._write_failed(exc)
-        except derived.DerivedError as exc:  # the bag keeps the step-tagged topics
-            print(
-                f"coop recorder: the people-facing topics stop at step "
-                f"{self.derived.steps_taken}: {exc}",
-                file=sys.stderr,
-                flush=True,
-            )
-            self.derived = None
-
-    def _on_clock(self, conn: Connection, data: bytes) -> None:
+    def _on_clock(self, index: int, data: bytes) -> None:
         self.now_ns = cdr.stamp_ns(data)
         self._first_clock = True
-        self._write(conn, data)
+        self._write(index, data)
 
-    def _on_status(self, conn: Connection, data: bytes) -> None:
+    def _on_status(self, index: int, data: bytes) -> None:
         msg = deserialize_message(data, RunStatus)
         if msg.run_id and self.run_id and msg.run_id != self.run_id:
             # Another run's status: not ours to record; the run ends at the next poll.
@@ -271,7 +242,7 @@ class Recorder(Node):
                 f"{msg.run_id}); its messages were not recorded"
             )
             return
-        self._write(conn, data)
+        self._write(index, data)
         if msg.node == RECORDER:
             return
         if msg.state in (RunStatus.FAULT, RunStatus.STOPPED) or (
@@ -301,15 +272,13 @@ class Recorder(Node):
         now = time.monotonic()
         if self.write_error:
             return self.write_error
+        failure = self.sink.failure()
+        if failure is not None:
+            self._write_failed(failure)
+            return self.write_error
+        self.sink.send()
         if now - self._last_flush > self.p["flush_period_s"]:
-            self.write_derived()
-            if self.write_error:
-                return self.write_error
-            try:
-                flush_storage(self.writer)
-            except OSError as exc:
-                self._write_failed(exc)
-                return self.write_error
+            self.sink.command(bag_writer.FLUSH)  # the people-facing topics, then the disk
             self._last_flush = now
             self._write_progress()
         if not self.ready:
@@ -374,14 +343,20 @@ class Recorder(Node):
         self._status_pub.publish(cv.run_status(k, self.dt, state, RECORDER, message, self.run_id))
 
     def close(self) -> None:
-        self.writer.close()
+        """Close the bag (the bag writer writes the people-facing topics of the last steps, the
+        index and the metadata).
+
+        Raises:
+            WriterError: it could not (the reason).
+        """
+        self.total_messages = self.sink.finish(bag_writer.CLOSE)
 
     def abort(self) -> None:
         """Close the storage without index or metadata (what is on disk stays recoverable)."""
         try:
-            self.writer.abort()
+            self.sink.finish(bag_writer.ABORT, timeout_s=bag_writer.ABORT_TIMEOUT_S)
         except OSError:
-            pass
+            self.sink.kill()
 
 
 def end_recording(rec: Recorder, executor: Any, reason: str) -> int:
@@ -399,20 +374,15 @@ def end_recording(rec: Recorder, executor: Any, reason: str) -> int:
         rec.abort()
         print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
         return EXIT_FAULT
-    rec.write_derived()  # the people-facing topics of the last steps
-    if rec.write_error:
-        rec.abort()
-        print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
-        return EXIT_FAULT
     rec._status(RunStatus.FINISHED, f"bag closed: {reason}")
     try:
         rec.close()
     except OSError as exc:
-        rec._write_failed(exc)
+        rec._write_failed(str(exc))
         rec.abort()
         print(f"coop recorder: {rec.write_error}", file=sys.stderr, flush=True)
         return EXIT_FAULT
-    total = sum(rec.counts.values())
+    total = rec.total_messages
     ru = resource.getrusage(resource.RUSAGE_SELF)
     print(
         f"coop recorder: {reason}; bag closed: {rec.path} ({total} messages); "
@@ -451,7 +421,7 @@ def main(args: list[str] | None = None) -> int:
         code = end_recording(rec, executor, reason)
         return code
     finally:
-        if rec is not None and rec.writer.storage is not None:
+        if rec is not None and rec.open:
             try:
                 rec.close()
             except OSError:

@@ -48,7 +48,7 @@ def recorder(tmp_path: Path) -> Iterator[Recorder]:
         yield rec
     finally:
         if rec is not None:
-            if rec.writer.storage is not None:
+            if rec.open:
                 rec.close()
             rec.destroy_node()
         try_shutdown()
@@ -61,7 +61,7 @@ def _ended(
     for topic in rec.counts:
         rec.counts[topic] = counts.get(topic, STEPS)
     status = RunStatus(node=node, state=state, message=message)
-    rec._on_status(rec._conns[tp.RUN_STATUS], serialize_message(status))
+    rec._on_status(rec._index[tp.RUN_STATUS], serialize_message(status))
     rec._last_msg = time.monotonic() - 1.0  # the quiet time is over
     reason: str | None = rec.poll()
     return reason

@@ -1,0 +1,447 @@
+"""The recorder's bag work in a process of its own: ``python -m coop_tools.bag_writer``.
+
+The recorder node (:mod:`coop_tools.recorder`) receives every step-tagged message as the CDR
+bytes DDS (or a container's intra-process delivery) brought; what it costs to keep them (the
+bag's writes and chunk compression, the people-facing topics of
+:class:`coop_tools.derived.DerivedTopics` and the 3D scene of
+:class:`coop_tools.scene_stream.SceneStream`) is done here, in a child process on the other core,
+as rosbag2's recorder writes in a thread of its own. The recorder hands each message on through
+a pipe with :class:`WriterProcess` and never waits for the bag; only when the pipe is full (the
+writer fell about a megabyte behind) does a hand-over wait, so nothing is dropped.
+
+Protocol. The child's stdin takes one JSON line (:class:`BagSpec`), then frames of
+``<kind u8, topic index u16, stamp_ns i64, length u32>`` and ``length`` bytes: ``MESSAGE``
+(index into :func:`bag_topics`, the record's time, the CDR bytes), ``FLUSH`` (write the
+people-facing topics of the complete steps and put everything on disk), ``CLOSE`` (the same,
+then the bag's index and metadata), ``ABORT`` (close without index: what reached the disk stays
+recoverable by ``scripts/coop recover``). Its stdout gives JSON lines: ``{"ready": ...}`` once
+the bag is open, ``{"error": ..., "steps": n}`` when a write failed (then it aborts and exits
+1), ``{"closed": messages}`` at the end. End of input without ``CLOSE`` closes the bag as
+``CLOSE`` would (the recorder's own exit paths always say which). The child gets SIGKILL when
+the recorder dies (``PR_SET_PDEATHSIG``): a recorder killed outright leaves what was flushed,
+recoverable, as before; it ignores SIGINT and SIGTERM, which the recorder handles for both.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import select
+import signal
+import struct
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import IO, Any
+
+__all__ = [
+    "ABORT",
+    "CLOSE",
+    "FLUSH",
+    "MESSAGE",
+    "BagSpec",
+    "WriterError",
+    "WriterProcess",
+    "bag_topics",
+    "main",
+]
+
+MESSAGE, FLUSH, CLOSE, ABORT = 0, 1, 2, 3
+_HEAD = struct.Struct("<BHqI")
+#: The recorder sends what it has gathered once it is this big (and at every poll).
+SEND_BYTES = 1 << 16
+#: The pipe's capacity asked for (Linux ``F_SETPIPE_SZ``; at most ``/proc/sys/fs/pipe-max-size``).
+PIPE_BYTES = 1 << 20
+_F_SETPIPE_SZ = 1031
+#: Longest wait for the child to open the bag, and to close it (s).
+READY_TIMEOUT_S = 60.0
+CLOSE_TIMEOUT_S = 60.0
+#: Longest wait for the child to abandon the bag (close it without index) before it is killed.
+ABORT_TIMEOUT_S = 10.0
+_PR_SET_PDEATHSIG = 1
+
+
+class WriterError(OSError):
+    """The bag writer process failed (a write, the bag's opening, or the process itself)."""
+
+
+@dataclass(frozen=True)
+class BagSpec:
+    """What the child needs to open the bag: the recorder's parameters."""
+
+    bag_path: str
+    storage: str
+    scenario_file: str
+    duration_s: float
+    law: str
+    run_id: str
+    parent_pid: int
+
+
+def bag_topics(platforms: list[str] | tuple[str, ...]) -> list[str]:
+    """The recorder's bag topics in frame-index order (``/run_info`` and ``run_topics``)."""
+    from coop_stewart_sim import topics as tp
+    from coop_tools import bag
+
+    return [bag.RUN_INFO, *tp.run_topics(list(platforms))]
+
+
+def run_info_of(spec: BagSpec) -> Any:
+    """The run's :class:`~coop_tools.series.RunInfo` (mode ``ros``) and its scenario."""
+    from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
+
+    from coop_tools.sim import run_info
+
+    scn = load_scenario(spec.scenario_file)
+    if spec.duration_s > 0.0:
+        scn = scn.with_overrides(duration_s=spec.duration_s)
+    law = spec.law or scn.control.law
+    yaml_text = resolve_scenario_path(spec.scenario_file).read_text()
+    info = run_info(scn, law, "ros", scn.steps, scenario_yaml=yaml_text)
+    info.extra["run_id"] = spec.run_id
+    return info, scn
+
+
+# ------------------------------------------------------------------------------ the recorder's end
+class WriterProcess:
+    """The recorder's handle on its bag writer child (see the module docstring).
+
+    :meth:`put` gathers frames and sends them once :data:`SEND_BYTES` are gathered; :meth:`send`
+    sends what is gathered (the recorder calls it at every poll). A failed write or a dead child
+    is reported by :meth:`failure` (None while all is well).
+    """
+
+    def __init__(self, spec: BagSpec) -> None:
+        self.spec = spec
+        here = str(Path(__file__).resolve().parents[1])  # scripts/, where coop_tools is
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (here, env.get("PYTHONPATH", "")) if p)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "coop_tools.bag_writer"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            bufsize=0,
+            close_fds=True,
+            env=env,
+        )
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self._in: IO[bytes] = self.proc.stdin
+        self._out: IO[bytes] = self.proc.stdout
+        self._fd_in, self._fd_out = self._in.fileno(), self._out.fileno()
+        try:
+            import fcntl
+
+            fcntl.fcntl(self._fd_in, _F_SETPIPE_SZ, PIPE_BYTES)
+        except OSError:
+            pass  # the default capacity: the hand-over waits sooner, nothing else changes
+        os.set_blocking(self._fd_out, False)
+        self._buf = bytearray()
+        self._replies = bytearray()
+        self._failure: str | None = None
+        self.steps_written = 0
+        self.closed = False
+        self.topics: list[str] = []
+        self._pack = _HEAD.pack
+        self._raw_send(json.dumps(asdict(spec)).encode() + b"\n")
+
+    # -------------------------------------------------------------------- sending
+    def put(self, index: int, stamp_ns: int, data: bytes | memoryview) -> None:
+        buf = self._buf
+        buf += self._pack(MESSAGE, index, stamp_ns, len(data))
+        buf += data
+        if len(buf) >= SEND_BYTES:
+            self.send()
+
+    def send(self) -> None:
+        """Hand what is gathered to the child (waits only while the pipe is full)."""
+        if self._buf and self._failure is None:
+            data, self._buf = self._buf, bytearray()
+            self._raw_send(data)
+
+    def command(self, kind: int) -> None:
+        self._buf += self._pack(kind, 0, 0, 0)
+        self.send()
+
+    def _raw_send(self, data: bytes | bytearray) -> None:
+        view = memoryview(data)
+        try:
+            while view:
+                n = os.write(self._fd_in, view)
+                view = view[n:]
+        except BrokenPipeError:
+            self._read_replies(wait_s=2.0)  # the child's last words, if it said them
+            if self._failure is None:
+                self._failure = self._exit_reason()
+
+    # -------------------------------------------------------------------- replies
+    def _read_replies(self, wait_s: float = 0.0) -> list[dict[str, Any]]:
+        deadline = time.monotonic() + wait_s
+        out: list[dict[str, Any]] = []
+        while True:
+            try:
+                chunk = os.read(self._fd_out, 1 << 16)
+            except BlockingIOError:
+                chunk = None
+            if chunk:
+                self._replies += chunk
+            while b"\n" in self._replies:
+                line, _, rest = self._replies.partition(b"\n")
+                self._replies = bytearray(rest)
+                reply = json.loads(line)
+                if "error" in reply:
+                    self.steps_written = int(reply.get("steps", 0))
+                    self._failure = self._failure or str(reply["error"])
+                out.append(reply)
+            left = deadline - time.monotonic()
+            if chunk == b"" or left <= 0 or out:
+                return out
+            select.select([self._fd_out], [], [], left)
+
+    def _exit_reason(self) -> str:
+        try:
+            code = self.proc.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            return "the bag writer process stopped taking messages"
+        if code < 0:
+            return f"the bag writer process died: killed by {signal.Signals(-code).name}"
+        return f"the bag writer process exited with code {code}"
+
+    def failure(self) -> str | None:
+        """Why the bag cannot be written any more (a write failed, the child died), or None."""
+        if self._failure is None and not self.closed:
+            self._read_replies()
+            if self._failure is None and self.proc.poll() is not None:
+                self._read_replies()
+                self._failure = self._failure or self._exit_reason()
+        return self._failure
+
+    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> None:
+        """Until the child has opened the bag.
+
+        Raises:
+            WriterError: it could not (its reason), or not within ``timeout_s``.
+        """
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for reply in self._read_replies(wait_s=min(0.5, deadline - time.monotonic())):
+                if "ready" in reply:
+                    self.topics = list(reply["ready"])
+                    return
+            if self._failure is not None or self.proc.poll() is not None:
+                self._read_replies()
+                self.kill()
+                raise WriterError(self._failure or self._exit_reason())
+        self.kill()
+        raise WriterError(f"the bag writer process did not open the bag within {timeout_s:g} s")
+
+    def finish(self, kind: int = CLOSE, timeout_s: float = CLOSE_TIMEOUT_S) -> int:
+        """Send ``kind`` (CLOSE or ABORT), end the input, wait for the child; returns the
+        messages the bag holds (CLOSE).
+
+        Raises:
+            WriterError: the bag could not be closed (the reason), or not within ``timeout_s``.
+        """
+        if self.closed:
+            return 0
+        self.closed = True
+        if self._failure is None:
+            self.command(kind)
+        try:
+            self._in.close()
+        except BrokenPipeError:
+            pass
+        deadline = time.monotonic() + timeout_s
+        total = -1
+        while time.monotonic() < deadline:
+            for reply in self._read_replies(wait_s=min(0.5, deadline - time.monotonic())):
+                if "closed" in reply:
+                    total = int(reply["closed"])
+            if self.proc.poll() is not None:
+                self._read_replies()
+                break
+        else:
+            self.kill()
+            raise WriterError(
+                f"the bag writer process did not close the bag within {timeout_s:g} s"
+            )
+        self._out.close()
+        if self._failure is not None:
+            raise WriterError(self._failure)
+        if kind == CLOSE and (total < 0 or self.proc.returncode != 0):
+            raise WriterError(self._exit_reason())
+        return max(total, 0)
+
+    def kill(self) -> None:
+        self.closed = True
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(timeout=5.0)
+
+
+# ------------------------------------------------------------------------------ the child
+class _Bag:
+    """The open bag and what writes into it (the child's state)."""
+
+    def __init__(self, spec: BagSpec) -> None:
+        from coop_stewart_sim import build
+        from coop_stewart_sim import topics as tp
+        from coop_tools import bag, derived, scene, scene_stream
+        from coop_tools.sim import true_theta_steps
+
+        info, scn = run_info_of(spec)
+        self.store = store = bag.make_typestore()
+        self.topics = bag_topics(info.platforms)
+        self.path = Path(spec.bag_path)
+        self.writer = bag.open_writer(self.path, spec.storage)
+        types = {bag.RUN_INFO: bag.RUN_INFO_TYPE, **scene_stream.SCENE_TOPICS}
+        types.update(tp.run_topics(info.platforms))
+        latched = (bag.RUN_INFO, tp.RUN_STATUS, scene.TF_STATIC)
+        self.conns = {}
+        for topic in [*self.topics, *scene_stream.SCENE_TOPICS]:
+            qos = bag.QOS_LATCHED if topic in latched else bag.QOS_STREAM
+            self.conns[topic] = self.writer.add_connection(
+                topic, types[topic], typestore=store, offered_qos_profiles=[qos]
+            )
+        self.by_index = [self.conns[t] for t in self.topics]
+        self.per_step = [
+            i
+            for i, t in enumerate(self.topics)
+            if t not in (bag.RUN_INFO, tp.DIAGNOSTICS, tp.RUN_STATUS)
+        ]
+        self.counts = [0] * len(self.topics)
+        text = bag._info_json(info)
+        String_ = store.types[bag.RUN_INFO_TYPE]
+        self.writer.write(
+            self.conns[bag.RUN_INFO], 0, store.serialize_cdr(String_(data=text), bag.RUN_INFO_TYPE)
+        )
+        self.put = bag.message_writer(self.writer)
+        self.scene = scene_stream.SceneStream(info, store)
+        self.derived: Any = derived.DerivedTopics(
+            info, store, grasped=build.grasped_platforms(scn),
+            length_scale_m=scn.control.weighted_pinv_length_m, theta_true=true_theta_steps(scn),
+        )  # fmt: skip
+        self._derived_mod = derived
+
+    def steps(self) -> int:
+        return min((self.counts[i] for i in self.per_step), default=0)
+
+    def message(self, index: int, stamp_ns: int, data: bytes) -> None:
+        conn = self.by_index[index]
+        self.put(conn, stamp_ns, data)
+        self.counts[index] += 1
+        topic = conn.topic
+        for out_topic, stamp, raw in self.scene.feed(topic, data):
+            self.put(self.conns[out_topic], stamp, raw)
+        if self.derived is not None:
+            self.derived.feed(topic, data)
+            if self.derived.waiting() >= self._derived_mod.BLOCK_STEPS:
+                self.write_derived()
+
+    def write_derived(self) -> None:
+        if self.derived is None:
+            return
+        try:
+            for topic, stamp_ns, raw in self.derived.take(force=True):
+                self.put(self.conns[topic], stamp_ns, raw)
+        except self._derived_mod.DerivedError as exc:  # the bag keeps the step-tagged topics
+            print(
+                f"coop recorder: the people-facing topics stop at step "
+                f"{self.derived.steps_taken}: {exc}",
+                file=sys.stderr,
+                flush=True,
+            )
+            self.derived = None
+
+    def flush(self) -> None:
+        from coop_tools.recorder import flush_storage
+
+        self.write_derived()
+        flush_storage(self.writer)
+
+    def close(self) -> int:
+        self.write_derived()
+        self.writer.close()
+        return sum(self.writer.counts.values()) if hasattr(self.writer, "counts") else 0
+
+    def abort(self) -> None:
+        try:
+            self.writer.abort()
+        except OSError:
+            pass
+
+
+def _reply(obj: dict[str, Any]) -> None:
+    os.write(1, json.dumps(obj).encode() + b"\n")
+
+
+def _serve(fd: int, spec: BagSpec) -> int:
+    from coop_tools.outdir import describe_os_error
+
+    try:
+        bagw = _Bag(spec)
+    except (OSError, ValueError) as exc:
+        reason = describe_os_error(exc) if isinstance(exc, OSError) else str(exc)
+        _reply({"error": f"cannot open the bag {spec.bag_path}: {reason}", "steps": 0})
+        return 1
+    _reply({"ready": bagw.topics})
+    buf = bytearray()
+    unpack, head = _HEAD.unpack_from, _HEAD.size
+    kind = MESSAGE
+    try:
+        while True:
+            chunk = os.read(fd, PIPE_BYTES)
+            if not chunk:
+                break  # the input ended without CLOSE: close the bag as CLOSE would
+            buf += chunk
+            pos, end = 0, len(buf)
+            while end - pos >= head:
+                kind, index, stamp, n = unpack(buf, pos)
+                if end - pos - head < n:
+                    break
+                start = pos + head
+                pos = start + n
+                if kind == MESSAGE:
+                    bagw.message(index, stamp, bytes(buf[start:pos]))
+                elif kind == FLUSH:
+                    bagw.flush()
+                else:
+                    break
+            del buf[:pos]
+            if kind in (CLOSE, ABORT):
+                break
+        if kind == ABORT:
+            bagw.abort()
+            _reply({"closed": 0})
+            return 0
+        _reply({"closed": bagw.close()})
+        return 0
+    except OSError as exc:  # disk full: keep what is on disk, say so
+        bagw.abort()
+        _reply({"error": describe_os_error(exc), "steps": bagw.steps()})
+        return 1
+
+
+def main() -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the recorder handles the signals for both
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    line = bytearray()
+    while not line.endswith(b"\n"):
+        c = os.read(0, 1)
+        if not c:
+            return 1
+        line += c
+    spec = BagSpec(**json.loads(line))
+    try:  # die with the recorder (a SIGKILL of it kills this too, as one process before)
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != spec.parent_pid:
+        return 1  # the recorder is gone already
+    return _serve(0, spec)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
