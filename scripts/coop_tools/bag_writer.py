@@ -46,6 +46,7 @@ __all__ = [
     "WriterError",
     "WriterProcess",
     "bag_topics",
+    "flush_storage",
     "main",
 ]
 
@@ -103,6 +104,19 @@ def run_info_of(spec: BagSpec) -> Any:
     info = run_info(scn, law, "ros", scn.steps, scenario_yaml=yaml_text)
     info.extra["run_id"] = spec.run_id
     return info, scn
+
+
+def flush_storage(writer: Any) -> None:
+    """Put everything written so far on disk (rosbags has no public flush)."""
+    storage: Any = writer.storage
+    if storage is None:
+        return
+    if hasattr(storage, "close_chunk"):  # mcap: write the pending chunk and its index
+        if storage.chunk.bio.tell():
+            storage.close_chunk()
+        storage.bio.flush()
+    elif hasattr(storage, "conn"):  # sqlite3: commit the open transaction
+        storage.conn.commit()
 
 
 # ------------------------------------------------------------------------------ the recorder's end
@@ -356,8 +370,6 @@ class _Bag:
             self.derived = None
 
     def flush(self) -> None:
-        from coop_tools.recorder import flush_storage
-
         self.write_derived()
         flush_storage(self.writer)
 
@@ -373,16 +385,17 @@ class _Bag:
             pass
 
 
-def _reply(obj: dict[str, Any]) -> None:
-    os.write(1, json.dumps(obj).encode() + b"\n")
-
-
-def _serve(fd: int, spec: BagSpec) -> int:
+def _serve(fd: int, spec: BagSpec, out_fd: int = 1) -> int:
+    """Open the bag of ``spec``, write what the frames on ``fd`` say, reply on ``out_fd``;
+    returns the exit code (1 when the bag could not be opened or written)."""
     from coop_tools.outdir import describe_os_error
+
+    def _reply(obj: dict[str, Any]) -> None:
+        os.write(out_fd, json.dumps(obj).encode() + b"\n")
 
     try:
         bagw = _Bag(spec)
-    except (OSError, ValueError) as exc:
+    except Exception as exc:  # rosbags' WriterError is neither OSError nor ValueError
         reason = describe_os_error(exc) if isinstance(exc, OSError) else str(exc)
         _reply({"error": f"cannot open the bag {spec.bag_path}: {reason}", "steps": 0})
         return 1

@@ -111,19 +111,6 @@ def _message_class(msgtype: str) -> Any:
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
-def flush_storage(writer: Any) -> None:
-    """Put everything written so far on disk (rosbags has no public flush)."""
-    storage: Any = writer.storage
-    if storage is None:
-        return
-    if hasattr(storage, "close_chunk"):  # mcap: write the pending chunk and its index
-        if storage.chunk.bio.tell():
-            storage.close_chunk()
-        storage.bio.flush()
-    elif hasattr(storage, "conn"):  # sqlite3: commit the open transaction
-        storage.conn.commit()
-
-
 class Recorder(Node):
     def __init__(self, *, cli_args: list[str] | None = None) -> None:
         super().__init__(RECORDER, cli_args=cli_args)

@@ -160,6 +160,27 @@ def test_sigkill_of_recorder_is_recoverable_and_a_second_run_works(
     assert bag.read_bag(tmp_path / "bag").n_steps == STEPS
 
 
+@pytest.mark.e2e
+def test_a_dead_bag_writer_is_a_named_fault_and_the_bag_is_recoverable(tmp_path: Path) -> None:
+    """The recorder's bag writer child (coop_tools.bag_writer) killed while the run goes: the
+    recorder's FAULT names it, the nodes stop, and what was flushed is recoverable."""
+    proc = _start_long_run(tmp_path)
+    _wait_running(tmp_path, proc)
+    import time
+
+    time.sleep(1.0)  # past at least one of the recorder's flushes (flush_period_s 0.5 s)
+    writers = [pid for pid, cmd in _marked() if "coop_tools.bag_writer" in cmd]
+    assert len(writers) == 1, _marked()
+    os.kill(writers[0], signal.SIGKILL)
+    out = _finish(proc)
+    assert proc.returncode == 1, out
+    assert "the bag writer process died: killed by SIGKILL" in out, out
+    assert f"scripts/coop recover {tmp_path / 'bag'}" in out, out
+    rec = _recover(tmp_path / "bag", tmp_path / "recovered")
+    assert rec.returncode == 0, rec.stdout + rec.stderr
+    _check_prefix(tmp_path / "recovered")
+
+
 #: After the launcher's SIGKILL, every node and the recorder must be gone within this (s): each
 #: gets SIGTERM from the kernel (parent-death signal) and stops as on Ctrl-C; seven Python
 #: processes ending at once on 2 cores under a parallel suite's load took 3.1 s once.

@@ -16,7 +16,7 @@ _CHILD = """
 import os, signal, sys
 from pathlib import Path
 from coop_tools import bag
-from coop_tools.recorder import flush_storage
+from coop_tools.bag_writer import flush_storage
 
 store = bag.make_typestore()
 writer = bag.open_writer(Path(sys.argv[1]), "sqlite3")
