@@ -85,6 +85,9 @@ __all__ = ["Recorder", "end_recording", "main"]
 
 #: Longest wait for an event before the flush period and deadlines are checked (s).
 POLL_S = 0.05
+#: How often what was gathered for the bag writer is sent, and its health looked at (s); it
+#: is also sent whenever bag_writer.SEND_BYTES are gathered.
+SEND_PERIOD_S = 0.02
 #: After a stop signal: drain until nothing came for this long (s), at most DRAIN_MAX_S.
 DRAIN_QUIET_S = 0.2
 DRAIN_MAX_S = 1.5
@@ -147,7 +150,7 @@ class Recorder(Node):
         self._t_ended = 0.0  # when the first status that ended the run came (monotonic)
         self.stop_signal = False
         self.outcome = ""
-        self._t_start = self._last_msg = self._last_flush = time.monotonic()
+        self._t_start = self._last_msg = self._last_flush = self._last_send = time.monotonic()
         self._first_clock = False
         text = bag._info_json(info)  # the bag writer writes it into the bag at t = 0
         self.create_publisher(String, bag.RUN_INFO, status_qos()).publish(String(data=text))
@@ -259,11 +262,13 @@ class Recorder(Node):
         now = time.monotonic()
         if self.write_error:
             return self.write_error
-        failure = self.sink.failure()
-        if failure is not None:
-            self._write_failed(failure)
-            return self.write_error
-        self.sink.send()
+        if now - self._last_send > SEND_PERIOD_S:  # not at every message: a syscall or two
+            self._last_send = now
+            failure = self.sink.failure()
+            if failure is not None:
+                self._write_failed(failure)
+                return self.write_error
+            self.sink.send()
         if now - self._last_flush > self.p["flush_period_s"]:
             self.sink.command(bag_writer.FLUSH)  # the people-facing topics, then the disk
             self._last_flush = now
