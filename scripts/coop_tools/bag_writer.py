@@ -157,6 +157,8 @@ class WriterProcess:
         self._failure: str | None = None
         self.steps_written = 0
         self.closed = False
+        #: the child has opened the bag (its "ready" reply came); its topics, in index order
+        self.ready = False
         self.topics: list[str] = []
         self._pack = _HEAD.pack
         self._raw_send(json.dumps(asdict(spec)).encode() + b"\n")
@@ -205,6 +207,9 @@ class WriterProcess:
                 line, _, rest = self._replies.partition(b"\n")
                 self._replies = bytearray(rest)
                 reply = json.loads(line)
+                if "ready" in reply:
+                    self.topics = list(reply["ready"])
+                    self.ready = True
                 if "error" in reply:
                     self.steps_written = int(reply.get("steps", 0))
                     self._failure = self._failure or str(reply["error"])
@@ -240,10 +245,9 @@ class WriterProcess:
         """
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            for reply in self._read_replies(wait_s=min(0.5, deadline - time.monotonic())):
-                if "ready" in reply:
-                    self.topics = list(reply["ready"])
-                    return
+            self._read_replies(wait_s=min(0.5, deadline - time.monotonic()))
+            if self.ready:
+                return
             if self._failure is not None or self.proc.poll() is not None:
                 self._read_replies()
                 self.kill()

@@ -182,11 +182,8 @@ class Recorder(Node):
         self.scene = scene_live.LiveScene(self, info, store)
         self._put = self.sink.put
         self.total_messages = 0
-        self.sink.wait_ready()  # raises WriterError (an OSError) naming why the bag cannot open
-        if self.sink.topics != self._topics:
-            raise bag_writer.WriterError(
-                f"the bag writer's topics {self.sink.topics} are not the recorder's {self._topics}"
-            )
+        # The bag writer opens the bag meanwhile (about a second: its imports): poll() waits
+        # for it before this recorder says it is ready, and names why if it cannot.
 
     @property
     def open(self) -> bool:
@@ -265,6 +262,10 @@ class Recorder(Node):
         if now - self._last_send > SEND_PERIOD_S:  # not at every message: a syscall or two
             self._last_send = now
             failure = self.sink.failure()
+            if failure is not None and not self.sink.ready:  # the bag never opened
+                self.write_error = f"FAULT: {failure}"
+                self._status(RunStatus.FAULT, failure)
+                return self.write_error
             if failure is not None:
                 self._write_failed(failure)
                 return self.write_error
@@ -273,7 +274,15 @@ class Recorder(Node):
             self.sink.command(bag_writer.FLUSH)  # the people-facing topics, then the disk
             self._last_flush = now
             self._write_progress()
-        if not self.ready:
+        if not self.ready and not self.sink.ready:
+            self.sink.failure()  # reads the bag writer's "ready" once it came
+            if self.sink.ready and self.sink.topics != self._topics:  # not the same code
+                self.write_error = (
+                    f"FAULT: the bag writer's topics {self.sink.topics} are not the recorder's "
+                    f"{self._topics}"
+                )
+                return self.write_error
+        if not self.ready and self.sink.ready:
             if all(sub.get_publisher_count() >= need for sub, need in self._subs.values()):
                 self.ready = True
                 self._status(RunStatus.RUNNING, "ready")
@@ -312,7 +321,8 @@ class Recorder(Node):
         if not self._first_clock:
             limit = self.p["discovery_timeout_s"] + self.p["step_timeout_s"]
             if now - self._t_start > limit:
-                return f"FAULT: the run did not start within {limit:g} s"
+                why = "" if self.sink.ready else " (the bag writer has not opened the bag)"
+                return f"FAULT: the run did not start within {limit:g} s{why}"
         elif now - self._last_msg > IDLE_STEPS * self.p["step_timeout_s"]:
             # Longer than the nodes' own step deadline: their named FAULT comes first.
             return f"FAULT: no message for {IDLE_STEPS * self.p['step_timeout_s']:g} s"

@@ -108,3 +108,37 @@ def test_steps_that_come_late_after_a_finished_run_complete_the_bag(recorder: Re
     assert _later(recorder, 2.0) is None
     recorder.counts[tp.CLOCK] = STEPS  # the held-back messages came
     assert _later(recorder, 0.0) == "run ended (object_world: FINISHED)"
+
+
+@pytest.mark.ros
+def test_a_bag_its_writer_cannot_open_is_a_fault_naming_why(tmp_path: Path) -> None:
+    """The bag writer child opens the bag while the recorder starts; a bag it cannot open (a
+    folder already there) is the recorder's FAULT with rosbags' reason, before it says ready."""
+    (tmp_path / "bag").mkdir()
+    rclpy.init()
+    rec = None
+    try:
+        rec = Recorder(
+            cli_args=[
+                "--ros-args",
+                *("-p", "scenario_file:=paper"),
+                *("-p", f"duration_s:={STEPS * 0.001}"),
+                *("-p", f"bag_path:={tmp_path / 'bag'}"),
+            ]
+        )
+        deadline = time.monotonic() + 60.0
+        reason = None
+        while reason is None and time.monotonic() < deadline:
+            reason = rec.poll()
+            time.sleep(0.02)
+        assert reason is not None and reason.startswith(
+            f"FAULT: cannot open the bag {tmp_path / 'bag'}: "
+        ), reason
+        assert "exists already" in reason, reason
+        assert not rec.ready
+        assert list((tmp_path / "bag").iterdir()) == []
+    finally:
+        if rec is not None:
+            rec.abort()
+            rec.destroy_node()
+        try_shutdown()
