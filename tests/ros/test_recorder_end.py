@@ -30,20 +30,20 @@ from coop_stewart_sim import topics as tp
 STEPS = 3
 
 
+def _recorder(bag_path: Path) -> Recorder:
+    """A recorder of a STEPS-step paper run into ``bag_path``."""
+    args = ["scenario_file:=paper", f"duration_s:={STEPS * 0.001}", f"bag_path:={bag_path}"]
+    return Recorder(
+        cli_args=["--ros-args", *(w for a in [*args, "quiet_s:=0.1"] for w in ("-p", a))]
+    )
+
+
 @pytest.fixture
 def recorder(tmp_path: Path) -> Iterator[Recorder]:
     rclpy.init()
     rec = None
     try:
-        rec = Recorder(
-            cli_args=[
-                "--ros-args",
-                *("-p", "scenario_file:=paper"),
-                *("-p", f"duration_s:={STEPS * 0.001}"),
-                *("-p", f"bag_path:={tmp_path / 'bag'}"),
-                *("-p", "quiet_s:=0.1"),
-            ]
-        )
+        rec = _recorder(tmp_path / "bag")
         assert rec.steps == STEPS
         yield rec
     finally:
@@ -118,14 +118,7 @@ def test_a_bag_its_writer_cannot_open_is_a_fault_naming_why(tmp_path: Path) -> N
     rclpy.init()
     rec = None
     try:
-        rec = Recorder(
-            cli_args=[
-                "--ros-args",
-                *("-p", "scenario_file:=paper"),
-                *("-p", f"duration_s:={STEPS * 0.001}"),
-                *("-p", f"bag_path:={tmp_path / 'bag'}"),
-            ]
-        )
+        rec = _recorder(tmp_path / "bag")
         deadline = time.monotonic() + 60.0
         reason = None
         while reason is None and time.monotonic() < deadline:
