@@ -160,6 +160,8 @@ class WriterProcess:
         #: the child has opened the bag (its "ready" reply came); its topics, in index order
         self.ready = False
         self.topics: list[str] = []
+        #: the messages the closed bag holds (the child's "closed" reply), -1 before it came
+        self.total = -1
         self._pack = _HEAD.pack
         self._raw_send(json.dumps(asdict(spec)).encode() + b"\n")
 
@@ -210,6 +212,8 @@ class WriterProcess:
                 if "ready" in reply:
                     self.topics = list(reply["ready"])
                     self.ready = True
+                if "closed" in reply:
+                    self.total = int(reply["closed"])
                 if "error" in reply:
                     self.steps_written = int(reply.get("steps", 0))
                     self._failure = self._failure or str(reply["error"])
@@ -272,13 +276,11 @@ class WriterProcess:
         except BrokenPipeError:
             pass
         deadline = time.monotonic() + timeout_s
-        total = -1
         while time.monotonic() < deadline:
-            for reply in self._read_replies(wait_s=min(0.5, deadline - time.monotonic())):
-                if "closed" in reply:
-                    total = int(reply["closed"])
+            self._read_replies(wait_s=min(0.5, deadline - time.monotonic()))
             if self.proc.poll() is not None:
-                self._read_replies()
+                while self._read_replies():  # what it said before it exited, to the end
+                    pass
                 break
         else:
             self.kill()
@@ -288,9 +290,9 @@ class WriterProcess:
         self._out.close()
         if self._failure is not None:
             raise WriterError(self._failure)
-        if kind == CLOSE and (total < 0 or self.proc.returncode != 0):
+        if kind == CLOSE and (self.total < 0 or self.proc.returncode != 0):
             raise WriterError(self._exit_reason())
-        return max(total, 0)
+        return max(self.total, 0)
 
     def kill(self) -> None:
         self.closed = True
@@ -438,6 +440,14 @@ def _serve(fd: int, spec: BagSpec, out_fd: int = 1) -> int:
     except OSError as exc:  # disk full: keep what is on disk, say so
         bagw.abort()
         _reply({"error": describe_os_error(exc), "steps": bagw.steps()})
+        return 1
+    except Exception as exc:  # a message it cannot handle: the same, and the traceback
+        import traceback
+
+        traceback.print_exc()
+        bagw.abort()
+        why = f"the bag writer failed: {type(exc).__name__}: {exc}"
+        _reply({"error": why, "steps": bagw.steps()})
         return 1
 
 

@@ -98,8 +98,15 @@ def test_a_killed_writer_is_named_and_what_was_flushed_is_on_disk(tmp_path: Path
     assert mcap.stat().st_size > 0  # the flushed chunk: `scripts/coop recover` reads it
 
 
+@pytest.mark.parametrize(
+    ("exc", "reason"),
+    [
+        (OSError(errno.ENOSPC, "No space left"), "disk full (no space left on the device)"),
+        (ValueError("a bug"), "the bag writer failed: ValueError: a bug"),
+    ],
+)
 def test_a_failed_write_is_replied_with_the_reason_and_the_bag_abandoned(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, exc: Exception, reason: str
 ) -> None:
     original = bag.message_writer
     calls = [0]
@@ -110,7 +117,7 @@ def test_a_failed_write_is_replied_with_the_reason_and_the_bag_abandoned(
         def write(*args: Any) -> None:
             calls[0] += 1
             if calls[0] == 50:
-                raise OSError(errno.ENOSPC, "No space left on device")
+                raise exc
             fast(*args)
 
         return write
@@ -144,5 +151,5 @@ def test_a_failed_write_is_replied_with_the_reason_and_the_bag_abandoned(
     assert code == 1
     assert replies[0] == {"ready": bag_writer.bag_topics(["platform1", "platform2"])}
     # steps: the fewest messages of a per-step topic (only /clock was sent here)
-    assert replies[-1] == {"error": "disk full (no space left on the device)", "steps": 0}
+    assert replies[-1] == {"error": reason, "steps": 0}
     assert not (tmp_path / "bag" / "metadata.yaml").exists()  # abandoned: recover reads it
