@@ -6,15 +6,18 @@ hands the CDR bytes as they come to its bag writer, a child process
 (:mod:`coop_tools.bag_writer`) that writes them with a rosbags :class:`~rosbags.rosbag2.Writer`
 and does all the work below on the other core. The
 people-facing standard-typed topics (``/object/pose``, ``/<p>/legs``, the grasp and internal
-wrenches, ...), which the nodes publish only while someone subscribes, it writes into the same
-bag itself, from the step-tagged messages, by the code that writes the embedded run's bag
+wrenches, ...), which the nodes publish only while someone subscribes, the bag writer writes
+into the same bag, from the step-tagged messages, by the code that writes the embedded run's bag
 (:class:`coop_tools.derived.DerivedTopics`, stamped at their step's sim time, a block of steps
 at a time, at every flush and before the bag closes), so that every topic of
 ``run_topics(platforms)`` has one message per step. The bag's connections carry the message
 definitions of
 :func:`coop_tools.bag.make_typestore` (so ``ros2 bag play`` replays it once coop_stewart_msgs is
 built) and ``/run_info`` (the run's :class:`~coop_tools.series.RunInfo`, mode ``ros``) is
-written at t = 0. Record timestamps are sim time: the last ``/clock`` the recorder has seen
+written at t = 0; so are the 3D scene's ``/scene``, ``/tf`` and ``/tf_static``
+(:class:`coop_tools.scene_stream.SceneStream`; the recorder publishes them live only while
+someone subscribes, :class:`coop_tools.scene_live.LiveScene`). Record timestamps are sim
+time: the last ``/clock`` the recorder has seen
 (its stamp is read from the CDR bytes), the step's own for the derived topics.
 
 The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
