@@ -14,11 +14,11 @@ at a time, at every flush and before the bag closes), so that every topic of
 definitions of
 :func:`coop_tools.bag.make_typestore` (so ``ros2 bag play`` replays it once coop_stewart_msgs is
 built) and ``/run_info`` (the run's :class:`~coop_tools.series.RunInfo`, mode ``ros``) is
-written at t = 0; so are the 3D scene's ``/scene``, ``/tf`` and ``/tf_static``
-(:class:`coop_tools.scene_stream.SceneStream`; the recorder publishes them live only while
-someone subscribes, :class:`coop_tools.scene_live.LiveScene`). Record timestamps are sim
-time: the last ``/clock`` the recorder has seen
-(its stamp is read from the CDR bytes), the step's own for the derived topics.
+written at t = 0. The bag writer also writes the 3D scene's ``/scene``, ``/tf`` and
+``/tf_static`` (:class:`coop_tools.scene_stream.SceneStream`, at the scene's rate); the recorder
+publishes them live only while someone subscribes (:class:`coop_tools.scene_live.LiveScene`).
+Record timestamps are sim time: the last ``/clock`` the recorder has seen (its stamp is read
+from the CDR bytes), the step's own for the derived topics.
 
 The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
 sqlite3: the transaction is committed), so a SIGKILL loses at most the last period; with
