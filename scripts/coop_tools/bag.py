@@ -97,6 +97,7 @@ __all__ = [
     "make_typestore",
     "message_counts",
     "message_writer",
+    "open_run_bag",
     "open_writer",
     "read_bag",
     "run_info_from_json",
@@ -351,6 +352,31 @@ def _check_shapes(series: RunSeries) -> None:
             raise ValueError(f"RunSeries.{name} has shape {got}, expected {shape}")
 
 
+def open_run_bag(
+    writer: Writer, store: Typestore, info: RunInfo, *, with_scene: bool
+) -> dict[str, Connection]:
+    """The connections of a run bag just opened, each with its offered QoS (latched:
+    ``/run_info``, ``/run_status``, ``/tf_static``): ``/run_info``, ``run_topics``, and with
+    ``with_scene`` the 3D scene's topics; ``/run_info`` is written at t = 0. The embedded run's bag
+    (:class:`BagStream`) and the recorder's (``coop_tools.bag_writer``) open theirs with it."""
+    all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
+    if with_scene:
+        all_topics.update(
+            {t: scene_stream.SCENE_TOPICS[t] for t in (scene.TF_STATIC, scene.SCENE, scene.TF)}
+        )
+    conns: dict[str, Connection] = {}
+    for topic, msgtype in all_topics.items():
+        qos = QOS_LATCHED if topic in _LATCHED_TOPICS else QOS_STREAM
+        conns[topic] = writer.add_connection(
+            topic, msgtype, typestore=store, offered_qos_profiles=[qos]
+        )
+    String = store.types[RUN_INFO_TYPE]
+    writer.write(
+        conns[RUN_INFO], 0, store.serialize_cdr(String(run_info_json(info)), RUN_INFO_TYPE)
+    )
+    return conns
+
+
 def run_info_json(info: RunInfo) -> str:
     """The ``/run_info`` text of a run: JSON of ``dataclasses.asdict(info)`` (arrays as lists)."""
 
@@ -362,9 +388,6 @@ def run_info_json(info: RunInfo) -> str:
         raise TypeError(f"RunInfo field of type {type(value).__name__} is not JSON serialisable")
 
     return json.dumps(dataclasses.asdict(info), default=default)
-
-
-_info_json = run_info_json  # the recorder's name for it; new code calls run_info_json
 
 
 def run_info_from_json(text: str) -> RunInfo:
@@ -457,11 +480,6 @@ class BagStream:
         self._diag: dict[int, list[tuple[str, list[mon.DiagnosticStatus]]]] = {}
         self._expected = info.steps if steps_expected is None else int(steps_expected)
         self._scene = scene_stream.BagScene.of(info, self._store)
-        all_topics = {RUN_INFO: RUN_INFO_TYPE, **tp.run_topics(info.platforms)}
-        if self._scene is not None:
-            all_topics.update(
-                {t: scene_stream.SCENE_TOPICS[t] for t in (scene.TF_STATIC, scene.SCENE, scene.TF)}
-            )
         try:
             self._writer = open_writer(path, storage)
         except OSError as exc:
@@ -474,17 +492,8 @@ class BagStream:
         self._ctx: RunSeries | None = None  # the last steps handed over (held one included)
         self._ctx_k0 = 0  # the step of _ctx's row 0
         with self._guard():
-            self._conns: dict[str, Connection] = {}
-            for topic, msgtype in all_topics.items():
-                qos = QOS_LATCHED if topic in _LATCHED_TOPICS else QOS_STREAM
-                self._conns[topic] = self._writer.add_connection(
-                    topic, msgtype, typestore=self._store, offered_qos_profiles=[qos]
-                )
-            String = self._store.types["std_msgs/msg/String"]
-            self._writer.write(
-                self._conns[RUN_INFO],
-                0,
-                self._store.serialize_cdr(String(run_info_json(info)), RUN_INFO_TYPE),
+            self._conns = open_run_bag(
+                self._writer, self._store, info, with_scene=self._scene is not None
             )
 
     @property

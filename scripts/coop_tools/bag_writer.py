@@ -90,20 +90,18 @@ def bag_topics(platforms: list[str] | tuple[str, ...]) -> list[str]:
     return [bag.RUN_INFO, *tp.run_topics(list(platforms))]
 
 
-def run_info_of(spec: BagSpec) -> Any:
-    """The run's :class:`~coop_tools.series.RunInfo` (mode ``ros``) and its scenario."""
-    from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
+def run_info_of(spec: BagSpec, scn: Any) -> Any:
+    """The run's :class:`~coop_tools.series.RunInfo` (mode ``ros``); ``scn``: its scenario
+    (``load_run_scenario(spec.scenario_file, spec.duration_s)``)."""
+    from coop_stewart_sim.scenario import resolve_scenario_path
 
     from coop_tools.sim import run_info
 
-    scn = load_scenario(spec.scenario_file)
-    if spec.duration_s > 0.0:
-        scn = scn.with_overrides(duration_s=spec.duration_s)
     law = spec.law or scn.control.law
     yaml_text = resolve_scenario_path(spec.scenario_file).read_text()
     info = run_info(scn, law, "ros", scn.steps, scenario_yaml=yaml_text)
     info.extra["run_id"] = spec.run_id
-    return info, scn
+    return info
 
 
 def flush_storage(writer: Any) -> None:
@@ -306,25 +304,19 @@ class _Bag:
     """The open bag and what writes into it (the child's state)."""
 
     def __init__(self, spec: BagSpec) -> None:
+        from coop_stewart_sim.scenario import load_run_scenario
+
         from coop_stewart_sim import build
         from coop_stewart_sim import topics as tp
-        from coop_tools import bag, derived, scene, scene_stream
+        from coop_tools import bag, derived, scene_stream
         from coop_tools.sim import true_theta_steps
 
-        info, scn = run_info_of(spec)
-        self.store = store = bag.make_typestore()
+        scn = load_run_scenario(spec.scenario_file, spec.duration_s)
+        info = run_info_of(spec, scn)
+        store = bag.make_typestore()
         self.topics = bag_topics(info.platforms)
-        self.path = Path(spec.bag_path)
-        self.writer = bag.open_writer(self.path, spec.storage)
-        types = {bag.RUN_INFO: bag.RUN_INFO_TYPE, **scene_stream.SCENE_TOPICS}
-        types.update(tp.run_topics(info.platforms))
-        latched = (bag.RUN_INFO, tp.RUN_STATUS, scene.TF_STATIC)
-        self.conns = {}
-        for topic in [*self.topics, *scene_stream.SCENE_TOPICS]:
-            qos = bag.QOS_LATCHED if topic in latched else bag.QOS_STREAM
-            self.conns[topic] = self.writer.add_connection(
-                topic, types[topic], typestore=store, offered_qos_profiles=[qos]
-            )
+        self.writer = bag.open_writer(Path(spec.bag_path), spec.storage)
+        self.conns = bag.open_run_bag(self.writer, store, info, with_scene=True)
         self.by_index = [self.conns[t] for t in self.topics]
         self.per_step = [
             i
@@ -332,11 +324,6 @@ class _Bag:
             if t not in (bag.RUN_INFO, tp.DIAGNOSTICS, tp.RUN_STATUS)
         ]
         self.counts = [0] * len(self.topics)
-        text = bag._info_json(info)
-        String_ = store.types[bag.RUN_INFO_TYPE]
-        self.writer.write(
-            self.conns[bag.RUN_INFO], 0, store.serialize_cdr(String_(data=text), bag.RUN_INFO_TYPE)
-        )
         self.put = bag.message_writer(self.writer)
         self.scene = scene_stream.SceneStream(info, store)
         self.derived: Any = derived.DerivedTopics(
@@ -382,7 +369,7 @@ class _Bag:
     def close(self) -> int:
         self.write_derived()
         self.writer.close()
-        return sum(self.writer.counts.values()) if hasattr(self.writer, "counts") else 0
+        return sum(self.writer.counts.values())
 
     def abort(self) -> None:
         try:
@@ -416,18 +403,19 @@ def _serve(fd: int, spec: BagSpec, out_fd: int = 1) -> int:
                 break  # the input ended without CLOSE: close the bag as CLOSE would
             buf += chunk
             pos, end = 0, len(buf)
-            while end - pos >= head:
-                kind, index, stamp, n = unpack(buf, pos)
-                if end - pos - head < n:
-                    break
-                start = pos + head
-                pos = start + n
-                if kind == MESSAGE:
-                    bagw.message(index, stamp, bytes(buf[start:pos]))
-                elif kind == FLUSH:
-                    bagw.flush()
-                else:
-                    break
+            with memoryview(buf) as view:  # one copy of each message, not two
+                while end - pos >= head:
+                    kind, index, stamp, n = unpack(view, pos)
+                    if end - pos - head < n:
+                        break
+                    start = pos + head
+                    pos = start + n
+                    if kind == MESSAGE:
+                        bagw.message(index, stamp, bytes(view[start:pos]))
+                    elif kind == FLUSH:
+                        bagw.flush()
+                    else:
+                        break
             del buf[:pos]
             if kind in (CLOSE, ABORT):
                 break

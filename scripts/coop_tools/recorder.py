@@ -68,13 +68,13 @@ from coop_stewart_sim.nodes.lockstep import (
     FLUSH_TIMEOUT_S,
     declare_parameters,
     exit_process,
-    load_run_scenario,
     make_executor,
     release_ros,
     status_qos,
     step_qos,
     teardown_deadline,
 )
+from coop_stewart_sim.scenario import Scenario, load_run_scenario
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
@@ -123,7 +123,7 @@ class Recorder(Node):
         #: The launcher's run id; statuses of another run id are not recorded.
         self.run_id = os.environ.get("COOP_RUN_ID", "")
         self.p = declare_parameters(self, PARAMETERS[RECORDER])
-        load_run_scenario(self.p["scenario_file"], self.p["duration_s"])  # its errors, here
+        scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])  # before the child
         spec = bag_writer.BagSpec(
             bag_path=self.p["bag_path"], storage=self.p["storage"],
             scenario_file=self.p["scenario_file"], duration_s=self.p["duration_s"],
@@ -132,13 +132,13 @@ class Recorder(Node):
         #: the bag writer child, started first: its start overlaps the rest of this one's
         self.sink = bag_writer.WriterProcess(spec)
         try:
-            self._setup(spec)
+            self._setup(spec, scn)
         except BaseException:
             self.sink.kill()
             raise
 
-    def _setup(self, spec: bag_writer.BagSpec) -> None:
-        info, scn = bag_writer.run_info_of(spec)
+    def _setup(self, spec: bag_writer.BagSpec, scn: Scenario) -> None:
+        info = bag_writer.run_info_of(spec, scn)
         self.dt, self.steps = scn.dt_s, scn.steps
         platforms = [pc.name for pc in scn.platforms]
         graph = wiring(platforms)
@@ -155,7 +155,7 @@ class Recorder(Node):
         self.outcome = ""
         self._t_start = self._last_msg = self._last_flush = self._last_send = time.monotonic()
         self._first_clock = False
-        text = bag._info_json(info)  # the bag writer writes it into the bag at t = 0
+        text = bag.run_info_json(info)  # the bag writer writes it into the bag at t = 0
         self.create_publisher(String, bag.RUN_INFO, status_qos()).publish(String(data=text))
         self._status_pub = self.create_publisher(RunStatus, tp.RUN_STATUS, status_qos())
         self._subs: dict[str, tuple[Any, int]] = {}

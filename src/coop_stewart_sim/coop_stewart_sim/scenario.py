@@ -33,6 +33,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "builtin_scenarios",
+    "load_run_scenario",
     "load_scenario",
     "load_scenario_data",
     "resolve_scenario_path",
@@ -478,6 +479,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     path = resolve_scenario_path(name_or_path)
     return _validate(load_scenario_data(path), source=str(path))
+
+
+def load_run_scenario(scenario_file: str, duration_s: float) -> Scenario:
+    """The scenario of a run's ``scenario_file`` parameter, with ``duration_s`` overriding its
+    duration when > 0 (the nodes', the recorder's and its bag writer's)."""
+    scn = load_scenario(scenario_file)
+    return scn.with_overrides(duration_s=duration_s) if duration_s > 0.0 else scn
 
 
 def scenario_from_data(data: Any, *, source: str) -> Scenario:

@@ -73,7 +73,7 @@ from coop_stewart_sim.nodes.graph import (
     wiring,
 )
 from coop_stewart_sim.runtime.gate import LockstepError, StepGate
-from coop_stewart_sim.scenario import Scenario, load_scenario
+from coop_stewart_sim.scenario import load_run_scenario
 
 __all__ = [
     "EXIT_CONFIG",
@@ -201,12 +201,6 @@ def declare_parameters(node: Node, specs: tuple[ParamSpec, ...]) -> dict[str, An
         spec.check(p.value, node.get_name())
         values[spec.name] = p.value
     return values
-
-
-def load_run_scenario(scenario_file: str, duration_s: float) -> Scenario:
-    """The scenario, with ``duration_s`` overriding its duration when > 0."""
-    scn = load_scenario(scenario_file)
-    return scn.with_overrides(duration_s=duration_s) if duration_s > 0.0 else scn
 
 
 class LiveTopic:
