@@ -19,6 +19,8 @@ message with rosbags, which raises the :class:`DerivedError` naming the topic an
 
 What each people-facing topic is derived from (step k, stamp ``t_k``):
 
+- ``/clock``: ``t_k`` of every complete step (object_world's ``/clock`` on the topic is not
+  recorded: :func:`coop_stewart_sim.nodes.graph.recorded_topics`);
 - ``/object/pose``: ``/object/state`` k; ``/<p>/grasp_wrench``: ``/object/contact_wrenches``
   k in the grasp axes of state k (``R_WO R_OG``);
 - ``/<p>/internal_wrench``: ``P F_e`` at state k
@@ -63,8 +65,9 @@ class DerivedError(ValueError):
 
 
 def derived_topics(platforms: tuple[str, ...] | list[str]) -> tuple[str, ...]:
-    """The people-facing topics the recorder writes (every node's ``Wiring.live``)."""
-    return graph.live_topics(graph.wiring(platforms))
+    """The topics the recorder writes: ``/clock`` and the people-facing ones (every node's
+    ``Wiring.live``; :func:`coop_stewart_sim.nodes.graph.derived_topics`)."""
+    return graph.derived_topics(graph.wiring(platforms))
 
 
 def source_topics(platforms: tuple[str, ...] | list[str]) -> tuple[str, ...]:

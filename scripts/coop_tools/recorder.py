@@ -17,8 +17,9 @@ built) and ``/run_info`` (the run's :class:`~coop_tools.series.RunInfo`, mode ``
 written at t = 0. The bag writer also writes the 3D scene's ``/scene``, ``/tf`` and
 ``/tf_static`` (:class:`coop_tools.scene_stream.SceneStream`, at the scene's rate); the recorder
 publishes them live only while someone subscribes (:class:`coop_tools.scene_live.LiveScene`).
-Record timestamps are sim time: the last ``/clock`` the recorder has seen (its stamp is read
-from the CDR bytes), the step's own for the derived topics.
+Record timestamps are sim time: each message's own header stamp (read from the CDR bytes), the
+step's for the derived topics and for ``/clock``, which the bag writer writes from the steps too
+(:func:`~coop_stewart_sim.nodes.graph.recorded_topics` says why).
 
 The storage is flushed every ``flush_period_s`` (mcap: the pending chunk is closed and written;
 sqlite3: the transaction is committed), so a SIGKILL loses at most the last period; with
@@ -154,7 +155,7 @@ class Recorder(Node):
         self.stop_signal = False
         self.outcome = ""
         self._t_start = self._last_msg = self._last_flush = self._last_send = time.monotonic()
-        self._first_clock = False
+        self._started = False  # a step-tagged message came
         text = bag.run_info_json(info)  # the bag writer writes it into the bag at t = 0
         self.create_publisher(String, bag.RUN_INFO, status_qos()).publish(String(data=text))
         self._status_pub = self.create_publisher(RunStatus, tp.RUN_STATUS, status_qos())
@@ -162,9 +163,7 @@ class Recorder(Node):
         types = tp.run_topics(platforms)
         for topic in recorded_topics(graph):
             msgtype = types[topic]
-            handler = {tp.CLOCK: self._on_clock, tp.RUN_STATUS: self._on_status}.get(
-                topic, self._on_message
-            )
+            handler = self._on_status if topic == tp.RUN_STATUS else self._on_message
             qos = status_qos() if topic == tp.RUN_STATUS else step_qos()
             sub = self.create_subscription(
                 _message_class(msgtype),
@@ -197,7 +196,10 @@ class Recorder(Node):
     def _write(self, index: int, data: bytes) -> None:
         if self.write_error or self._foreign_seen is not None:  # nothing of another run
             return
-        self._put(index, self.now_ns, data)  # to the bag writer (bag_writer.WriterProcess)
+        stamp = cdr.stamp_ns(data)  # every recorded message starts with a std_msgs/Header
+        if stamp > self.now_ns:
+            self.now_ns = stamp
+        self._put(index, stamp, data)  # to the bag writer (bag_writer.WriterProcess)
         self.counts[self._topics[index]] += 1
         self._last_msg = time.monotonic()
 
@@ -212,15 +214,11 @@ class Recorder(Node):
         self._status(RunStatus.FAULT, self.write_error[len("FAULT: ") :])
 
     def _on_message(self, index: int, data: bytes) -> None:
+        self._started = True
         self._write(index, data)
         if self.write_error or self._foreign_seen is not None:
             return
         self.scene.feed(self._topics[index], data)  # live /scene, /tf while someone looks
-
-    def _on_clock(self, index: int, data: bytes) -> None:
-        self.now_ns = cdr.stamp_ns(data)
-        self._first_clock = True
-        self._write(index, data)
 
     def _on_status(self, index: int, data: bytes) -> None:
         msg = deserialize_message(data, RunStatus)
@@ -321,7 +319,7 @@ class Recorder(Node):
                     f"FAULT: the run finished ({self.outcome}) but the bag lacks steps of its "
                     f"{self.steps}: {lacking}; they did not come within {REPAIR_WAIT_S:g} s"
                 )
-        if not self._first_clock:
+        if not self._started:
             limit = self.p["discovery_timeout_s"] + self.p["step_timeout_s"]
             if now - self._t_start > limit:
                 why = "" if self.sink.ready else " (the bag writer has not opened the bag)"
@@ -338,7 +336,9 @@ class Recorder(Node):
         path = Path(self.p["progress_file"])
         tmp = path.with_name(path.name + ".tmp")
         try:  # a display aid: a failure here costs the display, never the bag
-            tmp.write_text(json.dumps({"steps": self.counts[tp.CLOCK], "t_s": self.now_ns / 1e9}))
+            tmp.write_text(
+                json.dumps({"steps": self.counts[tp.OBJECT_STATE], "t_s": self.now_ns / 1e9})
+            )
             tmp.replace(path)
         except OSError:
             pass

@@ -10,9 +10,10 @@ outputs of step k, and starts step k + 1 when every contribution of step k is in
 on sim time that follows the steps (``nodes.lockstep.follow_steps``: its clock set to t_k at step
 k, no ``/clock`` subscription), as the real nodes do; ``/diagnostics`` goes out every
 100 steps, as the monitors send it. Optionally a raw recorder subscribes (serialized, no
-deserialisation) to every topic the real recorder records (the step-tagged ones) and drops
-what it gets (the bag's writing cost is not in it). The people-facing ``live`` topics, which
-the real nodes publish only while someone subscribes, are not in the skeleton.
+deserialisation) to every topic the real recorder records (the step-tagged ones but ``/clock``,
+:func:`~coop_stewart_sim.nodes.graph.recorded_topics`) and drops what it gets (the bag's
+writing cost is not in it). The people-facing ``live`` topics, which the real nodes publish
+only while someone subscribes, are not in the skeleton.
 
 Two deployments: one process per node (:func:`run_processes`) or all nodes in one process on
 one EventsExecutor (:func:`run_composed`). Because the skeleton is derived from the graph's
@@ -95,7 +96,7 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
     class _Skeleton(Node):
         def __init__(self) -> None:
             # the lockstep nodes on sim time that follows the steps; the recorder, as the
-            # real one, on no clock (it reads /clock as a topic)
+            # real one, on no clock
             lockstep = name != graph.RECORDER
             sim_time = Parameter("use_sim_time", value=lockstep)  # type: ignore[no-untyped-call]
             super().__init__(name, parameter_overrides=[sim_time])
@@ -122,7 +123,7 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
             self.raw: dict[str, Any] = {}
             if name == graph.RECORDER:  # raw: what rosbag2 does before it writes
                 for t in graph.recorded_topics(wiring):
-                    cb = self._on_clock_raw if t == tp.CLOCK else _drop
+                    cb = self._on_state_raw if t == tp.OBJECT_STATE else _drop
                     self.raw[t] = self.create_subscription(
                         get_message(types[t]), t, cb, step_qos(), raw=True
                     )
@@ -141,7 +142,7 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
         def _handler(self, topic: str) -> Callable[[bytes], None]:
             return lambda data: self._on(topic, step_of_cdr(data))
 
-        def _on_clock_raw(self, _data: bytes) -> None:
+        def _on_state_raw(self, _data: bytes) -> None:
             self.steps_done += 1
             self.done = self.steps_done >= steps
 

@@ -83,12 +83,12 @@ def test_a_finished_run_with_every_step_ends_the_bag(recorder: Recorder) -> None
 
 @pytest.mark.ros
 def test_a_finished_run_missing_messages_is_a_fault_naming_them(recorder: Recorder) -> None:
-    missing = {tp.CLOCK: 1, "/platform2/command": 2}
+    missing = {tp.OBJECT_STATE: 1, "/platform2/command": 2}
     assert _ended(recorder, RunStatus.FINISHED, "object_world", missing) is None  # waits on
     assert _later(recorder, REPAIR_WAIT_S - 1.5) is None  # still within the repair wait
     reason = _later(recorder, 2.0)
     assert reason is not None and reason.startswith("FAULT: the run finished"), reason
-    assert f"lacks steps of its {STEPS}: /clock has 1, /platform2/command has 2;" in reason
+    assert f"lacks steps of its {STEPS}: /object/state has 1, /platform2/command has 2;" in reason
     assert f"did not come within {REPAIR_WAIT_S:g} s" in reason
     recorder.close()
     assert bag.message_counts(recorder.path)[bag.RUN_INFO] == 1  # the bag still closes and reads
@@ -97,16 +97,16 @@ def test_a_finished_run_missing_messages_is_a_fault_naming_them(recorder: Record
 @pytest.mark.ros
 def test_a_run_stopped_early_ends_with_what_it_has(recorder: Recorder) -> None:
     stop = "controlled stop: leg 3 over its force limit"
-    reason = _ended(recorder, RunStatus.STOPPED, "platform1", {tp.CLOCK: 1}, stop)
+    reason = _ended(recorder, RunStatus.STOPPED, "platform1", {tp.OBJECT_STATE: 1}, stop)
     assert reason == f"run ended (platform1: {stop})"
 
 
 @pytest.mark.ros
 def test_steps_that_come_late_after_a_finished_run_complete_the_bag(recorder: Recorder) -> None:
     """The repair of a dropped sample arrives after the end: the bag waits for it."""
-    assert _ended(recorder, RunStatus.FINISHED, "object_world", {tp.CLOCK: 1}) is None
+    assert _ended(recorder, RunStatus.FINISHED, "object_world", {tp.OBJECT_STATE: 1}) is None
     assert _later(recorder, 2.0) is None
-    recorder.counts[tp.CLOCK] = STEPS  # the held-back messages came
+    recorder.counts[tp.OBJECT_STATE] = STEPS  # the held-back messages came
     assert _later(recorder, 0.0) == "run ended (object_world: FINISHED)"
 
 

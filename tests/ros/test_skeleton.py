@@ -15,7 +15,7 @@ STEPS = 120
 @pytest.mark.parametrize("platforms", [["platform1", "platform2"], ["p1", "p2", "p3"]])
 def test_composed_skeleton_runs_every_node_through_every_step(platforms: list[str]) -> None:
     res = skeleton.run_composed(platforms, STEPS, record=True, env=dict(os.environ))
-    # every lockstep node of the graph, and the raw recorder (which counts /clock), took part
+    # every lockstep node of the graph, and the raw recorder (which counts /object/state), took part
     assert res["steps"] == {n: STEPS for n in [*graph.lockstep_nodes(platforms), "recorder"]}
     assert res["steps_per_s"] > 0.0
 

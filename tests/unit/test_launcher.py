@@ -7,13 +7,16 @@ from pathlib import Path
 import pytest
 from coop_stewart_sim.nodes.graph import (
     PARAMETERS,
+    derived_topics,
     expected_publishers,
     expected_subscribers,
     lockstep_nodes,
+    recorded_topics,
     role_of,
     wiring,
 )
 from coop_stewart_sim.scenario import ScenarioError
+from coop_stewart_sim.topics import run_topics
 from coop_tools.launcher import (
     LaunchError,
     RunOptions,
@@ -158,9 +161,15 @@ def test_wiring_every_input_has_a_publisher_and_counts_include_the_recorder() ->
             assert expected_publishers(g, topic) == 1, (name, topic)
     assert expected_subscribers(g, "/object/state", record=True) == 5  # 2 ctrl, 2 plants, rec
     assert expected_subscribers(g, "/object/state", record=False) == 4
-    # the nodes' clocks follow the steps: only the recorder reads /clock
-    assert expected_subscribers(g, "/clock", record=True) == 1
+    # the nodes' clocks follow the steps, and the bag's /clock is derived from the steps: no
+    # one reads /clock in a run (object_world publishes it for tools and users' own nodes)
+    assert expected_subscribers(g, "/clock", record=True) == 0
     assert expected_subscribers(g, "/clock", record=False) == 0
+    assert "/clock" not in recorded_topics(g)
+    assert "/clock" in derived_topics(g) and "/clock" in g["object_world"].publishes
+    # every topic of the bag is recorded or derived, once
+    both = [*recorded_topics(g), *derived_topics(g)]
+    assert sorted(both) == sorted(run_topics(PLATFORMS)) and len(set(both)) == len(both)
     # every platform and the three control nodes report their monitors
     assert expected_publishers(g, "/diagnostics") == 2 + 3
 

@@ -24,6 +24,7 @@ __all__ = [
     "RECORDER",
     "ParamSpec",
     "Wiring",
+    "derived_topics",
     "expected_publishers",
     "expected_subscribers",
     "live_topics",
@@ -226,7 +227,8 @@ class Wiring:
     """What a node publishes and subscribes to at every step.
 
     ``publishes``: its step-tagged topics (``/diagnostics`` and ``/clock`` included): what the
-    lockstep needs and what the recorder records. ``subscribes``: its per-step inputs.
+    lockstep needs and what the recorder records (``/clock`` aside: :func:`recorded_topics`).
+    ``subscribes``: its per-step inputs.
     ``live``: the standard-typed topics for people and tools, which the node publishes only
     while something subscribes to them; the recorder writes them into the bag from the
     step-tagged messages (``coop_tools.derived``), so they are on no one's critical path.
@@ -276,10 +278,23 @@ def wiring(platforms: Sequence[str]) -> dict[str, Wiring]:
 
 def recorded_topics(graph: Mapping[str, Wiring]) -> tuple[str, ...]:
     """The topics the recorder subscribes to and writes as they come: every node's step-tagged
-    ``publishes`` (in the graph's order) and ``/run_status``. The ``live`` topics it writes
-    itself, derived from these."""
-    seen = dict.fromkeys(t for w in graph.values() for t in w.publishes)
+    ``publishes`` (in the graph's order) but ``/clock``, and ``/run_status``. The ``live``
+    topics and ``/clock`` (:func:`derived_topics`) it writes itself, derived from these.
+
+    ``object_world`` publishes ``/clock`` at every step, for tools and for nodes of a user's
+    own with ``use_sim_time``; the bag's ``/clock`` is the stamp of every recorded step
+    instead of what came on the topic, so that it holds one message per step however the
+    processes end (a ``/clock`` sample lost as its publisher died once left the bag's
+    ``/clock`` shorter than its other topics) and the recorder has one delivery less a step.
+    """
+    seen = dict.fromkeys(t for w in graph.values() for t in w.publishes if t != tp.CLOCK)
     return (*seen, tp.RUN_STATUS)
+
+
+def derived_topics(graph: Mapping[str, Wiring]) -> tuple[str, ...]:
+    """The topics the recorder writes into the bag from the recorded ones
+    (``coop_tools.derived``): ``/clock`` and every node's ``live`` topics."""
+    return (tp.CLOCK, *live_topics(graph))
 
 
 def live_topics(graph: Mapping[str, Wiring]) -> tuple[str, ...]:
@@ -292,10 +307,10 @@ def expected_subscribers(graph: Mapping[str, Wiring], topic: str, *, record: boo
 
     The lockstep nodes' clocks follow the steps, so no node subscribes to ``/clock``
     (``nodes.lockstep.follow_steps``); the recorder, when there is one, subscribes to every
-    topic.
+    topic but ``/clock`` (:func:`recorded_topics`).
     """
     n = sum(topic in w.subscribes for w in graph.values())
-    return n + (1 if record else 0)
+    return n + (1 if record and topic in recorded_topics(graph) else 0)
 
 
 def expected_publishers(graph: Mapping[str, Wiring], topic: str) -> int:
