@@ -437,28 +437,7 @@ class _FastLoop:
         for name in names:
             self.keys += [(m, name) for m in per_platform]
         self.keys.append((last, ""))
-        iw, ie, tr = cfg.internal_wrench, cfg.internal_error, cfg.tracking
-        self.mc = np.array(
-            [
-                cfg.stroke.enabled, cfg.stroke.warn_margin_m,
-                cfg.joint_cones.enabled, cfg.joint_cones.warn_margin_rad,
-                cfg.cond_H.enabled, cfg.cond_H.warn_fraction,
-                cfg.actuator_force.enabled,
-                cfg.actuator_tracking.enabled, cfg.actuator_tracking.tolerance_N,
-                iw.enabled, iw.force_max_N, iw.moment_max_Nm, iw.warn_fraction,
-                ie.enabled, ie.force_max_N, ie.moment_max_Nm, ie.warn_fraction,
-                tr.enabled, tr.position_max_m, tr.orientation_max_rad, tr.warn_fraction,
-            ],
-            dtype=np.float64,
-        )  # fmt: skip
-        assert self.mc.shape == (lp.MC_SIZE,)
-        self.ml = np.array(
-            [
-                [m.base_cone_max_rad, m.top_cone_max_rad, m.cond_max, m.force_peak_N,
-                 m.force_continuous_N]
-                for m in (pl.gp.model for pl in plants)
-            ]
-        )  # fmt: skip
+        self.mc, self.ml = mon.level_config(cfg, [pl.gp.model for pl in plants])
         self.sensors, self.names = sensors, names
         self.held, self.meas, self.R_OG = held, meas, np.array(R_OG, dtype=np.float64)
         self.dt = scn.dt_s

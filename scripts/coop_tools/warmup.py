@@ -3,9 +3,10 @@
 numba caches each kernel beside its source (``__pycache__``) per argument types. This runs
 every public path of the core that reaches a kernel (the plant's public functions, the
 per-platform and the whole-plant step, the object step, both controllers with every law and
-regressor mode, the public laws) with the argument types the project passes, so that no node,
-simulation or test compiles on start. Prints one JSON line: the seconds it took and whether
-every kernel came from the cache (``cache_misses`` counts kernels that were compiled).
+regressor mode, the public laws, the nodes' monitor gates) with the argument types the
+project passes, so that no node, simulation or test compiles on start. Prints one JSON line:
+the seconds it took and whether every kernel came from the cache (``cache_misses`` counts
+kernels that were compiled).
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ def _dispatchers() -> list[Any]:
     from coop_stewart_control.core import _kernels as ck
     from coop_stewart_control.core import _loop as lp
     from coop_stewart_sim.model import _kernels as pk
+    from coop_stewart_sim.runtime import _grading, _levels
 
     out = []
-    for mod in (pk, ck, lp):
+    for mod in (pk, ck, lp, _grading, _levels):
         for name in dir(mod):
             obj = getattr(mod, name)
             if hasattr(obj, "stats") and hasattr(obj, "py_func") and obj.__module__ == mod.__name__:
@@ -40,6 +42,7 @@ def warm_kernels() -> dict[str, float | int]:
     from coop_stewart_control.core.regressor import regressor as regressor_Y
     from coop_stewart_control.core.regressor import regressor_momentum
     from coop_stewart_sim.model import coupled, grasp, platform, so3
+    from coop_stewart_sim.runtime.monitors import MonitorGate
     from coop_stewart_sim.scenario import load_scenario
 
     from coop_stewart_control import build
@@ -61,7 +64,16 @@ def warm_kernels() -> dict[str, float | int]:
             pc.cfg = pc.cfg.model_copy(update={"regressor": mode})
             st = world.state
             for _ in range(2):
-                pc.step(0.0, st, previous=(st, np.zeros(6), np.zeros(6 * len(outs))), dt=1e-3)
+                po = pc.step(0.0, st, previous=(st, np.zeros(6), np.zeros(6 * len(outs))), dt=1e-3)
+        # the nodes' monitor gates, with the argument types their nodes pass
+        models = [g.model for g in plant_build.grasped_platforms(scn)]
+        gate = MonitorGate(plant_build.monitor_config(scn), models, 10)
+        gate.platform(0, outs[0])
+        z = np.zeros(6 * len(outs))
+        gate.coordinator(z, z, z)
+        gate.internal(z, z.reshape(-1, 6), z, True)
+        for recv in (None, z.reshape(-1, 6)):
+            gate.position(st, po.theta_hat, po.F_motion, po.desired.p, po.desired.R, recv)
         gp = plant_build.grasped_platforms(scn)[0]
         R = np.eye(3)
         kin = platform.inverse_kinematics(gp.model, gp.grasp_O + world.state.p_W, R)

@@ -271,6 +271,7 @@ KERNEL_SOURCES = (
     "src/coop_stewart_control/coop_stewart_control/core/_kernels.py",
     "src/coop_stewart_control/coop_stewart_control/core/_loop.py",
     "src/coop_stewart_sim/coop_stewart_sim/runtime/_grading.py",
+    "src/coop_stewart_sim/coop_stewart_sim/runtime/_levels.py",
     "scripts/coop_tools/warmup.py",
 )
 

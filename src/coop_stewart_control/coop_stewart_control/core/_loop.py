@@ -9,7 +9,8 @@ the F/T sensors' ``add_grasp_wrenches`` and :func:`record_step`. It handles only
 uneventful steps: it stops BEFORE a step that needs the Python loop and returns that step's
 index, having changed nothing for it. A step needs Python when
 
-* a monitor's level would change (:func:`monitor_levels` against the levels held): the Python
+* a monitor's level would change (``coop_stewart_sim.runtime._levels.monitor_levels``, the
+  kernel the nodes' monitor gates are made of, against the levels held): the Python
   monitors then build the event with its message, decide a stop and log the transition;
 * a value is non-finite, a force map singular, a leg degenerate or the inertia not positive
   definite (the Python step raises or reports the error with its wording);
@@ -25,7 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 from coop_stewart_sim.model import _kernels as pk
-from coop_stewart_sim.runtime import _grading as gr
+from coop_stewart_sim.runtime import _grading, _levels
+from coop_stewart_sim.runtime._levels import monitor_levels
 
 from coop_stewart_sim import kernel_cache
 
@@ -33,30 +35,11 @@ from . import _kernels as ck
 
 __all__: list[str] = []
 
-kernel_cache.drop_stale(__file__, [pk.__file__, ck.__file__, gr.__file__, __file__])
+kernel_cache.drop_stale(
+    __file__, [pk.__file__, ck.__file__, _grading.__file__, _levels.__file__, __file__]
+)
 kernel = ck.kernel
 
-# ---- monitor configuration array ``mc`` ----
-MC_STROKE_ON = 0
-MC_STROKE_WARN_M = 1
-MC_CONE_ON = 2
-MC_CONE_WARN_RAD = 3
-MC_COND_ON = 4
-MC_COND_FRAC = 5
-MC_FORCE_ON = 6
-MC_TRACK_ACT_ON = 7
-MC_TRACK_ACT_TOL = 8
-MC_IW = 9  # on, force max, moment max, warn fraction
-MC_IE = 13  # the same for internal_error
-MC_TRACKING = 17  # on, position max, orientation max, warn fraction
-MC_SIZE = 21
-# ---- per-platform limits ``ml`` (N, ML_SIZE) ----
-ML_BASE_CONE = 0
-ML_TOP_CONE = 1
-ML_COND = 2
-ML_PEAK = 3
-ML_CONT = 4
-ML_SIZE = 5
 # ---- return codes in ``status[1]`` ----
 DONE = 0
 NEEDS_PYTHON = 1
@@ -64,72 +47,6 @@ NEEDS_PYTHON = 1
 ACT_OK = 0
 ACT_WEAKENED = 1
 ACT_STUCK = 2
-
-
-@kernel
-def _wrench_level(
-    mc: np.ndarray, at: int, w: np.ndarray, ref: np.ndarray, sign: float, i: int
-) -> int:
-    """Worst level of ``|f|`` and ``|tau|`` of grasp i of ``w + sign ref`` (a WrenchBound)."""
-    if mc[at] == 0.0:
-        return 0
-    fmax, tmax, frac = mc[at + 1], mc[at + 2], mc[at + 3]
-    lf = gr.level_below(gr.norm3(w, 6 * i, ref, sign), fmax, frac * fmax)
-    lt = gr.level_below(gr.norm3(w, 6 * i + 3, ref, sign), tmax, frac * tmax)
-    return max(lf, lt)
-
-
-@kernel
-def monitor_levels(
-    mc: np.ndarray,
-    ml: np.ndarray,
-    work: np.ndarray,
-    demand: np.ndarray,
-    command: np.ndarray,
-    applied: np.ndarray,
-    meas: np.ndarray,
-    ref: np.ndarray,
-    x: np.ndarray,
-    ds: np.ndarray,
-    levels: np.ndarray,
-) -> None:
-    """The level of every monitor key (see the module docstring) at one step, as
-    ``coop_stewart_sim.runtime.monitors.evaluate`` grades the same signals (``non_finite`` is
-    left to the caller: 0 here)."""
-    n = ml.shape[0]
-    levels[0] = 0
-    for i in range(n):
-        b = 1 + 8 * i
-        ws = work[i, pk.PW_WS : pk.PW_WS + 18]
-        for m in range(8):
-            levels[b + m] = 0
-        if mc[MC_STROKE_ON] != 0.0:
-            levels[b] = gr.stroke_grade(ws[0:6], mc[MC_STROKE_WARN_M])[0]
-        if mc[MC_CONE_ON] != 0.0:
-            for c in range(2):
-                lim = ml[i, ML_BASE_CONE + c]
-                angles = ws[6 + 6 * c : 12 + 6 * c]
-                levels[b + 1 + c] = gr.cone_grade(angles, lim, mc[MC_CONE_WARN_RAD])[0]
-        if mc[MC_COND_ON] != 0.0:
-            cmax = ml[i, ML_COND]
-            levels[b + 3] = gr.level_below(work[i, pk.PW_COND], cmax, mc[MC_COND_FRAC] * cmax)
-        if mc[MC_FORCE_ON] != 0.0:
-            levels[b + 4] = gr.force_grade(
-                demand[6 * i : 6 * i + 6], True, applied[i], True, ml[i, ML_PEAK], ml[i, ML_CONT]
-            )[0]
-        if mc[MC_TRACK_ACT_ON] != 0.0:
-            levels[b + 5] = gr.tracking_grade(
-                applied[i], command[6 * i : 6 * i + 6], mc[MC_TRACK_ACT_TOL]
-            )[0]
-        levels[b + 6] = _wrench_level(mc, MC_IW, meas, ref, 0.0, i)
-        levels[b + 7] = _wrench_level(mc, MC_IE, meas, ref, -1.0, i)
-    t = 1 + 8 * n
-    levels[t] = 0
-    if mc[MC_TRACKING] != 0.0:
-        pmax, omax, frac = mc[MC_TRACKING + 1], mc[MC_TRACKING + 2], mc[MC_TRACKING + 3]
-        e_p, e_o = gr.pose_errors(x[0:3], x[3:12].reshape(3, 3), ds[0:3], ds[9:18].reshape(3, 3))
-        lp = gr.level_below(e_p, pmax, frac * pmax)
-        levels[t] = max(lp, gr.level_below(e_o, omax, frac * omax))
 
 
 @kernel

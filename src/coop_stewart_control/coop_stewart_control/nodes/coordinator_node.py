@@ -47,6 +47,7 @@ class CoordinatorNode(LockstepNode):
         self.base_frames = [tp.base_frame(p) for p in self.platforms]
         self.monitor_cfg = plant_build.monitor_config(self.scn)
         self.models = [gp.model for gp in plant_build.grasped_platforms(self.scn)]
+        self.monitor_gate = mon.MonitorGate(self.monitor_cfg, self.models, self.steps)
         self.hold = mon.SafeHold()
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), COORDINATOR, self.dt, self.steps
@@ -71,9 +72,15 @@ class CoordinatorNode(LockstepNode):
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         F_motion, F_internal = inputs[tp.MOTION_FORCES], inputs[tp.INTERNAL_FORCES]
         out = self.coordinator.step(F_motion, F_internal)
-        report = mon.coordinator_report(
-            self.monitor_cfg, self.platforms, self.models, F_motion, F_internal, out.per_platform
-        )
+        worst = self.monitor_gate.coordinator(F_motion, F_internal, out.F_command)
+        report = (
+            mon.coordinator_report(
+                self.monitor_cfg, self.platforms, self.models, F_motion, F_internal,
+                out.per_platform,
+            )
+            if self.monitor_gate.needs_report(k, worst)
+            else mon.QUIET
+        )  # fmt: skip
         self.hold.update(out.F_command, report)
         if self.check(k, report, self.diagnostics):
             held = (

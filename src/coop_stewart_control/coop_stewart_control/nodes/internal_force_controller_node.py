@@ -52,6 +52,7 @@ class InternalForceControllerNode(LockstepNode):
         # Names and models only: the internal-wrench monitors need the platform names.
         self.signals = [mon.PlatformSignals(name=p, model=gp.model)
                         for p, gp in zip(self.platforms, gps, strict=True)]  # fmt: skip
+        self.monitor_gate = mon.MonitorGate(self.monitor_cfg, [gp.model for gp in gps], self.steps)
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), INTERNAL_FORCE_CONTROLLER, self.dt,
             self.steps,
@@ -77,9 +78,17 @@ class InternalForceControllerNode(LockstepNode):
         )  # None at step 0
         self._previous_state = state
         out = self.controller.step(state, F_recv, self.dt)
-        report = mon.internal_report(
-            self.monitor_cfg, self.signals, out.F_internal, out.measured_W, out.reference_W,
-            F_recv is not None,
+        received = F_recv is not None
+        worst = self.monitor_gate.internal(
+            out.F_internal, out.measured_W, out.reference_W, received
+        )
+        report = (
+            mon.internal_report(
+                self.monitor_cfg, self.signals, out.F_internal, out.measured_W, out.reference_W,
+                received,
+            )
+            if self.monitor_gate.needs_report(k, worst)
+            else mon.QUIET
         )  # fmt: skip
         if self.check(k, report, self.diagnostics):
             return

@@ -74,6 +74,7 @@ class PositionControllerNode(LockstepNode):
             platforms=self.platforms,
         )
         self.monitor_cfg = plant_build.monitor_config(self.scn)
+        self.monitor_gate = mon.MonitorGate(self.monitor_cfg, [], self.steps)
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), POSITION_CONTROLLER, self.dt,
             self.steps,
@@ -91,16 +92,20 @@ class PositionControllerNode(LockstepNode):
             previous = (self._previous_state, xdd_prev, F_recv)
         out = self.controller.step(k * self.dt, state, previous=previous, dt=self.dt)
         self._previous_state = state
-        report = mon.position_report(
-            self.monitor_cfg, state, out.theta_hat, out.F_motion, out.desired.p, out.desired.R,
-            F_recv,
-        )  # fmt: skip
+        des = out.desired
+        worst = self.monitor_gate.position(state, out.theta_hat, out.F_motion, des.p, des.R, F_recv)
+        report = (
+            mon.position_report(
+                self.monitor_cfg, state, out.theta_hat, out.F_motion, des.p, des.R, F_recv
+            )
+            if self.monitor_gate.needs_report(k, worst)
+            else mon.QUIET
+        )
         if self.check(k, report, self.diagnostics):
             return
         dt = self.dt
         self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "motion", out.F_motion))
         self.sent()
-        des = out.desired
         self.pub_state.publish(
             cv.position_state(k, dt, state, des.p, des.R, out.v_cmd, out.theta_hat, out.wrench_cmd)
         )

@@ -310,6 +310,7 @@ class WorkspaceReport:
         stroke_margin_m: (6,) per-leg stroke margin [m].
         base_cone_rad: (6,) per-leg angle at the base U joint [rad].
         top_cone_rad: (6,) per-leg angle at the platform S joint [rad].
+        values: the (18,) array the three are views of (:func:`report_from`), or None.
     """
 
     stroke_margin_min_m: float
@@ -319,6 +320,7 @@ class WorkspaceReport:
     stroke_margin_m: FloatArray
     base_cone_rad: FloatArray
     top_cone_rad: FloatArray
+    values: FloatArray | None = field(default=None, repr=False)
 
 
 # --------------------------------------------------------------------------------------------
@@ -634,6 +636,7 @@ def report_from(values: FloatArray, cond_H: float) -> WorkspaceReport:
         stroke_margin_m=values[:6],
         base_cone_rad=values[6:12],
         top_cone_rad=values[12:],
+        values=values,
     )
 
 

@@ -48,6 +48,7 @@ class PlatformNode(LockstepNode):
         self.plant = build.plants(self.scn)[index - 1]
         self.schedule = fl.FaultSchedule(build.faults(self.scn), self.dt)
         self.monitor_cfg = mon.platform_config(build.monitor_config(self.scn))
+        self.monitor_gate = mon.MonitorGate(self.monitor_cfg, [self.plant.gp.model], self.steps)
         self.grasp_frame = tp.grasp_frame(self.label)
         self.base_frame = tp.base_frame(self.label)
         cmd = self.command_topic = tp.platform_topic(self.label, "command")
@@ -82,7 +83,11 @@ class PlatformNode(LockstepNode):
         state = inputs[tp.OBJECT_STATE]
         F = inputs[self.command_topic]
         out = self.plant.step(state, F)
-        report = mon.platform_report(self.monitor_cfg, self.label, self.plant.gp.model, out)
+        report = (
+            mon.platform_report(self.monitor_cfg, self.label, self.plant.gp.model, out)
+            if self.monitor_gate.needs_report(k, self.monitor_gate.platform(0, out))
+            else mon.QUIET
+        )
         if self.check(k, report, self.diagnostics):
             return
         lengths = out.kinematics.lengths

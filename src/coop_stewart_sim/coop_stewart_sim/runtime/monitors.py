@@ -47,6 +47,8 @@ from ..model.checks import all_finite
 from ..model.errors import ModelError
 from ..model.platform import PlatformModel, WorkspaceReport
 from . import _grading as gr
+from . import _levels
+from ._levels import level_config
 from .monitor_config import (
     ActuatorForceMonitor,
     ActuatorTrackingMonitor,
@@ -64,6 +66,7 @@ from .monitor_config import (
 __all__ = [
     "DIAGNOSTICS_PERIOD_STEPS",
     "MONITOR_NAMES",
+    "QUIET",
     "ActuatorForceMonitor",
     "ActuatorTrackingMonitor",
     "CondMonitor",
@@ -74,6 +77,7 @@ __all__ = [
     "Level",
     "MonitorConfig",
     "MonitorEvent",
+    "MonitorGate",
     "MonitorReport",
     "NonFiniteMonitor",
     "PlatformSignals",
@@ -95,6 +99,7 @@ __all__ = [
     "evaluate",
     "internal_finite",
     "internal_report",
+    "level_config",
     "plant_signals",
     "platform_config",
     "platform_report",
@@ -709,6 +714,100 @@ def evaluate(
     if tracking is not None:
         events += check_tracking(*tracking, cfg)
     return MonitorReport(events=tuple(events))
+
+
+#: The report of a step whose events a node did not need (:class:`MonitorGate`): no event, no
+#: stop, nothing to publish.
+QUIET = MonitorReport(events=())
+
+
+class MonitorGate:
+    """A node's quick judgement of its share of the monitors at one step: the worst level of
+    that share, graded in one compiled call (``runtime._levels``, the kernels the compiled
+    embedded loop grades with, from the rules the events are built with), so that the node
+    builds its :class:`MonitorReport` (events, items, messages: tens of microseconds) only when
+    it needs it, :meth:`needs_report`: at its ``/diagnostics`` steps and when a monitor of its
+    share is at ERROR, for only an ERROR can ask for a stop. Otherwise its report is
+    :data:`QUIET`. Each method grades what the matching ``*_report`` function judges, from
+    the same signals:
+
+    * :meth:`platform`: :func:`platform_report` (``cfg`` from :func:`platform_config`);
+    * :meth:`coordinator`: :func:`coordinator_report`;
+    * :meth:`internal`: :func:`internal_report`;
+    * :meth:`position`: :func:`position_report`.
+
+    A test holds each method to ``max(e.level for e in report.events)`` of its report on
+    signals around every threshold, NaN and infinities included.
+    """
+
+    def __init__(self, cfg: MonitorConfig, models: Sequence[PlatformModel], steps: int) -> None:
+        self.mc, self.ml = (kn.arg(a) for a in level_config(cfg, models))
+        self.n = len(models)
+        self.steps = int(steps)
+        self._ints = np.zeros(4, dtype=np.int64)
+        self._floats = np.zeros(6)
+        self._none = np.zeros(0)
+
+    def needs_report(self, k: int, worst: int) -> bool:
+        """Whether step k's report must be built: ``worst`` (a method's level) is ERROR, or k
+        is a step the node publishes ``/diagnostics`` at (:func:`diagnostics_scheduled`)."""
+        return worst >= 2 or diagnostics_scheduled(k, self.steps)
+
+    def platform(self, i: int, out: Any) -> int:
+        """Platform i's share from its plant's step output ``out``
+        (:class:`~coop_stewart_sim.model.plant.PlantOutput`)."""
+        ws = out.workspace
+        return int(
+            _levels.platform_worst(
+                self.mc, self.ml[i : i + 1], _workspace(ws), float(ws.cond_H),
+                kn.arg(out.leg_force), kn.arg(out.leg_force_command), self._ints,
+            )
+        )  # fmt: skip
+
+    def coordinator(self, F_motion: ArrayLike, F_internal: ArrayLike, F_command: ArrayLike) -> int:
+        """The coordinator's share: ``F_command`` (6N) is what it sends, platform by platform
+        (``CoordinatorOutput.F_command``, of which ``per_platform`` are the slices)."""
+        return int(
+            _levels.coordinator_worst(
+                self.mc, self.ml, kn.arg(F_motion), kn.arg(F_internal), kn.arg(F_command),
+                self._floats,
+            )
+        )  # fmt: skip
+
+    def internal(
+        self, F_internal: ArrayLike, measured_W: ArrayLike, reference_W: ArrayLike,
+        F_recv_given: bool,
+    ) -> int:  # fmt: skip
+        """The internal-force controller's share."""
+        return int(
+            _levels.internal_worst(
+                self.mc, self.n, kn.arg(F_internal), kn.arg(measured_W).reshape(-1),
+                kn.arg(reference_W).reshape(-1), bool(F_recv_given),
+            )
+        )  # fmt: skip
+
+    def position(
+        self, state: Any, theta_hat: ArrayLike, F_motion: ArrayLike, p_d: ArrayLike,
+        R_d: ArrayLike, F_recv: ArrayLike | None,
+    ) -> int:  # fmt: skip
+        """The position controller's share (``F_recv`` None at step 0)."""
+        recv = self._none if F_recv is None else kn.arg(F_recv).reshape(-1)
+        return int(
+            _levels.position_worst(
+                self.mc, kn.arg(state.x), kn.arg(theta_hat), kn.arg(F_motion), recv,
+                kn.arg(p_d), kn.arg(R_d),
+            )
+        )  # fmt: skip
+
+
+def _workspace(ws: WorkspaceReport) -> FloatArray:
+    """The (18,) stroke margins, base and top cone angles of a workspace report (the plant's
+    report holds them so: no copy then)."""
+    if ws.values is not None:
+        return kn.arg(ws.values)
+    return np.concatenate([ws.stroke_margin_m, ws.base_cone_rad, ws.top_cone_rad]).astype(
+        np.float64
+    )
 
 
 # --------------------------------------------------------------------------------------------
