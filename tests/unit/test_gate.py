@@ -31,3 +31,15 @@ def test_step_gate_a_late_lag_waits_and_a_repeat_is_refused() -> None:
     assert g.pop() is None and g.missing() == ["/b step 1"]
     with pytest.raises(LockstepError, match="/b delivered step 0, expected step 1"):
         g.put("/b", 0, "b0 again")
+
+
+@pytest.mark.unit
+def test_first_says_whether_a_topic_has_delivered_yet() -> None:
+    """What a node reads a later step first as: another run's (``LockstepNode._on_input``)."""
+    g = StepGate("platform1", {"/object/state": 0, "/platform1/command": 0})
+    assert g.first("/object/state") and g.first("/platform1/command")
+    with pytest.raises(LockstepError, match="delivered step 2556, expected step 0"):
+        g.put("/object/state", 2556, None)
+    assert g.first("/object/state")  # a refused message is not delivered
+    g.put("/object/state", 0, None)
+    assert not g.first("/object/state") and g.first("/platform1/command")

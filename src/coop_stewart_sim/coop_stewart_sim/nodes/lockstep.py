@@ -376,6 +376,15 @@ class LockstepNode(Node):
             step, value = convert(msg)
             self.gate.put(topic, step, value)
         except (ValueError, LockstepError) as exc:
+            if isinstance(exc, LockstepError) and self.gate.first(topic) and step > 0:
+                # This run's publishers start at step 0 and lose nothing (reliable, in order,
+                # matched before step 0): a later step first is another run's.
+                domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                self.fault(
+                    f"another run is using ROS_DOMAIN_ID {domain}: input {topic} delivered "
+                    f"step {step} before this run's step 0 (or this run lost its first steps)"
+                )
+                return
             self.fault(f"input {topic}: {exc}")
             return
         while self.outcome is None and (values := self.gate.pop()) is not None:

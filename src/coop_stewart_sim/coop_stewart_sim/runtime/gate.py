@@ -42,6 +42,10 @@ class StepGate:
         self._buffers[topic][step] = value
         self._next[topic] = expected + 1
 
+    def first(self, topic: str) -> bool:
+        """No message of ``topic`` came yet."""
+        return self._next[topic] == 0
+
     def pop(self) -> dict[str, Any] | None:
         """The inputs of step :attr:`k` if all are in (then :attr:`k` advances), else None."""
         k = self.k
