@@ -135,14 +135,23 @@ class WriterProcess:
             [sys.executable, "-m", "coop_tools.bag_writer"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             bufsize=0,
             close_fds=True,
             env=env,
         )
         assert self.proc.stdin is not None and self.proc.stdout is not None
+        assert self.proc.stderr is not None
         self._in: IO[bytes] = self.proc.stdin
         self._out: IO[bytes] = self.proc.stdout
         self._fd_in, self._fd_out = self._in.fileno(), self._out.fileno()
+        # What the child prints (a warning, a traceback) goes through this process's
+        # sys.stderr, line by line (_relay): into the recorder's log in either deployment (a
+        # container routes its members' lines by their "coop NAME:" prefix).
+        self._err: IO[bytes] = self.proc.stderr
+        self._fd_err = self._err.fileno()
+        os.set_blocking(self._fd_err, False)
+        self._err_part = bytearray()
         try:
             import fcntl
 
@@ -193,7 +202,31 @@ class WriterProcess:
                 self._failure = self._exit_reason()
 
     # -------------------------------------------------------------------- replies
+    def _relay(self, *, final: bool = False) -> None:
+        """The child's stderr so far to sys.stderr, each line as ``coop recorder: ...`` (its
+        own lines say so already); ``final``: the rest too, once it exited."""
+        while True:
+            try:
+                chunk = os.read(self._fd_err, 1 << 16)
+            except (BlockingIOError, OSError):
+                break
+            if not chunk:
+                break
+            self._err_part += chunk
+        *lines, rest = bytes(self._err_part).split(b"\n")
+        if final and rest:
+            lines, rest = [*lines, rest], b""
+        self._err_part = bytearray(rest)
+        for raw in lines:
+            line = raw.decode(errors="replace")
+            if line.strip():
+                own = line.startswith("coop recorder:")
+                print(line if own else f"coop recorder: bag writer: {line}", file=sys.stderr)
+        if lines:
+            sys.stderr.flush()
+
     def _read_replies(self, wait_s: float = 0.0) -> list[dict[str, Any]]:
+        self._relay()
         deadline = time.monotonic() + wait_s
         out: list[dict[str, Any]] = []
         while True:
@@ -226,6 +259,7 @@ class WriterProcess:
             code = self.proc.wait(timeout=2.0)
         except subprocess.TimeoutExpired:
             return "the bag writer process stopped taking messages"
+        self._relay(final=True)  # its last words (a traceback) before the reason
         if code < 0:
             return f"the bag writer process died: killed by {signal.Signals(-code).name}"
         return f"the bag writer process exited with code {code}"
@@ -279,6 +313,7 @@ class WriterProcess:
             if self.proc.poll() is not None:
                 while self._read_replies():  # what it said before it exited, to the end
                     pass
+                self._relay(final=True)
                 break
         else:
             self.kill()
@@ -286,6 +321,7 @@ class WriterProcess:
                 f"the bag writer process did not close the bag within {timeout_s:g} s"
             )
         self._out.close()
+        self._err.close()
         if self._failure is not None:
             raise WriterError(self._failure)
         if kind == CLOSE and (self.total < 0 or self.proc.returncode != 0):

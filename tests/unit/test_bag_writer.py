@@ -153,3 +153,20 @@ def test_a_failed_write_is_replied_with_the_reason_and_the_bag_abandoned(
     # steps: the fewest messages of a per-step topic (only /clock was sent here)
     assert replies[-1] == {"error": reason, "steps": 0}
     assert not (tmp_path / "bag" / "metadata.yaml").exists()  # abandoned: recover reads it
+
+
+def test_what_the_writer_prints_goes_to_the_recorders_stderr_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The child's stderr (here its traceback) comes out of the recorder's ``sys.stderr``, each
+    line as ``coop recorder: ...``: so that a container routes it into ``recorder.log`` too."""
+    sink = bag_writer.WriterProcess(_spec(tmp_path / "bag"))
+    sink.wait_ready()
+    sink.put(len(sink.topics) + 5, 0, _clock(0))  # no such topic: the child fails, loudly
+    sink.send()
+    with pytest.raises(bag_writer.WriterError, match="the bag writer failed: IndexError"):
+        sink.finish(bag_writer.CLOSE)
+    lines = [line for line in capsys.readouterr().err.splitlines() if line]
+    assert "coop recorder: bag writer: Traceback (most recent call last):" in lines
+    assert any(line.startswith("coop recorder: bag writer: IndexError") for line in lines)
+    assert all(line.startswith("coop recorder:") for line in lines), lines
