@@ -24,7 +24,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -55,6 +57,8 @@ CONNECT_TIMEOUT_S = 60.0
 CLOSE_TIMEOUT_S = 30.0
 #: Default stall deadline: the sweep gives up when no case completes for this long (s).
 STALL_TIMEOUT_S = 3600.0
+#: How often the wait for the next finished case looks whether Ctrl-C came (s).
+INTERRUPT_POLL_S = 0.25
 
 
 @dataclass
@@ -187,18 +191,32 @@ def run_cases(
         pending[fut] = case
     stats.submitted = len(pending)
     bar = _Progress(len(pending), enabled=progress)
+    # Ctrl-C sets a flag the loop looks at, instead of a KeyboardInterrupt raised wherever the
+    # main thread is: one raised inside a finalizer (a Dask future's __del__) is printed and
+    # dropped by Python, and the sweep then ran on to its end as if nothing had been asked.
+    asked = threading.Event()
+    installed, previous = False, None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, lambda _sig, _frame: asked.set())
+        installed = True
+    last = time.monotonic()  # when a case last completed (the stall deadline counts from it)
     try:
-        while pending:
+        while pending and not asked.is_set():
             try:
+                left = stall_timeout_s - (time.monotonic() - last)
                 done, _ = wait(
-                    list(pending), timeout=stall_timeout_s, return_when="FIRST_COMPLETED"
-                )
+                    list(pending), timeout=max(0.0, min(INTERRUPT_POLL_S, left)),
+                    return_when="FIRST_COMPLETED",
+                )  # fmt: skip
             except (DaskTimeoutError, TimeoutError):
+                if time.monotonic() - last < stall_timeout_s:
+                    continue
                 stats.messages.append(
                     f"no case completed for {stall_timeout_s:g} s: gave up on {len(pending)} "
                     "case(s); rerun the sweep to complete them"
                 )
                 break
+            last = time.monotonic()
             for fut in done:
                 case = pending.pop(fut)
                 failed = _collect(fut, case, store, metric_keys, stats)
@@ -206,6 +224,9 @@ def run_cases(
     except KeyboardInterrupt:
         stats.interrupted = True
     finally:
+        if installed:
+            signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+        stats.interrupted = stats.interrupted or asked.is_set()
         bar.close()
         for fut, case in pending.items():
             stats.lost.append(case.case_id)
