@@ -5,8 +5,10 @@ The yardstick of the multi-process speed (issue "Faster than real time at 1 kHz"
 per-step inputs (raw, as the real nodes do: the step is read from the bytes) and, once all of
 step k are in, publishes its per-step outputs of step k with the
 message types of :func:`coop_stewart_sim.topics.run_topics` and their sizes (6N leg forces, a
-36-entry apparent inertia, ...); ``object_world`` is the clock: it publishes ``/clock`` and its
-outputs of step k, and starts step k + 1 when every contribution of step k is in. Every node runs
+36-entry apparent inertia, ...), written to CDR bytes as the real nodes write theirs
+(:class:`~coop_stewart_sim.nodes.cdr.FixedWriter`); ``object_world`` is the clock: it
+publishes ``/clock`` and its outputs of step k, and starts step k + 1 when every contribution of
+step k is in. Every node runs
 on sim time that follows the steps (``nodes.lockstep.follow_steps``: its clock set to t_k at step
 k, no ``/clock`` subscription), as the real nodes do; ``/diagnostics`` goes out every
 100 steps, as the monitors send it. Optionally a raw recorder subscribes (serialized, no
@@ -75,6 +77,22 @@ def _message(msgtype: str, n_platforms: int, topic: str) -> Any:
     return msg
 
 
+def _bytes_of(msg: Any) -> tuple[Callable[..., bytes], list[Any], int | None, int | None]:
+    """How the skeleton writes ``msg`` as the real nodes write theirs (CDR bytes from its
+    numbers, :class:`~coop_stewart_sim.nodes.cdr.FixedWriter`): the writer, the numbers, and
+    where the stamp's seconds and the step are among them (None if it has none)."""
+    from coop_stewart_sim.nodes.cdr import FixedWriter
+
+    w = FixedWriter(msg)
+    stamp = next((f"{p}.sec" for p in ("header.stamp", "clock") if f"{p}.sec" in w.names), None)
+    return (
+        w.pack,
+        w.values(msg),
+        None if stamp is None else w.index(stamp),
+        w.index("step") if "step" in w.names else None,
+    )
+
+
 def _drop(_data: bytes) -> None:
     """A raw subscription's callback that keeps nothing."""
 
@@ -107,10 +125,10 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
             mine = wiring[name] if name != graph.RECORDER else graph.Wiring((), ())
             self.inputs = set(mine.subscribes)
             self.got: dict[int, set[str]] = defaultdict(set)
-            self.out = {
+            self.out: dict[str, tuple[Any, ...]] = {
                 t: (
                     self.create_publisher(get_message(types[t]), t, step_qos()),
-                    _message(types[t], n, t),
+                    *_bytes_of(_message(types[t], n, t)),
                 )
                 for t in mine.publishes
             }
@@ -152,7 +170,7 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
 
         def own_matched(self) -> bool:
             """Every publisher and subscription of this node has matched all its peers."""
-            for t, (pub, _) in self.out.items():
+            for t, (pub, *_) in self.out.items():
                 if pub.get_subscription_count() < graph.expected_subscribers(
                     wiring, t, record=record
                 ):
@@ -175,16 +193,14 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
             stamp_ns = k * 1_000_000
             if self.clock is not None:
                 set_clock(self.clock, stamp_ns)
-            for t, (pub, msg) in self.out.items():
+            for t, (pub, write, values, at_stamp, at_step) in self.out.items():
                 if t == tp.DIAGNOSTICS and k % DIAGNOSTICS_EVERY:
                     continue
-                if hasattr(msg, "step"):
-                    msg.step = k
-                if hasattr(msg, "header"):
-                    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
-                if t == tp.CLOCK:
-                    msg.clock.sec, msg.clock.nanosec = divmod(stamp_ns, 1_000_000_000)
-                pub.publish(msg)
+                if at_step is not None:
+                    values[at_step] = k
+                if at_stamp is not None:
+                    values[at_stamp], values[at_stamp + 1] = divmod(stamp_ns, 1_000_000_000)
+                pub.publish(write(*values))
 
         def _on(self, topic: str, k: int) -> None:
             self.got[k].add(topic)
@@ -251,7 +267,7 @@ def _spin(
     from rclpy.duration import Duration
 
     for nd in nodes:  # a process that exits before its last step is acknowledged loses it
-        for pub, _ in nd.out.values():
+        for pub, *_ in nd.out.values():
             pub.wait_for_all_acked(Duration(seconds=ACK_S))
     out: dict[str, Any] = {"steps": {nd.get_name(): nd.steps_done for nd in nodes}}
     if clock is not None and clock.steps_done:

@@ -57,10 +57,11 @@ def _encoder_cases() -> list[Any]:
     import numpy as np
     from coop_stewart_sim.nodes import convert as cv
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.serialization import deserialize_message
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from coop_stewart_msgs.msg import ControllerState, LegForces
+    from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces
 
     sys.path.insert(0, str(HERE))
     from msg_samples import samples
@@ -74,7 +75,8 @@ def _encoder_cases() -> list[Any]:
         cases.append(cv.joint_state(n, 1e-3, frame, *rng.normal(size=(3, 6))))
         cases.append(cv.pose(n, 1e-3, frame, rng.normal(size=3), np.eye(3)))
         cases.append(cv.inertia(n, 1e-3, frame, rng.normal(size=10)))
-        cases.append(cv.contact_wrenches(n, 1e-3, rng.normal(size=12), [frame, frame + "g"]))
+        contact = cv.contact_wrenches(n, 1e-3, rng.normal(size=12), [frame, frame + "g"])
+        cases.append(deserialize_message(contact, ContactWrenches))
         cases.append(JointState(name=[frame] * n, position=rng.normal(size=n).tolist()))
         status = DiagnosticStatus(level=bytes([n % 3]), name=frame, message="é" * n)
         status.values = [KeyValue(key=frame, value="v" * k) for k in range(n)]
@@ -101,6 +103,59 @@ def test_encoder_writes_what_rosbags_writes_and_rclpy_reads_back() -> None:
         assert out == bytes(oracle), (name, msg)
         assert len(out) == len(raw), name
         assert deserialize_message(out, type(msg)) == msg, name
+
+
+@pytest.mark.ros
+def test_fixed_writer_writes_what_the_encoder_writes_for_every_shape() -> None:
+    """The nodes' per-step writer (coop_stewart_sim.nodes.cdr.FixedWriter, made from a sample)
+    against the recorder's encoder, itself held to rosbags' serialiser above: the same bytes
+    for every case (strings of every length before 8-byte numbers, nested and empty
+    sequences), and for other numbers in the same shape."""
+    import numpy as np
+    from coop_stewart_sim.nodes.cdr import FixedWriter
+    from coop_tools.cdr import encoder
+    from coop_tools.intra import type_name
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+
+    store = _store()
+    rng = np.random.default_rng(11)
+    for msg in _encoder_cases():
+        w = FixedWriter(msg)
+        data = w.pack(*w.values(msg))
+        assert data == encoder(type_name(type(msg)), store)(msg), type(msg).__name__
+        assert len(data) == w.size
+        # other numbers, same shape: written where rclpy reads them
+        values = [
+            (not v) if isinstance(v, bool) else v + 1 if isinstance(v, int) else float(x)
+            for v, x in zip(w.values(msg), rng.normal(size=len(w.names)), strict=True)
+        ]
+        back = deserialize_message(w.pack(*values), type(msg))
+        assert FixedWriter(back).values(back) == values, type(msg).__name__
+    with pytest.raises(TypeError, match="numbers expected"):
+        FixedWriter(Clock()).pack(1)
+
+
+@pytest.mark.ros
+def test_fixed_writer_writes_a_char_as_rclpy_does_and_refuses_a_wstring() -> None:
+    """rosidl's Python types give ``char`` as ``uint8`` (one byte, as CDR writes it), which the
+    encoder above refuses; the writer's bytes are rclpy's."""
+    from coop_stewart_sim.nodes.cdr import FixedWriter, ShapeError
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Char
+
+    w = FixedWriter(Char(data=65))
+    assert w.pack(66) == serialize_message(Char(data=66))[: w.size]
+
+    class Wide:  # no message of this install has a wstring field
+        @staticmethod
+        def get_fields_and_field_types() -> dict[str, str]:
+            return {"text": "wstring"}
+
+        text = "é"
+
+    with pytest.raises(ShapeError, match="text: wstring is not supported"):
+        FixedWriter(Wide())
 
 
 @pytest.mark.ros

@@ -24,14 +24,12 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import (
-    Accel,
     Inertia,
     InertiaStamped,
     Point,
     Pose,
     PoseStamped,
     Quaternion,
-    Twist,
     Vector3,
     Wrench,
     WrenchStamped,
@@ -54,6 +52,7 @@ from coop_stewart_sim.model.checks import all_finite
 from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.so3 import log_so3
+from coop_stewart_sim.nodes.cdr import FixedWriter
 from coop_stewart_sim.runtime.monitors import (
     MonitorEvent,
     diagnostic_statuses,
@@ -183,15 +182,38 @@ _STAMPS: dict[tuple[int, float], tuple[int, int]] = {}
 _STAMPS_MAX = 64
 
 
-def _header(k: int, dt: float, frame: str) -> Header:
-    """A new Header of step k in ``frame`` (each message its own: a caller may modify it)."""
+def _stamp(k: int, dt: float) -> tuple[int, int]:
+    """``(sec, nanosec)`` of step k's stamp."""
     key = (k, dt)
     st = _STAMPS.get(key)
     if st is None:
         if len(_STAMPS) >= _STAMPS_MAX:
             _STAMPS.clear()
         st = _STAMPS[key] = divmod(stamp_ns(k, dt), NS_PER_S)
-    return _new(Header, stamp=_new(Time, sec=st[0], nanosec=st[1]), frame_id=frame)
+    return st
+
+
+def _header(k: int, dt: float, frame: str) -> Header:
+    """A new Header of step k in ``frame`` (each message its own: a caller may modify it)."""
+    sec, ns = _stamp(k, dt)
+    return _new(Header, stamp=_new(Time, sec=sec, nanosec=ns), frame_id=frame)
+
+
+#: The writer of each shape of step-tagged message published so far (a run has a handful).
+_WRITERS: dict[tuple[Any, ...], FixedWriter] = {}
+
+
+def _writer(key: tuple[Any, ...], sample: Callable[[], Any]) -> FixedWriter:
+    """The :class:`~coop_stewart_sim.nodes.cdr.FixedWriter` of the messages shaped like
+    ``sample()`` (made on first use of ``key``: the shape's strings and lengths)."""
+    w = _WRITERS.get(key)
+    if w is None:
+        w = _WRITERS[key] = FixedWriter(sample())
+    return w
+
+
+_CLOCK = FixedWriter(Clock())
+_OBJECT_STATE = FixedWriter(ObjectState(header=Header(frame_id=tp.FRAME_WORLD)))
 
 
 def _wrench(w: ArrayLike) -> Wrench:
@@ -494,34 +516,20 @@ def contribution_from_cdr(
 # ------------------------------------------------------------------------------ object world
 
 
-def clock(k: int, dt: float) -> Clock:
-    return _new(Clock, clock=_header(k, dt, "").stamp)
+def clock(k: int, dt: float) -> bytes:
+    """``/clock`` of step k (CDR bytes)."""
+    return _CLOCK.pack(*_stamp(k, dt))
 
 
-def object_state(k: int, dt: float, state: State, accel_prev: ArrayLike) -> ObjectState:
-    """``/object/state`` of step k; ``accel_prev`` = ``[p_ddot; w_dot]`` of step k-1 (world)."""
+def object_state(k: int, dt: float, state: State, accel_prev: ArrayLike) -> bytes:
+    """``/object/state`` of step k (CDR bytes); ``accel_prev`` = ``[p_ddot; w_dot]`` of step
+    k-1 (world)."""
     x = state.x.tolist()  # p (3), R row-major (9), v (3), w (3)
     a = np.asarray(accel_prev, dtype=np.float64).tolist()
-    qx, qy, qz, qw = _quaternion_of_rows(x[3:12])
-    return _new(
-        ObjectState,
-        header=_header(k, dt, tp.FRAME_WORLD),
-        step=k,
-        pose=_new(
-            Pose,
-            position=_new(Point, x=x[0], y=x[1], z=x[2]),
-            orientation=_new(Quaternion, x=qx, y=qy, z=qz, w=qw),
-        ),
-        twist=_new(
-            Twist,
-            linear=_new(Vector3, x=x[12], y=x[13], z=x[14]),
-            angular=_new(Vector3, x=x[15], y=x[16], z=x[17]),
-        ),
-        accel=_new(
-            Accel,
-            linear=_new(Vector3, x=a[0], y=a[1], z=a[2]),
-            angular=_new(Vector3, x=a[3], y=a[4], z=a[5]),
-        ),
+    sec, ns = _stamp(k, dt)
+    # header.stamp, step, pose (position, orientation x y z w), twist (v, w), accel
+    return _OBJECT_STATE.pack(
+        sec, ns, k, x[0], x[1], x[2], *_quaternion_of_rows(x[3:12]), *x[12:18], *a
     )
 
 
@@ -564,16 +572,23 @@ def pose(k: int, dt: float, frame: str, p: ArrayLike, R: ArrayLike) -> PoseStamp
     return PoseStamped(header=_header(k, dt, frame), pose=_pose(p, R))
 
 
-def contact_wrenches(k: int, dt: float, F_e: ArrayLike, frames: Sequence[str]) -> ContactWrenches:
-    """``/object/contact_wrenches``: (6N,) wrenches by the platforms on the object, world."""
-    rows = np.asarray(F_e, dtype=np.float64).reshape(-1, 6).tolist()
-    return _new(
-        ContactWrenches,
-        header=_header(k, dt, tp.FRAME_WORLD),
-        step=k,
-        wrench=[_wrench(r) for r in rows],
-        frame_id=list(frames),
+def contact_wrenches(k: int, dt: float, F_e: ArrayLike, frames: Sequence[str]) -> bytes:
+    """``/object/contact_wrenches`` (CDR bytes): (6N,) wrenches by the platforms on the
+    object, world, one per grasp frame of ``frames``."""
+    F = np.asarray(F_e, dtype=np.float64).reshape(-1).tolist()
+    if len(F) != 6 * len(frames):
+        raise ValueError(f"{len(F)} wrench entries for {len(frames)} grasp frames")
+    names = tuple(frames)
+    w = _writer(
+        ("contact", names),
+        lambda: ContactWrenches(
+            header=Header(frame_id=tp.FRAME_WORLD),
+            wrench=[Wrench() for _ in names],
+            frame_id=list(names),
+        ),
     )
+    # header.stamp, step, each wrench (force x y z, torque x y z)
+    return w.pack(*_stamp(k, dt), k, *F)
 
 
 def contact_wrenches_from_msg(msg: ContactWrenches, frames: Sequence[str]) -> tuple[int, F64]:
@@ -647,15 +662,19 @@ def inertia(k: int, dt: float, frame: str, theta: ArrayLike) -> InertiaStamped:
 
 def leg_forces(
     k: int, dt: float, frame: str, part: str, F: ArrayLike, saturated: ArrayLike | None = None
-) -> LegForces:
-    return _new(
-        LegForces,
-        header=_header(k, dt, frame),
-        step=k,
-        part=part,
-        force=np.asarray(F, dtype=np.float64).tolist(),
-        saturated=[] if saturated is None else [bool(s) for s in np.asarray(saturated).tolist()],
+) -> bytes:
+    """A LegForces message (CDR bytes): leg forces ``F`` (N) of ``part``, in ``frame``."""
+    force = np.asarray(F, dtype=np.float64).reshape(-1).tolist()
+    sat = [] if saturated is None else [bool(s) for s in np.asarray(saturated).reshape(-1)]
+    n, m = len(force), len(sat)
+    w = _writer(
+        ("legs", frame, part, n, m),
+        lambda: LegForces(
+            header=Header(frame_id=frame), part=part, force=[0.0] * n, saturated=[False] * m
+        ),
     )
+    # header.stamp, step, force, saturated
+    return w.pack(*_stamp(k, dt), k, *force, *sat)
 
 
 def leg_forces_from_msg(
@@ -697,20 +716,18 @@ def contribution(
     velocities: ArrayLike,
     forces: ArrayLike,
     cond_H: float,
-) -> PlatformContribution:
-    """``/<p>/contribution`` of platform ``index`` (1-based) at step k (world, grasp point)."""
-    return _new(
-        PlatformContribution,
-        header=_header(k, dt, frame),
-        step=k,
-        platform=index,
-        apparent_inertia=np.ascontiguousarray(c.inertia, dtype=np.float64).reshape(36),
-        bias_wrench=np.asarray(c.bias, dtype=np.float64),
-        leg_length=np.asarray(lengths, dtype=np.float64),
-        leg_velocity=np.asarray(velocities, dtype=np.float64),
-        leg_force=np.asarray(forces, dtype=np.float64),
-        cond_h=float(cond_H),
+) -> bytes:
+    """``/<p>/contribution`` of platform ``index`` (1-based) at step k (world, grasp point;
+    CDR bytes)."""
+    w = _writer(
+        ("contribution", frame), lambda: PlatformContribution(header=Header(frame_id=frame))
     )
+    values = np.concatenate(
+        [np.reshape(c.inertia, 36), np.reshape(c.bias, 6), np.reshape(lengths, 6),
+         np.reshape(velocities, 6), np.reshape(forces, 6)]
+    ).tolist()  # fmt: skip
+    # header.stamp, step, platform, apparent inertia (row-major), bias, legs, cond_h
+    return w.pack(*_stamp(k, dt), k, index, *values, float(cond_H))
 
 
 def contribution_from_msg(
@@ -782,23 +799,23 @@ def position_state(
     v_cmd: ArrayLike,
     theta_hat: ArrayLike,
     wrench_W: ArrayLike,
-) -> ControllerState:
-    """``/position_controller/state``: reference / feedback / error as [p (m); rotvec (rad)],
-    output ``v_cmd``, the estimate ``theta_hat`` and the object wrench asked for (world)."""
+) -> bytes:
+    """``/position_controller/state`` (CDR bytes): reference / feedback / error as
+    [p (m); rotvec (rad)], output ``v_cmd``, the estimate ``theta_hat`` and the object wrench
+    asked for (world)."""
     p, pd = state.p_W, np.asarray(p_d, dtype=np.float64)
     Rd = np.asarray(R_d, dtype=np.float64)
-    return _new(
-        ControllerState,
-        header=_header(k, dt, tp.FRAME_WORLD),
-        step=k,
-        names=POSITION_NAMES,
-        reference=[*pd.tolist(), *_rotvec(Rd).tolist()],
-        feedback=[*p.tolist(), *_rotvec(state.R_WO).tolist()],
-        error=[*(p - pd).tolist(), *_rotvec(state.R_WO @ Rd.T).tolist()],
-        output=np.asarray(v_cmd, dtype=np.float64).tolist(),
-        estimate=np.asarray(theta_hat, dtype=np.float64).tolist(),
-        wrench=np.asarray(wrench_W, dtype=np.float64).tolist(),
-    )
+    out = np.asarray(v_cmd, dtype=np.float64).reshape(-1).tolist()
+    est = np.asarray(theta_hat, dtype=np.float64).reshape(-1).tolist()
+    wrench = np.asarray(wrench_W, dtype=np.float64).reshape(-1).tolist()
+    shape = (6, len(out), len(est), len(wrench))
+    w = _writer(("position", *shape), lambda: _controller_sample(POSITION_NAMES, *shape))
+    # header.stamp, step, reference, feedback, error, output, estimate, wrench
+    return w.pack(
+        *_stamp(k, dt), k, *pd.tolist(), *_rotvec(Rd).tolist(),
+        *p.tolist(), *_rotvec(state.R_WO).tolist(),
+        *(p - pd).tolist(), *_rotvec(state.R_WO @ Rd.T).tolist(), *out, *est, *wrench,
+    )  # fmt: skip
 
 
 def internal_state(
@@ -808,22 +825,28 @@ def internal_state(
     reference: ArrayLike,
     measured: ArrayLike,
     output: ArrayLike,
+) -> bytes:
+    """``/internal_force_controller/state`` (CDR bytes): P F_int_d, P F_e (one step old),
+    P (F_d - K_f y)."""
+    ref = np.asarray(reference, dtype=np.float64).reshape(-1)
+    meas = np.asarray(measured, dtype=np.float64).reshape(-1)
+    out = np.asarray(output, dtype=np.float64).reshape(-1).tolist()
+    names = [f"{p}.{u}" for p in platforms for u in WRENCH_NAMES]
+    shape = (len(ref), len(out), 0, 0)
+    w = _writer(("internal", tuple(names), *shape), lambda: _controller_sample(names, *shape))
+    # header.stamp, step, reference, feedback, error, output (no estimate, no wrench)
+    return w.pack(*_stamp(k, dt), k, *ref.tolist(), *meas.tolist(), *(meas - ref).tolist(), *out)
+
+
+def _controller_sample(
+    names: Sequence[str], n: int, n_out: int, n_est: int, n_wrench: int
 ) -> ControllerState:
-    """``/internal_force_controller/state``: P F_int_d, P F_e (one step old), P (F_d - K_f y)."""
-    ref = np.asarray(reference, dtype=np.float64)
-    meas = np.asarray(measured, dtype=np.float64)
-    return _new(
-        ControllerState,
-        header=_header(k, dt, tp.FRAME_WORLD),
-        step=k,
-        names=[f"{p}.{u}" for p in platforms for u in WRENCH_NAMES],
-        reference=ref.tolist(),
-        feedback=meas.tolist(),
-        error=(meas - ref).tolist(),
-        output=np.asarray(output, dtype=np.float64).tolist(),
-        estimate=[],
-        wrench=[],
-    )
+    """A ControllerState of these names and lengths (reference, feedback and error n each)."""
+    return ControllerState(
+        header=Header(frame_id=tp.FRAME_WORLD), names=list(names), reference=[0.0] * n,
+        feedback=[0.0] * n, error=[0.0] * n, output=[0.0] * n_out, estimate=[0.0] * n_est,
+        wrench=[0.0] * n_wrench,
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------- status

@@ -114,7 +114,7 @@ class ObjectWorldNode(LockstepNode):
         self._publish_pose(0, self.world.state)
 
     def _publish_state(
-        self, k: int, state: State, accel_prev: np.ndarray, contact: ContactWrenches | None = None
+        self, k: int, state: State, accel_prev: np.ndarray, contact: bytes | None = None
     ) -> None:
         """/clock and /object/state of step k (and the contact wrenches of k-1) in one burst.
 
