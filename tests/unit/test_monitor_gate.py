@@ -198,3 +198,7 @@ def test_a_report_is_needed_at_an_error_and_at_the_diagnostics_steps_only() -> N
     assert all(gate.needs_report(k, 2) for k in range(250))
     # every stop is at ERROR: a skipped report (worst below ERROR) never skips a stop
     assert mon.QUIET.stop is None and mon.QUIET.events == ()
+    built = mon.MonitorReport(events=())
+    assert [k for k in range(250) if gate.report(k, 1, lambda: built) is built] == due
+    assert gate.report(7, 1, lambda: built) is mon.QUIET
+    assert gate.report(7, 2, lambda: built) is built

@@ -73,14 +73,9 @@ class CoordinatorNode(LockstepNode):
         F_motion, F_internal = inputs[tp.MOTION_FORCES], inputs[tp.INTERNAL_FORCES]
         out = self.coordinator.step(F_motion, F_internal)
         worst = self.monitor_gate.coordinator(F_motion, F_internal, out.F_command)
-        report = (
-            mon.coordinator_report(
-                self.monitor_cfg, self.platforms, self.models, F_motion, F_internal,
-                out.per_platform,
-            )
-            if self.monitor_gate.needs_report(k, worst)
-            else mon.QUIET
-        )  # fmt: skip
+        report = self.monitor_gate.report(k, worst, lambda: mon.coordinator_report(
+            self.monitor_cfg, self.platforms, self.models, F_motion, F_internal, out.per_platform
+        ))  # fmt: skip
         self.hold.update(out.F_command, report)
         if self.check(k, report, self.diagnostics):
             held = (

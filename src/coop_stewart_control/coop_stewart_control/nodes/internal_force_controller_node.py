@@ -82,14 +82,10 @@ class InternalForceControllerNode(LockstepNode):
         worst = self.monitor_gate.internal(
             out.F_internal, out.measured_W, out.reference_W, received
         )
-        report = (
-            mon.internal_report(
-                self.monitor_cfg, self.signals, out.F_internal, out.measured_W, out.reference_W,
-                received,
-            )
-            if self.monitor_gate.needs_report(k, worst)
-            else mon.QUIET
-        )  # fmt: skip
+        report = self.monitor_gate.report(k, worst, lambda: mon.internal_report(
+            self.monitor_cfg, self.signals, out.F_internal, out.measured_W, out.reference_W,
+            received,
+        ))  # fmt: skip
         if self.check(k, report, self.diagnostics):
             return
         dt = self.dt

@@ -94,13 +94,9 @@ class PositionControllerNode(LockstepNode):
         self._previous_state = state
         des = out.desired
         worst = self.monitor_gate.position(state, out.theta_hat, out.F_motion, des.p, des.R, F_recv)
-        report = (
-            mon.position_report(
-                self.monitor_cfg, state, out.theta_hat, out.F_motion, des.p, des.R, F_recv
-            )
-            if self.monitor_gate.needs_report(k, worst)
-            else mon.QUIET
-        )
+        report = self.monitor_gate.report(k, worst, lambda: mon.position_report(
+            self.monitor_cfg, state, out.theta_hat, out.F_motion, des.p, des.R, F_recv
+        ))  # fmt: skip
         if self.check(k, report, self.diagnostics):
             return
         dt = self.dt

@@ -83,10 +83,10 @@ class PlatformNode(LockstepNode):
         state = inputs[tp.OBJECT_STATE]
         F = inputs[self.command_topic]
         out = self.plant.step(state, F)
-        report = (
-            mon.platform_report(self.monitor_cfg, self.label, self.plant.gp.model, out)
-            if self.monitor_gate.needs_report(k, self.monitor_gate.platform(0, out))
-            else mon.QUIET
+        report = self.monitor_gate.report(
+            k,
+            self.monitor_gate.platform(0, out),
+            lambda: mon.platform_report(self.monitor_cfg, self.label, self.plant.gp.model, out),
         )
         if self.check(k, report, self.diagnostics):
             return

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -752,6 +752,10 @@ class MonitorGate:
         """Whether step k's report must be built: ``worst`` (a method's level) is ERROR, or k
         is a step the node publishes ``/diagnostics`` at (:func:`diagnostics_scheduled`)."""
         return worst >= 2 or diagnostics_scheduled(k, self.steps)
+
+    def report(self, k: int, worst: int, build: Callable[[], MonitorReport]) -> MonitorReport:
+        """Step k's report: ``build()`` when :meth:`needs_report`, else :data:`QUIET`."""
+        return build() if self.needs_report(k, worst) else QUIET
 
     def platform(self, i: int, out: Any) -> int:
         """Platform i's share from its plant's step output ``out``
