@@ -111,6 +111,8 @@ def test_fixed_writer_writes_what_the_encoder_writes_for_every_shape() -> None:
     against the recorder's encoder, itself held to rosbags' serialiser above: the same bytes
     for every case (strings of every length before 8-byte numbers, nested and empty
     sequences), and for other numbers in the same shape."""
+    import struct
+
     import numpy as np
     from coop_stewart_sim.nodes.cdr import FixedWriter
     from coop_tools.cdr import encoder
@@ -132,6 +134,16 @@ def test_fixed_writer_writes_what_the_encoder_writes_for_every_shape() -> None:
         ]
         back = deserialize_message(w.pack(*values), type(msg))
         assert FixedWriter(back).values(back) == values, type(msg).__name__
+        # the shape test, and where each number is
+        other = w.pack(*values)
+        assert w.matches(other) and w.matches(data), type(msg).__name__
+        for name, value in zip(w.names, values, strict=True):
+            got = struct.unpack_from("<" + w.codes[name], other, w.offsets[name])[0]
+            assert got == value, (type(msg).__name__, name)
+        assert not w.matches(data + b"\x00")
+        assert not w.matches(b"\x00\x00" + data[2:])  # big endian
+        if len(data) > 13 and data[12] > 1:  # a string first: another of the same length
+            assert not w.matches(data[:16] + bytes([data[16] ^ 1]) + data[17:])
     with pytest.raises(TypeError, match="numbers expected"):
         FixedWriter(Clock()).pack(1)
 

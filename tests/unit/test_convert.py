@@ -309,6 +309,9 @@ def test_the_step_inputs_read_from_their_bytes_equal_the_readers_of_the_message(
     for msg, of_msg, of_cdr in _cdr_cases():
         data = serialize_message(msg)
         assert _flat(of_cdr(data)) == _flat(of_msg(msg)), type(msg).__name__
+        # bytes past the message (as rclpy's serialisation may leave) are not the writer's
+        # shape: the general reading, the same result
+        assert _flat(of_cdr(data + b"\x00\x00")) == _flat(of_msg(msg)), type(msg).__name__
         if type(msg).__name__ in ("ObjectState", "ContactWrenches"):
             # the subscribers of one published message in a container read it once
             assert of_cdr(data) is of_cdr(data)

@@ -55,6 +55,17 @@ class _Walk:
         self.consts: list[bytes] = []
         self.names: list[str] = []
         self.offset = 0  # from the end of the encapsulation header
+        self.fixed: list[list[int]] = [[0, 4]]  # byte ranges baked in (the header first)
+        self.at: list[int] = []  # byte offset of each slot
+        self.codes: list[str] = []  # struct code of each slot
+
+    def _baked(self, n: int) -> None:
+        """The next n bytes are baked in (a length, a string)."""
+        start = 4 + self.offset
+        if self.fixed[-1][1] == start:
+            self.fixed[-1][1] = start + n
+        else:
+            self.fixed.append([start, start + n])
 
     def _align(self, size: int) -> None:
         pad = -self.offset % size
@@ -64,6 +75,7 @@ class _Walk:
 
     def _const_u32(self, n: int) -> None:
         self._align(4)
+        self._baked(4)
         self.fmt.append("I")
         self.args.append(str(int(n)))
         self.offset += 4
@@ -71,6 +83,7 @@ class _Walk:
     def string(self, text: str) -> None:
         data = text.encode() + b"\x00"
         self._const_u32(len(data))
+        self._baked(len(data))
         self.fmt.append(f"{len(data)}s")
         self.args.append(f"c{len(self.consts)}")
         self.consts.append(data)
@@ -86,6 +99,8 @@ class _Walk:
         self._align(size)
         self.fmt.append(f"{n}{code}" if n > 1 else code)
         for i in range(n):
+            self.at.append(4 + self.offset + i * size)
+            self.codes.append(code)
             self.args.append(f"v[{len(self.names)}]")
             self.names.append(name if count is None else f"{name}[{i}]")
         self.offset += size * n
@@ -117,6 +132,9 @@ class FixedWriter:
 
     ``names`` lists the number slots (``header.stamp.sec``, ``force[3]``, ...) in the order
     :meth:`pack` takes them: the message's fields in their declared order, depth first.
+    ``matches(data)`` tells whether bytes have the sample's shape (the length :meth:`pack`
+    writes, the same encapsulation header, strings and sequence lengths; padding is not
+    looked at); their numbers are then where :meth:`pack` writes them (``offsets``).
     """
 
     def __init__(self, sample: Any) -> None:
@@ -138,6 +156,21 @@ class FixedWriter:
         exec(compile(src, f"<writer of {self.msg_type.__name__}>", "exec"), scope)
         self.pack: Callable[..., bytes] = scope["write"]
         self.size = self._struct.size
+        #: byte offset of each slot in what :meth:`pack` writes, and its struct code, by name
+        self.offsets: dict[str, int] = dict(zip(self.names, walk.at, strict=True))
+        self.codes: dict[str, str] = dict(zip(self.names, walk.codes, strict=True))
+        # the shape's test: the length, and every baked-in byte range (the encapsulation
+        # header, the strings, the sequence lengths) equal to the sample's
+        template = self.pack(*self.values(sample))
+        ranges = [(a, b, template[a:b]) for a, b in walk.fixed]
+        test = " and ".join(f"d[{a}:{b}] == k{i}" for i, (a, b, _) in enumerate(ranges))
+        scope = {f"k{i}": r for i, (_, _, r) in enumerate(ranges)}
+        exec(
+            compile(f"def matches(d):\n    return len(d) == {self.size} and {test}\n",
+                    f"<shape test of {self.msg_type.__name__}>", "exec"),
+            scope,
+        )  # fmt: skip
+        self.matches: Callable[[bytes], bool] = scope["matches"]
 
     def index(self, name: str) -> int:
         """Position of slot ``name`` among :meth:`pack`'s arguments."""

@@ -350,6 +350,11 @@ def _wrench_row(w: Wrench) -> tuple[float, ...]:
 # encapsulation header, strings and sequences a uint32 length aligned to 4, no alignment before
 # an empty sequence) and hand them to the same checks as the ``*_from_msg`` readers. Bytes of
 # another encapsulation (big endian) go through rclpy's deserialisation and those readers.
+# First, the leg forces, contributions and contact wrenches try the shape the subscriber
+# expects (``FixedWriter.matches``: the length and the baked-in bytes of the frame, part, grasp
+# names and lengths compared as bytes; the numbers then read where the writer puts them);
+# bytes of another shape, another platform index or a number that is not finite go on to the
+# general reading, which names what is wrong.
 
 _CDR_LE = b"\x00\x01"
 _U32 = struct.Struct("<I").unpack_from
@@ -440,6 +445,13 @@ def contact_wrenches_from_cdr(data: bytes, frames: Sequence[str]) -> tuple[int, 
     """:func:`contact_wrenches_from_msg` of ``/object/contact_wrenches``' CDR bytes."""
     if data is _last_contact.msg and _last_contact.value[0] == list(frames):
         return _last_contact.value[1]  # type: ignore[no-any-return]
+    w = _contact_writer(tuple(frames))
+    if w.matches(data):
+        F = np.frombuffer(data, _F8, 6 * len(frames), w.offsets["wrench[0].force.x"])
+        if all_finite(F):
+            value = (_U64(data, w.offsets["step"])[0], F)
+            _last_contact.msg, _last_contact.value = data, (list(frames), value)
+            return value
     topic = tp.OBJECT_CONTACT_WRENCHES
     try:
         head = _head(data, topic, ContactWrenches)
@@ -469,6 +481,17 @@ def leg_forces_from_cdr(
     data: bytes, topic: str, *, part: str, frame: str, size: int
 ) -> tuple[int, F64, NDArray[np.bool_]]:
     """:func:`leg_forces_from_msg` of a LegForces message's CDR bytes."""
+    for m in (size, 0):  # with saturation flags, or none
+        w = _legs_writer(frame, part, size, m)
+        if w.matches(data):
+            force = np.frombuffer(data, _F8, size, w.offsets["force[0]"])
+            if all_finite(force):
+                at = w.offsets["saturated[0]"] if m else 0
+                sat = (
+                    np.frombuffer(data, _U1, m, at).astype(np.bool_) if m else np.zeros(size, bool)
+                )
+                return _U64(data, w.offsets["step"])[0], force, sat
+            break
     try:
         head = _head(data, topic, LegForces)
         if head is None:
@@ -496,6 +519,13 @@ def contribution_from_cdr(
     data: bytes, topic: str, *, frame: str, index: int
 ) -> tuple[int, Contribution]:
     """:func:`contribution_from_msg` of a PlatformContribution message's CDR bytes."""
+    w = _contribution_writer(frame)
+    if w.matches(data):
+        step, platform = _STEP_U32(data, w.offsets["step"])
+        at = w.offsets["apparent_inertia[0]"]  # the bias follows the 36 entries
+        J, b = np.frombuffer(data, _F8, 36, at), np.frombuffer(data, _F8, 6, at + 288)
+        if platform == index and all_finite(J) and all_finite(b):
+            return step, Contribution(inertia=J.reshape(6, 6), bias=b)
     try:
         head = _head(data, topic, PlatformContribution)
         if head is None:
@@ -578,17 +608,19 @@ def contact_wrenches(k: int, dt: float, F_e: ArrayLike, frames: Sequence[str]) -
     F = np.asarray(F_e, dtype=np.float64).reshape(-1).tolist()
     if len(F) != 6 * len(frames):
         raise ValueError(f"{len(F)} wrench entries for {len(frames)} grasp frames")
-    names = tuple(frames)
-    w = _writer(
-        ("contact", names),
+    # header.stamp, step, each wrench (force x y z, torque x y z)
+    return _contact_writer(tuple(frames)).pack(*_stamp(k, dt), k, *F)
+
+
+def _contact_writer(frames: tuple[str, ...]) -> FixedWriter:
+    return _writer(
+        ("contact", frames),
         lambda: ContactWrenches(
             header=Header(frame_id=tp.FRAME_WORLD),
-            wrench=[Wrench() for _ in names],
-            frame_id=list(names),
+            wrench=[Wrench() for _ in frames],
+            frame_id=list(frames),
         ),
     )
-    # header.stamp, step, each wrench (force x y z, torque x y z)
-    return w.pack(*_stamp(k, dt), k, *F)
 
 
 def contact_wrenches_from_msg(msg: ContactWrenches, frames: Sequence[str]) -> tuple[int, F64]:
@@ -666,15 +698,18 @@ def leg_forces(
     """A LegForces message (CDR bytes): leg forces ``F`` (N) of ``part``, in ``frame``."""
     force = np.asarray(F, dtype=np.float64).reshape(-1).tolist()
     sat = [] if saturated is None else [bool(s) for s in np.asarray(saturated).reshape(-1)]
-    n, m = len(force), len(sat)
-    w = _writer(
+    # header.stamp, step, force, saturated
+    return _legs_writer(frame, part, len(force), len(sat)).pack(*_stamp(k, dt), k, *force, *sat)
+
+
+def _legs_writer(frame: str, part: str, n: int, m: int) -> FixedWriter:
+    """LegForces in ``frame`` of ``part``, n forces and m saturation flags."""
+    return _writer(
         ("legs", frame, part, n, m),
         lambda: LegForces(
             header=Header(frame_id=frame), part=part, force=[0.0] * n, saturated=[False] * m
         ),
     )
-    # header.stamp, step, force, saturated
-    return w.pack(*_stamp(k, dt), k, *force, *sat)
 
 
 def leg_forces_from_msg(
@@ -719,15 +754,19 @@ def contribution(
 ) -> bytes:
     """``/<p>/contribution`` of platform ``index`` (1-based) at step k (world, grasp point;
     CDR bytes)."""
-    w = _writer(
-        ("contribution", frame), lambda: PlatformContribution(header=Header(frame_id=frame))
-    )
+    w = _contribution_writer(frame)
     values = np.concatenate(
         [np.reshape(c.inertia, 36), np.reshape(c.bias, 6), np.reshape(lengths, 6),
          np.reshape(velocities, 6), np.reshape(forces, 6)]
     ).tolist()  # fmt: skip
     # header.stamp, step, platform, apparent inertia (row-major), bias, legs, cond_h
     return w.pack(*_stamp(k, dt), k, index, *values, float(cond_H))
+
+
+def _contribution_writer(frame: str) -> FixedWriter:
+    return _writer(
+        ("contribution", frame), lambda: PlatformContribution(header=Header(frame_id=frame))
+    )
 
 
 def contribution_from_msg(
