@@ -1226,11 +1226,15 @@ class _Deserializers:
             except TypesysError:
                 self.bag_store = get_typestore(Stores.EMPTY)
 
-    def __call__(self, msgtype: str) -> Callable[[bytes], Any]:
+    def store(self, msgtype: str) -> Typestore:
+        """The typestore that defines ``msgtype``: the bag's own definition, else ours."""
         store = self.bag_store if msgtype in self.bag_store.fielddefs else make_typestore()
         if msgtype not in store.fielddefs:
             raise BagError(f"message type {msgtype} is unknown (no definition in the bag)")
-        return functools.partial(_deserialize, store, msgtype)
+        return store
+
+    def __call__(self, msgtype: str) -> Callable[[bytes], Any]:
+        return functools.partial(_deserialize, self.store(msgtype), msgtype)
 
 
 def _deserialize(store: Typestore, msgtype: str, raw: bytes) -> Any:
@@ -1244,16 +1248,27 @@ class _Column:
         self.topic = topic
         self.steps: list[int] = []
         self.rows: list[Any] = []
+        self._block: tuple[NDArray[np.int64], F64] | None = None
 
     def add(self, step: int, row: Any) -> None:
         self.steps.append(step)
         self.rows.append(row)
 
+    def add_block(self, steps: NDArray[Any], rows: NDArray[Any]) -> None:
+        """All the topic's rows at once (one row per entry of ``steps``)."""
+        self._block = (np.asarray(steps, dtype=np.int64), np.asarray(rows, dtype=np.float64))
+
+    def _steps(self) -> NDArray[np.int64]:
+        return self._block[0] if self._block is not None else np.asarray(self.steps, np.int64)
+
+    def empty(self) -> bool:
+        return self._steps().size == 0
+
     def contiguous(self) -> int:
         """Number of steps 0..n-1 present; BagError on a duplicate or a gap before the last."""
-        if not self.steps:
+        steps = self._steps()
+        if not steps.size:
             return 0
-        steps = np.asarray(self.steps, dtype=np.int64)
         uniq, counts = np.unique(steps, return_counts=True)
         if np.any(counts > 1):
             raise BagError(f"{self.topic}: step {int(uniq[np.argmax(counts > 1)])} appears twice")
@@ -1269,7 +1284,9 @@ class _Column:
 
     def array(self, n: int) -> F64:
         """Rows of steps 0..n-1 as one float array (n, ...)."""
-        order = np.argsort(np.asarray(self.steps, dtype=np.int64), kind="stable")[:n]
+        order = np.argsort(self._steps(), kind="stable")[:n]
+        if self._block is not None:
+            return self._block[1][order]
         return np.asarray([self.rows[j] for j in order.tolist()], dtype=np.float64)
 
 
@@ -1295,6 +1312,129 @@ def _sized(topic: str, values: Any, size: int, what: str) -> Any:
     if len(values) != size:
         raise BagError(f"{topic}: {what} has {len(values)} entries, expected {size}")
     return values
+
+
+class _Blocks:
+    """The rows :func:`_read`'s handlers make, read for all of a topic's messages at once at
+    the offsets of their one layout (:mod:`coop_tools.cdr_block`). :meth:`read` returns False
+    when the messages do not share a layout, or the layout fails a check a handler makes (a
+    size, the grasp frames): the handlers then read them one by one and name what is wrong."""
+
+    def __init__(self, info: RunInfo, dt_ns: float, stamp_step: Callable[[str, Any], int]) -> None:
+        self.n = len(info.platforms)
+        self.dt_ns = dt_ns
+        self.stamp_step = stamp_step
+        self.grasp_frames = [tp.grasp_frame(p) for p in info.platforms]
+        internal = [tp.platform_topic(p, "internal_wrench") for p in info.platforms]
+        contributions = [tp.platform_topic(p, "contribution") for p in info.platforms]
+        n6 = 6 * self.n
+        self.rows: dict[str, tuple[bool, Callable[[Any], list[Any] | None]]] = {
+            # topic -> (steps from the stamps, not the step field; the row's parts)
+            tp.OBJECT_STATE: (False, lambda c: [c("pose"), c("twist"), c("accel")]),
+            tp.OBJECT_POSE_DESIRED: (True, lambda c: [c("pose")]),
+            tp.OBJECT_CONTACT_WRENCHES: (
+                False,
+                lambda c: (
+                    self._sized(c, "wrench", self.n) if "frame_id" in self.lay.sizes else None
+                ),
+            ),
+            tp.OBJECT_WRENCH_COMMAND: (True, lambda c: [c("wrench")]),
+            tp.ESTIMATE: (True, self._inertia),
+            tp.OBJECT_INERTIA_TRUE: (True, self._inertia),
+            tp.MOTION_FORCES: (False, lambda c: self._sized(c, "force", n6)),
+            tp.INTERNAL_FORCES: (False, lambda c: self._sized(c, "force", n6)),
+            tp.COMMAND_FORCES: (False, lambda c: self._sized(c, "force", n6)),
+            tp.POSITION_STATE: (False, lambda c: self._sized(c, "output", 6)),
+            tp.INTERNAL_STATE: (
+                False,
+                lambda c: self._sized(c, "reference", n6, "feedback", n6, "output", n6),
+            ),
+            **{t: (True, lambda c: [c("wrench")]) for t in internal},
+            **{t: (False, lambda c: [c(f) for f in _CONTRIBUTION_FIELDS]) for t in contributions},
+        }
+
+    @staticmethod
+    def _inertia(c: Callable[[str], NDArray[Any]]) -> list[NDArray[Any]]:
+        return [c(f"inertia.{f}") for f in ("m", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")]
+
+    def _sized(self, c: Callable[[str], NDArray[Any]], *spec: Any) -> list[NDArray[Any]] | None:
+        """The sequences ``name, size, ...`` of the layout, None if one has another size."""
+        parts = []
+        for name, size in zip(spec[::2], spec[1::2], strict=True):
+            if self.lay.sizes.get(name) != size:
+                return None
+            parts.append(c(name))
+        return parts
+
+    def read(
+        self,
+        topic: str,
+        msgtype: str,
+        raws: list[bytes],
+        store: Typestore,
+        columns: dict[str, _Column],
+        true_col: _Column,
+    ) -> bool:
+        spec = self.rows.get(topic)
+        got = cdr_block.decode(raws, msgtype, store) if spec is not None and raws else None
+        if spec is None or got is None:
+            return False
+        self.lay, buf = got
+        lay = self.lay
+
+        def c(field: str) -> NDArray[Any]:
+            return cdr_block.column(lay, buf, field).reshape(len(raws), -1)
+
+        n6, flags = 6 * self.n, None
+        try:
+            parts = spec[1](c)
+            if parts is None:
+                return False
+            if topic == tp.COMMAND_FORCES:
+                n_sat = lay.sizes.get("saturated", 0)
+                if n_sat not in (0, n6):
+                    return False
+                flags = c("saturated") if n_sat else np.zeros((len(raws), n6))
+            steps = self._stamp_steps(topic, c) if spec[0] else c("step")[:, 0]
+        except (KeyError, cdr_block.LayoutError):
+            return False  # a field missing or of another type: the handler names it
+        rows = np.hstack(parts)
+        if topic == tp.OBJECT_CONTACT_WRENCHES:  # (N, 6) a row, in the run's grasp order
+            frames = [lay.strings[f"frame_id.{i}"] for i in range(lay.sizes["frame_id"])]
+            rows = rows.reshape(len(raws), self.n, 6)
+            if (
+                frames
+                and sorted(frames) == sorted(self.grasp_frames)
+                and frames != self.grasp_frames
+            ):
+                rows = rows[:, [frames.index(f) for f in self.grasp_frames]]
+        (true_col if topic == tp.OBJECT_INERTIA_TRUE else columns[topic]).add_block(steps, rows)
+        if flags is not None:
+            columns[topic + _SATURATED].add_block(steps, flags)
+        return True
+
+    def _stamp_steps(self, topic: str, c: Callable[[str], NDArray[Any]]) -> NDArray[np.int64]:
+        stamp_ns = c("header.stamp.sec")[:, 0].astype(np.int64) * _NS_PER_S + c(
+            "header.stamp.nanosec"
+        )[:, 0].astype(np.int64)
+        x = stamp_ns / self.dt_ns
+        k = np.rint(x)
+        bad = np.abs(x - k) > STAMP_TOLERANCE_STEPS
+        if np.any(bad):
+            raise BagError(
+                f"{topic}: stamp {int(stamp_ns[np.argmax(bad)])} ns is not a whole step of "
+                f"{self.dt_ns:g} ns"
+            )
+        return k.astype(np.int64)
+
+
+#: Whether :func:`read_bag` reads a topic's messages as one block when they share a layout (the
+#: tests compare it with the reading one by one).
+_BLOCK_READ = True
+#: The fields of a contribution's row, in order (61 numbers).
+_CONTRIBUTION_FIELDS = (
+    "apparent_inertia", "bias_wrench", "leg_length", "leg_velocity", "leg_force", "cond_h",
+)  # fmt: skip
 
 
 def read_bag(path: Path | str, *, progress: bool = False) -> RunSeries:
@@ -1475,30 +1615,41 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
         handlers[t_con] = on_contrib
 
     conns = [connection(topic, topics[topic]) for topic in handlers]
-    decoders = {conn.id: (deserializers(conn.msgtype), handlers[conn.topic]) for conn in conns}
+    raws: dict[str, list[bytes]] = {conn.topic: [] for conn in conns}
     total = sum(conn.msgcount for conn in conns)
     with tqdm(
         total=total, desc=f"reading {path.name}", unit="msg", disable=not progress, leave=False
     ) as bar:
         n_read = 0
-        topic = ""
         try:
             for conn, _, raw in reader.messages(connections=conns):
-                topic = conn.topic
-                decode, handle = decoders[conn.id]
-                handle(decode(raw))
+                raws[conn.topic].append(raw)
                 n_read += 1
                 if n_read % _PROGRESS_CHUNK == 0:
                     bar.update(_PROGRESS_CHUNK)
-        except (ReaderError, SerdeError, AttributeError, TypeError, IndexError) as exc:
-            # a corrupt file, or a definition in the bag that lacks a field this reader needs
-            raise BagError(f"{path}: topic {topic}: cannot decode message {n_read}: {exc}") from exc
+        except ReaderError as exc:
+            raise BagError(f"{path}: cannot read message {n_read}: {exc}") from exc
         bar.update(n_read - bar.n)
+    blocks = _Blocks(info, dt_ns, stamp_step)
+    for conn in conns:
+        topic = conn.topic
+        store = deserializers.store(conn.msgtype)
+        if _BLOCK_READ and blocks.read(topic, conn.msgtype, raws[topic], store, columns, true_col):
+            continue
+        decode, handle = deserializers(conn.msgtype), handlers[topic]
+        done = 0
+        try:
+            for raw in raws[topic]:
+                handle(decode(raw))
+                done += 1
+        except (SerdeError, AttributeError, TypeError, IndexError) as exc:
+            # a corrupt message, or a definition in the bag that lacks a field this reader needs
+            raise BagError(f"{path}: topic {topic}: cannot decode message {done}: {exc}") from exc
 
     n_state = state.contiguous()
     K = min(col.contiguous() for col in columns.values())
     if K == 0:
-        empty = next(c.topic for c in columns.values() if not c.steps)
+        empty = next(c.topic for c in columns.values() if c.empty())
         raise BagError(f"{path}: topic {empty} has no message, the bag holds no complete step")
     return _assemble(_with_true_series(info, true_col, K), K, n_state, columns, internal_w, contrib)
 

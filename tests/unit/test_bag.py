@@ -319,8 +319,10 @@ def _rewrite(
     timestamp: Callable[[int], int] = lambda ts: ts,
     dt_s: float = 0.02,
     definitions: bool = True,
+    change: Callable[[str, int, bytes], bytes] = lambda topic, i, raw: raw,
 ) -> Path:
-    """Copy a bag message by message (QoS and definitions kept), dropping or re-timing some."""
+    """Copy a bag message by message (QoS and definitions kept), dropping, re-timing or
+    changing some (``change(topic, i, raw)``: the i-th message of the topic)."""
     with Reader(src) as reader, Writer(dst, version=9, storage_plugin=_plugin(src)) as writer:
         conns = {}
         for c in reader.connections:
@@ -331,9 +333,11 @@ def _rewrite(
                 rihs01=c.digest,
                 offered_qos_profiles=c.ext.offered_qos_profiles,
             )
+        seen: dict[str, int] = {}
         for c, ts, raw in reader.messages():
+            i = seen[c.topic] = seen.get(c.topic, -1) + 1
             if keep(c.topic, round(ts / (dt_s * NS))):
-                writer.write(conns[c.id], timestamp(ts), raw)
+                writer.write(conns[c.id], timestamp(ts), change(c.topic, i, raw))
     return dst
 
 
@@ -604,3 +608,64 @@ def test_message_writer_refuses_a_connection_of_another_writer(tmp_path: Path) -
         message_writer(one)(other, 1, b"\x00\x01\x00\x00")
     one.close()
     two.close()
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_the_block_reading_equals_the_reading_one_by_one(
+    bags: dict[str, Path], storage: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """read_bag reads each topic's messages as one block when they share a layout
+    (bag._Blocks); the handlers that read them one by one are its oracle, array for array."""
+    import coop_tools.bag as bag_module
+
+    blocks = read_bag(bags[storage])
+    monkeypatch.setattr(bag_module, "_BLOCK_READ", False)
+    each = read_bag(bags[storage])
+    for f in dataclasses.fields(blocks):
+        a, b = getattr(blocks, f.name), getattr(each, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), f.name
+        else:
+            assert a == b, f.name
+
+
+@pytest.mark.parametrize("every", [1, 2])
+def test_contact_wrenches_in_another_grasp_order_are_put_back_in_the_runs(
+    tmp_path: Path,
+    bags: dict[str, Path],
+    series2: RunSeries,
+    every: int,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Every message (one layout: the block reading) or every other one (two layouts: the
+    reading one by one) names the grasps in reverse order, its wrenches with them."""
+    import coop_tools.bag as bag_module
+
+    from coop_stewart_sim import topics as tp
+
+    read, as_block = bag_module._Blocks.read, {}
+
+    def spy(self: Any, topic: str, *args: Any) -> bool:
+        as_block[topic] = read(self, topic, *args)
+        return as_block[topic]
+
+    monkeypatch.setattr(bag_module._Blocks, "read", spy)
+
+    store = make_typestore()
+    name = "coop_stewart_msgs/msg/ContactWrenches"
+
+    def reverse(topic: str, i: int, raw: bytes) -> bytes:
+        if topic != tp.OBJECT_CONTACT_WRENCHES or i % every:
+            return raw
+        m = store.deserialize_cdr(raw, name)
+        m = dataclasses.replace(m, wrench=m.wrench[::-1], frame_id=m.frame_id[::-1])
+        return bytes(store.serialize_cdr(m, name))
+
+    bag = _rewrite(bags["mcap"], tmp_path / "reversed", change=reverse)
+    with Reader(bag) as reader:
+        conn = next(c for c in reader.connections if c.topic == tp.OBJECT_CONTACT_WRENCHES)
+        first = next(raw for _, _, raw in reader.messages(connections=[conn]))
+        assert store.deserialize_cdr(first, name).frame_id[0] == "platform2_grasp"
+    assert_series_equal(read_bag(bag), series2)
+    assert as_block[tp.OBJECT_CONTACT_WRENCHES] is (every == 1)
+    assert all(as_block.values()) is (every == 1)  # every other topic as one block
