@@ -1674,7 +1674,7 @@ def _with_outcome(info: RunInfo, reader: Reader, path: Path) -> RunInfo:
 def _with_true_series(info: RunInfo, true_col: _Column, K: int) -> RunInfo:
     """``info`` with ``extra["theta_true_series"]`` from ``/object/inertia_true`` when the true
     parameters change during the run and ``/run_info`` does not hold them already."""
-    if "theta_true_series" in info.extra or not true_col.steps:
+    if "theta_true_series" in info.extra or true_col.empty():
         return info
     try:
         if true_col.contiguous() < K:
