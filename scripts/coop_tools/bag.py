@@ -1320,48 +1320,53 @@ class _Blocks:
     when the messages do not share a layout, or the layout fails a check a handler makes (a
     size, the grasp frames): the handlers then read them one by one and name what is wrong."""
 
-    def __init__(self, info: RunInfo, dt_ns: float, stamp_step: Callable[[str, Any], int]) -> None:
+    def __init__(self, info: RunInfo, dt_ns: float) -> None:
         self.n = len(info.platforms)
         self.dt_ns = dt_ns
-        self.stamp_step = stamp_step
         self.grasp_frames = [tp.grasp_frame(p) for p in info.platforms]
         internal = [tp.platform_topic(p, "internal_wrench") for p in info.platforms]
         contributions = [tp.platform_topic(p, "contribution") for p in info.platforms]
         n6 = 6 * self.n
-        self.rows: dict[str, tuple[bool, Callable[[Any], list[Any] | None]]] = {
-            # topic -> (steps from the stamps, not the step field; the row's parts)
-            tp.OBJECT_STATE: (False, lambda c: [c("pose"), c("twist"), c("accel")]),
-            tp.OBJECT_POSE_DESIRED: (True, lambda c: [c("pose")]),
+        sized = _Blocks._sized
+        self.rows: dict[str, tuple[bool, Callable[[Any, Any], list[Any] | None]]] = {
+            # topic -> (steps from the stamps, not the step field; (layout, column) -> the
+            # row's parts)
+            tp.OBJECT_STATE: (False, lambda lay, c: [c("pose"), c("twist"), c("accel")]),
+            tp.OBJECT_POSE_DESIRED: (True, lambda lay, c: [c("pose")]),
             tp.OBJECT_CONTACT_WRENCHES: (
                 False,
-                lambda c: (
-                    self._sized(c, "wrench", self.n) if "frame_id" in self.lay.sizes else None
-                ),
+                lambda lay, c: sized(lay, c, "wrench", self.n) if "frame_id" in lay.sizes else None,
             ),
-            tp.OBJECT_WRENCH_COMMAND: (True, lambda c: [c("wrench")]),
-            tp.ESTIMATE: (True, self._inertia),
-            tp.OBJECT_INERTIA_TRUE: (True, self._inertia),
-            tp.MOTION_FORCES: (False, lambda c: self._sized(c, "force", n6)),
-            tp.INTERNAL_FORCES: (False, lambda c: self._sized(c, "force", n6)),
-            tp.COMMAND_FORCES: (False, lambda c: self._sized(c, "force", n6)),
-            tp.POSITION_STATE: (False, lambda c: self._sized(c, "output", 6)),
+            tp.OBJECT_WRENCH_COMMAND: (True, lambda lay, c: [c("wrench")]),
+            tp.ESTIMATE: (True, _Blocks._inertia),
+            tp.OBJECT_INERTIA_TRUE: (True, _Blocks._inertia),
+            tp.MOTION_FORCES: (False, lambda lay, c: sized(lay, c, "force", n6)),
+            tp.INTERNAL_FORCES: (False, lambda lay, c: sized(lay, c, "force", n6)),
+            tp.COMMAND_FORCES: (False, lambda lay, c: sized(lay, c, "force", n6)),
+            tp.POSITION_STATE: (False, lambda lay, c: sized(lay, c, "output", 6)),
             tp.INTERNAL_STATE: (
                 False,
-                lambda c: self._sized(c, "reference", n6, "feedback", n6, "output", n6),
+                lambda lay, c: sized(lay, c, "reference", n6, "feedback", n6, "output", n6),
             ),
-            **{t: (True, lambda c: [c("wrench")]) for t in internal},
-            **{t: (False, lambda c: [c(f) for f in _CONTRIBUTION_FIELDS]) for t in contributions},
+            **{t: (True, lambda lay, c: [c("wrench")]) for t in internal},
+            **{
+                t: (False, lambda lay, c: [c(f) for f in _CONTRIBUTION_FIELDS])
+                for t in contributions
+            },
         }
 
     @staticmethod
-    def _inertia(c: Callable[[str], NDArray[Any]]) -> list[NDArray[Any]]:
+    def _inertia(_lay: Any, c: Callable[[str], NDArray[Any]]) -> list[NDArray[Any]]:
         return [c(f"inertia.{f}") for f in ("m", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")]
 
-    def _sized(self, c: Callable[[str], NDArray[Any]], *spec: Any) -> list[NDArray[Any]] | None:
+    @staticmethod
+    def _sized(
+        lay: cdr_block.Layout, c: Callable[[str], NDArray[Any]], *spec: Any
+    ) -> list[NDArray[Any]] | None:
         """The sequences ``name, size, ...`` of the layout, None if one has another size."""
         parts = []
         for name, size in zip(spec[::2], spec[1::2], strict=True):
-            if self.lay.sizes.get(name) != size:
+            if lay.sizes.get(name) != size:
                 return None
             parts.append(c(name))
         return parts
@@ -1379,15 +1384,14 @@ class _Blocks:
         got = cdr_block.decode(raws, msgtype, store) if spec is not None and raws else None
         if spec is None or got is None:
             return False
-        self.lay, buf = got
-        lay = self.lay
+        lay, buf = got
 
         def c(field: str) -> NDArray[Any]:
             return cdr_block.column(lay, buf, field).reshape(len(raws), -1)
 
         n6, flags = 6 * self.n, None
         try:
-            parts = spec[1](c)
+            parts = spec[1](lay, c)
             if parts is None:
                 return False
             if topic == tp.COMMAND_FORCES:
@@ -1395,7 +1399,12 @@ class _Blocks:
                 if n_sat not in (0, n6):
                     return False
                 flags = c("saturated") if n_sat else np.zeros((len(raws), n6))
-            steps = self._stamp_steps(topic, c) if spec[0] else c("step")[:, 0]
+            if spec[0]:
+                sec, ns = c("header.stamp.sec")[:, 0], c("header.stamp.nanosec")[:, 0]
+                stamp_ns = sec.astype(np.int64) * _NS_PER_S + ns.astype(np.int64)
+                steps = _stamp_steps(topic, stamp_ns, self.dt_ns)
+            else:
+                steps = c("step")[:, 0]
         except (KeyError, cdr_block.LayoutError):
             return False  # a field missing or of another type: the handler names it
         rows = np.hstack(parts)
@@ -1413,19 +1422,21 @@ class _Blocks:
             columns[topic + _SATURATED].add_block(steps, flags)
         return True
 
-    def _stamp_steps(self, topic: str, c: Callable[[str], NDArray[Any]]) -> NDArray[np.int64]:
-        stamp_ns = c("header.stamp.sec")[:, 0].astype(np.int64) * _NS_PER_S + c(
-            "header.stamp.nanosec"
-        )[:, 0].astype(np.int64)
-        x = stamp_ns / self.dt_ns
-        k = np.rint(x)
-        bad = np.abs(x - k) > STAMP_TOLERANCE_STEPS
-        if np.any(bad):
-            raise BagError(
-                f"{topic}: stamp {int(stamp_ns[np.argmax(bad)])} ns is not a whole step of "
-                f"{self.dt_ns:g} ns"
-            )
-        return k.astype(np.int64)
+
+def _stamp_steps(topic: str, stamp_ns: NDArray[np.int64], dt_ns: float) -> NDArray[np.int64]:
+    """The steps of stamps (ns) that are whole steps of ``dt_ns`` (ties to even).
+
+    Raises:
+        BagError: a stamp is more than :data:`STAMP_TOLERANCE_STEPS` from a whole step.
+    """
+    x = stamp_ns / dt_ns
+    k = np.rint(x)
+    bad = np.abs(x - k) > STAMP_TOLERANCE_STEPS
+    if np.any(bad):
+        raise BagError(
+            f"{topic}: stamp {int(stamp_ns[np.argmax(bad)])} ns is not a whole step of {dt_ns:g} ns"
+        )
+    return k.astype(np.int64)
 
 
 #: Whether :func:`read_bag` reads a topic's messages as one block when they share a layout (the
@@ -1488,11 +1499,7 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
 
     def stamp_step(topic: str, header: Any) -> int:
         stamp_ns = int(header.stamp.sec) * _NS_PER_S + int(header.stamp.nanosec)
-        x = stamp_ns / dt_ns
-        k = round(x)
-        if abs(x - k) > STAMP_TOLERANCE_STEPS:
-            raise BagError(f"{topic}: stamp {stamp_ns} ns is not a whole step of {dt_ns:g} ns")
-        return k
+        return int(_stamp_steps(topic, np.array([stamp_ns], np.int64), dt_ns)[0])
 
     handlers: dict[str, Callable[[Any], None]] = {}
     columns: dict[str, _Column] = {}
@@ -1630,13 +1637,14 @@ def _read(reader: Reader, path: Path, progress: bool) -> RunSeries:
         except ReaderError as exc:
             raise BagError(f"{path}: cannot read message {n_read}: {exc}") from exc
         bar.update(n_read - bar.n)
-    blocks = _Blocks(info, dt_ns, stamp_step)
+    blocks = _Blocks(info, dt_ns)
     for conn in conns:
         topic = conn.topic
         store = deserializers.store(conn.msgtype)
         if _BLOCK_READ and blocks.read(topic, conn.msgtype, raws[topic], store, columns, true_col):
             continue
-        decode, handle = deserializers(conn.msgtype), handlers[topic]
+        decode = functools.partial(_deserialize, store, conn.msgtype)
+        handle = handlers[topic]
         done = 0
         try:
             for raw in raws[topic]:

@@ -22,7 +22,7 @@ import struct
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["FixedWriter", "ShapeError"]
+__all__ = ["FixedWriter", "ShapeError", "field_element"]
 
 #: struct format of each rosidl primitive (little endian, standard sizes).
 _FORMATS = {
@@ -37,7 +37,7 @@ class ShapeError(ValueError):
     """A sample has a field the writer cannot write (``wstring``, a type it does not know)."""
 
 
-def _element(field_type: str) -> tuple[str, str]:
+def field_element(field_type: str) -> tuple[str, str]:
     """(``sequence`` | ``array`` | ``single``, element type) of a rosidl field type string."""
     if field_type.startswith("sequence<"):
         return "sequence", field_type[len("sequence<") :].split(",")[0].rstrip(">").strip()
@@ -109,7 +109,7 @@ class _Walk:
         for field, field_type in type(msg).get_fields_and_field_types().items():
             value = getattr(msg, field)
             name = f"{prefix}{field}"
-            kind, elem = _element(field_type)
+            kind, elem = field_element(field_type)
             if kind == "sequence":
                 self._const_u32(len(value))
             if elem in ("string", "wstring") or elem.startswith("string<"):

@@ -52,7 +52,7 @@ from coop_stewart_sim.model.checks import all_finite
 from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.so3 import log_so3
-from coop_stewart_sim.nodes.cdr import FixedWriter
+from coop_stewart_sim.nodes.cdr import FixedWriter, field_element
 from coop_stewart_sim.runtime.monitors import (
     MonitorEvent,
     diagnostic_statuses,
@@ -132,13 +132,8 @@ def _maker(cls: Any) -> Callable[..., Any]:
 def _numbers(field_type: str) -> bool:
     """Whether a rosidl field type (``sequence<double, 6>``, ``double[36]``, ``sequence<string>``,
     ``geometry_msgs/Wrench``, ...) is an array or sequence of numbers (or booleans)."""
-    if field_type.startswith("sequence<"):
-        element = field_type[len("sequence<") :].split(",")[0].rstrip(">").strip()
-    elif field_type.endswith("]"):
-        element = field_type[: field_type.index("[")]
-    else:
-        return False
-    return "/" not in element and not element.startswith(("string", "wstring"))
+    kind, element = field_element(field_type)
+    return kind != "single" and "/" not in element and not element.startswith(("string", "wstring"))
 
 
 def _new(cls: Any, **fields: Any) -> Any:
