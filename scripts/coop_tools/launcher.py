@@ -59,7 +59,7 @@ from coop_stewart_sim.nodes.graph import (
 from coop_stewart_sim.runtime.pacing import PacingSummary, parse_summary
 from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
 
-from coop_tools.isolation import DomainBusyError, die_with_parent, disk_full, free_domain_env
+from coop_tools.isolation import DomainBusyError, DomainLook, die_with_parent, disk_full
 from coop_tools.stall import stall_message, stall_root
 from coop_tools.workspace import ROOT, coop_environment, venv_python
 
@@ -498,6 +498,25 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
         ScenarioError: the scenario does not load or its path is infeasible (nothing started).
         LaunchError: an unknown node or parameter (nothing started).
     """
+    env = coop_environment()
+    # The look at the domain's graph waits for discovery (3 s when it is free): it goes on in a
+    # thread while the scenario is checked, and its result is taken before anything starts.
+    look = (
+        DomainLook(env, expected=opts.wait_for) if opts.check_domain and opts.only is None else None
+    )
+    try:
+        return _run_checked(opts, env, look, echo)
+    finally:
+        if look is not None:
+            look.cancel()  # a no-op once its result was taken
+
+
+def _run_checked(
+    opts: RunOptions,
+    env: dict[str, str],
+    look: DomainLook | None,
+    echo: Callable[[str], None],
+) -> RunResult:
     import coop_stewart_control.build as build
 
     from coop_tools import outdir, preflight
@@ -541,9 +560,8 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     preflight.check_resources(
         est, out, ignore_limits=opts.ignore_limits, echo=echo, prog="coop run"
     )
-    env = coop_environment()
-    if opts.check_domain and opts.only is None:
-        env = free_domain_env(env, expected=opts.wait_for)
+    if look is not None:
+        env = look.result()
     claimed = outdir.claim(
         out,
         command="scripts/coop run",
