@@ -17,6 +17,7 @@ says so.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -41,7 +42,14 @@ from coop_tools.metrics import (
 )
 from coop_tools.series import RunSeries
 
-__all__ = ["CAPTIONS", "caption", "make_figures", "run_label"]
+__all__ = [
+    "CAPTIONS",
+    "FIGURE_DEADLINE_S",
+    "caption",
+    "figure_workers",
+    "make_figures",
+    "run_label",
+]
 
 F64 = NDArray[np.float64]
 
@@ -328,21 +336,9 @@ def _cond(runs: _Runs, out: Path) -> Path:
     return _save(fig, out, "cond_H")
 
 
-def make_figures(
-    series: RunSeries,
-    out_dir: Path | str,
-    compare: RunSeries | None = None,
-    *,
-    progress: bool = False,
-) -> list[Path]:
-    """Draw every figure of ``series`` (overlaid with ``compare`` if given) into ``out_dir``.
-
-    Returns the PNG paths in the order of :data:`CAPTIONS`. ``progress`` shows a tqdm bar.
-    """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    runs = _Runs(series, compare)
-    makers: list[Callable[[], Path | None]] = [
+def _makers(runs: _Runs, out: Path) -> list[Callable[[], Path | None]]:
+    """One drawing function per figure, in the order of :data:`CAPTIONS`."""
+    return [
         lambda: _position(runs, 0, 2, out),
         lambda: _position(runs, 1, 3, out),
         lambda: _position(runs, 2, 4, out),
@@ -355,9 +351,72 @@ def make_figures(
         lambda: _leg_lengths(runs, out),
         lambda: _cond(runs, out),
     ]
-    paths = []
-    for make in tqdm(makers, desc="figures", unit="fig", disable=not progress, leave=False):
-        path = make()
-        if path is not None:
-            paths.append(path)
-    return paths
+
+
+#: The runs and folder of the :func:`make_figures` call whose worker processes are being forked
+#: (they inherit it instead of unpickling a copy of the series).
+_JOB: tuple[RunSeries, RunSeries | None, Path] | None = None
+#: The longest one figure may take in a worker process (s).
+FIGURE_DEADLINE_S = 600.0
+
+
+def _draw_forked(index: int) -> Path | None:
+    assert _JOB is not None, "a figure worker without its job"
+    series, compare, out = _JOB
+    return _makers(_Runs(series, compare), out)[index]()
+
+
+def figure_workers(n_figures: int = len(CAPTIONS)) -> int:
+    """Processes :func:`make_figures` draws with by default: one per CPU this process may run
+    on, at most one per figure; 1 in a daemonic process (a Dask or multiprocessing worker,
+    which may not have children) or where ``fork`` is not available."""
+    import multiprocessing
+
+    if multiprocessing.current_process().daemon:
+        return 1
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    return max(1, min(len(os.sched_getaffinity(0)), n_figures))
+
+
+def make_figures(
+    series: RunSeries,
+    out_dir: Path | str,
+    compare: RunSeries | None = None,
+    *,
+    progress: bool = False,
+    workers: int | None = None,
+) -> list[Path]:
+    """Draw every figure of ``series`` (overlaid with ``compare`` if given) into ``out_dir``.
+
+    Returns the PNG paths in the order of :data:`CAPTIONS`. ``progress`` shows a tqdm bar.
+    ``workers`` (default :func:`figure_workers`): the figures are drawn by that many forked
+    processes, each a figure at a time (matplotlib draws in one thread, and a figure of a long
+    run takes about a second); 1 draws them here. The files are the same either way.
+    """
+    global _JOB
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = _Runs(series, compare)
+    makers = _makers(runs, out)
+    n = figure_workers(len(makers)) if workers is None else max(1, min(workers, len(makers)))
+    bar = tqdm(total=len(makers), desc="figures", unit="fig", disable=not progress, leave=False)
+    drawn: list[Path | None] = []
+    with bar:
+        if n == 1:
+            for make in makers:
+                drawn.append(make())
+                bar.update()
+        else:
+            import multiprocessing
+
+            _JOB = (series, compare, out)
+            try:
+                with multiprocessing.get_context("fork").Pool(n) as pool:  # exit: terminate
+                    pending = [pool.apply_async(_draw_forked, (i,)) for i in range(len(makers))]
+                    for result in pending:
+                        drawn.append(result.get(FIGURE_DEADLINE_S))
+                        bar.update()
+            finally:
+                _JOB = None
+    return [p for p in drawn if p is not None]

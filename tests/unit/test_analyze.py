@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -61,6 +62,24 @@ def test_figures_three_platforms_and_comparison(tmp_path: Path) -> None:
     _check_pngs(make_figures(three, tmp_path / "c", compare=other), tmp_path / "c")
     for n, stem in ((2, "fig2_object_x"), (5, "fig5_euler_zyx"), (7, "fig7_leg_forces_platform2")):
         assert CAPTIONS[stem].startswith(f"Fig. {n}:")
+
+
+def test_figures_drawn_by_worker_processes_are_the_ones_drawn_here(tmp_path: Path) -> None:
+    a = make_series(N_STEPS, 2, dt_s=0.02)
+    b = make_series(N_STEPS, 2, dt_s=0.02, seed=5, law="distributed")
+    here = make_figures(a, tmp_path / "here", compare=b, workers=1)
+    forked = make_figures(a, tmp_path / "forked", compare=b, workers=3)
+    _check_pngs(forked, tmp_path / "forked")
+    assert [p.name for p in forked] == [p.name for p in here]
+    for f, h in zip(forked, here, strict=True):
+        assert f.read_bytes() == h.read_bytes(), f.name
+
+
+def test_a_figure_that_fails_in_a_worker_is_raised_here(tmp_path: Path) -> None:
+    good = make_series(N_STEPS, 2, dt_s=0.02)
+    broken = dataclasses.replace(good, p_W=good.p_W[:, :2])  # no z: Fig. 4 cannot be drawn
+    with pytest.raises(IndexError):
+        make_figures(broken, tmp_path / "broken", workers=2)
 
 
 def test_report_needs_one_metrics_dict_per_run(tmp_path: Path) -> None:
