@@ -527,7 +527,6 @@ def _run_checked(
         scn = scn.with_overrides(duration_s=opts.duration_s)
     preflight.check_steps(scn)
     law = opts.law or scn.control.law
-    build.check_scenario(scn)
     platforms = [p.name for p in scn.platforms]
     if opts.only is not None:
         parse_only(",".join(opts.only), platforms)
@@ -560,6 +559,9 @@ def _run_checked(
     preflight.check_resources(
         est, out, ignore_limits=opts.ignore_limits, echo=echo, prog="coop run"
     )
+    # The path's feasibility last (about 20 ms per simulated second, while the domain look
+    # waits): a run the disk cannot hold, or a bad option, is refused at once.
+    build.check_scenario(scn)
     if look is not None:
         env = look.result()
     claimed = outdir.claim(

@@ -656,7 +656,6 @@ def main(argv: list[str] | None = None) -> int:
             scn = scn.with_overrides(duration_s=args.duration)
         preflight.check_steps(scn)
         law = args.law or scn.control.law
-        build.check_scenario(scn)
         reject_node_kills(scn)
         scenario_file = resolve_scenario_path(args.scenario).resolve()
         yaml_text = scenario_file.read_text()
@@ -667,6 +666,9 @@ def main(argv: list[str] | None = None) -> int:
         preflight.check_resources(
             est, out, ignore_limits=args.ignore_limits, prog="coop sim", echo=_warn
         )
+        # The path's feasibility last: it takes about 20 ms per simulated second (12 s for a
+        # 600 s run), and a run the disk cannot hold is refused at once.
+        build.check_scenario(scn)
         claimed = outdir.claim(
             out,
             command="scripts/coop sim",
