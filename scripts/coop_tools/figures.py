@@ -17,7 +17,6 @@ says so.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from matplotlib.typing import LineStyleType
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from coop_tools import forked
 from coop_tools.bag import COND_H_WARN
 from coop_tools.metrics import (
     THETA_NAMES,
@@ -44,9 +44,7 @@ from coop_tools.series import RunSeries
 
 __all__ = [
     "CAPTIONS",
-    "FIGURE_DEADLINE_S",
     "caption",
-    "figure_workers",
     "make_figures",
     "run_label",
 ]
@@ -353,30 +351,10 @@ def _makers(runs: _Runs, out: Path) -> list[Callable[[], Path | None]]:
     ]
 
 
-#: The runs and folder of the :func:`make_figures` call whose worker processes are being forked
-#: (they inherit it instead of unpickling a copy of the series).
-_JOB: tuple[RunSeries, RunSeries | None, Path] | None = None
-#: The longest one figure may take in a worker process (s).
-FIGURE_DEADLINE_S = 600.0
-
-
-def _draw_forked(index: int) -> Path | None:
-    assert _JOB is not None, "a figure worker without its job"
-    series, compare, out = _JOB
+def _draw(job: tuple[RunSeries, RunSeries | None, Path], index: int) -> Path | None:
+    """Figure ``index`` of :data:`CAPTIONS` (a piece of :func:`coop_tools.forked.run`)."""
+    series, compare, out = job
     return _makers(_Runs(series, compare), out)[index]()
-
-
-def figure_workers(n_figures: int = len(CAPTIONS)) -> int:
-    """Processes :func:`make_figures` draws with by default: one per CPU this process may run
-    on, at most one per figure; 1 in a daemonic process (a Dask or multiprocessing worker,
-    which may not have children) or where ``fork`` is not available."""
-    import multiprocessing
-
-    if multiprocessing.current_process().daemon:
-        return 1
-    if "fork" not in multiprocessing.get_all_start_methods():
-        return 1
-    return max(1, min(len(os.sched_getaffinity(0)), n_figures))
 
 
 def make_figures(
@@ -390,33 +368,17 @@ def make_figures(
     """Draw every figure of ``series`` (overlaid with ``compare`` if given) into ``out_dir``.
 
     Returns the PNG paths in the order of :data:`CAPTIONS`. ``progress`` shows a tqdm bar.
-    ``workers`` (default :func:`figure_workers`): the figures are drawn by that many forked
-    processes, each a figure at a time (matplotlib draws in one thread, and a figure of a long
-    run takes about a second); 1 draws them here. The files are the same either way.
+    ``workers`` (default :func:`coop_tools.forked.workers`): the figures are drawn by that
+    many forked processes, each a figure at a time (matplotlib draws in one thread, and a
+    figure of a long run takes about a second); 1 draws them here. The files are the same
+    either way.
     """
-    global _JOB
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    runs = _Runs(series, compare)
-    makers = _makers(runs, out)
-    n = figure_workers(len(makers)) if workers is None else max(1, min(workers, len(makers)))
-    bar = tqdm(total=len(makers), desc="figures", unit="fig", disable=not progress, leave=False)
-    drawn: list[Path | None] = []
-    with bar:
-        if n == 1:
-            for make in makers:
-                drawn.append(make())
-                bar.update()
-        else:
-            import multiprocessing
-
-            _JOB = (series, compare, out)
-            try:
-                with multiprocessing.get_context("fork").Pool(n) as pool:  # exit: terminate
-                    pending = [pool.apply_async(_draw_forked, (i,)) for i in range(len(makers))]
-                    for result in pending:
-                        drawn.append(result.get(FIGURE_DEADLINE_S))
-                        bar.update()
-            finally:
-                _JOB = None
+    n_figures = len(CAPTIONS)
+    n = forked.workers(n_figures) if workers is None else max(1, min(workers, n_figures))
+    with tqdm(
+        total=n_figures, desc="figures", unit="fig", disable=not progress, leave=False
+    ) as bar:
+        drawn = forked.run(_draw, (series, compare, out), n_figures, n, done=bar.update)
     return [p for p in drawn if p is not None]
