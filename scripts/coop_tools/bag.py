@@ -42,10 +42,9 @@ import shutil
 import struct
 from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from coop_stewart_sim.runtime import monitors as mon
 from numpy.typing import NDArray
 from rosbags.interfaces import (
     Connection,
@@ -68,7 +67,6 @@ from rosbags.rosbag2 import (
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
-from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from coop_stewart_sim import topics as tp
@@ -76,6 +74,10 @@ from coop_tools import cdr_block, scene, scene_stream
 from coop_tools.metrics import jsonable, theta_true_series
 from coop_tools.series import RunInfo, RunSeries
 from coop_tools.workspace import ROOT
+
+if TYPE_CHECKING:  # imported where used: reading a bag needs no compiled kernel
+    from coop_stewart_sim.runtime import monitors as mon
+    from scipy.spatial.transform import Rotation
 
 __all__ = [
     "COND_H_WARN",
@@ -112,7 +114,7 @@ MSG_PACKAGE = "coop_stewart_msgs"
 RUN_INFO = "/run_info"
 RUN_INFO_TYPE = "std_msgs/msg/String"
 #: /diagnostics is published every this many steps, at the last step and at a stop.
-DIAGNOSTICS_PERIOD_STEPS = mon.DIAGNOSTICS_PERIOD_STEPS
+DIAGNOSTICS_PERIOD_STEPS = tp.DIAGNOSTICS_PERIOD_STEPS
 #: The figures' reference line of cond(H) (moment rows scaled by the platform radius) (-).
 COND_H_WARN = 100.0
 #: custom_data key (metadata.yaml) of what a streamed run knows only at its end (JSON object,
@@ -310,6 +312,8 @@ def _rotate(R: F64, wrench: F64, *, transpose: bool) -> F64:
 
 
 def _rotations(q: F64, name: str) -> Rotation:
+    from scipy.spatial.transform import Rotation  # here: its import takes 0.7 s
+
     norms = np.linalg.norm(q, axis=-1)
     if q.shape[0] and not np.all(norms > 0.0):
         k = int(np.argmin(norms > 0.0))
@@ -592,7 +596,9 @@ class BagStream:
     def add_diagnostics(self, k: int, node: str, events: Sequence[mon.MonitorEvent]) -> None:
         """What ``node`` publishes on ``/diagnostics`` at step k (its monitor events; the
         embedded loop calls this as it runs, before the block that holds step k)."""
-        self._diag.setdefault(k, []).append((node, mon.diagnostic_statuses(node, events)))
+        from coop_stewart_sim.runtime.monitors import diagnostic_statuses
+
+        self._diag.setdefault(k, []).append((node, diagnostic_statuses(node, events)))
 
     def _add(self, piece: RunSeries) -> None:
         """Take ``piece`` (the next steps); write all handed-over steps but the last."""
@@ -1703,6 +1709,8 @@ def _assemble(
     internal_w: list[_Column],
     contrib: list[_Column],
 ) -> RunSeries:
+    from scipy.spatial.transform import Rotation  # here: its import takes 0.7 s
+
     N = len(info.platforms)
     series = RunSeries.allocate(info, K)
     series.t[:] = np.arange(K, dtype=np.float64) * info.dt_s

@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
 from coop_tools.series import RunInfo, RunSeries
 
@@ -79,12 +78,16 @@ def position_error_m(series: RunSeries) -> F64:
 
 def orientation_error_rad(series: RunSeries) -> F64:
     """``|log(R R_d^T)|`` per step (K,), rad."""
+    from scipy.spatial.transform import Rotation  # here: its import takes 0.7 s
+
     err = Rotation.from_quat(series.q_WO) * Rotation.from_quat(series.q_d_WO).inv()
     return np.asarray(np.linalg.norm(err.as_rotvec().reshape(-1, 3), axis=1), dtype=np.float64)
 
 
 def euler_zyx_rad(q_xyzw: F64) -> F64:
     """Z-Y-X angles ``[alpha (yaw), beta (pitch), gamma (roll)]`` per row (K, 3), unwrapped."""
+    from scipy.spatial.transform import Rotation  # here: its import takes 0.7 s
+
     angles = Rotation.from_quat(q_xyzw).as_euler("ZYX").reshape(-1, 3)
     return np.asarray(np.unwrap(angles, axis=0), dtype=np.float64)
 
@@ -108,6 +111,8 @@ def internal_physical(series: RunSeries, a: int = 0, b: int = 1) -> dict[str, F6
     Raises:
         ValueError: the two grasps coincide.
     """
+    from scipy.spatial.transform import Rotation  # here: its import takes 0.7 s
+
     r_O = np.asarray(series.info.grasp_O_m, dtype=np.float64)
     d_O = r_O[b] - r_O[a]
     if np.linalg.norm(d_O) == 0.0:

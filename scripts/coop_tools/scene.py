@@ -34,7 +34,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from rosbags.typesys.store import Typestore
-from scipy.spatial.transform import Rotation
 
 from coop_tools.scene_geometry import SceneError, SceneGeometry, StepData, platform_poses
 
@@ -272,6 +271,8 @@ def scene_messages(geom: SceneGeometry, step: StepData, store: Typestore) -> tup
     Raises:
         SceneError: a step array has the wrong shape or is not finite.
     """
+    from scipy.spatial.transform import Rotation  # here: its import takes 0.7 s
+
     _check_step(geom, step)
     b = _Builder(store, round(step.t_s * _NS_PER_S))
     p_W = np.asarray(step.p_W, dtype=np.float64)
@@ -386,6 +387,8 @@ def scene_messages(geom: SceneGeometry, step: StepData, store: Typestore) -> tup
 
 def static_transforms(geom: SceneGeometry, store: Typestore) -> Any:
     """TFMessage of the fixed frames: ``world -> <p>_base`` and ``object -> <p>_grasp``."""
+    from scipy.spatial.transform import Rotation  # here: its import takes 0.7 s
+
     b = _Builder(store, 0)
     out = []
     for i, name in enumerate(geom.platforms):

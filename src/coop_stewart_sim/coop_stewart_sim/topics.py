@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 __all__ = [
+    "DIAGNOSTICS_PERIOD_STEPS",
     "FRAME_OBJECT",
     "FRAME_WORLD",
     "base_frame",
@@ -20,6 +21,10 @@ __all__ = [
 
 FRAME_WORLD = "world"
 FRAME_OBJECT = "object"
+
+#: A node publishes its monitor events on /diagnostics every this many steps (and at the last
+#: step and at a stop).
+DIAGNOSTICS_PERIOD_STEPS = 100
 
 CLOCK = "/clock"
 OBJECT_POSE = "/object/pose"

@@ -42,6 +42,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import topics as _topics
 from ..model import _kernels as kn
 from ..model.checks import all_finite
 from ..model.errors import ModelError
@@ -658,9 +659,8 @@ def diagnostic_statuses(node: str, events: Sequence[MonitorEvent]) -> list[Diagn
     return out
 
 
-#: A node publishes its monitor events on /diagnostics every this many steps (and at the last
-#: step and at a stop).
-DIAGNOSTICS_PERIOD_STEPS = 100
+#: :data:`coop_stewart_sim.topics.DIAGNOSTICS_PERIOD_STEPS` (a property of the topic).
+DIAGNOSTICS_PERIOD_STEPS = _topics.DIAGNOSTICS_PERIOD_STEPS
 
 
 def diagnostics_scheduled(k: int, steps: int) -> bool:
