@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -34,6 +35,14 @@ def workers(n_pieces: int) -> int:
     if "fork" not in multiprocessing.get_all_start_methods():
         return 1
     return max(1, min(len(os.sched_getaffinity(0)), n_pieces))
+
+
+def _worker_start() -> None:
+    """A worker ends on SIGTERM and SIGINT as a new process does, whatever handlers it inherited
+    (rclpy's, a test runner's: they catch SIGTERM and let the process go on), so that the
+    pool's ``terminate()`` (SIGTERM to each worker, then an unbounded join) ends it."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _piece(index: int) -> Any:
@@ -67,7 +76,8 @@ def run(
         return out
     _JOB = (fn, job)
     try:
-        with multiprocessing.get_context("fork").Pool(n_workers) as pool:  # exit: terminate
+        ctx = multiprocessing.get_context("fork")
+        with ctx.Pool(n_workers, initializer=_worker_start) as pool:  # exit: terminate
             pending = [pool.apply_async(_piece, (i,)) for i in range(n_pieces)]
             results = []
             for result in pending:
