@@ -275,14 +275,16 @@ def test_hung_node_is_a_named_step_timeout(tmp_path: Path, marker: str) -> None:
             proc.kill()
             proc.wait(timeout=10)
     assert proc.returncode != 0
-    # The platforms wait for the coordinator's commands, object_world for the platforms: the
-    # first to give up is reported by name, with the topic and the step it did not get.
+    # The platforms wait for the coordinator's commands, object_world for the platforms, the
+    # controllers for the next state: the first to give up (each has its own 2 s deadline, and
+    # on two loaded cores any of them can fire first) is reported by name, with the topics and
+    # the steps it did not get.
     m = re.search(
-        r"(\w+) died: exit code 1 .*\n(?:.*\n)*?.*coop (\w+): FAULT: no (/\S+) step \d+ within 2 s",
+        r"(\w+) died: exit code 1 .*\n(?:.*\n)*?.*coop \1: FAULT: no /\S+ step \d+"
+        r"(?:, /\S+ step \d+)* within 2 s",
         out,
     )
     assert m, out
-    assert m.group(1) == m.group(2) and m.group(3).startswith("/platform"), out
     # ... and the launcher follows who waited for whom to the node that froze.
     assert "coordinator stopped answering first (it was still running but silent" in out, out
     assert re.search(r"platform\d waited for /platform\d/command from coordinator", out), out
