@@ -8,6 +8,7 @@ the process table must hold none of them.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -237,7 +238,11 @@ def test_a_second_run_in_the_same_domain_is_named_and_kept_out_of_the_bag(
     assert "peers ready" not in (b_out / "logs" / "object_world.log").read_text()  # no step
     assert a.returncode == 1, out_a
     assert f"another run is using ROS_DOMAIN_ID {domain}" in out_a, out_a
-    assert "intruder" in out_a, out_a
+    # A names B by what reached it first: B's RunStatus (its run id), or a second publisher of
+    # a topic its graph has one of (B's node); each of A's nodes watches for both.
+    assert "intruder" in out_a or re.search(
+        r"\(node \w+\): /\S+ has 2 publishers, this run has 1", out_a
+    ), out_a
     run_id = bag.read_bag(a_out / "bag").info.extra["run_id"]
     statuses = list(bag.iter_topic(a_out / "bag", "/run_status"))
     assert statuses and {m.run_id for _, m in statuses} == {run_id}, {
