@@ -42,12 +42,7 @@ from coop_tools.metrics import (
 )
 from coop_tools.series import RunSeries
 
-__all__ = [
-    "CAPTIONS",
-    "caption",
-    "make_figures",
-    "run_label",
-]
+__all__ = ["CAPTIONS", "caption", "make_figures", "run_label"]
 
 F64 = NDArray[np.float64]
 
@@ -351,10 +346,10 @@ def _makers(runs: _Runs, out: Path) -> list[Callable[[], Path | None]]:
     ]
 
 
-def _draw(job: tuple[RunSeries, RunSeries | None, Path], index: int) -> Path | None:
+def _draw(job: tuple[_Runs, Path], index: int) -> Path | None:
     """Figure ``index`` of :data:`CAPTIONS` (a piece of :func:`coop_tools.forked.run`)."""
-    series, compare, out = job
-    return _makers(_Runs(series, compare), out)[index]()
+    runs, out = job
+    return _makers(runs, out)[index]()
 
 
 def make_figures(
@@ -375,10 +370,11 @@ def make_figures(
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    runs = _Runs(series, compare)
     n_figures = len(CAPTIONS)
     n = forked.workers(n_figures) if workers is None else max(1, min(workers, n_figures))
     with tqdm(
         total=n_figures, desc="figures", unit="fig", disable=not progress, leave=False
     ) as bar:
-        drawn = forked.run(_draw, (series, compare, out), n_figures, n, done=bar.update)
+        drawn = forked.run(_draw, (runs, out), n_figures, n, done=bar.update)
     return [p for p in drawn if p is not None]
