@@ -20,6 +20,7 @@ from coop_stewart_sim.model.platform import (
     massless_legs,
     platform_dynamics,
     reference_hexapod,
+    report_from,
     workspace_report,
 )
 from coop_stewart_sim.model.so3 import exp_so3, log_so3
@@ -510,3 +511,24 @@ def test_forward_kinematics_returns_writable_arrays() -> None:
     p, R = forward_kinematics(model, lengths, p0, R0)
     assert p.flags.writeable and R.flags.writeable
     np.testing.assert_allclose(p, p0, atol=1e-9)
+
+
+@pytest.mark.unit
+def test_report_extremes_are_numpys_with_nan_and_infinities() -> None:
+    """The report's smallest margin and largest cone angles are numpy's min / max of its 18
+    values, also when some are NaN (propagated, wherever it is) or infinite."""
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        values = rng.normal(size=18)
+        if trial % 4 == 1:
+            values[rng.integers(18)] = np.nan
+        elif trial % 4 == 2:
+            values[rng.integers(18)] = rng.choice([np.inf, -np.inf])
+        elif trial % 4 == 3:
+            values[rng.integers(18, size=2)] = [np.inf, -np.inf]
+        rep = report_from(values.copy(), 2.0)
+        got = (rep.stroke_margin_min_m, rep.base_cone_max_rad, rep.top_cone_max_rad)
+        want = (values[:6].min(), values[6:12].max(), values[12:].max())
+        for g, w in zip(got, want, strict=True):
+            assert type(g) is float
+            assert (math.isnan(g) and math.isnan(w)) or g == w, (trial, got, want)

@@ -156,3 +156,19 @@ def test_sample_equals_the_checked_construction() -> None:
             assert got.shape == want.shape and got.dtype == np.float64
     with pytest.raises(PathError, match="must be finite"), np.errstate(invalid="ignore"):
         MultisinePath(x=MultisineAxis(amplitude=(1.0,), omega=(1.0,))).sample(float("inf"))
+
+
+@pytest.mark.unit
+def test_packed_is_the_fields_in_the_kernels_order() -> None:
+    """``packed`` of a sampled path (its own buffer) and of a sample built from arrays (a
+    concatenation) are ``[p, v, a, R row-major, w, w_dot]``, read-only."""
+    path = _random_path(np.random.default_rng(5))
+    for t in (0.0, 0.37, 12.5):
+        s = path.sample(t)
+        built = PathSample(p=s.p, v=s.v, a=s.a, R=s.R, w=s.w, w_dot=s.w_dot)
+        expected = np.concatenate((s.p, s.v, s.a, s.R.reshape(9), s.w, s.w_dot))
+        for sample in (s, built):
+            packed = sample.packed
+            assert packed.shape == (24,)
+            np.testing.assert_array_equal(packed, expected)
+            assert not packed.flags.writeable

@@ -306,8 +306,9 @@ class PositionController(_PlatformModels):
 
 
 def _packed(des: PathSample) -> FloatArray:
-    """The sample as the kernels take it: ``[p, v, a, R row-major, w, w_dot]`` (24,)."""
-    return np.concatenate((des.p, des.v, des.a, des.R.reshape(9), des.w, des.w_dot))
+    """The sample as the kernels take it: ``[p, v, a, R row-major, w, w_dot]`` (24,), a
+    writable copy of :attr:`PathSample.packed` (a read-only array would compile anew)."""
+    return np.array(des.packed)
 
 
 @dataclass(frozen=True, eq=False)

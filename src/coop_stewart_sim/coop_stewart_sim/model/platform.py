@@ -628,10 +628,18 @@ def report_from(values: FloatArray, cond_H: float) -> WorkspaceReport:
     """:class:`WorkspaceReport` from the workspace kernel's 18 values (margins, base cones, top
     cones) and cond(H); ``values`` is made read-only and shared."""
     values.flags.writeable = False
+    v = values.tolist()
+    total = sum(v)
+    if total == total:  # no NaN: Python's min and max of 6 floats, a third of numpy's time
+        low, base, top = min(v[:6]), max(v[6:12]), max(v[12:])
+    else:  # numpy's propagate NaN (Python's depend on where it is)
+        low, base, top = (
+            float(f) for f in (values[:6].min(), values[6:12].max(), values[12:].max())
+        )
     return WorkspaceReport(
-        stroke_margin_min_m=float(values[:6].min()),
-        base_cone_max_rad=float(values[6:12].max()),
-        top_cone_max_rad=float(values[12:].max()),
+        stroke_margin_min_m=low,
+        base_cone_max_rad=base,
+        top_cone_max_rad=top,
         cond_H=cond_H,
         stroke_margin_m=values[:6],
         base_cone_rad=values[6:12],

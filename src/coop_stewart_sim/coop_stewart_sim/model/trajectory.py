@@ -82,16 +82,30 @@ class PathSample:
         R: NDArray[np.float64],
         w: NDArray[np.float64],
         w_dot: NDArray[np.float64],
+        packed: NDArray[np.float64] | None = None,
     ) -> PathSample:
-        """Wrap read-only finite float64 arrays of the right shapes without copying (hot path)."""
+        """Wrap read-only finite float64 arrays of the right shapes without copying (hot path);
+        ``packed``: the (24,) buffer they are views of, in :attr:`packed`'s order."""
         out = object.__new__(cls)
         setattr_ = object.__setattr__
+        setattr_(out, "_buffer", packed)
         setattr_(out, "p", p)
         setattr_(out, "v", v)
         setattr_(out, "a", a)
         setattr_(out, "R", R)
         setattr_(out, "w", w)
         setattr_(out, "w_dot", w_dot)
+        return out
+
+    @property
+    def packed(self) -> NDArray[np.float64]:
+        """The sample as the kernels take it: ``[p, v, a, R row-major, w, w_dot]`` (24,),
+        read-only (the buffer of a :meth:`MultisinePath.sample`, else a new array)."""
+        buf: NDArray[np.float64] | None = getattr(self, "_buffer", None)
+        if buf is not None:
+            return buf
+        out = np.concatenate((self.p, self.v, self.a, self.R.reshape(9), self.w, self.w_dot))
+        out.flags.writeable = False
         return out
 
     @property
@@ -229,7 +243,7 @@ class MultisinePath:
         buf.flags.writeable = False
         return PathSample._trusted(
             p=buf[0:3], v=buf[3:6], a=buf[6:9], R=buf[9:18].reshape(3, 3), w=buf[18:21],
-            w_dot=buf[21:24],
+            w_dot=buf[21:24], packed=buf,
         )  # fmt: skip
 
     def sample_into(self, t: float, out: NDArray[np.float64]) -> None:

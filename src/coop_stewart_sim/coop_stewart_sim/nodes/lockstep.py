@@ -73,6 +73,7 @@ from coop_stewart_sim.nodes.graph import (
     wiring,
 )
 from coop_stewart_sim.runtime.gate import LockstepError, StepGate
+from coop_stewart_sim.runtime.monitors import stop_outcome
 from coop_stewart_sim.scenario import load_run_scenario
 
 __all__ = [
@@ -558,8 +559,6 @@ class LockstepNode(Node):
         as a FAULT, any other as a controlled stop (``STOPPED``, exit
         :data:`EXIT_MONITOR_STOP`), the message worded as the embedded simulation's.
         """
-        from coop_stewart_sim.runtime.monitors import stop_outcome
-
         if diagnostics is not None:
             diagnostics.update(k, report)
         stop = report.stop

@@ -39,6 +39,7 @@ from rosgraph_msgs.msg import Clock
 import coop_stewart_sim.build as build
 from coop_stewart_msgs.msg import ContactWrenches, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
+from coop_stewart_sim.model.checks import all_finite
 from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.grasp import internal_wrench
 from coop_stewart_sim.model.integrator import ObjectState as State
@@ -134,7 +135,7 @@ class ObjectWorldNode(LockstepNode):
         state = self.world.state
         contributions = [inputs[t] for t in self.contribution_topics]
         res = self.world.step(contributions)
-        if not (np.all(np.isfinite(res.xdd)) and np.all(np.isfinite(res.F_e))):
+        if not (all_finite(res.xdd) and all_finite(res.F_e)):
             raise ModelError(f"non-finite acceleration or contact wrench at step {k}")
         contact = cv.contact_wrenches(k, self.dt, res.F_e, self.grasp_frames)
         last = k == self.steps - 1
@@ -172,14 +173,15 @@ class ObjectWorldNode(LockstepNode):
 
     def _publish_live_wrenches(self, k: int, state: State, F_e: np.ndarray) -> None:
         """Live: the measured and internal wrenches at state k, in the grasp frames."""
-        R_OG = [gp.R_OG for gp in self.grasped]
         if any(t.wanted() for t in self.live_grasp):
+            R_OG = [gp.R_OG for gp in self.grasped]
             measured = cv.grasp_wrenches(k, self.dt, self.grasp_frames, F_e, state.R_WO, R_OG)
             for live, m in zip(self.live_grasp, measured, strict=True):
                 if live.wanted():
                     live.publisher.publish(m)
         if any(t.wanted() for t in self.live_internal):
             F_int = internal_wrench(self.grasped, state.R_WO, F_e, self.length_scale_m)
+            R_OG = [gp.R_OG for gp in self.grasped]
             internal = cv.grasp_wrenches(k, self.dt, self.grasp_frames, F_int, state.R_WO, R_OG)
             for live, m in zip(self.live_internal, internal, strict=True):
                 if live.wanted():

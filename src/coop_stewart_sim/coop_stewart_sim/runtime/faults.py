@@ -349,6 +349,7 @@ class MeasuredWrenches:
         self.platforms = list(platforms)
         self.R_OG = list(R_OG)
         self.dt = dt
+        self._unrotated = [np.eye(3)] * len(self.R_OG)
         if self.sensors:  # load the compiled kernel now (from the cache), not at a step
             n = len(self.R_OG)
             kn.add_grasp_wrenches(np.zeros(6 * n), np.tile(np.eye(3), (n, 1, 1)),
@@ -357,7 +358,9 @@ class MeasuredWrenches:
     def receive(self, k: int, F_true_prev: Any, state_prev: Any) -> Any:
         if k == 0:
             return None
-        R_WG = [state_prev.R_WO @ R for R in self.R_OG]
+        # the grasp frames turn the sensor errors into world; without sensor faults no
+        # reading needs them (the identity stands in: 2 matrix products a step less)
+        R_WG = [state_prev.R_WO @ R for R in self.R_OG] if self.sensors else self._unrotated
         measured = measure_wrenches(F_true_prev, R_WG, self.sensors, k - 1, self.dt, self.platforms)
         self.channel.send(k - 1, measured)
         return self.channel.receive(k).wrenches
