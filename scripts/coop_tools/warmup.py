@@ -23,10 +23,10 @@ def _dispatchers() -> list[Any]:
     from coop_stewart_control.core import _kernels as ck
     from coop_stewart_control.core import _loop as lp
     from coop_stewart_sim.model import _kernels as pk
-    from coop_stewart_sim.runtime import _grading, _levels
+    from coop_stewart_sim.runtime import _grading, _levels, quiet
 
     out = []
-    for mod in (pk, ck, lp, _grading, _levels):
+    for mod in (pk, ck, lp, _grading, _levels, quiet):
         for name in dir(mod):
             obj = getattr(mod, name)
             if hasattr(obj, "stats") and hasattr(obj, "py_func") and obj.__module__ == mod.__name__:
@@ -43,6 +43,7 @@ def warm_kernels() -> dict[str, float | int]:
     from coop_stewart_control.core.regressor import regressor_momentum
     from coop_stewart_sim.model import coupled, grasp, platform, so3
     from coop_stewart_sim.runtime.monitors import MonitorGate
+    from coop_stewart_sim.runtime.quiet import PlatformQuietStep
     from coop_stewart_sim.scenario import load_scenario
 
     from coop_stewart_control import build
@@ -69,6 +70,9 @@ def warm_kernels() -> dict[str, float | int]:
         models = [g.model for g in plant_build.grasped_platforms(scn)]
         gate = MonitorGate(plant_build.monitor_config(scn), models, 10)
         gate.platform(0, outs[0])
+        plant = plant_build.plants(scn)[0]
+        applied, command = plant.actuate(np.zeros(6))
+        PlatformQuietStep(plant, gate, 0)(world.state.x, applied, command)
         z = np.zeros(6 * len(outs))
         gate.coordinator(z, z, z)
         gate.internal(z, z.reshape(-1, 6), z, True)

@@ -94,15 +94,17 @@ def test_multi_process_run_matches_embedded_simulation(
 def test_missing_node_is_a_named_discovery_fault(tmp_path: Path) -> None:
     # Everything but platform2: its peers give up at their discovery deadline and say what is
     # missing (object_world: no RunStatus from platform2; coordinator: no subscriber of
-    # /platform2/command); the launcher reports the first of them and stops the rest.
+    # /platform2/command); the launcher reports the first of them and stops the rest. The
+    # deadline leaves the others time to come up on two loaded cores: at 8 s, in a suite run,
+    # the recorder had not subscribed yet once, and platform1 gave up first, for it.
     only = ("recorder", "object_world", "platform1", "position_controller",
             "internal_force_controller", "coordinator")  # fmt: skip
     res = run(
         RunOptions(scenario="paper", duration_s=0.05, out=tmp_path, only=only, report=False,
-                   discovery_timeout_s=8.0, step_timeout_s=1.0),
+                   discovery_timeout_s=15.0, step_timeout_s=1.0),
         echo=lambda s: None,
     )  # fmt: skip
     assert res.exit_code != 0
-    assert "discovery not complete within 8 s" in res.failure, res.failure
+    assert "discovery not complete within 15 s" in res.failure, res.failure
     assert "platform2" in res.failure, res.failure
     assert any(code == 1 for code in res.exit_codes.values()), res.exit_codes

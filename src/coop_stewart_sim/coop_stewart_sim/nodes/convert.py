@@ -749,13 +749,19 @@ def contribution(
 ) -> bytes:
     """``/<p>/contribution`` of platform ``index`` (1-based) at step k (world, grasp point;
     CDR bytes)."""
-    w = _contribution_writer(frame)
     values = np.concatenate(
         [np.reshape(c.inertia, 36), np.reshape(c.bias, 6), np.reshape(lengths, 6),
-         np.reshape(velocities, 6), np.reshape(forces, 6)]
-    ).tolist()  # fmt: skip
+         np.reshape(velocities, 6), np.reshape(forces, 6), [cond_H]]
+    )  # fmt: skip
+    return contribution_of_values(k, dt, frame, index, values)
+
+
+def contribution_of_values(k: int, dt: float, frame: str, index: int, values: F64) -> bytes:
+    """:func:`contribution` from its numbers in one (61,) array: apparent inertia (36,
+    row-major), bias wrench, leg lengths, velocities, forces (6 each), cond(H)
+    (``runtime.quiet.CONTRIBUTION_VALUES``)."""
     # header.stamp, step, platform, apparent inertia (row-major), bias, legs, cond_h
-    return w.pack(*_stamp(k, dt), k, index, *values, float(cond_H))
+    return _contribution_writer(frame).pack(*_stamp(k, dt), k, index, *values.tolist())
 
 
 def _contribution_writer(frame: str) -> FixedWriter:

@@ -11,6 +11,11 @@ A monitor's stop ends the run before the contribution of step k is published, as
 simulation ends it before step k is integrated. ``/diagnostics``: one status for this platform
 (see :class:`~coop_stewart_sim.nodes.monitoring.DiagnosticsOutput`).
 
+A quiet step (no monitor of its share at ERROR, not a ``/diagnostics`` step, no degenerate
+leg) is one compiled call (:class:`~coop_stewart_sim.runtime.quiet.PlatformQuietStep`: the
+plant's step, the monitors' levels and the contribution's numbers); any other step goes on
+with the checked one from the same work (``output_from``, the monitor report).
+
 Parameters (besides the common ones): ``platform_index`` (1-based, scenario order).
 """
 
@@ -24,12 +29,14 @@ from sensor_msgs.msg import JointState
 import coop_stewart_sim.build as build
 from coop_stewart_msgs.msg import LegForces, ObjectState, PlatformContribution
 from coop_stewart_sim import topics as tp
+from coop_stewart_sim.model.plant import output_from
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import PLATFORM_ROLE
 from coop_stewart_sim.nodes.lockstep import LockstepNode, exit_process, main_of
 from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.runtime import monitors as mon
+from coop_stewart_sim.runtime.quiet import PlatformQuietStep
 
 __all__ = ["PlatformNode", "main"]
 
@@ -49,6 +56,7 @@ class PlatformNode(LockstepNode):
         self.schedule = fl.FaultSchedule(build.faults(self.scn), self.dt)
         self.monitor_cfg = mon.platform_config(build.monitor_config(self.scn))
         self.monitor_gate = mon.MonitorGate(self.monitor_cfg, [self.plant.gp.model], self.steps)
+        self.quiet = PlatformQuietStep(self.plant, self.monitor_gate, 0)
         self.grasp_frame = tp.grasp_frame(self.label)
         self.base_frame = tp.base_frame(self.label)
         cmd = self.command_topic = tp.platform_topic(self.label, "command")
@@ -81,11 +89,24 @@ class PlatformNode(LockstepNode):
         for f in self.schedule.start_actuator_faults(k, self.label, self.plant):
             self.injected(k, f)
         state = inputs[tp.OBJECT_STATE]
-        F = inputs[self.command_topic]
-        out = self.plant.step(state, F)
+        applied, command = self.plant.actuate(inputs[self.command_topic])
+        worst = self.quiet(state.x, applied, command)
+        if worst >= 0 and not self.monitor_gate.needs_report(k, worst):
+            # quiet (runtime.quiet): the plant's step and the contribution's numbers in one call
+            values = self.quiet.values
+            self.pub_contribution.publish(
+                cv.contribution_of_values(k, self.dt, self.grasp_frame, self.index, values)
+            )
+            self.sent()
+            self._publish_legs(k, values[42:48], values[48:54], applied)
+            if k == self.steps - 1:
+                self.finish()
+            return
+        # the checked step from the same work (raises for a degenerate leg)
+        out = output_from(self.quiet.take_work(), applied, command, self.plant.gp.model)
         report = self.monitor_gate.report(
             k,
-            self.monitor_gate.platform(0, out),
+            worst,
             lambda: mon.platform_report(self.monitor_cfg, self.label, self.plant.gp.model, out),
         )
         if self.check(k, report, self.diagnostics):
@@ -105,13 +126,15 @@ class PlatformNode(LockstepNode):
             )
         )
         self.sent()
-        self.live_legs.publish(
-            lambda: cv.joint_state(
-                k, self.dt, self.base_frame, lengths, out.leg_velocity, out.leg_force
-            )
-        )
+        self._publish_legs(k, lengths, out.leg_velocity, out.leg_force)
         if k == self.steps - 1:
             self.finish()
+
+    def _publish_legs(self, k: int, lengths: Any, velocities: Any, forces: Any) -> None:
+        """Live: ``/<p>/legs`` of step k."""
+        self.live_legs.publish(
+            lambda: cv.joint_state(k, self.dt, self.base_frame, lengths, velocities, forces)
+        )
 
 
 def main(args: list[str] | None = None) -> int:
