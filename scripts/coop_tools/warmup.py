@@ -22,11 +22,12 @@ __all__ = ["main", "warm_kernels"]
 def _dispatchers() -> list[Any]:
     from coop_stewart_control.core import _kernels as ck
     from coop_stewart_control.core import _loop as lp
+    from coop_stewart_control.core import quiet as cq
     from coop_stewart_sim.model import _kernels as pk
     from coop_stewart_sim.runtime import _grading, _levels, quiet
 
     out = []
-    for mod in (pk, ck, lp, _grading, _levels, quiet):
+    for mod in (pk, ck, lp, cq, _grading, _levels, quiet):
         for name in dir(mod):
             obj = getattr(mod, name)
             if hasattr(obj, "stats") and hasattr(obj, "py_func") and obj.__module__ == mod.__name__:
@@ -39,6 +40,7 @@ def warm_kernels() -> dict[str, float | int]:
     t0 = time.perf_counter()
     import numpy as np
     from coop_stewart_control.core import laws
+    from coop_stewart_control.core.quiet import InternalQuietStep, PositionQuietStep
     from coop_stewart_control.core.regressor import regressor as regressor_Y
     from coop_stewart_control.core.regressor import regressor_momentum
     from coop_stewart_sim.model import coupled, grasp, platform, so3
@@ -78,6 +80,12 @@ def warm_kernels() -> dict[str, float | int]:
         gate.internal(z, z.reshape(-1, 6), z, True)
         for recv in (None, z.reshape(-1, 6)):
             gate.position(st, po.theta_hat, po.F_motion, po.desired.p, po.desired.R, recv)
+        pq = PositionQuietStep(build.position_controller(scn), gate)
+        pq(0.0, st, None, None, 1e-3)
+        pq(1e-3, st, (st, np.zeros(6), z), z, 1e-3)
+        iq = InternalQuietStep(build.internal_force_controller(scn), gate)
+        iq(st, None, 1e-3)
+        iq(st, z, 1e-3)
         gp = plant_build.grasped_platforms(scn)[0]
         R = np.eye(3)
         kin = platform.inverse_kinematics(gp.model, gp.grasp_O + world.state.p_W, R)

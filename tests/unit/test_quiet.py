@@ -14,6 +14,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from coop_stewart_control.core.errors import ControlError
+from coop_stewart_control.core.quiet import InternalQuietStep, PositionQuietStep
 from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import output_from
@@ -24,16 +26,20 @@ from coop_stewart_sim.runtime.fault_config import ActuatorFault
 from coop_stewart_sim.runtime.quiet import PlatformQuietStep
 from coop_stewart_sim.scenario import load_scenario
 
+from coop_stewart_control import build as cb
 from coop_stewart_sim import build
 
 DRAWS = 300
 
 
-def _states(rng: np.random.Generator, scn: object, n: int) -> list[ObjectState]:
+def _states(
+    rng: np.random.Generator, scn: object, n: int, dt: float | None = None
+) -> list[ObjectState]:
+    """n states near the path: at random times, or at 0, dt, 2 dt, ..."""
     path = build.path(scn)  # type: ignore[arg-type]
     out = []
-    for _ in range(n):
-        d = path.sample(float(rng.uniform(0.0, 20.0)))
+    for j in range(n):
+        d = path.sample(float(rng.uniform(0.0, 20.0)) if dt is None else j * dt)
         p = d.p + rng.normal(0.0, 0.01, 3)
         R = exp_so3(rng.normal(0.0, 0.02, 3)) @ d.R
         out.append(ObjectState(p_W=p, R_WO=R, v_W=d.v + rng.normal(0.0, 0.05, 3),
@@ -97,3 +103,117 @@ def test_a_degenerate_leg_is_not_quiet() -> None:
     assert quiet(x, applied, command) == -1
     with pytest.raises(ModelError):
         output_from(quiet.take_work(), applied, command, plant.gp.model)
+
+
+@pytest.mark.unit
+def test_the_position_quiet_step_is_the_checked_step() -> None:
+    """Two controllers of the paper scenario, one stepped by the checked step, one by the
+    quiet step (committed when it says it is quiet, else by the checked step, as the node
+    does), over states off the path with one step of history: the same level, the same
+    motion part and controller state bytes, the same estimate after every step."""
+    scn = load_scenario("paper")
+    rng = np.random.default_rng(3)
+    cfg = build.monitor_config(scn)
+    tight = dataclasses.replace(
+        cfg, tracking=dataclasses.replace(cfg.tracking, position_max_m=0.02)
+    )  # so that levels 0, 1 and 2 all occur
+    gate = mon.MonitorGate(tight, [], steps=10_000)
+    checked, twin = cb.position_controller(scn), cb.position_controller(scn)
+    quiet = PositionQuietStep(twin, gate)
+    dt, n6 = 1e-3, 12
+    states = _states(rng, scn, DRAWS, dt)
+    seen: set[int] = set()
+    prev = None
+    n_quiet = 0
+    for k, state in enumerate(states):
+        F_recv = None if k == 0 else rng.normal(0.0, 400.0, n6)
+        previous = None if prev is None else (prev, rng.normal(0.0, 0.5, 6), F_recv)
+        out = checked.step(k * dt, state, previous=previous, dt=dt)
+        des = out.desired
+        want = gate.position(state, out.theta_hat, out.F_motion, des.p, des.R, F_recv)
+        got = quiet(k * dt, state, previous, F_recv, dt)
+        if got < 0:  # the node's checked step then
+            again = twin.step(k * dt, state, previous=previous, dt=dt)
+            np.testing.assert_array_equal(again.F_motion, out.F_motion)
+            np.testing.assert_array_equal(twin.adapt.theta_hat, checked.adapt.theta_hat)
+            prev = state
+            continue
+        assert got == want, k
+        seen.add(got)
+        quiet.commit()
+        np.testing.assert_array_equal(twin.adapt.theta_hat, checked.adapt.theta_hat)
+        assert twin.adapt.updates == checked.adapt.updates
+        assert cv.leg_forces(k, dt, "world", "motion", quiet.F) == cv.leg_forces(
+            k, dt, "world", "motion", out.F_motion
+        )
+        ds = quiet.ds
+        assert cv.position_state(
+            k, dt, state, ds[0:3], ds[9:18].reshape(3, 3), quiet.v_cmd, quiet.theta, quiet.wrench
+        ) == cv.position_state(k, dt, state, des.p, des.R, out.v_cmd, out.theta_hat, out.wrench_cmd)
+        n_quiet += 1
+        prev = state
+    assert seen == {0, 1, 2}
+    assert n_quiet > DRAWS // 2, n_quiet
+    assert checked.adapt.updates > DRAWS // 2  # the estimate did move
+
+
+@pytest.mark.unit
+def test_the_position_quiet_step_leaves_other_steps_to_the_checked_one() -> None:
+    """A non-finite wrench received, and a regressor the compiled law does not do: -1, and
+    the controller's estimate is untouched."""
+    scn = load_scenario("paper")
+    ctl = cb.position_controller(scn)
+    gate = mon.MonitorGate(build.monitor_config(scn), [], steps=10)
+    quiet = PositionQuietStep(ctl, gate)
+    st = build.initial_state(scn)
+    before = ctl.adapt
+    bad = np.zeros(12)
+    bad[3] = np.nan
+    assert quiet(1e-3, st, (st, np.zeros(6), bad), bad, 1e-3) == -1
+    ctl.cfg = ctl.cfg.model_copy(update={"regressor": "filtered"})
+    ok = np.zeros(12)
+    assert quiet(1e-3, st, (st, np.zeros(6), ok), ok, 1e-3) == -1
+    assert ctl.adapt is before
+
+
+@pytest.mark.unit
+def test_the_internal_quiet_step_is_the_checked_step() -> None:
+    """As the position controller's: two internal-force controllers, the checked and the
+    quiet step, over states near the path and wrenches received (none at step 0, one
+    non-finite): the same level, bytes and integral after every step."""
+    scn = load_scenario("paper")
+    rng = np.random.default_rng(4)
+    cfg = build.monitor_config(scn)
+    gate = mon.MonitorGate(cfg, [gp.model for gp in build.grasped_platforms(scn)], 10_000)
+    checked, twin = cb.internal_force_controller(scn), cb.internal_force_controller(scn)
+    quiet = InternalQuietStep(twin, gate)
+    dt, names = 1e-3, [p.name for p in scn.platforms]
+    seen: set[int] = set()
+    n_quiet = 0
+    for k, state in enumerate(_states(rng, scn, DRAWS, dt)):
+        scale = 10.0 ** rng.uniform(1.0, 4.5)  # internal wrenches from small to beyond limits
+        F_recv = None if k == 0 else rng.normal(0.0, scale, 12)
+        if k == DRAWS // 2:
+            F_recv = np.full(12, np.nan)
+        got = quiet(state, F_recv, dt)
+        if F_recv is not None and not np.all(np.isfinite(F_recv)):
+            assert got == -1
+            with pytest.raises(ControlError):
+                checked.step(state, F_recv, dt)
+            continue
+        out = checked.step(state, F_recv, dt)
+        want = gate.internal(out.F_internal, out.measured_W, out.reference_W, F_recv is not None)
+        assert got == want, k
+        seen.add(got)
+        n_quiet += 1
+        quiet.commit()
+        np.testing.assert_array_equal(twin.state.y_O, checked.state.y_O)
+        np.testing.assert_array_equal(twin.state.e_f_W, checked.state.e_f_W)
+        assert cv.leg_forces(k, dt, "world", "internal", quiet.F) == cv.leg_forces(
+            k, dt, "world", "internal", out.F_internal
+        )
+        assert cv.internal_state(
+            k, dt, names, quiet.reference_W, quiet.measured_W, quiet.output_W
+        ) == cv.internal_state(k, dt, names, out.reference_W, out.measured_W, out.output_W)
+    assert seen == {0, 1, 2}, seen
+    assert n_quiet == DRAWS - 1

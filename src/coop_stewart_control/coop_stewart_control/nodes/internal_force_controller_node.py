@@ -29,6 +29,7 @@ from coop_stewart_sim.runtime.faults import MeasuredWrenches
 from diagnostic_msgs.msg import DiagnosticArray
 
 from coop_stewart_control import build
+from coop_stewart_control.core.quiet import InternalQuietStep
 from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
 from coop_stewart_sim import build as plant_build
 from coop_stewart_sim import topics as tp
@@ -53,6 +54,7 @@ class InternalForceControllerNode(LockstepNode):
         self.signals = [mon.PlatformSignals(name=p, model=gp.model)
                         for p, gp in zip(self.platforms, gps, strict=True)]  # fmt: skip
         self.monitor_gate = mon.MonitorGate(self.monitor_cfg, [gp.model for gp in gps], self.steps)
+        self.quiet = InternalQuietStep(self.controller, self.monitor_gate)
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), INTERNAL_FORCE_CONTROLLER, self.dt,
             self.steps,
@@ -72,13 +74,21 @@ class InternalForceControllerNode(LockstepNode):
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         for f in build.start_grasp_offsets(self.scn, self.schedule, k, (self.controller,)):
             self.injected(k, f)
+            self.quiet.refresh()
         state = inputs[tp.OBJECT_STATE]
         F_recv = self.wrenches.receive(
             k, inputs.get(tp.OBJECT_CONTACT_WRENCHES), self._previous_state
         )  # None at step 0
         self._previous_state = state
-        out = self.controller.step(state, F_recv, self.dt)
         received = F_recv is not None
+        q = self.quiet
+        worst = q(state, F_recv, self.dt)
+        if worst >= 0 and not self.monitor_gate.needs_report(k, worst):
+            # quiet (core.quiet): the controller's step and its monitors in one call
+            q.commit()
+            self._publish(k, q.F, q.reference_W, q.measured_W, q.output_W)
+            return
+        out = self.controller.step(state, F_recv, self.dt)
         worst = self.monitor_gate.internal(
             out.F_internal, out.measured_W, out.reference_W, received
         )
@@ -88,11 +98,16 @@ class InternalForceControllerNode(LockstepNode):
         ))  # fmt: skip
         if self.check(k, report, self.diagnostics):
             return
+        self._publish(k, out.F_internal, out.reference_W, out.measured_W, out.output_W)
+
+    def _publish(self, k: int, F: Any, reference: Any, measured: Any, output: Any) -> None:
+        """Step k's internal part (what the coordinator waits for), then the controller
+        state."""
         dt = self.dt
-        self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "internal", out.F_internal))
+        self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "internal", F))
         self.sent()
         self.pub_state.publish(
-            cv.internal_state(k, dt, self.platforms, out.reference_W, out.measured_W, out.output_W)
+            cv.internal_state(k, dt, self.platforms, reference, measured, output)
         )
         if k == self.steps - 1:
             self.finish()

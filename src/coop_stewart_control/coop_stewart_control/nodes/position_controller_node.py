@@ -36,6 +36,7 @@ from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
 from numpy.typing import NDArray
 
 from coop_stewart_control import build
+from coop_stewart_control.core.quiet import PositionQuietStep
 from coop_stewart_msgs.msg import ContactWrenches, ControllerState, LegForces, ObjectState
 from coop_stewart_sim import build as plant_build
 from coop_stewart_sim import topics as tp
@@ -75,6 +76,7 @@ class PositionControllerNode(LockstepNode):
         )
         self.monitor_cfg = plant_build.monitor_config(self.scn)
         self.monitor_gate = mon.MonitorGate(self.monitor_cfg, [], self.steps)
+        self.quiet = PositionQuietStep(self.controller, self.monitor_gate)
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), POSITION_CONTROLLER, self.dt,
             self.steps,
@@ -83,6 +85,7 @@ class PositionControllerNode(LockstepNode):
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         for f in build.start_grasp_offsets(self.scn, self.schedule, k, (self.controller,)):
             self.injected(k, f)
+            self.quiet.refresh()
         state, xdd_prev = inputs[tp.OBJECT_STATE]
         F_recv = self.wrenches.receive(
             k, inputs.get(tp.OBJECT_CONTACT_WRENCHES), self._previous_state
@@ -90,6 +93,16 @@ class PositionControllerNode(LockstepNode):
         previous = None
         if self._previous_state is not None and F_recv is not None:
             previous = (self._previous_state, xdd_prev, F_recv)
+        q = self.quiet
+        worst = q(k * self.dt, state, previous, F_recv, self.dt)
+        if worst >= 0 and not self.monitor_gate.needs_report(k, worst):
+            # quiet (core.quiet): the controller's step and its monitors in one call
+            q.commit()
+            self._previous_state = state
+            ds = q.ds
+            self._publish(k, state, ds[0:3], ds[9:18].reshape(3, 3), q.F, q.v_cmd, q.theta,
+                          q.wrench)  # fmt: skip
+            return
         out = self.controller.step(k * self.dt, state, previous=previous, dt=self.dt)
         self._previous_state = state
         des = out.desired
@@ -99,16 +112,23 @@ class PositionControllerNode(LockstepNode):
         ))  # fmt: skip
         if self.check(k, report, self.diagnostics):
             return
+        self._publish(k, state, des.p, des.R, out.F_motion, out.v_cmd, out.theta_hat,
+                      out.wrench_cmd)  # fmt: skip
+
+    def _publish(
+        self, k: int, state: State, p_d: Any, R_d: Any, F_motion: Any, v_cmd: Any, theta: Any,
+        wrench: Any,
+    ) -> None:  # fmt: skip
+        """Step k's motion part (what the coordinator waits for), then the controller state;
+        the live topics while someone subscribes."""
         dt = self.dt
-        self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "motion", out.F_motion))
+        self.pub_forces.publish(cv.leg_forces(k, dt, tp.FRAME_WORLD, "motion", F_motion))
         self.sent()
-        self.pub_state.publish(
-            cv.position_state(k, dt, state, des.p, des.R, out.v_cmd, out.theta_hat, out.wrench_cmd)
-        )
-        self.live_estimate.publish(lambda: cv.inertia(k, dt, tp.FRAME_OBJECT, out.theta_hat))
-        self.live_desired.publish(lambda: cv.pose(k, dt, tp.FRAME_WORLD, des.p, des.R))
+        self.pub_state.publish(cv.position_state(k, dt, state, p_d, R_d, v_cmd, theta, wrench))
+        self.live_estimate.publish(lambda: cv.inertia(k, dt, tp.FRAME_OBJECT, theta))
+        self.live_desired.publish(lambda: cv.pose(k, dt, tp.FRAME_WORLD, p_d, R_d))
         self.live_wrench.publish(
-            lambda: cv.wrench_in_frame(k, dt, tp.FRAME_OBJECT, out.wrench_cmd, state.R_WO)
+            lambda: cv.wrench_in_frame(k, dt, tp.FRAME_OBJECT, wrench, state.R_WO)
         )
         if k == self.steps - 1:
             self.finish()
