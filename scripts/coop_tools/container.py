@@ -180,6 +180,7 @@ def run_members(
         POLL_S,
         make_executor,
         release_ros,
+        share_step_clock,
         teardown_deadline,
     )
     from rclpy.exceptions import ParameterException
@@ -210,6 +211,7 @@ def run_members(
             return codes
         rec = next((built[m.name] for m in members if m.role == RECORDER), None)
         nodes = [built[m.name] for m in members if m.role != RECORDER]
+        share_step_clock(nodes)
         bus = None
         if intra and nodes and len(built) > 1:  # before add_node: it rewires the callbacks
             run_graph = nodes[0].graph

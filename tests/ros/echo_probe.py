@@ -1,10 +1,11 @@
 """Stand-in for ``ros2 topic echo``: a separate rclpy process subscribing by standard types.
 
-Subscribes to ``/platform1/grasp_wrench`` (WrenchStamped), ``/object/pose`` (PoseStamped) and
-``/platform1/legs`` (JointState); once its subscriptions have matched their publishers it says
-so on ``/run_status`` (node ``observer``), so that the launcher's ``--wait-for observer`` holds
-step 0 until it listens. It stops when it has ``--steps`` messages of each topic, when
-object_world reports the end of the run, or after ``--max-s``, and prints one JSON line: per
+Subscribes to ``/platform1/grasp_wrench`` (WrenchStamped), ``/object/pose`` (PoseStamped),
+``/platform1/legs`` (JointState) and ``/clock`` (Clock); once its subscriptions have matched
+their publishers it says so on ``/run_status`` (node ``observer``), so that the launcher's
+``--wait-for observer`` holds step 0 until it listens. It stops when it has ``--steps``
+messages of each topic, when object_world reports the end of the run, or after ``--max-s``,
+and prints one JSON line: per
 topic, the stamps (ns) and frame ids received, and under ``nodes`` every node name it saw in the
 graph while the run went (as ``ros2 node list`` would show them).
 """
@@ -20,6 +21,7 @@ import rclpy
 from coop_tools.isolation import OBSERVER_PREFIXES
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from coop_stewart_msgs.msg import RunStatus
@@ -28,6 +30,7 @@ TOPICS = {
     "/platform1/grasp_wrench": WrenchStamped,
     "/object/pose": PoseStamped,
     "/platform1/legs": JointState,
+    "/clock": Clock,
 }
 NAME = "observer"
 #: After matching, a moment for the publishers' side of the match to complete too (s).
@@ -58,9 +61,12 @@ def main() -> int:
     state = {"ended": 0.0, "last": time.monotonic()}
 
     def on_msg(topic: str, m: object) -> None:
-        h = m.header  # type: ignore[attr-defined]
-        got[topic]["stamps"].append(h.stamp.sec * 1_000_000_000 + h.stamp.nanosec)
-        got[topic]["frames"].append(h.frame_id)
+        if isinstance(m, Clock):
+            stamp, frame = m.clock, ""
+        else:
+            stamp, frame = m.header.stamp, m.header.frame_id  # type: ignore[attr-defined]
+        got[topic]["stamps"].append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+        got[topic]["frames"].append(frame)
         if isinstance(m, JointState) and not got[topic]["names"]:
             got[topic]["names"] = list(m.name)
         state["last"] = time.monotonic()

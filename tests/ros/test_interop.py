@@ -66,6 +66,7 @@ def test_standard_type_subscriber_gets_every_step_in_order(tmp_path: Path, compo
         "/platform1/grasp_wrench": "platform1_grasp",
         "/object/pose": "world",
         "/platform1/legs": "platform1_base",
+        "/clock": "",  # published while someone subscribes: this probe, from before step 0
     }
     for topic, frame in frames.items():
         stamps = np.asarray(got[topic]["stamps"], dtype=np.int64)

@@ -113,3 +113,39 @@ def test_set_clock_through_the_c_time_point_and_through_rclpy_time_agree(
         node.destroy_node()
     finally:
         try_shutdown()
+
+
+@pytest.mark.ros
+def test_the_nodes_of_a_container_share_one_step_clock() -> None:
+    """``share_step_clock``: after any member set step k, every member's ``get_clock()`` reads
+    t_k; a node with a timer keeps its own clock (its timer holds it)."""
+    import rclpy
+    from coop_stewart_control.nodes.coordinator_node import CoordinatorNode
+    from coop_stewart_sim.nodes import convert as cv
+    from coop_stewart_sim.nodes.lockstep import share_step_clock
+    from rclpy.utilities import try_shutdown
+
+    def coordinator(name: str) -> CoordinatorNode:
+        args = ["-r", f"__node:={name}", "-p", "scenario_file:=paper", "-p", "duration_s:=0.01"]
+        return CoordinatorNode(cli_args=["--ros-args", *args, "-p", "record:=false"])
+
+    rclpy.init()
+    try:
+        a, b, c = coordinator("c_a"), coordinator("c_b"), coordinator("c_timer")
+        timer = c.create_timer(10.0, lambda: None)
+        share_step_clock([a, b, c])
+        assert b.get_clock() is a.get_clock() and c.get_clock() is not a.get_clock()
+        dt = a.dt
+        for k, setter in ((3, a), (4, b), (4, a), (9, b)):
+            setter.set_time(k)
+            assert a.get_clock().now().nanoseconds == cv.stamp_ns(k, dt)
+            assert b.get_clock().now().nanoseconds == cv.stamp_ns(k, dt)
+        assert b.get_clock().ros_time_is_active
+        c.set_time(2)
+        assert c.get_clock().now().nanoseconds == cv.stamp_ns(2, dt)
+        assert a.get_clock().now().nanoseconds == cv.stamp_ns(9, dt)
+        c.destroy_timer(timer)
+        for n in (a, b, c):
+            n.destroy_node()
+    finally:
+        try_shutdown()

@@ -271,6 +271,28 @@ def set_clock(clock: ROSClock, ns: int) -> None:
         handle.set_ros_time_override(_time_point(ns, ClockType.ROS_TIME))
 
 
+class StepClock:
+    """A sim-time clock of :func:`follow_steps` and the step it reads (-1: none yet)."""
+
+    def __init__(self, clock: ROSClock) -> None:
+        self.clock = clock
+        self.k = -1
+
+
+def share_step_clock(nodes: Iterable[Any]) -> None:
+    """Make the lockstep nodes among ``nodes`` (members of one container, one scenario) read
+    one clock, set once per step by whichever of them computes the step first, instead of one
+    clock each (an rcl call a node and step, about 4 % of a composed step on this project's
+    2-core machines). Each node's ``get_clock()`` returns that clock, and ``use_sim_time``
+    stays true; it reads t_k while any of them computes step k: every node's step k comes
+    before object_world's, which sets t_{k+1}. Nodes with timers keep their own clock (a
+    timer holds the clock it was made with)."""
+    lockstep = [n for n in nodes if isinstance(n, LockstepNode) and not list(n.timers)]
+    for node in lockstep[1:]:
+        node._step_clock = lockstep[0]._step_clock
+        node._clock = lockstep[0]._step_clock.clock  # what rclpy's Node.get_clock() returns
+
+
 class LockstepNode(Node):
     """Base of the lockstep nodes; subclasses create publishers and inputs, implement on_step."""
 
@@ -284,8 +306,7 @@ class LockstepNode(Node):
                 Parameter("use_sim_time", Parameter.Type.BOOL, True)  # type: ignore[no-untyped-call]
             ],
         )
-        self._sim_clock = follow_steps(self)
-        self._clock_k = -1  # the step the clock reads
+        self._step_clock = StepClock(follow_steps(self))
         self.p = declare_parameters(self, PARAMETERS[role])
         self.scn = load_run_scenario(self.p["scenario_file"], self.p["duration_s"])
         self.dt = self.scn.dt_s
@@ -348,9 +369,10 @@ class LockstepNode(Node):
     def set_time(self, k: int) -> None:
         """Set this node's clock to t_k (done before ``on_step(k)``; ``object_world`` sets it
         when it publishes step k, and its ``on_step(k)`` then finds it set)."""
-        if k != self._clock_k:
-            self._clock_k = k
-            set_clock(self._sim_clock, cv.stamp_ns(k, self.dt))
+        sc = self._step_clock
+        if k != sc.k:
+            sc.k = k
+            set_clock(sc.clock, cv.stamp_ns(k, self.dt))
 
     def injected(self, k: int, fault: Any) -> None:
         """Say in this node's log that ``fault`` took effect here at step k."""

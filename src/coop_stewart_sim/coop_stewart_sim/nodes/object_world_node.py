@@ -1,7 +1,8 @@
 """``object_world``: the rigid object, the grasp constraints and the clock of the lockstep loop.
 
 Once every node of the run (and the recorder, and any ``wait_for`` observer) announced itself
-ready, it publishes ``/clock`` and ``/object/state`` of step 0. Step k is complete when the
+ready, it publishes ``/object/state`` of step 0 (and ``/clock``, while something subscribes
+to it: the run's nodes follow the steps). Step k is complete when the
 contributions of all N platforms for step k are in: :meth:`ObjectWorld.step` solves the object
 acceleration and the contact wrenches at state k and integrates to state k+1. It then publishes
 ``/clock`` and ``/object/state`` of step k+1 and ``/object/contact_wrenches`` of step k (what the
@@ -46,7 +47,7 @@ from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.model.rigid_object import theta_from_object
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import OBJECT_WORLD, RECORDER, lockstep_nodes
-from coop_stewart_sim.nodes.lockstep import LockstepNode, exit_process, main_of
+from coop_stewart_sim.nodes.lockstep import LiveTopic, LockstepNode, exit_process, main_of
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.runtime.pacing import Pacer
 
@@ -68,7 +69,9 @@ class ObjectWorldNode(LockstepNode):
             *([RECORDER] if self.record else []),
             *extra,
         }
-        self.pub_clock = self.publisher(Clock, tp.CLOCK)
+        # for tools and a user's own nodes with use_sim_time: the run's nodes follow the steps,
+        # and the bag's /clock is derived from them (graph.recorded_topics)
+        self.pub_clock = LiveTopic(self.publisher(Clock, tp.CLOCK))
         self.pub_state = self.publisher(ObjectState, tp.OBJECT_STATE)
         self.pub_contact = self.publisher(ContactWrenches, tp.OBJECT_CONTACT_WRENCHES)
         # for people and tools, while someone subscribes (the bag gets them from the recorder)
@@ -123,10 +126,12 @@ class ObjectWorldNode(LockstepNode):
         back, built beforehand, wakes each subscriber once instead of twice.
         """
         self.set_time(k)
-        clock, msg = cv.clock(k, self.dt), cv.object_state(k, self.dt, state, accel_prev)
+        msg = cv.object_state(k, self.dt, state, accel_prev)
+        clock = cv.clock(k, self.dt) if self.pub_clock.wanted() else None
         if self.pacer is not None and (delay := self.pacer.wait_s(k, time.monotonic())) > 0.0:
             time.sleep(delay)
-        self.pub_clock.publish(clock)
+        if clock is not None:
+            self.pub_clock.publisher.publish(clock)
         self.pub_state.publish(msg)
         if contact is not None:
             self.pub_contact.publish(contact)
