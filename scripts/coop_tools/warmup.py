@@ -40,7 +40,11 @@ def warm_kernels() -> dict[str, float | int]:
     t0 = time.perf_counter()
     import numpy as np
     from coop_stewart_control.core import laws
-    from coop_stewart_control.core.quiet import InternalQuietStep, PositionQuietStep
+    from coop_stewart_control.core.quiet import (
+        CoordinatorQuietStep,
+        InternalQuietStep,
+        PositionQuietStep,
+    )
     from coop_stewart_control.core.regressor import regressor as regressor_Y
     from coop_stewart_control.core.regressor import regressor_momentum
     from coop_stewart_sim.model import coupled, grasp, platform, so3
@@ -86,6 +90,7 @@ def warm_kernels() -> dict[str, float | int]:
         iq = InternalQuietStep(build.internal_force_controller(scn), gate)
         iq(st, None, 1e-3)
         iq(st, z, 1e-3)
+        CoordinatorQuietStep(build.coordinator(scn), gate)(z, z)
         gp = plant_build.grasped_platforms(scn)[0]
         R = np.eye(3)
         kin = platform.inverse_kinematics(gp.model, gp.grasp_O + world.state.p_W, R)

@@ -15,7 +15,11 @@ import dataclasses
 import numpy as np
 import pytest
 from coop_stewart_control.core.errors import ControlError
-from coop_stewart_control.core.quiet import InternalQuietStep, PositionQuietStep
+from coop_stewart_control.core.quiet import (
+    CoordinatorQuietStep,
+    InternalQuietStep,
+    PositionQuietStep,
+)
 from coop_stewart_sim.model.errors import ModelError
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.model.plant import output_from
@@ -217,3 +221,36 @@ def test_the_internal_quiet_step_is_the_checked_step() -> None:
         ) == cv.internal_state(k, dt, names, out.reference_W, out.measured_W, out.output_W)
     assert seen == {0, 1, 2}, seen
     assert n_quiet == DRAWS - 1
+
+
+@pytest.mark.unit
+def test_the_coordinator_quiet_step_is_the_checked_step() -> None:
+    """Motion and internal parts from well inside to beyond the actuator limits (and a
+    non-finite one): the same command, saturation flags, level and command bytes."""
+    scn = load_scenario("paper")
+    rng = np.random.default_rng(6)
+    models = [gp.model for gp in build.grasped_platforms(scn)]
+    gate = mon.MonitorGate(build.monitor_config(scn), models, 10_000)
+    coordinator = cb.coordinator(scn)
+    quiet = CoordinatorQuietStep(coordinator, gate)
+    limit = models[0].force_continuous_N
+    seen: set[int] = set()
+    for j in range(DRAWS):
+        F_m, F_i = rng.uniform(-1.0, 1.0, (2, 12)) * limit * rng.uniform(0.1, 1.5)
+        if j == DRAWS // 2:
+            F_m[5] = np.inf
+        got = quiet(F_m, F_i)
+        if not np.all(np.isfinite(F_m)):
+            assert got == -1
+            continue
+        out = coordinator.step(F_m, F_i)
+        assert got == gate.coordinator(F_m, F_i, out.F_command), j
+        seen.add(got)
+        np.testing.assert_array_equal(quiet.F_command, out.F_command)
+        np.testing.assert_array_equal(quiet.saturated, out.saturated)
+        for i in range(2):
+            sl = slice(6 * i, 6 * i + 6)
+            assert cv.leg_forces(j, 1e-3, "b", "command", quiet.F_command[sl],
+                                 quiet.saturated[sl]) == cv.leg_forces(
+                j, 1e-3, "b", "command", out.per_platform[i], out.saturated[sl])  # fmt: skip
+    assert seen == {0, 1, 2}, seen

@@ -7,7 +7,9 @@ nothing was changed and the node runs the checked step.
   (``adapt_gradient``, the path sample, ``position_step``) and the controller's share of the
   monitors (``position_worst``);
 * :class:`InternalQuietStep`: :meth:`InternalForceController.step` (``internal_step``) and its
-  share of the monitors (``internal_worst``).
+  share of the monitors (``internal_worst``);
+* :class:`CoordinatorQuietStep`: :meth:`Coordinator.step` (``coordinate``) and its share of the
+  monitors (``coordinator_worst``).
 """
 
 from __future__ import annotations
@@ -22,10 +24,10 @@ from coop_stewart_sim import kernel_cache
 
 from . import _kernels as ck
 from .adaptation import gradient_result
-from .controllers import InternalForceController, PositionController
+from .controllers import Coordinator, InternalForceController, PositionController
 from .internal_force import InternalForceState
 
-__all__ = ["InternalQuietStep", "PositionQuietStep"]
+__all__ = ["CoordinatorQuietStep", "InternalQuietStep", "PositionQuietStep"]
 
 kernel_cache.drop_stale(
     __file__, [pk.__file__, ck.__file__, _grading.__file__, _levels.__file__, __file__]
@@ -226,3 +228,43 @@ class InternalQuietStep:
             self.y_next.flags.writeable = False
             self.e_W.flags.writeable = False
             self.controller.state = InternalForceState(y_O=self.y_next, e_f_W=self.e_W)
+
+
+@kernel
+def coordinator_quiet(
+    F_motion: np.ndarray, F_internal: np.ndarray, limits: np.ndarray, mc: np.ndarray,
+    ml: np.ndarray, scratch: np.ndarray, F: np.ndarray, sat: np.ndarray,
+) -> int:  # fmt: skip
+    """The coordinator's step (``Coordinator.step``: ``coordinate`` of the two parts into the
+    command ``F`` and its saturation flags ``sat``), then ``coordinator_worst``. Returns the
+    worst level (0, 1, 2), or -1 for a non-finite part (the checked step names it)."""
+    if not (_finite(F_motion) and _finite(F_internal)):
+        return -1
+    ck.coordinate(F_motion, F_internal, limits, F, sat)
+    return _levels.coordinator_worst(mc, ml, F_motion, F_internal, F, scratch)
+
+
+class CoordinatorQuietStep:
+    """The quiet step of ``coordinator`` with its node's monitor gate ``gate`` (its ``mc`` and
+    ``ml``, every platform): after a call, :attr:`F_command` and :attr:`saturated` hold the
+    command (new arrays each call: the node's safe hold keeps the command)."""
+
+    def __init__(self, coordinator: Coordinator, gate: object) -> None:
+        self.coordinator = coordinator
+        self.mc, self.ml = gate.mc, gate.ml  # type: ignore[attr-defined]
+        self.n6 = 6 * coordinator.n
+        self.scratch = np.empty(6)
+        self.F_command, self.saturated = np.empty(self.n6), np.empty(self.n6, dtype=np.bool_)
+
+    def __call__(self, F_motion: ArrayLike, F_internal: ArrayLike) -> int:
+        """The worst level of the step (-1: it needs the checked step)."""
+        F_m, F_i = pk.arg(F_motion), pk.arg(F_internal)
+        if F_m.shape != (self.n6,) or F_i.shape != (self.n6,):
+            return -1
+        self.F_command = np.empty(self.n6)
+        self.saturated = np.empty(self.n6, dtype=np.bool_)
+        worst: int = coordinator_quiet(
+            F_m, F_i, self.coordinator.kernel_limits, self.mc, self.ml, self.scratch,
+            self.F_command, self.saturated,
+        )  # fmt: skip
+        return worst

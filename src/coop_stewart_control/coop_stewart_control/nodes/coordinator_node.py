@@ -28,6 +28,7 @@ from coop_stewart_sim.runtime import monitors as mon
 from diagnostic_msgs.msg import DiagnosticArray
 
 from coop_stewart_control import build
+from coop_stewart_control.core.quiet import CoordinatorQuietStep
 from coop_stewart_msgs.msg import LegForces
 from coop_stewart_sim import build as plant_build
 from coop_stewart_sim import topics as tp
@@ -49,6 +50,7 @@ class CoordinatorNode(LockstepNode):
         self.models = [gp.model for gp in plant_build.grasped_platforms(self.scn)]
         self.monitor_gate = mon.MonitorGate(self.monitor_cfg, self.models, self.steps)
         self.hold = mon.SafeHold()
+        self.quiet = CoordinatorQuietStep(self.coordinator, self.monitor_gate)
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), COORDINATOR, self.dt, self.steps
         )
@@ -71,6 +73,13 @@ class CoordinatorNode(LockstepNode):
 
     def on_step(self, k: int, inputs: dict[str, Any]) -> None:
         F_motion, F_internal = inputs[tp.MOTION_FORCES], inputs[tp.INTERNAL_FORCES]
+        q = self.quiet
+        worst = q(F_motion, F_internal)
+        if worst >= 0 and not self.monitor_gate.needs_report(k, worst):
+            # quiet (core.quiet): the command and the monitors in one call
+            self.hold.update(q.F_command, mon.QUIET)
+            self._publish(k, q.F_command, q.saturated)
+            return
         out = self.coordinator.step(F_motion, F_internal)
         worst = self.monitor_gate.coordinator(F_motion, F_internal, out.F_command)
         report = self.monitor_gate.report(k, worst, lambda: mon.coordinator_report(
@@ -86,17 +95,20 @@ class CoordinatorNode(LockstepNode):
             print(f"coop {self.label}: holding the last safe command: {held}", file=sys.stderr,
                   flush=True)  # fmt: skip
             return
+        self._publish(k, out.F_command, out.saturated)
+
+    def _publish(self, k: int, F_command: Any, saturated: Any) -> None:
+        """Step k's command of each platform (what the platforms wait for); the stacked
+        command while someone subscribes."""
         dt = self.dt
         for i, pub in enumerate(self.pub_commands):
             sl = slice(6 * i, 6 * i + 6)
             pub.publish(
-                cv.leg_forces(
-                    k, dt, self.base_frames[i], "command", out.per_platform[i], out.saturated[sl]
-                )
+                cv.leg_forces(k, dt, self.base_frames[i], "command", F_command[sl], saturated[sl])
             )
         self.sent()
         self.live_stacked.publish(
-            lambda: cv.leg_forces(k, dt, tp.FRAME_WORLD, "command", out.F_command, out.saturated)
+            lambda: cv.leg_forces(k, dt, tp.FRAME_WORLD, "command", F_command, saturated)
         )
         if k == self.steps - 1:
             self.finish()

@@ -692,7 +692,8 @@ def leg_forces(
 ) -> bytes:
     """A LegForces message (CDR bytes): leg forces ``F`` (N) of ``part``, in ``frame``."""
     force = np.asarray(F, dtype=np.float64).reshape(-1).tolist()
-    sat = [] if saturated is None else [bool(s) for s in np.asarray(saturated).reshape(-1)]
+    # a bool array's tolist() is Python bools (what struct's "?" packs)
+    sat = [] if saturated is None else np.asarray(saturated, dtype=np.bool_).reshape(-1).tolist()
     # header.stamp, step, force, saturated
     return _legs_writer(frame, part, len(force), len(sat)).pack(*_stamp(k, dt), k, *force, *sat)
 
