@@ -33,14 +33,7 @@ kernel_cache.drop_stale(
     __file__, [pk.__file__, ck.__file__, _grading.__file__, _levels.__file__, __file__]
 )
 kernel = ck.kernel
-
-
-@kernel
-def _finite(a: np.ndarray) -> bool:
-    for v in a.ravel():
-        if not np.isfinite(v):
-            return False
-    return True
+_finite = _levels._finite  # every entry finite (the monitors' test)
 
 
 @kernel
