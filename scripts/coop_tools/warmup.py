@@ -115,6 +115,10 @@ def warm_kernels() -> dict[str, float | int]:
         regressor_Y(R, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
         regressor_momentum(R, np.zeros(3), np.zeros(3))
         so3.log_so3(so3.exp_so3([0.1, 0.2, 0.3]))
+        # the position controller's state message (nodes.convert.position_state)
+        from coop_stewart_sim.model import _kernels as pk
+
+        pk.pose_errors(world.state.x.copy(), np.zeros(3), np.eye(3), np.empty(18))
         sys_ = coupled.CooperativeSystem(
             obj=world.obj, platforms=tuple(g.model for g in plant_build.grasped_platforms(scn)),
             grasp_offsets_B=r_W,

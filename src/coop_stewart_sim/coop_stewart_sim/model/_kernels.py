@@ -196,6 +196,24 @@ def log_so3(R: np.ndarray, out: np.ndarray) -> None:
 
 
 @kernel
+def pose_errors(x: np.ndarray, p_d: np.ndarray, R_d: np.ndarray, out: np.ndarray) -> None:
+    """``out`` (18,) = ``[p_d, log(R_d), p, log(R), p - p_d, log(R R_d^T)]`` for the object
+    state ``x`` (``p``, ``R`` row-major first) and the desired pose ``(p_d, R_d)``: the
+    reference, feedback and error of a pose as [position (m); rotation vector (rad)]."""
+    R = x[3:12].reshape(3, 3)
+    E = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            E[i, j] = R[i, 0] * R_d[j, 0] + R[i, 1] * R_d[j, 1] + R[i, 2] * R_d[j, 2]
+        out[i] = p_d[i]
+        out[6 + i] = x[i]
+        out[12 + i] = x[i] - p_d[i]
+    log_so3(R_d, out[3:6])
+    log_so3(R, out[9:12])
+    log_so3(E, out[15:18])
+
+
+@kernel
 def rotated_inertia(R: np.ndarray, A: np.ndarray, out: np.ndarray) -> None:
     """``out`` (3, 3) = ``R A R^T`` for a symmetric ``A`` (symmetric result)."""
     for i in range(3):

@@ -48,10 +48,11 @@ from coop_stewart_msgs.msg import (
     RunStatus,
 )
 from coop_stewart_sim import topics as tp
+from coop_stewart_sim.model._kernels import arg as kn_arg
+from coop_stewart_sim.model._kernels import pose_errors
 from coop_stewart_sim.model.checks import all_finite
 from coop_stewart_sim.model.coupled import PlatformContribution as Contribution
 from coop_stewart_sim.model.integrator import ObjectState as State
-from coop_stewart_sim.model.so3 import log_so3
 from coop_stewart_sim.nodes.cdr import FixedWriter, field_element
 from coop_stewart_sim.runtime.monitors import (
     MonitorEvent,
@@ -827,10 +828,6 @@ def monitor_diagnostics(
 # ------------------------------------------------------------------------------- controllers
 
 
-def _rotvec(R: ArrayLike) -> F64:
-    return log_so3(R)
-
-
 def position_state(
     k: int,
     dt: float,
@@ -844,19 +841,15 @@ def position_state(
     """``/position_controller/state`` (CDR bytes): reference / feedback / error as
     [p (m); rotvec (rad)], output ``v_cmd``, the estimate ``theta_hat`` and the object wrench
     asked for (world)."""
-    p, pd = state.p_W, np.asarray(p_d, dtype=np.float64)
-    Rd = np.asarray(R_d, dtype=np.float64)
+    pose = np.empty(18)  # reference, feedback, error: [p; rotvec] each
+    pose_errors(kn_arg(state.x), kn_arg(p_d).reshape(3), kn_arg(R_d).reshape(3, 3), pose)
     out = np.asarray(v_cmd, dtype=np.float64).reshape(-1).tolist()
     est = np.asarray(theta_hat, dtype=np.float64).reshape(-1).tolist()
     wrench = np.asarray(wrench_W, dtype=np.float64).reshape(-1).tolist()
     shape = (6, len(out), len(est), len(wrench))
     w = _writer(("position", *shape), lambda: _controller_sample(POSITION_NAMES, *shape))
     # header.stamp, step, reference, feedback, error, output, estimate, wrench
-    return w.pack(
-        *_stamp(k, dt), k, *pd.tolist(), *_rotvec(Rd).tolist(),
-        *p.tolist(), *_rotvec(state.R_WO).tolist(),
-        *(p - pd).tolist(), *_rotvec(state.R_WO @ Rd.T).tolist(), *out, *est, *wrench,
-    )  # fmt: skip
+    return w.pack(*_stamp(k, dt), k, *pose.tolist(), *out, *est, *wrench)
 
 
 def internal_state(
