@@ -60,6 +60,7 @@ class ObjectWorldNode(LockstepNode):
         scn = self.scn
         self.world = build.object_world(scn)
         self.grasped = build.grasped_platforms(scn)
+        self.R_OG = [gp.R_OG for gp in self.grasped]  # the grasp frames in the object (fixed)
         self.length_scale_m = scn.control.weighted_pinv_length_m
         self.theta_true = theta_from_object(build.object_model(scn))
         self.grasp_frames = [tp.grasp_frame(p) for p in self.platforms]
@@ -179,15 +180,15 @@ class ObjectWorldNode(LockstepNode):
     def _publish_live_wrenches(self, k: int, state: State, F_e: np.ndarray) -> None:
         """Live: the measured and internal wrenches at state k, in the grasp frames."""
         if any(t.wanted() for t in self.live_grasp):
-            R_OG = [gp.R_OG for gp in self.grasped]
-            measured = cv.grasp_wrenches(k, self.dt, self.grasp_frames, F_e, state.R_WO, R_OG)
+            measured = cv.grasp_wrenches(k, self.dt, self.grasp_frames, F_e, state.R_WO, self.R_OG)
             for live, m in zip(self.live_grasp, measured, strict=True):
                 if live.wanted():
                     live.publisher.publish(m)
         if any(t.wanted() for t in self.live_internal):
             F_int = internal_wrench(self.grasped, state.R_WO, F_e, self.length_scale_m)
-            R_OG = [gp.R_OG for gp in self.grasped]
-            internal = cv.grasp_wrenches(k, self.dt, self.grasp_frames, F_int, state.R_WO, R_OG)
+            internal = cv.grasp_wrenches(
+                k, self.dt, self.grasp_frames, F_int, state.R_WO, self.R_OG
+            )
             for live, m in zip(self.live_internal, internal, strict=True):
                 if live.wanted():
                     live.publisher.publish(m)
