@@ -83,6 +83,7 @@ __all__ = [
     "COND_H_WARN",
     "DIAGNOSTICS_PERIOD_STEPS",
     "FINAL_STATES",
+    "LATCHED_TOPICS",
     "MSG_DIR",
     "OUTCOME_KEY",
     "QOS_LATCHED",
@@ -255,7 +256,8 @@ def _qos(durability: QosDurability, depth: int) -> Qos:
 #: Per-step topics: reliable, volatile. Run description and status: reliable, latched.
 QOS_STREAM = _qos(QosDurability.VOLATILE, QOS_DEPTH)
 QOS_LATCHED = _qos(QosDurability.TRANSIENT_LOCAL, 1)
-_LATCHED_TOPICS = {RUN_INFO, tp.RUN_STATUS, scene.TF_STATIC}
+#: Topics offered latched (transient local, depth 1).
+LATCHED_TOPICS = frozenset({RUN_INFO, tp.RUN_STATUS, scene.TF_STATIC})
 
 
 @functools.cache
@@ -370,7 +372,7 @@ def open_run_bag(
         )
     conns: dict[str, Connection] = {}
     for topic, msgtype in all_topics.items():
-        qos = QOS_LATCHED if topic in _LATCHED_TOPICS else QOS_STREAM
+        qos = QOS_LATCHED if topic in LATCHED_TOPICS else QOS_STREAM
         conns[topic] = writer.add_connection(
             topic, msgtype, typestore=store, offered_qos_profiles=[qos]
         )

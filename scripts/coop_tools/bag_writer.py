@@ -43,6 +43,7 @@ __all__ = [
     "FLUSH",
     "MESSAGE",
     "BagSpec",
+    "MadeTopics",
     "WriterError",
     "WriterProcess",
     "bag_topics",
@@ -336,16 +337,65 @@ class WriterProcess:
 
 
 # ------------------------------------------------------------------------------ the child
+class MadeTopics:
+    """What the recorder makes from the step-tagged messages, in the order it writes it: the 3D
+    scene (:class:`coop_tools.scene_stream.SceneStream`: ``/tf_static``, ``/scene``, ``/tf``) and
+    the people-facing topics (:class:`coop_tools.derived.DerivedTopics`, a block of steps at a
+    time). The bag writer child feeds it every message it writes; ``scripts/coop recover``
+    feeds it what a killed recorder left, to make again what did not reach the disk.
+
+    A recorded message the people-facing topics cannot serve (:class:`~coop_tools.derived.\
+DerivedError`) ends them: :attr:`stopped` then says at which step and why, and the scene and
+    the step-tagged topics go on.
+    """
+
+    def __init__(self, info: Any, store: Any, scn: Any) -> None:
+        from coop_stewart_sim import build
+        from coop_tools import derived, scene_stream
+        from coop_tools.sim import true_theta_steps
+
+        self.scene = scene_stream.SceneStream(info, store)
+        self.derived: Any = derived.DerivedTopics(
+            info, store, grasped=build.grasped_platforms(scn),
+            length_scale_m=scn.control.weighted_pinv_length_m, theta_true=true_theta_steps(scn),
+        )  # fmt: skip
+        self._derived_mod = derived
+        self.stopped: str | None = None
+
+    def feed(self, topic: str, data: bytes) -> list[tuple[str, int, bytes]]:
+        """``(topic, stamp_ns, serialized)`` this message completes (scene, then a block of
+        people-facing steps once :data:`~coop_tools.derived.BLOCK_STEPS` are waiting)."""
+        out = self.scene.feed(topic, data)
+        if self.derived is not None:
+            self.derived.feed(topic, data)
+            if self.derived.waiting() >= self._derived_mod.BLOCK_STEPS:
+                out = [*out, *self.take()]
+        return out
+
+    def take(self) -> list[tuple[str, int, bytes]]:
+        """The people-facing messages of every complete step not yet taken (at a flush and at
+        the end); what a block gave before a :class:`DerivedError` is kept."""
+        out: list[tuple[str, int, bytes]] = []
+        if self.derived is None:
+            return out
+        try:
+            out.extend(self.derived.take(force=True))
+        except self._derived_mod.DerivedError as exc:
+            self.stopped = (
+                f"the people-facing topics stop at step {self.derived.steps_taken}: {exc}"
+            )
+            self.derived = None
+        return out
+
+
 class _Bag:
     """The open bag and what writes into it (the child's state)."""
 
     def __init__(self, spec: BagSpec) -> None:
         from coop_stewart_sim.scenario import load_run_scenario
 
-        from coop_stewart_sim import build
         from coop_stewart_sim import topics as tp
-        from coop_tools import bag, derived, scene_stream
-        from coop_tools.sim import true_theta_steps
+        from coop_tools import bag
 
         scn = load_run_scenario(spec.scenario_file, spec.duration_s)
         info = run_info_of(spec, scn)
@@ -361,12 +411,8 @@ class _Bag:
         ]
         self.counts = [0] * len(self.topics)
         self.put = bag.message_writer(self.writer)
-        self.scene = scene_stream.SceneStream(info, store)
-        self.derived: Any = derived.DerivedTopics(
-            info, store, grasped=build.grasped_platforms(scn),
-            length_scale_m=scn.control.weighted_pinv_length_m, theta_true=true_theta_steps(scn),
-        )  # fmt: skip
-        self._derived_mod = derived
+        self.made = MadeTopics(info, store, scn)
+        self._said_stop = False
 
     def steps(self) -> int:
         return min((self.counts[i] for i in self.per_step), default=0)
@@ -375,35 +421,21 @@ class _Bag:
         conn = self.by_index[index]
         self.put(conn, stamp_ns, data)
         self.counts[index] += 1
-        topic = conn.topic
-        for out_topic, stamp, raw in self.scene.feed(topic, data):
-            self.put(self.conns[out_topic], stamp, raw)
-        if self.derived is not None:
-            self.derived.feed(topic, data)
-            if self.derived.waiting() >= self._derived_mod.BLOCK_STEPS:
-                self.write_derived()
+        self._write(self.made.feed(conn.topic, data))
 
-    def write_derived(self) -> None:
-        if self.derived is None:
-            return
-        try:
-            for topic, stamp_ns, raw in self.derived.take(force=True):
-                self.put(self.conns[topic], stamp_ns, raw)
-        except self._derived_mod.DerivedError as exc:  # the bag keeps the step-tagged topics
-            print(
-                f"coop recorder: the people-facing topics stop at step "
-                f"{self.derived.steps_taken}: {exc}",
-                file=sys.stderr,
-                flush=True,
-            )
-            self.derived = None
+    def _write(self, made: list[tuple[str, int, bytes]]) -> None:
+        for topic, stamp_ns, raw in made:
+            self.put(self.conns[topic], stamp_ns, raw)
+        if self.made.stopped and not self._said_stop:  # the bag keeps the step-tagged topics
+            print(f"coop recorder: {self.made.stopped}", file=sys.stderr, flush=True)
+            self._said_stop = True
 
     def flush(self) -> None:
-        self.write_derived()
+        self._write(self.made.take())
         flush_storage(self.writer)
 
     def close(self) -> int:
-        self.write_derived()
+        self._write(self.made.take())
         self.writer.close()
         return sum(self.writer.counts.values())
 

@@ -9,6 +9,14 @@ sqlite3: the committed rows) and writes a complete bag with ``metadata.yaml`` th
 ``rosbags.rosbag2.Writer`` with the definitions of :func:`coop_tools.bag.make_typestore`.
 :func:`coop_tools.bag.read_bag` then reads it up to the last step every per-step topic holds.
 
+What the recorder makes from the step-tagged messages (the people-facing topics and the 3D
+scene: :class:`coop_tools.bag_writer.MadeTopics`) reaches the disk a block of steps after them,
+and a bag writer that lagged behind when it was killed may have flushed step-tagged messages
+whose people-facing ones it never made. ``recover`` makes them again, by the same code, from the
+bag's ``/run_info`` (its scenario) and step-tagged messages, for every step the source lacks them
+of; what the source holds is copied as it is. A bag whose scenario cannot be loaded again (say
+one that ``extends`` a file by a relative path) is copied as it is, and the command says why.
+
 The target is checked against the source by resolved path, both ways (the same path, a
 folder holding the source, a folder inside it): such a target is refused, ``--force``
 included. An existing target is replaced only if it is a bag this command wrote (its metadata
@@ -21,14 +29,16 @@ arguments (a missing source, a target that is or holds the source, a target that
 from __future__ import annotations
 
 import argparse
+import contextlib
 import shutil
 import sqlite3
 import struct
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, Writer
 
@@ -59,6 +69,8 @@ class Recovered:
     messages: int
     topics: int
     truncated: bool  # the source ended inside a record (the unflushed tail is lost)
+    made: int = 0  # messages made again from the step-tagged ones (the source lacked them)
+    not_made: str = ""  # why the people-facing topics could not be made again ("" if they could)
 
 
 # (topic, msgtype, record timestamp ns, CDR bytes)
@@ -92,13 +104,14 @@ def _mcap_rows(path: Path, note: list[bool]) -> Iterator[_Row]:
 _SQLITE_SIDE_FILES = ("-journal", "-wal", "-shm")
 
 
-def _sqlite_rows(path: Path, note: list[bool]) -> Iterator[_Row]:
-    """The committed rows of the bag's database, read from a copy of it and its journal.
+@contextlib.contextmanager
+def _sqlite_copy(path: Path) -> Iterator[Path]:
+    """A copy of the bag's database and its journal, in a temporary folder, rolled back there.
 
     A recorder killed in the middle of a transaction leaves a hot journal beside the database:
     SQLite must roll it back before it reads anything, which a read-only connection to the
-    source cannot do ("attempt to write a readonly database", and nothing recovered). The copy,
-    in a temporary folder, is rolled back there; the source is never written.
+    source cannot do ("attempt to write a readonly database", and nothing recovered). The copy
+    is rolled back by its first reader; the source is never written.
     """
     with tempfile.TemporaryDirectory(prefix="coop-recover-") as tmp:
         copy = Path(tmp) / path.name
@@ -107,7 +120,17 @@ def _sqlite_rows(path: Path, note: list[bool]) -> Iterator[_Row]:
             side = path.with_name(path.name + suffix)
             if side.is_file():
                 shutil.copyfile(side, copy.with_name(copy.name + suffix))
-        yield from _committed_rows(copy, note)
+        yield copy
+
+
+@contextlib.contextmanager
+def _row_source(src: Path, note: list[bool]) -> Iterator[Callable[[], Iterator[_Row]]]:
+    """A maker of iterators over the readable rows of ``src`` (each reads them from the start)."""
+    if src.suffix == ".mcap":
+        yield lambda: _mcap_rows(src, note)
+        return
+    with _sqlite_copy(src) as copy:
+        yield lambda: _committed_rows(copy, note)
 
 
 def _committed_rows(path: Path, note: list[bool]) -> Iterator[_Row]:
@@ -165,6 +188,53 @@ def _is_foreign(p: Path) -> bool:
     return p.is_dir() or p.is_symlink() or not p.name.endswith(_BAG_FILES)
 
 
+def readable_counts(bag_dir: Path | str) -> dict[str, int]:
+    """Messages per topic that :func:`recover` would read from ``bag_dir`` now (what has reached
+    the disk); the bag may be open in a running recorder. Raises :class:`RecoverError` as
+    :func:`recover` does when there is no storage file."""
+    counts: dict[str, int] = {}
+    with _row_source(_source(Path(bag_dir)), []) as rows:
+        for topic, _msgtype, _stamp, _data in rows():
+            counts[topic] = counts.get(topic, 0) + 1
+    return counts
+
+
+@dataclass
+class _Survey:
+    run_info: bytes | None  # the first /run_info message
+    last: dict[str, int]  # each topic's latest record time
+
+
+def _survey(rows: Iterator[_Row]) -> _Survey:
+    run_info: bytes | None = None
+    last: dict[str, int] = {}
+    for topic, _msgtype, stamp, data in rows:
+        if run_info is None and topic == bag.RUN_INFO:
+            run_info = data
+        if stamp > last.get(topic, -1):
+            last[topic] = stamp
+    return _Survey(run_info, last)
+
+
+def _maker(run_info: bytes, store: Any) -> tuple[Any, dict[str, str]]:
+    """The :class:`~coop_tools.bag_writer.MadeTopics` of the run ``run_info`` describes and the
+    message types of its topics; raises ``ValueError`` (or ``OSError``) naming why not."""
+    from coop_stewart_sim.scenario import load_run_scenario
+
+    from coop_stewart_sim import topics as tp
+    from coop_tools import bag_writer, scene_stream
+
+    info = bag.run_info_from_json(store.deserialize_cdr(run_info, bag.RUN_INFO_TYPE).data)
+    if not info.scenario_yaml:
+        raise ValueError("its /run_info holds no scenario")
+    with tempfile.TemporaryDirectory(prefix="coop-recover-") as tmp:
+        scn_file = Path(tmp) / "scenario.yaml"
+        scn_file.write_text(info.scenario_yaml)
+        scn = load_run_scenario(str(scn_file), info.duration_s)
+    types = {**tp.run_topics(list(info.platforms)), **scene_stream.SCENE_TOPICS}
+    return bag_writer.MadeTopics(info, store, scn), types
+
+
 def recover(
     bag_dir: Path | str, out: Path | str | None = None, *, force: bool = False
 ) -> Recovered:
@@ -192,35 +262,61 @@ def recover(
         _check_replaceable(out, force=force)
         shutil.rmtree(out)
     note: list[bool] = []
-    rows = _mcap_rows(src, note) if storage == "mcap" else _sqlite_rows(src, note)
     store = bag.make_typestore()
     writer = Writer(out, version=bag.ROSBAG2_VERSION, storage_plugin=bag.STORAGE_PLUGINS[storage])
     if storage == "mcap":
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     writer.set_custom_data(RECOVERED_KEY, str(src.resolve()))
-    writer.open()
     conns: dict[str, object] = {}
-    n = 0
-    try:
-        for topic, msgtype, stamp, data in rows:
-            conn = conns.get(topic)
-            if conn is None:
-                latched = topic in (bag.RUN_INFO, "/run_status")
-                conn = writer.add_connection(
-                    topic,
-                    msgtype,
-                    typestore=store,
-                    offered_qos_profiles=[bag.QOS_LATCHED if latched else bag.QOS_STREAM],
-                )
-                conns[topic] = conn
-            writer.write(conn, stamp, data)  # type: ignore[arg-type]
-            n += 1
-    finally:
-        writer.close()
+    n = made = 0
+    not_made = ""
+
+    def put(topic: str, msgtype: str, stamp: int, data: bytes) -> None:
+        conn = conns.get(topic)
+        if conn is None:
+            qos = bag.QOS_LATCHED if topic in bag.LATCHED_TOPICS else bag.QOS_STREAM
+            conn = writer.add_connection(
+                topic, msgtype, typestore=store, offered_qos_profiles=[qos]
+            )
+            conns[topic] = conn
+        writer.write(conn, stamp, data)  # type: ignore[arg-type]
+
+    with _row_source(src, note) as rows:
+        survey = _survey(rows())
+        maker: Any = None
+        types: dict[str, str] = {}
+        if survey.run_info is not None:
+            try:
+                maker, types = _maker(survey.run_info, store)
+            except Exception as exc:  # a scenario that does not load again, a foreign bag
+                not_made = f"{type(exc).__name__}: {exc}"
+
+        def put_made(items: list[tuple[str, int, bytes]]) -> None:
+            nonlocal made
+            for topic, stamp, data in items:
+                if stamp > survey.last.get(topic, -1):  # the source lacks it: make it again
+                    put(topic, types[topic], stamp, data)
+                    made += 1
+
+        writer.open()
+        try:
+            for topic, msgtype, stamp, data in rows():
+                put(topic, msgtype, stamp, data)
+                n += 1
+                if maker is not None:
+                    put_made(maker.feed(topic, data))
+            if maker is not None:
+                put_made(maker.take())
+                not_made = maker.stopped or ""
+        finally:
+            writer.close()
     if n == 0:
         shutil.rmtree(out, ignore_errors=True)
         raise RecoverError(f"{src}: no message could be read")
-    return Recovered(out=out, source=src, messages=n, topics=len(conns), truncated=bool(note))
+    return Recovered(
+        out=out, source=src, messages=n + made, topics=len(conns), truncated=bool(note),
+        made=made, not_made=not_made,
+    )  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -255,6 +351,13 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 1
     tail = "; the source was cut inside a record (its unflushed tail is lost)" * r.truncated
+    if r.made:
+        tail += (
+            f"; {r.made} of them made again from the step-tagged messages (the people-facing "
+            "and scene topics the recorder had not written yet)"
+        )
+    if r.not_made:
+        tail += f"; the people-facing topics were not made again: {r.not_made}"
     print(
         f"coop recover: {r.messages} messages on {r.topics} topics from {r.source} -> {r.out}{tail}"
     )

@@ -120,6 +120,36 @@ def test_sigkill_of_a_node_is_named_and_the_bag_reads(
     _check_prefix(tmp_path / "bag")
 
 
+def _wait_on_disk(bag_dir: Path, proc: subprocess.Popen[str], min_steps: int = 100) -> int:
+    """Until the bag on disk (what ``scripts/coop recover`` would read of it) holds
+    ``min_steps`` steps of every step-tagged per-step topic; returns the fewest it holds of one.
+    The recorder's progress file counts what the recorder received: its bag writer child may lag
+    behind that (by more than a second once, under the parallel suite), and what it had not
+    flushed dies with it."""
+    import time
+
+    from coop_stewart_sim.nodes import graph
+    from coop_tools.recover import RecoverError, readable_counts
+
+    tagged = [
+        t
+        for t in graph.recorded_topics(graph.wiring(["platform1", "platform2"]))
+        if t not in NOT_PER_STEP
+    ]
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        try:
+            counts = readable_counts(bag_dir)
+        except RecoverError:
+            counts = {}  # no storage file yet
+        n = min(counts.get(t, 0) for t in tagged)
+        if n >= min_steps:
+            return n
+        assert proc.poll() is None, proc.communicate()[0]
+        time.sleep(0.2)
+    raise AssertionError(f"{bag_dir}: not {min_steps} steps on disk within 60 s")
+
+
 def _recover(bag_dir: Path, out: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, str(COOP), "recover", str(bag_dir), "--out", str(out)],
@@ -139,9 +169,7 @@ def test_sigkill_of_recorder_is_recoverable_and_a_second_run_works(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT
     )
     _wait_running(tmp_path, proc)
-    import time
-
-    time.sleep(1.0)  # past at least one of the recorder's flushes (flush_period_s 0.5 s)
+    on_disk = _wait_on_disk(tmp_path / "bag", proc)
     pid = _pid_of("recorder")
     assert pid is not None, _marked()
     os.kill(pid, signal.SIGKILL)
@@ -153,7 +181,7 @@ def test_sigkill_of_recorder_is_recoverable_and_a_second_run_works(
         bag.read_bag(tmp_path / "bag")  # no metadata.yaml: what recover is for
     rec = _recover(tmp_path / "bag", tmp_path / "recovered")
     assert rec.returncode == 0, rec.stdout + rec.stderr
-    _check_prefix(tmp_path / "recovered")
+    assert _check_prefix(tmp_path / "recovered") >= on_disk, rec.stdout
     assert bag.read_bag(tmp_path / "recovered").info.mode == "ros"
     # A second run right away, into the same folder: no stale process, lock or bag in the way.
     again = _coop_run(tmp_path, "--storage", storage)
@@ -167,9 +195,7 @@ def test_a_dead_bag_writer_is_a_named_fault_and_the_bag_is_recoverable(tmp_path:
     recorder's FAULT names it, the nodes stop, and what was flushed is recoverable."""
     proc = _start_long_run(tmp_path)
     _wait_running(tmp_path, proc)
-    import time
-
-    time.sleep(1.0)  # past at least one of the recorder's flushes (flush_period_s 0.5 s)
+    on_disk = _wait_on_disk(tmp_path / "bag", proc)
     writers = [pid for pid, cmd in _marked() if "coop_tools.bag_writer" in cmd]
     assert len(writers) == 1, _marked()
     os.kill(writers[0], signal.SIGKILL)
@@ -179,7 +205,7 @@ def test_a_dead_bag_writer_is_a_named_fault_and_the_bag_is_recoverable(tmp_path:
     assert f"scripts/coop recover {tmp_path / 'bag'}" in out, out
     rec = _recover(tmp_path / "bag", tmp_path / "recovered")
     assert rec.returncode == 0, rec.stdout + rec.stderr
-    _check_prefix(tmp_path / "recovered")
+    assert _check_prefix(tmp_path / "recovered") >= on_disk, rec.stdout
 
 
 #: After the launcher's SIGKILL, every node and the recorder must be gone within this (s): each
