@@ -362,6 +362,15 @@ DerivedError`) ends them: :attr:`stopped` then says at which step and why, and t
         self._derived_mod = derived
         self.stopped: str | None = None
 
+    def start_at(self, derived_step: int) -> None:
+        """Make the people-facing topics from ``derived_step`` on (what a bag lacks), as they
+        would be made from step 0: a block of people-facing steps depends on its own steps only
+        (``tests/unit/test_derived_fast.py``: blocks of any size). The scene is made from the
+        start (its trail holds the positions of earlier scene steps; it is a small part of
+        the work)."""
+        if self.derived is not None:
+            self.derived.next_step = self.derived.steps_taken = max(0, derived_step)
+
     def feed(self, topic: str, data: bytes) -> list[tuple[str, int, bytes]]:
         """``(topic, stamp_ns, serialized)`` this message completes (scene, then a block of
         people-facing steps once :data:`~coop_tools.derived.BLOCK_STEPS` are waiting)."""

@@ -235,6 +235,25 @@ def _maker(run_info: bytes, store: Any) -> tuple[Any, dict[str, str]]:
     return bag_writer.MadeTopics(info, store, scn), types
 
 
+def _start_maker(maker: Any, survey: _Survey) -> None:
+    """Start ``maker``'s people-facing topics at the first step the source lacks of one of
+    them: what the source holds before is not made again."""
+    from coop_tools import derived
+
+    dt_ns = maker.derived.info.dt_s * 1e9 if maker.derived is not None else 0.0
+
+    def first_lacking(topics: Any) -> int:
+        if not dt_ns:
+            return 0
+        return min(
+            (round(survey.last[t] / dt_ns) + 1 if t in survey.last else 0 for t in topics),
+            default=0,
+        )
+
+    platforms = list(maker.derived.info.platforms) if maker.derived is not None else []
+    maker.start_at(first_lacking(derived.derived_topics(platforms)))
+
+
 def recover(
     bag_dir: Path | str, out: Path | str | None = None, *, force: bool = False
 ) -> Recovered:
@@ -288,8 +307,9 @@ def recover(
         if survey.run_info is not None:
             try:
                 maker, types = _maker(survey.run_info, store)
+                _start_maker(maker, survey)
             except Exception as exc:  # a scenario that does not load again, a foreign bag
-                not_made = f"{type(exc).__name__}: {exc}"
+                maker, not_made = None, f"{type(exc).__name__}: {exc}"
 
         def put_made(items: list[tuple[str, int, bytes]]) -> None:
             nonlocal made

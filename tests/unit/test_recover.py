@@ -187,3 +187,32 @@ def test_a_bag_whose_scenario_does_not_load_is_copied_and_says_why(tmp_path: Pat
     assert rec.made == 0 and rec.messages == kept
     assert "no_such_base.yaml" in rec.not_made, rec.not_made
     assert "/object/pose" not in _by_topic(_messages(tmp_path / "recovered"))
+
+
+def test_made_from_a_later_step_is_what_is_made_from_the_start() -> None:
+    """``MadeTopics.start_at`` (what ``recover`` uses to make only what a bag lacks): from
+    step 120 on, the people-facing messages are those made from step 0, and none is made
+    before; the scene is made whole either way."""
+    from coop_tools import bag, bag_writer, derived
+
+    from .test_derived_fast import _embedded, _source_messages
+
+    scn, series = _embedded()
+    store = bag.make_typestore()
+    per_step = _source_messages(scn, series)
+
+    def made(start: int | None) -> list[tuple[str, int, bytes]]:
+        m = bag_writer.MadeTopics(series.info, store, scn)
+        if start is not None:
+            m.start_at(start)
+        out = [x for messages in per_step for t, d in messages for x in m.feed(t, d)]
+        return out + m.take()
+
+    people = set(derived.derived_topics(["platform1", "platform2"]))
+    cut_ns = 123 * 1_000_000
+    whole, part = made(None), made(123)
+    assert [x for x in part if x[0] not in people] == [x for x in whole if x[0] not in people]
+    assert [x for x in part if x[0] in people] == [
+        x for x in whole if x[0] in people and x[1] >= cut_ns
+    ]
+    assert len([x for x in part if x[0] == "/object/pose"]) == 200 - 123
