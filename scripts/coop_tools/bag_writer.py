@@ -349,7 +349,10 @@ DerivedError`) ends them: :attr:`stopped` then says at which step and why, and t
     the step-tagged topics go on.
     """
 
-    def __init__(self, info: Any, store: Any, scn: Any) -> None:
+    def __init__(self, info: Any, store: Any, scn: Any, *, first_derived_step: int = 0) -> None:
+        """``first_derived_step``: the first step of the people-facing topics to make (see
+        :class:`~coop_tools.derived.DerivedTopics`); the scene is always made from the start
+        (its trail holds the positions of earlier scene steps)."""
         from coop_stewart_sim import build
         from coop_tools import derived, scene_stream
         from coop_tools.sim import true_theta_steps
@@ -358,18 +361,10 @@ DerivedError`) ends them: :attr:`stopped` then says at which step and why, and t
         self.derived: Any = derived.DerivedTopics(
             info, store, grasped=build.grasped_platforms(scn),
             length_scale_m=scn.control.weighted_pinv_length_m, theta_true=true_theta_steps(scn),
+            first_step=first_derived_step,
         )  # fmt: skip
         self._derived_mod = derived
         self.stopped: str | None = None
-
-    def start_at(self, derived_step: int) -> None:
-        """Make the people-facing topics from ``derived_step`` on (what a bag lacks), as they
-        would be made from step 0: a block of people-facing steps depends on its own steps only
-        (``tests/unit/test_derived_fast.py``: blocks of any size). The scene is made from the
-        start (its trail holds the positions of earlier scene steps; it is a small part of
-        the work)."""
-        if self.derived is not None:
-            self.derived.next_step = self.derived.steps_taken = max(0, derived_step)
 
     def feed(self, topic: str, data: bytes) -> list[tuple[str, int, bytes]]:
         """``(topic, stamp_ns, serialized)`` this message completes (scene, then a block of

@@ -100,7 +100,11 @@ class DerivedTopics:
         length_scale_m: float,
         theta_true: Callable[[int, int], F64],
         block_steps: int = BLOCK_STEPS,
+        first_step: int = 0,
     ) -> None:
+        """``first_step``: the first step to make (``scripts/coop recover`` makes only what a
+        bag lacks); a block's messages depend on its own steps only, so they are those made
+        from step 0 (``tests/unit/test_derived_fast.py``: blocks of any size)."""
         self.info = info
         self.store = store
         self.topics = derived_topics(info.platforms)
@@ -113,8 +117,8 @@ class DerivedTopics:
         self._dt_ns = info.dt_s * _NS_PER_S
         self._pending: dict[int, dict[str, bytes]] = {}
         self._complete: list[dict[str, bytes]] = []
-        self.next_step = 0  # the first step not yet complete
-        self.steps_taken = 0  # steps whose messages take() returned
+        self.next_step = max(0, int(first_step))  # the first step not yet complete
+        self.steps_taken = self.next_step  # steps whose messages take() returned (or skipped)
 
     def feed(self, topic: str, data: bytes) -> None:
         """Keep ``data`` if a people-facing topic needs it (cheap: only its stamp is read)."""

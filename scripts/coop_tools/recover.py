@@ -216,13 +216,15 @@ def _survey(rows: Iterator[_Row]) -> _Survey:
     return _Survey(run_info, last)
 
 
-def _maker(run_info: bytes, store: Any) -> tuple[Any, dict[str, str]]:
-    """The :class:`~coop_tools.bag_writer.MadeTopics` of the run ``run_info`` describes and the
-    message types of its topics; raises ``ValueError`` (or ``OSError``) naming why not."""
+def _maker(run_info: bytes, store: Any, last: dict[str, int]) -> tuple[Any, dict[str, str]]:
+    """The :class:`~coop_tools.bag_writer.MadeTopics` of the run ``run_info`` describes, its
+    people-facing topics starting at the first step the source lacks of one of them (``last``:
+    each topic's latest record time in the source), and the message types of its topics;
+    raises ``ValueError`` (or ``OSError``) naming why not."""
     from coop_stewart_sim.scenario import load_run_scenario
 
     from coop_stewart_sim import topics as tp
-    from coop_tools import bag_writer, scene_stream
+    from coop_tools import bag_writer, derived, scene_stream
 
     info = bag.run_info_from_json(store.deserialize_cdr(run_info, bag.RUN_INFO_TYPE).data)
     if not info.scenario_yaml:
@@ -231,27 +233,14 @@ def _maker(run_info: bytes, store: Any) -> tuple[Any, dict[str, str]]:
         scn_file = Path(tmp) / "scenario.yaml"
         scn_file.write_text(info.scenario_yaml)
         scn = load_run_scenario(str(scn_file), info.duration_s)
+    dt_ns = info.dt_s * 1e9
+    first = min(
+        (round(last[t] / dt_ns) + 1 if t in last else 0
+         for t in derived.derived_topics(info.platforms)),
+        default=0,
+    )  # fmt: skip
     types = {**tp.run_topics(list(info.platforms)), **scene_stream.SCENE_TOPICS}
-    return bag_writer.MadeTopics(info, store, scn), types
-
-
-def _start_maker(maker: Any, survey: _Survey) -> None:
-    """Start ``maker``'s people-facing topics at the first step the source lacks of one of
-    them: what the source holds before is not made again."""
-    from coop_tools import derived
-
-    dt_ns = maker.derived.info.dt_s * 1e9 if maker.derived is not None else 0.0
-
-    def first_lacking(topics: Any) -> int:
-        if not dt_ns:
-            return 0
-        return min(
-            (round(survey.last[t] / dt_ns) + 1 if t in survey.last else 0 for t in topics),
-            default=0,
-        )
-
-    platforms = list(maker.derived.info.platforms) if maker.derived is not None else []
-    maker.start_at(first_lacking(derived.derived_topics(platforms)))
+    return bag_writer.MadeTopics(info, store, scn, first_derived_step=first), types
 
 
 def recover(
@@ -306,8 +295,7 @@ def recover(
         types: dict[str, str] = {}
         if survey.run_info is not None:
             try:
-                maker, types = _maker(survey.run_info, store)
-                _start_maker(maker, survey)
+                maker, types = _maker(survey.run_info, store, survey.last)
             except Exception as exc:  # a scenario that does not load again, a foreign bag
                 maker, not_made = None, f"{type(exc).__name__}: {exc}"
 

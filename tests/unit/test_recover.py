@@ -190,9 +190,9 @@ def test_a_bag_whose_scenario_does_not_load_is_copied_and_says_why(tmp_path: Pat
 
 
 def test_made_from_a_later_step_is_what_is_made_from_the_start() -> None:
-    """``MadeTopics.start_at`` (what ``recover`` uses to make only what a bag lacks): from
-    step 120 on, the people-facing messages are those made from step 0, and none is made
-    before; the scene is made whole either way."""
+    """``MadeTopics(first_derived_step=...)`` (what ``recover`` uses to make only what a bag
+    lacks): from step 123 on, the people-facing messages are those made from step 0, and none
+    is made before; the scene is made whole either way."""
     from coop_tools import bag, bag_writer, derived
 
     from .test_derived_fast import _embedded, _source_messages
@@ -202,9 +202,7 @@ def test_made_from_a_later_step_is_what_is_made_from_the_start() -> None:
     per_step = _source_messages(scn, series)
 
     def made(start: int | None) -> list[tuple[str, int, bytes]]:
-        m = bag_writer.MadeTopics(series.info, store, scn)
-        if start is not None:
-            m.start_at(start)
+        m = bag_writer.MadeTopics(series.info, store, scn, first_derived_step=start or 0)
         out = [x for messages in per_step for t, d in messages for x in m.feed(t, d)]
         return out + m.take()
 
