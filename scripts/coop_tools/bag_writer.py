@@ -37,6 +37,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import IO, Any
 
+from coop_tools.preload import OwnChild
+
 __all__ = [
     "ABORT",
     "CLOSE",
@@ -49,7 +51,20 @@ __all__ = [
     "bag_topics",
     "flush_storage",
     "main",
+    "prefork",
 ]
+
+#: What the child imports to write a bag and make the people-facing topics and the scene
+#: (:mod:`coop_tools.preload` imports them before it forks).
+WRITER_MODULES = (
+    "coop_stewart_sim.build",
+    "coop_stewart_sim.scenario",
+    "coop_stewart_sim.topics",
+    "coop_tools.bag",
+    "coop_tools.derived",
+    "coop_tools.scene_stream",
+    "coop_tools.sim",
+)
 
 MESSAGE, FLUSH, CLOSE, ABORT = 0, 1, 2, 3
 _HEAD = struct.Struct("<BHqI")
@@ -119,6 +134,53 @@ def flush_storage(writer: Any) -> None:
 
 
 # ------------------------------------------------------------------------------ the recorder's end
+#: The child :func:`prefork` made, with the ends of its stdin, stdout and stderr pipes that stay
+#: here; the next :class:`WriterProcess` adopts it.
+_PREFORKED: tuple[OwnChild, int, int, int] | None = None
+
+
+def prefork() -> None:
+    """Fork the bag writer child now, for the next :class:`WriterProcess` to adopt.
+
+    The preload server's recorder process (:mod:`coop_tools.preload`) calls it before
+    ``rclpy.init`` starts threads: the child then has the writer's modules loaded
+    (:data:`WRITER_MODULES`) instead of importing them again (about 2 s of CPU). It is what
+    ``python -m coop_tools.bag_writer`` would be: the same ``main``, command line and pipes; it
+    waits for its :class:`BagSpec` and ends at EOF when no recorder adopts it.
+    """
+    global _PREFORKED
+    r_in, w_in = os.pipe()
+    r_out, w_out = os.pipe()
+    r_err, w_err = os.pipe()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            os.dup2(r_in, 0)
+            os.dup2(w_out, 1)
+            os.dup2(w_err, 2)
+            for fd in {r_in, w_in, r_out, w_out, r_err, w_err} - {0, 1, 2}:
+                os.close(fd)
+            import setproctitle
+
+            setproctitle.setproctitle(f"{sys.executable} -m coop_tools.bag_writer")
+            code = main()
+        except BaseException:
+            import traceback
+
+            traceback.print_exc()
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+    for fd in (r_in, w_out, w_err):
+        os.close(fd)
+    args = [sys.executable, "-m", "coop_tools.bag_writer"]
+    _PREFORKED = (OwnChild(pid, args), w_in, r_out, r_err)
+
+
 class WriterProcess:
     """The recorder's handle on its bag writer child (see the module docstring).
 
@@ -129,27 +191,34 @@ class WriterProcess:
 
     def __init__(self, spec: BagSpec) -> None:
         self.spec = spec
-        here = str(Path(__file__).resolve().parents[1])  # scripts/, where coop_tools is
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (here, env.get("PYTHONPATH", "")) if p)
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "coop_tools.bag_writer"],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            bufsize=0,
-            close_fds=True,
-            env=env,
-        )
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        assert self.proc.stderr is not None
-        self._in: IO[bytes] = self.proc.stdin
-        self._out: IO[bytes] = self.proc.stdout
+        global _PREFORKED
+        self.proc: subprocess.Popen[bytes] | OwnChild
+        pre, _PREFORKED = _PREFORKED, None
+        if pre is not None:  # forked already (prefork), its pipes made
+            self.proc = pre[0]
+            self._in: IO[bytes] = os.fdopen(pre[1], "wb", buffering=0)
+            self._out: IO[bytes] = os.fdopen(pre[2], "rb", buffering=0)
+            self._err: IO[bytes] = os.fdopen(pre[3], "rb", buffering=0)
+        else:
+            here = str(Path(__file__).resolve().parents[1])  # scripts/, where coop_tools is
+            env = dict(os.environ)
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (here, env.get("PYTHONPATH", "")) if p)
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "coop_tools.bag_writer"],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                bufsize=0,
+                close_fds=True,
+                env=env,
+            )
+            assert self.proc.stdin is not None and self.proc.stdout is not None
+            assert self.proc.stderr is not None
+            self._in, self._out, self._err = self.proc.stdin, self.proc.stdout, self.proc.stderr
         self._fd_in, self._fd_out = self._in.fileno(), self._out.fileno()
         # What the child prints (a warning, a traceback) goes through this process's
         # sys.stderr, line by line (_relay): into the recorder's log in either deployment (a
         # container routes its members' lines by their "coop NAME:" prefix).
-        self._err: IO[bytes] = self.proc.stderr
         self._fd_err = self._err.fileno()
         os.set_blocking(self._fd_err, False)
         self._err_part = bytearray()

@@ -60,6 +60,7 @@ from coop_stewart_sim.runtime.pacing import PacingSummary, parse_summary
 from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
 
 from coop_tools.isolation import DomainBusyError, DomainLook, die_with_parent, disk_full
+from coop_tools.preload import Forked, Preload, PreloadError
 from coop_tools.stall import stall_message, stall_root
 from coop_tools.workspace import ROOT, coop_environment, venv_python
 
@@ -177,6 +178,10 @@ class RunOptions:
     #: show progress while the run goes (a bar on a terminal, else a line every few seconds);
     #: read from the recorder's progress file, so only when the recorder runs here
     progress: bool = False
+    #: fork the node processes from one preloaded parent (:mod:`coop_tools.preload`: the
+    #: imports and the kernel loads once, not in every process), else start each with
+    #: ``python -m``
+    preload: bool = True
 
 
 @dataclass(frozen=True)
@@ -428,7 +433,7 @@ def describe_exit(code: int) -> str:
 @dataclass
 class _Child:
     cmd: NodeCommand
-    proc: subprocess.Popen[bytes]
+    proc: subprocess.Popen[bytes] | Forked
     log: Path
     log_file: IO[bytes]
 
@@ -442,7 +447,7 @@ def _log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
 
 
 def stop_processes(
-    procs: Sequence[subprocess.Popen[bytes]], timeouts_s: Sequence[float] = STOP_TIMEOUTS_S
+    procs: Sequence[subprocess.Popen[bytes] | Forked], timeouts_s: Sequence[float] = STOP_TIMEOUTS_S
 ) -> None:
     """SIGINT, then SIGTERM, then SIGKILL to each process group, each with a timeout."""
     for sig, timeout in zip(
@@ -504,17 +509,24 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     look = (
         DomainLook(env, expected=opts.wait_for) if opts.check_domain and opts.only is None else None
     )
+    # The preload server imports too while the scenario is checked (one process: nothing to
+    # share, so none for --compose or a single --only node).
+    several = not opts.compose and (opts.only is None or len(opts.only) > 1)
+    server = Preload.start(str(venv_python()), env, ROOT) if opts.preload and several else None
     try:
-        return _run_checked(opts, env, look, echo)
+        return _run_checked(opts, env, look, server, echo)
     finally:
         if look is not None:
             look.cancel()  # a no-op once its result was taken
+        if server is not None:
+            server.close()
 
 
 def _run_checked(
     opts: RunOptions,
     env: dict[str, str],
     look: DomainLook | None,
+    server: Preload | None,
     echo: Callable[[str], None],
 ) -> RunResult:
     import coop_stewart_control.build as build
@@ -575,7 +587,9 @@ def _run_checked(
     try:
         if opts.out is None:
             outdir.update_latest(out, out.with_name(f"run-{scn.name}-{law}-latest"))
-        return _run_claimed(opts, scn, law, out, bag_path, commands, kills, env, run_id, echo)
+        return _run_claimed(
+            opts, scn, law, out, bag_path, commands, kills, env, run_id, server, echo
+        )
     finally:
         claimed.release()
 
@@ -590,6 +604,7 @@ def _run_claimed(
     kills: Mapping[str, int],
     env: dict[str, str],
     run_id: str,
+    server: Preload | None,
     echo: Callable[[str], None],
 ) -> RunResult:
     platforms = [p.name for p in scn.platforms]
@@ -632,15 +647,23 @@ def _run_claimed(
             for left in (f"{cmd.name}.alive", f"{cmd.name}.codes.json") if cmd.members else ():
                 (logs / left).unlink(missing_ok=True)  # a container's, from an earlier run
             fh = log.open("wb")
-            proc = subprocess.Popen(
-                list(cmd.argv),
-                stdout=fh,
-                stderr=subprocess.STDOUT,
-                env=env,
-                cwd=ROOT,
-                start_new_session=True,
-                preexec_fn=die_with_parent(os.getpid()),
-            )
+            proc: subprocess.Popen[bytes] | Forked | None = None
+            if server is not None and Preload.serves(cmd.argv):
+                try:
+                    proc = server.spawn(cmd.argv, env=env, cwd=ROOT, log=log)
+                except PreloadError as exc:
+                    echo(f"coop run: {exc}; the processes start with python -m instead")
+                    server = None
+            if proc is None:
+                proc = subprocess.Popen(
+                    list(cmd.argv),
+                    stdout=fh,
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                    cwd=ROOT,
+                    start_new_session=True,
+                    preexec_fn=die_with_parent(os.getpid()),
+                )
             children.append(_Child(cmd, proc, log, fh))
         limit = (
             opts.discovery_timeout_s
@@ -819,7 +842,7 @@ def _member_codes(ch: _Child) -> dict[str, int]:
 
 def _node_codes(ch: _Child) -> dict[str, int]:
     """Node -> exit code; a container's members get the container's code if it said none."""
-    code = ch.proc.returncode
+    code: Any = ch.proc.returncode  # None only for one still running after SIGKILL
     if not ch.cmd.members:
         return {ch.cmd.name: code}
     codes = _member_codes(ch)
@@ -1051,6 +1074,12 @@ def main(argv: list[str] | None = None) -> int:
         help="composed nodes send each other their messages through DDS (default: "
         "intra-process, as rclcpp's intra-process comms; DDS only for subscribers outside)",
     )
+    ap.add_argument(
+        "--no-preload",
+        action="store_true",
+        help="start every node process with python -m (default: fork them from one process "
+        "that imported the nodes and loaded the kernels once)",
+    )
     ap.add_argument("--no-record", action="store_true", help="run without the recorder")
     ap.add_argument(
         "--no-progress",
@@ -1099,6 +1128,7 @@ def main(argv: list[str] | None = None) -> int:
             compose=args.compose,
             groups=parse_groups(args.group, names),
             intra_process=not args.no_intra_process,
+            preload=not args.no_preload,
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
             progress=not args.no_progress,
         )

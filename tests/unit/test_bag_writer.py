@@ -8,6 +8,8 @@ import errno
 import json
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -170,3 +172,82 @@ def test_what_the_writer_prints_goes_to_the_recorders_stderr_named(
     assert "coop recorder: bag writer: Traceback (most recent call last):" in lines
     assert any(line.startswith("coop recorder: bag writer: IndexError") for line in lines)
     assert all(line.startswith("coop recorder:") for line in lines), lines
+
+
+#: A recorder's process as the preload server makes it: it forks its writer (prefork) while it
+#: has no thread, then a WriterProcess adopts that child. Run in a fresh interpreter (a pytest
+#: worker has threads: forking it is not what the recorder does).
+_PREFORKED_RUN = """
+import json, os, sys
+from pathlib import Path
+from coop_tools import bag, bag_writer
+bag_writer.prefork()
+child = bag_writer._PREFORKED[0]
+import time
+deadline = time.monotonic() + 10  # the child sets its title once it runs
+while time.monotonic() < deadline:
+    cmdline = Path(f"/proc/{child.pid}/cmdline").read_bytes().rstrip(b"\\0").decode()
+    if cmdline.endswith("-m coop_tools.bag_writer"):
+        break
+    time.sleep(0.01)
+spec = bag_writer.BagSpec(
+    bag_path=sys.argv[1], storage="mcap", scenario_file="paper", duration_s=0.003, law="",
+    run_id="test-run", parent_pid=os.getpid(),
+)
+sink = bag_writer.WriterProcess(spec)
+sink.wait_ready()
+index = sink.topics.index("/clock")
+for k, hexdata in enumerate(json.loads(sys.argv[2])):
+    sink.put(index, k * 1_000_000, bytes.fromhex(hexdata))
+    if k % 100 == 0:
+        sink.command(bag_writer.FLUSH)
+total = sink.finish(bag_writer.CLOSE)
+print(json.dumps({
+    "adopted": sink.proc is child, "pid": child.pid, "cmdline": cmdline, "total": total,
+    "code": sink.proc.returncode, "parent": os.getpid(),
+}))
+"""
+
+
+def test_a_preforked_writer_is_adopted_and_writes_what_a_started_one_writes(
+    tmp_path: Path,
+) -> None:
+    clocks = [_clock(k) for k in range(500)]
+    out = subprocess.run(
+        [sys.executable, "-c", _PREFORKED_RUN, str(tmp_path / "bag"),
+         json.dumps([c.hex() for c in clocks])],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    said = json.loads(out.stdout.strip().splitlines()[-1])
+    assert said["adopted"] is True  # the child forked before, not a new python -m
+    assert said["cmdline"] == f"{sys.executable} -m coop_tools.bag_writer"
+    assert said["code"] == 0
+    got = _read(tmp_path / "bag")
+    assert [m for m in got if m[0] == tp.CLOCK] == [
+        (tp.CLOCK, k * 1_000_000, c) for k, c in enumerate(clocks)
+    ]
+    assert said["total"] == len(got)
+    info = [m for m in got if m[0] == bag.RUN_INFO]
+    assert len(info) == 1  # the same bag as a started writer's: /run_info first
+
+
+def test_a_preforked_writer_nobody_adopts_ends_with_its_parent() -> None:
+    script = (
+        "from coop_tools import bag_writer; bag_writer.prefork(); "
+        "print(bag_writer._PREFORKED[0].pid)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=True
+    )
+    pid = int(out.stdout.strip())
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+        except OSError:
+            return  # gone
+        if state == "Z":  # ended; its new parent has not reaped it yet
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the unadopted bag writer {pid} still runs after its parent ended")
