@@ -170,9 +170,10 @@ def latency_breakdown(timing_dir: Path, platforms: list[str]) -> dict[str, Any]:
 
 
 def _timed_run(
-    duration_s: float, *, compose: bool, scenario: str = "paper"
+    duration_s: float, *, compose: bool, scenario: str = "paper", preload: bool = True
 ) -> tuple[Any, dict[str, Any]]:
-    """One launcher run of ``scenario`` with timing logs; (result, latency breakdown)."""
+    """One launcher run of ``scenario`` with timing logs; (result, latency breakdown). The
+    result's ``wall_s`` is the whole of ``launcher.run`` (start and read-back included)."""
     from coop_tools import launcher
 
     with tempfile.TemporaryDirectory(prefix="coop-bench-ros-") as tmp:
@@ -184,12 +185,26 @@ def _timed_run(
             timing_dir=out / "timing",
             report=False,
             compose=compose,
+            preload=preload,
         )
         res = launcher.run(opts, echo=lambda s: print(s, file=sys.stderr))
         if res.exit_code != 0 or res.loop_wall_s is None:
             how = "composed" if compose else "one process per node"
             raise RuntimeError(f"ROS benchmark run ({how}) failed: {res.failure}")
         return res, latency_breakdown(out / "timing", list(res.series.info.platforms))
+
+
+#: Simulated seconds of the runs that time the start (``start``): 50 steps.
+START_RUN_S = 0.05
+
+
+def start_times() -> dict[str, float]:
+    """Whole ``launcher.run`` of a 50-step paper run, one process per node, with the preload
+    server and without (``--no-preload``), one after the other (s)."""
+    return {
+        name: _timed_run(START_RUN_S, compose=False, preload=preload)[0].wall_s
+        for name, preload in (("preload", True), ("no_preload", False))
+    }
 
 
 #: More platforms, for ``by_platforms``: the bench's own scenarios (as the embedded bench).
@@ -209,7 +224,9 @@ def ros_benchmark(
     (:mod:`coop_tools.skeleton`, raw recorder on): ``skeleton_steps_per_s`` (one process per
     node), ``skeleton_steps_per_s_composed`` (all in one process on one executor),
     ``ratio_to_skeleton`` and ``ratio_to_skeleton_composed`` (each run's steps/s over its
-    skeleton's). ``by_platforms``: for each of ``more_platforms`` (default
+    skeleton's). ``outside_loop_s`` and ``outside_loop_s_composed``: the run's wall time outside
+    its loop (start, discovery, close, read-back); ``start_50_steps_s``: :func:`start_times`.
+    ``by_platforms``: for each of ``more_platforms`` (default
     :data:`MORE_PLATFORMS`; ``{}`` for none), the scenario and both real-time factors.
     """
     from coop_tools import skeleton
@@ -258,6 +275,9 @@ def ros_benchmark(
         "node_compute_ms_composed": br_c["node_compute_median_ms"],
         "ratio_to_skeleton_composed": composed_rate / bare_composed["steps_per_s"],
         "by_platforms": by_platforms,
+        "outside_loop_s": res.wall_s - res.loop_wall_s,
+        "outside_loop_s_composed": res_c.wall_s - res_c.loop_wall_s,
+        "start_50_steps_s": start_times(),
     }
 
 

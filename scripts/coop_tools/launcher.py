@@ -12,6 +12,11 @@ process groups) and still closes a readable bag. At the end it reads the bag bac
 and prints a summary. ``--only`` starts a subset; the other nodes then run elsewhere (same
 ``ROS_DOMAIN_ID``, a discovery range that reaches them).
 
+The processes are forked from one preloaded parent (:mod:`coop_tools.preload`, started first: it
+imports the nodes and loads the kernels once while the scenario is checked); each is still what
+``python -m MODULE ARGS`` would be (command line, session, log, exit code). ``--no-preload``
+starts each with ``python -m``, as does a server that fails (the launcher says why).
+
 Two deployments of the same nodes: one process per node (the default) or, with ``--compose``,
 every node started here (recorder included) in one process on one executor
 (:mod:`coop_tools.container`, as a ROS 2 component container); ``--group A,B --group C,D``
@@ -208,6 +213,8 @@ class RunResult:
     failure: str = ""
     exit_codes: dict[str, int] = field(default_factory=dict)
     loop_wall_s: float | None = None
+    #: the whole of :func:`run` (checks, start, loop, end, read-back), s
+    wall_s: float | None = None
     #: a paced run (``--real-time X``): how it kept pace (late steps, worst lateness)
     pacing: PacingSummary | None = None
     series: Any = None
@@ -503,6 +510,7 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
         ScenarioError: the scenario does not load or its path is infeasible (nothing started).
         LaunchError: an unknown node or parameter (nothing started).
     """
+    t0 = time.monotonic()
     env = coop_environment()
     # The look at the domain's graph waits for discovery (3 s when it is free): it goes on in a
     # thread while the scenario is checked, and its result is taken before anything starts.
@@ -514,7 +522,9 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     several = not opts.compose and (opts.only is None or len(opts.only) > 1)
     server = Preload.start(str(venv_python()), env, ROOT) if opts.preload and several else None
     try:
-        return _run_checked(opts, env, look, server, echo)
+        result = _run_checked(opts, env, look, server, echo)
+        result.wall_s = time.monotonic() - t0
+        return result
     finally:
         if look is not None:
             look.cancel()  # a no-op once its result was taken

@@ -424,7 +424,10 @@ class Preload:
 
     def close(self) -> None:
         """End the server: its stdin closes; it ends once its children have (the launcher
-        stops them first); killed after :data:`CLOSE_DEADLINE_S`."""
+        stops them first); killed after :data:`CLOSE_DEADLINE_S`. One that forked nothing (a
+        refused run) is killed at once: it may still be importing, and has nothing to lose."""
+        if not self._children and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
         if self.proc.stdin is not None and not self.proc.stdin.closed:
             try:
                 self.proc.stdin.close()
