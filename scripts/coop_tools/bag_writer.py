@@ -134,9 +134,30 @@ def flush_storage(writer: Any) -> None:
 
 
 # ------------------------------------------------------------------------------ the recorder's end
-#: The child :func:`prefork` made, with the ends of its stdin, stdout and stderr pipes that stay
-#: here; the next :class:`WriterProcess` adopts it.
-_PREFORKED: tuple[OwnChild, int, int, int] | None = None
+#: A child started ahead (:func:`prefork`) with this end of its stdin, stdout
+#: and stderr; the next :class:`WriterProcess` adopts it.
+_Started = tuple["subprocess.Popen[bytes] | OwnChild", IO[bytes], IO[bytes], IO[bytes]]
+_AHEAD: _Started | None = None
+#: The child's command line (``python -m``; a forked one takes it as its title).
+WRITER_ARGV = (sys.executable, "-m", "coop_tools.bag_writer")
+
+
+def _start() -> _Started:
+    """``python -m coop_tools.bag_writer`` with pipes on its stdin, stdout and stderr."""
+    here = str(Path(__file__).resolve().parents[1])  # scripts/, where coop_tools is
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (here, env.get("PYTHONPATH", "")) if p)
+    proc = subprocess.Popen(
+        list(WRITER_ARGV),
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        bufsize=0,
+        close_fds=True,
+        env=env,
+    )
+    assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
+    return proc, proc.stdin, proc.stdout, proc.stderr
 
 
 def prefork() -> None:
@@ -148,7 +169,7 @@ def prefork() -> None:
     ``python -m coop_tools.bag_writer`` would be: the same ``main``, command line and pipes; it
     waits for its :class:`BagSpec` and ends at EOF when no recorder adopts it.
     """
-    global _PREFORKED
+    global _AHEAD
     r_in, w_in = os.pipe()
     r_out, w_out = os.pipe()
     r_err, w_err = os.pipe()
@@ -165,7 +186,7 @@ def prefork() -> None:
                 os.close(fd)
             import setproctitle
 
-            setproctitle.setproctitle(f"{sys.executable} -m coop_tools.bag_writer")
+            setproctitle.setproctitle(" ".join(WRITER_ARGV))
             code = main()
         except BaseException:
             import traceback
@@ -177,8 +198,12 @@ def prefork() -> None:
             os._exit(code)
     for fd in (r_in, w_out, w_err):
         os.close(fd)
-    args = [sys.executable, "-m", "coop_tools.bag_writer"]
-    _PREFORKED = (OwnChild(pid, args), w_in, r_out, r_err)
+    _AHEAD = (
+        OwnChild(pid, WRITER_ARGV),
+        os.fdopen(w_in, "wb", buffering=0),
+        os.fdopen(r_out, "rb", buffering=0),
+        os.fdopen(r_err, "rb", buffering=0),
+    )
 
 
 class WriterProcess:
@@ -191,30 +216,10 @@ class WriterProcess:
 
     def __init__(self, spec: BagSpec) -> None:
         self.spec = spec
-        global _PREFORKED
+        global _AHEAD
+        started, _AHEAD = _AHEAD, None  # one forked ahead (prefork), else a new one
         self.proc: subprocess.Popen[bytes] | OwnChild
-        pre, _PREFORKED = _PREFORKED, None
-        if pre is not None:  # forked already (prefork), its pipes made
-            self.proc = pre[0]
-            self._in: IO[bytes] = os.fdopen(pre[1], "wb", buffering=0)
-            self._out: IO[bytes] = os.fdopen(pre[2], "rb", buffering=0)
-            self._err: IO[bytes] = os.fdopen(pre[3], "rb", buffering=0)
-        else:
-            here = str(Path(__file__).resolve().parents[1])  # scripts/, where coop_tools is
-            env = dict(os.environ)
-            env["PYTHONPATH"] = os.pathsep.join(p for p in (here, env.get("PYTHONPATH", "")) if p)
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "coop_tools.bag_writer"],
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                bufsize=0,
-                close_fds=True,
-                env=env,
-            )
-            assert self.proc.stdin is not None and self.proc.stdout is not None
-            assert self.proc.stderr is not None
-            self._in, self._out, self._err = self.proc.stdin, self.proc.stdout, self.proc.stderr
+        self.proc, self._in, self._out, self._err = started or _start()
         self._fd_in, self._fd_out = self._in.fileno(), self._out.fileno()
         # What the child prints (a warning, a traceback) goes through this process's
         # sys.stderr, line by line (_relay): into the recorder's log in either deployment (a

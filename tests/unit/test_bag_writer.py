@@ -182,7 +182,7 @@ import json, os, sys
 from pathlib import Path
 from coop_tools import bag, bag_writer
 bag_writer.prefork()
-child = bag_writer._PREFORKED[0]
+child = bag_writer._AHEAD[0]
 import time
 deadline = time.monotonic() + 10  # the child sets its title once it runs
 while time.monotonic() < deadline:
@@ -234,8 +234,7 @@ def test_a_preforked_writer_is_adopted_and_writes_what_a_started_one_writes(
 
 def test_a_preforked_writer_nobody_adopts_ends_with_its_parent() -> None:
     script = (
-        "from coop_tools import bag_writer; bag_writer.prefork(); "
-        "print(bag_writer._PREFORKED[0].pid)"
+        "from coop_tools import bag_writer; bag_writer.prefork(); print(bag_writer._AHEAD[0].pid)"
     )
     out = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, timeout=60, check=True
