@@ -106,8 +106,9 @@ FOREIGN_GRACE_S = 1.0
 #: After a run that finished, how long the recorder waits for the steps it still lacks (s):
 #: the nodes' own flush deadline (they wait that long for the recorder's acknowledgements),
 #: and a little more. Under load a reliable sample can be dropped on the way; every later one
-#: of its topic is then held back until the writer's next heartbeat brings the repair (up to
-#: seconds later), so the run's end can come before them.
+#: of its topic is then held back until the writer's next heartbeat brings the repair (50 ms
+#: later with the project's Fast DDS profiles, up to 3 s with Fast DDS's default, as a node on
+#: another host may have), so the run's end can come before them.
 REPAIR_WAIT_S = FLUSH_TIMEOUT_S + 1.0
 #: Topics that do not carry one message per step.
 NOT_PER_STEP = (tp.DIAGNOSTICS, tp.RUN_STATUS)

@@ -49,6 +49,10 @@ BUILD = ROOT / "build"
 REQUIREMENTS = ROOT / "requirements.txt"
 PY_VERSION = (3, 11)
 DISCOVERY_RANGE_DEFAULT = "LOCALHOST"
+#: The Fast DDS profiles of the project's processes (its writers' heartbeat period), set as
+#: ``FASTRTPS_DEFAULT_PROFILES_FILE`` unless the caller's environment names a file of its own.
+FASTDDS_PROFILES = Path(__file__).resolve().with_name("fastdds_profiles.xml")
+FASTDDS_PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 # Fast DDS maps a domain id to UDP ports (7400 + 250 * id + ...). The valid ids on Linux are
 # 0-232; 102-214 map into the kernel's ephemeral port range (32768-60999), where a port the OS
 # hands out can collide (ROS 2 docs, "The ROS_DOMAIN_ID"). 0 is every ROS tool's default.
@@ -367,7 +371,8 @@ def coop_environment(
     """The environment every process of the project runs in.
 
     venv + workspace overlay (``install/``) + ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless
-    the caller's environment explicitly sets another range, and a ``ROS_DOMAIN_ID``: the given
+    the caller's environment explicitly sets another range, the project's Fast DDS profiles
+    (:data:`FASTDDS_PROFILES`) unless it names its own, and a ``ROS_DOMAIN_ID``: the given
     one, else the caller's, else a free one (:func:`free_domain_id`, marked with
     :data:`DOMAIN_CHOSEN` so the launcher may choose again if it finds it taken after all).
     """
@@ -383,6 +388,8 @@ def coop_environment(
     env["VIRTUAL_ENV"] = str(VENV)
     if not env.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = DISCOVERY_RANGE_DEFAULT
+    if not env.get(FASTDDS_PROFILES_ENV):
+        env[FASTDDS_PROFILES_ENV] = str(FASTDDS_PROFILES)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
         env.pop(DOMAIN_CHOSEN, None)
