@@ -37,7 +37,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from coop_tools.preload import OwnChild
+from coop_tools.preload import OwnChild, onto_stdio
 
 __all__ = [
     "ABORT",
@@ -179,11 +179,7 @@ def prefork() -> None:
     if pid == 0:
         code = 1
         try:
-            os.dup2(r_in, 0)
-            os.dup2(w_out, 1)
-            os.dup2(w_err, 2)
-            for fd in {r_in, w_in, r_out, w_out, r_err, w_err} - {0, 1, 2}:
-                os.close(fd)
+            onto_stdio(r_in, w_out, w_err, w_in, r_out, r_err)
             import setproctitle
 
             setproctitle.setproctitle(" ".join(WRITER_ARGV))

@@ -99,6 +99,8 @@ ROLE_MODULES = {
 #: Role (and default process name) of a process that holds several nodes (--compose, --group).
 CONTAINER = "container"
 CONTAINER_MODULE = "coop_tools.container"
+#: What the preload server imports before it forks the processes (:mod:`coop_tools.preload`).
+PRELOADED = (*ROLE_MODULES.values(), CONTAINER_MODULE)
 #: The recorder's progress file in DIR/logs (with --progress, the command line's default).
 PROGRESS_FILE = "progress.json"
 #: Exit codes of the nodes (coop_stewart_sim.nodes.lockstep) and what they mean.
@@ -520,7 +522,11 @@ def run(opts: RunOptions, *, echo: Callable[[str], None] = print) -> RunResult:
     # The preload server imports too while the scenario is checked (one process: nothing to
     # share, so none for --compose or a single --only node).
     several = not opts.compose and (opts.only is None or len(opts.only) > 1)
-    server = Preload.start(str(venv_python()), env, ROOT) if opts.preload and several else None
+    server = (
+        Preload.start(str(venv_python()), env, ROOT, PRELOADED)
+        if opts.preload and several
+        else None
+    )
     try:
         result = _run_checked(opts, env, look, server, echo)
         result.wall_s = time.monotonic() - t0
@@ -658,7 +664,7 @@ def _run_claimed(
                 (logs / left).unlink(missing_ok=True)  # a container's, from an earlier run
             fh = log.open("wb")
             proc: subprocess.Popen[bytes] | Forked | None = None
-            if server is not None and Preload.serves(cmd.argv):
+            if server is not None and server.serves(cmd.argv):
                 try:
                     proc = server.spawn(cmd.argv, env=env, cwd=ROOT, log=log)
                 except PreloadError as exc:

@@ -4,7 +4,8 @@ Started as ``python -m MODULE``, every process of a processes run spent 1.5-2 s 
 same work before its node existed: importing rclpy, numpy, numba and the core, and numba's load
 of its cached kernels. Seven processes on two cores made the start CPU-bound (about 12 s from
 the first process to step 0). A :class:`Preload` server does that work once, while the launcher
-checks the scenario and looks at the domain: it imports every node module (:data:`MODULES`) and
+checks the scenario and looks at the domain: it imports the modules it is given (the launcher
+gives its node modules and the container) and
 loads every kernel (:func:`coop_tools.warmup.warm_kernels`); each node process is then a fork of
 it that only runs its module's ``main`` (``rclpy.init``, the node, discovery).
 
@@ -56,18 +57,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MODULES", "READY_DEADLINE_S", "Forked", "OwnChild", "Preload", "PreloadError"]
+__all__ = ["READY_DEADLINE_S", "Forked", "OwnChild", "Preload", "PreloadError", "onto_stdio"]
 
-#: What the server imports before it forks (the launcher's ``ROLE_MODULES`` and the container).
-MODULES = (
-    "coop_stewart_sim.nodes.object_world_node",
-    "coop_stewart_sim.nodes.platform_node",
-    "coop_stewart_control.nodes.position_controller_node",
-    "coop_stewart_control.nodes.internal_force_controller_node",
-    "coop_stewart_control.nodes.coordinator_node",
-    "coop_tools.recorder",
-    "coop_tools.container",
-)
 #: How long the server may take to import and load the kernels (s). About 4 s of CPU here; a
 #: kernel cache that ``scripts/coop setup`` did not fill makes numba compile them (minutes).
 READY_DEADLINE_S = 300.0
@@ -95,7 +86,18 @@ def _write(fd: int, obj: Mapping[str, Any]) -> None:
     os.write(fd, (json.dumps(obj) + "\n").encode())
 
 
-def _preload() -> float:
+def onto_stdio(stdin: int, stdout: int, stderr: int, *others: int) -> None:
+    """In a forked child: make ``stdin``, ``stdout``, ``stderr`` its descriptors 0, 1 and 2, and
+    close them and ``others`` where they are not 0-2 (a descriptor the fork inherited may be one
+    of 0-2 already: the server's request pipe is its fd 0)."""
+    os.dup2(stdin, 0)
+    os.dup2(stdout, 1)
+    os.dup2(stderr, 2)
+    for fd in {stdin, stdout, stderr, *others} - {0, 1, 2}:
+        os.close(fd)
+
+
+def _preload(modules: Sequence[str]) -> float:
     t0 = time.perf_counter()
     import importlib
 
@@ -103,7 +105,7 @@ def _preload() -> float:
 
     from coop_tools.bag_writer import WRITER_MODULES
 
-    for name in (*MODULES, *WRITER_MODULES):
+    for name in (*modules, *WRITER_MODULES):
         importlib.import_module(name)
     from coop_tools.warmup import warm_kernels
 
@@ -125,11 +127,7 @@ def _become(req: Mapping[str, Any], server_pid: int, channel: Sequence[int]) -> 
         os.close(fd)
     null = os.open(os.devnull, os.O_RDONLY)
     log = os.open(req["log"], os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    os.dup2(null, 0)
-    os.dup2(log, 1)
-    os.dup2(log, 2)
-    for fd in {null, log} - {0, 1, 2}:  # fd 0 was the server's request pipe: null may be 0
-        os.close(fd)
+    onto_stdio(null, log, log)
     argv = list(req["argv"])
     # Before the environment changes: setproctitle takes the room of the original argv and
     # environment strings, and clearing os.environ first leaves it only the argv's.
@@ -162,10 +160,11 @@ def _become(req: Mapping[str, Any], server_pid: int, channel: Sequence[int]) -> 
     os._exit(code)
 
 
-def serve(req_fd: int, reply_fd: int) -> int:
-    """The server's loop (``python -m coop_tools.preload``); returns its exit code."""
+def serve(req_fd: int, reply_fd: int, modules: Sequence[str]) -> int:
+    """The server's loop (``python -m coop_tools.preload MODULE ...``): imports ``modules``,
+    then forks on request; returns its exit code."""
     try:
-        seconds = _preload()
+        seconds = _preload(modules)
     except BaseException:
         _write(reply_fd, {"error": traceback.format_exc()})
         return 1
@@ -220,7 +219,8 @@ def main() -> int:
     # to stderr, the server's log.
     reply_fd = os.dup(1)
     os.dup2(2, 1)
-    return serve(0, reply_fd)
+    modules = [a for a in sys.argv[1:] if a.strip()]  # the last argument is TITLE_ROOM's padding
+    return serve(0, reply_fd, modules)
 
 
 # ----------------------------------------------------------------------------- the launcher's end
@@ -229,7 +229,7 @@ def main() -> int:
 class _Process:
     """The part of :class:`subprocess.Popen`'s interface the launcher and the recorder use on a
     forked process: ``pid``, ``args``, ``returncode``, ``poll``, ``wait``, ``send_signal``,
-    ``terminate``, ``kill``. Subclasses say how its exit status is learnt (:meth:`poll`)."""
+    ``kill``. Subclasses say how its exit status is learnt (:meth:`poll`)."""
 
     def __init__(self, pid: int, args: Sequence[str]) -> None:
         self.pid = pid
@@ -254,9 +254,6 @@ class _Process:
                 os.kill(self.pid, sig)
             except ProcessLookupError:
                 pass
-
-    def terminate(self) -> None:
-        self.send_signal(signal.SIGTERM)
 
     def kill(self) -> None:
         self.send_signal(signal.SIGKILL)
@@ -294,8 +291,10 @@ class Preload:
     time; the launcher then starts its processes the plain way and says why.
     """
 
-    def __init__(self, proc: subprocess.Popen[bytes], stderr: Any) -> None:
+    def __init__(self, proc: subprocess.Popen[bytes], stderr: Any, modules: Sequence[str]) -> None:
         self.proc = proc
+        #: what the server imports before it forks
+        self.modules = tuple(modules)
         self._stderr = stderr
         assert proc.stdout is not None and proc.stdin is not None
         self._out = proc.stdout.fileno()
@@ -308,13 +307,16 @@ class Preload:
         self.ready_s: float | None = None
 
     @classmethod
-    def start(cls, python: str, env: Mapping[str, str], cwd: Path) -> Preload:
-        """Start a server (it imports while the caller goes on; :meth:`spawn` waits for it)."""
+    def start(
+        cls, python: str, env: Mapping[str, str], cwd: Path, modules: Sequence[str]
+    ) -> Preload:
+        """Start a server that imports ``modules`` (and the bag writer's) and loads the kernels;
+        it does so while the caller goes on (:meth:`spawn` waits for it)."""
         from coop_tools.isolation import die_with_parent
 
         err = tempfile.TemporaryFile()
         proc = subprocess.Popen(
-            [python, "-m", "coop_tools.preload", " " * TITLE_ROOM],
+            [python, "-m", "coop_tools.preload", *modules, " " * TITLE_ROOM],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=err,
@@ -323,12 +325,11 @@ class Preload:
             start_new_session=True,
             preexec_fn=die_with_parent(os.getpid()),
         )
-        return cls(proc, err)
+        return cls(proc, err, modules)
 
-    @staticmethod
-    def serves(argv: Sequence[str]) -> bool:
+    def serves(self, argv: Sequence[str]) -> bool:
         """Whether ``argv`` is ``PYTHON -m MODULE ...`` of a module the server preloads."""
-        return len(argv) >= 3 and argv[1] == "-m" and argv[2] in MODULES
+        return len(argv) >= 3 and argv[1] == "-m" and argv[2] in self.modules
 
     def _why_dead(self) -> str:
         code = self.proc.poll()

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 from coop_tools import preload
+from coop_tools.launcher import PRELOADED
 from coop_tools.workspace import ROOT, coop_environment
 
 PROBE = """
@@ -60,7 +61,7 @@ def server(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped
     env = coop_environment()
     env["PYTHONPATH"] = f"{mods}{os.pathsep}{env['PYTHONPATH']}"
     env["COOP_PRELOAD_DROPPED"] = "server's only"
-    srv = preload.Preload.start(sys.executable, env, ROOT)
+    srv = preload.Preload.start(sys.executable, env, ROOT, PRELOADED)
     srv.wait_ready()
     yield srv, env
     srv.close()
@@ -128,7 +129,7 @@ def test_exit_codes_reach_the_handle_as_popen_reports_them(server, tmp_path: Pat
 @pytest.mark.ros
 def test_a_child_ends_with_the_server(server, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     _, env = server
-    srv = preload.Preload.start(sys.executable, env, ROOT)  # its own: this test kills it
+    srv = preload.Preload.start(sys.executable, env, ROOT, PRELOADED)  # its own: this test kills it
     srv.wait_ready()
     sleeper, _ = _spawn(srv, env, tmp_path, "sleep", "s")
     _seen(tmp_path / "s.json")
@@ -144,7 +145,7 @@ def test_a_child_ends_with_the_server(server, tmp_path: Path) -> None:  # type: 
 def test_a_server_that_cannot_preload_names_why(tmp_path: Path) -> None:
     env = coop_environment()
     env["PYTHONPATH"] = str(ROOT / "scripts")  # the server starts; the nodes do not import
-    srv = preload.Preload.start(sys.executable, env, ROOT)
+    srv = preload.Preload.start(sys.executable, env, ROOT, PRELOADED)
     try:
         with pytest.raises(preload.PreloadError, match="No module named"):
             srv.wait_ready(deadline_s=60)
