@@ -17,7 +17,9 @@ then the bag's index and metadata), ``ABORT`` (close without index: what reached
 recoverable by ``scripts/coop recover``). Its stdout gives JSON lines: ``{"ready": ...}`` once
 the bag is open, ``{"error": ..., "steps": n}`` when a write failed (then it aborts and exits
 1), ``{"closed": messages}`` at the end. End of input without ``CLOSE`` closes the bag as
-``CLOSE`` would (the recorder's own exit paths always say which). The child gets SIGKILL when
+``CLOSE`` would (the recorder's own exit paths always say which). Its stdout carries the replies
+alone: the child points what else would print there at its stderr, which the recorder relays
+into its log, and a line that is not a reply is relayed too, not parsed. The child gets SIGKILL when
 the recorder dies (``PR_SET_PDEATHSIG``): a recorder killed outright leaves what was flushed,
 recoverable, as before; it ignores SIGINT and SIGTERM, which the recorder handles for both.
 """
@@ -310,7 +312,15 @@ class WriterProcess:
             while b"\n" in self._replies:
                 line, _, rest = self._replies.partition(b"\n")
                 self._replies = bytearray(rest)
-                reply = json.loads(line)
+                try:
+                    reply = json.loads(line)
+                except ValueError:
+                    reply = None
+                if not isinstance(reply, dict):  # printed before main() took stdout over
+                    text = line.decode(errors="replace")
+                    if text.strip():
+                        print(f"coop recorder: bag writer: {text}", file=sys.stderr)
+                    continue
                 if "ready" in reply:
                     self.topics = list(reply["ready"])
                     self.ready = True
@@ -582,6 +592,11 @@ def _serve(fd: int, spec: BagSpec, out_fd: int = 1) -> int:
 
 
 def main() -> int:
+    # The replies get descriptor 1 to themselves; what anything else prints to stdout (a
+    # library's debug output, numba's NUMBA_DEBUG_CACHE lines) goes to stderr, which the
+    # recorder relays into its log, instead of into the replies the recorder parses.
+    reply_fd = os.dup(1)
+    os.dup2(2, 1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the recorder handles the signals for both
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     line = bytearray()
@@ -597,7 +612,7 @@ def main() -> int:
         pass
     if os.getppid() != spec.parent_pid:
         return 1  # the recorder is gone already
-    return _serve(0, spec)
+    return _serve(0, spec, reply_fd)
 
 
 if __name__ == "__main__":

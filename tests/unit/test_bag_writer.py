@@ -174,6 +174,38 @@ def test_what_the_writer_prints_goes_to_the_recorders_stderr_named(
     assert all(line.startswith("coop recorder:") for line in lines), lines
 
 
+def test_what_the_writer_prints_to_stdout_is_relayed_and_the_bag_is_whole(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """stdout is the replies' channel; a line printed there by something else (before the
+    child's main() ran, and at its exit: a library's debug output, numba's NUMBA_DEBUG_CACHE
+    lines) neither breaks the recorder's parsing nor costs a message: it comes out of the
+    recorder's stderr, named, and the bag holds all that was sent. Before, such a line made the
+    recorder fail on json.loads and a composed run lost its bag."""
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(
+        "import atexit\n"
+        "print('noise before main', flush=True)\n"
+        "atexit.register(print, 'noise at exit')\n"
+    )
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(site), os.environ["PYTHONPATH"]]))
+    sink = bag_writer.WriterProcess(_spec(tmp_path / "bag"))
+    sink.wait_ready()
+    index = sink.topics.index(tp.CLOCK)
+    sent = [_clock(k) for k in range(200)]
+    for k, data in enumerate(sent):
+        sink.put(index, k * 1_000_000, data)
+    total = sink.finish(bag_writer.CLOSE)
+    assert sink.failure() is None and sink.proc.returncode == 0
+    got = _read(tmp_path / "bag")
+    assert [d for t, _, d in got if t == tp.CLOCK] == sent
+    assert total == len(got)
+    err = capsys.readouterr().err.splitlines()
+    assert "coop recorder: bag writer: noise before main" in err
+    assert "coop recorder: bag writer: noise at exit" in err
+
+
 #: A recorder's process as the preload server makes it: it forks its writer (prefork) while it
 #: has no thread, then a WriterProcess adopts that child. Run in a fresh interpreter (a pytest
 #: worker has threads: forking it is not what the recorder does).
