@@ -136,8 +136,8 @@ def test_a_paced_run_reports_its_late_steps(tmp_path: Path, marker: str) -> None
 
 
 @pytest.mark.e2e
-def test_compose_run_is_one_process_and_its_bag_equals_the_embedded_run(
-    tmp_path: Path, marker: str
+def test_compose_run_is_one_process_equals_the_embedded_run_and_loads_no_kernel_in_its_loop(
+    tmp_path: Path, marker: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import numpy as np
     from coop_stewart_sim.scenario import load_scenario
@@ -145,6 +145,10 @@ def test_compose_run_is_one_process_and_its_bag_equals_the_embedded_run(
 
     from .test_faults_ros import COMPARED, TOL
 
+    # numba says on stdout each kernel it loads from its cache: the nodes load theirs while they
+    # are built, none in the loop (a load there stalls the step it happens at, 15-80 ms each).
+    # It prints in the bag writer child too, whose stdout carries its replies to the recorder.
+    monkeypatch.setenv("NUMBA_DEBUG_CACHE", "1")
     r = _coop_run(tmp_path, "--compose")
     assert r.returncode == 0, r.stdout + r.stderr
     assert (
@@ -164,6 +168,17 @@ def test_compose_run_is_one_process_and_its_bag_equals_the_embedded_run(
     assert "real-time factor" in r.stdout  # the loop time came from object_world's own log
     logs = {p.name for p in (tmp_path / "logs").glob("*.log")}
     assert {"container.log", "object_world.log", "recorder.log", "platform2.log"} <= logs
+    lines = (tmp_path / "logs" / "container.log").read_text().splitlines()
+    start = [i for i, line in enumerate(lines) if f"running {STEPS} steps" in line]
+    assert len(start) == 1, lines[-20:]
+    before = [line for line in lines[: start[0]] if line.startswith("[cache] data loaded")]
+    assert len(before) >= 10, lines[: start[0]]  # the oracle works: the nodes' loads are seen
+    in_loop = [
+        line
+        for line in lines[start[0] :]
+        if line.startswith("[cache]")  # not the bag writer's: "coop recorder: bag writer: ..."
+    ]
+    assert not in_loop, in_loop
 
 
 @pytest.mark.e2e

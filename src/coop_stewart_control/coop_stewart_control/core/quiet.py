@@ -18,6 +18,7 @@ import numpy as np
 from coop_stewart_sim.model import _kernels as pk
 from coop_stewart_sim.model.integrator import ObjectState
 from coop_stewart_sim.runtime import _grading, _levels
+from coop_stewart_sim.runtime.quiet import at_rest
 from numpy.typing import ArrayLike
 
 from coop_stewart_sim import kernel_cache
@@ -107,6 +108,19 @@ class PositionQuietStep:
         self.theta = self.theta_new = np.empty(7)
         self._none = np.zeros(0)
         self.refresh()
+        # load the compiled step now (from the cache), not at the first step of a run: a dry
+        # call at rest into scratch arrays (nothing is committed; each call sets what it uses)
+        x, z6 = at_rest(), np.zeros(6)
+        theta = np.array(controller.adapt.theta_hat, dtype=np.float64)
+        position_quiet(
+            self.ctl, self.mc, 0.0, 1e-3, x, True, x, z6, np.zeros(n6), theta, np.empty(7),
+            np.empty(6), np.zeros(1, dtype=np.int64), np.empty(pk.DS_SIZE), np.empty(n6),
+            np.empty(6), np.empty(6),
+        )  # fmt: skip
+        gate.position(  # type: ignore[attr-defined]  # and the gate's, for the checked step
+            ObjectState.from_vector(x), theta, np.zeros(n6), np.zeros(3), np.eye(3),
+            np.zeros(n6),
+        )  # fmt: skip
 
     def refresh(self) -> None:
         """Take the controller's kernel arguments again (the gradient law's update on: each
@@ -195,6 +209,13 @@ class InternalQuietStep:
         self._zeros = np.zeros(n6)
         self._measured = False
         self.refresh()
+        # load the compiled step now (as PositionQuietStep does): a dry call at rest
+        internal_quiet(
+            self.ctl, self.mc, at_rest(), pk.arg(controller.state.y_O), np.zeros(n6), True,
+            1e-3, np.empty((n6, n6)), np.empty(n6), np.empty(n6), np.empty(n6), np.empty(n6),
+            np.empty(n6), np.empty(n6),
+        )  # fmt: skip
+        gate.internal(np.zeros(n6), np.zeros(n6), np.zeros(n6), True)  # type: ignore[attr-defined]
 
     def refresh(self) -> None:
         """Take the controller's kernel arguments again (after its platforms changed)."""
@@ -248,6 +269,13 @@ class CoordinatorQuietStep:
         self.n6 = 6 * coordinator.n
         self.scratch = np.empty(6)
         self.F_command, self.saturated = np.empty(self.n6), np.empty(self.n6, dtype=np.bool_)
+        # load the compiled step now (as PositionQuietStep does): a dry call on zero parts
+        z = np.zeros(self.n6)
+        coordinator_quiet(
+            z, z, coordinator.kernel_limits, self.mc, self.ml, np.empty(6), np.empty(self.n6),
+            np.empty(self.n6, dtype=np.bool_),
+        )  # fmt: skip
+        gate.coordinator(z, z, z)  # type: ignore[attr-defined]
 
     def __call__(self, F_motion: ArrayLike, F_internal: ArrayLike) -> int:
         """The worst level of the step (-1: it needs the checked step)."""

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from coop_stewart_sim.model.integrator import ObjectState as State
 from coop_stewart_sim.nodes import convert as cv
 from coop_stewart_sim.nodes.graph import POSITION_CONTROLLER
@@ -31,6 +32,7 @@ from coop_stewart_sim.nodes.monitoring import DiagnosticsOutput
 from coop_stewart_sim.runtime import faults as fl
 from coop_stewart_sim.runtime import monitors as mon
 from coop_stewart_sim.runtime.faults import MeasuredWrenches
+from coop_stewart_sim.runtime.quiet import at_rest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import InertiaStamped, PoseStamped, WrenchStamped
 from numpy.typing import NDArray
@@ -77,6 +79,11 @@ class PositionControllerNode(LockstepNode):
         self.monitor_cfg = plant_build.monitor_config(self.scn)
         self.monitor_gate = mon.MonitorGate(self.monitor_cfg, [], self.steps)
         self.quiet = PositionQuietStep(self.controller, self.monitor_gate)
+        # its state message's kernel too, now rather than at the first step: a dry message
+        cv.position_state(
+            0, self.dt, State.from_vector(at_rest()), np.zeros(3), np.eye(3), np.zeros(6),
+            np.zeros(7), np.zeros(6),
+        )  # fmt: skip
         self.diagnostics = DiagnosticsOutput(
             self.publisher(DiagnosticArray, tp.DIAGNOSTICS), POSITION_CONTROLLER, self.dt,
             self.steps,

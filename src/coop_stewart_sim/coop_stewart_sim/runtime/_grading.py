@@ -131,3 +131,17 @@ def pose_errors(
         (M[2, 1] - M[1, 2]) ** 2 + (M[0, 2] - M[2, 0]) ** 2 + (M[1, 0] - M[0, 1]) ** 2
     )
     return e_p, math.atan2(s, 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0))
+
+
+def load() -> None:
+    """Load every grading kernel now (from the cache), with the argument types the monitors
+    pass: the checked monitor paths call them from Python, and a node that did not load them
+    at construction would load them at its first ``/diagnostics`` step, in the loop."""
+    z3, z6, eye = np.zeros(3), np.zeros(6), np.eye(3)
+    level_below(0.0, 1.0, 0.5)
+    stroke_grade(z6, 0.0)
+    cone_grade(z6, 1.0, 0.1)
+    force_grade(z6, True, z6, True, 1.0, 1.0)
+    tracking_grade(z6, z6, 1.0)
+    norm3(z6, 0, z6, -1.0)
+    pose_errors(z3, eye, z3, eye)

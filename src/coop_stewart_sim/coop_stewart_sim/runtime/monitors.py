@@ -747,6 +747,7 @@ class MonitorGate:
         self._ints = np.zeros(4, dtype=np.int64)
         self._floats = np.zeros(6)
         self._none = np.zeros(0)
+        gr.load()  # the kernels of the reports it asks for, now rather than in a run's loop
 
     def needs_report(self, k: int, worst: int) -> bool:
         """Whether step k's report must be built: ``worst`` (a method's level) is ERROR, or k

@@ -28,7 +28,7 @@ from ..model import _kernels as pk
 from ..model._kernels import kernel
 from . import _grading, _levels
 
-__all__ = ["CONTRIBUTION_VALUES", "PlatformQuietStep"]
+__all__ = ["CONTRIBUTION_VALUES", "PlatformQuietStep", "at_rest"]
 
 kernel_cache.drop_stale(__file__, [pk.__file__, _grading.__file__, _levels.__file__, __file__])
 
@@ -66,6 +66,13 @@ def platform_quiet(
     return worst
 
 
+def at_rest() -> np.ndarray:
+    """An object state vector ``x`` at rest at the origin (``[p, R row-major, v, w]``): what
+    the quiet steps' constructors (these and ``coop_stewart_control.core.quiet``'s) pass their
+    kernels, once, to load them."""
+    return np.concatenate((np.zeros(3), np.eye(3).reshape(9), np.zeros(6)))
+
+
 class PlatformQuietStep:
     """The quiet step of platform ``i`` of a :class:`~.monitors.MonitorGate` (its ``mc``, its
     row of ``ml``) with the plant ``plant`` (:class:`~coop_stewart_sim.model.plant.
@@ -84,6 +91,13 @@ class PlatformQuietStep:
         self.scratch = np.zeros(4, dtype=np.int64)
         self.work = np.empty(pk.PW_SIZE)
         self.values = np.empty(CONTRIBUTION_VALUES)
+        # load the compiled step now (from the cache), not at the first step of a run: a dry
+        # call at rest into scratch arrays (each call sets what it uses)
+        z6 = np.zeros(6)
+        platform_quiet(
+            plant.params, plant.grasp_params, at_rest(), z6, z6, self.mc, self.ml,
+            np.zeros(4, dtype=np.int64), np.empty(pk.PW_SIZE), np.empty(CONTRIBUTION_VALUES),
+        )  # fmt: skip
 
     def __call__(self, x: np.ndarray, applied: np.ndarray, command: np.ndarray) -> int:
         """The worst level of the step (-1: a degenerate leg); ``x`` (18,), ``applied`` and
