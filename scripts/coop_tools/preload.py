@@ -25,8 +25,9 @@ A forked process is what ``python -m MODULE ARGS`` would have been:
 - the parent-death signal: it ends when the server ends, and the server when the launcher does
   (:func:`coop_tools.isolation.die_with_parent` on both), so a killed launcher still stops the
   nodes and the recorder still closes the bag;
-- the recorder's bag writer child (:func:`coop_tools.bag_writer.prefork`) is forked from the
-  recorder's process before ``rclpy.init`` (no thread yet), so it needs no imports either;
+- a preloaded module's :data:`FORK_HOOK` function, if it has one, runs first in the forked
+  process, while it has no thread (``rclpy.init`` starts them): the recorder's forks its bag
+  writer child there (:func:`coop_tools.bag_writer.prefork`), so that needs no imports either;
 - its exit status: the server reaps it and sends it to the launcher, whose :class:`Forked`
   handle answers ``pid``, ``poll()``, ``wait(timeout)`` and ``returncode`` as
   :class:`subprocess.Popen` does (a negative code: killed by that signal).
@@ -64,6 +65,9 @@ __all__ = ["READY_DEADLINE_S", "Forked", "OwnChild", "Preload", "PreloadError", 
 READY_DEADLINE_S = 300.0
 #: How long the server may take to answer one fork request (s).
 FORK_DEADLINE_S = 30.0
+#: A module-level function a preloaded module may define: called in its forked process before
+#: the module runs as ``__main__`` (the process has no thread yet).
+FORK_HOOK = "preload_forked"
 #: How long the server may take to end after its stdin closed, its children being gone (s).
 CLOSE_DEADLINE_S = 10.0
 #: How often the server looks for ended children while it waits for requests (s).
@@ -138,11 +142,10 @@ def _become(req: Mapping[str, Any], server_pid: int, channel: Sequence[int]) -> 
     module, args = argv[2], argv[3:]
     sys.argv = [argv[0], *args]  # run_module puts the module's file in sys.argv[0]
     # As with python -m, the module runs as __main__ only (its imports are loaded already).
-    sys.modules.pop(module, None)
-    if module == "coop_tools.recorder":  # its bag writer too, before rclpy.init makes threads
-        from coop_tools import bag_writer
-
-        bag_writer.prefork()
+    preloaded = sys.modules.pop(module, None)
+    hook = getattr(preloaded, FORK_HOOK, None)
+    if callable(hook):  # what the module does in its forked process first (no thread yet)
+        hook()
     code: int = 0
     try:
         runpy.run_module(module, run_name="__main__", alter_sys=True)
@@ -356,7 +359,15 @@ class Preload:
             self._pending += data
         *lines, self._pending = self._pending.split(b"\n")
         for line in lines:
-            msg = json.loads(line)
+            try:
+                msg = json.loads(line)
+            except ValueError:
+                msg = None
+            if not isinstance(msg, dict):  # printed before the server took stdout over
+                text = line.decode(errors="replace")
+                if text.strip():
+                    print(f"coop run: preload server: {text}", file=sys.stderr)
+                continue
             if "exit" in msg:
                 self._ended(int(msg["exit"]), int(msg["code"]))
             else:

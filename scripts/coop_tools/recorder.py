@@ -85,7 +85,15 @@ from coop_stewart_msgs.msg import RunStatus
 from coop_stewart_sim import topics as tp
 from coop_tools import bag, bag_writer, cdr, scene_live
 
-__all__ = ["Recorder", "end_recording", "main"]
+__all__ = ["Recorder", "end_recording", "main", "preload_forked"]
+
+
+def preload_forked() -> None:
+    """In a recorder process forked by the preload server (``coop_tools.preload.FORK_HOOK``),
+    before this module runs: fork the bag writer child now, while the process has no thread
+    (:func:`coop_tools.bag_writer.prefork`; the :class:`Recorder` adopts it)."""
+    bag_writer.prefork()
+
 
 #: Longest wait for an event before the flush period and deadlines are checked (s).
 POLL_S = 0.05

@@ -10,6 +10,8 @@ not one of the preloaded modules), exactly as it runs a node module.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import signal
@@ -58,12 +60,18 @@ def server(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped
     kills it starts its own."""
     mods = tmp_path_factory.mktemp("mods")
     (mods / "coop_preload_probe.py").write_text(PROBE)
+    # Something that prints on the server's stdout, its replies' channel, before its main()
+    # takes that over (as a site hook or a library's debug output can): the launcher's end
+    # relays the line instead of failing to parse it.
+    (mods / "sitecustomize.py").write_text("print('noise before main', flush=True)\n")
     env = coop_environment()
     env["PYTHONPATH"] = f"{mods}{os.pathsep}{env['PYTHONPATH']}"
     env["COOP_PRELOAD_DROPPED"] = "server's only"
     srv = preload.Preload.start(sys.executable, env, ROOT, PRELOADED)
-    srv.wait_ready()
-    yield srv, env
+    relayed = io.StringIO()
+    with contextlib.redirect_stderr(relayed):
+        srv.wait_ready()
+    yield srv, env, relayed.getvalue()
     srv.close()
 
 
@@ -89,7 +97,7 @@ def _seen(path: Path, deadline_s: float = 30.0) -> dict[str, object]:
 
 @pytest.mark.ros
 def test_a_forked_process_is_what_python_m_would_be(server, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    srv, env = server
+    srv, env, _ = server
     ch, argv = _spawn(srv, env, tmp_path, "7", "a")
     assert ch.wait(timeout=30) == 7
     seen = _seen(tmp_path / "a.json")
@@ -111,7 +119,7 @@ def test_a_forked_process_is_what_python_m_would_be(server, tmp_path: Path) -> N
 
 @pytest.mark.ros
 def test_exit_codes_reach_the_handle_as_popen_reports_them(server, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    srv, env = server
+    srv, env, _ = server
     raised, _ = _spawn(srv, env, tmp_path, "raise", "r")
     assert raised.wait(timeout=30) == 1
     assert "RuntimeError: probe failed on purpose" in (tmp_path / "r.log").read_text()
@@ -128,7 +136,7 @@ def test_exit_codes_reach_the_handle_as_popen_reports_them(server, tmp_path: Pat
 
 @pytest.mark.ros
 def test_a_child_ends_with_the_server(server, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    _, env = server
+    _, env, _ = server
     srv = preload.Preload.start(sys.executable, env, ROOT, PRELOADED)  # its own: this test kills it
     srv.wait_ready()
     sleeper, _ = _spawn(srv, env, tmp_path, "sleep", "s")
@@ -151,3 +159,11 @@ def test_a_server_that_cannot_preload_names_why(tmp_path: Path) -> None:
             srv.wait_ready(deadline_s=60)
     finally:
         srv.close()
+
+
+@pytest.mark.ros
+def test_a_line_printed_on_the_servers_stdout_is_relayed_not_parsed(server) -> None:  # type: ignore[no-untyped-def]
+    """The fixture's server printed a line on its stdout before its main() ran (a
+    sitecustomize): it became ready all the same, and the line came out named."""
+    _, _, relayed = server
+    assert "coop run: preload server: noise before main" in relayed.splitlines()
