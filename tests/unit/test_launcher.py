@@ -285,3 +285,38 @@ def test_container_routes_each_members_lines_to_its_own_log() -> None:
     assert a.getvalue() == "coop platform1: FAULT: no /platform1/command step 3 within 2 s\n"
     assert b.getvalue() == "coop recorder: bag closed\n"  # a line written in two parts
     assert out.getvalue().count("\n") == 4  # the process's own output keeps every line
+
+
+_ECHO_AFTER_THE_READER_LEFT = """
+import sys
+from pathlib import Path
+from coop_tools.launcher import _echo
+_echo("first line")
+sys.stdin.readline()  # the test has closed the pipe's read end by now
+for k in range(3):
+    _echo(f"line {k}")  # into a pipe nobody reads: EPIPE, and SIGPIPE is ignored by Python
+Path(sys.argv[1]).write_text("went on")
+"""
+
+
+def test_the_run_goes_on_when_the_reader_of_its_stdout_goes_away(tmp_path: Path) -> None:
+    """``scripts/coop run | head -1``: what the run says after the reader left is dropped, and
+    it goes on to write its outputs (before, the first line after raised BrokenPipeError and
+    the run ended with no metrics)."""
+    import os
+    import subprocess
+    import sys
+
+    done = tmp_path / "done"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _ECHO_AFTER_THE_READER_LEFT, str(done)],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        env=dict(os.environ),
+    )  # fmt: skip
+    assert proc.stdout is not None and proc.stdin is not None
+    assert proc.stdout.readline() == b"first line\n"
+    proc.stdout.close()
+    proc.stdin.write(b"go\n")
+    proc.stdin.close()
+    assert proc.wait(timeout=60) == 0, proc.stderr.read().decode() if proc.stderr else ""
+    assert done.read_text() == "went on"
