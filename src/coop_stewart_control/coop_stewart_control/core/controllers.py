@@ -197,8 +197,9 @@ class PositionController(_PlatformModels):
             cfg.inertia_eps_kg_m2, np.empty(7), np.empty(6),
         )  # fmt: skip
         ck.object_wrench_measured(m.gr, pk.arg(des.R), np.zeros(n6), np.empty(6))
-        # and the checked step's gradient law (adapt_from without fast_gradient)
+        # and the checked step's gradient law (adapt_from without fast_gradient), either regressor
         ck.regressor(pk.arg(des.R), np.zeros(3), np.zeros(6), self.gravity_W, np.empty((6, 7)))
+        ck.regressor_momentum(pk.arg(des.R), np.zeros(3), np.zeros(3), np.empty((6, 7)))
         ck.gradient_update(
             np.zeros((6, 7)), np.zeros(6), np.array(self.adapt.theta_hat, dtype=np.float64),
             cfg.gain_array, 1e-3, cfg.dead_zone_N, cfg.mass_min_kg, cfg.mass_max_kg,
