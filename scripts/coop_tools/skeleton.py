@@ -33,7 +33,7 @@ import sys
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 __all__ = ["main", "make_node", "run_composed", "run_processes"]
 
@@ -43,6 +43,11 @@ DISCOVERY_S = 30.0
 PER_STEP_S = 0.05
 #: Wall-clock deadline (s) for the subscribers to acknowledge a node's last messages.
 ACK_S = 5.0
+#: Deadline (s) on a skeleton process's ROS teardown (it has nothing left to write by then).
+TEARDOWN_S = 3.0
+#: How long :func:`run_processes` waits for each node process after the clock node ended (s):
+#: its acknowledgements, then its teardown and the teardown's own hard deadline.
+END_WAIT_S = 20.0
 DIAGNOSTICS_EVERY = 100
 CLOCK_NODE = "object_world"
 
@@ -226,10 +231,9 @@ def make_node(name: str, platforms: Sequence[str], steps: int, *, record: bool) 
 
 
 def _spin(
-    nodes: list[Any], platforms: Sequence[str], steps: int, record: bool, *, intra: bool
+    nodes: list[Any], ex: Any, platforms: Sequence[str], steps: int, record: bool, *, intra: bool
 ) -> dict[str, Any]:
     from coop_stewart_sim.nodes import graph
-    from coop_stewart_sim.nodes.lockstep import make_executor
 
     from coop_tools.intra import IntraProcess
 
@@ -237,7 +241,6 @@ def _spin(
     bus = (
         IntraProcess(nodes, functools.partial(graph.expected_publishers, wiring)) if intra else None
     )
-    ex = make_executor()
     for node in nodes:
         ex.add_node(node)
     loop = ex if bus is None else bus.executor(ex)
@@ -278,21 +281,33 @@ def _spin(
 
 def _run_in_process(
     names: list[str], platforms: list[str], steps: int, record: bool, *, intra: bool = True
-) -> int:
+) -> NoReturn:
     import rclpy
-    from rclpy.utilities import try_shutdown
+    from coop_stewart_sim.nodes.lockstep import (
+        exit_process,
+        make_executor,
+        release_ros,
+        teardown_deadline,
+    )
 
     rclpy.init()
     nodes: list[Any] = []
+    ex: Any = None
+    code = 1
     try:
         nodes = [make_node(nm, platforms, steps, record=record) for nm in names]
-        result = _spin(nodes, platforms, steps, record, intra=intra and len(nodes) > 1)
+        ex = make_executor()
+        result = _spin(nodes, ex, platforms, steps, record, intra=intra and len(nodes) > 1)
         print(json.dumps(result), flush=True)
-        return 0 if all(v >= steps for v in result["steps"].values()) else 1
+        code = 0 if all(v >= steps for v in result["steps"].values()) else 1
     finally:
-        for nd in nodes:
-            nd.destroy_node()
-        try_shutdown()
+        # As the real nodes end (nodes.lockstep): the nodes destroyed while their executor
+        # still runs, all of it under a deadline, and no interpreter finalization. Destroying
+        # them after the executor had gone hung a skeleton process past its runner's wait (CI).
+        with teardown_deadline("skeleton", lambda: code, TEARDOWN_S):
+            release_ros(ex, nodes)
+            ex, nodes = None, []
+    exit_process(code)
 
 
 def _names(platforms: Sequence[str], record: bool) -> list[str]:
@@ -372,7 +387,7 @@ def run_processes(
     finally:
         for p in others.values():
             try:
-                p.wait(timeout=10)
+                p.wait(timeout=END_WAIT_S)
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(timeout=10)
