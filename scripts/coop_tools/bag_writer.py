@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from coop_tools.preload import OwnChild, onto_stdio
+from coop_tools.preload import OwnChild, onto_stdio, replies_to_own_fd, reply_of
 
 __all__ = [
     "ABORT",
@@ -312,14 +312,8 @@ class WriterProcess:
             while b"\n" in self._replies:
                 line, _, rest = self._replies.partition(b"\n")
                 self._replies = bytearray(rest)
-                try:
-                    reply = json.loads(line)
-                except ValueError:
-                    reply = None
-                if not isinstance(reply, dict):  # printed before main() took stdout over
-                    text = line.decode(errors="replace")
-                    if text.strip():
-                        print(f"coop recorder: bag writer: {text}", file=sys.stderr)
+                reply = reply_of(line, "coop recorder: bag writer")
+                if reply is None:
                     continue
                 if "ready" in reply:
                     self.topics = list(reply["ready"])
@@ -592,11 +586,7 @@ def _serve(fd: int, spec: BagSpec, out_fd: int = 1) -> int:
 
 
 def main() -> int:
-    # The replies get descriptor 1 to themselves; what anything else prints to stdout (a
-    # library's debug output, numba's NUMBA_DEBUG_CACHE lines) goes to stderr, which the
-    # recorder relays into its log, instead of into the replies the recorder parses.
-    reply_fd = os.dup(1)
-    os.dup2(2, 1)
+    reply_fd = replies_to_own_fd()  # stderr: the recorder relays it into its log
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the recorder handles the signals for both
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     line = bytearray()

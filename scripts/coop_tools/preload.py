@@ -58,7 +58,16 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["READY_DEADLINE_S", "Forked", "OwnChild", "Preload", "PreloadError", "onto_stdio"]
+__all__ = [
+    "READY_DEADLINE_S",
+    "Forked",
+    "OwnChild",
+    "Preload",
+    "PreloadError",
+    "onto_stdio",
+    "replies_to_own_fd",
+    "reply_of",
+]
 
 #: How long the server may take to import and load the kernels (s). About 4 s of CPU here; a
 #: kernel cache that ``scripts/coop setup`` did not fill makes numba compile them (minutes).
@@ -88,6 +97,32 @@ class PreloadError(RuntimeError):
 
 def _write(fd: int, obj: Mapping[str, Any]) -> None:
     os.write(fd, (json.dumps(obj) + "\n").encode())
+
+
+def replies_to_own_fd() -> int:
+    """In a process whose stdout is its replies' channel (this server, the bag writer child):
+    give the replies a descriptor of their own, returned, and point fd 1 at stderr, so that what
+    anything else prints on stdout (a library's debug output, numba's ``NUMBA_DEBUG_CACHE``
+    lines) goes to the log instead of into the replies."""
+    reply_fd = os.dup(1)
+    os.dup2(2, 1)
+    return reply_fd
+
+
+def reply_of(line: bytes | bytearray, who: str) -> dict[str, Any] | None:
+    """The JSON reply ``line`` of a child whose stdout carries its replies, or None for any
+    other line (printed before it took its stdout over, :func:`replies_to_own_fd`): that one is
+    relayed to stderr as ``WHO: LINE``, not parsed."""
+    try:
+        reply = json.loads(line)
+    except ValueError:
+        reply = None
+    if isinstance(reply, dict):
+        return reply
+    text = line.decode(errors="replace")
+    if text.strip():
+        print(f"{who}: {text}", file=sys.stderr)
+    return None
 
 
 def onto_stdio(stdin: int, stdout: int, stderr: int, *others: int) -> None:
@@ -218,10 +253,7 @@ def main() -> int:
     import setproctitle
 
     setproctitle.setproctitle(f"{sys.executable} -m coop_tools.preload")
-    # The replies go on a descriptor of their own; fd 1 (what an imported module prints) goes
-    # to stderr, the server's log.
-    reply_fd = os.dup(1)
-    os.dup2(2, 1)
+    reply_fd = replies_to_own_fd()  # what an imported module prints goes to the server's log
     modules = [a for a in sys.argv[1:] if a.strip()]  # the last argument is TITLE_ROOM's padding
     return serve(0, reply_fd, modules)
 
@@ -359,14 +391,8 @@ class Preload:
             self._pending += data
         *lines, self._pending = self._pending.split(b"\n")
         for line in lines:
-            try:
-                msg = json.loads(line)
-            except ValueError:
-                msg = None
-            if not isinstance(msg, dict):  # printed before the server took stdout over
-                text = line.decode(errors="replace")
-                if text.strip():
-                    print(f"coop run: preload server: {text}", file=sys.stderr)
+            msg = reply_of(line, "coop run: preload server")
+            if msg is None:
                 continue
             if "exit" in msg:
                 self._ended(int(msg["exit"]), int(msg["code"]))
