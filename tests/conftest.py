@@ -47,6 +47,17 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ.pop(DOMAIN_CHOSEN, None)
 
 
+@pytest.fixture
+def spare_domain() -> int:
+    """A ROS_DOMAIN_ID no participant here uses and that is none of this test session's (its
+    own, each xdist worker's): a test that needs a second domain must not take a worker's
+    domain while that worker is between runs (a node there makes the worker's next run
+    refuse it as busy)."""
+    ours = [int(os.environ["ROS_DOMAIN_ID"])]
+    ours += [int(d) for d in os.environ.get(WORKER_DOMAINS, "").split(",") if d]
+    return free_domain_id(exclude=ours)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def ros_isolation() -> str:
     """Assert the loopback-only rule and return this run's ROS_DOMAIN_ID."""

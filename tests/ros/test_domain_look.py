@@ -7,17 +7,17 @@ from collections.abc import Iterator
 
 import pytest
 from coop_tools.isolation import DomainBusyError, DomainLook
-from coop_tools.workspace import DOMAIN_CHOSEN, coop_environment, free_domain_id
+from coop_tools.workspace import DOMAIN_CHOSEN, coop_environment
 
 
 @pytest.fixture
-def someone() -> Iterator[int]:
+def someone(spare_domain: int) -> Iterator[int]:
     """A node named ``someone`` in a domain of its own (a run already there); its domain."""
     import rclpy
     from rclpy.context import Context
     from rclpy.utilities import try_shutdown
 
-    domain = free_domain_id()
+    domain = spare_domain
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = rclpy.create_node("someone", context=ctx)
@@ -52,8 +52,10 @@ def test_a_domain_scripts_coop_chose_and_someone_uses_is_chosen_again(someone: i
 
 
 @pytest.mark.ros
-def test_a_free_domain_is_kept_and_a_cancelled_look_gives_no_environment() -> None:
-    domain = free_domain_id()
+def test_a_free_domain_is_kept_and_a_cancelled_look_gives_no_environment(
+    spare_domain: int,
+) -> None:
+    domain = spare_domain
     env = _env(domain, chosen=False)
     assert DomainLook(env).result()["ROS_DOMAIN_ID"] == str(domain)
     look = DomainLook(env)
