@@ -67,7 +67,7 @@ from coop_stewart_sim.scenario import load_scenario, resolve_scenario_path
 from coop_tools.isolation import DomainBusyError, DomainLook, die_with_parent, disk_full
 from coop_tools.preload import Forked, Preload, PreloadError
 from coop_tools.stall import stall_message, stall_root
-from coop_tools.workspace import ROOT, coop_environment, venv_python
+from coop_tools.workspace import ROOT, coop_environment, echo, venv_python
 
 __all__ = [
     "DomainBusyError",
@@ -1025,18 +1025,6 @@ def _finish(
     )
 
 
-def _echo(line: str) -> None:
-    """``print``, but a reader of stdout that went away (``scripts/coop run | head``) does not
-    stop the run: the rest of what it says is dropped, and it finishes as it would have (its
-    bag, metrics and report written; errors still go to stderr)."""
-    try:
-        print(line, flush=True)
-    except BrokenPipeError:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="scripts/coop run",
@@ -1160,7 +1148,7 @@ def main(argv: list[str] | None = None) -> int:
             wait_for=tuple(n.strip() for n in args.wait_for.split(",") if n.strip()),
             progress=not args.no_progress,
         )
-        result = run(opts, echo=_echo)
+        result = run(opts, echo=echo)
     except DomainBusyError as exc:
         print(f"coop run: error: {exc}", file=sys.stderr)
         return EXIT_FAILED

@@ -236,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 0
+    except BrokenPipeError:  # the reader of stdout went away (scripts/coop echo T | head): done
+        from coop_tools.workspace import stdout_gone
+
+        stdout_gone()
+        return 0
 
 
 if __name__ == "__main__":

@@ -805,36 +805,38 @@ def _run_and_write(
 
 
 def _print_summary(m: dict, outcome: SimOutcome, out: Path) -> None:  # type: ignore[type-arg]
+    from coop_tools.workspace import echo
+
     tr, iw, est, legs = m["tracking"], m["internal_wrench"], m["estimate"], m["legs"]
-    print(
+    echo(
         f"coop sim: {m['scenario']} / {m['law']}: {outcome.state} after {outcome.steps_done} steps "
         f"({m['duration_s']:.2f} s simulated in {outcome.wall_s:.2f} s)"
     )
     if outcome.message:
-        print(f"  {outcome.state.lower()}: {outcome.message}")
+        echo(f"  {outcome.state.lower()}: {outcome.message}")
     for f in outcome.faults:
-        print(f"  fault injected at step {f.step} (t = {f.t:.3f} s): {f.description}")
+        echo(f"  fault injected at step {f.step} (t = {f.t:.3f} s): {f.description}")
     for ev in outcome.monitor_summary:
-        print(
+        echo(
             f"  monitor {ev['monitor']} {ev['level']} at t = {float(ev['t']):.3f} s: "  # type: ignore[arg-type]
             f"{ev['message']} ({ev['steps_warn']} steps WARN, {ev['steps_error']} steps ERROR)"
         )
-    print(
+    echo(
         f"  tracking: position error final {tr['pos_err_final_m'] * 1e3:.4f} mm, "
         f"rms last 5 s {tr['pos_err_rms_last5s_m'] * 1e3:.4f} mm; "
         f"orientation final {tr['ori_err_final_rad']:.2e} rad"
     )
-    print(f"  estimate: mass {est['theta_final'][0]:.3f} kg (true {est['theta_true'][0]:.3f} kg)")
-    print(
+    echo(f"  estimate: mass {est['theta_final'][0]:.3f} kg (true {est['theta_true'][0]:.3f} kg)")
+    echo(
         f"  internal wrench last 5 s: max |f| {iw['force_max_last5s_N']:.2f} N, "
         f"max |tau| {iw['moment_max_last5s_Nm']:.2f} N m"
     )
-    print(
+    echo(
         f"  legs: force {legs['force_min_N']:.0f} .. {legs['force_max_N']:.0f} N, length "
         f"{legs['length_min_m']:.3f} .. {legs['length_max_m']:.3f} m, stroke margin "
         f"{legs['stroke_margin_min_m'] * 1e3:.1f} mm; cond(H) max {m['cond_H_max']:.2f}"
     )
-    print(
+    echo(
         f"  files: {out / 'bag'}, {out / 'metrics.json'}"
         + (f", {out / 'report.html'}" if (out / "report.html").exists() else "")
     )

@@ -37,8 +37,10 @@ __all__ = [
     "SetupError",
     "coop_environment",
     "domain_in_use",
+    "echo",
     "ensure_setup",
     "free_domain_id",
+    "stdout_gone",
     "venv_python",
 ]
 
@@ -400,3 +402,22 @@ def coop_environment(
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
+
+
+def echo(line: str) -> None:
+    """``print`` for what a command says on stdout: a reader that went away
+    (``scripts/coop run | head``) does not stop the command. The rest of what it says is
+    dropped, and it finishes as it would have (its bag, metrics and report written; errors
+    still go to stderr)."""
+    try:
+        print(line, flush=True)
+    except BrokenPipeError:
+        stdout_gone()
+
+
+def stdout_gone() -> None:
+    """Point stdout at ``/dev/null`` once its reader has gone, so that nothing more written
+    there (nor Python's flush at exit) raises ``BrokenPipeError``."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)

@@ -290,11 +290,11 @@ def test_container_routes_each_members_lines_to_its_own_log() -> None:
 _ECHO_AFTER_THE_READER_LEFT = """
 import sys
 from pathlib import Path
-from coop_tools.launcher import _echo
-_echo("first line")
+from coop_tools.workspace import echo
+echo("first line")
 sys.stdin.readline()  # the test has closed the pipe's read end by now
 for k in range(3):
-    _echo(f"line {k}")  # into a pipe nobody reads: EPIPE, and SIGPIPE is ignored by Python
+    echo(f"line {k}")  # into a pipe nobody reads: EPIPE, and SIGPIPE is ignored by Python
 Path(sys.argv[1]).write_text("went on")
 """
 
@@ -320,3 +320,41 @@ def test_the_run_goes_on_when_the_reader_of_its_stdout_goes_away(tmp_path: Path)
     proc.stdin.close()
     assert proc.wait(timeout=60) == 0, proc.stderr.read().decode() if proc.stderr else ""
     assert done.read_text() == "went on"
+
+
+_LIVE_TOOL_AFTER_THE_READER_LEFT = """
+import sys
+from coop_tools import live
+
+def topics(_args):
+    print("first line", flush=True)
+    sys.stdin.readline()  # the test has closed the pipe's read end by now
+    for k in range(3):
+        print(f"line {k}", flush=True)
+    return 3
+
+live.TOOLS["topics"] = topics
+sys.exit(live.main(["topics"]))
+"""
+
+
+def test_a_live_tool_ends_quietly_when_the_reader_of_its_stdout_goes_away() -> None:
+    """``scripts/coop echo /object/pose | head``: the tool ends with exit 0 and says nothing
+    more (before, a BrokenPipeError traceback and exit 1)."""
+    import os
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _LIVE_TOOL_AFTER_THE_READER_LEFT],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        env=dict(os.environ),
+    )  # fmt: skip
+    assert proc.stdout is not None and proc.stdin is not None and proc.stderr is not None
+    assert proc.stdout.readline() == b"first line\n"
+    proc.stdout.close()
+    proc.stdin.write(b"go\n")
+    proc.stdin.close()
+    code = proc.wait(timeout=60)
+    err = proc.stderr.read().decode()
+    assert (code, err) == (0, ""), err
