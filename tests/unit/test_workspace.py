@@ -46,11 +46,12 @@ def test_domain_id_given_kept_or_drawn() -> None:
 
 
 @pytest.mark.unit
-def test_a_domain_with_a_participant_is_seen_and_not_chosen() -> None:
+def test_a_domain_with_a_participant_is_seen_and_not_chosen(spare_domain: int) -> None:
     import socket
 
-    # Hold the discovery unicast port of participant 3 of some free domain, as Fast DDS would.
-    d = free_domain_id()
+    # Hold the discovery unicast port of participant 3 of some free domain, as Fast DDS would
+    # (none of the test session's: a worker's run there could need that port).
+    d = spare_domain
     port = 7400 + 250 * d + 10 + 2 * 3
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("0.0.0.0", port))
