@@ -299,26 +299,34 @@ Path(sys.argv[1]).write_text("went on")
 """
 
 
-def test_the_run_goes_on_when_the_reader_of_its_stdout_goes_away(tmp_path: Path) -> None:
-    """``scripts/coop run | head -1``: what the run says after the reader left is dropped, and
-    it goes on to write its outputs (before, the first line after raised BrokenPipeError and
-    the run ended with no metrics)."""
+def _after_the_reader_left(script: str, *args: str) -> tuple[int, str]:
+    """Run ``script`` with its stdout on a pipe: read its first line (``first line``), close
+    the pipe's read end, then let it go on (a line on its stdin). Its exit code and stderr."""
     import os
     import subprocess
     import sys
 
-    done = tmp_path / "done"
     proc = subprocess.Popen(
-        [sys.executable, "-c", _ECHO_AFTER_THE_READER_LEFT, str(done)],
+        [sys.executable, "-c", script, *args],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         env=dict(os.environ),
     )  # fmt: skip
-    assert proc.stdout is not None and proc.stdin is not None
+    assert proc.stdout is not None and proc.stdin is not None and proc.stderr is not None
     assert proc.stdout.readline() == b"first line\n"
     proc.stdout.close()
     proc.stdin.write(b"go\n")
     proc.stdin.close()
-    assert proc.wait(timeout=60) == 0, proc.stderr.read().decode() if proc.stderr else ""
+    code = proc.wait(timeout=60)
+    return code, proc.stderr.read().decode()
+
+
+def test_the_run_goes_on_when_the_reader_of_its_stdout_goes_away(tmp_path: Path) -> None:
+    """``scripts/coop run | head -1``: what the run says after the reader left is dropped, and
+    it goes on to write its outputs (before, the first line after raised BrokenPipeError and
+    the run ended with no metrics)."""
+    done = tmp_path / "done"
+    code, err = _after_the_reader_left(_ECHO_AFTER_THE_READER_LEFT, str(done))
+    assert code == 0, err
     assert done.read_text() == "went on"
 
 
@@ -341,20 +349,5 @@ sys.exit(live.main(["topics"]))
 def test_a_live_tool_ends_quietly_when_the_reader_of_its_stdout_goes_away() -> None:
     """``scripts/coop echo /object/pose | head``: the tool ends with exit 0 and says nothing
     more (before, a BrokenPipeError traceback and exit 1)."""
-    import os
-    import subprocess
-    import sys
-
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _LIVE_TOOL_AFTER_THE_READER_LEFT],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        env=dict(os.environ),
-    )  # fmt: skip
-    assert proc.stdout is not None and proc.stdin is not None and proc.stderr is not None
-    assert proc.stdout.readline() == b"first line\n"
-    proc.stdout.close()
-    proc.stdin.write(b"go\n")
-    proc.stdin.close()
-    code = proc.wait(timeout=60)
-    err = proc.stderr.read().decode()
+    code, err = _after_the_reader_left(_LIVE_TOOL_AFTER_THE_READER_LEFT)
     assert (code, err) == (0, ""), err
